@@ -1,0 +1,193 @@
+"""Control laws of the paper's three cases and the prescribed-performance tools.
+
+* performance functions (16) and the error transformation (18)-(22);
+* the prescribed-performance term Pi(e, lambda) of (23)-(25);
+* Case 1 ``open`` (no control), Case 2 ``pid`` (62)-(65) with gravity
+  compensation, Case 3 ``proposed`` (23)-(26) with the boundary voltage (38).
+
+Each law gives the joint torque tau, the cart force u_m, the tip force u_L
+and the generalised forces of the piezo voltage on the link nodes. The
+voltage acts through v_xx in (11) (a distributed load -(b h_L/beta_L) v_xx,
+weighted by the link's quadrature weights) and v_x(L) in (13) (a tip force
++(b h_L/beta_L) v_x(L)). The curvature part c2 w_xx of (26) together with
+(38) is, in the weak form, exactly -(h_L^2/beta_L) Khat w: the piezo
+softening cancels and the closed link has EI (model.md section 4).
+
+The scalar helpers work on floats and on numpy arrays, and compile under
+numba for the time-stepping kernel.
+
+Examples
+--------
+>>> from vfm_analysis.laws import performance, transform, untransform
+>>> lam, lam_t = performance(0.0, 0.4, 0.002, 1.6)
+>>> float(lam), float(lam_t)
+(0.4, -0.6368)
+>>> round(float(untransform(transform(0.1, 0.4), 0.4)), 12)
+0.1
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from .fd import apply_stiffness, tip_shear
+
+__all__ = [
+    "CASES",
+    "performance",
+    "transform",
+    "untransform",
+    "transform_rate",
+    "pi_term",
+    "law_inputs",
+]
+
+#: Case names and their integer codes in the kernel.
+CASES = {"open": 0, "pid": 1, "proposed": 2}
+
+# Layout of the packed constants handed to the compiled kernel.
+K_IH, K_MTOT, K_S1, K_G, K_EIEFF, K_EI, K_RHO, K_M, K_L, K_PG, K_SOFT = range(11)
+K_THD, K_RD = 11, 12
+K_PERF = 13  # 9 values: (lambda_0, lambda_inf, l) for i = 1..3
+K_PROP = 22  # kp1 kd1 kp2 kd2 kp3 kd3 kp4 kd4
+K_PID = 30  # k1..k12
+K_PID_SIGN, K_PID_BOUNDARY, K_C1, K_DX = 42, 43, 44, 45
+N_CONST = 46
+
+
+def pack_constants(params, grid) -> np.ndarray:
+    """Pack the parameters into the flat float array read by the kernel."""
+    pl = params.plant
+    k = np.zeros(N_CONST)
+    k[K_IH] = pl.I_h
+    k[K_MTOT] = pl.m + pl.M + pl.rho * pl.L
+    k[K_S1] = grid.first_moment
+    k[K_G] = pl.g
+    k[K_EIEFF] = pl.EI_eff
+    k[K_EI] = pl.EI
+    k[K_RHO] = pl.rho
+    k[K_M] = pl.M
+    k[K_L] = pl.L
+    k[K_PG] = pl.piezo_gain
+    k[K_SOFT] = pl.h_L**2 / pl.beta_L
+    k[K_THD] = params.setpoint.theta_d
+    k[K_RD] = params.setpoint.r_d
+    k[K_PERF : K_PERF + 9] = np.ravel(params.performance.bounds())
+    g = params.proposed
+    k[K_PROP : K_PROP + 8] = (g.kp1, g.kd1, g.kp2, g.kd2, g.kp3, g.kd3, g.kp4, g.kd4)
+    pid = params.pid
+    k[K_PID : K_PID + 12] = [getattr(pid, f"k{i}") for i in range(1, 13)]
+    k[K_PID_SIGN] = 1.0 if params.choices.pid_gravity_sign == "compensating" else -1.0
+    k[K_PID_BOUNDARY] = 1.0 if params.choices.pid_boundary_voltage == "law38" else 0.0
+    k[K_C1] = pl.c1
+    k[K_DX] = grid.dx
+    return k
+
+
+@numba.njit(cache=True)
+def performance(t, lambda_0, lambda_inf, rate):
+    """Performance function (16) and its rate: (lambda(t), lambda_t(t))."""
+    decay = (lambda_0 - lambda_inf) * np.exp(-rate * t)
+    return decay + lambda_inf, -rate * decay
+
+
+@numba.njit(cache=True)
+def transform(e, lam):
+    """Transformed error (21): eps = 1/2 ln((lambda + e)/(lambda - e)), |e| < lambda."""
+    return 0.5 * np.log((lam + e) / (lam - e))
+
+
+@numba.njit(cache=True)
+def untransform(eps, lam):
+    """Inverse of (21): e = lambda tanh(eps), (18)."""
+    return lam * np.tanh(eps)
+
+
+@numba.njit(cache=True)
+def transform_rate(e, e_t, lam, lam_t):
+    """eps_t of (22): (lambda e_t - lambda_t e) / (lambda^2 - e^2)."""
+    return (lam * e_t - lam_t * e) / (lam * lam - e * e)
+
+
+@numba.njit(cache=True)
+def pi_term(e, lam):
+    """Prescribed-performance term 3/2 e^2 eps - 3/2 lambda e - 1/2 lambda^2 eps."""
+    eps = transform(e, lam)
+    return 1.5 * e * e * eps - 1.5 * lam * e - 0.5 * lam * lam * eps
+
+
+@numba.njit(cache=True)
+def _gravity_torque(k, s, c, w, weights):
+    """The gravity terms of (23)/(62): g rho L^2/2 c + M g L c - M g wL s - rho g s int w."""
+    integral = 0.0
+    for j in range(w.size):
+        integral += weights[j] * w[j]
+    n = w.size
+    return k[K_G] * (k[K_S1] * c - s * (k[K_M] * w[n - 1] + k[K_RHO] * integral))
+
+
+@numba.njit(cache=True)
+def law_inputs(case, t, theta, r, w, theta_t, r_t, w_t, z, w0, k, weights, kappa, f_w):
+    """Inputs of one case at one instant.
+
+    Fills ``f_w`` with the generalised forces on the link nodes from the
+    elastic stiffness, the piezo voltage and the tip force u_L, and returns
+    ``(tau, u_m, u_L, breach)``. ``breach`` is i (1..3) when the proposed
+    law's error e_i has reached its bound (where (21) is undefined), else 0.
+    ``z`` holds the integral states of Case 2 (int e1, int e2, int e3).
+    """
+    n = w.size
+    dx = k[K_DX]
+    apply_stiffness(w, dx, kappa, f_w)  # f_w = Khat w for now
+    s = np.sin(theta)
+    c = np.cos(theta)
+    g = k[K_G]
+    rho = k[K_RHO]
+    e1 = theta - k[K_THD]
+    e2 = r - k[K_RD]
+    e3 = w[n - 1]
+    tau = 0.0
+    u_m = 0.0
+    u_L = 0.0
+    breach = 0
+    if case == 0:
+        for j in range(n):
+            f_w[j] = -k[K_EIEFF] * f_w[j]
+    elif case == 1:
+        p = K_PID
+        tau = -k[p] * e1 - k[p + 1] * theta_t - k[p + 2] * z[0] + _gravity_torque(k, s, c, w, weights)
+        u_m = -k[p + 3] * e2 - k[p + 4] * r_t - k[p + 5] * z[1]
+        u_L = -k[p + 6] * e3 - k[p + 7] * w_t[n - 1] - k[p + 8] * z[2] + k[K_M] * g * c
+        pg = k[K_PG]
+        sign = k[K_PID_SIGN]
+        c1 = k[K_C1]
+        shear = tip_shear(w, dx)
+        for j in range(n):
+            v_xx = k[p + 9] * w[j] + k[p + 10] * w_t[j] + k[p + 11] * (w[j] - w0[j]) - sign * g * rho * c1 * c
+            f_w[j] = -k[K_EIEFF] * f_w[j] - pg * weights[j] * v_xx
+        # Boundary voltage (38): v_x(L) = (h_L/b) w_xxx(L), a tip force (h_L^2/beta_L) w_xxx(L).
+        f_w[n - 1] += k[K_PID_BOUNDARY] * k[K_SOFT] * shear
+    else:
+        q = K_PERF
+        lam1, _ = performance(t, k[q], k[q + 1], k[q + 2])
+        lam2, _ = performance(t, k[q + 3], k[q + 4], k[q + 5])
+        lam3, _ = performance(t, k[q + 6], k[q + 7], k[q + 8])
+        if abs(e1) >= lam1:
+            breach = 1
+        elif abs(e2) >= lam2:
+            breach = 2
+        elif abs(e3) >= lam3:
+            breach = 3
+        if breach != 0:
+            return 0.0, 0.0, 0.0, breach
+        p = K_PROP
+        tau = -k[p] * e1 - k[p + 1] * theta_t + _gravity_torque(k, s, c, w, weights) + pi_term(e1, lam1)
+        u_m = -k[p + 2] * e2 - k[p + 3] * r_t + pi_term(e2, lam2)
+        u_L = -k[p + 4] * e3 - k[p + 5] * w_t[n - 1] + k[K_M] * g * c + pi_term(e3, lam3)
+        # (26) with (38): -(b h/beta) v_xx weighted, plus the tip term, is
+        # -nu (kp4 w + kd4 w_t - g rho c) - (h^2/beta) Khat w.
+        for j in range(n):
+            f_w[j] = -k[K_EI] * f_w[j] - weights[j] * (k[p + 6] * w[j] + k[p + 7] * w_t[j] - g * rho * c)
+    f_w[n - 1] += u_L
+    return tau, u_m, u_L, breach

@@ -1,0 +1,503 @@
+"""Parameters of the vehicle-mounted flexible manipulator and of its controllers.
+
+Every group is a frozen dataclass whose defaults are the paper's (Xing & Liu,
+JSV 2018, Tables 1-3 and Section 4; see ``shared/docs/model.md``). The
+groups are collected in :class:`Params`, which loads from and saves to TOML
+with keys named by the paper's symbols.
+
+Examples
+--------
+>>> from vfm_analysis.params import paper, to_toml, from_toml
+>>> p = paper()
+>>> round(p.plant.EI_eff, 12)
+0.12
+>>> from_toml(to_toml(p)) == p
+True
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import tomllib
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any
+
+__all__ = [
+    "Plant",
+    "Performance",
+    "SetPoint",
+    "Initial",
+    "ProposedGains",
+    "PIDGains",
+    "Numerics",
+    "Choices",
+    "Params",
+    "paper",
+    "load",
+    "from_toml",
+    "to_toml",
+    "save",
+    "PAPER_DT",
+    "PAPER_INTERVALS",
+]
+
+PAPER_INTERVALS = 10
+PAPER_DT = 2e-4
+
+
+@dataclass(frozen=True)
+class Plant:
+    """Physical constants of the plant (Table 1; SI units).
+
+    Parameters
+    ----------
+    L : float
+        Link length [m].
+    rho : float
+        Mass per unit length of the smart link [kg/m].
+    M : float
+        Tip payload mass [kg].
+    EI : float
+        Flexural rigidity of the smart link [N m^2].
+    I_h : float
+        Hub inertia [kg m^2].
+    m : float
+        Cart mass [kg].
+    a : float
+        Link thickness [m] (not used by the equations).
+    b : float
+        Width of link and piezo layers [m].
+    c1p, c2p : float
+        Piezo layer thicknesses [m] (not used by the equations).
+    h_L : float
+        Piezo coupling per unit length [V m^2, as printed].
+    beta_L : float
+        Impermittivity per unit length [m^3/F, as printed].
+    g : float
+        Gravity [m/s^2] (not printed by the paper; 9.8 is used).
+    """
+
+    L: float = 0.6
+    rho: float = 0.08
+    M: float = 0.03
+    EI: float = 0.2
+    I_h: float = 0.2
+    m: float = 0.5
+    a: float = 0.08
+    b: float = 0.1
+    c1p: float = 0.008
+    c2p: float = 0.004
+    h_L: float = 2.0
+    beta_L: float = 50.0
+    g: float = 9.8
+
+    @property
+    def EI_eff(self) -> float:
+        """Open-circuit flexural rigidity EI - h_L^2/beta_L [N m^2]."""
+        return self.EI - self.h_L**2 / self.beta_L
+
+    @property
+    def c1(self) -> float:
+        """beta_L / (h_L b), the gain from v_xx to the distributed load [see (26)]."""
+        return self.beta_L / (self.h_L * self.b)
+
+    @property
+    def c2(self) -> float:
+        """h_L / b, the curvature gain of the voltage law (26)."""
+        return self.h_L / self.b
+
+    @property
+    def piezo_gain(self) -> float:
+        """b h_L / beta_L: load per unit length per unit v_xx in (11) [N/V]."""
+        return self.b * self.h_L / self.beta_L
+
+
+@dataclass(frozen=True)
+class Performance:
+    """Performance functions (16), Table 2.
+
+    ``lambda_i(t) = (lambdai_0 - lambdai_inf) exp(-li t) + lambdai_inf`` for the
+    errors e1 = theta - theta_d [rad], e2 = r - r_d [m], e3 = w(L) [m]; the
+    decay rates l1, l2, l3 are in 1/s.
+    """
+
+    lambda1_0: float = 0.4
+    lambda1_inf: float = 0.002
+    l1: float = 1.6
+    lambda2_0: float = 1.2
+    lambda2_inf: float = 0.003
+    l2: float = 1.8
+    lambda3_0: float = 0.002
+    lambda3_inf: float = 2e-5
+    l3: float = 2.0
+
+    def bounds(self) -> tuple[tuple[float, float, float], ...]:
+        """``((lambda_0, lambda_inf, l), ...)`` for i = 1, 2, 3."""
+        return (
+            (self.lambda1_0, self.lambda1_inf, self.l1),
+            (self.lambda2_0, self.lambda2_inf, self.l2),
+            (self.lambda3_0, self.lambda3_inf, self.l3),
+        )
+
+
+@dataclass(frozen=True)
+class SetPoint:
+    """Desired joint angle theta_d [rad] and cart position r_d [m]."""
+
+    theta_d: float = 0.2
+    r_d: float = 1.0
+
+
+@dataclass(frozen=True)
+class Initial:
+    """Initial state (the paper starts from rest, everything zero).
+
+    Parameters
+    ----------
+    theta, theta_t : float
+        Joint angle [rad] and rate [rad/s].
+    r, r_t : float
+        Cart position [m] and speed [m/s].
+    w_L : float
+        Initial tip deflection [m]; the link takes the static shape of a
+        cantilever under a tip load, w(x) = w_L (3 L x^2 - x^3) / (2 L^3),
+        which meets the clamp and free-end conditions.
+    """
+
+    theta: float = 0.0
+    theta_t: float = 0.0
+    r: float = 0.0
+    r_t: float = 0.0
+    w_L: float = 0.0
+
+
+@dataclass(frozen=True)
+class ProposedGains:
+    """Gains of the proposed control (23)-(26), Table 3 (SI units)."""
+
+    kp1: float = 40.0
+    kd1: float = 10.0
+    kp2: float = 40.0
+    kd2: float = 20.0
+    kp3: float = 40.0
+    kd3: float = 15.0
+    kp4: float = 10.0
+    kd4: float = 20.0
+
+
+@dataclass(frozen=True)
+class PIDGains:
+    """Gains of the PID control with gravity compensation (62)-(65), Case 2."""
+
+    k1: float = 20.0
+    k2: float = 10.0
+    k3: float = 10.0
+    k4: float = 20.0
+    k5: float = 20.0
+    k6: float = 2.0
+    k7: float = 20.0
+    k8: float = 15.0
+    k9: float = 10.0
+    k10: float = 10.0
+    k11: float = 20.0
+    k12: float = 10.0
+
+
+@dataclass(frozen=True)
+class Numerics:
+    """Grid and time settings (the paper's: N = 10, dt = 2e-4 s, 4 s).
+
+    Parameters
+    ----------
+    intervals : int
+        Number N of equal intervals on the link (dx = L / N).
+    dt : float or None
+        Time step [s]; ``None`` picks a stable one from the scheme's
+        stability bound (the paper's 2e-4 s on the paper's grid).
+    t_end : float
+        Simulated time [s].
+    sample_rate : float
+        Output sampling rate [Hz]; memory grows with samples, not steps.
+    """
+
+    intervals: int = PAPER_INTERVALS
+    dt: float | None = None
+    t_end: float = 4.0
+    sample_rate: float = 1000.0
+
+
+@dataclass(frozen=True)
+class Choices:
+    """The paper's open points (model.md section 8), each a named switch.
+
+    Parameters
+    ----------
+    pid_gravity_sign : {"compensating", "as_printed"}
+        Sign of the gravity term of the PID voltage (65). The paper prints
+        "+", which doubles gravity on the link; "compensating" (default)
+        uses "-" as in (26).
+    pid_boundary_voltage : {"law38", "zero"}
+        v_x(L, t) under PID: the boundary law (38) (default) or zero.
+    """
+
+    pid_gravity_sign: str = "compensating"
+    pid_boundary_voltage: str = "law38"
+
+
+CHOICE_VALUES = {
+    "pid_gravity_sign": ("compensating", "as_printed"),
+    "pid_boundary_voltage": ("law38", "zero"),
+}
+
+
+@dataclass(frozen=True)
+class Params:
+    """All parameters of a run, grouped as in the TOML file."""
+
+    plant: Plant = field(default_factory=Plant)
+    performance: Performance = field(default_factory=Performance)
+    setpoint: SetPoint = field(default_factory=SetPoint)
+    initial: Initial = field(default_factory=Initial)
+    proposed: ProposedGains = field(default_factory=ProposedGains)
+    pid: PIDGains = field(default_factory=PIDGains)
+    numerics: Numerics = field(default_factory=Numerics)
+    choices: Choices = field(default_factory=Choices)
+
+    def __post_init__(self) -> None:
+        validate(self)
+
+    def replace(self, **groups: Any) -> "Params":
+        """Copy with some values changed: ``p.replace(plant={"M": 0.05})``."""
+        changed = {}
+        for name, values in groups.items():
+            if name not in _GROUPS:
+                raise ValueError(_unknown("table", name, _GROUPS))
+            current = getattr(self, name)
+            if isinstance(values, dict):
+                _check_keys(name, values, current)
+                changed[name] = replace(current, **values)
+            else:
+                changed[name] = values
+        return replace(self, **changed)
+
+
+_GROUPS = {f.name: f.type for f in fields(Params)}
+_GROUP_CLASSES = {
+    "plant": Plant,
+    "performance": Performance,
+    "setpoint": SetPoint,
+    "initial": Initial,
+    "proposed": ProposedGains,
+    "pid": PIDGains,
+    "numerics": Numerics,
+    "choices": Choices,
+}
+
+# Physical constants that must be strictly positive (g may be zero: a
+# gravity-free check is a legitimate study).
+_POSITIVE_PLANT = ("L", "rho", "M", "EI", "I_h", "m", "a", "b", "c1p", "c2p", "h_L", "beta_L")
+
+
+def paper() -> Params:
+    """The paper's parameter set (Tables 1-3, Section 4)."""
+    return Params()
+
+
+def _unknown(kind: str, name: str, allowed) -> str:
+    close = difflib.get_close_matches(name, list(allowed), n=1)
+    hint = f" (did you mean '{close[0]}'?)" if close else ""
+    return f"unknown {kind} '{name}'{hint}; allowed: {', '.join(allowed)}"
+
+
+def _check_keys(group: str, values: dict, current) -> None:
+    names = [f.name for f in fields(current)]
+    for key in values:
+        if key not in names:
+            raise ValueError(_unknown(f"key in [{group}]", key, names))
+
+
+def _check_number(group: str, key: str, value: Any, *, integer: bool = False) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        kind = "an integer" if integer else "a number"
+        raise ValueError(f"{group}.{key} must be {kind}, got {value!r}")
+    if integer and not isinstance(value, int):
+        raise ValueError(f"{group}.{key} must be an integer, got {value!r}")
+    if not math.isfinite(value):
+        raise ValueError(f"{group}.{key} must be finite, got {value!r}")
+
+
+def validate(p: Params) -> None:
+    """Refuse inconsistent parameters with a message naming the key.
+
+    Raises
+    ------
+    ValueError
+        On a wrong type, a non-finite or non-positive physical constant,
+        lambda_i0 <= lambda_iinf, l_i <= 0, an unknown choice, bad numerics,
+        or an initial error outside its performance bound (Assumption 2).
+    """
+    for group in _GROUPS:
+        obj = getattr(p, group)
+        if not isinstance(obj, _GROUP_CLASSES[group]):
+            raise ValueError(f"[{group}] must be a {_GROUP_CLASSES[group].__name__}, got {type(obj).__name__}")
+        for f in fields(obj):
+            value = getattr(obj, f.name)
+            if group == "choices":
+                if value not in CHOICE_VALUES[f.name]:
+                    raise ValueError(
+                        f"choices.{f.name} = {value!r} is not allowed; allowed: "
+                        + ", ".join(CHOICE_VALUES[f.name])
+                    )
+            elif group == "numerics" and f.name == "dt" and value is None:
+                continue
+            else:
+                _check_number(group, f.name, value, integer=(group, f.name) == ("numerics", "intervals"))
+
+    plant = p.plant
+    for key in _POSITIVE_PLANT:
+        if getattr(plant, key) <= 0:
+            raise ValueError(f"plant.{key} must be positive, got {getattr(plant, key)!r}")
+    if plant.g < 0:
+        raise ValueError(f"plant.g must be non-negative, got {plant.g!r}")
+    if plant.EI_eff <= 0:
+        raise ValueError(
+            f"plant.EI - h_L^2/beta_L must be positive (open-circuit stiffness), got {plant.EI_eff!r}"
+        )
+
+    for i, (lam0, laminf, rate) in enumerate(p.performance.bounds(), start=1):
+        if laminf <= 0:
+            raise ValueError(f"performance.lambda{i}_inf must be positive, got {laminf!r}")
+        if lam0 <= laminf:
+            raise ValueError(
+                f"performance.lambda{i}_0 = {lam0!r} must exceed lambda{i}_inf = {laminf!r}"
+            )
+        if rate <= 0:
+            raise ValueError(f"performance.l{i} must be positive, got {rate!r}")
+
+    for group in ("proposed", "pid"):
+        for f in fields(getattr(p, group)):
+            if getattr(getattr(p, group), f.name) < 0:
+                raise ValueError(f"{group}.{f.name} must be non-negative, got {getattr(getattr(p, group), f.name)!r}")
+
+    num = p.numerics
+    if num.intervals < 4:
+        raise ValueError(f"numerics.intervals must be at least 4, got {num.intervals!r}")
+    if num.dt is not None and num.dt <= 0:
+        raise ValueError(f"numerics.dt must be positive, got {num.dt!r}")
+    if num.t_end <= 0:
+        raise ValueError(f"numerics.t_end must be positive, got {num.t_end!r}")
+    if num.sample_rate <= 0:
+        raise ValueError(f"numerics.sample_rate must be positive, got {num.sample_rate!r}")
+
+    # Assumption 2: |e_i(0)| < lambda_i(0).
+    errors0 = (
+        ("initial.theta - setpoint.theta_d", p.initial.theta - p.setpoint.theta_d, "lambda1_0", p.performance.lambda1_0),
+        ("initial.r - setpoint.r_d", p.initial.r - p.setpoint.r_d, "lambda2_0", p.performance.lambda2_0),
+        ("initial.w_L", p.initial.w_L, "lambda3_0", p.performance.lambda3_0),
+    )
+    for what, err, key, bound in errors0:
+        if abs(err) >= bound:
+            raise ValueError(
+                f"initial error {what} = {err:g} is outside its performance bound "
+                f"performance.{key} = {bound:g} (Assumption 2 needs |e_i(0)| < lambda_i(0))"
+            )
+
+
+# ---------------------------------------------------------------- TOML
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    raise TypeError(f"cannot write {value!r} to TOML")
+
+
+_TABLE_NOTES = {
+    "plant": "Table 1 (SI units); EI_eff = EI - h_L^2/beta_L is derived",
+    "performance": "performance functions (16), Table 2",
+    "setpoint": "theta_d [rad], r_d [m]",
+    "initial": "initial state; w_L [m] gives the static tip-load shape",
+    "proposed": "gains of the proposed control (23)-(26), Table 3",
+    "pid": "gains of the PID control with gravity compensation (62)-(65)",
+    "numerics": "grid and time; omit dt to pick a stable step from the stability bound",
+    "choices": "the paper's open points (model.md section 8)",
+}
+
+
+def to_toml(p: Params) -> str:
+    """Render parameters as a TOML document (``dt = None`` is left out)."""
+    lines = ["# vfm_analysis parameters (Xing & Liu, JSV 2018). Edit and pass back with --config."]
+    for group in _GROUPS:
+        obj = getattr(p, group)
+        lines += ["", f"# {_TABLE_NOTES[group]}", f"[{group}]"]
+        for f in fields(obj):
+            value = getattr(obj, f.name)
+            if value is None:
+                continue
+            lines.append(f"{f.name} = {_toml_value(value)}")
+    return "\n".join(lines) + "\n"
+
+
+def from_dict(data: dict, base: Params | None = None) -> Params:
+    """Build parameters from nested tables, starting from ``base`` (the paper's)."""
+    base = paper() if base is None else base
+    if not isinstance(data, dict):
+        raise ValueError("the configuration must be a table of tables")
+    groups = {}
+    for name, values in data.items():
+        if name not in _GROUPS:
+            raise ValueError(_unknown("table", name, _GROUPS))
+        if not isinstance(values, dict):
+            raise ValueError(f"[{name}] must be a table, got {values!r}")
+        current = getattr(base, name)
+        _check_keys(name, values, current)
+        cleaned = {}
+        for key, value in values.items():
+            default = getattr(_GROUP_CLASSES[name](), key)
+            # TOML writes 40 for 40.0; accept integers where floats are expected.
+            if isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
+                value = float(value)
+            if name == "numerics" and key == "dt" and isinstance(value, int) and not isinstance(value, bool):
+                value = float(value)
+            cleaned[key] = value
+        groups[name] = replace(current, **cleaned) if cleaned else current
+    return replace(base, **groups)
+
+
+def from_toml(text: str, base: Params | None = None) -> Params:
+    """Parse a TOML document into :class:`Params` (missing keys keep defaults)."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"malformed TOML: {exc}") from None
+    return from_dict(data, base)
+
+
+def load(path: str | Path, base: Params | None = None) -> Params:
+    """Read a TOML parameter file; errors name the file and the key."""
+    path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"config {path} is a directory, not a TOML file")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ValueError(f"config file {path} does not exist") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ValueError(f"cannot read config {path}: {exc}") from None
+    try:
+        return from_toml(text, base)
+    except ValueError as exc:
+        raise ValueError(f"{path}: {exc}") from None
+
+
+def save(p: Params, path: str | Path) -> None:
+    """Write parameters to a TOML file."""
+    Path(path).write_text(to_toml(p), encoding="utf-8")

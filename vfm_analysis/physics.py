@@ -1,0 +1,107 @@
+"""Facts of the continuous model that need no grid.
+
+The frequency equation of the clamped link with a tip mass (hub and cart
+held fixed) and its mode shapes. These are the independent references
+against which the finite-difference and modal models are tested.
+
+For an Euler-Bernoulli cantilever of length L, mass per length rho,
+stiffness EI, with a point mass M at the free end (no rotary inertia), the
+modes w = phi(x) exp(i omega t) with omega = beta^2 sqrt(EI/rho) satisfy
+
+    1 + cos(bL) cosh(bL) + (M / (rho L)) bL (cos(bL) sinh(bL) - sin(bL) cosh(bL)) = 0
+
+with bL = beta L.
+
+Examples
+--------
+>>> from vfm_analysis.physics import frequency_roots
+>>> [round(b, 4) for b in frequency_roots(0.0, 2)]   # plain cantilever
+[1.8751, 4.6941]
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.optimize import brentq
+
+__all__ = ["frequency_function", "frequency_roots", "clamped_frequencies", "mode_shape"]
+
+
+def frequency_function(beta_L: float, mass_ratio: float) -> float:
+    """The frequency equation divided by cosh(bL), well scaled for large bL.
+
+    Parameters
+    ----------
+    beta_L : float
+        Dimensionless wavenumber beta L.
+    mass_ratio : float
+        Tip mass over link mass, M / (rho L).
+    """
+    b = beta_L
+    return 1.0 / np.cosh(b) + np.cos(b) + mass_ratio * b * (np.cos(b) * np.tanh(b) - np.sin(b))
+
+
+def frequency_roots(mass_ratio: float, count: int) -> list[float]:
+    """The first ``count`` roots beta_k L of the frequency equation.
+
+    Roots are bracketed on a fine grid (each lies within (k - 1/2) pi .. k pi
+    + pi/2 for the cantilever family) and refined by Brent's method to
+    machine precision.
+    """
+    if count < 1:
+        raise ValueError(f"count must be at least 1, got {count}")
+    roots: list[float] = []
+    grid = np.linspace(1e-6, (count + 2) * np.pi, 200 * (count + 2))
+    values = frequency_function(grid, mass_ratio)
+    for a, b, fa, fb in zip(grid[:-1], grid[1:], values[:-1], values[1:]):
+        if fa == 0.0:
+            roots.append(float(a))
+        elif fa * fb < 0:
+            roots.append(brentq(frequency_function, a, b, args=(mass_ratio,), xtol=1e-15, rtol=1e-15))
+        if len(roots) == count:
+            return roots
+    raise RuntimeError("frequency roots not bracketed")  # pragma: no cover
+
+
+def clamped_frequencies(plant, count: int, EI: float | None = None) -> np.ndarray:
+    """Natural frequencies [rad/s] of the clamped link with tip mass.
+
+    Parameters
+    ----------
+    plant : Plant
+        Physical constants (L, rho, M used).
+    count : int
+        How many frequencies.
+    EI : float, optional
+        Flexural rigidity [N m^2]; default ``plant.EI_eff`` (piezo open).
+
+    Examples
+    --------
+    >>> from vfm_analysis.params import Plant
+    >>> w = clamped_frequencies(Plant(), 3)
+    >>> bool(w[0] < w[1] < w[2])
+    True
+    """
+    EI = plant.EI_eff if EI is None else EI
+    betas = np.array(frequency_roots(plant.M / (plant.rho * plant.L), count)) / plant.L
+    return betas**2 * np.sqrt(EI / plant.rho)
+
+
+def mode_shape(plant, k: int, x: np.ndarray, derivative: int = 0) -> np.ndarray:
+    """Mode shape phi_k(x) (k = 1, 2, ...) or its derivative, unnormalised.
+
+    phi = cosh(bx) - cos(bx) - sigma (sinh(bx) - sin(bx)) with sigma chosen
+    so that phi''(L) = 0; phi(0) = phi'(0) = 0 hold by construction and the
+    shear condition at L holds because beta_k solves the frequency equation.
+    """
+    beta = frequency_roots(plant.M / (plant.rho * plant.L), k)[-1] / plant.L
+    bL = beta * plant.L
+    sigma = (np.cosh(bL) + np.cos(bL)) / (np.sinh(bL) + np.sin(bL))
+    bx = beta * np.asarray(x, dtype=float)
+    d = derivative % 4
+    # Derivatives of the four functions cycle with period 4.
+    ch = [np.cosh(bx), np.sinh(bx)][d % 2]
+    c = [np.cos(bx), -np.sin(bx), -np.cos(bx), np.sin(bx)][d]
+    sh = [np.sinh(bx), np.cosh(bx)][d % 2]
+    s = [np.sin(bx), np.cos(bx), -np.sin(bx), -np.cos(bx)][d]
+    return beta**derivative * (ch - c - sigma * (sh - s))

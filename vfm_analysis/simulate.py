@@ -1,0 +1,515 @@
+"""Time stepping of the finite-difference model under the paper's control cases.
+
+The semi-discrete system M(q) q_tt = F(q, q_t, u) (see :mod:`vfm_analysis.fd`)
+is integrated by the classical fourth-order Runge-Kutta method with a fixed
+step. The accelerations of theta, r and w are solved together at every
+stage. The state is (theta, r, w_1..w_N, theta_t, r_t, w_t_1..w_t_N, z1, z2,
+z3), z being the integral states of Case 2.
+
+Stability: the fastest discrete mode of the link, omega_max, is bounded by
+the 5-point stencil, omega_max <= 4 sqrt(EI/rho) / dx^2 (model.md section
+10); RK4 is stable on the imaginary axis for omega dt <= 2 sqrt(2). The step
+bound is therefore ``dt_max = 2 sqrt(2) / omega_max`` with omega_max computed
+from the grid's own stiffness and mass (largest generalised eigenvalue) and
+the stiffer of EI and EI_eff, since Case 3 restores EI.
+
+Examples
+--------
+>>> from vfm_analysis import simulate, paper
+>>> res = simulate("proposed", paper(), t_end=0.05)
+>>> res.status, res.t.size
+('completed', 51)
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import numba
+import numpy as np
+
+from . import fd, laws
+from .params import PAPER_DT, PAPER_INTERVALS, Params, paper
+
+__all__ = ["simulate", "SimulationResult", "stable_dt", "SimulationStopped", "STATUSES"]
+
+STATUSES = ("completed", "funnel_breach", "diverged", "interrupted")
+_STATUS_CODES = {0: "completed", 1: "funnel_breach", 2: "diverged"}
+
+# RK4's stability interval on the imaginary axis.
+_RK4_IMAG = 2.0 * np.sqrt(2.0)
+# Margin below the bound for an automatically chosen step.
+_AUTO_SAFETY = 0.8
+
+
+class SimulationStopped(RuntimeError):
+    """Raised by callers that want an exception for a run that did not complete."""
+
+
+@lru_cache(maxsize=64)
+def _omega_max(plant, intervals: int) -> float:
+    grid = fd.Grid.make(plant, intervals)
+    K = fd.stiffness_matrix(grid)
+    scale = 1.0 / np.sqrt(grid.masses)
+    stiff = max(plant.EI, plant.EI_eff)
+    top = np.linalg.eigvalsh(stiff * scale[:, None] * K * scale[None, :])[-1]
+    return float(np.sqrt(top))
+
+
+def stable_dt(params: Params, intervals: int | None = None) -> float:
+    """Largest stable RK4 step [s] for the grid: 2 sqrt(2) / omega_max.
+
+    Examples
+    --------
+    >>> from vfm_analysis import paper
+    >>> 1e-3 < stable_dt(paper()) < 2e-3
+    True
+    """
+    n = params.numerics.intervals if intervals is None else intervals
+    return _RK4_IMAG / _omega_max(params.plant, int(n))
+
+
+def default_dt(params: Params, intervals: int) -> float:
+    """The paper's 2e-4 s where it is stable, else a step 20 % inside the bound."""
+    bound = stable_dt(params, intervals)
+    if PAPER_DT <= _AUTO_SAFETY * bound:
+        return PAPER_DT
+    return _AUTO_SAFETY * bound
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """Sampled trajectory of one run (SI units, radians).
+
+    Attributes
+    ----------
+    case : str
+        ``open``, ``pid`` or ``proposed``.
+    status : str
+        ``completed``, ``funnel_breach``, ``diverged`` or ``interrupted``.
+    message : str
+        Human-readable account of how the run ended.
+    stop_time : float or None
+        Time [s] at which a run that did not complete stopped.
+    t : ndarray (S,)
+        Sample times [s].
+    x : ndarray (N+1,)
+        Grid points [m] (x_0 = 0 is the clamp).
+    theta, theta_t, r, r_t : ndarray (S,)
+        Joint angle [rad], rate [rad/s], cart position [m], speed [m/s].
+    w, w_t : ndarray (S, N+1)
+        Deflection [m] and its rate [m/s] at all grid points.
+    tau, u_m, u_L : ndarray (S,)
+        Joint torque [N m], cart force [N], tip force [N].
+    v : ndarray (S, N+1)
+        Piezo voltage of the law as written [V] (for plots).
+    e, lam : ndarray (3, S)
+        Errors e1 [rad], e2 [m], e3 [m] and their bounds lambda_i(t).
+    energy : ndarray (S,)
+        Total energy E_k + E_p with EI_eff [J].
+    lyapunov : ndarray (S,)
+        V(t) of (27)-(30) with the proposed gains; NaN where an error is
+        outside its bound (V3 undefined there).
+    funnel_held : tuple of bool
+        Whether |e_i| < lambda_i at every step, for i = 1, 2, 3.
+    first_crossing : tuple of (float or None)
+        First time [s] each bound was crossed.
+    dt, intervals, wall_s, steps
+        Time step [s], N, wall-clock time [s], steps taken.
+    params : Params
+        The parameters of the run.
+    """
+
+    case: str
+    status: str
+    message: str
+    stop_time: float | None
+    t: np.ndarray
+    x: np.ndarray
+    theta: np.ndarray
+    theta_t: np.ndarray
+    r: np.ndarray
+    r_t: np.ndarray
+    w: np.ndarray
+    w_t: np.ndarray
+    tau: np.ndarray
+    u_m: np.ndarray
+    u_L: np.ndarray
+    v: np.ndarray
+    e: np.ndarray
+    lam: np.ndarray
+    energy: np.ndarray
+    lyapunov: np.ndarray
+    funnel_held: tuple
+    first_crossing: tuple
+    dt: float
+    intervals: int
+    wall_s: float
+    steps: int
+    params: Params = field(repr=False)
+
+    def __post_init__(self) -> None:
+        if self.status not in STATUSES:
+            raise ValueError(f"status {self.status!r} is not one of {STATUSES}")
+        n = self.t.size
+        for name in ("theta", "theta_t", "r", "r_t", "tau", "u_m", "u_L", "energy", "lyapunov"):
+            if getattr(self, name).shape != (n,):
+                raise ValueError(f"{name} must have shape ({n},)")
+        for name in ("w", "w_t", "v"):
+            if getattr(self, name).shape != (n, self.x.size):
+                raise ValueError(f"{name} must have shape ({n}, {self.x.size})")
+        for a in (self.t, self.x, self.theta, self.theta_t, self.r, self.r_t, self.w, self.w_t,
+                  self.tau, self.u_m, self.u_L, self.v, self.e, self.lam, self.energy, self.lyapunov):
+            a.setflags(write=False)
+
+    @property
+    def w_L(self) -> np.ndarray:
+        """Tip deflection w(L, t) [m]."""
+        return self.w[:, -1]
+
+    @property
+    def steps_per_second(self) -> float:
+        """Time steps per wall-clock second."""
+        return self.steps / self.wall_s if self.wall_s > 0 else float("inf")
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The arrays under the names used in ``result.npz``."""
+        out = {
+            "t": self.t, "x": self.x, "theta": self.theta, "theta_t": self.theta_t,
+            "r": self.r, "r_t": self.r_t, "w": self.w, "w_t": self.w_t,
+            "tau": self.tau, "u_m": self.u_m, "u_L": self.u_L, "v": self.v,
+        }
+        for i in range(3):
+            out[f"e{i + 1}"] = self.e[i]
+        for i in range(3):
+            out[f"lambda{i + 1}"] = self.lam[i]
+        out["energy"] = self.energy
+        out["lyapunov"] = self.lyapunov
+        return out
+
+    def summary(self) -> dict:
+        """JSON-ready summary: settings, final and peak errors, funnels, input ranges."""
+        def f(v):
+            return None if v is None else float(v)
+        summary = {
+            "case": self.case,
+            "status": self.status,
+            "message": self.message,
+            "stop_time": f(self.stop_time),
+            "intervals": self.intervals,
+            "dt": self.dt,
+            "t_end": self.params.numerics.t_end,
+            "t_last": float(self.t[-1]),
+            "steps": self.steps,
+            "wall_s": self.wall_s,
+            "steps_per_second": self.steps_per_second,
+            "final_errors": {f"e{i + 1}": float(self.e[i, -1]) for i in range(3)},
+            "max_abs_errors": {f"e{i + 1}": float(np.max(np.abs(self.e[i]))) for i in range(3)},
+            "funnel_held": {f"e{i + 1}": bool(self.funnel_held[i]) for i in range(3)},
+            "first_crossing_s": {f"e{i + 1}": f(self.first_crossing[i]) for i in range(3)},
+            "inputs": {
+                name: {"min": float(np.min(a)), "max": float(np.max(a))}
+                for name, a in (("tau", self.tau), ("u_m", self.u_m), ("u_L", self.u_L), ("v", self.v))
+            },
+        }
+        json.dumps(summary)  # fail here, not half-way through a write
+        return summary
+
+
+# ------------------------------------------------------------------ kernel
+
+
+@numba.njit(cache=True)
+def _derivative(case, t, y, dy, n, w0, k, nodes, weights, masses, kappa, f_w, out_inputs):
+    theta = y[0]
+    r = y[1]
+    w = y[2 : 2 + n]
+    theta_t = y[2 + n]
+    r_t = y[3 + n]
+    w_t = y[4 + n : 4 + 2 * n]
+    z = y[4 + 2 * n : 7 + 2 * n]
+    tau, u_m, u_L, breach = laws.law_inputs(case, t, theta, r, w, theta_t, r_t, w_t, z, w0, k, weights, kappa, f_w)
+    out_inputs[0] = tau
+    out_inputs[1] = u_m
+    out_inputs[2] = u_L
+    if breach != 0:
+        return breach
+    s = np.sin(theta)
+    c = np.cos(theta)
+    w_tt = dy[4 + n : 4 + 2 * n]
+    theta_tt, r_tt = fd.accelerations(
+        s, c, theta_t, w, w_t, tau, u_m, f_w, masses, nodes, k[laws.K_IH], k[laws.K_MTOT], k[laws.K_S1], k[laws.K_G], w_tt
+    )
+    dy[0] = theta_t
+    dy[1] = r_t
+    for j in range(n):
+        dy[2 + j] = w_t[j]
+    dy[2 + n] = theta_tt
+    dy[3 + n] = r_tt
+    dy[4 + 2 * n] = theta - k[laws.K_THD]
+    dy[5 + 2 * n] = r - k[laws.K_RD]
+    dy[6 + 2 * n] = w[n - 1]
+    return 0
+
+
+@numba.njit(cache=True)
+def _integrate(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
+               states, inputs, sample_index, crossed):
+    """Advance ``y`` by up to ``n_steps`` RK4 steps in place.
+
+    A sample (state and inputs) is stored whenever the global step count is a
+    multiple of ``every``; ``sample_index`` is the next free row. ``crossed``
+    receives the first time each |e_i| >= lambda_i (monitoring, all cases).
+    Returns (status, steps_taken, next_sample_index, breach_index).
+    """
+    size = y.size
+    k1 = np.zeros(size)
+    k2 = np.zeros(size)
+    k3 = np.zeros(size)
+    k4 = np.zeros(size)
+    tmp = np.zeros(size)
+    kappa = np.zeros(n + 1)
+    f_w = np.zeros(n)
+    u = np.zeros(3)
+    q = laws.K_PERF
+    t = step0 * dt
+    for step in range(n_steps):
+        status = _derivative(case, t, y, k1, n, w0, k, nodes, weights, masses, kappa, f_w, u)
+        if status != 0:
+            return 1, step, sample_index, status
+        for i in range(size):
+            tmp[i] = y[i] + 0.5 * dt * k1[i]
+        status = _derivative(case, t + 0.5 * dt, tmp, k2, n, w0, k, nodes, weights, masses, kappa, f_w, u)
+        if status != 0:
+            return 1, step, sample_index, status
+        for i in range(size):
+            tmp[i] = y[i] + 0.5 * dt * k2[i]
+        status = _derivative(case, t + 0.5 * dt, tmp, k3, n, w0, k, nodes, weights, masses, kappa, f_w, u)
+        if status != 0:
+            return 1, step, sample_index, status
+        for i in range(size):
+            tmp[i] = y[i] + dt * k3[i]
+        status = _derivative(case, t + dt, tmp, k4, n, w0, k, nodes, weights, masses, kappa, f_w, u)
+        if status != 0:
+            return 1, step, sample_index, status
+        finite = True
+        for i in range(size):
+            y[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+            if not np.isfinite(y[i]):
+                finite = False
+        if not finite:
+            return 2, step, sample_index, 0
+        t = (step0 + step + 1) * dt
+        errs = (y[0] - k[laws.K_THD], y[1] - k[laws.K_RD], y[1 + n])
+        for i in range(3):
+            lam, _ = laws.performance(t, k[q + 3 * i], k[q + 3 * i + 1], k[q + 3 * i + 2])
+            if abs(errs[i]) >= lam and np.isnan(crossed[i]):
+                crossed[i] = t
+        if sample_index < states.shape[0] and (step0 + step + 1) % every == 0:
+            # Inputs at the sample: the law evaluated at the stored state.
+            _derivative(case, t, y, k1, n, w0, k, nodes, weights, masses, kappa, f_w, u)
+            states[sample_index, :] = y
+            inputs[sample_index, :] = u
+            sample_index += 1
+    return 0, n_steps, sample_index, 0
+
+
+# ------------------------------------------------------------------ driver
+
+
+def _initial_state(params: Params, grid: fd.Grid) -> np.ndarray:
+    n = grid.intervals
+    init = params.initial
+    y = np.zeros(2 * n + 7)
+    y[0] = init.theta
+    y[1] = init.r
+    y[2 : 2 + n] = init.w_L * fd.static_tip_shape(grid.nodes, grid.length)
+    y[2 + n] = init.theta_t
+    y[3 + n] = init.r_t
+    return y
+
+
+def _resolve_numerics(params: Params, intervals, dt, t_end, sample_rate):
+    num = params.numerics
+    intervals = num.intervals if intervals is None else intervals
+    if isinstance(intervals, bool) or not isinstance(intervals, (int, np.integer)) or intervals < 4:
+        raise ValueError(f"intervals must be an integer of at least 4, got {intervals!r}")
+    intervals = int(intervals)
+    t_end = num.t_end if t_end is None else float(t_end)
+    if not np.isfinite(t_end) or t_end <= 0:
+        raise ValueError(f"t_end must be positive, got {t_end!r}")
+    bound = stable_dt(params, intervals)
+    dt = num.dt if dt is None else dt
+    if dt is None:
+        dt = default_dt(params, intervals)
+    else:
+        dt = float(dt)
+        if not np.isfinite(dt) or dt <= 0:
+            raise ValueError(f"dt must be positive, got {dt!r}")
+        if dt > bound:
+            raise ValueError(
+                f"dt = {dt:g} s is above the stability bound {bound:.4g} s for intervals = {intervals}"
+            )
+    sample_rate = num.sample_rate if sample_rate is None else float(sample_rate)
+    if not np.isfinite(sample_rate) or sample_rate <= 0:
+        raise ValueError(f"sample_rate must be positive, got {sample_rate!r}")
+    if sample_rate > 1.0 / dt * (1 + 1e-9):
+        raise ValueError(f"sample_rate = {sample_rate:g} Hz is above 1/dt = {1.0 / dt:g} Hz")
+    every = max(1, int(round(1.0 / (sample_rate * dt))))
+    n_steps = int(round(t_end / dt))
+    if abs(n_steps * dt - t_end) > 1e-9 * max(1.0, t_end):
+        # A step that does not divide t_end is shortened so that the run ends at t_end.
+        n_steps = int(np.ceil(t_end / dt))
+        dt = t_end / n_steps
+    return intervals, dt, t_end, every, n_steps
+
+
+def simulate(
+    case: str,
+    params: Params | None = None,
+    *,
+    intervals: int | None = None,
+    dt: float | None = None,
+    t_end: float | None = None,
+    sample_rate: float | None = None,
+    progress: bool | None = None,
+) -> SimulationResult:
+    """Simulate the nonlinear FD model under one of the paper's cases.
+
+    Parameters
+    ----------
+    case : {"open", "pid", "proposed"}
+        Case 1 (no control), Case 2 (PID with gravity compensation) or
+        Case 3 (the proposed prescribed-performance control).
+    params : Params, optional
+        Parameters; the paper's by default.
+    intervals : int, optional
+        Number N of intervals on the link (default ``params.numerics``, 10).
+    dt : float, optional
+        Time step [s]. Default: the paper's 2e-4 s where stable, else 80 % of
+        the stability bound. A step above the bound is refused.
+    t_end : float, optional
+        Simulated time [s] (default 4).
+    sample_rate : float, optional
+        Output sampling rate [Hz] (default 1000), at most 1/dt.
+    progress : bool, optional
+        Show a progress bar on stderr; default: only for runs expected to
+        take more than about two seconds.
+
+    Returns
+    -------
+    SimulationResult
+        Never raises for a funnel breach or a divergence: the result's
+        ``status`` and ``message`` say what happened and when, and it holds
+        the trajectory up to that time.
+
+    Raises
+    ------
+    ValueError
+        Unknown case, bad grid, a time step above the stability bound, etc.
+    """
+    if case not in laws.CASES:
+        raise ValueError(f"unknown case {case!r}; allowed: {', '.join(laws.CASES)}")
+    params = paper() if params is None else params
+    if not isinstance(params, Params):
+        raise ValueError(f"params must be a Params, got {type(params).__name__}")
+    intervals, dt, t_end, every, n_steps = _resolve_numerics(params, intervals, dt, t_end, sample_rate)
+    grid = fd.Grid.make(params.plant, intervals)
+    n = grid.intervals
+    y = _initial_state(params, grid)
+    w0 = y[2 : 2 + n].copy()
+    k = laws.pack_constants(params, grid)
+    n_samples = n_steps // every + 1
+    states = np.zeros((n_samples, y.size))
+    inputs = np.zeros((n_samples, 3))
+    crossed = np.full(3, np.nan)
+    code = laws.CASES[case]
+
+    # Sample 0: the initial state and the inputs there.
+    scratch = np.zeros(y.size)
+    u0 = np.zeros(3)
+    breach0 = _derivative(code, 0.0, y, scratch, n, w0, k, grid.nodes, grid.weights, grid.masses,
+                          np.zeros(n + 1), np.zeros(n), u0)
+    states[0] = y
+    inputs[0] = u0
+    next_sample = 1
+
+    # Chunks keep the compiled loop long while letting a progress bar and Ctrl-C through.
+    chunk = max(every, min(n_steps, (20000 // every) * every))
+    expected_s = n_steps * n * 2.5e-8 + n_steps * 1e-6
+    show = progress if progress is not None else expected_s > 2.0
+    bar = None
+    if show:
+        from tqdm import tqdm
+
+        bar = tqdm(total=round(t_end, 6), unit="s sim", desc=f"{case} N={n}", leave=False,
+                   bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s [{elapsed}<{remaining}]")
+
+    status, breach, steps_done, stop_time = "completed", 0, 0, None
+    start = time.perf_counter()
+    try:
+        if breach0:
+            status, breach, stop_time = "funnel_breach", int(breach0), 0.0
+        while status == "completed" and steps_done < n_steps:
+            todo = min(chunk, n_steps - steps_done)
+            code_out, taken, next_sample, breach_i = _integrate(
+                code, y, steps_done, dt, todo, every, n, w0, k, grid.nodes, grid.weights, grid.masses,
+                states, inputs, next_sample, crossed,
+            )
+            steps_done += taken
+            if bar is not None:
+                bar.update(taken * dt)
+            if code_out != 0:
+                status, breach, stop_time = _STATUS_CODES[code_out], int(breach_i), steps_done * dt
+    except KeyboardInterrupt:
+        status, stop_time = "interrupted", steps_done * dt
+    finally:
+        if bar is not None:
+            bar.close()
+    wall = time.perf_counter() - start
+
+    if status == "funnel_breach":
+        message = (f"funnel breach: |e{breach}| reached lambda{breach} at t = {stop_time:.6g} s "
+                   f"(the proposed law (21) is undefined there); partial result saved")
+        crossed[breach - 1] = stop_time if np.isnan(crossed[breach - 1]) else crossed[breach - 1]
+    elif status == "diverged":
+        message = f"diverged: the state became non-finite at t = {stop_time:.6g} s; partial result saved"
+    elif status == "interrupted":
+        message = f"interrupted at t = {stop_time:.6g} s; partial result saved"
+    else:
+        message = f"completed {t_end:g} s in {steps_done} steps"
+    return _assemble(case, status, message, stop_time, params, grid, states[:next_sample],
+                     inputs[:next_sample], every * dt, dt, crossed, wall, steps_done)
+
+
+def _assemble(case, status, message, stop_time, params, grid, states, inputs, sample_dt, dt,
+              crossed, wall, steps) -> SimulationResult:
+    from . import observables
+
+    n = grid.intervals
+    t = np.arange(states.shape[0]) * sample_dt
+    theta = states[:, 0].copy()
+    r = states[:, 1].copy()
+    w = np.zeros((t.size, n + 1))
+    w[:, 1:] = states[:, 2 : 2 + n]
+    w_t = np.zeros((t.size, n + 1))
+    w_t[:, 1:] = states[:, 4 + n : 4 + 2 * n]
+    theta_t = states[:, 2 + n].copy()
+    r_t = states[:, 3 + n].copy()
+    lam = np.array([laws.performance(t, *b)[0] for b in params.performance.bounds()])
+    e = np.array([theta - params.setpoint.theta_d, r - params.setpoint.r_d, w[:, -1]])
+    held = tuple(bool(np.isnan(c)) for c in crossed)
+    first = tuple(None if np.isnan(c) else float(c) for c in crossed)
+    v = observables.voltage(case, params, grid, theta, w, w_t)
+    energy = observables.total_energy(params, grid, theta, w[:, 1:], theta_t, r_t, w_t[:, 1:])
+    lyap = observables.lyapunov(params, grid, t, theta, r, w[:, 1:], theta_t, r_t, w_t[:, 1:])
+    return SimulationResult(
+        case=case, status=status, message=message, stop_time=stop_time, t=t, x=grid.x.copy(),
+        theta=theta, theta_t=theta_t, r=r, r_t=r_t, w=w, w_t=w_t,
+        tau=inputs[:, 0].copy(), u_m=inputs[:, 1].copy(), u_L=inputs[:, 2].copy(), v=v,
+        e=e, lam=lam, energy=energy, lyapunov=lyap, funnel_held=held, first_crossing=first,
+        dt=dt, intervals=n, wall_s=wall, steps=steps, params=params,
+    )
