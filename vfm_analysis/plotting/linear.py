@@ -1,0 +1,3 @@
+"""Plots (linear)."""
+
+__all__: list[str] = []

@@ -1,0 +1,3 @@
+"""Plots (simulation)."""
+
+__all__: list[str] = []
