@@ -20,7 +20,7 @@ Examples
 --------
 >>> from vfm_analysis.laws import performance, transform, untransform
 >>> lam, lam_t = performance(0.0, 0.4, 0.002, 1.6)
->>> float(lam), float(lam_t)
+>>> round(float(lam), 12), round(float(lam_t), 12)
 (0.4, -0.6368)
 >>> round(float(untransform(transform(0.1, 0.4), 0.4)), 12)
 0.1
@@ -95,7 +95,7 @@ def performance(t, lambda_0, lambda_inf, rate):
 @numba.njit(cache=True)
 def transform(e, lam):
     """Transformed error (21): eps = 1/2 ln((lambda + e)/(lambda - e)), |e| < lambda."""
-    return 0.5 * np.log((lam + e) / (lam - e))
+    return np.arctanh(e / lam)  # = 1/2 ln((lambda + e)/(lambda - e)), accurate for tiny e
 
 
 @numba.njit(cache=True)

@@ -24,6 +24,7 @@ Examples
 from __future__ import annotations
 
 import json
+import math
 import time
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -40,7 +41,7 @@ STATUSES = ("completed", "funnel_breach", "diverged", "interrupted")
 _STATUS_CODES = {0: "completed", 1: "funnel_breach", 2: "diverged"}
 
 # RK4's stability interval on the imaginary axis.
-_RK4_IMAG = 2.0 * np.sqrt(2.0)
+_RK4_IMAG = 2.0 * math.sqrt(2.0)
 # Margin below the bound for an automatically chosen step.
 _AUTO_SAFETY = 0.8
 
@@ -69,7 +70,7 @@ def stable_dt(params: Params, intervals: int | None = None) -> float:
     True
     """
     n = params.numerics.intervals if intervals is None else intervals
-    return _RK4_IMAG / _omega_max(params.plant, int(n))
+    return float(_RK4_IMAG / _omega_max(params.plant, int(n)))
 
 
 def default_dt(params: Params, intervals: int) -> float:
