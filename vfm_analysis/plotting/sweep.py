@@ -1,0 +1,3 @@
+"""Plots of parameter sweeps and Monte Carlo studies."""
+
+__all__: list[str] = []
