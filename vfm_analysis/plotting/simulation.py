@@ -1,3 +1,200 @@
-"""Plots (simulation)."""
+"""Plots of simulated trajectories: time histories, funnels, 3-D surfaces.
 
-__all__: list[str] = []
+Each function draws on ``ax`` (a new figure when ``None``) and returns what it
+drew. Times are in s, lengths in m, angles in rad, as in the data given.
+
+Examples
+--------
+>>> import numpy as np
+>>> from vfm_analysis.plotting import tracking, funnel, surface
+>>> t = np.linspace(0.0, 4.0, 81)
+>>> lines = tracking(t, 0.2 * (1 - np.exp(-t)), 0.2, label="Angle tracking",
+...                  desired_label="Desired angle", ylabel="Angle tracking (rad)")
+>>> [line.get_label() for line in lines]
+['Angle tracking', 'Desired angle']
+>>> lam = 0.4 * np.exp(-t) + 0.01
+>>> drawn = funnel(t, 0.3 * np.exp(-2 * t), lam, name="e_1", zoom=(3.0, 4.0))
+>>> sorted(drawn)
+['error', 'inset', 'lower', 'upper']
+>>> x = np.linspace(0.0, 0.6, 11)
+>>> mesh = surface(t, x, np.outer(np.sin(t), x), zlabel="Deflection (m)")
+>>> mesh.axes.name
+'3d'
+"""
+
+from __future__ import annotations
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+__all__ = ["tracking", "funnel", "surface", "signal", "case_label"]
+
+_TIME = "Time (s)"
+
+_CASE_LABELS = {
+    "open": "Case 1: no control",
+    "pid": "Case 2: PID control",
+    "proposed": "Case 3: proposed control",
+}
+
+
+def case_label(case: str) -> str:
+    """Panel title for a case name (``open``, ``pid``, ``proposed``)."""
+    if case not in _CASE_LABELS:
+        raise ValueError(f"unknown case {case!r}; allowed: {', '.join(_CASE_LABELS)}")
+    return _CASE_LABELS[case]
+
+
+def _axes(ax, projection=None):
+    if ax is None:
+        fig = plt.figure()
+        ax = fig.add_subplot(projection=projection)
+    return ax
+
+
+def tracking(t, y, desired, *, label: str, desired_label: str, ylabel: str, ax=None):
+    """A signal and its set point against time (the paper's tracking panels).
+
+    Parameters
+    ----------
+    t : array (S,)
+        Time [s].
+    y : array (S,)
+        The signal, in the units of ``ylabel``.
+    desired : float or array (S,)
+        The set point (drawn dashed).
+    label, desired_label, ylabel : str
+        Legend entries and the y-axis label (with units).
+    ax : matplotlib Axes, optional
+
+    Returns
+    -------
+    list of Line2D
+        The signal and the set point.
+    """
+    ax = _axes(ax)
+    t = np.asarray(t)
+    desired = np.broadcast_to(np.asarray(desired, dtype=float), t.shape)
+    line = ax.plot(t, y, "b-", lw=1.2, label=label)[0]
+    ref = ax.plot(t, desired, "r--", lw=1.2, label=desired_label)[0]
+    ax.set_xlabel(_TIME)
+    ax.set_ylabel(ylabel)
+    ax.set_xlim(t[0], t[-1])
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize="small")
+    return [line, ref]
+
+
+def signal(t, y, *, ylabel: str, label: str | None = None, ax=None):
+    """One signal against time (the paper's control-input panels); returns the Line2D."""
+    ax = _axes(ax)
+    t = np.asarray(t)
+    line = ax.plot(t, y, "b-", lw=1.2, label=label)[0]
+    ax.set_xlabel(_TIME)
+    ax.set_ylabel(ylabel)
+    ax.set_xlim(t[0], t[-1])
+    ax.grid(True, alpha=0.3)
+    if label:
+        ax.legend(loc="best", fontsize="small")
+    return line
+
+
+def funnel(t, e, lam, *, name: str, ylabel: str | None = None, error_label: str | None = None,
+           bound_label: str | None = None, zoom: tuple[float, float] | None = None, ax=None):
+    """An error with its prescribed-performance funnel +/- lambda(t) (Figs. 12-14).
+
+    Parameters
+    ----------
+    t, e, lam : arrays (S,)
+        Time [s], the error and its bound lambda(t) (same units).
+    name : str
+        Index name used in default labels, e.g. ``"e_1"`` gives ``$e_1(t)$``.
+    ylabel, error_label, bound_label : str, optional
+        Axis label and legend entries.
+    zoom : (t0, t1), optional
+        Add an inset magnifying the window t0 <= t <= t1 (as the paper's
+        Figs. 12(b)-14(b)).
+    ax : matplotlib Axes, optional
+
+    Returns
+    -------
+    dict
+        ``error``, ``upper``, ``lower`` (Line2D) and ``inset`` (Axes or None).
+    """
+    ax = _axes(ax)
+    t = np.asarray(t)
+    error_label = error_label or f"${name}(t)$"
+    index = name.split("_")[-1]
+    bound_label = bound_label or rf"$\pm\lambda_{index}(t)$"
+    drawn = {
+        "error": ax.plot(t, e, "b-", lw=1.2, label=error_label)[0],
+        "upper": ax.plot(t, lam, "r--", lw=1.2, label=bound_label)[0],
+        "lower": ax.plot(t, -np.asarray(lam), "r--", lw=1.2)[0],
+        "inset": None,
+    }
+    ax.set_xlabel(_TIME)
+    ax.set_ylabel(ylabel or f"${name}$")
+    ax.set_xlim(t[0], t[-1])
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="upper right", fontsize="small")
+    if zoom is not None:
+        t0, t1 = zoom
+        inside = (t >= t0) & (t <= t1)
+        if np.count_nonzero(inside) >= 2:
+            inset = ax.inset_axes([0.45, 0.12, 0.5, 0.35])
+            inset.plot(t[inside], np.asarray(e)[inside], "b-", lw=1.0)
+            inset.plot(t[inside], np.asarray(lam)[inside], "r--", lw=1.0)
+            inset.plot(t[inside], -np.asarray(lam)[inside], "r--", lw=1.0)
+            inset.set_xlim(t0, t1)
+            inset.tick_params(labelsize="x-small")
+            inset.ticklabel_format(axis="y", style="sci", scilimits=(-2, 2))
+            inset.yaxis.get_offset_text().set_fontsize("x-small")
+            drawn["inset"] = inset
+    return drawn
+
+
+def surface(t, x, z, *, zlabel: str, title: str | None = None, rows: int = 400, ax=None):
+    """A field z(x, t) as a 3-D surface over x [m] and time [s] (Figs. 3, 4, 10, 11, 18).
+
+    Parameters
+    ----------
+    t : array (S,)
+        Time [s].
+    x : array (P,)
+        Positions on the link [m].
+    z : array (S, P)
+        The field, in the units of ``zlabel``.
+    zlabel : str
+        Label of the vertical axis, with units.
+    title : str, optional
+    rows : int
+        Largest number of time rows drawn (matplotlib samples the rows evenly).
+    ax : Axes3D, optional
+        A ``projection="3d"`` axes; a new one when ``None``.
+
+    Returns
+    -------
+    Poly3DCollection
+        The surface.
+    """
+    ax = _axes(ax, projection="3d")
+    if getattr(ax, "name", "") != "3d":
+        raise ValueError("surface() needs a 3-D axes (projection='3d')")
+    t = np.asarray(t)
+    x = np.asarray(x)
+    z = np.asarray(z)
+    if z.shape != (t.size, x.size):
+        raise ValueError(f"z has shape {z.shape}, expected (len(t), len(x)) = ({t.size}, {x.size})")
+    X, T = np.meshgrid(x, t)
+    mesh = ax.plot_surface(X, T, z, cmap="viridis", rcount=min(rows, t.size), ccount=x.size,
+                           linewidth=0.2, edgecolor="k", antialiased=True)
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel(_TIME)
+    ax.set_zlabel(zlabel)
+    ax.set_xlim(x[0], x[-1])
+    ax.set_ylim(t[0], t[-1])
+    ax.ticklabel_format(axis="z", style="sci", scilimits=(-2, 2))
+    ax.view_init(elev=25, azim=-120)  # time receding to the left, x towards the tip on the right
+    if title:
+        ax.set_title(title, fontsize="medium")
+    return mesh

@@ -1,0 +1,330 @@
+"""Simulation results on disk: ``result.npz``, ``summary.json``, ``params.toml``.
+
+A result directory holds
+
+* ``result.npz`` -- the arrays of :meth:`SimulationResult.arrays` under the
+  names of :data:`RESULT_ARRAYS` (w, w_t and v of shape (len(t), len(x)));
+* ``summary.json`` -- :meth:`SimulationResult.summary` plus the package
+  version, the full parameter set of the run (nested tables), the sample
+  rate and the command line;
+* ``params.toml`` -- the parameter set of the run with its resolved
+  numerics (intervals, dt, t_end, sample_rate), so that loading it and
+  simulating again reproduces the arrays bit for bit.
+
+Directories are written atomically (:func:`atomic_directory`): everything goes
+into a temporary sibling, which is renamed into place at the end, so a result
+directory is either complete or absent. An existing directory is replaced only
+on request (``force``) and only if it was written by this package (it holds
+the marker file, ``summary.json`` for results).
+
+Examples
+--------
+>>> import tempfile, pathlib
+>>> from vfm_analysis import simulate, paper
+>>> from vfm_analysis.io import save_result, load_result, run_params
+>>> res = simulate("proposed", paper(), t_end=0.01)
+>>> out = pathlib.Path(tempfile.mkdtemp()) / "run"
+>>> _ = save_result(res, out, argv=["vfm", "simulate"])
+>>> stored = load_result(out)
+>>> stored.summary["status"], bool((stored.arrays()["w"] == res.w).all())
+('completed', True)
+>>> stored.params == run_params(res)
+True
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import secrets
+import shutil
+import tempfile
+from contextlib import contextmanager
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Iterator, Sequence
+
+import numpy as np
+
+from .params import Params
+from .params import load as load_params
+from .params import to_toml
+
+__all__ = [
+    "RESULT_ARRAYS",
+    "RESULT_FILES",
+    "StoredResult",
+    "atomic_directory",
+    "check_destination",
+    "write_text_atomic",
+    "run_params",
+    "write_result_files",
+    "save_result",
+    "load_result",
+]
+
+#: Names (and order) of the arrays in ``result.npz``.
+RESULT_ARRAYS = (
+    "t", "x", "theta", "theta_t", "r", "r_t", "w", "w_t", "tau", "u_m", "u_L", "v",
+    "e1", "e2", "e3", "lambda1", "lambda2", "lambda3", "energy", "lyapunov",
+)
+
+#: Files of a result directory; ``summary.json`` is written last and marks it complete.
+RESULT_FILES = ("result.npz", "params.toml", "summary.json")
+
+
+# ----------------------------------------------------------- atomic writes
+
+
+def check_destination(out_dir: str | Path, *, force: bool = False, marker: str = "summary.json") -> Path:
+    """Refuse an output directory that exists (unless ``force``) or is not ours.
+
+    Parameters
+    ----------
+    out_dir : path
+        The directory to be written.
+    force : bool
+        Allow replacing an existing directory written by this package.
+    marker : str
+        File whose presence shows that an existing directory was written by
+        this package (an empty directory may always be replaced with ``force``).
+
+    Returns
+    -------
+    Path
+        ``out_dir`` as a Path.
+
+    Raises
+    ------
+    ValueError
+        If ``out_dir`` exists and may not be replaced.
+    """
+    out = Path(out_dir)
+    if not out.exists() and not out.is_symlink():
+        return out
+    if not force:
+        raise ValueError(f"output directory {out} already exists; pass --force to replace it")
+    if out.is_symlink() or not out.is_dir():
+        raise ValueError(f"output path {out} exists and is not a directory; refusing to replace it")
+    if any(out.iterdir()) and not (out / marker).is_file():
+        raise ValueError(
+            f"output directory {out} is not empty and has no {marker}; refusing to replace it even with --force"
+        )
+    return out
+
+
+@contextmanager
+def atomic_directory(out_dir: str | Path, *, force: bool = False, marker: str = "summary.json") -> Iterator[Path]:
+    """Context manager yielding a temporary sibling directory renamed to ``out_dir`` on success.
+
+    On any exception (including Ctrl-C) the temporary directory is removed and
+    ``out_dir`` is left as it was. With ``force`` an existing directory (see
+    :func:`check_destination`) is replaced: it is renamed aside, the new one
+    renamed into place, then the old one deleted.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> out = pathlib.Path(tempfile.mkdtemp()) / "d"
+    >>> with atomic_directory(out, marker="a.txt") as tmp:
+    ...     _ = (tmp / "a.txt").write_text("hello")
+    ...     out.exists()
+    False
+    >>> sorted(p.name for p in out.iterdir())
+    ['a.txt']
+    """
+    out = check_destination(out_dir, force=force, marker=marker)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = _fresh_sibling(out, "tmp")
+    try:
+        yield tmp
+        # Checked again: the directory may have appeared while we were computing.
+        check_destination(out, force=force, marker=marker)
+        if out.exists():
+            old = _fresh_sibling(out, "old")
+            os.rename(out, old / out.name)
+            try:
+                os.rename(tmp, out)
+            except BaseException:
+                os.rename(old / out.name, out)
+                raise
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.rename(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+def _fresh_sibling(out: Path, kind: str) -> Path:
+    """A new hidden directory next to ``out`` (mkdir, so the umask applies, unlike mkdtemp's 0700)."""
+    for _ in range(100):
+        candidate = out.parent / f".{out.name}.{secrets.token_hex(4)}.{kind}"
+        try:
+            candidate.mkdir()
+        except FileExistsError:
+            continue
+        return candidate
+    raise OSError(f"cannot create a temporary directory next to {out}")
+
+
+def write_text_atomic(path: str | Path, text: str, *, force: bool = True) -> Path:
+    """Write a text file through a temporary sibling and :func:`os.replace`.
+
+    Raises
+    ------
+    ValueError
+        If ``path`` exists and ``force`` is false, or is a directory.
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"output file {path} is a directory")
+    if path.exists() and not force:
+        raise ValueError(f"output file {path} already exists; pass --force to replace it")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as handle:
+            handle.write(text)
+        os.replace(name, path)
+    except BaseException:
+        Path(name).unlink(missing_ok=True)
+        raise
+    return path
+
+
+# ----------------------------------------------------------- result files
+
+
+def run_params(result, sample_rate: float | None = None) -> Params:
+    """The parameters of a run with its numerics resolved (intervals, dt, t_end, sample_rate).
+
+    Simulating these parameters again repeats the run step for step. The
+    sample rate is the requested one (``params.numerics.sample_rate`` unless
+    given) when it yields the run's sampling interval with the run's dt, else
+    the rate 1/(every dt) actually used.
+    """
+    p = result.params
+    rate = p.numerics.sample_rate if sample_rate is None else float(sample_rate)
+    every = _sample_every(result)
+    if max(1, int(round(1.0 / (rate * result.dt)))) != every:
+        rate = 1.0 / (every * result.dt)
+    return p.replace(numerics={
+        "intervals": int(result.intervals),
+        "dt": float(result.dt),
+        "t_end": float(p.numerics.t_end),
+        "sample_rate": float(rate),
+    })
+
+
+def _sample_every(result) -> int:
+    if result.t.size >= 2:
+        return max(1, int(round((result.t[1] - result.t[0]) / result.dt)))
+    # A single sample: the run stopped before the first output; any consistent rate will do.
+    return max(1, int(round(1.0 / (result.params.numerics.sample_rate * result.dt))))
+
+
+def write_result_files(result, directory: str | Path, *, argv: Sequence[str] | None = None,
+                       sample_rate: float | None = None) -> dict:
+    """Write ``result.npz``, ``params.toml`` and ``summary.json`` into an existing directory.
+
+    Not atomic by itself; use :func:`save_result` or :func:`atomic_directory`.
+    Returns the summary written.
+    """
+    directory = Path(directory)
+    params = run_params(result, sample_rate)
+    arrays = result.arrays()
+    if tuple(arrays) != RESULT_ARRAYS:
+        raise ValueError(f"result arrays {tuple(arrays)} differ from the file format {RESULT_ARRAYS}")
+    with open(directory / "result.npz", "wb") as handle:
+        np.savez(handle, **arrays)
+    (directory / "params.toml").write_text(to_toml(params), encoding="utf-8")
+    from . import __version__  # here, not at import time: the package may still be initialising
+
+    summary = result.summary()
+    summary.update({
+        "sample_rate": params.numerics.sample_rate,
+        "version": __version__,
+        "argv": list(argv) if argv is not None else None,
+        "params": asdict(params),
+    })
+    (directory / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    return summary
+
+
+def save_result(result, out_dir: str | Path, *, argv: Sequence[str] | None = None, force: bool = False,
+                sample_rate: float | None = None) -> Path:
+    """Write a result directory atomically; returns its path.
+
+    Parameters
+    ----------
+    result : SimulationResult
+        The run (complete or partial: its ``status`` goes into summary.json).
+    out_dir : path
+        Directory to create.
+    argv : sequence of str, optional
+        Command line to record.
+    force : bool
+        Replace an existing result directory.
+    sample_rate : float, optional
+        The requested output rate [Hz] (default: the one in ``result.params``).
+    """
+    with atomic_directory(out_dir, force=force) as tmp:
+        write_result_files(result, tmp, argv=argv, sample_rate=sample_rate)
+    return Path(out_dir)
+
+
+@dataclass(frozen=True)
+class StoredResult:
+    """A result directory read back.
+
+    Attributes
+    ----------
+    path : Path
+        The directory.
+    data : dict of str to ndarray
+        The arrays of ``result.npz`` (SI units, see :class:`SimulationResult`).
+    summary : dict
+        The contents of ``summary.json``.
+    params : Params
+        The parameters of ``params.toml``.
+    """
+
+    path: Path
+    data: dict = field(repr=False)
+    summary: dict = field(repr=False)
+    params: Params = field(repr=False)
+
+    @property
+    def case(self) -> str:
+        """``open``, ``pid`` or ``proposed``."""
+        return self.summary["case"]
+
+    @property
+    def status(self) -> str:
+        """How the run ended (see :data:`vfm_analysis.simulate.STATUSES`)."""
+        return self.summary["status"]
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The arrays under their ``result.npz`` names (same as ``SimulationResult.arrays``)."""
+        return dict(self.data)
+
+
+def load_result(path: str | Path) -> StoredResult:
+    """Read a result directory written by :func:`save_result`.
+
+    Raises
+    ------
+    ValueError
+        If a file is missing or the arrays differ from :data:`RESULT_ARRAYS`.
+    """
+    path = Path(path)
+    for name in RESULT_FILES:
+        if not (path / name).is_file():
+            raise ValueError(f"{path} is not a result directory: {name} is missing")
+    with np.load(path / "result.npz", allow_pickle=False) as npz:
+        data = {name: npz[name] for name in npz.files}
+    if tuple(data) != RESULT_ARRAYS:
+        raise ValueError(f"{path / 'result.npz'} holds {sorted(data)}, expected {list(RESULT_ARRAYS)}")
+    summary = json.loads((path / "summary.json").read_text(encoding="utf-8"))
+    return StoredResult(path=path, data=data, summary=summary, params=load_params(path / "params.toml"))
