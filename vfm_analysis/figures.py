@@ -1,0 +1,238 @@
+"""The paper's Figs. 3-18 drawn from simulation results.
+
+Figs. 3-6 show Case 1 (no control); Figs. 7-18 show Case 2 (PID, panel (a))
+and Case 3 (proposed control, panel (b)) side by side, with the paper's
+quantities, layouts and legends. A result is anything with ``arrays()``
+(the ``result.npz`` names) and ``params``: a :class:`SimulationResult` or a
+:class:`vfm_analysis.io.StoredResult`.
+
+Given only some cases, a figure shows the panels of those cases (this is
+what ``vfm simulate --plot`` draws for one run).
+
+Examples
+--------
+>>> from vfm_analysis import simulate, paper
+>>> from vfm_analysis.figures import draw, numbers_for
+>>> res = simulate("proposed", paper(), t_end=0.05)
+>>> numbers_for("proposed")[:3]
+(7, 8, 9)
+>>> fig = draw(12, {"proposed": res})
+>>> [ax.get_title() for ax in fig.axes if ax.get_title()]
+['(b) Case 3: proposed control']
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Mapping
+
+import numpy as np
+
+from .plotting import case_label, funnel, signal, surface, tracking
+
+__all__ = ["FIGURE_NUMBERS", "CAPTIONS", "FIGURE_CASES", "numbers_for", "draw", "write_figures", "file_name"]
+
+#: The paper's simulation figures.
+FIGURE_NUMBERS = tuple(range(3, 19))
+
+#: The paper's captions.
+CAPTIONS = {
+    3: "The elastic deflection of the flexible manipulator without control.",
+    4: "The speed of the elastic deflection of the flexible manipulator without control.",
+    5: "The angular position and speed of the joint without control.",
+    6: "The position and speed of the vehicle without control.",
+    7: "The angular position and speed of the joint.",
+    8: "The position and speed of the vehicle.",
+    9: "The elastic deflection and speed of the elastic deflection at the end of the flexible manipulator.",
+    10: "The elastic deflection of the flexible manipulator.",
+    11: "The speed of the elastic deflection of the flexible manipulator.",
+    12: "The tracking error of the joint.",
+    13: "The tracking error of the vehicle.",
+    14: "The error of the boundary deflection of the flexible manipulator.",
+    15: "Control input tau(t).",
+    16: "Control input u_m(t).",
+    17: "Boundary control input u_L(t).",
+    18: "Distributed control voltage v(x,t).",
+}
+
+#: The cases shown by each figure, in panel order.
+FIGURE_CASES = {n: ("open",) if n <= 6 else ("pid", "proposed") for n in FIGURE_NUMBERS}
+
+_PANEL_LETTER = {"pid": "(a) ", "proposed": "(b) ", "open": ""}
+
+_SPEED = r"(m s$^{-1}$)"
+_RATE = r"(rad s$^{-1}$)"
+
+# (kind, array, labels...) of every figure; the kinds are drawn by _draw_panel.
+_CONTENT = {
+    "w_surface": ("surface", "w", "Deflection (m)", "Elastic deflection of the flexible manipulator"),
+    "w_t_surface": ("surface", "w_t", f"Speed of deflection {_SPEED}",
+                    "Speed of elastic deflection of the flexible manipulator"),
+    "v_surface": ("surface", "v", "Distributed control voltage v(x,t) (V)", None),
+}
+_FIGURE_KIND = {
+    3: "w_surface", 4: "w_t_surface", 5: "joint", 6: "vehicle", 7: "joint", 8: "vehicle", 9: "tip",
+    10: "w_surface", 11: "w_t_surface", 12: "e1", 13: "e2", 14: "e3", 15: "tau", 16: "u_m", 17: "u_L",
+    18: "v_surface",
+}
+_TWO_ROWS = ("joint", "vehicle", "tip")
+
+
+def numbers_for(case: str) -> tuple[int, ...]:
+    """The figure numbers that show ``case`` (``open``: 3-6, ``pid``/``proposed``: 7-18)."""
+    numbers = tuple(n for n in FIGURE_NUMBERS if case in FIGURE_CASES[n])
+    if not numbers:
+        raise ValueError(f"unknown case {case!r}; allowed: open, pid, proposed")
+    return numbers
+
+
+def file_name(number: int) -> str:
+    """``fig03.png`` ... ``fig18.png``."""
+    return f"fig{number:02d}.png"
+
+
+def _check_number(number) -> int:
+    if isinstance(number, bool) or not isinstance(number, (int, np.integer)) or number not in FIGURE_NUMBERS:
+        raise ValueError(f"figure number {number!r} is not one of the paper's Figs. 3-18")
+    return int(number)
+
+
+def draw(number: int, results: Mapping[str, object], *, fig=None):
+    """Draw the paper's Fig. ``number`` from ``results`` (case name -> result).
+
+    Parameters
+    ----------
+    number : int
+        3 ... 18.
+    results : mapping
+        ``{"open": ..., "pid": ..., "proposed": ...}``; cases the figure does
+        not show are ignored, missing ones leave out their panel.
+    fig : matplotlib Figure, optional
+        Drawn into (cleared first); a new one when ``None``.
+
+    Returns
+    -------
+    matplotlib Figure
+
+    Raises
+    ------
+    ValueError
+        For a number outside 3-18 or when none of the figure's cases is given.
+    """
+    import matplotlib.pyplot as plt
+
+    number = _check_number(number)
+    cases = [c for c in FIGURE_CASES[number] if c in results]
+    if not cases:
+        raise ValueError(
+            f"Fig. {number} shows case(s) {', '.join(FIGURE_CASES[number])}; got only {', '.join(results) or 'none'}"
+        )
+    kind = _FIGURE_KIND[number]
+    rows = 2 if kind in _TWO_ROWS else 1
+    width = 6.4 * len(cases)
+    height = 7.0 if rows == 2 else 5.0
+    if fig is None:
+        fig = plt.figure(figsize=(width, height))
+    else:
+        fig.clear()
+        fig.set_size_inches(width, height)
+    for col, case in enumerate(cases):
+        res = results[case]
+        data = res.arrays()
+        setpoint = res.params.setpoint
+        title = f"{_PANEL_LETTER[case] if len(FIGURE_CASES[number]) > 1 else ''}{case_label(case)}"
+        if kind.endswith("_surface"):
+            _, key, zlabel, heading = _CONTENT[kind]
+            ax = fig.add_subplot(1, len(cases), col + 1, projection="3d")
+            surface(data["t"], data["x"], data[key], zlabel=zlabel, ax=ax,
+                    title=f"{heading}\n{title}" if heading else title)
+            continue
+        if rows == 2:
+            top = fig.add_subplot(2, len(cases), col + 1)
+            bottom = fig.add_subplot(2, len(cases), len(cases) + col + 1)
+            _two_row_panel(kind, data, setpoint, top, bottom)
+            top.set_title(title)
+            continue
+        ax = fig.add_subplot(1, len(cases), col + 1)
+        _single_panel(kind, case, data, ax)
+        ax.set_title(title)
+    fig.suptitle(f"Fig. {number}. {CAPTIONS[number]}", fontsize="medium")
+    fig.tight_layout()
+    return fig
+
+
+def _two_row_panel(kind, data, setpoint, top, bottom):
+    t = data["t"]
+    if kind == "joint":
+        tracking(t, data["theta"], setpoint.theta_d, label="Angle tracking", desired_label="Desired angle",
+                 ylabel="Angle tracking (rad)", ax=top)
+        tracking(t, data["theta_t"], 0.0, label="Angle speed tracking", desired_label="Desired angle speed",
+                 ylabel=f"Angle speed tracking {_RATE}", ax=bottom)
+    elif kind == "vehicle":
+        tracking(t, data["r"], setpoint.r_d, label="Position tracking", desired_label="Desired position",
+                 ylabel="Vehicle tracking (m)", ax=top)
+        tracking(t, data["r_t"], 0.0, label="Vehicle speed tracking", desired_label="Desired vehicle speed",
+                 ylabel=f"Vehicle speed tracking {_SPEED}", ax=bottom)
+    else:  # tip
+        tracking(t, data["w"][:, -1], 0.0, label="Boundary deflection", desired_label="Desired boundary deflection",
+                 ylabel="Boundary deflection (m)", ax=top)
+        tracking(t, data["w_t"][:, -1], 0.0, label="Speed of boundary deflection",
+                 desired_label="Desired speed of boundary deflection",
+                 ylabel=f"Speed of boundary deflection {_SPEED}", ax=bottom)
+        for ax in (top, bottom):
+            ax.ticklabel_format(axis="y", style="sci", scilimits=(-2, 2))
+
+
+def _single_panel(kind, case, data, ax):
+    t = data["t"]
+    if kind in ("e1", "e2", "e3"):
+        i = kind[1]
+        ylabel = {"1": "Tracking error of joint (rad)", "2": "Tracking error of vehicle (m)",
+                  "3": "Boundary deflection error (m)"}[i]
+        error_label = "$w(L,t)$" if i == "3" else None
+        # The paper magnifies the last instants of Case 3 (Figs. 12(b)-14(b)).
+        zoom = (t[-1] - 0.1, t[-1]) if case == "proposed" and t[-1] > 0.2 else None
+        funnel(t, data[kind], data[f"lambda{i}"], name=f"e_{i}", ylabel=ylabel, error_label=error_label,
+               zoom=zoom, ax=ax)
+        if i == "3":
+            ax.ticklabel_format(axis="y", style="sci", scilimits=(-2, 2))
+    else:
+        ylabel = {"tau": r"Control input $\tau(t)$ (N m)", "u_m": "Control input $u_m(t)$ (N)",
+                  "u_L": "Boundary control input $u_L(t)$ (N)"}[kind]
+        signal(t, data[kind], ylabel=ylabel, ax=ax)
+
+
+def write_figures(results: Mapping[str, object], out_dir: str | Path, *, numbers=None, dpi: int = 100) -> list[Path]:
+    """Draw and save figures as ``figNN.png`` in ``out_dir`` (which must exist).
+
+    Parameters
+    ----------
+    results : mapping
+        Case name -> result, as for :func:`draw`.
+    out_dir : path
+        Existing directory.
+    numbers : iterable of int, optional
+        Figures to draw; default: every figure that shows one of the given cases.
+    dpi : int
+        Resolution of the PNG files.
+
+    Returns
+    -------
+    list of Path
+        The files written, in figure order.
+    """
+    import matplotlib.pyplot as plt
+
+    out_dir = Path(out_dir)
+    if numbers is None:
+        numbers = [n for n in FIGURE_NUMBERS if any(c in results for c in FIGURE_CASES[n])]
+    written = []
+    for number in numbers:
+        fig = draw(number, results)
+        try:
+            path = out_dir / file_name(number)
+            fig.savefig(path, dpi=dpi)
+            written.append(path)
+        finally:
+            plt.close(fig)
+    return written
