@@ -1,0 +1,83 @@
+"""``vfm sweep``: parameter sweeps and Monte Carlo studies, and their standard plots.
+
+    vfm sweep SPEC.toml --out DIR [--scheduler ADDRESS] [--workers K] [--serial]
+                                  [--resume] [--save-runs] [--no-progress]
+    vfm sweep --plot DIR [--figures FIGDIR]
+
+The spec format is described in :mod:`vfm_analysis.sweep`.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from . import UsageError
+
+__all__ = ["register"]
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}")
+    return value
+
+
+def register(subparsers) -> None:
+    """Add the ``sweep`` subcommand."""
+    p = subparsers.add_parser(
+        "sweep",
+        help="run a parameter sweep or Monte Carlo study (dask.distributed), or plot one",
+        description="Run the nonlinear model over a grid of parameter values or over samples of "
+                    "parameter distributions, one table row per run; or draw the standard plots of a "
+                    "stored sweep. Runs go to a dask LocalCluster on this machine's cores by default, "
+                    "to an existing cluster with --scheduler, or serially without dask.",
+    )
+    p.add_argument("spec", nargs="?", type=Path, metavar="SPEC.toml", help="sweep spec (TOML)")
+    p.add_argument("--out", type=Path, metavar="DIR", help="sweep directory (runs.csv, sweep.json, runs/)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="address of a running dask scheduler, e.g. tcp://host:8786")
+    p.add_argument("--workers", type=_positive_int, metavar="K",
+                   help="workers of the local cluster (default: all cores); with --scheduler, wait for K workers")
+    p.add_argument("--serial", action="store_true", help="run in this process without dask")
+    p.add_argument("--resume", action="store_true", help="continue the sweep in DIR, skipping finished runs")
+    p.add_argument("--save-runs", action="store_true", help="also write one result directory per run (DIR/runs/)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--plot", type=Path, metavar="DIR", help="draw the standard plots of the sweep in DIR")
+    p.add_argument("--figures", type=Path, metavar="FIGDIR", help="where --plot writes its PNGs (default DIR/figures)")
+    p.set_defaults(func=_main)
+
+
+def _main(args) -> int:
+    from .. import sweep
+
+    if args.plot is not None:
+        running = [name for name, given in (
+            ("SPEC", args.spec is not None), ("--out", args.out is not None), ("--scheduler", args.scheduler),
+            ("--workers", args.workers is not None), ("--serial", args.serial), ("--resume", args.resume),
+            ("--save-runs", args.save_runs)) if given]
+        if running:
+            raise UsageError(f"--plot DIR draws a stored sweep; it takes no {', '.join(running)}")
+        from ..plotting.sweep import standard_figures
+
+        data = sweep.load(args.plot)
+        for path in standard_figures(data, args.figures if args.figures is not None else args.plot / "figures"):
+            print(path)
+        return 0
+    if args.figures is not None:
+        raise UsageError("--figures goes with --plot DIR")
+    if args.spec is None:
+        raise UsageError("give a SPEC.toml to run (with --out DIR), or --plot DIR")
+    if args.out is None:
+        raise UsageError("--out DIR is required to run a sweep")
+    spec = sweep.load_spec(args.spec)
+    outcome = sweep.run(spec, args.out, resume=args.resume, scheduler=args.scheduler, workers=args.workers,
+                        serial=args.serial, save_runs=True if args.save_runs else None,
+                        progress=not args.no_progress)
+    counts = ", ".join(f"{n} {status}" for status, n in sorted(outcome.counts.items()))
+    print(f"{outcome.total} runs in {outcome.table} ({counts}); ran {len(outcome.ran)} here, "
+          f"{outcome.reused} were stored; {outcome.executor}, {outcome.wall_s:.1f} s")
+    return 0
