@@ -212,9 +212,30 @@ def run_params(result, sample_rate: float | None = None) -> Params:
     return p.replace(numerics={
         "intervals": int(result.intervals),
         "dt": float(result.dt),
-        "t_end": float(p.numerics.t_end),
+        "t_end": _run_t_end(result),
         "sample_rate": float(rate),
     })
+
+
+def _run_t_end(result) -> float:
+    """The simulated time of the run [s].
+
+    ``simulate(..., t_end=...)`` does not write its keyword into
+    ``result.params``; a completed run's step count tells the truth. The
+    configured value is kept when it gives the same step count with the run's
+    dt (it is the rounder number); a run that stopped early keeps it.
+    """
+    configured = float(result.params.numerics.t_end)
+    if result.status != "completed":
+        return configured
+    exact = float(result.steps * result.dt)
+    # simulate() keeps dt when t_end / dt rounds to a step count within 1e-9 relative; so does a
+    # shortest decimal of steps * dt (0.03, not 0.030000000000000002).
+    for candidate in (configured, float(f"{exact:.12g}")):
+        n = int(round(candidate / result.dt))
+        if n == result.steps and abs(n * result.dt - candidate) <= 1e-9 * max(1.0, candidate):
+            return candidate
+    return exact
 
 
 def _sample_every(result) -> int:
@@ -243,6 +264,7 @@ def write_result_files(result, directory: str | Path, *, argv: Sequence[str] | N
 
     summary = result.summary()
     summary.update({
+        "t_end": params.numerics.t_end,
         "sample_rate": params.numerics.sample_rate,
         "version": __version__,
         "argv": list(argv) if argv is not None else None,

@@ -1,0 +1,59 @@
+"""``vfm report``: regenerate the reports in ``reports/``.
+
+Runs every writer of :func:`vfm_analysis.reporting.writers` (or those named
+with ``--only``) in order. A writer that fails is reported in one line and the
+others still run; the exit code is then 1.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+__all__ = ["register", "run_report", "EXIT_WRITER_FAILED"]
+
+#: Exit code when at least one report writer failed.
+EXIT_WRITER_FAILED = 1
+
+
+def register(subparsers) -> None:
+    """Add ``report`` to the ``vfm`` parser."""
+    p = subparsers.add_parser(
+        "report", help="regenerate every report (Markdown + figures) in reports/",
+        description="Run every report writer of vfm_analysis.reporting; each writes its Markdown file and "
+                    "figures into the reports directory.",
+    )
+    p.add_argument("--out", type=Path, default=Path("reports"), metavar="DIR",
+                   help="reports directory (default: reports)")
+    p.add_argument("--only", nargs="+", metavar="NAME", help="run only these writers (e.g. paper)")
+    p.add_argument("--no-progress", action="store_true", help="no progress messages on stderr")
+    p.set_defaults(func=run_report)
+
+
+def run_report(args) -> int:
+    """Run the selected writers; 0 if all succeeded, 1 if any failed."""
+    from ..reporting import writers
+
+    found = writers()
+    names = [name for name, _ in found]
+    if args.only:
+        unknown = [n for n in args.only if n not in names]
+        if unknown:
+            raise ValueError(f"unknown report {unknown[0]!r}; allowed: {', '.join(names) or 'none'}")
+        found = [(name, write) for name, write in found if name in args.only]
+    failed = []
+    for name, write in found:
+        try:
+            path = write(args.out, progress=not args.no_progress)
+        except Exception as exc:  # one broken report must not stop the others
+            if getattr(args, "debug", False):
+                raise
+            message = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            print(f"vfm: report {name} failed: {message}", file=sys.stderr)
+            failed.append(name)
+        else:
+            print(f"{name}: {path}")
+    if failed:
+        print(f"vfm: {len(failed)} of {len(found)} reports failed: {', '.join(failed)}", file=sys.stderr)
+        return EXIT_WRITER_FAILED
+    return 0
