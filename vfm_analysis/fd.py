@@ -48,6 +48,7 @@ __all__ = [
     "stiffness_matrix",
     "mass_matrix",
     "curvature",
+    "curvatures",
     "apply_stiffness",
     "tip_shear",
     "accelerations",
@@ -291,8 +292,30 @@ def potential_energy(grid: Grid, plant, theta, w, EI: float | None = None) -> np
     EI = plant.EI_eff if EI is None else EI
     K = stiffness_matrix(grid)
     w = np.asarray(w)
-    elastic = 0.5 * EI * np.einsum("...i,ij,...j->...", w, K, w)
+    elastic = 0.5 * EI * np.sum((w @ K) * w, axis=-1)  # a matrix product: BLAS, not einsum's loops
     return elastic + plant.g * (grid.first_moment * np.sin(theta) + np.cos(theta) * (w @ grid.masses))
+
+
+def curvatures(w: np.ndarray, dx: float) -> np.ndarray:
+    """Nodal curvatures kappa_0..kappa_N [1/m] of w_1..w_N, vectorised over leading axes.
+
+    The same stencil as :func:`curvature` (mirror ghost at the clamp,
+    kappa_N = 0 at the free end), for whole sampled trajectories at once.
+
+    Examples
+    --------
+    >>> curvatures(np.array([[1.0, 4.0, 9.0, 16.0]]), 1.0)  # w = x^2: kappa = 2 inside
+    array([[2., 2., 2., 2., 0.]])
+    """
+    w = np.asarray(w, dtype=float)
+    n = w.shape[-1]
+    # g = (w_{-1} = w_1, w_0 = 0, w_1, ..., w_N): kappa_i = (g_{i+2} - 2 g_{i+1} + g_i) / dx^2.
+    g = np.zeros(w.shape[:-1] + (n + 2,))
+    g[..., 0] = w[..., 0]
+    g[..., 2:] = w
+    out = np.zeros(w.shape[:-1] + (n + 1,))
+    out[..., :n] = (g[..., 2:] - 2.0 * g[..., 1:-1] + g[..., :-2]) / (dx * dx)
+    return out
 
 
 def static_tip_shape(x: np.ndarray, length: float) -> np.ndarray:

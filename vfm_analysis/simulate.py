@@ -13,6 +13,12 @@ bound is therefore ``dt_max = 2 sqrt(2) / omega_max`` with omega_max computed
 from the grid's own stiffness and mass (largest generalised eigenvalue) and
 the stiffer of EI and EI_eff, since Case 3 restores EI.
 
+Cost: one step is O(N). The compiled core (``_march``) fuses the control law
+and the 2 x 2 Schur solve of :func:`fd.accelerations` into one pass over the
+nodes per stage, evaluates the performance bounds once per stage time and
+takes a sample's inputs from the next step's first stage. It is cached on
+disk by numba; ``benchmarks/run.py`` (``vfm bench``) measures it.
+
 Examples
 --------
 >>> from vfm_analysis import simulate, paper
@@ -222,38 +228,279 @@ class SimulationResult:
 
 # ------------------------------------------------------------------ kernel
 
+# Floating-point freedoms of the kernel: reassociation lets the node sums
+# vectorise. No "nnan"/"ninf": the divergence check must still see NaN and inf.
+_FAST = {"reassoc", "contract", "nsz", "arcp"}
+
+
+@numba.njit(cache=True)
+def _bounds(t, k):
+    """(lambda_1, lambda_2, lambda_3) at time t [s]."""
+    q = laws.K_PERF
+    lam1, _ = laws.performance(t, k[q], k[q + 1], k[q + 2])
+    lam2, _ = laws.performance(t, k[q + 3], k[q + 4], k[q + 5])
+    lam3, _ = laws.performance(t, k[q + 6], k[q + 7], k[q + 8])
+    return lam1, lam2, lam3
+
+
+@numba.njit(cache=True, fastmath=_FAST, error_model="numpy")
+def _march(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
+           states, inputs, sample_index, crossed, evaluate, dy_out, u_out):
+    """The compiled core: RK4 steps of the fused right-hand side, or one evaluation.
+
+    The right-hand side fuses :func:`laws.law_inputs` and
+    :func:`fd.accelerations` into one pass over the nodes, and is written
+    once, inside the stage loop. numba reference-counts every array passed to
+    a function or sliced, at the cost of an atomic operation each: so the
+    views are made once, before the loop, and the loop calls no function that
+    takes an array. Views indexed from 0 also keep numba from emitting
+    negative-index checks, which would turn vectorised loads into gathers.
+
+    With ``evaluate`` true, writes f(t, y) at t = step0 * dt into ``dy_out``
+    and the inputs (tau, u_m, u_L) into ``u_out`` and returns (0, 0, 0,
+    breach). Otherwise advances ``y`` in place by up to ``n_steps`` steps (see
+    :func:`_integrate`) and returns (status, steps_taken, next_sample_index,
+    breach_index).
+    """
+    size = y.size
+    iv = 4 + n  # offset of w_t in the state and of w_tt in its rate
+    tmp = y.copy()  # the state a stage evaluates
+    dy = np.zeros(size)  # its rate
+    acc = np.zeros(size)  # k1 + 2 k2 + 2 k3 so far
+    pad = np.zeros(n + 2)
+    w = tmp[2 : 2 + n]
+    w_t = tmp[iv : iv + n]
+    rate = dy[2 : 2 + n]
+    force = dy[iv : iv + n]  # holds the link forces until they become w_tt
+    lo = w[0 : n - 2]
+    mid = w[1 : n - 1]
+    hi = w[2:n]
+    inner = pad[2:n]
+    p0 = pad[0:n]
+    p1 = pad[1 : n + 1]
+    p2 = pad[2 : n + 2]
+
+    g = k[laws.K_G]
+    rho = k[laws.K_RHO]
+    dx = k[laws.K_DX]
+    S1 = k[laws.K_S1]
+    tip_mass = k[laws.K_M]
+    thd = k[laws.K_THD]
+    rd = k[laws.K_RD]
+    inv = 1.0 / (dx * dx)
+    scale = dx * inv
+    half = 0.5 * dt
+    sixth = dt / 6.0
+    mass_free = 0.0
+    for j in range(n):
+        mass_free += masses[j]
+
+    t = step0 * dt
+    lam1, lam2, lam3 = _bounds(t, k)
+    pending = -1  # row of a stored sample whose inputs are still to be written
+    # One more pass than steps: its first stage gives the inputs of a sample
+    # stored by the last step (or, with ``evaluate``, is all there is to do).
+    last = 0 if evaluate else n_steps
+    for step in range(last + 1):
+        h1, h2, h3 = _bounds(t + half, k)
+        t_next = (step0 + step + 1) * dt
+        n1, n2, n3 = _bounds(t_next, k)
+        for stage in range(4):
+            if stage == 0:
+                l1, l2, l3 = lam1, lam2, lam3
+            elif stage == 3:
+                l1, l2, l3 = n1, n2, n3
+            else:
+                l1, l2, l3 = h1, h2, h3
+
+            # ---- the right-hand side dy = f(tmp) ----
+            theta = tmp[0]
+            theta_t = tmp[2 + n]
+            r_t = tmp[3 + n]
+            wL = tmp[1 + n]
+            wL_t = tmp[3 + 2 * n]
+            e1 = theta - thd
+            e2 = tmp[1] - rd
+            e3 = wL
+            breach = 0
+            if case == 2:
+                if abs(e1) >= l1:
+                    breach = 1
+                elif abs(e2) >= l2:
+                    breach = 2
+                elif abs(e3) >= l3:
+                    breach = 3
+            s = np.sin(theta)
+            c = np.cos(theta)
+            gc = g * c
+            # Each law is, per node, f_j = -EI_x (Khat w)_j - nu_j (a_w w_j
+            # + a_v w_t_j + a_i (w_j - w0_j) - a_0), plus a tip force; as laws.law_inputs.
+            if breach != 0:
+                tau = u_m = u_L = 0.0
+            elif case == 0:
+                stiffness = k[laws.K_EIEFF]
+                a_w = a_v = a_i = a_0 = 0.0
+                tau = u_m = u_L = tip = 0.0
+            elif case == 1:
+                p = laws.K_PID
+                pg = k[laws.K_PG]
+                stiffness = k[laws.K_EIEFF]
+                a_w = pg * k[p + 9]
+                a_v = pg * k[p + 10]
+                a_i = pg * k[p + 11]
+                a_0 = pg * k[laws.K_PID_SIGN] * g * rho * k[laws.K_C1] * c
+                tau = -k[p] * e1 - k[p + 1] * theta_t - k[p + 2] * tmp[4 + 2 * n]
+                u_m = -k[p + 3] * e2 - k[p + 4] * r_t - k[p + 5] * tmp[5 + 2 * n]
+                u_L = -k[p + 6] * e3 - k[p + 7] * wL_t - k[p + 8] * tmp[6 + 2 * n] + tip_mass * gc
+                # Boundary voltage (38): a tip force (h_L^2/beta_L) w_xxx(L), w_xxx(L) = -kappa_{N-1}/dx.
+                shear = -(tmp[1 + n] - 2.0 * tmp[n] + tmp[n - 1]) * inv / dx
+                tip = u_L + k[laws.K_PID_BOUNDARY] * k[laws.K_SOFT] * shear
+            else:
+                p = laws.K_PROP
+                stiffness = k[laws.K_EI]
+                a_w = k[p + 6]
+                a_v = k[p + 7]
+                a_i = 0.0
+                a_0 = g * rho * c
+                tau = -k[p] * e1 - k[p + 1] * theta_t + laws.pi_term(e1, l1)
+                u_m = -k[p + 2] * e2 - k[p + 3] * r_t + laws.pi_term(e2, l2)
+                u_L = -k[p + 4] * e3 - k[p + 5] * wL_t + tip_mass * gc + laws.pi_term(e3, l3)
+                tip = u_L
+            if breach == 0:
+                # Weighted curvatures nuc_i kappa_i / dx^2, padded so that
+                # (Khat w)_j = pad_j - 2 pad_{j+1} + pad_{j+2} for every node:
+                # pad_0 is twice the clamp's value (mirror ghost), pad_N =
+                # pad_{N+1} = 0 (free end).
+                pad[0] = 2.0 * w[0] * inv * scale
+                pad[1] = (w[1] - 2.0 * w[0]) * inv * scale
+                for i in range(n - 2):
+                    inner[i] = (hi[i] - 2.0 * mid[i] + lo[i]) * inv * scale
+                pad[n] = 0.0
+                pad[n + 1] = 0.0
+                A = 0.0  # sum mu w^2
+                B = 0.0  # sum mu w
+                C = 0.0  # sum mu w w_t
+                D = 0.0  # sum mu w_t
+                integral = 0.0  # int_0^L w dx, for the gravity torque
+                sum_xf = 0.0
+                sum_f = 0.0
+                th2 = theta_t * theta_t
+                for j in range(n):
+                    mu = masses[j]
+                    wj = w[j]
+                    vj = w_t[j]
+                    A += mu * wj * wj
+                    B += mu * wj
+                    C += mu * wj * vj
+                    D += mu * vj
+                    integral += weights[j] * wj
+                    khat = p0[j] - 2.0 * p1[j] + p2[j]
+                    f = -stiffness * khat - weights[j] * (a_w * wj + a_v * vj + a_i * (wj - w0[j]) - a_0)
+                    # Centrifugal and gravity forces of the node, without the rigid-body coupling.
+                    f += mu * (th2 * wj - gc)
+                    force[j] = f
+                    sum_xf += nodes[j] * f
+                    sum_f += f
+                # The tip force, outside the loop to keep it branch-free.
+                force[n - 1] += tip
+                sum_xf += nodes[n - 1] * tip
+                sum_f += tip
+                if case != 0:  # gravity compensation of (23)/(62)
+                    tau += g * (S1 * c - s * (tip_mass * wL + rho * integral))
+                F_theta = tau - 2.0 * theta_t * C - g * (S1 * c - s * B)
+                F_r = u_m + S1 * c * th2 - s * th2 * B + 2.0 * c * theta_t * D
+                # Schur complement of the diagonal link block (S1 = sum mu x cancels).
+                a11 = k[laws.K_IH] + A
+                a12 = -c * B
+                a22 = k[laws.K_MTOT] - s * s * mass_free
+                b1 = F_theta - sum_xf
+                b2 = F_r + s * sum_f
+                det = a11 * a22 - a12 * a12
+                theta_tt = (a22 * b1 - a12 * b2) / det
+                r_tt = (a11 * b2 - a12 * b1) / det
+                sr = s * r_tt
+                for j in range(n):
+                    rate[j] = w_t[j]
+                    force[j] = force[j] / masses[j] - nodes[j] * theta_tt + sr
+                dy[0] = theta_t
+                dy[1] = r_t
+                dy[2 + n] = theta_tt
+                dy[3 + n] = r_tt
+                dy[4 + 2 * n] = e1
+                dy[5 + 2 * n] = e2
+                dy[6 + 2 * n] = e3
+            # ---- end of the right-hand side ----
+
+            if stage == 0:
+                if pending >= 0:  # the law at a stored sample: its inputs
+                    inputs[pending, 0] = tau
+                    inputs[pending, 1] = u_m
+                    inputs[pending, 2] = u_L
+                    pending = -1
+                if evaluate:
+                    u_out[0] = tau
+                    u_out[1] = u_m
+                    u_out[2] = u_L
+                    if breach == 0:
+                        for i in range(size):
+                            dy_out[i] = dy[i]
+                    return 0, 0, 0, breach
+                if step == last:
+                    return 0, n_steps, sample_index, 0
+            if breach != 0:
+                return 1, step, sample_index, breach
+            if stage == 0:
+                for i in range(size):
+                    acc[i] = dy[i]
+                    tmp[i] = y[i] + half * dy[i]
+            elif stage == 1:
+                for i in range(size):
+                    acc[i] += 2.0 * dy[i]
+                    tmp[i] = y[i] + half * dy[i]
+            elif stage == 2:
+                for i in range(size):
+                    acc[i] += 2.0 * dy[i]
+                    tmp[i] = y[i] + dt * dy[i]
+            else:
+                total = 0.0
+                for i in range(size):
+                    y[i] += sixth * (acc[i] + dy[i])
+                    tmp[i] = y[i]
+                    total += y[i]
+                if not np.isfinite(total):  # a NaN or an infinity anywhere makes the sum non-finite
+                    return 2, step, sample_index, 0
+
+        t = t_next
+        lam1, lam2, lam3 = n1, n2, n3
+        if abs(y[0] - thd) >= lam1 and np.isnan(crossed[0]):
+            crossed[0] = t
+        if abs(y[1] - rd) >= lam2 and np.isnan(crossed[1]):
+            crossed[1] = t
+        if abs(y[1 + n]) >= lam3 and np.isnan(crossed[2]):
+            crossed[2] = t
+        if sample_index < states.shape[0] and (step0 + step + 1) % every == 0:
+            for i in range(size):
+                states[sample_index, i] = y[i]
+            pending = sample_index
+            sample_index += 1
+    return 0, n_steps, sample_index, 0  # not reached: the last pass returns
+
 
 @numba.njit(cache=True)
 def _derivative(case, t, y, dy, n, w0, k, nodes, weights, masses, kappa, f_w, out_inputs):
-    theta = y[0]
-    r = y[1]
-    w = y[2 : 2 + n]
-    theta_t = y[2 + n]
-    r_t = y[3 + n]
-    w_t = y[4 + n : 4 + 2 * n]
-    z = y[4 + 2 * n : 7 + 2 * n]
-    tau, u_m, u_L, breach = laws.law_inputs(case, t, theta, r, w, theta_t, r_t, w_t, z, w0, k, weights, kappa, f_w)
-    out_inputs[0] = tau
-    out_inputs[1] = u_m
-    out_inputs[2] = u_L
-    if breach != 0:
-        return breach
-    s = np.sin(theta)
-    c = np.cos(theta)
-    w_tt = dy[4 + n : 4 + 2 * n]
-    theta_tt, r_tt = fd.accelerations(
-        s, c, theta_t, w, w_t, tau, u_m, f_w, masses, nodes, k[laws.K_IH], k[laws.K_MTOT], k[laws.K_S1], k[laws.K_G], w_tt
-    )
-    dy[0] = theta_t
-    dy[1] = r_t
-    for j in range(n):
-        dy[2 + j] = w_t[j]
-    dy[2 + n] = theta_tt
-    dy[3 + n] = r_tt
-    dy[4 + 2 * n] = theta - k[laws.K_THD]
-    dy[5 + 2 * n] = r - k[laws.K_RD]
-    dy[6 + 2 * n] = w[n - 1]
-    return 0
+    """dy = f(t, y) of the packed state; fills ``out_inputs`` with (tau, u_m, u_L).
+
+    Returns 0, or i (1..3) when the proposed law's |e_i| has reached
+    lambda_i(t) (dy is then left untouched and the inputs are zero).
+    ``kappa`` and ``f_w`` are kept for compatibility and not used.
+    """
+    no_samples = np.zeros((0, y.size))
+    no_inputs = np.zeros((0, 3))
+    crossed = np.full(3, np.nan)
+    # The core evaluates at step0 * dt: t = 1 * t.
+    _, _, _, breach = _march(case, y.copy(), 1, t, 0, 1, n, w0, k, nodes, weights, masses,
+                             no_samples, no_inputs, 0, crossed, True, dy, out_inputs)
+    return breach
 
 
 @numba.njit(cache=True)
@@ -265,57 +512,13 @@ def _integrate(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, mas
     multiple of ``every``; ``sample_index`` is the next free row. ``crossed``
     receives the first time each |e_i| >= lambda_i (monitoring, all cases).
     Returns (status, steps_taken, next_sample_index, breach_index).
+
+    The bounds lambda_i are evaluated once per distinct stage time (t, t +
+    dt/2, t + dt), and the inputs of a sample are those of the next step's
+    first stage, which evaluates the law at exactly the stored state and time.
     """
-    size = y.size
-    k1 = np.zeros(size)
-    k2 = np.zeros(size)
-    k3 = np.zeros(size)
-    k4 = np.zeros(size)
-    tmp = np.zeros(size)
-    kappa = np.zeros(n + 1)
-    f_w = np.zeros(n)
-    u = np.zeros(3)
-    q = laws.K_PERF
-    t = step0 * dt
-    for step in range(n_steps):
-        status = _derivative(case, t, y, k1, n, w0, k, nodes, weights, masses, kappa, f_w, u)
-        if status != 0:
-            return 1, step, sample_index, status
-        for i in range(size):
-            tmp[i] = y[i] + 0.5 * dt * k1[i]
-        status = _derivative(case, t + 0.5 * dt, tmp, k2, n, w0, k, nodes, weights, masses, kappa, f_w, u)
-        if status != 0:
-            return 1, step, sample_index, status
-        for i in range(size):
-            tmp[i] = y[i] + 0.5 * dt * k2[i]
-        status = _derivative(case, t + 0.5 * dt, tmp, k3, n, w0, k, nodes, weights, masses, kappa, f_w, u)
-        if status != 0:
-            return 1, step, sample_index, status
-        for i in range(size):
-            tmp[i] = y[i] + dt * k3[i]
-        status = _derivative(case, t + dt, tmp, k4, n, w0, k, nodes, weights, masses, kappa, f_w, u)
-        if status != 0:
-            return 1, step, sample_index, status
-        finite = True
-        for i in range(size):
-            y[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-            if not np.isfinite(y[i]):
-                finite = False
-        if not finite:
-            return 2, step, sample_index, 0
-        t = (step0 + step + 1) * dt
-        errs = (y[0] - k[laws.K_THD], y[1] - k[laws.K_RD], y[1 + n])
-        for i in range(3):
-            lam, _ = laws.performance(t, k[q + 3 * i], k[q + 3 * i + 1], k[q + 3 * i + 2])
-            if abs(errs[i]) >= lam and np.isnan(crossed[i]):
-                crossed[i] = t
-        if sample_index < states.shape[0] and (step0 + step + 1) % every == 0:
-            # Inputs at the sample: the law evaluated at the stored state.
-            _derivative(case, t, y, k1, n, w0, k, nodes, weights, masses, kappa, f_w, u)
-            states[sample_index, :] = y
-            inputs[sample_index, :] = u
-            sample_index += 1
-    return 0, n_steps, sample_index, 0
+    return _march(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
+                  states, inputs, sample_index, crossed, False, np.zeros(0), np.zeros(3))
 
 
 # ------------------------------------------------------------------ driver
@@ -440,7 +643,7 @@ def simulate(
 
     # Chunks keep the compiled loop long while letting a progress bar and Ctrl-C through.
     chunk = max(every, min(n_steps, (20000 // every) * every))
-    expected_s = n_steps * n * 2.5e-8 + n_steps * 1e-6
+    expected_s = n_steps * (4e-7 + 1.5e-8 * n)  # the kernel's cost per step, measured (benchmarks/)
     show = progress if progress is not None else expected_s > 2.0
     bar = None
     if show:
