@@ -22,11 +22,7 @@ def double_integral(f: np.ndarray, x: np.ndarray) -> np.ndarray:
 
 def curvature(grid: fd.Grid, w_nodes: np.ndarray) -> np.ndarray:
     """w_xx at all grid points x_0..x_N [1/m] (the scheme's nodal curvatures)."""
-    w_nodes = np.atleast_2d(w_nodes)
-    out = np.empty((w_nodes.shape[0], grid.intervals + 1))
-    for row, w in zip(out, w_nodes):
-        fd.curvature(np.ascontiguousarray(w), grid.dx, row)
-    return out
+    return fd.curvatures(np.atleast_2d(w_nodes), grid.dx)
 
 
 def voltage(case: str, params, grid: fd.Grid, theta, w, w_t) -> np.ndarray:
@@ -81,9 +77,7 @@ def lyapunov(params, grid: fd.Grid, t, theta, r, w, theta_t, r_t, w_t) -> np.nda
     g = params.proposed
     K = fd.stiffness_matrix(grid)
     w = np.asarray(w)
-    V1 = fd.kinetic_energy(grid, pl, theta, w, theta_t, r_t, w_t) + 0.5 * pl.EI * np.einsum(
-        "...i,ij,...j->...", w, K, w
-    )
+    V1 = fd.kinetic_energy(grid, pl, theta, w, theta_t, r_t, w_t) + 0.5 * pl.EI * np.sum((w @ K) * w, axis=-1)
     errors = (theta - params.setpoint.theta_d, r - params.setpoint.r_d, w[:, -1])
     gains = (g.kp1, g.kp2, g.kp3)
     V2 = sum(0.5 * kp * e**2 for kp, e in zip(gains, errors)) + 0.5 * g.kp4 * (w**2 @ grid.weights)
