@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.ticker import FuncFormatter
 
 __all__ = ["tracking", "funnel", "surface", "signal", "case_label"]
 
@@ -190,10 +191,11 @@ def surface(t, x, z, *, zlabel: str, title: str | None = None, rows: int = 400, 
                            linewidth=0.2, edgecolor="k", antialiased=True)
     ax.set_xlabel("x (m)")
     ax.set_ylabel(_TIME)
-    ax.set_zlabel(zlabel)
+    ax.set_zlabel(zlabel, labelpad=14)  # clear of the tick labels
     ax.set_xlim(x[0], x[-1])
     ax.set_ylim(t[0], t[-1])
-    ax.ticklabel_format(axis="z", style="sci", scilimits=(-2, 2))
+    # Plain tick labels (0.0004, not an offset "1e-4" that 3-D axes place on top of the label).
+    ax.zaxis.set_major_formatter(FuncFormatter(lambda value, _: f"{round(value, 12):.3g}"))
     ax.view_init(elev=25, azim=-120)  # time receding to the left, x towards the tip on the right
     if title:
         ax.set_title(title, fontsize="medium")
