@@ -208,15 +208,16 @@ def _linear_module():
         from . import linear
     except ImportError as exc:
         raise ValueError(f"metric spectral_abscissa is not available: vfm_analysis.linear cannot be imported ({exc})") from None
-    if not hasattr(linear, "closed_loop"):
-        raise ValueError("metric spectral_abscissa is not available: vfm_analysis.linear has no closed_loop()")
+    if not hasattr(linear, "state_space"):
+        raise ValueError("metric spectral_abscissa is not available: vfm_analysis.linear has no state_space()")
     return linear
 
 
 def _spectral_abscissa(result):
+    # The FD Jacobian on the run's own grid, so that it is the linearisation of the simulated model.
     linear = _linear_module()
-    sys_ = linear.closed_loop(result.case, result.params, intervals=result.intervals)
-    return {"spectral_abscissa": float(np.max(np.real(np.linalg.eigvals(sys_.A))))}
+    model = linear.state_space(result.case, "fd", result.params, intervals=result.intervals)
+    return {"spectral_abscissa": float(np.max(np.real(np.linalg.eigvals(model.A))))}
 
 
 METRICS: dict[str, Metric] = {m.name: m for m in (

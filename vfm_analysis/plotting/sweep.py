@@ -19,7 +19,7 @@ Examples
 >>> len(patches)
 1
 >>> bars = funnel_share({"Case 3": {"e1": 1.0, "e2": 1.0, "e3": 0.9, "all": 0.9}})
->>> [round(b.get_height(), 2) for b in bars[0]]
+>>> [round(float(b.get_height()), 2) for b in bars[0]]
 [1.0, 1.0, 0.9, 0.9]
 """
 
@@ -105,7 +105,8 @@ def metric_heatmap(x, y, z, *, xlabel: str, ylabel: str, zlabel: str, ax=None):
     return mesh
 
 
-def metric_histogram(values, *, xlabel: str, label: str | None = None, bins=20, logx: bool = False, ax=None):
+def metric_histogram(values, *, xlabel: str, label: str | None = None, bins=20, logx: bool = False,
+                     color=None, ax=None):
     """Histogram of a metric over the runs of a Monte Carlo study (NaN values left out).
 
     Parameters
@@ -120,6 +121,8 @@ def metric_histogram(values, *, xlabel: str, label: str | None = None, bins=20, 
         Number of bins or their edges (pass the same edges to compare studies).
     logx : bool
         Logarithmic axis with logarithmic bins (positive values only).
+    color : matplotlib colour, optional
+        Fill colour (keep one colour per study across panels).
     ax : matplotlib Axes, optional
 
     Returns
@@ -136,15 +139,19 @@ def metric_histogram(values, *, xlabel: str, label: str | None = None, bins=20, 
     ax.set_ylabel("runs")
     ax.grid(True, alpha=0.3)
     if v.size == 0:
-        ax.text(0.5, 0.5, "no finite values (undefined for every run)" + (f"\n{label}" if label else ""), transform=ax.transAxes,
-                ha="center", va="center", fontsize="small")
+        if label:  # a legend entry, so that it does not cover another study's bars
+            ax.plot([], [], " ", label=f"{label}: undefined in every run")
+            ax.legend(loc="best", fontsize="small")
+        else:
+            ax.text(0.5, 0.5, "undefined in every run", transform=ax.transAxes, ha="center", va="center",
+                    fontsize="small")
         return []
     if logx:
         if np.isscalar(bins):
             lo, hi = v.min(), v.max()
             bins = np.geomspace(lo, hi * (1 + 1e-9) if hi > lo else lo * 10, int(bins) + 1)
         ax.set_xscale("log")
-    _, _, patches = ax.hist(v, bins=bins, histtype="stepfilled", alpha=0.45, edgecolor="k", lw=0.6,
+    _, _, patches = ax.hist(v, bins=bins, histtype="stepfilled", alpha=0.45, edgecolor="k", lw=0.6, color=color,
                             label=None if label is None else f"{label} ({v.size} runs)")
     if label:
         ax.legend(loc="best", fontsize="small")

@@ -1,0 +1,412 @@
+"""Report: robustness of Case 3 against Case 2 under +/- 20 % parameter uncertainty.
+
+Two Monte Carlo sweeps (:mod:`vfm_analysis.sweep`) over the same 200 plants,
+plant.M, plant.EI, plant.rho and plant.I_h uniform within +/- 20 % of
+Table 1, one under the PID control (Case 2) and one under the proposed
+control (Case 3), on the paper's grid and horizon. The specs are
+``reports/configs/robustness_pid.toml`` and ``robustness_proposed.toml``
+(written from :data:`SPEC_TEMPLATE` when missing; they must differ only in
+the case); the tables are stored in ``reports/data/robustness_<case>.csv``
+and reused when they match the specs, unless ``full``.
+
+Writes ``reports/robustness.md`` and ``reports/figures/robustness/*.png``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from .. import sweep
+
+__all__ = ["write", "CASES", "SPEC_TEMPLATE", "spec_paths", "table_matches"]
+
+#: The two cases compared, in report order.
+CASES = ("pid", "proposed")
+_LABELS = {"pid": "Case 2 (PID)", "proposed": "Case 3 (proposed)"}
+_COLORS = {"pid": "C0", "proposed": "C1"}
+_SERIAL_BELOW = 20
+_NAME = "robustness"
+
+SPEC_TEMPLATE = """\
+# Robustness study of the report reports/robustness.md: {title} under
+# +/- 20 % uncertainty of the plant parameters (200 plants, the same for both
+# cases). robustness_pid.toml and robustness_proposed.toml must differ only
+# in sweep.case.
+# Run alone:   vfm sweep reports/configs/robustness_{case}.toml --out DIR
+# (DIR/runs.csv is then identical to reports/data/robustness_{case}.csv).
+
+[sweep]
+case = "{case}"
+runs = 200
+seed = 2018
+metrics = ["funnel_held", "settling_time", "peak_inputs", "final_errors", "peak_errors", "spectral_abscissa"]
+
+# The paper's settings: 10 intervals, dt = 2e-4 s, 4 s.
+[fixed.numerics]
+t_end = 4.0
+
+# Uniform within +/- 20 % of the paper's values (Table 1).
+[distributions]
+"plant.M" = {{ distribution = "uniform", relative = 0.2 }}
+"plant.EI" = {{ distribution = "uniform", relative = 0.2 }}
+"plant.rho" = {{ distribution = "uniform", relative = 0.2 }}
+"plant.I_h" = {{ distribution = "uniform", relative = 0.2 }}
+"""
+_TITLES = {"pid": "Case 2 (PID with gravity compensation)", "proposed": "Case 3 (the proposed control)"}
+
+
+def spec_paths(reports_dir) -> dict:
+    """``{case: path of its spec}`` under ``reports_dir/configs``."""
+    return {case: Path(reports_dir) / "configs" / f"{_NAME}_{case}.toml" for case in CASES}
+
+
+def _specs(reports_dir) -> dict:
+    specs = {}
+    for case, path in spec_paths(reports_dir).items():
+        if not path.exists():
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(SPEC_TEMPLATE.format(case=case, title=_TITLES[case]), encoding="utf-8")
+        specs[case] = sweep.load_spec(path)
+        if specs[case].case != case:
+            raise ValueError(f"{path}: sweep.case must be {case!r}, got {specs[case].case!r}")
+    a, b = (specs[c] for c in CASES)
+    if a.with_case(b.case).canonical() != b.canonical():
+        raise ValueError(f"{spec_paths(reports_dir)['pid']} and {spec_paths(reports_dir)['proposed']} "
+                         "must differ only in sweep.case")
+    return specs
+
+
+def table_matches(table: sweep.Table, spec: sweep.Spec) -> bool:
+    """Whether a stored table is the complete result of ``spec`` (same columns, runs and samples)."""
+    if table.columns != spec.columns() or len(table) != spec.runs:
+        return False
+    if not np.array_equal(table["run"], np.arange(spec.runs)) or set(table["case"]) != {spec.case}:
+        return False
+    for j, name in enumerate(spec.parameters):
+        expected = np.array([a[name] for a in spec.assignments()])
+        if not np.array_equal(np.asarray(table[name]), expected):
+            return False
+    return True
+
+
+def _run(spec: sweep.Spec, dest: Path, progress: bool) -> None:
+    """Run a sweep in a scratch directory and move its table to ``dest`` (atomically)."""
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    scratch = Path(tempfile.mkdtemp(prefix=f".{dest.stem}.", dir=dest.parent))
+    try:
+        # A cluster's start-up (seconds) only pays off for more than a handful of runs.
+        sweep.run(spec, scratch / "sweep", serial=spec.runs < _SERIAL_BELOW, progress=progress,
+                  log=_log if progress else None)
+        os.replace(scratch / "sweep" / sweep.TABLE_FILE, dest)
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
+
+
+def _log(message: str) -> None:
+    print(f"robustness: {message}", file=sys.stderr, flush=True)
+
+
+def _tables(reports_dir: Path, specs: dict, progress: bool, full: bool) -> dict:
+    tables = {}
+    for case, spec in specs.items():
+        path = reports_dir / "data" / f"{_NAME}_{case}.csv"
+        if path.exists() and not full:
+            table = sweep.read_table(path)
+            if table_matches(table, spec):
+                tables[case] = table
+                continue
+            if progress:
+                _log(f"{path} does not match {spec_paths(reports_dir)[case]}; rerunning")
+        elif progress:
+            _log(f"running {spec.runs} runs of case {case}")
+        _run(spec, path, progress)
+        tables[case] = sweep.read_table(path)
+    return tables
+
+
+# ----------------------------------------------------------------- numbers
+
+
+def _fmt(x: float) -> str:
+    if not math.isfinite(x):
+        return "n/a"
+    if x == 0:
+        return "0"
+    if 1e-2 <= abs(x) < 1e4:
+        return f"{x:.4g}"
+    return f"{x:.3e}"
+
+
+def _stat(values) -> str:
+    v = np.asarray(values, dtype=float)
+    f = v[np.isfinite(v)]
+    if f.size == 0:
+        return f"undefined in all {v.size} runs"
+    text = f"{_fmt(np.median(f))} [{_fmt(f.min())}, {_fmt(f.max())}]"
+    if f.size < v.size:
+        text += f" ({f.size} of {v.size} runs)"
+    return text
+
+
+def _cell(text: str) -> str:
+    """Escape the pipes of a label for a Markdown table cell."""
+    return text.replace("|", "\\|")
+
+
+def _correlation(x, y) -> float:
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    ok = np.isfinite(x) & np.isfinite(y)
+    if ok.sum() < 3 or np.ptp(x[ok]) == 0 or np.ptp(y[ok]) == 0:
+        return math.nan
+    return float(np.corrcoef(x[ok], y[ok])[0, 1])
+
+
+_SUMMARY_ROWS = (
+    ("settling_e1", "settling time of e1 [s]"),
+    ("settling_e2", "settling time of e2 [s]"),
+    ("settling_e3", "settling time of e3 [s]"),
+    ("peak_tau", "peak abs(tau) [N m]"),
+    ("peak_u_m", "peak abs(u_m) [N]"),
+    ("peak_u_L", "peak abs(u_L) [N]"),
+    ("peak_v", "peak abs(v) [V]"),
+    ("final_e1", "abs(e1) at 4 s [rad]"),
+    ("final_e2", "abs(e2) at 4 s [m]"),
+    ("final_e3", "abs(e3) at 4 s [m]"),
+    ("peak_e3", "peak abs(e3) [m]"),
+    ("spectral_abscissa", "spectral abscissa of the linearised loop [1/s]"),
+)
+_SENSITIVITY = ("peak_u_L", "peak_v", "peak_e3", "settling_e3", "final_e3")
+
+
+# ----------------------------------------------------------------- figures
+
+
+def _figures(fig_dir: Path, tables: dict) -> list[Path]:
+    import matplotlib.pyplot as plt
+
+    from ..plotting import funnel_share, metric_histogram
+
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    written = []
+
+    fig, ax = plt.subplots(figsize=(6.4, 4))
+    funnel_share({_LABELS[c]: t.funnel_share() for c, t in tables.items()}, ax=ax)
+    ax.set_title(f"Funnels held over the whole 4 s, {len(tables['proposed'])} plants with +/- 20 % M, EI, rho, I_h",
+                 fontsize="small")
+    fig.tight_layout()
+    fig.savefig(fig_dir / "funnel_share.png", dpi=110)
+    plt.close(fig)
+    written.append(fig_dir / "funnel_share.png")
+
+    columns = [c for c, _ in _SUMMARY_ROWS if all(c in t.columns for t in tables.values())]
+    cols = 4
+    rows = math.ceil(len(columns) / cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.7 * cols, 2.9 * rows), squeeze=False)
+    for ax in axes.flat[len(columns):]:
+        ax.set_visible(False)
+    for ax, col in zip(axes.flat, columns):
+        values = {c: np.asarray(t[col], dtype=float) for c, t in tables.items()}
+        if col.startswith("final_"):
+            values = {c: np.abs(v) for c, v in values.items()}
+        finite = np.concatenate([v[np.isfinite(v)] for v in values.values()])
+        logx = col.startswith("final_") and finite.size > 0 and finite.min() > 0 and finite.max() > 10 * finite.min()
+        if finite.size == 0:
+            bins = 10
+        elif logx:
+            bins = np.geomspace(finite.min(), finite.max() * (1 + 1e-9), 31)
+        else:
+            lo, hi = finite.min(), finite.max()
+            pad = 1e-9 * max(1.0, abs(hi)) if hi == lo else 0.0
+            bins = np.linspace(lo - pad, hi + pad, 31)
+        label = sweep.column_label(col)
+        if col.startswith("final_"):
+            label = f"|{label}|"
+        for case in CASES:
+            metric_histogram(values[case], xlabel=label, label=_LABELS[case], bins=bins, logx=logx,
+                             color=_COLORS[case], ax=ax)
+    fig.suptitle("Distributions over the 200 plants (same bins for both cases)", fontsize="small")
+    fig.tight_layout()
+    fig.savefig(fig_dir / "histograms.png", dpi=110)
+    plt.close(fig)
+    written.append(fig_dir / "histograms.png")
+
+    params = tables["proposed"].parameters
+    metrics = [c for c in _SENSITIVITY if c in tables["proposed"].columns]
+    fig, axes = plt.subplots(len(metrics), len(params), figsize=(3.2 * len(params), 2.5 * len(metrics)),
+                             squeeze=False, sharex="col", sharey="row")
+    for i, col in enumerate(metrics):
+        for j, name in enumerate(params):
+            ax = axes[i, j]
+            for case in CASES:
+                t = tables[case]
+                y = np.abs(t[col]) if col.startswith("final_") else t[col]
+                ax.plot(t[name], y, ".", ms=2.5, alpha=0.6, color=_COLORS[case], label=_LABELS[case])
+            if col.startswith("final_"):
+                ax.set_yscale("log")
+            ax.grid(True, alpha=0.3)
+            if i == len(metrics) - 1:
+                ax.set_xlabel(sweep.column_label(name))
+            if j == 0:
+                label = sweep.column_label(col)
+                ax.set_ylabel(f"|{label}|" if col.startswith("final_") else label, fontsize="small")
+    axes[0, 0].legend(fontsize="x-small", markerscale=3)
+    fig.suptitle("Metrics against the sampled parameters", fontsize="small")
+    fig.tight_layout()
+    fig.savefig(fig_dir / "sensitivity.png", dpi=110)
+    plt.close(fig)
+    written.append(fig_dir / "sensitivity.png")
+    return written
+
+
+# ----------------------------------------------------------------- report
+
+
+def _markdown(reports_dir: Path, specs: dict, tables: dict, figures: list[Path]) -> str:
+    spec = specs["proposed"]
+    base = spec.base
+    paths = spec_paths(reports_dir)
+    ranges = ", ".join(f"{d.name} in [{_fmt(d.a)}, {_fmt(d.b)}]" for d in spec.distributions)
+    lines = [
+        "# Robustness of Case 3 against Case 2 under +/- 20 % parameter uncertainty",
+        "",
+        "Regenerate with `vfm report` (reuses `reports/data/robustness_pid.csv` and "
+        "`reports/data/robustness_proposed.csv` when they match the specs) or `vfm report --full` "
+        f"(reruns the {2 * spec.runs} runs: about a minute on 2 cores with dask). Each half alone: "
+        f"`vfm sweep reports/configs/{paths['proposed'].name} --out DIR` "
+        "(and the same with `robustness_pid.toml`) writes `DIR/runs.csv`, byte-for-byte the stored table; "
+        "`vfm sweep --plot DIR` draws its standard plots.",
+        "",
+        "## Set-up",
+        "",
+        f"- {spec.runs} plants drawn with `numpy.random.default_rng({spec.seed})`, uniform: {ranges} "
+        "(+/- 20 % of Table 1). Both cases run the *same* plants (the samples do not depend on the case).",
+        f"- The paper's numerics: N = {base.numerics.intervals} intervals, dt = 2e-4 s, t_end = "
+        f"{_fmt(base.numerics.t_end)} s; set points theta_d = {_fmt(base.setpoint.theta_d)} rad, "
+        f"r_d = {_fmt(base.setpoint.r_d)} m; gains of Table 3 (Case 3) and of (62)-(65) (Case 2), not re-tuned.",
+        "- **What varies is the plant the fixed gains act on, not a controller-plant mismatch.** The model-based "
+        "terms of the laws (the gravity feed-forward of (23)-(25) and (65) uses rho, M, L, g) are evaluated with "
+        "the sampled values, as the package's laws take one parameter set. EI and I_h do not appear in the laws, "
+        "so for them this *is* an uncertainty study; for M and rho the controller is assumed to know the payload "
+        "and the link's mass. A mismatch study needs the laws to take their own parameter set (not offered yet).",
+        "- Settling time of e_i: the first sample time after which |e_i| <= lambda_i_inf (the funnel's final "
+        "width: 0.002 rad, 0.003 m, 2e-5 m) up to 4 s; undefined when |e_i(4 s)| > lambda_i_inf.",
+        "- Spectral abscissa: largest real part of the eigenvalues of the FD model linearised about the set point "
+        "(`vfm_analysis.linear.state_space(case, 'fd', params)`), Case 3 with Pi -> -2 lambda_inf e.",
+        "",
+        "## Results",
+        "",
+    ]
+    counts = {c: t.status_counts() for c, t in tables.items()}
+    shares = {c: t.funnel_share() for c, t in tables.items()}
+    lines += [
+        f"| quantity | {_LABELS['pid']} | {_LABELS['proposed']} |",
+        "|---|---|---|",
+        "| runs (status) | " + " | ".join(", ".join(f"{n} {s}" for s, n in sorted(counts[c].items())) for c in CASES) + " |",
+    ]
+    for key, what in (("all", "all three funnels held"), ("e1", "funnel of e1 held"), ("e2", "funnel of e2 held"),
+                      ("e3", "funnel of e3 held")):
+        lines.append(f"| {what} (share of runs) | " + " | ".join(f"{100 * shares[c][key]:.1f} %" for c in CASES) + " |")
+    lines.append("")
+    lines += [
+        "Median [min, max] over the runs:",
+        "",
+        f"| metric | {_LABELS['pid']} | {_LABELS['proposed']} |",
+        "|---|---|---|",
+    ]
+    for col, what in _SUMMARY_ROWS:
+        if not all(col in t.columns for t in tables.values()):
+            continue
+        cells = []
+        for c in CASES:
+            v = np.asarray(tables[c][col], dtype=float)
+            cells.append(_stat(np.abs(v) if col.startswith("final_") else v))
+        lines.append(f"| {what} | " + " | ".join(cells) + " |")
+    lines.append("")
+
+    params = tables["proposed"].parameters
+    lines += [
+        "Sensitivity: Pearson correlation of a metric with each sampled parameter "
+        "(n/a: the metric does not vary or is undefined):",
+        "",
+        "| metric | case | " + " | ".join(params) + " |",
+        "|---|---|" + "---|" * len(params),
+    ]
+    for col in _SENSITIVITY:
+        for c in CASES:
+            t = tables[c]
+            if col not in t.columns:
+                continue
+            y = np.abs(t[col]) if col.startswith("final_") else t[col]
+            lines.append(f"| {_cell(sweep.column_label(col))} | {_LABELS[c]} | "
+                         + " | ".join(_fmt(_correlation(t[p], y)) if math.isfinite(_correlation(t[p], y)) else "n/a"
+                                      for p in params) + " |")
+    lines.append("")
+
+    lines += ["## Reading", ""]
+    lines += _reading(tables, shares)
+    lines += ["", "## Figures", ""]
+    captions = {
+        "funnel_share.png": "Share of the plants for which |e_i(t)| < lambda_i(t) held over the whole run.",
+        "histograms.png": "Distributions of the metrics over the plants, both cases on the same bins.",
+        "sensitivity.png": "The most parameter-dependent metrics against each sampled parameter.",
+    }
+    for path in figures:
+        rel = path.relative_to(reports_dir)
+        lines += [f"![{captions.get(path.name, path.stem)}]({rel.as_posix()})", "", captions.get(path.name, ""), ""]
+    return "\n".join(lines).rstrip() + "\n"
+
+
+def _reading(tables: dict, shares: dict) -> list[str]:
+    """Plain statements derived from the numbers above (no judgement beyond them)."""
+    out = []
+    pid, prop = tables["pid"], tables["proposed"]
+    n = len(prop)
+    out.append(f"- Case 3 kept all three funnels in {100 * shares['proposed']['all']:.1f} % of the {n} plants, "
+               f"Case 2 in {100 * shares['pid']['all']:.1f} %.")
+    for col in ("settling_e1", "settling_e2", "settling_e3"):
+        settled = {c: int(np.isfinite(np.asarray(t[col], dtype=float)).sum()) for c, t in tables.items()}
+        out.append(f"- {col[-2:]} settled (stayed within lambda_{col[-1]}_inf up to 4 s) in {settled['proposed']} "
+                   f"of {n} plants under Case 3, {settled['pid']} of {n} under Case 2.")
+    for col in ("final_e1", "final_e2"):
+        ratio = np.median(np.abs(pid[col])) / np.median(np.abs(prop[col]))
+        out.append(f"- Median |{col[-2:]}(4 s)|: Case 2 / Case 3 = {_fmt(ratio)}.")
+    spread = {c: float(np.ptp(np.asarray(t["peak_v"], dtype=float))) for c, t in tables.items()}
+    out.append(f"- The peak voltage varies most with the plant (range {_fmt(spread['proposed'])} V under Case 3, "
+               f"{_fmt(spread['pid'])} V under Case 2); see the sensitivity table for which parameter drives it.")
+    return out
+
+
+def write(reports_dir, *, progress: bool = True, full: bool = False) -> Path:
+    """Write ``robustness.md`` and its figures; returns the Markdown path.
+
+    Parameters
+    ----------
+    reports_dir : path
+        The reports directory (``configs/``, ``data/``, ``figures/robustness/``).
+    progress : bool
+        Messages and sweep progress bars on stderr.
+    full : bool
+        Rerun both sweeps even if the stored tables match the specs.
+    """
+    reports_dir = Path(reports_dir)
+    specs = _specs(reports_dir)
+    tables = _tables(reports_dir, specs, progress, full)
+    figures = _figures(reports_dir / "figures" / _NAME, tables)
+    text = _markdown(reports_dir, specs, tables, figures)
+    out = reports_dir / f"{_NAME}.md"
+    handle, tmp = tempfile.mkstemp(prefix=f".{out.name}.", dir=reports_dir)
+    try:
+        with os.fdopen(handle, "w", encoding="utf-8") as f:
+            f.write(text)
+        os.replace(tmp, out)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return out
