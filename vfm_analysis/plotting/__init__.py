@@ -11,3 +11,4 @@ matplotlib.use("Agg")  # headless by default; an interactive user can switch bac
 from .linear import *  # noqa: E402,F401,F403
 from .simulation import *  # noqa: E402,F401,F403
 from .sweep import *  # noqa: E402,F401,F403
+from .spillover import *  # noqa: E402,F401,F403

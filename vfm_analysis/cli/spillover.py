@@ -1,0 +1,82 @@
+"""``vfm spillover``: truncation designs against the paper's control, with numbers."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+__all__ = ["register", "run_spillover"]
+
+
+def _int_list(text: str) -> tuple[int, ...]:
+    try:
+        values = tuple(int(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        raise ValueError(f"expected a comma-separated list of integers, got {text!r}") from None
+    if not values or any(v < 1 for v in values):
+        raise ValueError(f"expected positive integers, got {text!r}")
+    return values
+
+
+def _float_list(text: str) -> tuple[float, ...]:
+    try:
+        values = tuple(float(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        raise ValueError(f"expected a comma-separated list of numbers, got {text!r}") from None
+    if not values or any(not v > 0 for v in values):
+        raise ValueError(f"expected positive numbers, got {text!r}")
+    return values
+
+
+def register(subparsers) -> None:
+    """Add ``spillover`` to the ``vfm`` parser."""
+    from ..spillover_study import DEFAULTS
+
+    p = subparsers.add_parser(
+        "spillover", help="control/observation spillover: truncation designs vs the paper's control",
+        description="Designs on n-mode truncations (LQR+Kalman, modal PD) and the paper's control (as modelled, "
+                    "on P patches, sampled) evaluated on a large FD truth; writes spillover.json, spillover.csv "
+                    "and figures to DIR.")
+    p.add_argument("--intervals", type=int, default=DEFAULTS["intervals"], metavar="N",
+                   help=f"FD truth intervals (default {DEFAULTS['intervals']})")
+    p.add_argument("--modes", default=",".join(map(str, DEFAULTS["modes"])), metavar="LIST",
+                   help="design orders n (default 1,2,3,4,6)")
+    p.add_argument("--patches", default=",".join(map(str, DEFAULTS["patches"])), metavar="LIST",
+                   help="piezo patch counts P, each dividing N (default 1,2,4,8)")
+    p.add_argument("--paper-intervals", default=",".join(map(str, DEFAULTS["paper_intervals"])), metavar="LIST",
+                   help="N for the paper's control on the FD truth (default 10,20,40,80,160)")
+    p.add_argument("--sample-rates", default=",".join(f"{r:g}" for r in DEFAULTS["sample_rates"]),
+                   metavar="LIST", help="sampling rates [Hz] of the backward-difference implementation")
+    p.add_argument("--modal-truth", type=int, default=DEFAULTS["modal_truth_modes"], metavar="n",
+                   help="modes of the modal truth (default 20)")
+    p.add_argument("--sim-intervals", type=int, default=DEFAULTS["sim_intervals"], metavar="N",
+                   help="N of the nonlinear simulations (default 20)")
+    p.add_argument("--no-simulate", action="store_true", help="skip the nonlinear simulations")
+    p.add_argument("--config", type=Path, metavar="FILE", help="parameter file (TOML)")
+    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory")
+    p.add_argument("--force", action="store_true", help="replace an existing output directory")
+    p.add_argument("--json", action="store_true", help="print the JSON summary on stdout")
+    p.set_defaults(func=run_spillover)
+
+
+def run_spillover(args) -> int:
+    from .. import io, params
+    from ..reporting.spillover import write_outputs
+    from ..spillover_study import run
+
+    p = params.load(args.config) if args.config else params.paper()
+    if args.intervals < 4:
+        raise ValueError(f"--intervals must be at least 4, got {args.intervals}")
+    io.check_destination(args.out, force=args.force, marker="spillover.json")
+    study = run(p, intervals=args.intervals, modes=_int_list(args.modes), patches=_int_list(args.patches),
+                paper_intervals=_int_list(args.paper_intervals), sample_rates=_float_list(args.sample_rates),
+                modal_truth_modes=args.modal_truth, sim_intervals=args.sim_intervals,
+                simulate=not args.no_simulate, progress=sys.stderr.isatty())
+    with io.atomic_directory(args.out, force=args.force, marker="spillover.json") as tmp:
+        write_outputs(study, tmp)
+    if args.json:
+        print(json.dumps(study.as_json()))
+    else:
+        print(f"spillover: {len(study.designs) + len(study.paper)} evaluations written to {args.out}")
+    return 0
