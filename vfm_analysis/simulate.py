@@ -243,6 +243,13 @@ def _bounds(t, k):
     return lam1, lam2, lam3
 
 
+@numba.njit(cache=True)
+def _pi(e, lam):
+    """laws.pi_term, with eps = 1/2 log1p(2 e / (lambda - e)): as accurate as arctanh(e / lambda), half the cost."""
+    eps = 0.5 * np.log1p(2.0 * e / (lam - e))
+    return eps * (1.5 * e * e - 0.5 * lam * lam) - 1.5 * lam * e
+
+
 @numba.njit(cache=True, fastmath=_FAST, error_model="numpy")
 def _march(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
            states, inputs, sample_index, crossed, evaluate, dy_out, u_out):
@@ -362,9 +369,9 @@ def _march(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
                 a_v = k[p + 7]
                 a_i = 0.0
                 a_0 = g * rho * c
-                tau = -k[p] * e1 - k[p + 1] * theta_t + laws.pi_term(e1, l1)
-                u_m = -k[p + 2] * e2 - k[p + 3] * r_t + laws.pi_term(e2, l2)
-                u_L = -k[p + 4] * e3 - k[p + 5] * wL_t + tip_mass * gc + laws.pi_term(e3, l3)
+                tau = -k[p] * e1 - k[p + 1] * theta_t + _pi(e1, l1)
+                u_m = -k[p + 2] * e2 - k[p + 3] * r_t + _pi(e2, l2)
+                u_L = -k[p + 4] * e3 - k[p + 5] * wL_t + tip_mass * gc + _pi(e3, l3)
                 tip = u_L
             if breach == 0:
                 # Weighted curvatures nuc_i kappa_i / dx^2, padded so that
