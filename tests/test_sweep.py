@@ -189,6 +189,18 @@ def test_local_cluster_with_two_workers_gives_the_serial_table(tmp_path):
     assert len(sweep.read_table(parallel.table)) == spec.runs
 
 
+def test_without_dask_the_sweep_runs_serially_and_says_so(tmp_path, monkeypatch):
+    monkeypatch.setattr(sweep, "_have_distributed", lambda: False)
+    messages = []
+    out = sweep.run(monte_carlo(runs=2), tmp_path / "s", progress=False, log=messages.append)
+    assert out.executor == "serial" and out.counts == {"completed": 2}
+    assert len(messages) == 1 and "serially" in messages[0] and "vfm_analysis[sweep]" in messages[0]
+    for options in ({"scheduler": "tcp://127.0.0.1:1"}, {"workers": 2}):
+        with pytest.raises(ValueError, match="need dask.distributed"):
+            sweep.run(monte_carlo(runs=2), tmp_path / "t", progress=False, log=None, **options)
+    assert not (tmp_path / "t").exists()
+
+
 def test_resume_after_a_killed_sweep_runs_only_the_missing_runs(tmp_path):
     spec_path = write_spec(tmp_path / "spec.toml", runs=24, t_end=1.0)
     out = tmp_path / "killed"

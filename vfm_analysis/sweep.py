@@ -112,7 +112,7 @@ __all__ = [
 TABLE_FILE = "runs.csv"
 META_FILE = "sweep.json"
 RUNS_DIR = "runs"
-#: Statuses of rows whose run did not produce a simulation at all.
+#: Statuses of failed runs (every status but ``completed``).
 FAILED_STATUSES = ("funnel_breach", "diverged", "invalid", "error")
 _SIMULATED = ("completed", "funnel_breach", "diverged")
 _MAX_RUNS = 1_000_000
@@ -914,8 +914,12 @@ def _write_atomic(path: Path, text: str) -> None:
         raise
 
 
-def _prepare(spec: Spec, out: Path, resume: bool, log) -> dict[int, list[str]]:
-    """Create or check the sweep directory; return the rows already stored, by run index."""
+def _prepare(spec: Spec, out: Path, resume: bool, log) -> dict[int, list[str]] | None:
+    """Check the sweep directory; the rows already stored by run index, or None for a new sweep.
+
+    A new sweep's directory is not created here (see :func:`_create`), so that
+    a failure before the first run (e.g. an unreachable scheduler) leaves nothing behind.
+    """
     table = out / TABLE_FILE
     meta = out / META_FILE
     canonical = spec.canonical()
@@ -949,12 +953,16 @@ def _prepare(spec: Spec, out: Path, resume: bool, log) -> dict[int, list[str]]:
         raise ValueError(f"--out {out} is a non-empty directory that holds no sweep; choose a new or empty directory")
     if resume and log:
         log(f"nothing to resume in {out}: starting the sweep")
-    out.mkdir(parents=True, exist_ok=True)
+    return None
+
+
+def _create(spec: Spec, out: Path) -> None:
+    """Write a new sweep directory: sweep.json and the table's header."""
     from . import __version__
 
-    _write_atomic(meta, json.dumps({"version": __version__, "spec": canonical}, indent=1) + "\n")
-    _write_atomic(table, _row_line(spec.columns(), {c: c for c in spec.columns()}))
-    return {}
+    out.mkdir(parents=True, exist_ok=True)
+    _write_atomic(out / META_FILE, json.dumps({"version": __version__, "spec": spec.canonical()}, indent=1) + "\n")
+    _write_atomic(out / TABLE_FILE, _row_line(spec.columns(), {c: c for c in spec.columns()}))
 
 
 def _finish_table(spec: Spec, table: Path) -> None:
@@ -1022,7 +1030,7 @@ def _dask_client(scheduler: str | None, workers: int | None):
     # One thread per worker process: the numba kernels hold the GIL.
     try:
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                               silence_logs=logging.ERROR)
+                               silence_logs=logging.CRITICAL)
     except RuntimeError as exc:
         raise OSError(f"cannot start a dask LocalCluster of {n} workers: {_one_line(exc)}") from None
     return Client(cluster), cluster, f"dask LocalCluster of {n} worker{'s' * (n != 1)}"
@@ -1086,7 +1094,8 @@ def run(spec: Spec, out_dir: str | Path, *, resume: bool = False, scheduler: str
 
     start = time.perf_counter()
     out = Path(out_dir)
-    done = _prepare(spec, out, resume, log)
+    stored = _prepare(spec, out, resume, log)
+    done = {} if stored is None else stored
     table_path = out / TABLE_FILE
     assignments = spec.assignments()
     columns = spec.columns()
@@ -1104,6 +1113,15 @@ def run(spec: Spec, out_dir: str | Path, *, resume: bool = False, scheduler: str
     client = cluster = None
     if pending and not serial:
         client, cluster, executor = _dask_client(scheduler, workers)
+    if stored is None:
+        try:
+            _create(spec, out)
+        except BaseException:
+            if client is not None:
+                client.close()
+            if cluster is not None:
+                cluster.close()
+            raise
     bar = _Progress(spec.runs, len(done), failed_before, progress and bool(pending))
     try:
         with open(table_path, "a", encoding="utf-8", newline="") as table:

@@ -89,8 +89,9 @@ def table_matches(table: sweep.Table, spec: sweep.Spec) -> bool:
         return False
     if not np.array_equal(table["run"], np.arange(spec.runs)) or set(table["case"]) != {spec.case}:
         return False
-    for j, name in enumerate(spec.parameters):
-        expected = np.array([a[name] for a in spec.assignments()])
+    assignments = spec.assignments()
+    for name in spec.parameters:
+        expected = np.array([a[name] for a in assignments])
         if not np.array_equal(np.asarray(table[name]), expected):
             return False
     return True
