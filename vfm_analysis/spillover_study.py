@@ -23,6 +23,7 @@ Examples
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from dataclasses import dataclass, field
 
@@ -64,6 +65,8 @@ class SpilloverStudy:
     paper: tuple[PaperEvaluation, ...]
     residual_energy: tuple[ResidualEnergy, ...]
     settings: dict = field(default_factory=dict)
+    #: Variants of the paper's law with some terms switched off, to find what destabilises it.
+    diagnostics: tuple[PaperEvaluation, ...] = ()
 
     def as_json(self) -> dict:
         """The JSON summary ``{"designs": [...], "residual_energy": [...], "settings": {...}}``."""
@@ -73,7 +76,8 @@ class SpilloverStudy:
              "peak_share": r.peak_share, "energy_weighted_share": r.weighted_share}
             for r in self.residual_energy
         ]
-        out = {"designs": entries, "residual_energy": energy, "settings": self.settings}
+        diagnostics = [dict(p.as_dict(), name=p.name) for p in self.diagnostics]
+        out = {"designs": entries, "residual_energy": energy, "diagnostics": diagnostics, "settings": self.settings}
         json.dumps(out)  # fail here rather than in a half-written file
         return out
 
@@ -160,6 +164,13 @@ def run(params: Params | None = None, *, intervals: int = 80, modes=(1, 2, 3, 4,
     for rate in sample_rates:
         papers.append(paper_sampled(intervals, float(rate), params))
         tick()
+    diagnostics = []
+    for label, gains in (("kp4 = 0", {"kp4": 0.0}), ("kd4 = 0", {"kd4": 0.0}), ("kp4 = kd4 = 0", {"kp4": 0.0, "kd4": 0.0})):
+        varied = params.replace(proposed=gains)
+        weak = paper_patches(intervals, None, varied)
+        diagnostics.append(dataclasses.replace(weak, name=f"{weak.name}, {label}"))
+        held = paper_sampled(intervals, float(max(sample_rates)), varied)
+        diagnostics.append(dataclasses.replace(held, name=f"{held.name}, {label}"))
     energies = []
     if simulate:
         sim_truth = plant_model("fd", sim_intervals, params)
@@ -177,7 +188,7 @@ def run(params: Params | None = None, *, intervals: int = 80, modes=(1, 2, 3, 4,
                     paper_intervals=[int(n) for n in paper_intervals], observer_scales=list(observer_scales),
                     sample_rates=[float(r) for r in sample_rates], modal_truth_modes=modal_truth_modes,
                     sim_intervals=sim_intervals, simulate=simulate)
-    return SpilloverStudy(tuple(designs), tuple(papers), tuple(energies), settings)
+    return SpilloverStudy(tuple(designs), tuple(papers), tuple(energies), settings, tuple(diagnostics))
 
 
 def summary_rows(study: SpilloverStudy) -> dict[str, list]:

@@ -170,8 +170,7 @@ def render(study: SpilloverStudy, figure_dir: str, command: str = REGENERATE) ->
               "| N | spectral abscissa [1/s] | smallest damping ratio | slowest flexible decay rate [1/s] |",
               "|---|---|---|---|"]
     for p in sorted((p for p in study.paper if p.variant == "distributed"), key=lambda p: p.intervals):
-        flex = p.eigenvalues[np.abs(p.eigenvalues.imag) > 100.0]
-        decay = -np.max(flex.real) if flex.size else np.nan
+        decay = _slowest_flexible_decay(p)
         lines.append(f"| {p.intervals} | {_fmt(p.spectral_abscissa, 6)} | {_fmt(p.min_damping)} | {_fmt(decay, 4)} |")
     lines += ["", f"![paper vs N]({figure_dir}/paper_vs_N.png)", "",
               "The damping *ratio* of the highest mode falls as 1/N^2 because every flexible mode decays at "
@@ -194,6 +193,12 @@ def render(study: SpilloverStudy, figure_dir: str, command: str = REGENERATE) ->
         lines.append(f"| {p.name} | {_fmt(p.patches) if p.patches else '-'} | "
                      f"{_fmt(p.sample_rate) if p.sample_rate else '-'} | {_fmt(p.spectral_abscissa)} | "
                      f"{_fmt(p.min_damping)} | {_fmt(p.spectral_radius, 6) if p.spectral_radius else '-'} |")
+    if study.diagnostics:
+        lines += ["", "What destabilises it: the same variants with terms of (26) switched off.", "",
+                  "| variant | spectral abscissa [1/s] | spectral radius |", "|---|---|---|"]
+        for p in study.diagnostics:
+            lines.append(f"| {p.name} | {_fmt(p.spectral_abscissa)} | "
+                         f"{_fmt(p.spectral_radius, 6) if p.spectral_radius else '-'} |")
     if study.residual_energy:
         lines += ["", "## 4. Time domain: residual-mode energy in the nonlinear simulator", "",
                   f"The set-point manoeuvre of the paper (rest to theta_d, r_d), nonlinear FD model at "
@@ -222,21 +227,34 @@ def _verdict(study: SpilloverStudy) -> list[str]:
     sampled = [p for p in study.paper if p.variant == "sampled"]
     sampled_ok = [p for p in sampled if p.stable]
     Ns = ", ".join(str(p.intervals) for p in sorted(papers, key=lambda p: p.intervals))
+    spread = float(np.ptp([p.spectral_abscissa for p in papers])) if papers else float("nan")
+    decays = [_slowest_flexible_decay(p) for p in papers] or [float("nan")]
     out = ["## Verdict", ""]
     out.append(
         f"* **Holds, for the law as the paper models it.** With the distributed voltage entering through v_xx "
         f"in (11) and v_x(L) by (38), the linearised Case 3 closed loop on the FD truth is "
         f"{'stable for every N tried (' + Ns + ')' if paper_ok else 'NOT stable for every N tried'}; "
-        f"its spectral abscissa is the same to six digits for every N (the slowest motion is a rigid-body "
-        f"mode), and every flexible mode decays at the same rate however many modes the grid resolves. "
+        f"its spectral abscissa stays within {_fmt(spread)} 1/s of {_fmt(papers[0].spectral_abscissa, 6)} 1/s "
+        f"for every N (the slowest motion is a rigid-body mode), and the slowest flexible mode decays at "
+        f"{_fmt(min(decays), 4)} to {_fmt(max(decays), 4)} 1/s however many modes the grid resolves. "
         f"There is no truncation, hence nothing residual to spill into: the feedback damps every wavelength "
         f"alike (collocated, distributed sensing and actuation).")
+    strain = [d for d in fd_lqr if d.settings.get("strain")]
+    plain = [d for d in fd_lqr if not d.settings.get("strain")]
+    worst_plain = max(plain, key=lambda d: d.spectral_abscissa_truth) if plain else None
+    if worst_plain is not None:
+        eig = worst_plain.eigenvalues_truth
+        freq = abs(eig[np.argmax(eig.real)].imag)
     out.append(
         f"* **Truncation designs do spill over.** {len(unstable_lqr)} of {len(fd_lqr)} observer-based LQR "
         f"designs that are stable on their n-mode model are unstable on the FD truth. With strain gauges "
-        f"(which see high modes through w_xx ~ beta^2) the instability is violent; with theta, r, w_L only, "
-        f"residual modes near the tip's dynamics are pushed slightly into the right half-plane (observation "
-        f"spillover through w_L combined with control spillover through u_L). The collocated modal PD, "
+        f"(which see high modes through w_xx ~ beta^2) the truth's spectral abscissa reaches "
+        f"{_fmt(min(d.spectral_abscissa_truth for d in strain))} to {_fmt(max(d.spectral_abscissa_truth for d in strain))} 1/s"
+        + _strain_runs(study) + "; with theta, r, w_L only it is "
+        f"{_fmt(min(d.spectral_abscissa_truth for d in plain))} to {_fmt(max(d.spectral_abscissa_truth for d in plain))} 1/s"
+        + (f", the worst mode at {freq:.3g} rad/s, far above the design band" if worst_plain is not None else "")
+        + " (observation spillover through w_L and control spillover through u_L together; first-order "
+        "perturbation theory predicts the same shift, see tests/test_spillover.py). The collocated modal PD, "
         f"whose sensors and actuators share their weights, {'stays stable on every truth' if pd_ok else 'does not stay stable'}: "
         f"it has nonzero spillover measures, but collocation makes it passive, so spillover costs damping, "
         f"not stability.")
@@ -246,15 +264,50 @@ def _verdict(study: SpilloverStudy) -> list[str]:
         f"{len(patches_ok)} of {len([p for p in patches if p.patches])} patch layouts are stable, and the "
         f"law (26) applied as a physical distributed voltage is "
         f"{'stable' if any(p.stable for p in patches if p.patches is None) else 'unstable'}: the double "
-        f"integrals of (26) make v(L) and v_x(L) nonzero, and the piezo's boundary terms then feed the tip "
-        f"velocity back with the wrong sign (model.md 8.3). With w_t by backward differences of samples and "
+        f"integrals of (26) make v(L) and v_x(L) nonzero, which the paper's (11), (13) and (38) leave out "
+        f"(model.md 8.3). With w_t by backward differences of samples and "
         f"the voltage held, {len(sampled_ok)} of {len(sampled)} sample rates tried "
         f"({', '.join(f'{p.sample_rate:g} Hz' for p in sampled)}) give a stable loop on the N = "
-        f"{study.settings['intervals']} truth: the curvature feedback c2 w_xx (which cancels the piezo "
-        f"softening) acts on every mode, so once it is delayed by a hold the high modes, far above the "
-        f"Nyquist rate, are destabilised. This is spillover by another route: a PDE-based law needs the "
-        f"whole field, and any realisable sensing and actuation truncates it.")
+        f"{study.settings['intervals']} truth. " + _diagnosis(study)
+        + " This is spillover by another route: a PDE-based law needs the whole field, and any realisable "
+        "sensing and actuation truncates it.")
     return out
+
+
+def _slowest_flexible_decay(p) -> float:
+    """-max Re over the flexible modes (|Im| > 100 rad/s, well above the rigid-body dynamics) [1/s]."""
+    flex = p.eigenvalues[np.abs(p.eigenvalues.imag) > 100.0]
+    return float(-np.max(flex.real)) if flex.size else float("nan")
+
+
+def _strain_runs(study: SpilloverStudy) -> str:
+    runs = [r for r in study.residual_energy if r.name.endswith("strain")]
+    if not runs:
+        return ""
+    diverged = [r for r in runs if r.status == "diverged"]
+    if not diverged:
+        return f", though its {len(runs)} nonlinear runs complete"
+    last = max(r.stop_time for r in diverged)
+    return f", and {len(diverged)} of its {len(runs)} nonlinear runs diverge, all by t = {last:.2g} s"
+
+
+def _diagnosis(study: SpilloverStudy) -> str:
+    """Which terms of (26) the diagnostics show to be the destabilising ones."""
+    def stable(variant, label):
+        found = [p for p in study.diagnostics if p.variant == variant and p.name.endswith(", " + label)]
+        return found[0].stable if found else None
+
+    parts = []
+    if stable("patches", "kd4 = 0") and stable("patches", "kp4 = 0") is False:
+        parts.append("the weak-form instability goes with kd4 (the double integral of w_t, whose boundary "
+                     "terms at x = L feed the tip velocity back)")
+    if stable("sampled", "kp4 = kd4 = 0") is False:
+        parts.append("the sampled one remains with the curvature feedback c2 w_xx and (38) alone, which cancel "
+                     "the piezo softening on every mode; held over a period, that stiffness lags and "
+                     "destabilises the modes far above the Nyquist rate")
+    if not parts:
+        return "The diagnostics of section 3 do not single out one term of (26)."
+    return "The diagnostics of section 3 locate the failures: " + "; ".join(parts) + "."
 
 
 def _meaning(study: SpilloverStudy) -> list[str]:
