@@ -1,0 +1,171 @@
+"""``vfm eig``, ``vfm bode``, ``vfm convergence``: output against the frequency equation and
+python-control, files written whole or not at all, bad input exits 2 in one line."""
+
+import csv
+import json
+
+import control as ct
+import numpy as np
+import pytest
+
+from vfm_analysis import linear, paper, save
+from vfm_analysis.cli import main
+from vfm_analysis.physics import clamped_frequencies
+
+PAPER = paper()
+
+
+def run(capsys, *argv):
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def run_exit(capsys, *argv):
+    """Run and accept argparse's SystemExit as an exit code."""
+    try:
+        code = main(list(argv))
+    except SystemExit as exc:
+        code = exc.code
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_eig_json_gives_the_frequency_equation_for_the_clamped_modal_model(capsys):
+    code, out, err = run(capsys, "eig", "--case", "clamped", "--model", "modal", "--modes", "4", "--json")
+    assert code == 0 and err == ""
+    data = json.loads(out)
+    assert set(data) == {"case", "model", "intervals", "modes", "eigenvalues", "spectral_abscissa", "frequencies_rad_s"}
+    assert (data["case"], data["model"], data["intervals"], data["modes"]) == ("clamped", "modal", None, 4)
+    assert data["frequencies_rad_s"] == pytest.approx(clamped_frequencies(PAPER.plant, 4), rel=1e-11)
+    ev = np.array(data["eigenvalues"])
+    assert ev.shape == (8, 2)
+    assert np.all(np.diff(np.hypot(ev[:, 0], ev[:, 1])) >= -1e-9)  # sorted by modulus
+
+
+def test_eig_text_lists_every_eigenvalue_sorted_with_the_abscissa(capsys):
+    n = 12
+    code, out, _ = run(capsys, "eig", "--case", "proposed", "--intervals", str(n))
+    assert code == 0
+    rows = [line for line in out.splitlines() if not line.startswith("#")]
+    values = np.array([complex(line.replace(" ", "")) for line in rows])
+    assert values.size == 2 * (n + 2)
+    assert np.all(np.diff(np.abs(values)) >= -1e-9 * np.abs(values[1:]))
+    reference = np.linalg.eigvals(linear.state_space("proposed", "fd", PAPER, intervals=n).A)
+    abscissa = float(out.split("spectral abscissa:")[1].split()[0])
+    assert abscissa == pytest.approx(np.max(reference.real), rel=1e-8) and abscissa < 0
+
+
+def test_eig_reads_a_config(tmp_path, capsys):
+    # A heavier payload lowers the clamped frequencies exactly as the frequency equation says.
+    heavy = PAPER.replace(plant={"M": 0.08})
+    path = tmp_path / "heavy.toml"
+    save(heavy, path)
+    code, out, _ = run(capsys, "eig", "--case", "clamped", "--model", "modal", "--modes", "3",
+                       "--config", str(path), "--json")
+    assert code == 0
+    assert json.loads(out)["frequencies_rad_s"] == pytest.approx(clamped_frequencies(heavy.plant, 3), rel=1e-11)
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["eig", "--case", "plant", "--model", "fd", "--modes", "3"], "--modes applies to the modal model only"),
+    (["eig", "--case", "plant", "--model", "modal", "--intervals", "8"], "--intervals applies to the fd model only"),
+    (["eig", "--case", "plant", "--intervals", "2"], "intervals must be an integer of at least 4"),
+    (["eig", "--case", "plant", "--model", "modal", "--modes", "0"], "modes must be an integer from 1"),
+    (["eig", "--case", "plant", "--config", "/nonexistent/p.toml"], "does not exist"),
+])
+def test_eig_bad_input_is_one_line_and_exit_2(capsys, argv, message):
+    code, out, err = run_exit(capsys, *argv)
+    assert code == 2 and out == ""
+    assert err.count("\n") == 1 and err.startswith("vfm: error:") and message in err
+    assert "Traceback" not in err
+
+
+def test_eig_unknown_case_is_refused_by_the_parser(capsys):
+    code, _, err = run_exit(capsys, "eig", "--case", "open")
+    assert code == 2 and "invalid choice" in err and err.count("\n") == 1
+
+
+def _read_csv(path):
+    rows = [r for r in csv.reader(path.read_text().splitlines()) if r and not r[0].startswith("#")]
+    assert rows[0] == ["omega_rad_s", "magnitude", "phase_deg"]
+    return np.array(rows[1:], dtype=float)
+
+
+def test_bode_writes_the_overlay_and_one_csv_per_model(tmp_path, capsys):
+    out_dir = tmp_path / "bode"
+    code, out, err = run(capsys, "bode", "--case", "plant", "--input", "tau", "--output", "w_L",
+                         "--model", "fd,modal", "--intervals", "8", "--modes", "4", "--points", "40",
+                         "--omega-min", "0.5", "--omega-max", "500", "--out", str(out_dir))
+    assert code == 0, err
+    names = sorted(p.name for p in out_dir.iterdir())
+    assert names == ["bode_plant_tau_w_L.png", "bode_plant_tau_w_L_fd.csv", "bode_plant_tau_w_L_modal.csv"]
+    assert (out_dir / "bode_plant_tau_w_L.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    data = _read_csv(out_dir / "bode_plant_tau_w_L_fd.csv")
+    assert data.shape == (40, 3)
+    assert data[0, 0] == pytest.approx(0.5) and data[-1, 0] == pytest.approx(500.0)
+    sys = linear.state_space("plant", "fd", PAPER, intervals=8)
+    ref = ct.frequency_response(sys[sys.find_output("w_L"), sys.find_input("tau")], data[:, 0])
+    assert data[:, 1] == pytest.approx(np.abs(ref.complex.ravel()), rel=1e-8)
+    wrapped = np.angle(np.exp(1j * np.radians(data[:, 2])))
+    assert np.allclose(np.exp(1j * wrapped), np.exp(1j * np.angle(ref.complex.ravel())), atol=1e-6)
+
+
+def test_bode_of_one_model(tmp_path, capsys):
+    code, _, _ = run(capsys, "bode", "--case", "proposed", "--input", "u_m", "--output", "r", "--model", "modal",
+                     "--modes", "3", "--points", "10", "--out", str(tmp_path))
+    assert code == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bode_proposed_u_m_r.png", "bode_proposed_u_m_r_modal.csv"]
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--input", "torque", "--output", "theta"], "unknown input 'torque'"),
+    (["--input", "tau", "--output", "phi"], "unknown output 'phi'"),
+    (["--input", "tau", "--output", "theta", "--model", "fd,fem"], "unknown model 'fem'"),
+    (["--input", "tau", "--output", "theta", "--model", "fd", "--modes", "3"], "--modes applies to the modal"),
+    (["--input", "tau", "--output", "theta", "--points", "1"], "points must be an integer of at least 2"),
+    (["--input", "tau", "--output", "theta", "--omega-min", "0"], "0 < low < high"),
+])
+def test_bode_bad_input_writes_nothing(tmp_path, capsys, extra, message):
+    out_dir = tmp_path / "never"
+    code, _, err = run_exit(capsys, "bode", "--case", "plant", "--intervals", "6", "--out", str(out_dir), *extra)
+    assert code == 2 and message in err and err.count("\n") == 1
+    assert not out_dir.exists()
+
+
+def test_convergence_writes_tables_plots_and_orders(tmp_path, capsys):
+    out_dir = tmp_path / "conv"
+    argv = ["convergence", "--cases", "clamped,proposed", "--fd-sizes", "10,20,40", "--modal-sizes", "2,4",
+            "--distance-modes", "1,3", "--count", "2", "--out", str(out_dir)]
+    code, out, err = run(capsys, *argv)
+    assert code == 0, err
+    names = {p.name for p in out_dir.iterdir()}
+    assert {"convergence.json", "distance.csv", "distance.png", "convergence_clamped.png",
+            "convergence_proposed.png", "eigen_clamped_fd.csv", "eigen_proposed_modal.csv"} <= names
+    summary = json.loads((out_dir / "convergence.json").read_text())
+    orders = summary["eigen"]["clamped/fd"]["orders"]
+    assert all(1.9 < o < 2.1 for o in orders)
+    assert summary["eigen"]["clamped/modal"]["orders"] == [None, None]  # exact to rounding
+    assert "clamped/fd: observed orders" in out
+    table = np.loadtxt(out_dir / "eigen_clamped_fd.csv", delimiter=",", skiprows=1)
+    assert table[:, 0].tolist() == [10, 20, 40]
+    assert table[-1, 2] == pytest.approx(clamped_frequencies(PAPER.plant, 1)[0], rel=1e-3)
+    # An existing directory is kept unless --force.
+    code, _, err = run_exit(capsys, *argv)
+    assert code == 2 and "already exists" in err
+    code, _, _ = run(capsys, *argv, "--force")
+    assert code == 0
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--fd-sizes", "20,10"], "--fd-sizes must list at least two increasing integers"),
+    (["--fd-sizes", "2,4"], "--fd-sizes must start at 4"),
+    (["--modal-sizes", "a,b"], "--modal-sizes must be comma-separated integers"),
+    (["--cases", "clamped,open"], "unknown case 'open'"),
+    (["--count", "0"], "--count must be positive"),
+])
+def test_convergence_bad_input_writes_nothing(tmp_path, capsys, extra, message):
+    out_dir = tmp_path / "never"
+    code, _, err = run_exit(capsys, "convergence", "--out", str(out_dir), *extra)
+    assert code == 2 and message in err and err.count("\n") == 1
+    assert not out_dir.exists()

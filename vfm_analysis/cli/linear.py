@@ -1,0 +1,237 @@
+"""``vfm eig``, ``vfm bode`` and ``vfm convergence``: the linear models on the command line.
+
+Argument parsing, printing and file writing only; the numbers come from
+:mod:`vfm_analysis.analysis`, the figures from :mod:`vfm_analysis.plotting`.
+Bad input exits with 2 and one line on stderr, before anything is written;
+files are written through temporary siblings, so none is ever half-written.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+__all__ = ["register", "parse_int_list", "parse_models"]
+
+CASE_CHOICES = ("clamped", "plant", "pid", "proposed")
+
+
+def register(subparsers) -> None:
+    """Add ``eig``, ``bode`` and ``convergence`` to the ``vfm`` parser."""
+    p = subparsers.add_parser(
+        "eig", help="eigenvalues of a linear model (FD Jacobian or truncated modal)",
+        description="Eigenvalues of the linear model of one configuration about (theta_d, r_d, w = 0), "
+                    "sorted by modulus then imaginary part, with the spectral abscissa and, for "
+                    "'clamped', the natural frequencies next to the frequency equation's.",
+    )
+    p.add_argument("--case", required=True, choices=CASE_CHOICES,
+                   help="clamped (link alone), plant (open, gravity fed forward), pid (Case 2), proposed (Case 3)")
+    p.add_argument("--model", default="fd", choices=("fd", "modal"), help="model family (default fd)")
+    p.add_argument("--intervals", type=int, metavar="N", help="FD intervals (default: [numerics] of the config, 10)")
+    p.add_argument("--modes", type=int, metavar="n", help="modal model: number of modes (default 10)")
+    p.add_argument("--config", type=Path, metavar="FILE", help="parameter file (TOML; see `vfm params`)")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
+    p.set_defaults(func=run_eig)
+
+    p = subparsers.add_parser(
+        "bode", help="Bode overlay of FD and modal frequency responses (PNG + CSV)",
+        description="Frequency response from one input to one output for each model family asked, "
+                    "overlaid in one Bode figure (PNG), and one CSV per model (omega in rad/s, "
+                    "magnitude, phase in degrees). Files are named bode_<case>_<input>_<output>[_<model>].",
+    )
+    p.add_argument("--case", required=True, choices=CASE_CHOICES, help="configuration")
+    p.add_argument("--input", required=True, metavar="NAME", help="input signal, e.g. tau, u_m, u_L, theta_d")
+    p.add_argument("--output", required=True, metavar="NAME", help="output signal: theta, r or w_L")
+    p.add_argument("--model", default="fd,modal", metavar="LIST", help="fd, modal or fd,modal (default)")
+    p.add_argument("--intervals", type=int, metavar="N", help="FD intervals (default: [numerics], 10)")
+    p.add_argument("--modes", type=int, metavar="n", help="modal modes (default 10)")
+    p.add_argument("--omega-min", type=float, default=0.1, metavar="W", help="lowest frequency [rad/s] (0.1)")
+    p.add_argument("--omega-max", type=float, default=1e4, metavar="W", help="highest frequency [rad/s] (1e4)")
+    p.add_argument("--points", type=int, default=1000, metavar="K", help="log-spaced frequencies (1000)")
+    p.add_argument("--config", type=Path, metavar="FILE", help="parameter file (TOML)")
+    p.add_argument("--out", required=True, type=Path, metavar="DIR", help="directory for the PNG and CSV files")
+    p.set_defaults(func=run_bode)
+
+    p = subparsers.add_parser(
+        "convergence", help="eigenvalue convergence in N and n, modal-vs-FD response distance",
+        description="For every configuration: the slowest eigenvalues against N (FD) and n (modal) with "
+                    "the observed order of convergence, and the distance between the modal and FD "
+                    "frequency responses as n grows. Writes CSV tables, PNG plots and convergence.json "
+                    "into a new directory DIR (atomically).",
+    )
+    p.add_argument("--fd-sizes", default="10,20,40,80,160,320", metavar="LIST", help="N levels")
+    p.add_argument("--modal-sizes", default="2,4,8,16,32,64", metavar="LIST", help="n levels")
+    p.add_argument("--distance-modes", default="1,2,3,4,6,8,12,16,24,32", metavar="LIST",
+                   help="n of the response distances (FD reference: the largest N)")
+    p.add_argument("--cases", default=",".join(CASE_CHOICES), metavar="LIST",
+                   help="configurations to study (default: all four)")
+    p.add_argument("--count", type=int, default=4, metavar="K", help="eigenvalues followed per configuration (4)")
+    p.add_argument("--config", type=Path, metavar="FILE", help="parameter file (TOML)")
+    p.add_argument("--out", required=True, type=Path, metavar="DIR", help="directory to create")
+    p.add_argument("--force", action="store_true", help="replace an existing DIR written by this command")
+    p.set_defaults(func=run_convergence)
+
+
+def _params(args):
+    from ..params import load, paper
+
+    return paper() if args.config is None else load(args.config)
+
+
+def parse_int_list(text: str, option: str) -> tuple[int, ...]:
+    """``"10,20,40"`` -> (10, 20, 40); a ValueError names the option.
+
+    Examples
+    --------
+    >>> parse_int_list("10, 20,40", "--fd-sizes")
+    (10, 20, 40)
+    """
+    try:
+        values = tuple(int(v) for v in text.split(","))
+    except ValueError:
+        raise ValueError(f"{option} must be comma-separated integers, got {text!r}") from None
+    if len(values) < 2 or any(b <= a for a, b in zip(values, values[1:])):
+        raise ValueError(f"{option} must list at least two increasing integers, got {text!r}")
+    return values
+
+
+def parse_models(text: str) -> tuple[str, ...]:
+    """``"fd,modal"`` -> ("fd", "modal"), refusing unknown or repeated names.
+
+    Examples
+    --------
+    >>> parse_models("modal")
+    ('modal',)
+    """
+    models = tuple(m.strip() for m in text.split(","))
+    for m in models:
+        if m not in ("fd", "modal"):
+            raise ValueError(f"--model {text!r}: unknown model {m!r}; allowed: fd, modal, fd,modal")
+    if len(set(models)) != len(models):
+        raise ValueError(f"--model {text!r} repeats a model")
+    return models
+
+
+def _check_sizes(args, models) -> None:
+    if args.intervals is not None and "fd" not in models:
+        raise ValueError(f"--intervals applies to the fd model only (got --model {','.join(models)})")
+    if args.modes is not None and "modal" not in models:
+        raise ValueError(f"--modes applies to the modal model only (got --model {','.join(models)})")
+
+
+def run_eig(args) -> int:
+    """Print the eigenvalues of one model."""
+    from ..analysis import eigen_summary
+
+    _check_sizes(args, (args.model,))
+    params = _params(args)
+    s = eigen_summary(args.case, args.model, params, intervals=args.intervals, modes=args.modes)
+    if args.json:
+        print(json.dumps(s.to_dict()))
+        return 0
+    size = f"N = {s.intervals}" if s.model == "fd" else f"n = {s.modes}"
+    print(f"# {s.case}, {s.model} model, {size}: {s.eigenvalues.size} eigenvalues [1/s], "
+          f"sorted by modulus then imaginary part")
+    for z in s.eigenvalues:
+        print(f"{z.real: .10e} {z.imag:+.10e}j")
+    print(f"# spectral abscissa: {s.spectral_abscissa:.10e} 1/s")
+    if s.frequencies is not None:
+        print("# natural frequencies [rad/s]: model, frequency equation, relative difference")
+        for k, (w, ref) in enumerate(zip(s.frequencies, s.exact_frequencies), start=1):
+            print(f"# omega_{k}: {w:.10g} {ref:.10g} {w / ref - 1:+.3e}")
+    return 0
+
+
+def _write_atomic(path: Path, write) -> None:
+    """Call ``write(tmp_path)`` and move the file into place."""
+    fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix, dir=path.parent)
+    os.close(fd)
+    try:
+        write(Path(name))
+        os.replace(name, path)
+    except BaseException:
+        Path(name).unlink(missing_ok=True)
+        raise
+
+
+def _prepare_dir(out: Path) -> None:
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {out} exists and is not a directory")
+
+
+def _safe(name: str) -> str:
+    return name.replace("[", "").replace("]", "")
+
+
+def run_bode(args) -> int:
+    """Compute the responses, then write the PNG and the CSV files."""
+    from ..analysis import bode_data, default_omega
+
+    models = parse_models(args.model)
+    _check_sizes(args, models)
+    _prepare_dir(args.out)
+    params = _params(args)
+    omega = default_omega(args.points, args.omega_min, args.omega_max)
+    responses = bode_data(args.case, models, input=args.input, output=args.output, params=params,
+                          intervals=args.intervals, modes=args.modes, omega=omega)
+    import matplotlib.pyplot as plt
+
+    from ..plotting import bode
+
+    drawn = bode(responses)
+    fig = drawn["axes"][0].figure
+    args.out.mkdir(parents=True, exist_ok=True)
+    stem = f"bode_{args.case}_{_safe(args.input)}_{_safe(args.output)}"
+    written = []
+    try:
+        png = args.out / f"{stem}.png"
+        _write_atomic(png, lambda p: fig.savefig(p, dpi=120, bbox_inches="tight", format="png"))
+        written.append(png)
+        for data in responses:
+            csv = args.out / f"{stem}_{data.model}.csv"
+            _write_atomic(csv, lambda p, d=data: p.write_text(d.csv_text(), encoding="utf-8"))
+            written.append(csv)
+    finally:
+        plt.close(fig)
+    for path in written:
+        print(path)
+    return 0
+
+
+def run_convergence(args) -> int:
+    """Run the convergence study and write its tables and plots into a new directory."""
+    from .. import io
+    from ..analysis import convergence_study
+
+    fd_sizes = parse_int_list(args.fd_sizes, "--fd-sizes")
+    modal_sizes = parse_int_list(args.modal_sizes, "--modal-sizes")
+    distance_modes = parse_int_list(args.distance_modes, "--distance-modes")
+    if fd_sizes[0] < 4:
+        raise ValueError(f"--fd-sizes must start at 4 or more, got {args.fd_sizes!r}")
+    if modal_sizes[0] < 1 or distance_modes[0] < 1:
+        raise ValueError("--modal-sizes and --distance-modes must be positive")
+    if args.count < 1:
+        raise ValueError(f"--count must be positive, got {args.count}")
+    cases = tuple(c.strip() for c in args.cases.split(","))
+    for case in cases:
+        if case not in CASE_CHOICES:
+            raise ValueError(f"--cases: unknown case {case!r}; allowed: {', '.join(CASE_CHOICES)}")
+    if len(set(cases)) != len(cases):
+        raise ValueError(f"--cases {args.cases!r} repeats a case")
+    params = _params(args)
+    io.check_destination(args.out, force=args.force, marker="convergence.json")
+    study = convergence_study(params, fd_sizes=fd_sizes, modal_sizes=modal_sizes, count=args.count,
+                              distance_modes=distance_modes, cases=cases,
+                              progress=lambda text: print(f"vfm convergence: {text}", file=sys.stderr))
+    from ..reporting.linear import write_convergence_files
+
+    with io.atomic_directory(args.out, force=args.force, marker="convergence.json") as tmp:
+        summary = write_convergence_files(study, tmp)
+    for key, entry in summary["eigen"].items():
+        orders = ", ".join("nan" if o is None else f"{o:.2f}" for o in entry["orders"])
+        print(f"{key}: observed orders {orders}")
+    print(args.out)
+    return 0
