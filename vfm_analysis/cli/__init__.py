@@ -47,6 +47,9 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``vfm`` console script; returns the exit code."""
     argv = sys.argv[1:] if argv is None else argv
+    import matplotlib
+
+    matplotlib.use("Agg")  # the command line only writes files; never open a window
     parser = build_parser()
     args = parser.parse_args(argv)
     if getattr(args, "func", None) is None:

@@ -7,6 +7,7 @@ others still run; the exit code is then 1.
 
 from __future__ import annotations
 
+import inspect
 import sys
 from pathlib import Path
 
@@ -27,6 +28,8 @@ def register(subparsers) -> None:
                    help="reports directory (default: reports)")
     p.add_argument("--only", nargs="+", metavar="NAME", help="run only these writers (e.g. paper)")
     p.add_argument("--no-progress", action="store_true", help="no progress messages on stderr")
+    p.add_argument("--full", action="store_true",
+                   help="rerun the long studies (the robustness sweep) instead of reusing their stored tables")
     p.set_defaults(func=run_report)
 
 
@@ -44,7 +47,8 @@ def run_report(args) -> int:
     failed = []
     for name, write in found:
         try:
-            path = write(args.out, progress=not args.no_progress)
+            options = {"full": True} if args.full and "full" in inspect.signature(write).parameters else {}
+            path = write(args.out, progress=not args.no_progress, **options)
         except Exception as exc:  # one broken report must not stop the others
             if getattr(args, "debug", False):
                 raise
