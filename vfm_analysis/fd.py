@@ -49,6 +49,7 @@ __all__ = [
     "mass_matrix",
     "curvature",
     "curvatures",
+    "curvature_matrix",
     "apply_stiffness",
     "tip_shear",
     "accelerations",
@@ -234,10 +235,13 @@ def accelerations(s, c, theta_t, w, w_t, tau, u_m, f_w, masses, nodes, I_h, m_to
 # ------------------------------------------------------------------ dense forms
 
 
-def stiffness_matrix(grid: Grid) -> np.ndarray:
-    """Khat (N x N, symmetric positive definite) [1/m^3 * m]: EI Khat w are the elastic nodal forces."""
-    n = grid.intervals
-    dx = grid.dx
+def curvature_matrix(intervals: int, dx: float) -> np.ndarray:
+    """D, (N+1) x N [1/m^2]: the nodal curvatures kappa_0..kappa_N = D w of w_1..w_N.
+
+    Row 0 is the clamp (mirror ghost w_-1 = w_1: kappa_0 = 2 w_1 / dx^2), row N
+    the free end (kappa_N = 0).
+    """
+    n = intervals
     # Rows index kappa_i; column j is w_{j+1}: kappa_i uses w_{i-1}, w_i, w_{i+1}.
     D = np.zeros((n + 1, n))
     D[0, 0] = 2.0
@@ -246,7 +250,14 @@ def stiffness_matrix(grid: Grid) -> np.ndarray:
             node = i + offset  # grid index of w
             if 1 <= node <= n:
                 D[i, node - 1] = coef
-    D /= dx * dx
+    return D / (dx * dx)
+
+
+def stiffness_matrix(grid: Grid) -> np.ndarray:
+    """Khat (N x N, symmetric positive definite) [1/m^3 * m]: EI Khat w are the elastic nodal forces."""
+    n = grid.intervals
+    dx = grid.dx
+    D = curvature_matrix(n, dx)
     nuc = np.full(n + 1, dx)
     nuc[0] = nuc[-1] = dx / 2
     return D.T @ (nuc[:, None] * D)
@@ -308,14 +319,7 @@ def curvatures(w: np.ndarray, dx: float) -> np.ndarray:
     array([[2., 2., 2., 2., 0.]])
     """
     w = np.asarray(w, dtype=float)
-    n = w.shape[-1]
-    # g = (w_{-1} = w_1, w_0 = 0, w_1, ..., w_N): kappa_i = (g_{i+2} - 2 g_{i+1} + g_i) / dx^2.
-    g = np.zeros(w.shape[:-1] + (n + 2,))
-    g[..., 0] = w[..., 0]
-    g[..., 2:] = w
-    out = np.zeros(w.shape[:-1] + (n + 1,))
-    out[..., :n] = (g[..., 2:] - 2.0 * g[..., 1:-1] + g[..., :-2]) / (dx * dx)
-    return out
+    return w @ curvature_matrix(w.shape[-1], dx).T  # one matrix product for all samples
 
 
 def static_tip_shape(x: np.ndarray, length: float) -> np.ndarray:

@@ -298,6 +298,11 @@ def _march(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
     scale = dx * inv
     half = 0.5 * dt
     sixth = dt / 6.0
+    pf = laws.K_PERF
+    inf1, inf2, inf3 = k[pf + 1], k[pf + 4], k[pf + 7]
+    decay1 = np.exp(-k[pf + 2] * half)
+    decay2 = np.exp(-k[pf + 5] * half)
+    decay3 = np.exp(-k[pf + 8] * half)
     mass_free = 0.0
     for j in range(n):
         mass_free += masses[j]
@@ -309,7 +314,10 @@ def _march(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
     # stored by the last step (or, with ``evaluate``, is all there is to do).
     last = 0 if evaluate else n_steps
     for step in range(last + 1):
-        h1, h2, h3 = _bounds(t + half, k)
+        # lambda at t + dt/2 from lambda(t): the decaying part times exp(-l dt/2), one exp fewer per bound.
+        h1 = (lam1 - inf1) * decay1 + inf1
+        h2 = (lam2 - inf2) * decay2 + inf2
+        h3 = (lam3 - inf3) * decay3 + inf3
         t_next = (step0 + step + 1) * dt
         n1, n2, n3 = _bounds(t_next, k)
         for stage in range(4):
@@ -521,8 +529,9 @@ def _integrate(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, mas
     Returns (status, steps_taken, next_sample_index, breach_index).
 
     The bounds lambda_i are evaluated once per distinct stage time (t, t +
-    dt/2, t + dt), and the inputs of a sample are those of the next step's
-    first stage, which evaluates the law at exactly the stored state and time.
+    dt/2, t + dt; the half step from lambda(t) by its decay factor), and the
+    inputs of a sample are those of the next step's first stage, which
+    evaluates the law at exactly the stored state and time.
     """
     return _march(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
                   states, inputs, sample_index, crossed, False, np.zeros(0), np.zeros(3))
