@@ -16,8 +16,9 @@ __all__ = ["double_integral", "curvature", "voltage", "total_energy", "lyapunov"
 
 def double_integral(f: np.ndarray, x: np.ndarray) -> np.ndarray:
     """int_0^x int_0^chi f dsigma dchi by the trapezoidal rule, along the last axis."""
-    once = cumulative_trapezoid(f, x, axis=-1, initial=0.0)
-    return cumulative_trapezoid(once, x, axis=-1, initial=0.0)
+    # The rule is linear: apply it twice to the identity once, then one matrix product for all samples.
+    once = cumulative_trapezoid(np.eye(np.size(x)), x, axis=0, initial=0.0)
+    return np.asarray(f) @ (once @ once).T
 
 
 def curvature(grid: fd.Grid, w_nodes: np.ndarray) -> np.ndarray:
