@@ -1,0 +1,473 @@
+"""Benchmarks of the simulator and the linear tools; also ``vfm bench``.
+
+Runs every row of the performance issue, prints a table (measured figure,
+target, ratio to the baseline where there is one) and writes
+``benchmarks/results.json``; ``--report`` also regenerates
+``reports/performance.md`` with the scaling study. Not part of the test suite.
+
+Every measurement runs in a fresh child process limited to one thread
+(``OPENBLAS_NUM_THREADS`` = ``OMP_NUM_THREADS`` = ``MKL_NUM_THREADS`` =
+``NUMBA_NUM_THREADS`` = 1: one core of the machine), so that peak memory is
+the child's own and a row cannot warm another's caches. Times are wall-clock
+medians after a warm-up run (the first-call costs are measured separately);
+CPU times are given next to them, since other work on the machine slows
+wall time but hardly CPU time. The load average before and after is recorded.
+
+Usage::
+
+    python benchmarks/run.py [--report] [--quick] [--results FILE] [--reports-dir DIR]
+    vfm bench [--report] [--quick] ...
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from datetime import datetime, timezone
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+RESULTS = HERE / "results.json"
+
+PAPER_GRID = 10
+PAPER_DT = 2e-4
+T_END = 4.0
+FINE_GRID = 100
+MEMORY_GRID = 200
+SCALING_GRIDS = (10, 20, 40, 70, 100, 140, 200)
+EIG_COMMAND = ("eig", "--case", "proposed", "--model", "fd", "--intervals", "200")
+BODE_STATES = 400
+BODE_POINTS = 1000
+
+#: Row keys, titles and targets (value, unit, "max" or "min").
+ROWS = {
+    "paper_grid": ("Case 3, paper grid (N = 10, dt = 2e-4 s, 4 s), simulate() end to end", 0.030, "s", "max"),
+    "fine_grid": ("Case 3, N = 100, 4 s, stable dt", 3.0, "s", "max"),
+    "baseline": ("the same 4 s at N = 10 against the baseline (Radau, rtol 1e-8)", 50.0, "x", "min"),
+    "memory": ("peak memory, Case 3 at N = 200, 4 s, default sampling", 300.0, "MB", "max"),
+    "eig": ("`vfm eig --case proposed --model fd --intervals 200`", 2.0, "s", "max"),
+    "bode": ("Bode of a 400-state model at 1000 frequencies", 2.0, "s", "max"),
+}
+
+_ONE_THREAD = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
+               "NUMBA_NUM_THREADS": "1"}
+
+
+# ------------------------------------------------------------------ children
+
+
+def _maxrss_mb() -> float:
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # kB on Linux
+
+
+def _child_simulate(spec: dict) -> dict:
+    """Time simulate() end to end: first call, then ``repeats`` runs."""
+    start = time.perf_counter()
+    from vfm_analysis import paper, simulate
+
+    import_s = time.perf_counter() - start
+    p = paper()
+    kwargs = dict(intervals=spec["intervals"], dt=spec.get("dt"), t_end=spec["t_end"], progress=False)
+    first = None
+    if spec.get("warmup", True):
+        # A short run loads the compiled code: what remains is the runtime's own memory.
+        simulate(spec["case"], p, **{**kwargs, "t_end": 50 * (spec.get("dt") or 1e-6)})
+    else:
+        t0 = time.perf_counter()
+        simulate(spec["case"], p, **kwargs)
+        first = time.perf_counter() - t0
+    rss_start = _maxrss_mb()
+    walls, cpus, kernels = [], [], []
+    res = None
+    for _ in range(spec["repeats"]):
+        del res  # one result alive at a time, as for a user's single run
+        t0, c0 = time.perf_counter(), time.process_time()
+        res = simulate(spec["case"], p, **kwargs)
+        walls.append(time.perf_counter() - t0)
+        cpus.append(time.process_time() - c0)
+        kernels.append(res.wall_s)
+    if spec.get("save"):
+        np.savez(spec["save"], t=res.t, theta=res.theta, r=res.r, w_L=res.w_L)
+    return {
+        "import_s": import_s, "first_call_s": first, "walls_s": walls, "cpus_s": cpus,
+        "kernel_walls_s": kernels, "steps": res.steps, "dt": res.dt, "status": res.status,
+        "samples": int(res.t.size), "maxrss_before_run_mb": rss_start, "maxrss_mb": _maxrss_mb(),
+    }
+
+
+def _child_baseline(spec: dict) -> dict:
+    sys.path.insert(0, str(HERE))
+    import baseline
+
+    from vfm_analysis import paper
+
+    c0 = time.process_time()
+    res = baseline.run("proposed", paper(), intervals=spec["intervals"], t_end=spec["t_end"])
+    cpu = time.process_time() - c0
+    np.savez(spec["save"], t=res.t, theta=res.theta, r=res.r, w_L=res.w_L)
+    return {"wall_s": res.wall_s, "cpu_s": cpu, "status": res.status, "nfev": res.nfev, "njev": res.njev}
+
+
+def _child_bode(spec: dict) -> dict:
+    from vfm_analysis import analysis, paper
+
+    intervals = BODE_STATES // 2 - 2  # states (theta, r, w_1..w_N) and their rates
+    omega = analysis.default_omega(BODE_POINTS)
+    analysis.bode_data("proposed", ("fd",), input="tau", output="theta", params=paper(), intervals=10,
+                       omega=omega[:5])  # warm-up: imports, caches
+    walls, cpus = [], []
+    for _ in range(spec["repeats"]):
+        t0, c0 = time.perf_counter(), time.process_time()
+        (data,) = analysis.bode_data("proposed", ("fd",), input="tau", output="theta", params=paper(),
+                                     intervals=intervals, omega=omega)
+        walls.append(time.perf_counter() - t0)
+        cpus.append(time.process_time() - c0)
+    states = 2 * data.size if hasattr(data, "size") else None
+    return {"walls_s": walls, "cpus_s": cpus, "states": states, "intervals": intervals,
+            "points": int(np.size(omega)), "api": "analysis.bode_data('proposed', ('fd',), input='tau', "
+                                                   "output='theta', intervals=198, omega=default_omega(1000))"}
+
+
+_CHILDREN = {"simulate": _child_simulate, "baseline": _child_baseline, "bode": _child_bode}
+
+
+def _run_child(task: str, spec: dict, *, env: dict | None = None, timeout: float = 1800) -> dict:
+    """Run one measurement in a fresh one-thread interpreter; returns its JSON answer."""
+    full_env = dict(os.environ)
+    full_env.update(_ONE_THREAD)
+    full_env.update(env or {})
+    proc = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--child", task, json.dumps(spec)],
+                          capture_output=True, text=True, env=full_env, timeout=timeout)
+    if proc.returncode != 0:
+        tail = (proc.stderr.strip().splitlines() or ["no output"])[-1]
+        raise RuntimeError(f"benchmark child {task} failed: {tail}")
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+# ------------------------------------------------------------------ rows
+
+
+def _stats(values) -> dict:
+    a = np.asarray(values, dtype=float)
+    return {"median": float(np.median(a)), "min": float(a.min()), "max": float(a.max()), "n": int(a.size)}
+
+
+def _row(key: str, measured: float | None, *, ratio: float | None = None, details: dict | None = None,
+         note: str = "") -> dict:
+    title, target, unit, sense = ROWS[key]
+    if measured is None:
+        ok = None
+    else:
+        ok = bool(measured <= target) if sense == "max" else bool(measured >= target)
+    return {"key": key, "title": title, "measured": measured, "unit": unit, "target": target,
+            "sense": sense, "ratio_to_baseline": ratio, "ok": ok, "note": note, "details": details or {}}
+
+
+def _log(progress: bool, text: str) -> None:
+    if progress:
+        print(text, file=sys.stderr, flush=True)
+
+
+def scaling_study(grids=SCALING_GRIDS, *, progress=True, quick=False) -> dict:
+    """Case 3 for 4 s on each grid (stable dt, default sampling): time and peak memory."""
+    runs = []
+    for n in grids:
+        repeats = 20 if n == PAPER_GRID else (3 if n <= FINE_GRID else 1)
+        if quick:
+            repeats = min(repeats, 3 if n == PAPER_GRID else 1)
+        _log(progress, f"  scaling: N = {n}, {repeats} run(s) of 4 s ...")
+        spec = {"case": "proposed", "intervals": n, "t_end": T_END, "repeats": repeats}
+        if n == PAPER_GRID:
+            spec["dt"] = PAPER_DT
+            spec["save"] = str(Path(tempfile.gettempdir()) / f"vfm_bench_fast_{os.getpid()}.npz")
+        out = _run_child("simulate", spec)
+        out.update(intervals=n, wall=_stats(out["walls_s"]), cpu=_stats(out["cpus_s"]),
+                   kernel=_stats(out["kernel_walls_s"]), save=spec.get("save"))
+        out["time_per_simulated_second_s"] = out["wall"]["median"] / T_END
+        out["time_per_step_us"] = out["kernel"]["median"] / out["steps"] * 1e6
+        runs.append(out)
+    sizes = np.array([r["intervals"] for r in runs], dtype=float)
+    per_second = np.array([r["time_per_simulated_second_s"] for r in runs])
+    per_step = np.array([r["time_per_step_us"] for r in runs])
+    memory = np.array([r["maxrss_mb"] for r in runs])
+    fine = sizes >= 40  # the asymptotic range: fixed costs no longer dominate
+
+    def slope(y, mask):
+        return float(np.polyfit(np.log(sizes[mask]), np.log(y[mask]), 1)[0]) if mask.sum() >= 2 else None
+
+    return {
+        "runs": runs,
+        "exponent_time_per_simulated_second": slope(per_second, fine),
+        "exponent_time_per_simulated_second_all": slope(per_second, np.ones_like(fine)),
+        "exponent_time_per_step": slope(per_step, fine),
+        "exponent_steps": slope(np.array([r["steps"] for r in runs], dtype=float), fine),
+        "exponent_memory_above_runtime": slope(memory - np.array([r["maxrss_before_run_mb"] for r in runs]), fine),
+        "fit_range": "N >= 40",
+    }
+
+
+def first_call_costs(*, progress=True) -> dict:
+    """Import and first-call (compilation or cache load) costs of the paper-grid run."""
+    _log(progress, "  first call: cold numba cache (compiles) ...")
+    with tempfile.TemporaryDirectory(prefix="vfm_numba_cold_") as cache:
+        cold = _run_child("simulate", {"case": "proposed", "intervals": PAPER_GRID, "dt": PAPER_DT,
+                                       "t_end": T_END, "repeats": 3, "warmup": False},
+                          env={"NUMBA_CACHE_DIR": cache})
+    _log(progress, "  first call: warm numba cache (loads) ...")
+    warm = _run_child("simulate", {"case": "proposed", "intervals": PAPER_GRID, "dt": PAPER_DT,
+                                   "t_end": T_END, "repeats": 3, "warmup": False})
+    steady = float(np.median(warm["walls_s"]))
+    return {
+        "import_s": warm["import_s"],
+        "cold_first_call_s": cold["first_call_s"],
+        "cold_compile_s": cold["first_call_s"] - float(np.median(cold["walls_s"])),
+        "warm_first_call_s": warm["first_call_s"],
+        "warm_cache_load_s": warm["first_call_s"] - steady,
+        "steady_s": steady,
+        "cache": "numba cache=True, in vfm_analysis/__pycache__ (NUMBA_CACHE_DIR moves it)",
+    }
+
+
+def _linear_available() -> str | None:
+    """None if vfm_analysis.linear and `vfm eig` are importable, else why not."""
+    try:
+        import importlib
+
+        importlib.import_module("vfm_analysis.linear")
+        importlib.import_module("vfm_analysis.analysis")
+        importlib.import_module("vfm_analysis.cli.linear")
+    except Exception as exc:  # an engineer's work in progress: say why, do not fail the suite
+        return f"{type(exc).__name__}: {exc}"
+    return None
+
+
+def eig_row(*, progress=True, repeats=3) -> dict:
+    why = _linear_available()
+    if why is not None:
+        return _row("eig", None, note=f"not available yet ({why})")
+    _log(progress, f"  vfm {' '.join(EIG_COMMAND)} x {repeats} ...")
+    env = dict(os.environ)
+    env.update(_ONE_THREAD)
+    walls, cpus = [], []
+    for _ in range(repeats + 1):  # the first run warms the disk cache and numba's
+        t0 = time.perf_counter()
+        before = os.times()
+        proc = subprocess.run([sys.executable, "-m", "vfm_analysis", *EIG_COMMAND], capture_output=True,
+                              text=True, env=env)
+        after = os.times()
+        walls.append(time.perf_counter() - t0)
+        cpus.append((after.children_user - before.children_user) + (after.children_system - before.children_system))
+        if proc.returncode != 0:
+            tail = (proc.stderr.strip().splitlines() or ["no output"])[-1]
+            return _row("eig", None, note=f"not available yet (vfm eig exited {proc.returncode}: {tail})")
+    lines = [ln for ln in proc.stdout.splitlines() if ln and not ln.startswith("#")]
+    wall = _stats(walls[1:])
+    return _row("eig", wall["median"], details={"wall": wall, "cpu": _stats(cpus[1:]), "eigenvalues": len(lines),
+                                                  "command": "vfm " + " ".join(EIG_COMMAND),
+                                                  "includes": "interpreter start-up and imports"})
+
+
+def bode_row(*, progress=True, repeats=3) -> dict:
+    why = _linear_available()
+    if why is not None:
+        return _row("bode", None, note=f"not available yet ({why})")
+    _log(progress, f"  Bode, {BODE_STATES} states, {BODE_POINTS} frequencies x {repeats} ...")
+    try:
+        out = _run_child("bode", {"repeats": repeats})
+    except RuntimeError as exc:
+        return _row("bode", None, note=f"not available yet ({exc})")
+    wall = _stats(out["walls_s"])
+    return _row("bode", wall["median"], details={"wall": wall, "cpu": _stats(out["cpus_s"]), **out})
+
+
+def run_all(*, progress: bool = True, quick: bool = False) -> dict:
+    """Every row, the first-call costs and the scaling study, as a JSON-ready dict."""
+    load_before = os.getloadavg()
+    started = time.perf_counter()
+    _log(progress, "vfm bench: scaling study (also the paper-grid, N = 100 and N = 200 rows)")
+    scaling = scaling_study(progress=progress, quick=quick)
+    by_n = {r["intervals"]: r for r in scaling["runs"]}
+    paper_run = by_n[PAPER_GRID]
+    fine_run = by_n[FINE_GRID]
+    memory_run = by_n[MEMORY_GRID]
+    first = first_call_costs(progress=progress)
+
+    _log(progress, "  baseline: Radau, rtol 1e-8, N = 10, 4 s (tens of seconds) ...")
+    save = str(Path(tempfile.gettempdir()) / f"vfm_bench_baseline_{os.getpid()}.npz")
+    base = _run_child("baseline", {"intervals": PAPER_GRID, "t_end": T_END, "save": save})
+    fast_arrays = np.load(paper_run["save"])
+    slow_arrays = np.load(save)
+    diffs = {name: float(np.max(np.abs(fast_arrays[name] - slow_arrays[name]))) for name in ("theta", "r", "w_L")}
+    scales = {name: float(np.max(np.abs(slow_arrays[name]))) for name in ("theta", "r", "w_L")}
+    for path in (paper_run["save"], save):
+        Path(path).unlink(missing_ok=True)
+    fast_s = paper_run["wall"]["median"]
+    ratio = base["wall_s"] / fast_s
+
+    rows = [
+        _row("paper_grid", fast_s, ratio=ratio,
+             details={"wall": paper_run["wall"], "cpu": paper_run["cpu"], "kernel": paper_run["kernel"],
+                      "steps": paper_run["steps"], "dt": paper_run["dt"], "samples": paper_run["samples"]}),
+        _row("fine_grid", fine_run["wall"]["median"],
+             details={"wall": fine_run["wall"], "cpu": fine_run["cpu"], "kernel": fine_run["kernel"],
+                      "steps": fine_run["steps"], "dt": fine_run["dt"]}),
+        _row("baseline", ratio,
+             details={"baseline_wall_s": base["wall_s"], "baseline_cpu_s": base["cpu_s"], "baseline_nfev": base["nfev"],
+                      "baseline_njev": base["njev"], "baseline_status": base["status"], "fast_wall_s": fast_s,
+                      "cpu_ratio": base["cpu_s"] / paper_run["cpu"]["median"],
+                      "max_abs_difference": diffs, "max_abs_value": scales}),
+        _row("memory", memory_run["maxrss_mb"],
+             details={"maxrss_mb": memory_run["maxrss_mb"],
+                      "maxrss_before_run_mb": memory_run["maxrss_before_run_mb"],
+                      "samples": memory_run["samples"], "steps": memory_run["steps"], "dt": memory_run["dt"],
+                      "wall": memory_run["wall"],
+                      "measure": "ru_maxrss of the whole child process (interpreter, numpy, scipy, numba and "
+                                 "its loaded code included), after a short warm-up run"}),
+        eig_row(progress=progress),
+        bode_row(progress=progress),
+    ]
+    return {
+        "generated": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "command": "vfm bench" + (" --quick" if quick else ""),
+        "environment": environment(load_before),
+        "rows": rows,
+        "first_call": first,
+        "scaling": scaling,
+        "total_wall_s": time.perf_counter() - started,
+    }
+
+
+def environment(load_before) -> dict:
+    import numba
+    import scipy
+
+    cpu = platform.processor()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {
+        "python": platform.python_version(), "numpy": np.__version__, "scipy": scipy.__version__,
+        "numba": numba.__version__, "cpu": cpu, "cores": os.cpu_count(), "platform": platform.platform(),
+        "threads_per_measurement": 1, "openblas_coretype": os.environ.get("OPENBLAS_CORETYPE"),
+        "load_average_before": list(load_before), "load_average_after": list(os.getloadavg()),
+    }
+
+
+# ------------------------------------------------------------------ output
+
+
+def _fmt(value: float | None, unit: str) -> str:
+    if value is None:
+        return "n/a"
+    if unit == "s":
+        return f"{value * 1e3:.1f} ms" if value < 1 else f"{value:.2f} s"
+    if unit == "x":
+        return f"{value:.0f}x"
+    return f"{value:.0f} {unit}"
+
+
+def table_rows(results: dict) -> list[tuple[str, str, str, str, str]]:
+    """(benchmark, measured, target, vs baseline, met) strings for each row."""
+    out = []
+    for row in results["rows"]:
+        sign = "<=" if row["sense"] == "max" else ">="
+        measured = _fmt(row["measured"], row["unit"])
+        if row["measured"] is None:
+            measured = row["note"] or "n/a"
+        elif "cpu" in row["details"]:
+            measured += f" (CPU {_fmt(row['details']['cpu']['median'], row['unit'])})"
+        if row["key"] == "baseline":
+            d = row["details"]["max_abs_difference"]
+            measured += (f"; max |d theta| = {d['theta']:.1e} rad, |d r| = {d['r']:.1e} m, "
+                         f"|d w_L| = {d['w_L']:.1e} m")
+        ratio = f"{row['ratio_to_baseline']:.0f}x faster" if row["ratio_to_baseline"] else ""
+        met = {True: "yes", False: "NO", None: "-"}[row["ok"]]
+        out.append((row["title"], measured, f"{sign} {_fmt(row['target'], row['unit'])}", ratio, met))
+    return out
+
+
+def format_table(results: dict) -> str:
+    header = ("benchmark", "measured (median)", "target", "vs baseline", "met")
+    rows = [header, *table_rows(results)]
+    widths = [max(len(r[i]) for r in rows) for i in range(len(header))]
+    lines = ["  ".join(cell.ljust(w) for cell, w in zip(r, widths)).rstrip() for r in rows]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    f = results["first_call"]
+    env = results["environment"]
+    lines.append("")
+    lines.append(f"first call: import {f['import_s']:.2f} s; compile (cold cache) {f['cold_compile_s']:.1f} s; "
+                 f"cache load (warm) {f['warm_cache_load_s']:.2f} s")
+    s = results["scaling"]
+    lines.append(f"scaling ({s['fit_range']}): time per simulated second ~ N^{s['exponent_time_per_simulated_second']:.2f}, "
+                 f"time per step ~ N^{s['exponent_time_per_step']:.2f}")
+    lines.append(f"load average before/after: {env['load_average_before'][0]:.2f} / "
+                 f"{env['load_average_after'][0]:.2f} on {env['cores']} cores")
+    return "\n".join(lines)
+
+
+def write_results(results: dict, path: Path = RESULTS) -> Path:
+    """Write the JSON atomically."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(json.dumps(results, indent=2) + "\n", encoding="utf-8")
+    os.replace(tmp, path)
+    return path
+
+
+def build_parser(parser: argparse.ArgumentParser | None = None) -> argparse.ArgumentParser:
+    parser = parser or argparse.ArgumentParser(prog="benchmarks/run.py", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--report", action="store_true",
+                        help="also regenerate reports/performance.md and its figures")
+    parser.add_argument("--quick", action="store_true",
+                        help="fewer repeats (a smoke run; the committed results use the full suite)")
+    parser.add_argument("--results", type=Path, default=RESULTS, metavar="FILE",
+                        help=f"where to write the JSON (default {RESULTS.relative_to(ROOT)})")
+    parser.add_argument("--reports-dir", type=Path, default=ROOT / "reports", metavar="DIR",
+                        help="reports directory for --report (default reports/)")
+    return parser
+
+
+def run(args) -> int:
+    """Run the suite as parsed by :func:`build_parser`; returns the exit code."""
+    if args.report and not Path(args.reports_dir).is_dir():
+        raise ValueError(f"--reports-dir {args.reports_dir} is not a directory")
+    if not Path(args.results).parent.is_dir():
+        raise ValueError(f"--results {args.results}: directory {Path(args.results).parent} does not exist")
+    results = run_all(progress=True, quick=args.quick)
+    print(format_table(results))
+    print(f"wrote {write_results(results, args.results)}")
+    if args.report:
+        import matplotlib
+
+        matplotlib.use("Agg")  # files only, never a window
+        from vfm_analysis.reporting import performance
+
+        print(f"wrote {performance.render_report(results, args.reports_dir)}")
+    return 0
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["--child"]:
+        print(json.dumps(_CHILDREN[argv[1]](json.loads(argv[2]))))
+        return 0
+    return run(build_parser().parse_args(argv))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

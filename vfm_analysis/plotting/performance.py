@@ -1,0 +1,91 @@
+"""Plots of the benchmark suite: cost and memory of a run against the grid size.
+
+Examples
+--------
+>>> import numpy as np
+>>> drawn = time_scaling([10, 20, 40], [0.004, 0.01, 0.06], exponent=2.6, reference_size=40)
+>>> sorted(drawn)
+['axes', 'fit', 'measured']
+"""
+
+from __future__ import annotations
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+__all__ = ["time_scaling", "memory_scaling"]
+
+
+def _axes(ax):
+    if ax is None:
+        _, ax = plt.subplots(figsize=(6.0, 4.0))
+    return ax
+
+
+def time_scaling(sizes, seconds, *, label="wall time per simulated second", exponent=None, reference_size=None,
+                 extra=None, ylabel="time per simulated second [s]", ax=None):
+    """Log-log plot of a cost against N, with a fitted power law N^p through one point.
+
+    Parameters
+    ----------
+    sizes : array_like
+        Grid sizes N (intervals).
+    seconds : array_like
+        Cost per simulated second [s] (or any positive cost).
+    label : str
+        Legend entry of ``seconds``.
+    exponent : float, optional
+        Fitted exponent p; drawn as a dashed line through the measured
+        point at ``reference_size`` (default: the largest N).
+    extra : dict of str -> array_like, optional
+        Further curves on the same axes (e.g. CPU time), by label.
+    ax : matplotlib Axes, optional
+
+    Returns
+    -------
+    dict
+        ``axes``, ``measured`` (line), ``fit`` (line or None) and one entry per ``extra`` label.
+    """
+    ax = _axes(ax)
+    sizes = np.asarray(sizes, dtype=float)
+    seconds = np.asarray(seconds, dtype=float)
+    (measured,) = ax.loglog(sizes, seconds, "o-", label=label)
+    drawn = {"axes": ax, "measured": measured, "fit": None}
+    for name, values in (extra or {}).items():
+        (drawn[name],) = ax.loglog(sizes, np.asarray(values, dtype=float), "s--", label=name, alpha=0.8)
+    if exponent is not None:
+        ref = sizes.max() if reference_size is None else float(reference_size)
+        y_ref = seconds[np.argmin(np.abs(sizes - ref))]
+        grid = np.geomspace(sizes.min(), sizes.max(), 50)
+        (drawn["fit"],) = ax.loglog(grid, y_ref * (grid / ref) ** exponent, ":", color="k",
+                                    label=f"fit ~ N^{exponent:.2f}")
+    ax.set_xlabel("intervals N")
+    ax.set_ylabel(ylabel)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    return drawn
+
+
+def memory_scaling(sizes, peak_mb, *, runtime_mb=None, limit_mb=None, ax=None):
+    """Peak resident memory of a run [MB] against N, with the runtime's own share and a limit.
+
+    Returns
+    -------
+    dict
+        ``axes``, ``peak`` (line), ``runtime`` (line or None), ``limit`` (line or None).
+    """
+    ax = _axes(ax)
+    sizes = np.asarray(sizes, dtype=float)
+    (peak,) = ax.plot(sizes, np.asarray(peak_mb, dtype=float), "o-", label="peak RSS of the run's process")
+    drawn = {"axes": ax, "peak": peak, "runtime": None, "limit": None}
+    if runtime_mb is not None:
+        (drawn["runtime"],) = ax.plot(sizes, np.asarray(runtime_mb, dtype=float), "s--",
+                                      label="RSS before the run (interpreter, libraries)")
+    if limit_mb is not None:
+        drawn["limit"] = ax.axhline(limit_mb, color="C3", ls=":", label=f"target {limit_mb:g} MB")
+    ax.set_xlabel("intervals N")
+    ax.set_ylabel("memory [MB]")
+    ax.set_ylim(bottom=0)
+    ax.grid(True, alpha=0.3)
+    ax.legend()
+    return drawn

@@ -1,0 +1,267 @@
+"""Report: speed and memory of the simulator, the targets of the performance issue.
+
+``write(reports_dir)`` runs the benchmark suite of ``benchmarks/run.py`` (the
+rows of the issue, the first-call costs and the scaling study in N), stores
+its numbers in ``benchmarks/results.json`` and writes ``performance.md`` and
+``figures/performance/*.png``. ``vfm bench --report`` does the same;
+:func:`render_report` writes the report from results already measured.
+
+The suite lives in the source checkout (``benchmarks/`` next to the package),
+not in the installed package: it needs the baseline of ``benchmarks/baseline.py``.
+
+Examples
+--------
+>>> text = render(example_results())
+>>> text.splitlines()[0]
+'# Performance of the simulator'
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+
+__all__ = ["write", "render", "render_report", "benchmarks_dir", "load_benchmarks", "example_results",
+           "REPORT_NAME", "FIGURE_DIR", "REGENERATE"]
+
+REPORT_NAME = "performance.md"
+FIGURE_DIR = Path("figures") / "performance"
+REGENERATE = "vfm bench --report"
+
+
+def benchmarks_dir() -> Path:
+    """``benchmarks/`` of the source checkout this package runs from."""
+    return Path(__file__).resolve().parents[2] / "benchmarks"
+
+
+def load_benchmarks():
+    """The module ``benchmarks/run.py``; OSError if the checkout has none."""
+    path = benchmarks_dir() / "run.py"
+    if not path.is_file():
+        raise OSError(f"{path} not found: the benchmarks need the source checkout (pip install -e .)")
+    name = "vfm_benchmarks_run"
+    if name in sys.modules:
+        return sys.modules[name]
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def write(reports_dir, *, progress: bool = True) -> Path:
+    """Run the benchmark suite, store benchmarks/results.json, write the report; returns its path."""
+    bench = load_benchmarks()
+    results = bench.run_all(progress=progress)
+    bench.write_results(results)
+    return render_report(results, reports_dir)
+
+
+def render_report(results: dict, reports_dir) -> Path:
+    """Draw the figures and write ``performance.md`` from measured ``results``."""
+    from .. import io
+
+    reports_dir = Path(reports_dir)
+    fig_dir = reports_dir / FIGURE_DIR
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    _figures(results, fig_dir)
+    return io.write_text_atomic(reports_dir / REPORT_NAME, render(results))
+
+
+def _figures(results: dict, fig_dir: Path) -> list[Path]:
+    import matplotlib.pyplot as plt
+
+    from ..plotting import memory_scaling, time_scaling
+
+    s = results["scaling"]
+    runs = s["runs"]
+    sizes = [r["intervals"] for r in runs]
+    memory_row = next(r for r in results["rows"] if r["key"] == "memory")
+    fig, axes = plt.subplots(1, 3, figsize=(15.5, 4.2))
+    time_scaling(sizes, [r["wall"]["median"] / 4.0 for r in runs], label="wall (median)",
+                 extra={"CPU (median)": [r["cpu"]["median"] / 4.0 for r in runs]},
+                 exponent=s["exponent_time_per_simulated_second"], ax=axes[0])
+    axes[0].set_title("Case 3, 4 s at the stable dt: cost per simulated second")
+    time_scaling(sizes, [r["time_per_step_us"] * 1e-6 for r in runs], label="kernel time per RK4 step",
+                 exponent=s["exponent_time_per_step"], ylabel="time per step [s]", ax=axes[1])
+    axes[1].set_title("cost of one step (O(N) expected)")
+    memory_scaling(sizes, [r["maxrss_mb"] for r in runs], runtime_mb=[r["maxrss_before_run_mb"] for r in runs],
+                   limit_mb=memory_row["target"], ax=axes[2])
+    axes[2].set_title("peak memory, 4 s at 1000 samples/s")
+    fig.tight_layout()
+    path = fig_dir / "scaling.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return [path]
+
+
+def _fmt_s(value: float) -> str:
+    if value < 1e-3:
+        return f"{value * 1e6:.0f} us"
+    if value < 1:
+        return f"{value * 1e3:.1f} ms"
+    return f"{value:.2f} s"
+
+
+def render(results: dict) -> str:
+    """The Markdown text of the report."""
+    bench_rows = _table_rows(results)
+    env = results["environment"]
+    first = results["first_call"]
+    s = results["scaling"]
+    by_key = {r["key"]: r for r in results["rows"]}
+    base = by_key["baseline"]["details"]
+    lines = [
+        "# Performance of the simulator",
+        "",
+        f"Regenerate with `{REGENERATE}` (or `vfm report`); the numbers are in `benchmarks/results.json`, "
+        f"written by `vfm bench` (`python benchmarks/run.py`). Measured {results['generated']} "
+        f"with `{results['command']}`.",
+        "",
+        "Every measurement runs in a fresh child process limited to one thread (one core of the "
+        f"{env['cores']}-core machine: {env['cpu']}; Python {env['python']}, numpy {env['numpy']}, "
+        f"numba {env['numba']}). Times are medians of several runs of `simulate()` end to end (argument "
+        "checks, the compiled time stepping, the observables: voltage, energy, Lyapunov function, and the "
+        "result object), after one warm-up run; first-call costs are below. CPU time is given next to "
+        "the wall time: other work on the machine stretches the wall time but hardly the CPU time. "
+        f"Load average (1 min) before and after the suite: {env['load_average_before'][0]:.2f} and "
+        f"{env['load_average_after'][0]:.2f}.",
+        "",
+        "## The targets",
+        "",
+        "| benchmark | measured (median) | target | vs baseline | met |",
+        "|---|---|---|---|---|",
+    ]
+    lines += [f"| {' | '.join(cells)} |" for cells in bench_rows]
+    d = base["max_abs_difference"]
+    m = base["max_abs_value"]
+    lines += [
+        "",
+        f"The baseline is `benchmarks/baseline.py`: the same FD semi-discretisation written the plain way "
+        f"(a Python right-hand side assembling the dense (N+2) x (N+2) mass matrix and its derivatives, "
+        f"generic Lagrangian velocity terms, `np.linalg.solve` at every call), integrated by "
+        f"`scipy.integrate.solve_ivp` (Radau, rtol 1e-8, atol 1e-10): {_fmt_s(base['baseline_wall_s'])} wall, "
+        f"{_fmt_s(base['baseline_cpu_s'])} CPU, {base['baseline_nfev']} right-hand-side and "
+        f"{base['baseline_njev']} Jacobian evaluations for 4 s at N = 10. The ratio is taken on wall time "
+        f"(on CPU time it is {base['cpu_ratio']:.0f}x). Same answer: the largest differences over the "
+        f"4001 samples are {d['theta']:.1e} rad in theta (of {m['theta']:.2f}), {d['r']:.1e} m in r "
+        f"(of {m['r']:.2f}) and {d['w_L']:.1e} m in w_L (of {m['w_L']:.1e}), the RK4 error at dt = 2e-4 s.",
+        "",
+    ]
+    mem = by_key["memory"]["details"]
+    lines += [
+        f"Memory is the peak resident set of the whole process (`ru_maxrss`): {mem['maxrss_before_run_mb']:.0f} MB "
+        f"before the run (the interpreter with numpy, scipy, numba and its loaded kernels after a short warm-up run) "
+        f"and {mem['maxrss_mb']:.0f} MB after the N = 200 run ({mem['steps']} steps of {mem['dt']:.3g} s, "
+        f"{mem['samples']} samples of the {2 * 200 + 7}-entry state and the (samples x 201) fields w, w_t, v).",
+        "",
+    ]
+    for key in ("eig", "bode"):
+        row = by_key[key]
+        if row["measured"] is None:
+            lines.append(f"- {row['title']}: {row['note']}.")
+        elif key == "eig":
+            lines.append(f"- {row['title']}: the whole command, Python start-up and imports included, "
+                         f"{row['details']['eigenvalues']} eigenvalues printed.")
+        else:
+            lines.append(f"- {row['title']}: `{row['details']['api']}` ({row['details']['states']} states), "
+                         "model assembly included.")
+    lines += [
+        "",
+        "## First call",
+        "",
+        "The compiled code is cached on disk by numba (`cache=True`, in `vfm_analysis/__pycache__`; "
+        "`NUMBA_CACHE_DIR` moves it), so only the first run after installing or editing the kernels "
+        "compiles:",
+        "",
+        "| cost | time |",
+        "|---|---|",
+        f"| `import vfm_analysis` | {_fmt_s(first['import_s'])} |",
+        f"| first `simulate()` with an empty cache: compilation | {_fmt_s(first['cold_compile_s'])} |",
+        f"| first `simulate()` with the cache: loading the compiled code | {_fmt_s(first['warm_cache_load_s'])} |",
+        f"| every later run (paper grid, 4 s) | {_fmt_s(first['steady_s'])} |",
+        "",
+        "## Scaling with the grid",
+        "",
+        "Case 3 for 4 s on N = 10 to 200 intervals, each at its automatic step (the paper's 2e-4 s where "
+        "it is stable, else 80 % of the RK4 bound, which shrinks as dx^2), 1000 samples per second.",
+        "",
+        "| N | dt [s] | steps | wall per 4 s | CPU per 4 s | per simulated second | kernel per step | peak RSS |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in s["runs"]:
+        lines.append(f"| {r['intervals']} | {r['dt']:.3g} | {r['steps']} | {_fmt_s(r['wall']['median'])} | "
+                     f"{_fmt_s(r['cpu']['median'])} | {_fmt_s(r['time_per_simulated_second_s'])} | "
+                     f"{r['time_per_step_us']:.2f} us | {r['maxrss_mb']:.0f} MB |")
+    lines += [
+        "",
+        f"![scaling]({(FIGURE_DIR / 'scaling.png').as_posix()})",
+        "",
+        f"Observed exponents, least squares on log-log over {s['fit_range']}: time per simulated second "
+        f"~ N^{s['exponent_time_per_simulated_second']:.2f} (over all N: "
+        f"N^{s['exponent_time_per_simulated_second_all']:.2f}); steps ~ N^{s['exponent_steps']:.2f}; "
+        f"time per step ~ N^{s['exponent_time_per_step']:.2f}; memory above the runtime's "
+        f"~ N^{s['exponent_memory_above_runtime']:.2f}.",
+        "",
+        "Reading: the explicit step must shrink as dx^2 (the 5-point stencil's fastest mode grows as "
+        "1/dx^2), so the number of steps grows as N^2, and one step costs O(N): the mass matrix couples only "
+        "theta, r and the link, the link block is diagonal, and eliminating it leaves a 2 x 2 solve. The run "
+        "therefore costs ~N^3 once the per-step cost is dominated by the nodes; at small N the fixed cost of a "
+        "step (three transcendental functions of the law, sin and cos, the RK4 bookkeeping) dominates and the "
+        "per-step exponent is below 1. Memory grows with the samples (N per sample), not with the steps.",
+        "",
+        "## How the kernel is fast",
+        "",
+        "- One compiled core (`simulate._march`) per run: RK4 with the right-hand side written once inside the "
+        "stage loop, fusing the control law and the 2 x 2 Schur solve of `fd.accelerations` into one "
+        "branch-free pass over the nodes.",
+        "- No array is passed to a function or sliced inside the time loop: numba reference-counts each such "
+        "array with an atomic operation, which cost about 25 of them per stage (~0.2 us at N = 10, more than "
+        "the arithmetic). The views are made once, before the loop.",
+        "- Loops index views from 0: offset indices make numba emit negative-index checks, and the vectorised "
+        "loads then become gathers, which are slow on this CPU.",
+        "- The performance bounds lambda_i(t) are evaluated once per stage time, not once per call; the "
+        "Pi terms use one `log1p` each; a sample's inputs are those of the next step's first stage.",
+        "- fastmath is limited to reassociation, contraction, signed zeros and reciprocals (no `nnan`/`ninf`, "
+        "so divergence is still detected); results agree with the previous kernel to ~1e-12.",
+        "- Observables: vectorised curvatures and matrix products instead of per-sample loops and a "
+        "three-operand `einsum`.",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def _table_rows(results: dict) -> list[tuple[str, ...]]:
+    bench = load_benchmarks()
+    return [tuple(cell.replace("|", "/") for cell in row) for row in bench.table_rows(results)]
+
+
+def example_results() -> dict:
+    """A small, made-up results dict of the right shape (for the doctest and for tests)."""
+    rows = []
+    for key, measured in (("paper_grid", 0.012), ("fine_grid", 0.6), ("baseline", 80.0), ("memory", 250.0),
+                          ("eig", None), ("bode", 0.3)):
+        rows.append({"key": key, "title": key, "measured": measured, "unit": "s", "target": 1.0, "sense": "max",
+                     "ratio_to_baseline": None, "ok": None if measured is None else True,
+                     "note": "not available yet" if measured is None else "",
+                     "details": {}})
+    rows[2].update(unit="x", sense="min", details={
+        "baseline_wall_s": 1.0, "baseline_cpu_s": 0.9, "baseline_nfev": 4000, "baseline_njev": 7, "cpu_ratio": 75.0,
+        "max_abs_difference": {"theta": 1e-10, "r": 1e-10, "w_L": 1e-11},
+        "max_abs_value": {"theta": 0.2, "r": 1.0, "w_L": 1e-3}})
+    rows[3].update(unit="MB", details={"maxrss_before_run_mb": 100.0, "maxrss_mb": 250.0, "steps": 10, "dt": 1e-5,
+                                       "samples": 4001})
+    rows[5]["details"] = {"api": "analysis.bode_data(...)", "states": 400}
+    run = {"intervals": 10, "dt": 2e-4, "steps": 20000, "wall": {"median": 0.012}, "cpu": {"median": 0.011},
+           "time_per_simulated_second_s": 0.003, "time_per_step_us": 0.5, "maxrss_mb": 190.0,
+           "maxrss_before_run_mb": 100.0}
+    return {
+        "generated": "2026-01-01T00:00:00+00:00", "command": "vfm bench",
+        "environment": {"cores": 2, "cpu": "cpu", "python": "3.11", "numpy": "2", "numba": "0.6",
+                        "load_average_before": [0.0], "load_average_after": [0.0]},
+        "rows": rows,
+        "first_call": {"import_s": 0.2, "cold_compile_s": 8.0, "warm_cache_load_s": 0.5, "steady_s": 0.012},
+        "scaling": {"runs": [run], "fit_range": "N >= 40", "exponent_time_per_simulated_second": 2.9,
+                    "exponent_time_per_simulated_second_all": 2.5, "exponent_steps": 2.0,
+                    "exponent_time_per_step": 0.9, "exponent_memory_above_runtime": 1.0},
+    }
