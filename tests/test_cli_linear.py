@@ -169,3 +169,19 @@ def test_convergence_bad_input_writes_nothing(tmp_path, capsys, extra, message):
     code, _, err = run_exit(capsys, "convergence", "--out", str(out_dir), *extra)
     assert code == 2 and message in err and err.count("\n") == 1
     assert not out_dir.exists()
+
+
+@pytest.mark.slow
+def test_report_writer_produces_the_markdown_and_its_figures(tmp_path):
+    from vfm_analysis.reporting import linear as report
+
+    path = report.write(tmp_path, progress=False, fd_sizes=(10, 20, 40), modal_sizes=(2, 4, 8),
+                        cross_intervals=(10,))
+    text = path.read_text()
+    assert path.name == "linear_analysis.md" and "vfm report" in text
+    figures = tmp_path / "figures" / "linear"
+    for line in text.splitlines():
+        if line.startswith("!["):
+            assert (tmp_path / line.split("(")[1].rstrip(")")).is_file()
+    assert {"bode_plant.png", "bode_proposed.png", "cross_validation_N10.png", "figures.json"} <= {
+        p.name for p in figures.iterdir()}

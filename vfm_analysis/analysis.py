@@ -65,6 +65,13 @@ BODE_PAIRS = (("tau", "theta"), ("tau", "w_L"), ("u_m", "r"), ("u_L", "w_L"))
 RIGID_TOLERANCE = 1e-5
 
 
+def _exact_frequencies(params: Params, count: int) -> np.ndarray:
+    """The frequency equation's first ``count`` frequencies [rad/s] (EI_eff)."""
+    # Beyond beta L ~ 710, 1/cosh(bL) in the frequency function overflows to 1/inf = 0: exact, so quiet.
+    with np.errstate(over="ignore"):
+        return clamped_frequencies(params.plant, count)
+
+
 def _params(params) -> Params:
     params = paper() if params is None else params
     if not isinstance(params, Params):
@@ -192,7 +199,7 @@ def eigen_summary(case: str, model: str = "fd", params: Params | None = None, *,
     freqs = exact = None
     if case == "clamped":
         freqs = np.sort(values.imag[values.imag > 0])
-        exact = clamped_frequencies(params.plant, freqs.size)
+        exact = _exact_frequencies(params, freqs.size)
     return EigenSummary(
         case, model, m.size if model == "fd" else None, m.size if model == "modal" else None,
         values, spectral_abscissa(values), freqs, exact,
@@ -458,7 +465,7 @@ def eigen_convergence(case: str, model: str, sizes, params: Params | None = None
         table[row] = _match(targets, values)
     reference = None
     if case == "clamped":
-        reference = 1j * clamped_frequencies(params.plant, k)
+        reference = 1j * _exact_frequencies(params, k)
         errors = np.abs(table - reference) / np.abs(reference)
     else:
         errors = np.full(table.shape, np.nan)

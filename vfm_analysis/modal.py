@@ -114,7 +114,9 @@ def shape_functions(beta: np.ndarray, length: float, x: np.ndarray, derivative: 
 
 @lru_cache(maxsize=32)
 def _roots(mass_ratio: float, count: int) -> tuple[float, ...]:
-    return tuple(frequency_roots(mass_ratio, count))
+    # Beyond beta L ~ 710 the frequency function's 1/cosh(bL) overflows to 1/inf = 0: exact, so quiet.
+    with np.errstate(over="ignore"):
+        return tuple(frequency_roots(mass_ratio, count))
 
 
 def _gauss_rule(length: float, wavenumber: float) -> tuple[np.ndarray, np.ndarray]:

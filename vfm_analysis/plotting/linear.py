@@ -28,10 +28,15 @@ _UNITS = {"theta": "rad", "r": "m", "w_L": "m", "tau": "N m", "u_m": "N", "u_L":
           "theta_d": "rad", "r_d": "m"}
 
 
-def _style(model: str, index: int) -> dict:
+_EXTRA_STYLES = (dict(color="tab:green", ls=":", lw=1.8), dict(color="tab:purple", ls="-.", lw=1.2),
+                 dict(color="tab:gray", ls=(0, (5, 1)), lw=1.2))
+
+
+def _style(model: str, index: int, extra: int) -> dict:
+    """Blue solid for the first FD curve, red dashed for the first modal one, then distinct others."""
     if model in _STYLES and index == 0:
         return dict(_STYLES[model])
-    return {}
+    return dict(_EXTRA_STYLES[extra % len(_EXTRA_STYLES)])
 
 
 def bode(responses, axes=None) -> dict:
@@ -58,9 +63,12 @@ def bode(responses, axes=None) -> dict:
     ax_mag, ax_phase = axes
     seen: dict[str, int] = {}
     mags, phases = [], []
+    extra = 0
     for data in responses:
-        style = _style(data.model, seen.get(data.model, 0))
-        seen[data.model] = seen.get(data.model, 0) + 1
+        index = seen.get(data.model, 0)
+        style = _style(data.model, index, extra)
+        extra += index > 0 or data.model not in _STYLES
+        seen[data.model] = index + 1
         mags.append(ax_mag.loglog(data.omega, data.magnitude, label=data.label, **style)[0])
         phases.append(ax_phase.semilogx(data.omega, data.phase_deg, label=data.label, **style)[0])
     first = responses[0]
