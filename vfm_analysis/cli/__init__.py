@@ -3,8 +3,21 @@
 Each module of this package that defines ``register(subparsers)`` adds its
 subcommands; a subcommand sets ``func`` to a callable taking the parsed
 arguments and returning an exit code. This module only parses, dispatches
-and turns errors into one-line messages: a bad input (``ValueError``) exits
-with 2 and no traceback unless ``--debug`` is given.
+and turns errors into one-line messages on stderr:
+
+* exit 2: a bad input (``ValueError``, including argparse's refusals) or a
+  resource the run cannot have (``OSError``: unreadable file, read-only
+  folder, full disk; ``MemoryError``);
+* exit 130: Ctrl-C at a moment when nothing could be saved (a simulation
+  interrupted inside its time loop saves its partial result instead, and
+  ``vfm simulate`` exits with 3);
+* exit 1: anything else, an internal error, reported in one line too.
+
+``--debug`` re-raises instead, with the full traceback. Warnings raised by
+the numerics are collected and summarised, one line each, after the command.
+
+The literal command line is handed to the subcommand as
+``args.command_line`` (``["vfm", *argv]``) so that result files record it.
 """
 
 from __future__ import annotations
@@ -13,10 +26,21 @@ import argparse
 import importlib
 import pkgutil
 import sys
+import warnings
 
 from .. import __version__
 
-__all__ = ["main", "build_parser", "UsageError"]
+__all__ = ["main", "build_parser", "UsageError", "one_line", "EXIT_USAGE", "EXIT_INTERNAL", "EXIT_INTERRUPTED"]
+
+#: Exit code of a bad input or an unavailable resource.
+EXIT_USAGE = 2
+#: Exit code of an unexpected internal error.
+EXIT_INTERNAL = 1
+#: Exit code of Ctrl-C when nothing was saved (128 + SIGINT).
+EXIT_INTERRUPTED = 130
+
+# Distinct warnings reported after a command; the rest are counted.
+_MAX_WARNINGS = 3
 
 
 class UsageError(ValueError):
@@ -25,7 +49,7 @@ class UsageError(ValueError):
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # one line, exit 2, as argparse does, but without the usage block
-        self.exit(2, f"vfm: error: {message}\n")
+        self.exit(EXIT_USAGE, f"vfm: error: {message}\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -44,30 +68,80 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def one_line(exc: BaseException) -> str:
+    """The first line of an exception's message; an OSError names its file.
+
+    Examples
+    --------
+    >>> import errno
+    >>> one_line(OSError(errno.ENOSPC, "No space left on device", "out/result.npz"))
+    'out/result.npz: No space left on device'
+    >>> one_line(ValueError("plant.L must be positive, got -1\\nmore"))
+    'plant.L must be positive, got -1'
+    >>> one_line(KeyError("w"))
+    "KeyError: 'w'"
+    """
+    if isinstance(exc, OSError) and exc.strerror:
+        where = exc.filename if exc.filename is not None else None
+        if exc.filename2 is not None:
+            where = f"{exc.filename} -> {exc.filename2}"
+        text = f"{where}: {exc.strerror}" if where is not None else exc.strerror
+    elif isinstance(exc, (ValueError, OSError)):
+        text = str(exc)
+    else:
+        text = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+    lines = text.strip().splitlines()
+    return lines[0] if lines else type(exc).__name__
+
+
+def _report_warnings(caught) -> None:
+    seen = []
+    for w in caught:
+        text = f"{w.category.__name__}: {str(w.message).splitlines()[0] if str(w.message) else ''} " \
+               f"({w.filename.rsplit('/', 1)[-1]}:{w.lineno})"
+        if text not in seen:
+            seen.append(text)
+    for text in seen[:_MAX_WARNINGS]:
+        print(f"vfm: warning: {text}", file=sys.stderr)
+    if len(seen) > _MAX_WARNINGS:
+        print(f"vfm: warning: and {len(seen) - _MAX_WARNINGS} more (rerun with --debug to see them)", file=sys.stderr)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``vfm`` console script; returns the exit code."""
-    argv = sys.argv[1:] if argv is None else argv
+    argv = list(sys.argv[1:] if argv is None else argv)
     import matplotlib
 
     matplotlib.use("Agg")  # the command line only writes files; never open a window
     parser = build_parser()
     args = parser.parse_args(argv)
     if getattr(args, "func", None) is None:
-        parser.print_help(sys.stderr)
-        return 2
-    try:
+        commands = sorted(parser._subparsers._group_actions[0].choices)  # noqa: SLF001 (argparse keeps them there)
+        print(f"vfm: error: a command is required, one of: {', '.join(commands)} (vfm --help describes them)",
+              file=sys.stderr)
+        return EXIT_USAGE
+    args.command_line = ["vfm", *argv]
+    if args.debug:
         return int(args.func(args) or 0)
-    except (ValueError, OSError) as exc:
-        if args.debug:
-            raise
-        message = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        print(f"vfm: error: {message}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        if args.debug:
-            raise
-        print("vfm: interrupted", file=sys.stderr)
-        return 130
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("default")
+        try:
+            code = int(args.func(args) or 0)
+        except (ValueError, OSError) as exc:
+            print(f"vfm: error: {one_line(exc)}", file=sys.stderr)
+            return EXIT_USAGE
+        except MemoryError as exc:
+            print(f"vfm: error: not enough memory ({one_line(exc)}); ask for fewer intervals, samples or modes",
+                  file=sys.stderr)
+            return EXIT_USAGE
+        except KeyboardInterrupt:
+            print("vfm: interrupted", file=sys.stderr)
+            return EXIT_INTERRUPTED
+        except Exception as exc:  # an internal error: still one line; --debug shows the traceback
+            print(f"vfm: internal error: {one_line(exc)} (rerun with --debug for the traceback)", file=sys.stderr)
+            return EXIT_INTERNAL
+    _report_warnings(caught)
+    return code
 
 
 if __name__ == "__main__":  # pragma: no cover
