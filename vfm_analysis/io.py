@@ -39,6 +39,8 @@ import os
 import secrets
 import shutil
 import tempfile
+import zipfile
+import zlib
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -56,6 +58,7 @@ __all__ = [
     "StoredResult",
     "atomic_directory",
     "check_destination",
+    "check_writable_parent",
     "write_text_atomic",
     "run_params",
     "write_result_files",
@@ -77,7 +80,7 @@ RESULT_FILES = ("result.npz", "params.toml", "summary.json")
 
 
 def check_destination(out_dir: str | Path, *, force: bool = False, marker: str = "summary.json") -> Path:
-    """Refuse an output directory that exists (unless ``force``) or is not ours.
+    """Refuse an output directory that exists (unless ``force``), is not ours, or cannot be created.
 
     Parameters
     ----------
@@ -97,20 +100,65 @@ def check_destination(out_dir: str | Path, *, force: bool = False, marker: str =
     Raises
     ------
     ValueError
-        If ``out_dir`` exists and may not be replaced.
+        If ``out_dir`` exists and may not be replaced, or its nearest existing
+        parent is not a writable directory (checked before any long
+        computation, so that a read-only folder is refused at once).
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> base = pathlib.Path(tempfile.mkdtemp())
+    >>> check_destination(base / "new" / "run") == base / "new" / "run"
+    True
+    >>> _ = (base / "file").write_text("x")
+    >>> check_destination(base / "file" / "run")
+    Traceback (most recent call last):
+    ...
+    ValueError: cannot create ...: ... is not a directory
     """
     out = Path(out_dir)
-    if not out.exists() and not out.is_symlink():
-        return out
-    if not force:
-        raise ValueError(f"output directory {out} already exists; pass --force to replace it")
-    if out.is_symlink() or not out.is_dir():
-        raise ValueError(f"output path {out} exists and is not a directory; refusing to replace it")
-    if any(out.iterdir()) and not (out / marker).is_file():
-        raise ValueError(
-            f"output directory {out} is not empty and has no {marker}; refusing to replace it even with --force"
-        )
+    if out.exists() or out.is_symlink():
+        if out.is_symlink() or not out.is_dir():
+            raise ValueError(f"output path {out} exists and is not a directory; refusing to replace it")
+        if not force:
+            raise ValueError(f"output directory {out} already exists; pass --force to replace it")
+        if any(out.iterdir()) and not (out / marker).is_file():
+            raise ValueError(
+                f"output directory {out} is not empty and has no {marker}; refusing to replace it even with --force"
+            )
+    check_writable_parent(out)
     return out
+
+
+def check_writable_parent(path: str | Path) -> Path:
+    """The nearest existing ancestor of ``path``; a ValueError unless it is a writable directory.
+
+    New files and directories are made next to ``path`` (a temporary sibling
+    renamed into place), so this is where write permission is needed.
+    """
+    path = Path(path)
+    parent = path.absolute().parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        raise ValueError(f"cannot create {path}: {parent} is not a directory")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise ValueError(f"cannot create {path}: the folder {parent} is not writable (read-only)")
+    return parent
+
+
+def _relocated(exc: OSError, tmp: Path, out: Path) -> OSError:
+    """The same OSError naming the final path instead of the temporary directory."""
+    def move(name):
+        if name is None:
+            return None
+        text = os.fspath(name)
+        return text.replace(os.fspath(tmp), os.fspath(out), 1) if text.startswith(os.fspath(tmp)) else text
+
+    if exc.errno is None or exc.strerror is None:
+        return exc
+    new = OSError(exc.errno, exc.strerror, move(exc.filename), None, move(exc.filename2))
+    return new
 
 
 @contextmanager
@@ -151,6 +199,12 @@ def atomic_directory(out_dir: str | Path, *, force: bool = False, marker: str = 
             shutil.rmtree(old, ignore_errors=True)
         else:
             os.rename(tmp, out)
+    except OSError as exc:
+        shutil.rmtree(tmp, ignore_errors=True)
+        moved = _relocated(exc, tmp, out)
+        if moved is exc:
+            raise
+        raise moved from exc
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
@@ -164,6 +218,8 @@ def _fresh_sibling(out: Path, kind: str) -> Path:
             candidate.mkdir()
         except FileExistsError:
             continue
+        except OSError as exc:  # a read-only or full folder: name the folder, not the hidden name
+            raise OSError(exc.errno, f"cannot create a directory in {out.parent}: {exc.strerror}") from exc
         return candidate
     raise OSError(f"cannot create a temporary directory next to {out}")
 
@@ -181,12 +237,18 @@ def write_text_atomic(path: str | Path, text: str, *, force: bool = True) -> Pat
         raise ValueError(f"output file {path} is a directory")
     if path.exists() and not force:
         raise ValueError(f"output file {path} already exists; pass --force to replace it")
+    check_writable_parent(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as handle:
             handle.write(text)
         os.replace(name, path)
+    except OSError as exc:
+        Path(name).unlink(missing_ok=True)
+        if exc.errno is None or exc.strerror is None:
+            raise
+        raise OSError(exc.errno, exc.strerror, os.fspath(path)) from exc
     except BaseException:
         Path(name).unlink(missing_ok=True)
         raise
@@ -257,9 +319,6 @@ def write_result_files(result, directory: str | Path, *, argv: Sequence[str] | N
     arrays = result.arrays()
     if tuple(arrays) != RESULT_ARRAYS:
         raise ValueError(f"result arrays {tuple(arrays)} differ from the file format {RESULT_ARRAYS}")
-    with open(directory / "result.npz", "wb") as handle:
-        np.savez(handle, **arrays)
-    (directory / "params.toml").write_text(to_toml(params), encoding="utf-8")
     from . import __version__  # here, not at import time: the package may still be initialising
 
     summary = result.summary()
@@ -268,10 +327,29 @@ def write_result_files(result, directory: str | Path, *, argv: Sequence[str] | N
         "sample_rate": params.numerics.sample_rate,
         "version": __version__,
         "argv": list(argv) if argv is not None else None,
+        "cwd": os.getcwd(),  # relative paths of argv are relative to it
         "params": asdict(params),
     })
-    (directory / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    text = json.dumps(summary, indent=2) + "\n"  # before any file: a failure leaves nothing written
+    with _naming(directory / "result.npz"):
+        with open(directory / "result.npz", "wb") as handle:
+            np.savez(handle, **arrays)
+    with _naming(directory / "params.toml"):
+        (directory / "params.toml").write_text(to_toml(params), encoding="utf-8")
+    with _naming(directory / "summary.json"):  # last: it marks the directory complete
+        (directory / "summary.json").write_text(text, encoding="utf-8")
     return summary
+
+
+@contextmanager
+def _naming(path: Path) -> Iterator[None]:
+    """Make an OSError raised while writing ``path`` name it (a failing write often names nothing)."""
+    try:
+        yield
+    except OSError as exc:
+        if exc.filename is not None or exc.errno is None or exc.strerror is None:
+            raise
+        raise OSError(exc.errno, exc.strerror, os.fspath(path)) from exc
 
 
 def save_result(result, out_dir: str | Path, *, argv: Sequence[str] | None = None, force: bool = False,
@@ -335,18 +413,89 @@ class StoredResult:
 def load_result(path: str | Path) -> StoredResult:
     """Read a result directory written by :func:`save_result`.
 
+    Every file is checked, so that a damaged directory (a truncated copy, a
+    hand-edited file) is refused instead of giving wrong numbers: the arrays
+    must be those of :data:`RESULT_ARRAYS` with consistent shapes, the summary
+    valid JSON with a known status, and ``params.toml`` the parameter set
+    recorded in the summary.
+
     Raises
     ------
     ValueError
-        If a file is missing or the arrays differ from :data:`RESULT_ARRAYS`.
+        One line naming the file and what is wrong with it.
     """
     path = Path(path)
+    if not path.is_dir():
+        raise ValueError(f"{path} is not a result directory: it {'is a file' if path.exists() else 'does not exist'}")
     for name in RESULT_FILES:
         if not (path / name).is_file():
             raise ValueError(f"{path} is not a result directory: {name} is missing")
-    with np.load(path / "result.npz", allow_pickle=False) as npz:
-        data = {name: npz[name] for name in npz.files}
-    if tuple(data) != RESULT_ARRAYS:
-        raise ValueError(f"{path / 'result.npz'} holds {sorted(data)}, expected {list(RESULT_ARRAYS)}")
-    summary = json.loads((path / "summary.json").read_text(encoding="utf-8"))
-    return StoredResult(path=path, data=data, summary=summary, params=load_params(path / "params.toml"))
+    data = _read_arrays(path / "result.npz")
+    summary = _read_summary(path / "summary.json")
+    params = load_params(path / "params.toml")
+    recorded = summary.get("params")
+    if recorded is not None and recorded != asdict(params):
+        raise ValueError(f"{path / 'params.toml'} differs from the parameter set recorded in summary.json "
+                         f"(truncated or edited?)")
+    n = data["t"].size
+    if summary.get("intervals") is not None and summary["intervals"] != data["x"].size - 1:
+        raise ValueError(f"{path}: summary.json says intervals = {summary['intervals']!r} but result.npz has "
+                         f"{data['x'].size} grid points")
+    if summary.get("t_last") is not None and n and summary["t_last"] != float(data["t"][-1]):
+        raise ValueError(f"{path}: summary.json ends at t = {summary['t_last']!r} s but result.npz at "
+                         f"{float(data['t'][-1])!r} s (files from different runs?)")
+    return StoredResult(path=path, data=data, summary=summary, params=params)
+
+
+_FIELDS = ("w", "w_t", "v")  # arrays of shape (len(t), len(x)); the others are (len(t),) but x
+
+
+def _read_arrays(npz_path: Path) -> dict:
+    try:
+        with np.load(npz_path, allow_pickle=False) as npz:
+            names = tuple(npz.files)
+            data = {name: npz[name] for name in names}
+    except (AttributeError, TypeError):  # np.load gave a plain array: a .npy, not an archive
+        raise ValueError(f"{npz_path} is not an .npz archive of named arrays") from None
+    except OSError as exc:
+        if exc.strerror is None:  # zipfile reports some damage as a bare OSError
+            raise ValueError(f"{npz_path} is damaged or truncated ({_first_line(exc)})") from None
+        raise ValueError(f"cannot read {npz_path}: {exc.strerror}") from None
+    except (ValueError, EOFError, KeyError, zipfile.BadZipFile, zlib.error) as exc:
+        raise ValueError(f"{npz_path} is damaged or truncated ({_first_line(exc)})") from None
+    if names != RESULT_ARRAYS:
+        raise ValueError(f"{npz_path} holds {sorted(names)}, expected {list(RESULT_ARRAYS)}")
+    t, x = data["t"], data["x"]
+    if t.ndim != 1 or t.size < 1 or x.ndim != 1 or x.size < 2:
+        raise ValueError(f"{npz_path}: t and x must be non-empty 1-D arrays, got shapes {t.shape} and {x.shape}")
+    for name, a in data.items():
+        expected = (t.size, x.size) if name in _FIELDS else x.shape if name == "x" else t.shape
+        if a.shape != expected:
+            raise ValueError(f"{npz_path}: {name} has shape {a.shape}, expected {expected}")
+        if a.dtype.kind != "f":
+            raise ValueError(f"{npz_path}: {name} has dtype {a.dtype}, expected floating point")
+    return data
+
+
+def _read_summary(json_path: Path) -> dict:
+    from .simulate import STATUSES  # here: io is imported by light-weight tools too
+
+    try:
+        summary = json.loads(json_path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ValueError(f"cannot read {json_path}: {exc.strerror or exc}") from None
+    except (UnicodeDecodeError, ValueError) as exc:
+        raise ValueError(f"{json_path} is damaged or truncated ({_first_line(exc)})") from None
+    if not isinstance(summary, dict):
+        raise ValueError(f"{json_path} must hold a JSON object, got {type(summary).__name__}")
+    status = summary.get("status")
+    if status not in STATUSES:
+        raise ValueError(f"{json_path}: status {status!r} is not one of {', '.join(STATUSES)}")
+    if summary.get("case") not in ("open", "pid", "proposed"):
+        raise ValueError(f"{json_path}: case {summary.get('case')!r} is not one of open, pid, proposed")
+    return summary
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__

@@ -499,5 +499,21 @@ def load(path: str | Path, base: Params | None = None) -> Params:
 
 
 def save(p: Params, path: str | Path) -> None:
-    """Write parameters to a TOML file."""
-    Path(path).write_text(to_toml(p), encoding="utf-8")
+    """Write parameters to a TOML file, atomically (a temporary sibling renamed into place).
+
+    A failed write (a full disk, a read-only folder) leaves ``path`` as it was.
+    """
+    import os
+    import tempfile
+
+    path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"parameter file {path} is a directory")
+    fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as handle:
+            handle.write(to_toml(p))
+        os.replace(name, path)
+    except BaseException:
+        Path(name).unlink(missing_ok=True)
+        raise
