@@ -37,6 +37,12 @@ def run_report(args) -> int:
     """Run the selected writers; 0 if all succeeded, 1 if any failed."""
     from ..reporting import writers
 
+    from .. import io
+
+    # Checked first: the writers run simulations for minutes before they write anything.
+    if args.out.exists() and not args.out.is_dir():
+        raise ValueError(f"--out {args.out} exists and is not a directory")
+    io.check_writable_parent(args.out / "report.md")
     found = writers()
     names = [name for name, _ in found]
     if args.only:

@@ -5,26 +5,45 @@ Argument parsing and printing only: the numerics are in
 figures in :mod:`vfm_analysis.figures`.
 
 Exit codes: 0 a completed run; 2 a bad input (one line on stderr, nothing
-written); 3 a run that stopped early (funnel breach, divergence, Ctrl-C),
-whose partial result is still saved.
+written), including a run that could never finish or fit in memory
+(:func:`check_run`, before it starts); 3 a run that stopped early (funnel
+breach, divergence, Ctrl-C during the time loop), whose partial result is
+still saved with its status and stop time. Ctrl-C at any other moment
+(start-up, while the result is assembled or written) leaves nothing behind
+and exits with 130.
+
+``summary.json`` records the literal command line (``argv``) and the working
+directory it ran in (``cwd``); ``params.toml`` reproduces the run bit for bit
+with ``vfm simulate --case CASE --config DIR/params.toml``.
 """
 
 from __future__ import annotations
 
 import json
+import math
+import os
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from .. import io
 from ..params import Params, load, paper, to_toml
-from ..simulate import simulate
+from ..simulate import default_dt, simulate, stable_dt
 
-__all__ = ["register", "EXIT_STOPPED", "CASE_CHOICES"]
+__all__ = ["register", "EXIT_STOPPED", "CASE_CHOICES", "MAX_STEPS", "check_run", "nonfinite_arrays",
+           "PLOTTED_ARRAYS"]
 
 #: Exit code of a run that did not complete (its partial result is saved).
 EXIT_STOPPED = 3
 
 CASE_CHOICES = ("open", "pid", "proposed")
+
+#: Most time steps a run may take: about 12 days at a million steps per second.
+MAX_STEPS = 10**12
+
+#: The arrays the paper's figures draw (energy and V are not drawn; V is NaN outside a funnel by definition).
+PLOTTED_ARRAYS = tuple(name for name in io.RESULT_ARRAYS if name not in ("energy", "lyapunov"))
 
 _NUMERICS_OPTIONS = (("intervals", "--intervals"), ("dt", "--dt"), ("t_end", "--t-end"),
                      ("sample_rate", "--sample-rate"))
@@ -36,7 +55,8 @@ def register(subparsers) -> None:
         "simulate", help="simulate one case and save result.npz, summary.json, params.toml",
         description="Simulate the nonlinear FD model under one of the paper's cases and save the result "
                     "directory atomically. Exit 0 when the run completes, 3 when it stops early "
-                    "(funnel breach, divergence, interrupt; the partial result is saved), 2 on bad input.",
+                    "(funnel breach, divergence, Ctrl-C; the partial result is saved with its status and "
+                    "stop time), 2 on bad input, 130 for Ctrl-C before the time loop (nothing saved).",
     )
     p.add_argument("--case", required=True, choices=CASE_CHOICES,
                    help="open (Case 1), pid (Case 2) or proposed (Case 3)")
@@ -48,6 +68,11 @@ def register(subparsers) -> None:
     p.add_argument("--out", required=True, type=Path, metavar="DIR", help="result directory to create")
     p.add_argument("--plot", action="store_true", help="also draw the paper's figures of this case into DIR")
     p.add_argument("--force", action="store_true", help="replace an existing result directory")
+    bar = p.add_mutually_exclusive_group()
+    bar.add_argument("--progress", dest="progress", action="store_const", const=True, default=None,
+                     help="always show a progress bar on stderr (default: for runs expected to take > 2 s)")
+    bar.add_argument("--no-progress", dest="progress", action="store_const", const=False,
+                     help="never show a progress bar")
     p.set_defaults(func=run_simulate)
 
     p = subparsers.add_parser("params", help="print the paper's parameters as TOML",
@@ -59,7 +84,8 @@ def register(subparsers) -> None:
     p = subparsers.add_parser(
         "figures", help="run the three cases and draw the paper's Figs. 3-18",
         description="Simulate Cases 1-3 and draw fig03.png ... fig18.png (the paper's Figs. 3-18) into DIR, "
-                    "written atomically, with figures.json listing them.",
+                    "written atomically, with figures.json listing them. Ctrl-C stops the simulations; "
+                    "the figures of what was computed are still drawn (exit 3).",
     )
     p.add_argument("--out", required=True, type=Path, metavar="DIR", help="directory to create")
     p.add_argument("--config", type=Path, metavar="FILE", help="parameter file (default: the paper's)")
@@ -68,7 +94,10 @@ def register(subparsers) -> None:
 
 
 def _command_line(args, name: str, options) -> list[str]:
-    """The canonical command line equivalent to the parsed arguments."""
+    """The command line: the literal one the dispatcher passes, else one equivalent to the parsed arguments."""
+    literal = getattr(args, "command_line", None)
+    if literal is not None:
+        return list(literal)
     argv = ["vfm", name]
     for dest, flag in options:
         value = getattr(args, dest, None)
@@ -84,25 +113,114 @@ def run_params_from(args) -> Params:
     """The parameters of a run: the config (or the paper's) with command-line numerics applied."""
     params = load(args.config) if args.config is not None else paper()
     overrides = {key: getattr(args, key) for key, _ in _NUMERICS_OPTIONS if getattr(args, key, None) is not None}
-    return params.replace(numerics=overrides) if overrides else params
+    try:
+        return params.replace(numerics=overrides) if overrides else params
+    except ValueError as exc:  # name the option, not only the TOML key it sets
+        flags = ", ".join(flag for key, flag in _NUMERICS_OPTIONS if key in overrides)
+        raise ValueError(f"{exc} (from {flags})") from None
+
+
+def _physical_memory() -> float | None:
+    try:
+        return float(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+    except (AttributeError, OSError, ValueError):  # not every system tells
+        return None
+
+
+def check_run(params: Params) -> None:
+    """Refuse, before it starts, a run that could never finish or fit in memory.
+
+    Each parameter may be valid on its own and the run still impossible:
+    extreme plant constants with no finite stability bound, a step count
+    beyond :data:`MAX_STEPS`, a sample rate giving no sample after t = 0, or
+    more samples (or a larger stability eigenproblem) than the machine's
+    memory holds. A time step above the stability bound or a sample rate
+    above 1/dt is left to :func:`vfm_analysis.simulate.simulate`, which
+    refuses them naming the bound.
+
+    Raises
+    ------
+    ValueError
+        One line naming the parameters and what is allowed.
+
+    Examples
+    --------
+    >>> from vfm_analysis import paper
+    >>> check_run(paper())
+    >>> check_run(paper().replace(numerics={"dt": 1e-300}))
+    Traceback (most recent call last):
+    ...
+    ValueError: t_end / dt = 4 / 1e-300 = 4e+300 time steps, more than 1e+12; shorten numerics.t_end (--t-end) or raise numerics.dt (--dt)
+    """
+    num = params.numerics
+    n = num.intervals
+    ram = _physical_memory()
+    # The stability bound solves a dense N x N eigenproblem (a few copies of the matrix).
+    need = 4.0 * 8.0 * (n + 1.0) ** 2
+    if ram is not None and need > ram / 2:
+        raise ValueError(f"numerics.intervals = {n} needs about {need / 1e9:.3g} GB for the stability bound, more "
+                         f"than half this machine's {ram / 1e9:.3g} GB; use fewer intervals")
+    with np.errstate(all="ignore"):
+        try:
+            bound = stable_dt(params, n)
+        except (ArithmeticError, np.linalg.LinAlgError):
+            bound = math.nan
+    if not (math.isfinite(bound) and bound > 0):
+        pl = params.plant
+        raise ValueError(f"the plant gives no finite stability bound on {n} intervals (L = {pl.L:g}, "
+                         f"rho = {pl.rho:g}, EI = {pl.EI:g}); the values are too extreme for the solver")
+    dt = default_dt(params, n) if num.dt is None else num.dt
+    if dt > bound:
+        return  # simulate() refuses it with the bound
+    steps = num.t_end / dt
+    if steps > MAX_STEPS:
+        fix = ("shorten numerics.t_end (--t-end) or raise numerics.dt (--dt)" if num.dt is not None else
+               f"the step is the stability bound's on {n} intervals: shorten t_end, use fewer intervals "
+               f"or less extreme plant constants")
+        raise ValueError(f"t_end / dt = {num.t_end:g} / {dt:.3g} = {steps:.3g} time steps, more than "
+                         f"{MAX_STEPS:.0e}; {fix}")
+    if num.sample_rate > (1.0 / dt) * (1 + 1e-9):
+        return  # simulate() refuses it with 1/dt
+    if num.sample_rate * num.t_end < 1.0:
+        raise ValueError(f"sample_rate = {num.sample_rate:g} Hz gives no sample after t = 0 within t_end = "
+                         f"{num.t_end:g} s; it must be at least 1/t_end = {1.0 / num.t_end:.6g} Hz")
+    every = max(1, round(1.0 / (num.sample_rate * dt)))
+    samples = math.ceil(steps) // every + 1
+    # Per sample: the packed state and inputs, then w, w_t, v and their temporaries of N + 1 nodes.
+    need = samples * 8.0 * (2 * n + 10 + 6 * (n + 1) + 20)
+    if ram is not None and need > ram / 2:
+        raise ValueError(f"{samples:.3g} samples of {n + 1} nodes need about {need / 1e9:.3g} GB, more than half this "
+                         f"machine's {ram / 1e9:.3g} GB; lower numerics.sample_rate (--sample-rate) or t_end")
+
+
+def nonfinite_arrays(result) -> list[str]:
+    """Names of the plotted arrays of a result that hold NaN or infinity (figures would show gaps)."""
+    arrays = result.arrays()
+    return [name for name in PLOTTED_ARRAYS if not np.all(np.isfinite(arrays[name]))]
 
 
 def run_simulate(args) -> int:
-    """``vfm simulate``: returns 0, or 3 for a run that stopped early."""
+    """``vfm simulate``: returns 0, or 3 for a run that stopped early (or whose figures were not drawn)."""
     params = run_params_from(args)
     out = io.check_destination(args.out, force=args.force)
-    result = simulate(args.case, params)
+    check_run(params)
+    result = simulate(args.case, params, progress=getattr(args, "progress", None))
     argv = _command_line(args, "simulate", [("case", "--case"), ("config", "--config"), *_NUMERICS_OPTIONS,
                                             ("out", "--out"), ("plot", "--plot"), ("force", "--force")])
+    bad = nonfinite_arrays(result) if args.plot else []
     with io.atomic_directory(out, force=args.force) as tmp:
         io.write_result_files(result, tmp, argv=argv)
-        if args.plot:
+        if args.plot and not bad:
             from ..figures import write_figures
 
             write_figures({result.case: result}, tmp)
+    note = f"; figures not drawn: non-finite values in {', '.join(bad)}" if bad else ""
     if result.status != "completed":
         print(f"vfm: run stopped, status {result.status} at t = {result.stop_time:.6g} s: {result.message}; "
-              f"result in {out}", file=sys.stderr)
+              f"result in {out}{note}", file=sys.stderr)
+        return EXIT_STOPPED
+    if bad:
+        print(f"vfm: {result.case}: {result.message}, saved to {out}{note}", file=sys.stderr)
         return EXIT_STOPPED
     print(f"{result.case}: {result.message}, {result.wall_s:.2f} s wall ({result.steps_per_second:.3g} steps/s); "
           f"saved to {out}")
@@ -126,7 +244,17 @@ def run_figures(args) -> int:
 
     params = load(args.config) if args.config is not None else paper()
     out = io.check_destination(args.out, force=args.force, marker="figures.json")
-    results = {case: simulate(case, params) for case in CASE_CHOICES}
+    check_run(params)
+    results = {}
+    for case in CASE_CHOICES:
+        results[case] = simulate(case, params)
+        if results[case].status == "interrupted":  # Ctrl-C stops everything; what was computed is drawn
+            break
+    not_run = [case for case in CASE_CHOICES if case not in results]
+    for case, r in results.items():
+        bad = nonfinite_arrays(r)
+        if bad:
+            raise ValueError(f"figures not drawn: the {case} run has non-finite values in {', '.join(bad)}")
     from .. import __version__
 
     with io.atomic_directory(out, force=args.force, marker="figures.json") as tmp:
@@ -134,15 +262,19 @@ def run_figures(args) -> int:
         manifest = {
             "version": __version__,
             "argv": _command_line(args, "figures", [("out", "--out"), ("config", "--config"), ("force", "--force")]),
+            "cwd": os.getcwd(),
             "figures": {p.name: CAPTIONS[int(p.stem[3:])] for p in paths},
-            "runs": {case: {"status": r.status, "message": r.message} for case, r in results.items()},
+            "runs": {case: {"status": r.status, "message": r.message, "stop_time": r.stop_time}
+                     for case, r in results.items()},
+            "not_run": not_run,
         }
         (tmp / "figures.json").write_text(json.dumps(manifest, indent=2) + "\n", encoding="utf-8")
     stopped = [r for r in results.values() if r.status != "completed"]
     if stopped:
         first = stopped[0]
+        skipped = f"; not run: {', '.join(not_run)}" if not_run else ""
         print(f"vfm: {first.case} run {first.status} at t = {first.stop_time:.6g} s; figures show the partial "
-              f"result, in {out}", file=sys.stderr)
+              f"result{skipped}, in {out}", file=sys.stderr)
         return EXIT_STOPPED
     print(f"wrote {len(paths)} figures to {out}")
     return 0
