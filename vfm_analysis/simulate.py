@@ -304,8 +304,10 @@ def _march(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
     decay2 = np.exp(-k[pf + 5] * half)
     decay3 = np.exp(-k[pf + 8] * half)
     mass_free = 0.0
+    inv_mass = np.empty(n)
     for j in range(n):
         mass_free += masses[j]
+        inv_mass[j] = 1.0 / masses[j]
 
     t = step0 * dt
     lam1, lam2, lam3 = _bounds(t, k)
@@ -436,7 +438,7 @@ def _march(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
                 sr = s * r_tt
                 for j in range(n):
                     rate[j] = w_t[j]
-                    force[j] = force[j] / masses[j] - nodes[j] * theta_tt + sr
+                    force[j] = force[j] * inv_mass[j] - nodes[j] * theta_tt + sr
                 dy[0] = theta_t
                 dy[1] = r_t
                 dy[2 + n] = theta_tt
