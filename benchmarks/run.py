@@ -139,7 +139,22 @@ def _child_bode(spec: dict) -> dict:
                                                    "output='theta', intervals=198, omega=default_omega(1000))"}
 
 
-_CHILDREN = {"simulate": _child_simulate, "baseline": _child_baseline, "bode": _child_bode}
+def _child_eig(spec: dict) -> dict:
+    """The computation behind `vfm eig`, in process: imports and eigen_summary timed apart."""
+    t0 = time.perf_counter()
+    from vfm_analysis import analysis, paper
+
+    import_s = time.perf_counter() - t0
+    analysis.eigen_summary("proposed", "fd", paper(), intervals=10)  # warm-up
+    walls = []
+    for _ in range(spec["repeats"]):
+        t0 = time.perf_counter()
+        analysis.eigen_summary("proposed", "fd", paper(), intervals=spec["intervals"])
+        walls.append(time.perf_counter() - t0)
+    return {"import_s": import_s, "walls_s": walls}
+
+
+_CHILDREN = {"simulate": _child_simulate, "baseline": _child_baseline, "bode": _child_bode, "eig": _child_eig}
 
 
 def _run_child(task: str, spec: dict, *, env: dict | None = None, timeout: float = 1800) -> dict:
@@ -273,9 +288,19 @@ def eig_row(*, progress=True, repeats=3) -> dict:
             return _row("eig", None, note=f"not available yet (vfm eig exited {proc.returncode}: {tail})")
     lines = [ln for ln in proc.stdout.splitlines() if ln and not ln.startswith("#")]
     wall = _stats(walls[1:])
-    return _row("eig", wall["median"], details={"wall": wall, "cpu": _stats(cpus[1:]), "eigenvalues": len(lines),
-                                                  "command": "vfm " + " ".join(EIG_COMMAND),
-                                                  "includes": "interpreter start-up and imports"})
+    # Where the time goes: the CLI's start-up (every subcommand's module is imported to build the
+    # parser) and the computation itself.
+    startup = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "vfm_analysis", "--version"], capture_output=True, env=env)
+        startup.append(time.perf_counter() - t0)
+    inner = _run_child("eig", {"repeats": repeats, "intervals": int(EIG_COMMAND[-1])})
+    return _row("eig", wall["median"], details={
+        "wall": wall, "cpu": _stats(cpus[1:]), "eigenvalues": len(lines), "command": "vfm " + " ".join(EIG_COMMAND),
+        "includes": "interpreter start-up and imports",
+        "startup_s": _stats(startup)["median"], "import_analysis_s": inner["import_s"],
+        "eigen_summary_s": _stats(inner["walls_s"])["median"]})
 
 
 def bode_row(*, progress=True, repeats=3) -> dict:

@@ -162,8 +162,13 @@ def render(results: dict) -> str:
         if row["measured"] is None:
             lines.append(f"- {row['title']}: {row['note']}.")
         elif key == "eig":
+            d = row["details"]
             lines.append(f"- {row['title']}: the whole command, Python start-up and imports included, "
-                         f"{row['details']['eigenvalues']} eigenvalues printed.")
+                         f"{d['eigenvalues']} eigenvalues printed. Of it, `vfm --version` alone (start-up: "
+                         f"the dispatcher imports every subcommand's module to build its parser) takes "
+                         f"{_fmt_s(d['startup_s'])}; in one process, importing `vfm_analysis.analysis` takes "
+                         f"{_fmt_s(d['import_analysis_s'])} and `analysis.eigen_summary` at N = 200 "
+                         f"{_fmt_s(d['eigen_summary_s'])}.")
         else:
             lines.append(f"- {row['title']}: `{row['details']['api']}` ({row['details']['states']} states), "
                          "model assembly included.")
