@@ -520,7 +520,8 @@ def _render(params, tables, study, conv_summary, bodes, cross, timings, names, f
         f"{2 * params.performance.lambda3_0:g} against kp = {params.proposed.kp1:g}, "
         f"{params.proposed.kp2:g}, {params.proposed.kp3:g} early on;")
     add("* **LTV**: the honest linearisation of that run, Pi -> -2 lambda_i(t) e (a time-varying linear "
-        "system, integrated by Radau to rtol 1e-10). What remains is the nonlinearity itself.")
+        "system, integrated by Radau to rtol 1e-10). What remains is the nonlinearity itself (and the "
+        "simulator's RK4 time-stepping error, far smaller at these steps).")
     add("")
     add("Relative max error max_t |y_lin - y_nl| / max_t |y_nl|:")
     add("")
