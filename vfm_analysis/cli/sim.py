@@ -116,8 +116,9 @@ def run_params_from(args) -> Params:
     try:
         return params.replace(numerics=overrides) if overrides else params
     except ValueError as exc:  # name the option, not only the TOML key it sets
-        flags = ", ".join(flag for key, flag in _NUMERICS_OPTIONS if key in overrides)
-        raise ValueError(f"{exc} (from {flags})") from None
+        given = [(key, flag) for key, flag in _NUMERICS_OPTIONS if key in overrides]
+        named = [flag for key, flag in given if f"numerics.{key}" in str(exc)]
+        raise ValueError(f"{exc} (from {', '.join(named or [flag for _, flag in given])})") from None
 
 
 def _physical_memory() -> float | None:
