@@ -179,19 +179,6 @@ def _first_order(M, D, K, B):
     return A, Bx
 
 
-def _fd_curvature_matrix(grid: fd.Grid) -> np.ndarray:
-    """D: nodal curvatures kappa_0..kappa_N per unit w_1..w_N, as in the simulator."""
-    n = grid.intervals
-    D = np.zeros((n + 1, n))
-    unit = np.zeros(n)
-    col = np.zeros(n + 1)
-    for j in range(n):
-        unit[:] = 0.0
-        unit[j] = 1.0
-        D[:, j] = fd.curvature(unit, grid.dx, col)
-    return D
-
-
 def plant_model(model: str, size: int, params: Params | None = None) -> PlantModel:
     """The free plant (``linear`` configuration ``plant``) with its modes and strain sensors.
 
@@ -219,7 +206,7 @@ def plant_model(model: str, size: int, params: Params | None = None) -> PlantMod
     strain = np.zeros((points.size, size + 2))
     if model == "fd":
         grid = fd.Grid.make(params.plant, size)
-        D = _fd_curvature_matrix(grid)
+        D = fd.curvature_matrix(grid.intervals, grid.dx)
         for i, xs in enumerate(points):
             # Linear interpolation of the nodal curvatures.
             strain[i, 2:] = [np.interp(xs, grid.x, D[:, j]) for j in range(size)]
@@ -658,7 +645,7 @@ def paper_patches(intervals: int, patches: int | None, params: Params | None = N
     so = linear.second_order("plant", "fd", params, intervals=intervals)
     ops = linear.fd_operators(pl, intervals)
     K, D = _rigid_and_tip_feedback(params, so, ops)
-    curv = _fd_curvature_matrix(grid)
+    curv = fd.curvature_matrix(grid.intervals, grid.dx)
     nuc = np.full(grid.intervals + 1, grid.dx)
     nuc[0] = nuc[-1] = grid.dx / 2
     II = _double_integral_matrix(grid)
