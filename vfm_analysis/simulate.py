@@ -671,6 +671,10 @@ def simulate(
                    bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s [{elapsed}<{remaining}]")
 
     status, breach, steps_done, stop_time = "completed", 0, 0, None
+    # Zero steps: loads the compiled code (numba's cache) before the clock starts, so that
+    # wall_s and steps_per_second measure the time stepping alone. Leaves y and the samples as they are.
+    _integrate(code, y, 0, dt, 0, every, n, w0, k, grid.nodes, grid.weights, grid.masses,
+               states, inputs, next_sample, crossed)
     start = time.perf_counter()
     try:
         if breach0:
