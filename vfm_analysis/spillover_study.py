@@ -40,22 +40,10 @@ from .spillover import (
     paper_sampled,
     plant_model,
 )
+from .spillover_settings import DEFAULTS
 from .spillover_sim import ResidualEnergy, paper_residual_energy, residual_energy, simulate_controller
 
-__all__ = ["SpilloverStudy", "run", "DEFAULTS"]
-
-#: Defaults of the study (``vfm spillover`` without options).
-DEFAULTS = dict(
-    intervals=80,
-    modes=(1, 2, 3, 4, 6),
-    patches=(1, 2, 4, 8),
-    paper_intervals=(10, 20, 40, 80, 160),
-    observer_scales=(1e-2, 1.0, 1e2),
-    sample_rates=(1e3, 1e4, 1e5),
-    modal_truth_modes=20,
-    sim_intervals=20,
-)
-
+__all__ = ["SpilloverStudy", "run"]
 
 @dataclass(frozen=True)
 class SpilloverStudy:
@@ -90,10 +78,11 @@ def _progress(enabled: bool, total: int, desc: str):
     return tqdm(total=total, desc=desc, leave=False)
 
 
-def run(params: Params | None = None, *, intervals: int = 80, modes=(1, 2, 3, 4, 6), patches=(1, 2, 4, 8),
-        paper_intervals=(10, 20, 40, 80, 160), observer_scales=(1e-2, 1.0, 1e2), sample_rates=(1e3, 1e4, 1e5),
-        modal_truth_modes: int = 20, sim_intervals: int = 20, simulate: bool = True,
-        progress: bool = True) -> SpilloverStudy:
+def run(params: Params | None = None, *, intervals: int = DEFAULTS["intervals"], modes=DEFAULTS["modes"],
+        patches=DEFAULTS["patches"], paper_intervals=DEFAULTS["paper_intervals"],
+        observer_scales=DEFAULTS["observer_scales"], sample_rates=DEFAULTS["sample_rates"],
+        modal_truth_modes: int = DEFAULTS["modal_truth_modes"], sim_intervals: int = DEFAULTS["sim_intervals"],
+        simulate: bool = True, progress: bool = True) -> SpilloverStudy:
     """Run the spillover study.
 
     Parameters

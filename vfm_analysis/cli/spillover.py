@@ -31,7 +31,7 @@ def _float_list(text: str) -> tuple[float, ...]:
 
 def register(subparsers) -> None:
     """Add ``spillover`` to the ``vfm`` parser."""
-    from ..spillover_study import DEFAULTS
+    from ..spillover_settings import DEFAULTS
 
     p = subparsers.add_parser(
         "spillover", help="control/observation spillover: truncation designs vs the paper's control",

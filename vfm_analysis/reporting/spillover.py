@@ -19,7 +19,8 @@ import numpy as np
 
 from .. import io
 from ..params import Params, paper
-from ..spillover_study import DEFAULTS, SpilloverStudy, run
+from ..spillover_settings import DEFAULTS
+from ..spillover_study import SpilloverStudy, run
 
 __all__ = ["write", "write_outputs", "render", "REPORT_NAME", "FIGURE_DIR", "REGENERATE"]
 

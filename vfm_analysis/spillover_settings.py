@@ -1,0 +1,13 @@
+"""Default settings of the spillover study (kept free of heavy imports for the CLI)."""
+
+#: Defaults of :func:`vfm_analysis.spillover_study.run` and of ``vfm spillover``.
+DEFAULTS = dict(
+    intervals=80,
+    modes=(1, 2, 3, 4, 6),
+    patches=(1, 2, 4, 8),
+    paper_intervals=(10, 20, 40, 80, 160),
+    observer_scales=(1e-2, 1.0, 1e2),
+    sample_rates=(1e3, 1e4, 1e5),
+    modal_truth_modes=20,
+    sim_intervals=20,
+)
