@@ -651,10 +651,11 @@ def simulate(
     code = laws.CASES[case]
 
     # Sample 0: the initial state and the inputs there.
-    scratch = np.zeros(y.size)
+    # The compiled core is called directly (not through the njit wrappers _derivative and
+    # _integrate): each wrapper would compile its own copy of it.
     u0 = np.zeros(3)
-    breach0 = _derivative(code, 0.0, y, scratch, n, w0, k, grid.nodes, grid.weights, grid.masses,
-                          np.zeros(n + 1), np.zeros(n), u0)
+    _, _, _, breach0 = _march(code, y, 0, dt, 0, every, n, w0, k, grid.nodes, grid.weights, grid.masses,
+                              states, inputs, 0, crossed, True, np.zeros(y.size), u0)
     states[0] = y
     inputs[0] = u0
     next_sample = 1
@@ -671,19 +672,16 @@ def simulate(
                    bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s [{elapsed}<{remaining}]")
 
     status, breach, steps_done, stop_time = "completed", 0, 0, None
-    # Zero steps: loads the compiled code (numba's cache) before the clock starts, so that
-    # wall_s and steps_per_second measure the time stepping alone. Leaves y and the samples as they are.
-    _integrate(code, y, 0, dt, 0, every, n, w0, k, grid.nodes, grid.weights, grid.masses,
-               states, inputs, next_sample, crossed)
-    start = time.perf_counter()
+    no_output, no_inputs = np.zeros(0), np.zeros(3)  # written only when evaluating
+    start = time.perf_counter()  # the compiled code is loaded by now: wall_s is the time stepping alone
     try:
         if breach0:
             status, breach, stop_time = "funnel_breach", int(breach0), 0.0
         while status == "completed" and steps_done < n_steps:
             todo = min(chunk, n_steps - steps_done)
-            code_out, taken, next_sample, breach_i = _integrate(
+            code_out, taken, next_sample, breach_i = _march(
                 code, y, steps_done, dt, todo, every, n, w0, k, grid.nodes, grid.weights, grid.masses,
-                states, inputs, next_sample, crossed,
+                states, inputs, next_sample, crossed, False, no_output, no_inputs,
             )
             steps_done += taken
             if bar is not None:
