@@ -326,3 +326,18 @@ def test_one_line_names_the_file_of_an_os_error():
         "/a -> /b: Invalid cross-device link"
     assert one_line(MemoryError()) == "MemoryError"
     assert one_line(ValueError("")) == "ValueError"  # never an empty message
+
+
+def test_numerical_warnings_are_summarised_in_one_line_each(tmp_path, capsys, monkeypatch):
+    real = simulate("open", paper(), t_end=0.01)
+
+    def noisy(*args, **kwargs):
+        for _ in range(3):  # the same warning three times is reported once
+            np.float64(1e308) * np.float64(10.0)
+        return real
+
+    monkeypatch.setattr(cli_sim, "simulate", noisy)
+    code, out, err = run(capsys, "simulate", "--case", "open", "--t-end", "0.01", "--out", tmp_path / "run")
+    assert code == 0 and "saved to" in out
+    assert err.splitlines() == [f"vfm: warning: RuntimeWarning: overflow encountered in scalar multiply "
+                                f"({Path(__file__).name}:{noisy.__code__.co_firstlineno + 2})"]

@@ -65,6 +65,7 @@ def build_parser() -> argparse.ArgumentParser:
         register = getattr(module, "register", None)
         if register is not None:
             register(sub)
+    parser.command_names = tuple(sorted(sub.choices))
     return parser
 
 
@@ -116,8 +117,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if getattr(args, "func", None) is None:
-        commands = sorted(parser._subparsers._group_actions[0].choices)  # noqa: SLF001 (argparse keeps them there)
-        print(f"vfm: error: a command is required, one of: {', '.join(commands)} (vfm --help describes them)",
+        print(f"vfm: error: a command is required, one of: {', '.join(parser.command_names)} "
+              f"(vfm --help describes them)",
               file=sys.stderr)
         return EXIT_USAGE
     args.command_line = ["vfm", *argv]
