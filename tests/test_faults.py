@@ -287,10 +287,11 @@ def test_a_full_disk_leaves_nothing_half_written(tmp_path, capsys, monkeypatch, 
         real = Path.write_text
         monkeypatch.setattr(Path, "write_text", lambda self, *a, **k: _enospc() if self.name == failing
                             else real(self, *a, **k))
-    code, _, err = run(capsys, "simulate", "--case", "open", "--t-end", "0.01", "--out", tmp_path / "run")
-    assert code == 2
-    assert one_error_line(err) == f"vfm: error: {tmp_path / 'run' / failing}: No space left on device"
-    assert listing(tmp_path) == []
+    for out in (tmp_path / "run", tmp_path / "new" / "folders" / "run"):  # folders made for it go too
+        code, _, err = run(capsys, "simulate", "--case", "open", "--t-end", "0.01", "--out", out)
+        assert code == 2
+        assert one_error_line(err) == f"vfm: error: {out / failing}: No space left on device"
+        assert listing(tmp_path) == []
     # Replacing an existing result: the old one stays, byte for byte.
     old = tmp_path / "old"
     shutil.copytree(stored, old)

@@ -15,7 +15,11 @@ Directories are written atomically (:func:`atomic_directory`): everything goes
 into a temporary sibling, which is renamed into place at the end, so a result
 directory is either complete or absent. An existing directory is replaced only
 on request (``force``) and only if it was written by this package (it holds
-the marker file, ``summary.json`` for results).
+the marker file, ``summary.json`` for results). A destination whose folder
+cannot be written is refused before anything is computed, and a failing
+write (a full disk) leaves nothing behind and names the file it was writing.
+:func:`load_result` checks every file, so that a truncated or mixed-up
+directory is refused in one line instead of giving wrong numbers.
 
 Examples
 --------
@@ -157,16 +161,16 @@ def _relocated(exc: OSError, tmp: Path, out: Path) -> OSError:
 
     if exc.errno is None or exc.strerror is None:
         return exc
-    new = OSError(exc.errno, exc.strerror, move(exc.filename), None, move(exc.filename2))
-    return new
+    return OSError(exc.errno, exc.strerror, move(exc.filename), None, move(exc.filename2))
 
 
 @contextmanager
 def atomic_directory(out_dir: str | Path, *, force: bool = False, marker: str = "summary.json") -> Iterator[Path]:
     """Context manager yielding a temporary sibling directory renamed to ``out_dir`` on success.
 
-    On any exception (including Ctrl-C) the temporary directory is removed and
-    ``out_dir`` is left as it was. With ``force`` an existing directory (see
+    On any exception (including Ctrl-C) the temporary directory, and any
+    parent folder made for it, is removed and ``out_dir`` is left as it
+    was; an OSError then names the final path, not the temporary one. With ``force`` an existing directory (see
     :func:`check_destination`) is replaced: it is renamed aside, the new one
     renamed into place, then the old one deleted.
 
@@ -182,8 +186,13 @@ def atomic_directory(out_dir: str | Path, *, force: bool = False, marker: str = 
     ['a.txt']
     """
     out = check_destination(out_dir, force=force, marker=marker)
+    created = [p for p in reversed(out.absolute().parents) if not p.exists()]  # outermost first
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = _fresh_sibling(out, "tmp")
+    try:
+        tmp = _fresh_sibling(out, "tmp")
+    except BaseException:
+        _remove_empty(created)
+        raise
     try:
         yield tmp
         # Checked again: the directory may have appeared while we were computing.
@@ -201,13 +210,24 @@ def atomic_directory(out_dir: str | Path, *, force: bool = False, marker: str = 
             os.rename(tmp, out)
     except OSError as exc:
         shutil.rmtree(tmp, ignore_errors=True)
+        _remove_empty(created)
         moved = _relocated(exc, tmp, out)
         if moved is exc:
             raise
         raise moved from exc
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
+        _remove_empty(created)
         raise
+
+
+def _remove_empty(folders) -> None:
+    """Remove the folders made for a write that failed, innermost first, if still empty."""
+    for folder in reversed(folders):
+        try:
+            folder.rmdir()
+        except OSError:  # not empty (someone else wrote there) or already gone
+            return
 
 
 def _fresh_sibling(out: Path, kind: str) -> Path:
