@@ -481,17 +481,23 @@ def from_toml(text: str, base: Params | None = None) -> Params:
     return from_dict(data, base)
 
 
+def read_toml_text(path: str | Path, what: str = "config") -> str:
+    """The text of a TOML file, with one-line errors naming it as ``what`` (config, spec, ...)."""
+    path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"{what} {path} is a directory, not a TOML file")
+    try:
+        return path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ValueError(f"{what} file {path} does not exist") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ValueError(f"cannot read {what} {path}: {exc}") from None
+
+
 def load(path: str | Path, base: Params | None = None) -> Params:
     """Read a TOML parameter file; errors name the file and the key."""
     path = Path(path)
-    if path.is_dir():
-        raise ValueError(f"config {path} is a directory, not a TOML file")
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ValueError(f"config file {path} does not exist") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ValueError(f"cannot read config {path}: {exc}") from None
+    text = read_toml_text(path, "config")
     try:
         return from_toml(text, base)
     except ValueError as exc:

@@ -613,15 +613,10 @@ def load_spec(path: str | Path) -> Spec:
     """Read and validate a sweep spec TOML file; errors name the file and the key."""
     import tomllib
 
+    from .params import read_toml_text
+
     path = Path(path)
-    if path.is_dir():
-        raise ValueError(f"spec {path} is a directory, not a TOML file")
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ValueError(f"spec file {path} does not exist") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ValueError(f"cannot read spec {path}: {exc}") from None
+    text = read_toml_text(path, "spec")
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
