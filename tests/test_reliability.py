@@ -233,8 +233,6 @@ def test_every_command_refuses_bad_input_in_one_line(tmp_path, capsys, what):
     assert listing(tmp_path) == before
 
 
-@pytest.mark.xfail(reason="reported: vfm convergence checks the modal sizes against modal.MAX_MODES only after "
-                          "computing (progress lines, then the error)", strict=False)
 def test_convergence_refuses_modes_above_the_solver_at_once(tmp_path, capsys):
     code, out, err = run(capsys, "convergence", "--modal-sizes", f"2,{modal.MAX_MODES + 1}", "--out", tmp_path / "c")
     assert_refused(code, out, err, str(modal.MAX_MODES))

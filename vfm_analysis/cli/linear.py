@@ -213,6 +213,11 @@ def run_convergence(args) -> int:
         raise ValueError(f"--fd-sizes must start at 4 or more, got {args.fd_sizes!r}")
     if modal_sizes[0] < 1 or distance_modes[0] < 1:
         raise ValueError("--modal-sizes and --distance-modes must be positive")
+    from ..modal import MAX_MODES
+
+    largest = max(max(modal_sizes), max(distance_modes))
+    if largest > MAX_MODES:
+        raise ValueError(f"--modal-sizes/--distance-modes: {largest} modes is more than the {MAX_MODES} allowed")
     if args.count < 1:
         raise ValueError(f"--count must be positive, got {args.count}")
     cases = tuple(c.strip() for c in args.cases.split(","))
