@@ -229,8 +229,10 @@ class SimulationResult:
 # ------------------------------------------------------------------ kernel
 
 # Floating-point freedoms of the kernel: reassociation lets the node sums
-# vectorise. No "nnan"/"ninf": the divergence check must still see NaN and inf.
-_FAST = {"reassoc", "contract", "nsz", "arcp"}
+# vectorise. No "nnan"/"ninf": the divergence check must still see NaN and inf;
+# and no "nsz": together with "reassoc" it lets LLVM fold np.isfinite of a sum
+# to true (numba 0.68 / LLVM 15), which hid a diverging run.
+_FAST = {"reassoc", "contract", "arcp"}
 
 
 @numba.njit(cache=True)
@@ -248,6 +250,40 @@ def _pi(e, lam):
     """laws.pi_term, with eps = 1/2 log1p(2 e / (lambda - e)): as accurate as arctanh(e / lambda), half the cost."""
     eps = 0.5 * np.log1p(2.0 * e / (lam - e))
     return eps * (1.5 * e * e - 0.5 * lam * lam) - 1.5 * lam * e
+
+
+@numba.njit(cache=True)
+def _stiffness_band(n, dx):
+    """Khat = D^T diag(nuc) D (see fd.stiffness_matrix) as 5 diagonals: band[d, j] = Khat[j, j + d - 2]."""
+    band = np.zeros((5, n))
+    inv = 1.0 / (dx * dx)
+    for i in range(n + 1):  # row i of D: kappa_i, with nuc_0 = nuc_N = dx/2
+        nuc = 0.5 * dx if (i == 0 or i == n) else dx
+        if i == 0:
+            cols = (0, -1, -1)
+            coef = (2.0 * inv, 0.0, 0.0)
+        elif i == n:
+            continue  # kappa_N = 0: the free end
+        else:
+            cols = (i - 2, i - 1, i)  # w_{i-1}, w_i, w_{i+1} as columns
+            coef = (inv, -2.0 * inv, inv)
+        for a in range(3):
+            for b in range(3):
+                ca, cb = cols[a], cols[b]
+                if 0 <= ca < n and 0 <= cb < n:
+                    band[cb - ca + 2, ca] += nuc * coef[a] * coef[b]
+    return band
+
+
+@numba.njit(cache=True)
+def _rk4_entry(stage, y_i, acc_i, d, half, dt, sixth):
+    """One scalar entry through the RK4 stages: (new y, new acc, next stage's state)."""
+    if stage == 0:
+        return y_i, d, y_i + half * d
+    if stage == 3:
+        y_new = y_i + sixth * (acc_i + d)
+        return y_new, acc_i, y_new
+    return y_i, acc_i + 2.0 * d, y_i + (half if stage == 1 else dt) * d
 
 
 @numba.njit(cache=True, fastmath=_FAST, error_model="numpy")
@@ -270,22 +306,30 @@ def _march(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
     breach_index).
     """
     size = y.size
-    iv = 4 + n  # offset of w_t in the state and of w_tt in its rate
+    iv = 4 + n  # offset of w_t in the state
     tmp = y.copy()  # the state a stage evaluates
-    dy = np.zeros(size)  # its rate
-    acc = np.zeros(size)  # k1 + 2 k2 + 2 k3 so far
-    pad = np.zeros(n + 2)
+    acc = np.zeros(size)  # k1 + 2 k2 + 2 k3 so far (k1 alone after the first stage)
+    force = np.zeros(n)  # the link forces of a stage
+    band = _stiffness_band(n, k[laws.K_DX])
+    tip_unit = np.zeros(n)
+    tip_unit[n - 1] = 1.0  # the tip force enters the node loop, which stays branch-free
     w = tmp[2 : 2 + n]
     w_t = tmp[iv : iv + n]
-    rate = dy[2 : 2 + n]
-    force = dy[iv : iv + n]  # holds the link forces until they become w_tt
-    lo = w[0 : n - 2]
-    mid = w[1 : n - 1]
-    hi = w[2:n]
-    inner = pad[2:n]
-    p0 = pad[0:n]
-    p1 = pad[1 : n + 1]
-    p2 = pad[2 : n + 2]
+    y_w = y[2 : 2 + n]
+    y_v = y[iv : iv + n]
+    acc_w = acc[2 : 2 + n]
+    acc_v = acc[iv : iv + n]
+    # (Khat w)_j = sum_d band[d, j] w_{j+d-1}, and w_{j+d-1} is tmp[j + d]; the band is zero where a
+    # neighbour does not exist, so the neighbouring entries of the state read there count for nothing.
+    t0 = tmp[0:n]
+    t1 = tmp[1 : 1 + n]
+    t3 = tmp[3 : 3 + n]
+    t4 = tmp[4 : 4 + n]
+    b0 = band[0]
+    b1 = band[1]
+    b2 = band[2]
+    b3 = band[3]
+    b4 = band[4]
 
     g = k[laws.K_G]
     rho = k[laws.K_RHO]
@@ -295,7 +339,6 @@ def _march(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
     thd = k[laws.K_THD]
     rd = k[laws.K_RD]
     inv = 1.0 / (dx * dx)
-    scale = dx * inv
     half = 0.5 * dt
     sixth = dt / 6.0
     pf = laws.K_PERF
@@ -384,16 +427,6 @@ def _march(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
                 u_L = -k[p + 4] * e3 - k[p + 5] * wL_t + tip_mass * gc + _pi(e3, l3)
                 tip = u_L
             if breach == 0:
-                # Weighted curvatures nuc_i kappa_i / dx^2, padded so that
-                # (Khat w)_j = pad_j - 2 pad_{j+1} + pad_{j+2} for every node:
-                # pad_0 is twice the clamp's value (mirror ghost), pad_N =
-                # pad_{N+1} = 0 (free end).
-                pad[0] = 2.0 * w[0] * inv * scale
-                pad[1] = (w[1] - 2.0 * w[0]) * inv * scale
-                for i in range(n - 2):
-                    inner[i] = (hi[i] - 2.0 * mid[i] + lo[i]) * inv * scale
-                pad[n] = 0.0
-                pad[n + 1] = 0.0
                 A = 0.0  # sum mu w^2
                 B = 0.0  # sum mu w
                 C = 0.0  # sum mu w w_t
@@ -411,17 +444,13 @@ def _march(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
                     C += mu * wj * vj
                     D += mu * vj
                     integral += weights[j] * wj
-                    khat = p0[j] - 2.0 * p1[j] + p2[j]
+                    khat = b0[j] * t0[j] + b1[j] * t1[j] + b2[j] * wj + b3[j] * t3[j] + b4[j] * t4[j]
                     f = -stiffness * khat - weights[j] * (a_w * wj + a_v * vj + a_i * (wj - w0[j]) - a_0)
-                    # Centrifugal and gravity forces of the node, without the rigid-body coupling.
-                    f += mu * (th2 * wj - gc)
+                    # Centrifugal and gravity forces of the node, without the rigid-body coupling; the tip force.
+                    f += mu * (th2 * wj - gc) + tip * tip_unit[j]
                     force[j] = f
                     sum_xf += nodes[j] * f
                     sum_f += f
-                # The tip force, outside the loop to keep it branch-free.
-                force[n - 1] += tip
-                sum_xf += nodes[n - 1] * tip
-                sum_f += tip
                 if case != 0:  # gravity compensation of (23)/(62)
                     tau += g * (S1 * c - s * (tip_mass * wL + rho * integral))
                 F_theta = tau - 2.0 * theta_t * C - g * (S1 * c - s * B)
@@ -430,23 +459,48 @@ def _march(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
                 a11 = k[laws.K_IH] + A
                 a12 = -c * B
                 a22 = k[laws.K_MTOT] - s * s * mass_free
-                b1 = F_theta - sum_xf
-                b2 = F_r + s * sum_f
+                b_1 = F_theta - sum_xf
+                b_2 = F_r + s * sum_f
                 det = a11 * a22 - a12 * a12
-                theta_tt = (a22 * b1 - a12 * b2) / det
-                r_tt = (a11 * b2 - a12 * b1) / det
+                theta_tt = (a22 * b_1 - a12 * b_2) / det
+                r_tt = (a11 * b_2 - a12 * b_1) / det
                 sr = s * r_tt
-                for j in range(n):
-                    rate[j] = w_t[j]
-                    force[j] = force[j] * inv_mass[j] - nodes[j] * theta_tt + sr
-                dy[0] = theta_t
-                dy[1] = r_t
-                dy[2 + n] = theta_tt
-                dy[3 + n] = r_tt
-                dy[4 + 2 * n] = e1
-                dy[5 + 2 * n] = e2
-                dy[6 + 2 * n] = e3
-            # ---- end of the right-hand side ----
+                # The RK4 update of the link's entries, fused with their rates (w_t, w_tt):
+                # k1 -> acc, tmp = y + h k; ...; y += dt/6 (k1 + 2 k2 + 2 k3 + k4).
+                total = 0.0
+                if stage == 0:
+                    for j in range(n):
+                        d_w = w_t[j]
+                        d_v = force[j] * inv_mass[j] - nodes[j] * theta_tt + sr
+                        acc_w[j] = d_w
+                        acc_v[j] = d_v
+                        w[j] = y_w[j] + half * d_w
+                        w_t[j] = y_v[j] + half * d_v
+                elif stage == 3:
+                    for j in range(n):
+                        d_w = w_t[j]
+                        d_v = force[j] * inv_mass[j] - nodes[j] * theta_tt + sr
+                        new_w = y_w[j] + sixth * (acc_w[j] + d_w)
+                        new_v = y_v[j] + sixth * (acc_v[j] + d_v)
+                        y_w[j] = new_w
+                        y_v[j] = new_v
+                        w[j] = new_w
+                        w_t[j] = new_v
+                        total += new_w + new_v
+                else:
+                    step_h = half if stage == 1 else dt
+                    for j in range(n):
+                        d_w = w_t[j]
+                        d_v = force[j] * inv_mass[j] - nodes[j] * theta_tt + sr
+                        acc_w[j] += 2.0 * d_w
+                        acc_v[j] += 2.0 * d_v
+                        w[j] = y_w[j] + step_h * d_w
+                        w_t[j] = y_v[j] + step_h * d_v
+                # The seven scalar entries: theta, r, their rates, the integral states z.
+                for i, d in ((0, theta_t), (1, r_t), (2 + n, theta_tt), (3 + n, r_tt),
+                             (4 + 2 * n, e1), (5 + 2 * n, e2), (6 + 2 * n, e3)):
+                    y[i], acc[i], tmp[i] = _rk4_entry(stage, y[i], acc[i], d, half, dt, sixth)
+                    total += y[i]
 
             if stage == 0:
                 if pending >= 0:  # the law at a stored sample: its inputs
@@ -458,34 +512,16 @@ def _march(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
                     u_out[0] = tau
                     u_out[1] = u_m
                     u_out[2] = u_L
-                    if breach == 0:
+                    if breach == 0:  # after the first stage, acc holds k1 = f(t, y)
                         for i in range(size):
-                            dy_out[i] = dy[i]
+                            dy_out[i] = acc[i]
                     return 0, 0, 0, breach
                 if step == last:
                     return 0, n_steps, sample_index, 0
             if breach != 0:
                 return 1, step, sample_index, breach
-            if stage == 0:
-                for i in range(size):
-                    acc[i] = dy[i]
-                    tmp[i] = y[i] + half * dy[i]
-            elif stage == 1:
-                for i in range(size):
-                    acc[i] += 2.0 * dy[i]
-                    tmp[i] = y[i] + half * dy[i]
-            elif stage == 2:
-                for i in range(size):
-                    acc[i] += 2.0 * dy[i]
-                    tmp[i] = y[i] + dt * dy[i]
-            else:
-                total = 0.0
-                for i in range(size):
-                    y[i] += sixth * (acc[i] + dy[i])
-                    tmp[i] = y[i]
-                    total += y[i]
-                if not np.isfinite(total):  # a NaN or an infinity anywhere makes the sum non-finite
-                    return 2, step, sample_index, 0
+            if stage == 3 and not np.isfinite(total):  # a NaN or an infinity anywhere: the sum is not finite
+                return 2, step, sample_index, 0
 
         t = t_next
         lam1, lam2, lam3 = n1, n2, n3
