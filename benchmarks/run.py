@@ -221,14 +221,21 @@ def scaling_study(grids=SCALING_GRIDS, *, progress=True, quick=False) -> dict:
     def slope(y, mask):
         return float(np.polyfit(np.log(sizes[mask]), np.log(y[mask]), 1)[0]) if mask.sum() >= 2 else None
 
+    # One step = a fixed cost + a cost per node: least squares of time per step = a + b N.
+    a, b = np.linalg.lstsq(np.column_stack([np.ones_like(sizes), sizes]), per_step, rcond=None)[0]
+    residual = float(np.max(np.abs(a + b * sizes - per_step) / per_step))
     return {
         "runs": runs,
+        "per_step_fixed_us": float(a),
+        "per_step_per_node_ns": float(b * 1e3),
+        "per_step_linear_fit_max_rel_residual": residual,
         "exponent_time_per_simulated_second": slope(per_second, fine),
         "exponent_time_per_simulated_second_all": slope(per_second, np.ones_like(fine)),
         "exponent_time_per_step": slope(per_step, fine),
         "exponent_steps": slope(np.array([r["steps"] for r in runs], dtype=float), fine),
         "exponent_memory_above_runtime": slope(memory - np.array([r["maxrss_before_run_mb"] for r in runs]), fine),
         "fit_range": "N >= 40",
+        "fit_from": 40,
     }
 
 
@@ -439,7 +446,8 @@ def format_table(results: dict) -> str:
                  f"cache load (warm) {f['warm_cache_load_s']:.2f} s")
     s = results["scaling"]
     lines.append(f"scaling ({s['fit_range']}): time per simulated second ~ N^{s['exponent_time_per_simulated_second']:.2f}, "
-                 f"time per step ~ N^{s['exponent_time_per_step']:.2f}")
+                 f"time per step ~ N^{s['exponent_time_per_step']:.2f}; one step = {s['per_step_fixed_us']:.2f} us "
+                 f"+ {s['per_step_per_node_ns']:.1f} ns x N")
     lines.append(f"load average before/after: {env['load_average_before'][0]:.2f} / "
                  f"{env['load_average_after'][0]:.2f} on {env['cores']} cores")
     return "\n".join(lines)

@@ -298,6 +298,9 @@ def _march(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
     views are made once, before the loop, and the loop calls no function that
     takes an array. Views indexed from 0 also keep numba from emitting
     negative-index checks, which would turn vectorised loads into gathers.
+    The stiffness acts through its five diagonals on views of the state
+    itself, and the RK4 update of the link's entries is done in the node loop
+    that computes their rates, so no rate array is written and read back.
 
     With ``evaluate`` true, writes f(t, y) at t = step0 * dt into ``dy_out``
     and the inputs (tau, u_m, u_L) into ``u_out`` and returns (0, 0, 0,

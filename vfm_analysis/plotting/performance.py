@@ -5,7 +5,7 @@ Examples
 >>> import numpy as np
 >>> drawn = time_scaling([10, 20, 40], [0.004, 0.01, 0.06], exponent=2.6, reference_size=40)
 >>> sorted(drawn)
-['axes', 'fit', 'measured']
+['axes', 'fit', 'measured', 'model']
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ def _axes(ax):
 
 
 def time_scaling(sizes, seconds, *, label="wall time per simulated second", exponent=None, reference_size=None,
-                 extra=None, ylabel="time per simulated second [s]", ax=None):
+                 fit_from=None, extra=None, model=None, ylabel="time per simulated second [s]", ax=None):
     """Log-log plot of a cost against N, with a fitted power law N^p through one point.
 
     Parameters
@@ -35,28 +35,36 @@ def time_scaling(sizes, seconds, *, label="wall time per simulated second", expo
     label : str
         Legend entry of ``seconds``.
     exponent : float, optional
-        Fitted exponent p; drawn as a dashed line through the measured
-        point at ``reference_size`` (default: the largest N).
+        Fitted exponent p; drawn as a dotted line through the measured
+        point at ``reference_size`` (default: the largest N), over the fit
+        range N >= ``fit_from`` (default: all N).
     extra : dict of str -> array_like, optional
-        Further curves on the same axes (e.g. CPU time), by label.
+        Further measured curves on the same axes (e.g. CPU time), by label.
+    model : (str, array_like), optional
+        A fitted model evaluated at ``sizes`` (label, values), drawn as a thin line.
     ax : matplotlib Axes, optional
 
     Returns
     -------
     dict
-        ``axes``, ``measured`` (line), ``fit`` (line or None) and one entry per ``extra`` label.
+        ``axes``, ``measured`` (line), ``fit`` (line or None), ``model`` (line or None) and one
+        entry per ``extra`` label.
     """
     ax = _axes(ax)
     sizes = np.asarray(sizes, dtype=float)
     seconds = np.asarray(seconds, dtype=float)
     (measured,) = ax.loglog(sizes, seconds, "o-", label=label)
-    drawn = {"axes": ax, "measured": measured, "fit": None}
+    drawn = {"axes": ax, "measured": measured, "fit": None, "model": None}
     for name, values in (extra or {}).items():
         (drawn[name],) = ax.loglog(sizes, np.asarray(values, dtype=float), "s--", label=name, alpha=0.8)
+    if model is not None:
+        (drawn["model"],) = ax.loglog(sizes, np.asarray(model[1], dtype=float), "-", lw=1, color="C2",
+                                      label=model[0])
     if exponent is not None:
         ref = sizes.max() if reference_size is None else float(reference_size)
         y_ref = seconds[np.argmin(np.abs(sizes - ref))]
-        grid = np.geomspace(sizes.min(), sizes.max(), 50)
+        low = sizes.min() if fit_from is None else float(fit_from)
+        grid = np.geomspace(low, sizes.max(), 50)
         (drawn["fit"],) = ax.loglog(grid, y_ref * (grid / ref) ** exponent, ":", color="k",
                                     label=f"fit ~ N^{exponent:.2f}")
     ax.set_xlabel("intervals N")

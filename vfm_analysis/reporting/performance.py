@@ -79,12 +79,16 @@ def _figures(results: dict, fig_dir: Path) -> list[Path]:
     sizes = [r["intervals"] for r in runs]
     memory_row = next(r for r in results["rows"] if r["key"] == "memory")
     fig, axes = plt.subplots(1, 3, figsize=(15.5, 4.2))
+    fit_from = s.get("fit_from")
     time_scaling(sizes, [r["wall"]["median"] / 4.0 for r in runs], label="wall (median)",
                  extra={"CPU (median)": [r["cpu"]["median"] / 4.0 for r in runs]},
-                 exponent=s["exponent_time_per_simulated_second"], ax=axes[0])
+                 exponent=s["exponent_time_per_simulated_second"], fit_from=fit_from, ax=axes[0])
     axes[0].set_title("Case 3, 4 s at the stable dt: cost per simulated second")
+    a, b = s["per_step_fixed_us"] * 1e-6, s["per_step_per_node_ns"] * 1e-9
     time_scaling(sizes, [r["time_per_step_us"] * 1e-6 for r in runs], label="kernel time per RK4 step",
-                 exponent=s["exponent_time_per_step"], ylabel="time per step [s]", ax=axes[1])
+                 exponent=s["exponent_time_per_step"], fit_from=fit_from,
+                 model=(f"{a * 1e6:.2f} us + {b * 1e9:.1f} ns x N", [a + b * n for n in sizes]),
+                 ylabel="time per step [s]", ax=axes[1])
     axes[1].set_title("cost of one step (O(N) expected)")
     memory_scaling(sizes, [r["maxrss_mb"] for r in runs], runtime_mb=[r["maxrss_before_run_mb"] for r in runs],
                    limit_mb=memory_row["target"], ax=axes[2])
@@ -207,7 +211,9 @@ def render(results: dict) -> str:
         f"~ N^{s['exponent_time_per_simulated_second']:.2f} (over all N: "
         f"N^{s['exponent_time_per_simulated_second_all']:.2f}); steps ~ N^{s['exponent_steps']:.2f}; "
         f"time per step ~ N^{s['exponent_time_per_step']:.2f}; memory above the runtime's "
-        f"~ N^{s['exponent_memory_above_runtime']:.2f}.",
+        f"~ N^{s['exponent_memory_above_runtime']:.2f}. A straight line fits the cost of one step: "
+        f"{s['per_step_fixed_us']:.2f} us + {s['per_step_per_node_ns']:.1f} ns x N (largest deviation "
+        f"{100 * s['per_step_linear_fit_max_rel_residual']:.0f} %), i.e. O(N).",
         "",
         "Reading: the explicit step must shrink as dx^2 (the 5-point stencil's fastest mode grows as "
         "1/dx^2), so the number of steps grows as N^2, and one step costs O(N): the mass matrix couples only "
@@ -220,7 +226,9 @@ def render(results: dict) -> str:
         "",
         "- One compiled core (`simulate._march`) per run: RK4 with the right-hand side written once inside the "
         "stage loop, fusing the control law and the 2 x 2 Schur solve of `fd.accelerations` into one "
-        "branch-free pass over the nodes.",
+        "branch-free pass over the nodes; the stiffness acts through its five diagonals on views of the state "
+        "itself, and the RK4 update of the link's entries is made in the loop that computes their rates "
+        "(no rate array is stored and loaded back).",
         "- No array is passed to a function or sliced inside the time loop: numba reference-counts each such "
         "array with an atomic operation, which cost about 25 of them per stage (~0.2 us at N = 10, more than "
         "the arithmetic). The views are made once, before the loop.",
@@ -228,10 +236,12 @@ def render(results: dict) -> str:
         "loads then become gathers, which are slow on this CPU.",
         "- The performance bounds lambda_i(t) are evaluated once per stage time, not once per call; the "
         "Pi terms use one `log1p` each; a sample's inputs are those of the next step's first stage.",
-        "- fastmath is limited to reassociation, contraction, signed zeros and reciprocals (no `nnan`/`ninf`, "
-        "so divergence is still detected); results agree with the previous kernel to ~1e-12.",
-        "- Observables: vectorised curvatures and matrix products instead of per-sample loops and a "
-        "three-operand `einsum`.",
+        "- fastmath is limited to reassociation, contraction and reciprocals: no `nnan`/`ninf`, so divergence "
+        "is still detected, and no `nsz`, which together with reassociation let LLVM fold the finiteness test "
+        "of the state away. Results agree with the previous kernel to rounding (1e-13 relative at N = 10, "
+        "1e-10 at N = 100 after 310 000 steps); the right-hand side matches the dense baseline's to 1e-14.",
+        "- `simulate()` calls the compiled core directly (a compiled wrapper would compile its own copy), and "
+        "the observables use matrix products instead of per-sample loops and a three-operand `einsum`.",
     ]
     return "\n".join(lines) + "\n"
 
@@ -266,7 +276,9 @@ def example_results() -> dict:
                         "load_average_before": [0.0], "load_average_after": [0.0]},
         "rows": rows,
         "first_call": {"import_s": 0.2, "cold_compile_s": 8.0, "warm_cache_load_s": 0.5, "steady_s": 0.012},
-        "scaling": {"runs": [run], "fit_range": "N >= 40", "exponent_time_per_simulated_second": 2.9,
+        "scaling": {"runs": [run], "fit_range": "N >= 40", "fit_from": 40, "per_step_fixed_us": 0.4,
+                    "per_step_per_node_ns": 6.5, "per_step_linear_fit_max_rel_residual": 0.05,
+                    "exponent_time_per_simulated_second": 2.9,
                     "exponent_time_per_simulated_second_all": 2.5, "exponent_steps": 2.0,
                     "exponent_time_per_step": 0.9, "exponent_memory_above_runtime": 1.0},
     }
