@@ -148,7 +148,8 @@ def render(results: dict) -> str:
         f"`scipy.integrate.solve_ivp` (Radau, rtol 1e-8, atol 1e-10): {_fmt_s(base['baseline_wall_s'])} wall, "
         f"{_fmt_s(base['baseline_cpu_s'])} CPU, {base['baseline_nfev']} right-hand-side and "
         f"{base['baseline_njev']} Jacobian evaluations for 4 s at N = 10. The ratio is taken on wall time "
-        f"(on CPU time it is {base['cpu_ratio']:.0f}x). Same answer: the largest differences over the "
+        f"(on CPU time it is {base['cpu_ratio']:.0f}x); the baseline runs once per suite, so the ratio carries "
+        f"the noise of one run of it (on this shared machine it has taken 0.6 to 1.3 s between suites). Same answer: the largest differences over the "
         f"4001 samples are {d['theta']:.1e} rad in theta (of {m['theta']:.2f}), {d['r']:.1e} m in r "
         f"(of {m['r']:.2f}) and {d['w_L']:.1e} m in w_L (of {m['w_L']:.1e}), the RK4 error at dt = 2e-4 s.",
         "",
@@ -248,7 +249,7 @@ def render(results: dict) -> str:
 
 def _table_rows(results: dict) -> list[tuple[str, ...]]:
     bench = load_benchmarks()
-    return [tuple(cell.replace("|", "/") for cell in row) for row in bench.table_rows(results)]
+    return [tuple(cell.replace("|", "\\|") for cell in row) for row in bench.table_rows(results)]
 
 
 def example_results() -> dict:
