@@ -221,6 +221,7 @@ def scaling_study(grids=SCALING_GRIDS, *, progress=True, quick=False) -> dict:
     fine = sizes >= 40  # the asymptotic range: fixed costs no longer dominate
 
     def slope(y, mask):
+        mask = mask & (y > 0)  # a memory increase below the RSS resolution can be 0
         return float(np.polyfit(np.log(sizes[mask]), np.log(y[mask]), 1)[0]) if mask.sum() >= 2 else None
 
     # One step = a fixed cost + a cost per node: least squares of time per step = a + b N.
@@ -447,8 +448,10 @@ def format_table(results: dict) -> str:
     lines.append(f"first call: import {f['import_s']:.2f} s; compile (cold cache) {f['cold_compile_s']:.1f} s; "
                  f"cache load (warm) {f['warm_cache_load_s']:.2f} s")
     s = results["scaling"]
-    lines.append(f"scaling ({s['fit_range']}): time per simulated second ~ N^{s['exponent_time_per_simulated_second']:.2f}, "
-                 f"time per step ~ N^{s['exponent_time_per_step']:.2f}; one step = {s['per_step_fixed_us']:.2f} us "
+    exp = {key: "n/a" if s[key] is None else f"{s[key]:.2f}"
+           for key in ("exponent_time_per_simulated_second", "exponent_time_per_step")}
+    lines.append(f"scaling ({s['fit_range']}): time per simulated second ~ N^{exp['exponent_time_per_simulated_second']}, "
+                 f"time per step ~ N^{exp['exponent_time_per_step']}; one step = {s['per_step_fixed_us']:.2f} us "
                  f"+ {s['per_step_per_node_ns']:.1f} ns x N")
     lines.append(f"load average before/after: {env['load_average_before'][0]:.2f} / "
                  f"{env['load_average_after'][0]:.2f} on {env['cores']} cores")

@@ -100,6 +100,10 @@ def _figures(results: dict, fig_dir: Path) -> list[Path]:
     return [path]
 
 
+def _exp(value) -> str:
+    return "n/a" if value is None else f"{value:.2f}"
+
+
 def _fmt_s(value: float) -> str:
     if value < 1e-3:
         return f"{value * 1e6:.0f} us"
@@ -209,10 +213,10 @@ def render(results: dict) -> str:
         f"![scaling]({(FIGURE_DIR / 'scaling.png').as_posix()})",
         "",
         f"Observed exponents, least squares on log-log over {s['fit_range']}: time per simulated second "
-        f"~ N^{s['exponent_time_per_simulated_second']:.2f} (over all N: "
-        f"N^{s['exponent_time_per_simulated_second_all']:.2f}); steps ~ N^{s['exponent_steps']:.2f}; "
-        f"time per step ~ N^{s['exponent_time_per_step']:.2f}; memory above the runtime's "
-        f"~ N^{s['exponent_memory_above_runtime']:.2f}. A straight line fits the cost of one step: "
+        f"~ N^{_exp(s['exponent_time_per_simulated_second'])} (over all N: "
+        f"N^{_exp(s['exponent_time_per_simulated_second_all'])}); steps ~ N^{_exp(s['exponent_steps'])}; "
+        f"time per step ~ N^{_exp(s['exponent_time_per_step'])}; memory above the runtime's "
+        f"~ N^{_exp(s['exponent_memory_above_runtime'])}. A straight line fits the cost of one step: "
         f"{s['per_step_fixed_us']:.2f} us + {s['per_step_per_node_ns']:.1f} ns x N (largest deviation "
         f"{100 * s['per_step_linear_fit_max_rel_residual']:.0f} %), i.e. O(N).",
         "",
