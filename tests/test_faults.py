@@ -303,22 +303,13 @@ def test_a_full_disk_leaves_nothing_half_written(tmp_path, capsys, monkeypatch, 
 
 
 def test_a_full_disk_leaves_no_temporary_text_file(tmp_path, capsys, monkeypatch):
-    real = os.fdopen
+    real = Path.write_text
 
-    class Full:
-        def __init__(self, handle):
-            self.handle = handle
+    def half_then_full(self, text, *args, **kwargs):
+        real(self, text[: len(text) // 2], *args, **kwargs)  # part of the file reaches the disk
+        _enospc()
 
-        def __enter__(self):
-            return self
-
-        def __exit__(self, *exc):
-            self.handle.close()
-
-        def write(self, text):
-            _enospc()
-
-    monkeypatch.setattr(os, "fdopen", lambda *a, **k: Full(real(*a, **k)))
+    monkeypatch.setattr(Path, "write_text", half_then_full)
     code, _, err = run(capsys, "params", "--out", tmp_path / "p.toml")
     assert code == 2 and one_error_line(err) == f"vfm: error: {tmp_path / 'p.toml'}: No space left on device"
     assert listing(tmp_path) == []

@@ -244,6 +244,34 @@ def _fresh_sibling(out: Path, kind: str) -> Path:
     raise OSError(f"cannot create a temporary directory next to {out}")
 
 
+@contextmanager
+def atomic_file(path: str | Path) -> Iterator[Path]:
+    """Yield a temporary sibling of ``path``; on success it replaces ``path`` in one step.
+
+    Whatever is written to the yielded path (text, an image, an archive)
+    appears at ``path`` only complete; on any error the temporary file is
+    removed and ``path`` is left as it was. The file gets the permissions the
+    umask gives a new file (``mkstemp`` alone would make it private).
+    """
+    path = Path(path)
+    fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp" + path.suffix, dir=path.parent)
+    os.close(fd)
+    umask = os.umask(0)
+    os.umask(umask)
+    try:
+        yield Path(name)
+        os.chmod(name, 0o666 & ~umask)
+        os.replace(name, path)
+    except OSError as exc:
+        Path(name).unlink(missing_ok=True)
+        if exc.errno is None or exc.strerror is None:
+            raise
+        raise OSError(exc.errno, exc.strerror, os.fspath(path)) from exc
+    except BaseException:
+        Path(name).unlink(missing_ok=True)
+        raise
+
+
 def write_text_atomic(path: str | Path, text: str, *, force: bool = True) -> Path:
     """Write a text file through a temporary sibling and :func:`os.replace`.
 
@@ -259,19 +287,9 @@ def write_text_atomic(path: str | Path, text: str, *, force: bool = True) -> Pat
         raise ValueError(f"output file {path} already exists; pass --force to replace it")
     check_writable_parent(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as handle:
-            handle.write(text)
-        os.replace(name, path)
-    except OSError as exc:
-        Path(name).unlink(missing_ok=True)
-        if exc.errno is None or exc.strerror is None:
-            raise
-        raise OSError(exc.errno, exc.strerror, os.fspath(path)) from exc
-    except BaseException:
-        Path(name).unlink(missing_ok=True)
-        raise
+    with atomic_file(path) as tmp:
+        # newline="" keeps the text as given (CSV rows end in \r\n by the csv module's choice).
+        tmp.write_text(text, encoding="utf-8", newline="")
     return path
 
 

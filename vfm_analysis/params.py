@@ -509,17 +509,10 @@ def save(p: Params, path: str | Path) -> None:
 
     A failed write (a full disk, a read-only folder) leaves ``path`` as it was.
     """
-    import os
-    import tempfile
+    from .io import atomic_file  # io imports this module
 
     path = Path(path)
     if path.is_dir():
         raise ValueError(f"parameter file {path} is a directory")
-    fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as handle:
-            handle.write(to_toml(p))
-        os.replace(name, path)
-    except BaseException:
-        Path(name).unlink(missing_ok=True)
-        raise
+    with atomic_file(path) as tmp:
+        tmp.write_text(to_toml(p), encoding="utf-8")

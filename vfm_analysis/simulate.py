@@ -39,9 +39,9 @@ import numba
 import numpy as np
 
 from . import fd, laws
-from .params import PAPER_DT, PAPER_INTERVALS, Params, paper
+from .params import PAPER_DT, Params, paper
 
-__all__ = ["simulate", "SimulationResult", "stable_dt", "SimulationStopped", "STATUSES"]
+__all__ = ["simulate", "SimulationResult", "stable_dt", "STATUSES"]
 
 STATUSES = ("completed", "funnel_breach", "diverged", "interrupted")
 _STATUS_CODES = {0: "completed", 1: "funnel_breach", 2: "diverged"}
@@ -50,10 +50,6 @@ _STATUS_CODES = {0: "completed", 1: "funnel_breach", 2: "diverged"}
 _RK4_IMAG = 2.0 * math.sqrt(2.0)
 # Margin below the bound for an automatically chosen step.
 _AUTO_SAFETY = 0.8
-
-
-class SimulationStopped(RuntimeError):
-    """Raised by callers that want an exception for a run that did not complete."""
 
 
 @lru_cache(maxsize=64)

@@ -9,9 +9,7 @@ files are written through temporary siblings, so none is ever half-written.
 from __future__ import annotations
 
 import json
-import os
 import sys
-import tempfile
 from pathlib import Path
 
 __all__ = ["register", "parse_int_list", "parse_models"]
@@ -147,14 +145,10 @@ def run_eig(args) -> int:
 
 def _write_atomic(path: Path, write) -> None:
     """Call ``write(tmp_path)`` and move the file into place."""
-    fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix, dir=path.parent)
-    os.close(fd)
-    try:
-        write(Path(name))
-        os.replace(name, path)
-    except BaseException:
-        Path(name).unlink(missing_ok=True)
-        raise
+    from ..io import atomic_file
+
+    with atomic_file(path) as tmp:
+        write(tmp)
 
 
 def _prepare_dir(out: Path) -> None:

@@ -1,9 +1,10 @@
 """Report: speed and memory of the simulator, the targets of the performance issue.
 
-``write(reports_dir)`` runs the benchmark suite of ``benchmarks/run.py`` (the
-rows of the issue, the first-call costs and the scaling study in N), stores
+``write(reports_dir, full=True)`` runs the benchmark suite of ``benchmarks/run.py``
+(the rows of the issue, the first-call costs and the scaling study in N), stores
 its numbers in ``benchmarks/results.json`` and writes ``performance.md`` and
-``figures/performance/*.png``. ``vfm bench --report`` does the same;
+``figures/performance/*.png``; without ``full`` it reuses the stored numbers.
+``vfm bench --report`` measures again;
 :func:`render_report` writes the report from results already measured.
 
 The suite lives in the source checkout (``benchmarks/`` next to the package),
@@ -50,8 +51,24 @@ def load_benchmarks():
     return module
 
 
-def write(reports_dir, *, progress: bool = True) -> Path:
-    """Run the benchmark suite, store benchmarks/results.json, write the report; returns its path."""
+def write(reports_dir, *, progress: bool = True, full: bool = False) -> Path:
+    """Write the report from ``benchmarks/results.json``; rerun the suite first if ``full`` or none is stored.
+
+    ``vfm report`` reuses the stored measurements (the suite takes about a
+    minute and rewrites the results file); ``vfm report --full`` and
+    ``vfm bench --report`` measure again.
+    """
+    import json
+
+    stored = benchmarks_dir() / "results.json"
+    if stored.is_file() and not full:
+        try:
+            results = json.loads(stored.read_text(encoding="utf-8"))
+        except (OSError, json.JSONDecodeError) as exc:
+            raise ValueError(f"cannot read {stored}: {exc}; rerun with vfm bench --report") from None
+        if progress:
+            print(f"performance: reusing {stored} (vfm report --full measures again)", file=sys.stderr)
+        return render_report(results, reports_dir)
     bench = load_benchmarks()
     results = bench.run_all(progress=progress)
     bench.write_results(results)

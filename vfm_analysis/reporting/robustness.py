@@ -402,12 +402,6 @@ def write(reports_dir, *, progress: bool = True, full: bool = False) -> Path:
     figures = _figures(reports_dir / "figures" / _NAME, tables)
     text = _markdown(reports_dir, specs, tables, figures)
     out = reports_dir / f"{_NAME}.md"
-    handle, tmp = tempfile.mkstemp(prefix=f".{out.name}.", dir=reports_dir)
-    try:
-        with os.fdopen(handle, "w", encoding="utf-8") as f:
-            f.write(text)
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return out
+    from .. import io
+
+    return io.write_text_atomic(out, text)

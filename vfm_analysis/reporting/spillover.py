@@ -26,7 +26,7 @@ __all__ = ["write", "write_outputs", "render", "REPORT_NAME", "FIGURE_DIR", "REG
 
 REPORT_NAME = "spillover.md"
 FIGURE_DIR = Path("figures") / "spillover"
-REGENERATE = "vfm report   (or: vfm spillover --out DIR for the same study with its JSON and CSV)"
+REGENERATE = "vfm report"
 
 
 def _say(progress: bool, message: str) -> None:
@@ -135,7 +135,8 @@ def render(study: SpilloverStudy, figure_dir: str, command: str = REGENERATE) ->
     lines = [
         "# Spillover: the paper's PDE-based control against designs on an ODE truncation",
         "",
-        f"Regenerate with `{command}`. Every number below comes from that run "
+        f"Regenerate with `{command}` (the same study with its JSON and CSV: `vfm spillover --out DIR`). "
+        f"Every number below comes from that run "
         f"(FD truth N = {N}, modal truth n = {s['modal_truth_modes']}, design orders n = {s['modes']}).",
         "",
         "The paper (Section 4, last paragraph) claims: *\"compared to the traditional ODE model with modal "
@@ -150,8 +151,8 @@ def render(study: SpilloverStudy, figure_dir: str, command: str = REGENERATE) ->
               "truth's input matrix in its mass-normalised modal coordinates (Balas' B_R), *observation "
               "spillover* the norm of their columns of the measurement matrix (C_R; rates weighted by omega). "
               "`shift` is the largest move of a residual eigenvalue +/- i omega_k relative to omega_k; "
-              f"`H2` is the open-loop H2 norm from the actuators to the residual modal coordinates with a "
-              f"reference damping of 1 %.", "",
+              "`H2` is the open-loop H2 norm from the actuators to the residual modal coordinates with a "
+              "reference damping of 1 %.", "",
               "| design | n | truth | abscissa design [1/s] | abscissa truth [1/s] | min residual damping | "
               "shift | max B_R | max C_R | H2 |",
               "|---|---|---|---|---|---|---|---|---|---|"]
