@@ -139,3 +139,16 @@ def test_bad_numerics_are_refused(kwargs, match):
 def test_unknown_case_lists_the_allowed_ones():
     with pytest.raises(ValueError, match="open, pid, proposed"):
         simulate("lqr", paper())
+
+
+@pytest.mark.parametrize(
+    "change, match",
+    [
+        ({"numerics": {"dt": 1e-300}}, "time steps, more than"),
+        ({"plant": {"rho": 1e-300}}, "time steps, more than"),
+        ({"plant": {"L": 1e300}}, "no finite stability bound"),
+    ],
+)
+def test_runs_that_could_never_finish_are_refused_before_they_start(change, match):
+    with pytest.raises(ValueError, match=match):
+        simulate("open", paper().replace(**change))

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import time
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -41,7 +42,10 @@ import numpy as np
 from . import fd, laws
 from .params import PAPER_DT, Params, paper
 
-__all__ = ["simulate", "SimulationResult", "stable_dt", "STATUSES"]
+__all__ = ["simulate", "SimulationResult", "stable_dt", "check_feasible", "STATUSES", "MAX_STEPS"]
+
+#: Most time steps a run may take: about 12 days at a million steps per second.
+MAX_STEPS = 10**12
 
 STATUSES = ("completed", "funnel_breach", "diverged", "interrupted")
 _STATUS_CODES = {0: "completed", 1: "funnel_breach", 2: "diverged"}
@@ -589,6 +593,80 @@ def _initial_state(params: Params, grid: fd.Grid) -> np.ndarray:
     return y
 
 
+def _physical_memory() -> float | None:
+    try:
+        return float(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+    except (AttributeError, OSError, ValueError):  # not every system tells
+        return None
+
+
+def check_feasible(params: Params) -> None:
+    """Refuse, before it starts, a run that could never finish or fit in memory.
+
+    Each parameter may be valid on its own and the run still impossible:
+    extreme plant constants with no finite stability bound, a step count
+    beyond :data:`MAX_STEPS`, a sample rate giving no sample after t = 0, or
+    more samples (or a larger stability eigenproblem) than the machine's
+    memory holds. A time step above the stability bound or a sample rate
+    above 1/dt is left to :func:`vfm_analysis.simulate.simulate`, which
+    refuses them naming the bound.
+
+    Raises
+    ------
+    ValueError
+        One line naming the parameters and what is allowed.
+
+    Examples
+    --------
+    >>> from vfm_analysis import paper
+    >>> check_feasible(paper())
+    >>> check_feasible(paper().replace(numerics={"dt": 1e-300}))
+    Traceback (most recent call last):
+    ...
+    ValueError: t_end / dt = 4 / 1e-300 = 4e+300 time steps, more than 1e+12; shorten numerics.t_end (--t-end) or raise numerics.dt (--dt)
+    """
+    num = params.numerics
+    n = num.intervals
+    ram = _physical_memory()
+    # The stability bound solves a dense N x N eigenproblem (a few copies of the matrix).
+    need = 4.0 * 8.0 * (n + 1.0) ** 2
+    if ram is not None and need > ram / 2:
+        raise ValueError(f"numerics.intervals = {n} needs about {need / 1e9:.3g} GB for the stability bound, more "
+                         f"than half this machine's {ram / 1e9:.3g} GB; use fewer intervals")
+    with np.errstate(all="ignore"):
+        try:
+            bound = stable_dt(params, n)
+        except (ArithmeticError, np.linalg.LinAlgError):
+            bound = math.nan
+    if not (math.isfinite(bound) and bound > 0):
+        pl = params.plant
+        raise ValueError(f"the plant gives no finite stability bound on {n} intervals (L = {pl.L:g}, "
+                         f"rho = {pl.rho:g}, EI = {pl.EI:g}); the values are too extreme for the solver")
+    dt = default_dt(params, n) if num.dt is None else num.dt
+    if dt > bound:
+        return  # simulate() refuses it with the bound
+    steps = num.t_end / dt
+    if steps > MAX_STEPS:
+        fix = ("shorten numerics.t_end (--t-end) or raise numerics.dt (--dt)" if num.dt is not None else
+               f"the step is the stability bound's on {n} intervals: shorten t_end, use fewer intervals "
+               f"or less extreme plant constants")
+        raise ValueError(f"t_end / dt = {num.t_end:g} / {dt:.3g} = {steps:.3g} time steps, more than "
+                         f"{MAX_STEPS:.0e}; {fix}")
+    if num.sample_rate > (1.0 / dt) * (1 + 1e-9):
+        return  # simulate() refuses it with 1/dt
+    if num.sample_rate * num.t_end < 1.0:
+        raise ValueError(f"sample_rate = {num.sample_rate:g} Hz gives no sample after t = 0 within t_end = "
+                         f"{num.t_end:g} s; it must be at least 1/t_end = {1.0 / num.t_end:.6g} Hz")
+    every = max(1, round(1.0 / (num.sample_rate * dt)))
+    samples = math.ceil(steps) // every + 1
+    # Per sample: the packed state and inputs, then w, w_t, v and their temporaries of N + 1 nodes.
+    need = samples * 8.0 * (2 * n + 10 + 6 * (n + 1) + 20)
+    if ram is not None and need > ram / 2:
+        raise ValueError(f"{samples:.3g} samples of {n + 1} nodes need about {need / 1e9:.3g} GB, more than half this "
+                         f"machine's {ram / 1e9:.3g} GB; lower numerics.sample_rate (--sample-rate) or t_end")
+
+
+
 def _resolve_numerics(params: Params, intervals, dt, t_end, sample_rate):
     num = params.numerics
     intervals = num.intervals if intervals is None else intervals
@@ -598,21 +676,20 @@ def _resolve_numerics(params: Params, intervals, dt, t_end, sample_rate):
     t_end = num.t_end if t_end is None else float(t_end)
     if not np.isfinite(t_end) or t_end <= 0:
         raise ValueError(f"t_end must be positive, got {t_end!r}")
-    bound = stable_dt(params, intervals)
-    dt = num.dt if dt is None else dt
-    if dt is None:
-        dt = default_dt(params, intervals)
-    else:
-        dt = float(dt)
-        if not np.isfinite(dt) or dt <= 0:
-            raise ValueError(f"dt must be positive, got {dt!r}")
-        if dt > bound:
-            raise ValueError(
-                f"dt = {dt:g} s is above the stability bound {bound:.4g} s for intervals = {intervals}"
-            )
+    dt = num.dt if dt is None else float(dt)
+    if dt is not None and (not np.isfinite(dt) or dt <= 0):
+        raise ValueError(f"dt must be positive, got {dt!r}")
     sample_rate = num.sample_rate if sample_rate is None else float(sample_rate)
     if not np.isfinite(sample_rate) or sample_rate <= 0:
         raise ValueError(f"sample_rate must be positive, got {sample_rate!r}")
+    # Each value is fine on its own; refuse a run that could never finish or fit in memory.
+    check_feasible(params.replace(numerics={"intervals": intervals, "dt": dt, "t_end": t_end,
+                                            "sample_rate": sample_rate}))
+    bound = stable_dt(params, intervals)
+    if dt is None:
+        dt = default_dt(params, intervals)
+    elif dt > bound:
+        raise ValueError(f"dt = {dt:g} s is above the stability bound {bound:.4g} s for intervals = {intervals}")
     if sample_rate > 1.0 / dt * (1 + 1e-9):
         raise ValueError(f"sample_rate = {sample_rate:g} Hz is above 1/dt = {1.0 / dt:g} Hz")
     every = max(1, int(round(1.0 / (sample_rate * dt))))

@@ -29,7 +29,8 @@ import numpy as np
 
 from .. import io
 from ..params import Params, load, paper, to_toml
-from ..simulate import default_dt, simulate, stable_dt
+from ..simulate import MAX_STEPS, simulate
+from ..simulate import check_feasible as check_run
 
 __all__ = ["register", "EXIT_STOPPED", "CASE_CHOICES", "MAX_STEPS", "check_run", "nonfinite_arrays",
            "PLOTTED_ARRAYS"]
@@ -39,8 +40,6 @@ EXIT_STOPPED = 3
 
 CASE_CHOICES = ("open", "pid", "proposed")
 
-#: Most time steps a run may take: about 12 days at a million steps per second.
-MAX_STEPS = 10**12
 
 #: The arrays the paper's figures draw (energy and V are not drawn; V is NaN outside a funnel by definition).
 PLOTTED_ARRAYS = tuple(name for name in io.RESULT_ARRAYS if name not in ("energy", "lyapunov"))
@@ -119,79 +118,6 @@ def run_params_from(args) -> Params:
         given = [(key, flag) for key, flag in _NUMERICS_OPTIONS if key in overrides]
         named = [flag for key, flag in given if f"numerics.{key}" in str(exc)]
         raise ValueError(f"{exc} (from {', '.join(named or [flag for _, flag in given])})") from None
-
-
-def _physical_memory() -> float | None:
-    try:
-        return float(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
-    except (AttributeError, OSError, ValueError):  # not every system tells
-        return None
-
-
-def check_run(params: Params) -> None:
-    """Refuse, before it starts, a run that could never finish or fit in memory.
-
-    Each parameter may be valid on its own and the run still impossible:
-    extreme plant constants with no finite stability bound, a step count
-    beyond :data:`MAX_STEPS`, a sample rate giving no sample after t = 0, or
-    more samples (or a larger stability eigenproblem) than the machine's
-    memory holds. A time step above the stability bound or a sample rate
-    above 1/dt is left to :func:`vfm_analysis.simulate.simulate`, which
-    refuses them naming the bound.
-
-    Raises
-    ------
-    ValueError
-        One line naming the parameters and what is allowed.
-
-    Examples
-    --------
-    >>> from vfm_analysis import paper
-    >>> check_run(paper())
-    >>> check_run(paper().replace(numerics={"dt": 1e-300}))
-    Traceback (most recent call last):
-    ...
-    ValueError: t_end / dt = 4 / 1e-300 = 4e+300 time steps, more than 1e+12; shorten numerics.t_end (--t-end) or raise numerics.dt (--dt)
-    """
-    num = params.numerics
-    n = num.intervals
-    ram = _physical_memory()
-    # The stability bound solves a dense N x N eigenproblem (a few copies of the matrix).
-    need = 4.0 * 8.0 * (n + 1.0) ** 2
-    if ram is not None and need > ram / 2:
-        raise ValueError(f"numerics.intervals = {n} needs about {need / 1e9:.3g} GB for the stability bound, more "
-                         f"than half this machine's {ram / 1e9:.3g} GB; use fewer intervals")
-    with np.errstate(all="ignore"):
-        try:
-            bound = stable_dt(params, n)
-        except (ArithmeticError, np.linalg.LinAlgError):
-            bound = math.nan
-    if not (math.isfinite(bound) and bound > 0):
-        pl = params.plant
-        raise ValueError(f"the plant gives no finite stability bound on {n} intervals (L = {pl.L:g}, "
-                         f"rho = {pl.rho:g}, EI = {pl.EI:g}); the values are too extreme for the solver")
-    dt = default_dt(params, n) if num.dt is None else num.dt
-    if dt > bound:
-        return  # simulate() refuses it with the bound
-    steps = num.t_end / dt
-    if steps > MAX_STEPS:
-        fix = ("shorten numerics.t_end (--t-end) or raise numerics.dt (--dt)" if num.dt is not None else
-               f"the step is the stability bound's on {n} intervals: shorten t_end, use fewer intervals "
-               f"or less extreme plant constants")
-        raise ValueError(f"t_end / dt = {num.t_end:g} / {dt:.3g} = {steps:.3g} time steps, more than "
-                         f"{MAX_STEPS:.0e}; {fix}")
-    if num.sample_rate > (1.0 / dt) * (1 + 1e-9):
-        return  # simulate() refuses it with 1/dt
-    if num.sample_rate * num.t_end < 1.0:
-        raise ValueError(f"sample_rate = {num.sample_rate:g} Hz gives no sample after t = 0 within t_end = "
-                         f"{num.t_end:g} s; it must be at least 1/t_end = {1.0 / num.t_end:.6g} Hz")
-    every = max(1, round(1.0 / (num.sample_rate * dt)))
-    samples = math.ceil(steps) // every + 1
-    # Per sample: the packed state and inputs, then w, w_t, v and their temporaries of N + 1 nodes.
-    need = samples * 8.0 * (2 * n + 10 + 6 * (n + 1) + 20)
-    if ram is not None and need > ram / 2:
-        raise ValueError(f"{samples:.3g} samples of {n + 1} nodes need about {need / 1e9:.3g} GB, more than half this "
-                         f"machine's {ram / 1e9:.3g} GB; lower numerics.sample_rate (--sample-rate) or t_end")
 
 
 def nonfinite_arrays(result) -> list[str]:
