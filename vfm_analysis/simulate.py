@@ -751,6 +751,10 @@ def simulate(
     if not isinstance(params, Params):
         raise ValueError(f"params must be a Params, got {type(params).__name__}")
     intervals, dt, t_end, every, n_steps = _resolve_numerics(params, intervals, dt, t_end, sample_rate)
+    # The result's parameters say what was run: the resolved grid, step and span, the requested rate.
+    requested_rate = params.numerics.sample_rate if sample_rate is None else float(sample_rate)
+    params = params.replace(numerics={"intervals": intervals, "dt": dt, "t_end": t_end,
+                                      "sample_rate": requested_rate})
     grid = fd.Grid.make(params.plant, intervals)
     n = grid.intervals
     y = _initial_state(params, grid)
