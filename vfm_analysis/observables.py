@@ -60,25 +60,31 @@ def voltage(case: str, params, grid: fd.Grid, theta, w, w_t) -> np.ndarray:
     raise ValueError(f"unknown case {case!r}; allowed: {', '.join(laws.CASES)}")
 
 
-def total_energy(params, grid: fd.Grid, theta, w, theta_t, r_t, w_t) -> np.ndarray:
-    """E_k + E_p [J] with EI_eff and gravity (the conserved quantity of Case 1)."""
-    return fd.kinetic_energy(grid, params.plant, theta, w, theta_t, r_t, w_t) + fd.potential_energy(
-        grid, params.plant, theta, w
-    )
+def total_energy(params, grid: fd.Grid, theta, w, theta_t, r_t, w_t, *, kinetic=None) -> np.ndarray:
+    """E_k + E_p [J] with EI_eff and gravity (the conserved quantity of Case 1).
+
+    ``kinetic`` may pass E_k already computed (:func:`vfm_analysis.fd.kinetic_energy`).
+    """
+    if kinetic is None:
+        kinetic = fd.kinetic_energy(grid, params.plant, theta, w, theta_t, r_t, w_t)
+    return kinetic + fd.potential_energy(grid, params.plant, theta, w)
 
 
-def lyapunov(params, grid: fd.Grid, t, theta, r, w, theta_t, r_t, w_t) -> np.ndarray:
+def lyapunov(params, grid: fd.Grid, t, theta, r, w, theta_t, r_t, w_t, *, kinetic=None) -> np.ndarray:
     """V = V1 + V2 + V3 of (27)-(30) with the proposed gains [J-like units].
 
     V1 = E_k + EI/2 int w_xx^2, V2 = sum kp_i e_i^2 / 2 + kp4/2 int w^2,
     V3 = sum (lambda_i^2 - e_i^2) e_i eps_i / 2 + e_i^2 lambda_i / 2.
-    NaN where some |e_i| >= lambda_i (V3 is undefined there).
+    NaN where some |e_i| >= lambda_i (V3 is undefined there). ``kinetic``
+    may pass E_k already computed.
     """
     pl = params.plant
     g = params.proposed
     K = fd.stiffness_matrix(grid)
     w = np.asarray(w)
-    V1 = fd.kinetic_energy(grid, pl, theta, w, theta_t, r_t, w_t) + 0.5 * pl.EI * np.sum((w @ K) * w, axis=-1)
+    if kinetic is None:
+        kinetic = fd.kinetic_energy(grid, pl, theta, w, theta_t, r_t, w_t)
+    V1 = kinetic + 0.5 * pl.EI * np.sum((w @ K) * w, axis=-1)
     errors = (theta - params.setpoint.theta_d, r - params.setpoint.r_d, w[:, -1])
     gains = (g.kp1, g.kp2, g.kp3)
     V2 = sum(0.5 * kp * e**2 for kp, e in zip(gains, errors)) + 0.5 * g.kp4 * (w**2 @ grid.weights)

@@ -40,7 +40,7 @@ import numba
 import numpy as np
 
 from . import fd, laws
-from .params import PAPER_DT, Params, paper
+from .params import PAPER_DT, Numerics, Params, paper
 
 __all__ = ["simulate", "SimulationResult", "stable_dt", "check_feasible", "STATUSES", "MAX_STEPS"]
 
@@ -600,16 +600,26 @@ def _physical_memory() -> float | None:
         return None
 
 
-def check_feasible(params: Params) -> None:
+def check_feasible(params: Params, *, numerics=None, require_samples: bool = True) -> None:
     """Refuse, before it starts, a run that could never finish or fit in memory.
 
     Each parameter may be valid on its own and the run still impossible:
     extreme plant constants with no finite stability bound, a step count
-    beyond :data:`MAX_STEPS`, a sample rate giving no sample after t = 0, or
+    beyond :data:`MAX_STEPS`, a sample rate giving no sample after t = 0
+    (unless ``require_samples`` is false), or
     more samples (or a larger stability eigenproblem) than the machine's
     memory holds. A time step above the stability bound or a sample rate
-    above 1/dt is left to :func:`vfm_analysis.simulate.simulate`, which
-    refuses them naming the bound.
+    above 1/dt is left to :func:`simulate`, which refuses them naming the
+    bound; :func:`simulate` calls this with the numerics it resolved.
+
+    Parameters
+    ----------
+    params : Params
+    numerics : Numerics, optional
+        Grid and time settings to check instead of ``params.numerics``.
+    require_samples : bool
+        Refuse a run shorter than one sampling interval (the CLI does; the
+        Python API allows it, e.g. for a warm-up call).
 
     Raises
     ------
@@ -625,7 +635,7 @@ def check_feasible(params: Params) -> None:
     ...
     ValueError: t_end / dt = 4 / 1e-300 = 4e+300 time steps, more than 1e+12; shorten numerics.t_end (--t-end) or raise numerics.dt (--dt)
     """
-    num = params.numerics
+    num = params.numerics if numerics is None else numerics
     n = num.intervals
     ram = _physical_memory()
     # The stability bound solves a dense N x N eigenproblem (a few copies of the matrix).
@@ -654,7 +664,7 @@ def check_feasible(params: Params) -> None:
                          f"{MAX_STEPS:.0e}; {fix}")
     if num.sample_rate > (1.0 / dt) * (1 + 1e-9):
         return  # simulate() refuses it with 1/dt
-    if num.sample_rate * num.t_end < 1.0:
+    if require_samples and num.sample_rate * num.t_end < 1.0:
         raise ValueError(f"sample_rate = {num.sample_rate:g} Hz gives no sample after t = 0 within t_end = "
                          f"{num.t_end:g} s; it must be at least 1/t_end = {1.0 / num.t_end:.6g} Hz")
     every = max(1, round(1.0 / (num.sample_rate * dt)))
@@ -683,8 +693,8 @@ def _resolve_numerics(params: Params, intervals, dt, t_end, sample_rate):
     if not np.isfinite(sample_rate) or sample_rate <= 0:
         raise ValueError(f"sample_rate must be positive, got {sample_rate!r}")
     # Each value is fine on its own; refuse a run that could never finish or fit in memory.
-    check_feasible(params.replace(numerics={"intervals": intervals, "dt": dt, "t_end": t_end,
-                                            "sample_rate": sample_rate}))
+    # (A run shorter than one sampling interval is allowed here: it returns the t = 0 sample, e.g. a warm-up.)
+    check_feasible(params, numerics=Numerics(intervals, dt, t_end, sample_rate), require_samples=False)
     bound = stable_dt(params, intervals)
     if dt is None:
         dt = default_dt(params, intervals)
@@ -844,8 +854,9 @@ def _assemble(case, status, message, stop_time, params, grid, states, inputs, sa
     held = tuple(bool(np.isnan(c)) for c in crossed)
     first = tuple(None if np.isnan(c) else float(c) for c in crossed)
     v = observables.voltage(case, params, grid, theta, w, w_t)
-    energy = observables.total_energy(params, grid, theta, w[:, 1:], theta_t, r_t, w_t[:, 1:])
-    lyap = observables.lyapunov(params, grid, t, theta, r, w[:, 1:], theta_t, r_t, w_t[:, 1:])
+    kinetic = fd.kinetic_energy(grid, params.plant, theta, w[:, 1:], theta_t, r_t, w_t[:, 1:])
+    energy = observables.total_energy(params, grid, theta, w[:, 1:], theta_t, r_t, w_t[:, 1:], kinetic=kinetic)
+    lyap = observables.lyapunov(params, grid, t, theta, r, w[:, 1:], theta_t, r_t, w_t[:, 1:], kinetic=kinetic)
     return SimulationResult(
         case=case, status=status, message=message, stop_time=stop_time, t=t, x=grid.x.copy(),
         theta=theta, theta_t=theta_t, r=r, r_t=r_t, w=w, w_t=w_t,
