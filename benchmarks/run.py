@@ -37,6 +37,8 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 RESULTS = HERE / "results.json"
+#: Runs of the baseline per suite (its median is the ratio's denominator).
+BASELINE_REPEATS = 5
 
 PAPER_GRID = 10
 PAPER_DT = 2e-4
@@ -112,11 +114,16 @@ def _child_baseline(spec: dict) -> dict:
 
     from vfm_analysis import paper
 
-    c0 = time.process_time()
-    res = baseline.run("proposed", paper(), intervals=spec["intervals"], t_end=spec["t_end"])
-    cpu = time.process_time() - c0
+    # The median of several runs, like the fast side: one run of the baseline carries the machine's noise.
+    walls, cpus = [], []
+    for _ in range(spec.get("repeats", BASELINE_REPEATS)):
+        c0 = time.process_time()
+        res = baseline.run("proposed", paper(), intervals=spec["intervals"], t_end=spec["t_end"])
+        cpus.append(time.process_time() - c0)
+        walls.append(res.wall_s)
     np.savez(spec["save"], t=res.t, theta=res.theta, r=res.r, w_L=res.w_L)
-    return {"wall_s": res.wall_s, "cpu_s": cpu, "status": res.status, "nfev": res.nfev, "njev": res.njev}
+    return {"wall_s": float(np.median(walls)), "cpu_s": float(np.median(cpus)), "wall_runs_s": walls,
+            "status": res.status, "nfev": res.nfev, "njev": res.njev}
 
 
 def _child_bode(spec: dict) -> dict:
@@ -360,6 +367,7 @@ def run_all(*, progress: bool = True, quick: bool = False) -> dict:
         _row("baseline", ratio,
              details={"baseline_wall_s": base["wall_s"], "baseline_cpu_s": base["cpu_s"], "baseline_nfev": base["nfev"],
                       "baseline_njev": base["njev"], "baseline_status": base["status"], "fast_wall_s": fast_s,
+                      "baseline_wall_runs_s": base["wall_runs_s"],
                       "cpu_ratio": base["cpu_s"] / paper_run["cpu"]["median"],
                       "max_abs_difference": diffs, "max_abs_value": scales}),
         _row("memory", memory_run["maxrss_mb"],

@@ -75,6 +75,13 @@ def write(reports_dir, *, progress: bool = True, full: bool = False) -> Path:
     return render_report(results, reports_dir)
 
 
+def _baseline_runs(base: dict) -> str:
+    runs = base.get("baseline_wall_runs_s")
+    if not runs:
+        return "one run"
+    return f"{len(runs)} runs ({', '.join(_fmt_s(r) for r in runs)})"
+
+
 def render_report(results: dict, reports_dir) -> Path:
     """Draw the figures and write ``performance.md`` from measured ``results``."""
     from .. import io
@@ -169,8 +176,9 @@ def render(results: dict) -> str:
         f"`scipy.integrate.solve_ivp` (Radau, rtol 1e-8, atol 1e-10): {_fmt_s(base['baseline_wall_s'])} wall, "
         f"{_fmt_s(base['baseline_cpu_s'])} CPU, {base['baseline_nfev']} right-hand-side and "
         f"{base['baseline_njev']} Jacobian evaluations for 4 s at N = 10. The ratio is taken on wall time "
-        f"(on CPU time it is {base['cpu_ratio']:.0f}x); the baseline runs once per suite, so the ratio carries "
-        f"the noise of one run of it (on this shared machine it has taken 0.6 to 1.3 s between suites). Same answer: the largest differences over the "
+        f"(on CPU time it is {base['cpu_ratio']:.0f}x); the baseline's time is the median of "
+        f"{_baseline_runs(base)} in the same suite, since one run of it carries the machine's noise. "
+        f"Same answer: the largest differences over the "
         f"4001 samples are {d['theta']:.1e} rad in theta (of {m['theta']:.2f}), {d['r']:.1e} m in r "
         f"(of {m['r']:.2f}) and {d['w_L']:.1e} m in w_L (of {m['w_L']:.1e}), the RK4 error at dt = 2e-4 s.",
         "",
