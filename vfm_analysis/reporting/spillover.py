@@ -238,7 +238,9 @@ def _verdict(study: SpilloverStudy) -> list[str]:
         f"{'stable for every N tried (' + Ns + ')' if paper_ok else 'NOT stable for every N tried'}; "
         f"its spectral abscissa stays within {_fmt(spread)} 1/s of {_fmt(papers[0].spectral_abscissa, 6)} 1/s "
         f"for every N (the slowest motion is a rigid-body mode), and the slowest flexible mode decays at "
-        f"{_fmt(min(decays), 4)} to {_fmt(max(decays), 4)} 1/s however many modes the grid resolves. "
+        + (f"{_fmt(min(decays), 4)} 1/s for every N" if _fmt(min(decays), 4) == _fmt(max(decays), 4)
+           else f"{_fmt(min(decays), 4)} to {_fmt(max(decays), 4)} 1/s")
+        + ", however many modes the grid resolves. "
         f"There is no truncation, hence nothing residual to spill into: the feedback damps every wavelength "
         f"alike (collocated, distributed sensing and actuation).")
     strain = [d for d in fd_lqr if d.settings.get("strain")]
