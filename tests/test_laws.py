@@ -57,3 +57,48 @@ def test_pi_term_linearises_to_minus_two_lambda(lam):
     e = 1e-5 * lam
     assert laws.pi_term(e, lam) / e == pytest.approx(-2.0 * lam, rel=1e-6)
     assert laws.pi_term(0.0, lam) == 0.0
+
+
+@settings(max_examples=25, deadline=None)
+@given(case=st.sampled_from(["open", "pid", "proposed"]), seed=st.integers(0, 10_000),
+       t=st.floats(0.0, 3.0))
+def test_fused_kernel_equals_the_reference_laws_and_solve(case, seed, t):
+    """simulate's fused right-hand side against laws.law_inputs composed with fd.accelerations."""
+    from vfm_analysis import fd, paper
+    from vfm_analysis.simulate import _derivative
+
+    p = paper()
+    grid = fd.Grid.make(p.plant, 8)
+    n = grid.intervals
+    rng = np.random.default_rng(seed)
+    # Errors inside their funnels at time t, where the proposed law is defined.
+    lam = [laws.performance(t, *b)[0] for b in p.performance.bounds()]
+    theta = p.setpoint.theta_d + rng.uniform(-0.8, 0.8) * lam[0]
+    r = p.setpoint.r_d + rng.uniform(-0.8, 0.8) * lam[1]
+    w = fd.static_tip_shape(grid.nodes, p.plant.L) * rng.uniform(-0.8, 0.8) * lam[2]
+    w = w + 1e-7 * lam[2] * rng.standard_normal(n)
+    theta_t, r_t = rng.standard_normal(2)
+    w_t = 1e-3 * rng.standard_normal(n)
+    z = rng.standard_normal(3)
+    y = np.concatenate([[theta, r], w, [theta_t, r_t], w_t, z])
+    k = laws.pack_constants(p, grid)
+    w0 = np.zeros(n)
+    code = laws.CASES[case]
+
+    dy = np.zeros_like(y)
+    fused_inputs = np.zeros(3)
+    assert _derivative(code, t, y, dy, n, w0, k, grid.nodes, grid.weights, grid.masses,
+                       np.zeros(n + 1), np.zeros(n), fused_inputs) == 0
+
+    f_w = np.zeros(n)
+    tau, u_m, u_L, breach = laws.law_inputs(code, t, theta, r, w, theta_t, r_t, w_t, z, w0, k, grid.weights,
+                                            np.zeros(n + 1), f_w)
+    assert breach == 0
+    w_tt = np.zeros(n)
+    m_tot = p.plant.m + p.plant.M + p.plant.rho * p.plant.L
+    th_tt, r_tt = fd.accelerations(np.sin(theta), np.cos(theta), theta_t, w, w_t, tau, u_m, f_w, grid.masses,
+                                   grid.nodes, p.plant.I_h, m_tot, grid.first_moment, p.plant.g, w_tt)
+    assert np.allclose(fused_inputs, [tau, u_m, u_L], rtol=1e-10, atol=1e-12)
+    expected = np.concatenate([[theta_t, r_t], w_t, [th_tt, r_tt], w_tt,
+                               [theta - p.setpoint.theta_d, r - p.setpoint.r_d, w[-1]]])
+    assert np.allclose(dy, expected, rtol=1e-9, atol=1e-9 * np.max(np.abs(expected)))
