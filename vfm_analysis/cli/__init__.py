@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import pkgutil
 import sys
 import warnings
@@ -128,6 +129,10 @@ def main(argv: list[str] | None = None) -> int:
         warnings.simplefilter("default")
         try:
             code = int(args.func(args) or 0)
+        except BrokenPipeError:
+            # The reader went away (``vfm eig ... | head``): not an error of ours, so say nothing.
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+            return 1
         except (ValueError, OSError) as exc:
             print(f"vfm: error: {one_line(exc)}", file=sys.stderr)
             return EXIT_USAGE
