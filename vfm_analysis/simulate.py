@@ -228,11 +228,13 @@ class SimulationResult:
 
 # ------------------------------------------------------------------ kernel
 
-# Floating-point freedoms of the kernel: reassociation lets the node sums
-# vectorise. No "nnan"/"ninf": the divergence check must still see NaN and inf;
-# and no "nsz": together with "reassoc" it lets LLVM fold np.isfinite of a sum
-# to true (numba 0.68 / LLVM 15), which hid a diverging run.
-_FAST = {"reassoc", "contract", "arcp"}
+# Floating-point freedoms of the kernel: fused multiply-adds and reciprocals.
+# No "reassoc": vectorised sums whose split depends on the arrays' alignment
+# made runs differ in the last digit between processes, and a run must be
+# repeatable bit for bit. No "nnan"/"ninf": the divergence check must still
+# see NaN and inf; and no "nsz" (with "reassoc" it let LLVM fold np.isfinite
+# of a sum to true, which hid a diverging run).
+_FAST = {"contract", "arcp"}
 
 
 @numba.njit(cache=True)
