@@ -68,6 +68,20 @@ _ONE_THREAD = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THR
 
 
 def _maxrss_mb() -> float:
+    """Peak resident set of this process [MB] since it started its interpreter.
+
+    Linux's ``ru_maxrss`` survives ``exec`` and so includes the RSS of the
+    parent at ``fork`` (a child of a large ``vfm report`` reported the
+    parent's 335 MB); ``VmHWM`` of /proc/self/status belongs to the new
+    address space. ``ru_maxrss`` remains the fallback elsewhere.
+    """
+    try:
+        with open("/proc/self/status", encoding="ascii") as status:
+            for line in status:
+                if line.startswith("VmHWM:"):
+                    return float(line.split()[1]) / 1024.0  # kB
+    except OSError:
+        pass
     import resource
 
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # kB on Linux
@@ -375,7 +389,7 @@ def run_all(*, progress: bool = True, quick: bool = False) -> dict:
                       "maxrss_before_run_mb": memory_run["maxrss_before_run_mb"],
                       "samples": memory_run["samples"], "steps": memory_run["steps"], "dt": memory_run["dt"],
                       "wall": memory_run["wall"],
-                      "measure": "ru_maxrss of the whole child process (interpreter, numpy, scipy, numba and "
+                      "measure": "VmHWM (peak RSS) of the whole child process (interpreter, numpy, scipy, numba and "
                                  "its loaded code included), after a short warm-up run"}),
         eig_row(progress=progress),
         bode_row(progress=progress),

@@ -185,7 +185,7 @@ def render(results: dict) -> str:
     ]
     mem = by_key["memory"]["details"]
     lines += [
-        f"Memory is the peak resident set of the whole process (`ru_maxrss`): {mem['maxrss_before_run_mb']:.0f} MB "
+        f"Memory is the peak resident set of the whole child process (`VmHWM` of /proc/self/status, which unlike `ru_maxrss` does not inherit the parent's at fork): {mem['maxrss_before_run_mb']:.0f} MB "
         f"before the run (the interpreter with numpy, scipy, numba and its loaded kernels after a short warm-up run) "
         f"and {mem['maxrss_mb']:.0f} MB after the N = 200 run ({mem['steps']} steps of {mem['dt']:.3g} s, "
         f"{mem['samples']} samples of the {2 * 200 + 7}-entry state and the (samples x 201) fields w, w_t, v).",
