@@ -231,7 +231,9 @@ class SimulationResult:
 # Floating-point freedoms of the kernel: fused multiply-adds and reciprocals.
 # No "reassoc": vectorised sums whose split depends on the arrays' alignment
 # made runs differ in the last digit between processes, and a run must be
-# repeatable bit for bit. No "nnan"/"ninf": the divergence check must still
+# repeatable bit for bit. The price: the node sums no longer vectorise, about
+# 4 us instead of 1.7 us per step at N = 100 (N = 10 is unchanged, about
+# 0.8 us; see reports/performance.md). No "nnan"/"ninf": the divergence check must still
 # see NaN and inf; and no "nsz" (with "reassoc" it let LLVM fold np.isfinite
 # of a sum to true, which hid a diverging run).
 _FAST = {"contract", "arcp"}
