@@ -1,6 +1,6 @@
 """The baseline of the benchmarks: the FD model written the plain way.
 
-The same finite-difference semi-discretisation as :mod:`vfm_analysis.fd`
+The same finite-difference semi-discretisation as :mod:`vfm_analysis.model.fd`
 (grid, trapezoidal weights, tip node with M plus its half cell, the
 curvature-based stiffness with the mirror ghost at the clamp and w_xx(L) = 0),
 but written independently of the package's kernels, from model.md:

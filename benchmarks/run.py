@@ -141,7 +141,8 @@ def _child_baseline(spec: dict) -> dict:
 
 
 def _child_bode(spec: dict) -> dict:
-    from vfm_analysis import analysis, paper
+    from vfm_analysis import paper
+    from vfm_analysis.linear import analysis
 
     intervals = BODE_STATES // 2 - 2  # states (theta, r, w_1..w_N) and their rates
     omega = analysis.default_omega(BODE_POINTS)
@@ -154,7 +155,7 @@ def _child_bode(spec: dict) -> dict:
                                      intervals=intervals, omega=omega)
         walls.append(time.perf_counter() - t0)
         cpus.append(time.process_time() - c0)
-    from vfm_analysis import linear
+    from vfm_analysis.linear import models as linear
 
     states = len(linear.second_order("proposed", "fd", paper(), intervals=intervals).states)
     return {"walls_s": walls, "cpus_s": cpus, "states": states, "intervals": intervals,
@@ -165,7 +166,8 @@ def _child_bode(spec: dict) -> dict:
 def _child_eig(spec: dict) -> dict:
     """The computation behind `vfm eig`, in process: imports and eigen_summary timed apart."""
     t0 = time.perf_counter()
-    from vfm_analysis import analysis, paper
+    from vfm_analysis import paper
+    from vfm_analysis.linear import analysis
 
     import_s = time.perf_counter() - t0
     analysis.eigen_summary("proposed", "fd", paper(), intervals=10)  # warm-up
@@ -286,12 +288,12 @@ def first_call_costs(*, progress=True) -> dict:
 
 
 def _linear_available() -> str | None:
-    """None if vfm_analysis.linear and `vfm eig` are importable, else why not."""
+    """None if vfm_analysis.linear.models and `vfm eig` are importable, else why not."""
     try:
         import importlib
 
-        importlib.import_module("vfm_analysis.linear")
-        importlib.import_module("vfm_analysis.analysis")
+        importlib.import_module("vfm_analysis.linear.models")
+        importlib.import_module("vfm_analysis.linear.analysis")
         importlib.import_module("vfm_analysis.cli.linear")
     except Exception as exc:  # an engineer's work in progress: say why, do not fail the suite
         return f"{type(exc).__name__}: {exc}"

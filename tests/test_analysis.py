@@ -7,8 +7,12 @@ import control as ct
 import numpy as np
 import pytest
 
-from vfm_analysis import analysis, linear, paper
-from vfm_analysis.physics import clamped_frequencies
+from vfm_analysis import paper
+
+from vfm_analysis.linear import analysis
+
+from vfm_analysis.linear import models as linear
+from vfm_analysis.model.physics import clamped_frequencies
 
 PAPER = paper()
 
@@ -28,7 +32,7 @@ def _factored_clamped_frequencies(n):
     relative error of about eps omega_max / omega_k, far below what any eigen-solver
     can do on the assembled Khat (eps (omega_max / omega_k)^2).
     """
-    from vfm_analysis import fd
+    from vfm_analysis.model import fd
 
     grid = fd.Grid.make(PAPER.plant, n)
     dx = grid.dx

@@ -12,8 +12,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vfm_analysis import fd, laws, paper, simulate
-from vfm_analysis.simulate import _derivative
+from vfm_analysis import paper, simulate
+
+from vfm_analysis.model import fd
+
+from vfm_analysis.controllers import laws
+from vfm_analysis.simulation.kernel import _derivative
 
 _PATH = Path(__file__).resolve().parents[1] / "benchmarks" / "baseline.py"
 _spec = importlib.util.spec_from_file_location("vfm_benchmarks_baseline", _PATH)

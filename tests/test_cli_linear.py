@@ -8,9 +8,11 @@ import control as ct
 import numpy as np
 import pytest
 
-from vfm_analysis import linear, paper, save
+from vfm_analysis import paper, save
+
+from vfm_analysis.linear import models as linear
 from vfm_analysis.cli import main
-from vfm_analysis.physics import clamped_frequencies
+from vfm_analysis.model.physics import clamped_frequencies
 
 PAPER = paper()
 

@@ -13,10 +13,10 @@ import pytest
 
 from vfm_analysis import paper
 from vfm_analysis.cli import main
-from vfm_analysis.figures import FIGURE_NUMBERS, numbers_for
-from vfm_analysis.io import RESULT_ARRAYS, load_result
-from vfm_analysis.params import from_toml, load, to_toml
-from vfm_analysis.simulate import stable_dt
+from vfm_analysis.plotting.paper import FIGURE_NUMBERS, numbers_for
+from vfm_analysis.results.files import RESULT_ARRAYS, load_result
+from vfm_analysis.model.params import from_toml, load, to_toml
+from vfm_analysis.simulation.simulate import stable_dt
 
 SUMMARY_FIELDS = (
     "case", "status", "stop_time", "intervals", "dt", "t_end", "wall_s", "steps_per_second", "final_errors",

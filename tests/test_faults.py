@@ -29,10 +29,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vfm_analysis import io, paper, simulate
+from vfm_analysis import paper, simulate
+
+from vfm_analysis.results import files as io
 from vfm_analysis.cli import EXIT_INTERRUPTED, main
 from vfm_analysis.cli import sim as cli_sim
-from vfm_analysis.io import RESULT_FILES, load_result
+from vfm_analysis.results.files import RESULT_FILES, load_result
 
 
 def run(capsys, *argv):

@@ -5,8 +5,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vfm_analysis import fd, physics
-from vfm_analysis.params import paper
+from vfm_analysis.model import fd
+
+from vfm_analysis.model import physics
+from vfm_analysis.model.params import paper
 
 
 def clamped_fd_frequencies(plant, intervals, count):

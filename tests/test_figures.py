@@ -10,8 +10,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from vfm_analysis import paper, simulate  # noqa: E402
-from vfm_analysis.figures import FIGURE_CASES, FIGURE_NUMBERS, draw, numbers_for, write_figures  # noqa: E402
+from vfm_analysis import paper, simulate
+from vfm_analysis.plotting.paper import FIGURE_CASES, FIGURE_NUMBERS, draw, numbers_for, write_figures  # noqa: E402
 from vfm_analysis.plotting import funnel, surface, tracking  # noqa: E402
 from vfm_analysis.reporting.paper import settling_time, settling_thresholds  # noqa: E402
 

@@ -5,12 +5,11 @@ from __future__ import annotations
 import json
 from dataclasses import asdict
 
-import numpy as np
 import pytest
 
 from vfm_analysis import paper, simulate
-from vfm_analysis import io
-from vfm_analysis.params import load
+from vfm_analysis.results import files as io
+from vfm_analysis.model.params import load
 
 
 def _siblings(parent):

@@ -5,7 +5,7 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from vfm_analysis import laws
+from vfm_analysis.controllers import laws
 
 
 @settings(max_examples=200, deadline=None)
@@ -64,8 +64,9 @@ def test_pi_term_linearises_to_minus_two_lambda(lam):
        t=st.floats(0.0, 3.0))
 def test_fused_kernel_equals_the_reference_laws_and_solve(case, seed, t):
     """simulate's fused right-hand side against laws.law_inputs composed with fd.accelerations."""
-    from vfm_analysis import fd, paper
-    from vfm_analysis.simulate import _derivative
+    from vfm_analysis import paper
+    from vfm_analysis.model import fd
+    from vfm_analysis.simulation.kernel import _derivative
 
     p = paper()
     grid = fd.Grid.make(p.plant, 8)

@@ -8,9 +8,15 @@ import control as ct
 import numpy as np
 import pytest
 
-from vfm_analysis import fd, laws, linear, paper
-from vfm_analysis.physics import clamped_frequencies
-from vfm_analysis.simulate import _derivative
+from vfm_analysis import paper
+
+from vfm_analysis.model import fd
+
+from vfm_analysis.controllers import laws
+
+from vfm_analysis.linear import models as linear
+from vfm_analysis.model.physics import clamped_frequencies
+from vfm_analysis.simulation.kernel import _derivative
 
 PAPER = paper()
 

@@ -4,8 +4,10 @@ boundary conditions, the beam ODE, orthogonality and exact integral identities."
 import numpy as np
 import pytest
 
-from vfm_analysis import modal, physics
-from vfm_analysis.params import Plant
+from vfm_analysis.linear import modal
+
+from vfm_analysis.model import physics
+from vfm_analysis.model.params import Plant
 
 PLANT = Plant()
 L, RHO, M = PLANT.L, PLANT.rho, PLANT.M

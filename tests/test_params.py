@@ -6,8 +6,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vfm_analysis import params
-from vfm_analysis.params import from_toml, paper, to_toml
+from vfm_analysis.model import params
+from vfm_analysis.model.params import from_toml, paper, to_toml
+from vfm_analysis.results.files import save_params
 
 
 def test_defaults_are_the_papers_tables():
@@ -94,6 +95,6 @@ def test_load_names_the_file(tmp_path):
 
 def test_save_and_load(tmp_path):
     p = paper().replace(plant={"g": 0.0})
-    params.save(p, tmp_path / "p.toml")
+    save_params(p, tmp_path / "p.toml")
     assert params.load(tmp_path / "p.toml") == p
     assert math.isclose(params.load(tmp_path / "p.toml").plant.g, 0.0)

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from vfm_analysis import physics
-from vfm_analysis.params import Plant
+from vfm_analysis.model import physics
+from vfm_analysis.model.params import Plant
 
 
 def test_plain_cantilever_roots_match_the_textbook():

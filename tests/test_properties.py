@@ -33,11 +33,15 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from vfm_analysis import laws, linear, paper
+from vfm_analysis import paper
+
+from vfm_analysis.controllers import laws
+
+from vfm_analysis.linear import models as linear
 from vfm_analysis.cli import main
-from vfm_analysis.params import CHOICE_VALUES, Params, from_toml, to_toml
-from vfm_analysis.simulate import _pi as kernel_pi
-from vfm_analysis.simulate import stable_dt
+from vfm_analysis.model.params import CHOICE_VALUES, Params, from_toml, to_toml
+from vfm_analysis.simulation.kernel import _pi as kernel_pi
+from vfm_analysis.simulation.simulate import stable_dt
 
 FAST = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 

@@ -18,11 +18,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vfm_analysis import io, linear, modal, paper, simulate
+from vfm_analysis import paper, simulate
+
+from vfm_analysis.results import files as io
+
+from vfm_analysis.linear import models as linear
+
+from vfm_analysis.linear import modal
 from vfm_analysis.cli import main, one_line
 from vfm_analysis.cli import sim as cli_sim
-from vfm_analysis.io import load_result
-from vfm_analysis.simulate import stable_dt
+from vfm_analysis.results.files import load_result
+from vfm_analysis.simulation.simulate import stable_dt
 
 
 def run(capsys, *argv):

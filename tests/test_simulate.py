@@ -3,7 +3,9 @@
 import numpy as np
 import pytest
 
-from vfm_analysis import fd, paper, simulate, stable_dt
+from vfm_analysis import paper, simulate, stable_dt
+
+from vfm_analysis.model import fd
 
 
 @pytest.fixture(scope="module")

@@ -7,9 +7,13 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from vfm_analysis import fd, linear, paper
-from vfm_analysis import spillover as sp
-from vfm_analysis import spillover_sim as ss
+from vfm_analysis import paper
+
+from vfm_analysis.model import fd
+
+from vfm_analysis.linear import models as linear
+from vfm_analysis.spillover import models as sp
+from vfm_analysis.spillover import simulation as ss
 from vfm_analysis.cli import main
 
 

@@ -12,9 +12,11 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from vfm_analysis import paper, simulate, sweep
+from vfm_analysis import paper, simulate
+
+from vfm_analysis.studies import sweep
 from vfm_analysis.cli import main
-from vfm_analysis.params import Performance
+from vfm_analysis.model.params import Performance
 
 SHORT = {"numerics": {"t_end": 0.3}}
 
@@ -160,7 +162,7 @@ def test_an_invalid_sample_is_a_failed_row_not_a_crash(tmp_path):
 
 
 def test_spectral_abscissa_is_that_of_the_linearised_closed_loop(tmp_path):
-    linear = pytest.importorskip("vfm_analysis.linear")
+    linear = pytest.importorskip("vfm_analysis.linear.models")
     spec = spec_of(case="pid", grid={"pid.k1": [20.0, 30.0]}, metrics=("spectral_abscissa",))
     table = sweep.read_table(sweep.run(spec, tmp_path / "s", serial=True, progress=False, log=None).table)
     for i, k1 in enumerate((20.0, 30.0)):

@@ -29,7 +29,7 @@ import pkgutil
 import sys
 import warnings
 
-from .. import __version__
+from vfm_analysis._version import __version__
 
 __all__ = ["main", "build_parser", "UsageError", "one_line", "EXIT_USAGE", "EXIT_INTERNAL", "EXIT_INTERRUPTED"]
 

@@ -33,7 +33,7 @@ def register(subparsers) -> None:
 
 def run_bench(args) -> int:
     """Run the suite; exit code 0 (targets missed are reported in the table, not as an error)."""
-    from ..reporting.performance import benchmarks_dir, load_benchmarks
+    from vfm_analysis.reporting.performance import benchmarks_dir, load_benchmarks
 
     bench = load_benchmarks()
     if args.results is None:

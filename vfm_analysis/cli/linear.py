@@ -1,7 +1,7 @@
 """``vfm eig``, ``vfm bode`` and ``vfm convergence``: the linear models on the command line.
 
 Argument parsing, printing and file writing only; the numbers come from
-:mod:`vfm_analysis.analysis`, the figures from :mod:`vfm_analysis.plotting`.
+:mod:`vfm_analysis.linear.analysis`, the figures from :mod:`vfm_analysis.plotting`.
 Bad input exits with 2 and one line on stderr, before anything is written;
 files are written through temporary siblings, so none is ever half-written.
 """
@@ -74,7 +74,7 @@ def register(subparsers) -> None:
 
 
 def _params(args):
-    from ..params import load, paper
+    from vfm_analysis.model.params import load, paper
 
     return paper() if args.config is None else load(args.config)
 
@@ -122,7 +122,7 @@ def _check_sizes(args, models) -> None:
 
 def run_eig(args) -> int:
     """Print the eigenvalues of one model."""
-    from ..analysis import eigen_summary
+    from vfm_analysis.linear.analysis import eigen_summary
 
     _check_sizes(args, (args.model,))
     params = _params(args)
@@ -145,7 +145,7 @@ def run_eig(args) -> int:
 
 def _write_atomic(path: Path, write) -> None:
     """Call ``write(tmp_path)`` and move the file into place."""
-    from ..io import atomic_file
+    from vfm_analysis.results.files import atomic_file
 
     with atomic_file(path) as tmp:
         write(tmp)
@@ -162,7 +162,7 @@ def _safe(name: str) -> str:
 
 def run_bode(args) -> int:
     """Compute the responses, then write the PNG and the CSV files."""
-    from ..analysis import bode_data, default_omega
+    from vfm_analysis.linear.analysis import bode_data, default_omega
 
     models = parse_models(args.model)
     _check_sizes(args, models)
@@ -173,7 +173,7 @@ def run_bode(args) -> int:
                           intervals=args.intervals, modes=args.modes, omega=omega)
     import matplotlib.pyplot as plt
 
-    from ..plotting import bode
+    from vfm_analysis.plotting import bode
 
     drawn = bode(responses)
     fig = drawn["axes"][0].figure
@@ -197,8 +197,8 @@ def run_bode(args) -> int:
 
 def run_convergence(args) -> int:
     """Run the convergence study and write its tables and plots into a new directory."""
-    from .. import io
-    from ..analysis import convergence_study
+    from vfm_analysis.results import files as io
+    from vfm_analysis.linear.analysis import convergence_study
 
     fd_sizes = parse_int_list(args.fd_sizes, "--fd-sizes")
     modal_sizes = parse_int_list(args.modal_sizes, "--modal-sizes")
@@ -207,7 +207,7 @@ def run_convergence(args) -> int:
         raise ValueError(f"--fd-sizes must start at 4 or more, got {args.fd_sizes!r}")
     if modal_sizes[0] < 1 or distance_modes[0] < 1:
         raise ValueError("--modal-sizes and --distance-modes must be positive")
-    from ..modal import MAX_MODES
+    from vfm_analysis.linear.modal import MAX_MODES
 
     largest = max(max(modal_sizes), max(distance_modes))
     if largest > MAX_MODES:
@@ -225,7 +225,7 @@ def run_convergence(args) -> int:
     study = convergence_study(params, fd_sizes=fd_sizes, modal_sizes=modal_sizes, count=args.count,
                               distance_modes=distance_modes, cases=cases,
                               progress=lambda text: print(f"vfm convergence: {text}", file=sys.stderr))
-    from ..reporting.linear import write_convergence_files
+    from vfm_analysis.reporting.linear import write_convergence_files
 
     with io.atomic_directory(args.out, force=args.force, marker="convergence.json") as tmp:
         summary = write_convergence_files(study, tmp)

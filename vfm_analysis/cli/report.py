@@ -35,9 +35,9 @@ def register(subparsers) -> None:
 
 def run_report(args) -> int:
     """Run the selected writers; 0 if all succeeded, 1 if any failed."""
-    from ..reporting import writers
+    from vfm_analysis.reporting import writers
 
-    from .. import io
+    from vfm_analysis.results import files as io
 
     # Checked first: the writers run simulations for minutes before they write anything.
     if args.out.exists() and not args.out.is_dir():

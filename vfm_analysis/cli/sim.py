@@ -1,8 +1,8 @@
 """``vfm simulate``, ``vfm params`` and ``vfm figures``.
 
 Argument parsing and printing only: the numerics are in
-:mod:`vfm_analysis.simulate`, the files in :mod:`vfm_analysis.io`, the
-figures in :mod:`vfm_analysis.figures`.
+:mod:`vfm_analysis.simulation.simulate`, the files in :mod:`vfm_analysis.results.files`, the
+figures in :mod:`vfm_analysis.plotting.paper`.
 
 Exit codes: 0 a completed run; 2 a bad input (one line on stderr, nothing
 written), including a run that could never finish or fit in memory
@@ -20,17 +20,16 @@ with ``vfm simulate --case CASE --config DIR/params.toml``.
 from __future__ import annotations
 
 import json
-import math
 import os
 import sys
 from pathlib import Path
 
 import numpy as np
 
-from .. import io
-from ..params import Params, load, paper, to_toml
-from ..simulate import MAX_STEPS, simulate
-from ..simulate import check_feasible as check_run
+from vfm_analysis.results import files as io
+from vfm_analysis.model.params import Params, load, paper, to_toml
+from vfm_analysis.simulation.simulate import MAX_STEPS, simulate
+from vfm_analysis.simulation.simulate import check_feasible as check_run
 
 __all__ = ["register", "EXIT_STOPPED", "CASE_CHOICES", "MAX_STEPS", "check_run", "nonfinite_arrays",
            "PLOTTED_ARRAYS"]
@@ -138,7 +137,7 @@ def run_simulate(args) -> int:
     with io.atomic_directory(out, force=args.force) as tmp:
         io.write_result_files(result, tmp, argv=argv)
         if args.plot and not bad:
-            from ..figures import write_figures
+            from vfm_analysis.plotting.paper import write_figures
 
             write_figures({result.case: result}, tmp)
     note = f"; figures not drawn: non-finite values in {', '.join(bad)}" if bad else ""
@@ -167,7 +166,7 @@ def run_params(args) -> int:
 
 def run_figures(args) -> int:
     """``vfm figures``: simulate the three cases and draw Figs. 3-18; 3 if a run stopped early."""
-    from ..figures import CAPTIONS, write_figures
+    from vfm_analysis.plotting.paper import CAPTIONS, write_figures
 
     params = load(args.config) if args.config is not None else paper()
     out = io.check_destination(args.out, force=args.force, marker="figures.json")
@@ -182,7 +181,7 @@ def run_figures(args) -> int:
         bad = nonfinite_arrays(r)
         if bad:
             raise ValueError(f"figures not drawn: the {case} run has non-finite values in {', '.join(bad)}")
-    from .. import __version__
+    from vfm_analysis._version import __version__
 
     with io.atomic_directory(out, force=args.force, marker="figures.json") as tmp:
         paths = write_figures(results, tmp)

@@ -31,7 +31,7 @@ def _float_list(text: str) -> tuple[float, ...]:
 
 def register(subparsers) -> None:
     """Add ``spillover`` to the ``vfm`` parser."""
-    from ..spillover_settings import DEFAULTS
+    from vfm_analysis.spillover.settings import DEFAULTS
 
     p = subparsers.add_parser(
         "spillover", help="control/observation spillover: truncation designs vs the paper's control",
@@ -61,9 +61,10 @@ def register(subparsers) -> None:
 
 
 def run_spillover(args) -> int:
-    from .. import io, params
-    from ..reporting.spillover import write_outputs
-    from ..spillover_study import run
+    from vfm_analysis.results import files as io
+    from vfm_analysis.model import params
+    from vfm_analysis.reporting.spillover import write_outputs
+    from vfm_analysis.spillover.study import run
 
     p = params.load(args.config) if args.config else params.paper()
     if args.intervals < 4:

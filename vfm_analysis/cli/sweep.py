@@ -4,7 +4,7 @@
                                   [--resume] [--save-runs] [--no-progress]
     vfm sweep --plot DIR [--figures FIGDIR]
 
-The spec format is described in :mod:`vfm_analysis.sweep`.
+The spec format is described in :mod:`vfm_analysis.studies.sweep`.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from . import UsageError
+from vfm_analysis.cli import UsageError
 
 __all__ = ["register"]
 
@@ -52,7 +52,7 @@ def register(subparsers) -> None:
 
 
 def _main(args) -> int:
-    from .. import sweep
+    from vfm_analysis.studies import sweep
 
     if args.plot is not None:
         running = [name for name, given in (
@@ -61,7 +61,7 @@ def _main(args) -> int:
             ("--save-runs", args.save_runs)) if given]
         if running:
             raise UsageError(f"--plot DIR draws a stored sweep; it takes no {', '.join(running)}")
-        from ..plotting.sweep import standard_figures
+        from vfm_analysis.plotting.sweep import standard_figures
 
         data = sweep.load(args.plot)
         for path in standard_figures(data, args.figures if args.figures is not None else args.plot / "figures"):

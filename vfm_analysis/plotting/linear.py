@@ -1,13 +1,13 @@
 """Plots of the linear models: Bode overlays, eigenvalue maps, convergence, cross-validation.
 
-Each function draws the data of a :mod:`vfm_analysis.analysis` result on the
+Each function draws the data of a :mod:`vfm_analysis.linear.analysis` result on the
 axes given (new ones when ``None``) and returns what it drew. Frequencies
 are in rad/s, eigenvalues in 1/s.
 
 Examples
 --------
 >>> import numpy as np
->>> from vfm_analysis.analysis import FrequencyData
+>>> from vfm_analysis.linear.analysis import FrequencyData
 >>> from vfm_analysis.plotting import bode
 >>> w = np.logspace(-1, 2, 50)
 >>> data = FrequencyData("plant", "fd", 10, "tau", "theta", w, 1.0 / (1j * w) ** 2)

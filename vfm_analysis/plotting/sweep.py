@@ -2,7 +2,7 @@
 
 Each function draws on ``ax`` (a new figure when ``None``) and returns what it
 drew; :func:`standard_figures` writes the standard set of a stored sweep
-(:class:`vfm_analysis.sweep.Sweep`) as PNG files.
+(:class:`vfm_analysis.studies.sweep.Sweep`) as PNG files.
 
 Examples
 --------
@@ -165,7 +165,7 @@ def funnel_share(shares: dict, *, ax=None):
     ----------
     shares : dict
         ``{label: {"e1": f, "e2": f, "e3": f, "all": f}}`` with f in [0, 1]
-        (see :meth:`vfm_analysis.sweep.Table.funnel_share`).
+        (see :meth:`vfm_analysis.studies.sweep.Table.funnel_share`).
     ax : matplotlib Axes, optional
 
     Returns
@@ -231,12 +231,12 @@ def standard_figures(sweep, fig_dir) -> list[Path]:
 
     Parameters
     ----------
-    sweep : vfm_analysis.sweep.Sweep
-        A sweep read with :func:`vfm_analysis.sweep.load`.
+    sweep : vfm_analysis.studies.sweep.Sweep
+        A sweep read with :func:`vfm_analysis.studies.sweep.load`.
     fig_dir : path
         Directory for the PNG files (created).
     """
-    from ..sweep import column_label
+    from vfm_analysis.studies.sweep import column_label
 
     fig_dir = Path(fig_dir)
     table = sweep.table

@@ -28,9 +28,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import analysis, io, linear
-from ..params import Params, paper
-from ..physics import clamped_frequencies
+from vfm_analysis.linear import analysis
+from vfm_analysis.results import files as io
+from vfm_analysis.linear import models as linear
+from vfm_analysis.model.params import Params, paper
+from vfm_analysis.model.physics import clamped_frequencies
 
 __all__ = ["write", "write_convergence_files", "complex_text", "REPORT_NAME", "FIGURE_DIR", "REGENERATE"]
 
@@ -102,7 +104,7 @@ def write_convergence_files(study: analysis.ConvergenceStudy, directory: Path) -
     """
     import matplotlib.pyplot as plt
 
-    from .. import plotting
+    from vfm_analysis import plotting
 
     directory = Path(directory)
     summary = {"fd_sizes": list(study.fd_sizes), "modal_sizes": list(study.modal_sizes), "eigen": {},
@@ -281,7 +283,8 @@ def write(reports_dir: str | Path = "reports", *, progress: bool = True, params:
     """
     import matplotlib.pyplot as plt
 
-    from .. import __version__, plotting
+    from vfm_analysis._version import __version__
+    from vfm_analysis import plotting
 
     params = paper() if params is None else params
     reports_dir = Path(reports_dir)
@@ -354,7 +357,7 @@ def _render(params, tables, study, conv_summary, bodes, cross, timings, names, f
     add("## The models")
     add("")
     add("Both families are linear about the set point (theta_d, r_d, w = 0) and share one assembly "
-        "(`vfm_analysis.linear`): M q'' + D q' + K q (+ Kz z) = B u, y = C q.")
+        "(`vfm_analysis.linear.models`): M q'' + D q' + K q (+ Kz z) = B u, y = C q.")
     add("")
     add("* **FD** (`--model fd`, N intervals): the exact Jacobian of the simulator's semi-discretisation "
         "(coordinates theta, r, w[1..N]). Checked against central differences of the compiled "
@@ -458,7 +461,7 @@ def _render(params, tables, study, conv_summary, bodes, cross, timings, names, f
         add(f"| {case} | " + " | ".join(f"{a:.1e}" for a in agree) + f" | {np.max(agree):.1e} |")
     add("")
 
-    add(f"### Modal against FD frequency responses")
+    add("### Modal against FD frequency responses")
     add("")
     d0 = study.distances[0]
     add(f"Relative 2-norm distance ||H_modal - H_fd|| / ||H_fd|| over {d0.omega.size} log-spaced frequencies "

@@ -27,10 +27,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import io
-from ..figures import CAPTIONS, FIGURE_NUMBERS, write_figures
-from ..params import Params, paper
-from ..simulate import simulate
+from vfm_analysis.results import files as io
+from vfm_analysis.plotting.paper import CAPTIONS, FIGURE_NUMBERS, write_figures
+from vfm_analysis.model.params import Params, paper
+from vfm_analysis.simulation.simulate import simulate
 
 __all__ = ["settling_time", "Reading", "Row", "PAPER_READINGS", "compare", "render", "write",
            "REPORT_NAME", "FIGURE_DIR", "REGENERATE"]
@@ -430,7 +430,7 @@ def _grid_table(coarse, fine) -> list[str]:
 
 def render(results, rows, figure_paths, reports_dir, fine=None) -> str:
     """The Markdown text of the report (figure paths relative to ``reports_dir``)."""
-    from .. import __version__
+    from vfm_analysis._version import __version__
 
     reports_dir = Path(reports_dir)
     p = results["proposed"].params
@@ -529,7 +529,7 @@ def write(reports_dir: str | Path = "reports", *, progress: bool = True, params:
     Path
         The Markdown file.
     """
-    from .. import __version__
+    from vfm_analysis._version import __version__
 
     params = paper() if params is None else params
     reports_dir = Path(reports_dir)

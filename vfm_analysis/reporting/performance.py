@@ -84,7 +84,7 @@ def _baseline_runs(base: dict) -> str:
 
 def render_report(results: dict, reports_dir) -> Path:
     """Draw the figures and write ``performance.md`` from measured ``results``."""
-    from .. import io
+    from vfm_analysis.results import files as io
 
     reports_dir = Path(reports_dir)
     fig_dir = reports_dir / FIGURE_DIR
@@ -96,7 +96,7 @@ def render_report(results: dict, reports_dir) -> Path:
 def _figures(results: dict, fig_dir: Path) -> list[Path]:
     import matplotlib.pyplot as plt
 
-    from ..plotting import memory_scaling, time_scaling
+    from vfm_analysis.plotting import memory_scaling, time_scaling
 
     s = results["scaling"]
     runs = s["runs"]
@@ -200,7 +200,7 @@ def render(results: dict) -> str:
             lines.append(f"- {row['title']}: the whole command, Python start-up and imports included, "
                          f"{d['eigenvalues']} eigenvalues printed. Of it, `vfm --version` alone (start-up: "
                          f"the dispatcher imports every subcommand's module to build its parser) takes "
-                         f"{_fmt_s(d['startup_s'])}; in one process, importing `vfm_analysis.analysis` takes "
+                         f"{_fmt_s(d['startup_s'])}; in one process, importing `vfm_analysis.linear.analysis` takes "
                          f"{_fmt_s(d['import_analysis_s'])} and `analysis.eigen_summary` at N = 200 "
                          f"{_fmt_s(d['eigen_summary_s'])}.")
         else:

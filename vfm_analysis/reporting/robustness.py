@@ -1,6 +1,6 @@
 """Report: robustness of Case 3 against Case 2 under +/- 20 % parameter uncertainty.
 
-Two Monte Carlo sweeps (:mod:`vfm_analysis.sweep`) over the same 200 plants,
+Two Monte Carlo sweeps (:mod:`vfm_analysis.studies.sweep`) over the same 200 plants,
 plant.M, plant.EI, plant.rho and plant.I_h uniform within +/- 20 % of
 Table 1, one under the PID control (Case 2) and one under the proposed
 control (Case 3), on the paper's grid and horizon. The specs are
@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import sweep
+from vfm_analysis.studies import sweep
 
 __all__ = ["write", "CASES", "SPEC_TEMPLATE", "spec_paths", "table_matches"]
 
@@ -192,7 +192,7 @@ _SENSITIVITY = ("peak_u_L", "peak_v", "peak_e3", "settling_e3", "final_e3")
 def _figures(fig_dir: Path, tables: dict) -> list[Path]:
     import matplotlib.pyplot as plt
 
-    from ..plotting import funnel_share, metric_histogram
+    from vfm_analysis.plotting import funnel_share, metric_histogram
 
     fig_dir.mkdir(parents=True, exist_ok=True)
     written = []
@@ -299,7 +299,7 @@ def _markdown(reports_dir: Path, specs: dict, tables: dict, figures: list[Path])
         "- Settling time of e_i: the first sample time after which |e_i| <= lambda_i_inf (the funnel's final "
         "width: 0.002 rad, 0.003 m, 2e-5 m) up to 4 s; undefined when |e_i(4 s)| > lambda_i_inf.",
         "- Spectral abscissa: largest real part of the eigenvalues of the FD model linearised about the set point "
-        "(`vfm_analysis.linear.state_space(case, 'fd', params)`), Case 3 with Pi -> -2 lambda_inf e.",
+        "(`vfm_analysis.linear.models.state_space(case, 'fd', params)`), Case 3 with Pi -> -2 lambda_inf e.",
         "",
         "## Results",
         "",
@@ -402,6 +402,6 @@ def write(reports_dir, *, progress: bool = True, full: bool = False) -> Path:
     figures = _figures(reports_dir / "figures" / _NAME, tables)
     text = _markdown(reports_dir, specs, tables, figures)
     out = reports_dir / f"{_NAME}.md"
-    from .. import io
+    from vfm_analysis.results import files as io
 
     return io.write_text_atomic(out, text)

@@ -1,6 +1,6 @@
 """Report: does the paper's PDE-based control avoid spillover? (``reports/spillover.md``)
 
-:func:`write_outputs` turns a :class:`~vfm_analysis.spillover_study.SpilloverStudy`
+:func:`write_outputs` turns a :class:`~vfm_analysis.spillover.study.SpilloverStudy`
 into files (JSON summary, CSV table, figures); ``vfm spillover`` uses it.
 :func:`write` runs the default study and writes the Markdown report with the
 verdict; ``vfm report`` calls it. Every number in the report comes from the
@@ -17,10 +17,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import io
-from ..params import Params, paper
-from ..spillover_settings import DEFAULTS
-from ..spillover_study import SpilloverStudy, run
+from vfm_analysis.results import files as io
+from vfm_analysis.model.params import Params, paper
+from vfm_analysis.spillover.settings import DEFAULTS
+from vfm_analysis.spillover.study import SpilloverStudy, run
 
 __all__ = ["write", "write_outputs", "render", "REPORT_NAME", "FIGURE_DIR", "REGENERATE"]
 
@@ -71,7 +71,7 @@ def write_outputs(study: SpilloverStudy, directory: Path) -> dict[str, Path]:
     """Write ``spillover.json``, ``spillover.csv`` and the figures into ``directory``."""
     import matplotlib.pyplot as plt
 
-    from .. import plotting
+    from vfm_analysis import plotting
 
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
@@ -241,8 +241,8 @@ def _verdict(study: SpilloverStudy) -> list[str]:
         + (f"{_fmt(min(decays), 4)} 1/s for every N" if _fmt(min(decays), 4) == _fmt(max(decays), 4)
            else f"{_fmt(min(decays), 4)} to {_fmt(max(decays), 4)} 1/s")
         + ", however many modes the grid resolves. "
-        f"There is no truncation, hence nothing residual to spill into: the feedback damps every wavelength "
-        f"alike (collocated, distributed sensing and actuation).")
+        "There is no truncation, hence nothing residual to spill into: the feedback damps every wavelength "
+        "alike (collocated, distributed sensing and actuation).")
     strain = [d for d in fd_lqr if d.settings.get("strain")]
     plain = [d for d in fd_lqr if not d.settings.get("strain")]
     worst_plain = max(plain, key=lambda d: d.spectral_abscissa_truth) if plain else None

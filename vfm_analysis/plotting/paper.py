@@ -4,7 +4,7 @@ Figs. 3-6 show Case 1 (no control); Figs. 7-18 show Case 2 (PID, panel (a))
 and Case 3 (proposed control, panel (b)) side by side, with the paper's
 quantities, layouts and legends. A result is anything with ``arrays()``
 (the ``result.npz`` names) and ``params``: a :class:`SimulationResult` or a
-:class:`vfm_analysis.io.StoredResult`.
+:class:`vfm_analysis.results.files.StoredResult`.
 
 Given only some cases, a figure shows the panels of those cases (this is
 what ``vfm simulate --plot`` draws for one run).
@@ -12,7 +12,7 @@ what ``vfm simulate --plot`` draws for one run).
 Examples
 --------
 >>> from vfm_analysis import simulate, paper
->>> from vfm_analysis.figures import draw, numbers_for
+>>> from vfm_analysis.plotting.paper import draw, numbers_for
 >>> res = simulate("proposed", paper(), t_end=0.05)
 >>> numbers_for("proposed")[:3]
 (7, 8, 9)
@@ -28,7 +28,7 @@ from typing import Mapping
 
 import numpy as np
 
-from .plotting import case_label, funnel, signal, surface, tracking
+from vfm_analysis.plotting import case_label, funnel, signal, surface, tracking
 
 __all__ = ["FIGURE_NUMBERS", "CAPTIONS", "FIGURE_CASES", "numbers_for", "draw", "write_figures", "file_name"]
 

@@ -6,7 +6,7 @@ The truncated modal (ODE) model writes the deflection as
 
 with phi_k the mode shapes of the link clamped at the hub and carrying the
 payload M at its free end (hub and cart held fixed). They come from the
-frequency equation (:mod:`vfm_analysis.physics`), are computed analytically
+frequency equation (:mod:`vfm_analysis.model.physics`), are computed analytically
 and are independent of any finite-difference grid.
 
 Numerically stable shapes
@@ -36,9 +36,9 @@ to rounding for these smooth shapes.
 
 Examples
 --------
->>> from vfm_analysis.params import Plant
+>>> from vfm_analysis.model.params import Plant
 >>> basis = mode_basis(Plant(), 3)
->>> from vfm_analysis.physics import clamped_frequencies
+>>> from vfm_analysis.model.physics import clamped_frequencies
 >>> bool(np.allclose(basis.frequencies(), clamped_frequencies(Plant(), 3), rtol=1e-14))
 True
 >>> g = galerkin(Plant(), 3)
@@ -53,7 +53,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from .physics import frequency_roots
+from vfm_analysis.model.physics import frequency_roots
 
 __all__ = ["MAX_MODES", "ModeBasis", "mode_basis", "shape_functions", "GalerkinMatrices", "galerkin"]
 
@@ -87,7 +87,7 @@ def shape_functions(beta: np.ndarray, length: float, x: np.ndarray, derivative: 
 
     Examples
     --------
-    >>> from vfm_analysis.physics import frequency_roots
+    >>> from vfm_analysis.model.physics import frequency_roots
     >>> b = np.array(frequency_roots(0.0, 1)) / 1.0
     >>> float(np.round(shape_functions(b, 1.0, [1.0])[0, 0], 6))   # cantilever tip value
     2.0
@@ -182,7 +182,7 @@ def mode_basis(plant, count: int) -> ModeBasis:
 
     Examples
     --------
-    >>> from vfm_analysis.params import Plant
+    >>> from vfm_analysis.model.params import Plant
     >>> b = mode_basis(Plant(), 2)
     >>> bool(np.allclose(b.shape([0.0]), 0.0, atol=1e-14))   # clamped at the hub
     True
@@ -252,7 +252,7 @@ def galerkin(plant, count: int) -> GalerkinMatrices:
 
     Examples
     --------
-    >>> from vfm_analysis.params import Plant
+    >>> from vfm_analysis.model.params import Plant
     >>> g = galerkin(Plant(), 4)
     >>> beta4 = g.basis.beta**4
     >>> # int phi'' phi'' = beta^4 (modal mass) / rho: the shapes diagonalise the stiffness.

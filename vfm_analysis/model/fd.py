@@ -30,7 +30,7 @@ leaves a 2 x 2 solve for (theta_tt, r_tt) every step: O(N) work.
 
 Examples
 --------
->>> from vfm_analysis.params import Plant
+>>> from vfm_analysis.model.params import Plant
 >>> g = Grid.make(Plant(), 10)
 >>> round(g.dx, 12), g.nodes.size
 (0.06, 10)

@@ -1,6 +1,6 @@
 """Truncation designs in the nonlinear simulator, and the residual-mode energy.
 
-A :class:`~vfm_analysis.spillover.Controller` (designed on an n-mode model
+A :class:`~vfm_analysis.spillover.models.Controller` (designed on an n-mode model
 about the set point) drives the nonlinear FD model of the simulator through
 the set-point manoeuvre of the paper (from rest at theta = r = 0 to
 theta_d, r_d), with the gravity feed-forward of (23)-(26). The link's
@@ -10,7 +10,7 @@ carried by the modes beyond the design's n is the time-domain measure of
 spillover.
 
 The time stepping is the simulator's (classical RK4 with the joint 2 x 2
-solve of :func:`vfm_analysis.fd.accelerations`), driven from Python because
+solve of :func:`vfm_analysis.model.fd.accelerations`), driven from Python because
 the controller is an arbitrary state-space system: a few seconds per run
 at N = 20.
 """
@@ -22,10 +22,10 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from . import fd
-from .params import Params, paper
-from .simulate import default_dt, simulate
-from .spillover import Controller, PlantModel, plant_model
+from vfm_analysis.model import fd
+from vfm_analysis.model.params import Params, paper
+from vfm_analysis.simulation.simulate import default_dt, simulate
+from vfm_analysis.spillover.models import Controller, PlantModel, plant_model
 
 __all__ = ["ResidualEnergy", "clamped_modes", "residual_energy", "simulate_controller", "paper_residual_energy"]
 

@@ -9,7 +9,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.integrate import cumulative_trapezoid
 
-from . import fd, laws
+from vfm_analysis.model import fd
+from vfm_analysis.controllers import laws
 
 __all__ = ["double_integral", "curvature", "voltage", "total_energy", "lyapunov"]
 
@@ -63,7 +64,7 @@ def voltage(case: str, params, grid: fd.Grid, theta, w, w_t) -> np.ndarray:
 def total_energy(params, grid: fd.Grid, theta, w, theta_t, r_t, w_t, *, kinetic=None) -> np.ndarray:
     """E_k + E_p [J] with EI_eff and gravity (the conserved quantity of Case 1).
 
-    ``kinetic`` may pass E_k already computed (:func:`vfm_analysis.fd.kinetic_energy`).
+    ``kinetic`` may pass E_k already computed (:func:`vfm_analysis.model.fd.kinetic_energy`).
     """
     if kinetic is None:
         kinetic = fd.kinetic_energy(grid, params.plant, theta, w, theta_t, r_t, w_t)

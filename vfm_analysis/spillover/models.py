@@ -40,8 +40,10 @@ import control as ct
 import numpy as np
 import scipy.linalg
 
-from . import fd, linear, modal
-from .params import Params, paper
+from vfm_analysis.model import fd
+from vfm_analysis.linear import models as linear
+from vfm_analysis.linear import modal
+from vfm_analysis.model.params import Params, paper
 
 __all__ = [
     "ACTUATORS",
@@ -617,7 +619,7 @@ def _patch_operators(grid: fd.Grid, patches: int):
 
 def _double_integral_matrix(grid: fd.Grid) -> np.ndarray:
     """II: int_0^x int_0^chi w at the grid points per unit w_1..w_N (trapezoidal, as observables)."""
-    from .observables import double_integral
+    from vfm_analysis.simulation.observables import double_integral
 
     n = grid.intervals
     eye = np.zeros((n, n + 1))

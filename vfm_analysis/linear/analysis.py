@@ -1,7 +1,7 @@
 """Eigenvalue tables, convergence studies, frequency data and a nonlinear cross-check.
 
 Everything here returns frozen dataclasses of numbers computed from the
-linear models of :mod:`vfm_analysis.linear`; plots live in
+linear models of :mod:`vfm_analysis.linear.models`; plots live in
 :mod:`vfm_analysis.plotting.linear`, printing in :mod:`vfm_analysis.cli.linear`.
 
 * :func:`eigen_summary` -- eigenvalues sorted by modulus, spectral abscissa,
@@ -16,7 +16,7 @@ linear models of :mod:`vfm_analysis.linear`; plots live in
 
 Examples
 --------
->>> from vfm_analysis.analysis import eigen_summary
+>>> from vfm_analysis.linear.analysis import eigen_summary
 >>> s = eigen_summary("clamped", "modal", modes=2)
 >>> s.frequencies.round(4).tolist()
 [6.3445, 56.6742]
@@ -29,9 +29,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import linear
-from .params import Params, paper
-from .physics import clamped_frequencies
+from vfm_analysis.linear import models as linear
+from vfm_analysis.model.params import Params, paper
+from vfm_analysis.model.physics import clamped_frequencies
 
 __all__ = [
     "BODE_PAIRS",
@@ -184,7 +184,7 @@ def eigen_summary(case: str, model: str = "fd", params: Params | None = None, *,
     Parameters
     ----------
     case, model, params, intervals, modes
-        As for :func:`vfm_analysis.linear.state_space`.
+        As for :func:`vfm_analysis.linear.models.state_space`.
 
     Examples
     --------
@@ -287,7 +287,7 @@ def bode_data(case: str, models=("fd", "modal"), *, input: str, output: str, par
     Parameters
     ----------
     case : str
-        Configuration (see :data:`vfm_analysis.linear.CASES`).
+        Configuration (see :data:`vfm_analysis.linear.models.CASES`).
     models : sequence of {"fd", "modal"}
         Families to compute, in order.
     input, output : str
@@ -689,7 +689,7 @@ def cross_validate(params: Params | None = None, *, intervals: int = 10, theta_s
     import control as ct
     from scipy.integrate import solve_ivp
 
-    from .simulate import simulate
+    from vfm_analysis.simulation.simulate import simulate
 
     params = _params(params)
     for name, value in (("theta_step", theta_step), ("r_step", r_step), ("t_end", t_end)):

@@ -25,7 +25,7 @@ Examples
 --------
 >>> import tempfile, pathlib
 >>> from vfm_analysis import simulate, paper
->>> from vfm_analysis.io import save_result, load_result, run_params
+>>> from vfm_analysis.results.files import save_result, load_result, run_params
 >>> res = simulate("proposed", paper(), t_end=0.01)
 >>> out = pathlib.Path(tempfile.mkdtemp()) / "run"
 >>> _ = save_result(res, out, argv=["vfm", "simulate"])
@@ -52,11 +52,12 @@ from typing import Iterator, Sequence
 
 import numpy as np
 
-from .params import Params
-from .params import load as load_params
-from .params import to_toml
+from vfm_analysis.model.params import Params
+from vfm_analysis.model.params import load as load_params
+from vfm_analysis.model.params import to_toml
 
 __all__ = [
+    "save_params",
     "RESULT_ARRAYS",
     "RESULT_FILES",
     "StoredResult",
@@ -357,7 +358,7 @@ def write_result_files(result, directory: str | Path, *, argv: Sequence[str] | N
     arrays = result.arrays()
     if tuple(arrays) != RESULT_ARRAYS:
         raise ValueError(f"result arrays {tuple(arrays)} differ from the file format {RESULT_ARRAYS}")
-    from . import __version__  # here, not at import time: the package may still be initialising
+    from vfm_analysis._version import __version__  # here, not at import time: the package may still be initialising
 
     summary = result.summary()
     summary.update({
@@ -440,7 +441,7 @@ class StoredResult:
 
     @property
     def status(self) -> str:
-        """How the run ended (see :data:`vfm_analysis.simulate.STATUSES`)."""
+        """How the run ended (see :data:`vfm_analysis.simulation.simulate.STATUSES`)."""
         return self.summary["status"]
 
     def arrays(self) -> dict[str, np.ndarray]:
@@ -516,7 +517,7 @@ def _read_arrays(npz_path: Path) -> dict:
 
 
 def _read_summary(json_path: Path) -> dict:
-    from .simulate import STATUSES  # here: io is imported by light-weight tools too
+    from vfm_analysis.simulation.result import STATUSES  # here: io is imported by light-weight tools too
 
     try:
         summary = json.loads(json_path.read_text(encoding="utf-8"))
@@ -537,3 +538,14 @@ def _read_summary(json_path: Path) -> dict:
 def _first_line(exc: BaseException) -> str:
     text = str(exc).strip()
     return text.splitlines()[0] if text else type(exc).__name__
+
+def save_params(p: Params, path: str | Path) -> None:
+    """Write parameters to a TOML file, atomically (a temporary sibling renamed into place).
+
+    A failed write (a full disk, a read-only folder) leaves ``path`` as it was.
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"parameter file {path} is a directory")
+    with atomic_file(path) as tmp:
+        tmp.write_text(to_toml(p), encoding="utf-8")

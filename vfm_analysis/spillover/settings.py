@@ -1,6 +1,6 @@
 """Default settings of the spillover study (kept free of heavy imports for the CLI)."""
 
-#: Defaults of :func:`vfm_analysis.spillover_study.run` and of ``vfm spillover``.
+#: Defaults of :func:`vfm_analysis.spillover.study.run` and of ``vfm spillover``.
 DEFAULTS = dict(
     intervals=80,
     modes=(1, 2, 3, 4, 6),

@@ -18,7 +18,7 @@ numba for the time-stepping kernel.
 
 Examples
 --------
->>> from vfm_analysis.laws import performance, transform, untransform
+>>> from vfm_analysis.controllers.laws import performance, transform, untransform
 >>> lam, lam_t = performance(0.0, 0.4, 0.002, 1.6)
 >>> round(float(lam), 12), round(float(lam_t), 12)
 (0.4, -0.6368)
@@ -31,7 +31,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from .fd import apply_stiffness, tip_shear
+from vfm_analysis.model.fd import apply_stiffness, tip_shear
 
 __all__ = [
     "CASES",

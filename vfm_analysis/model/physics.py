@@ -14,7 +14,7 @@ with bL = beta L.
 
 Examples
 --------
->>> from vfm_analysis.physics import frequency_roots
+>>> from vfm_analysis.model.physics import frequency_roots
 >>> [round(b, 4) for b in frequency_roots(0.0, 2)]   # plain cantilever
 [1.8751, 4.6941]
 """
@@ -77,7 +77,7 @@ def clamped_frequencies(plant, count: int, EI: float | None = None) -> np.ndarra
 
     Examples
     --------
-    >>> from vfm_analysis.params import Plant
+    >>> from vfm_analysis.model.params import Plant
     >>> w = clamped_frequencies(Plant(), 3)
     >>> bool(w[0] < w[1] < w[2])
     True

@@ -7,7 +7,7 @@ with keys named by the paper's symbols.
 
 Examples
 --------
->>> from vfm_analysis.params import paper, to_toml, from_toml
+>>> from vfm_analysis.model.params import paper, to_toml, from_toml
 >>> p = paper()
 >>> round(p.plant.EI_eff, 12)
 0.12
@@ -38,7 +38,6 @@ __all__ = [
     "load",
     "from_toml",
     "to_toml",
-    "save",
     "PAPER_DT",
     "PAPER_INTERVALS",
 ]
@@ -502,17 +501,3 @@ def load(path: str | Path, base: Params | None = None) -> Params:
         return from_toml(text, base)
     except ValueError as exc:
         raise ValueError(f"{path}: {exc}") from None
-
-
-def save(p: Params, path: str | Path) -> None:
-    """Write parameters to a TOML file, atomically (a temporary sibling renamed into place).
-
-    A failed write (a full disk, a read-only folder) leaves ``path`` as it was.
-    """
-    from .io import atomic_file  # io imports this module
-
-    path = Path(path)
-    if path.is_dir():
-        raise ValueError(f"parameter file {path} is a directory")
-    with atomic_file(path) as tmp:
-        tmp.write_text(to_toml(p), encoding="utf-8")

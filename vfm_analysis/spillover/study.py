@@ -27,21 +27,11 @@ import dataclasses
 import json
 from dataclasses import dataclass, field
 
-from . import fd
-from .params import Params, paper
-from .spillover import (
-    DesignEvaluation,
-    PaperEvaluation,
-    evaluate,
-    lqr_observer,
-    modal_pd,
-    paper_on_truth,
-    paper_patches,
-    paper_sampled,
-    plant_model,
-)
-from .spillover_settings import DEFAULTS
-from .spillover_sim import ResidualEnergy, paper_residual_energy, residual_energy, simulate_controller
+from vfm_analysis.model import fd
+from vfm_analysis.model.params import Params, paper
+from vfm_analysis.spillover.models import ( DesignEvaluation, PaperEvaluation, evaluate, lqr_observer, modal_pd, paper_on_truth, paper_patches, paper_sampled, plant_model, )
+from vfm_analysis.spillover.settings import DEFAULTS
+from vfm_analysis.spillover.simulation import ResidualEnergy, paper_residual_energy, residual_energy, simulate_controller
 
 __all__ = ["SpilloverStudy", "run"]
 

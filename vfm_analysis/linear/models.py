@@ -3,10 +3,10 @@
 Two families share one assembly:
 
 * ``fd``: the Jacobian of the finite-difference semi-discretisation of
-  :mod:`vfm_analysis.fd` (the simulator's model), for any number N of
+  :mod:`vfm_analysis.model.fd` (the simulator's model), for any number N of
   intervals; coordinates theta, r, w[1]..w[N] (nodal deflections);
 * ``modal``: the truncated assumed-modes model, w = sum phi_k q_k with the
-  clamped-link modes of :mod:`vfm_analysis.modal`, Galerkin projection of
+  clamped-link modes of :mod:`vfm_analysis.linear.modal`, Galerkin projection of
   the linearised (9)-(15) with every rigid-flexible coupling kept;
   coordinates theta, r, q[1]..q[n].
 
@@ -60,7 +60,7 @@ from the set point.
 Examples
 --------
 >>> from vfm_analysis import paper
->>> from vfm_analysis.linear import state_space
+>>> from vfm_analysis.linear.models import state_space
 >>> sys = state_space("proposed", "fd", paper(), intervals=10)
 >>> sys.nstates, sys.input_labels, sys.output_labels
 (24, ['tau', 'u_m', 'u_L', 'theta_d', 'r_d'], ['theta', 'r', 'w_L'])
@@ -74,8 +74,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import fd, modal
-from .params import Params, paper
+from vfm_analysis.model import fd
+from vfm_analysis.linear import modal
+from vfm_analysis.model.params import Params, paper
 
 __all__ = [
     "CASES",
@@ -153,7 +154,7 @@ def fd_operators(plant, intervals: int) -> LinkOperators:
 
     Examples
     --------
-    >>> from vfm_analysis.params import Plant
+    >>> from vfm_analysis.model.params import Plant
     >>> ops = fd_operators(Plant(), 10)
     >>> ops.names[-1], round(ops.first_moment, 12)
     ('w[10]', 0.0324)
@@ -188,7 +189,7 @@ def modal_operators(plant, modes: int) -> LinkOperators:
 
     Examples
     --------
-    >>> from vfm_analysis.params import Plant
+    >>> from vfm_analysis.model.params import Plant
     >>> ops = modal_operators(Plant(), 3)
     >>> ops.names, ops.piezo_names[0]
     (('q[1]', 'q[2]', 'q[3]'), 'v_mode[1]')
@@ -612,7 +613,7 @@ def state_space(case: str, model: str = "fd", params: Params | None = None, *,
     Examples
     --------
     >>> sys = state_space("clamped", "modal", modes=3)
-    >>> from vfm_analysis.physics import clamped_frequencies
+    >>> from vfm_analysis.model.physics import clamped_frequencies
     >>> from vfm_analysis import paper
     >>> w = np.sort(np.abs(np.linalg.eigvals(sys.A)))[::2]
     >>> bool(np.allclose(w, clamped_frequencies(paper().plant, 3), rtol=1e-10))

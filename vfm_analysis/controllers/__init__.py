@@ -1,0 +1,1 @@
+"""Control laws: the paper's three cases and the prescribed-performance tools."""

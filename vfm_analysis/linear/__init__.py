@@ -1,0 +1,1 @@
+"""Linearised FD and truncated-modal models, eigenvalues, frequency responses, convergence."""

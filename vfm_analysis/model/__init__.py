@@ -1,0 +1,1 @@
+"""Parameters, continuous physics and the finite-difference scheme."""

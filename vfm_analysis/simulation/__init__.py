@@ -1,0 +1,1 @@
+"""Time stepping of the nonlinear FD model: kernel, stability bound, result."""

@@ -1,0 +1,370 @@
+"""The compiled core of the time stepping: RK4 steps of the fused right-hand side.
+
+The right-hand side fuses the control laws (:func:`vfm_analysis.controllers.laws.law_inputs`)
+and the 2 x 2 Schur solve of :func:`vfm_analysis.model.fd.accelerations` into one pass over
+the nodes per stage, evaluates the performance bounds once per stage time and
+takes a sample's inputs from the next step's first stage. It is cached on
+disk by numba; ``benchmarks/run.py`` (``vfm bench``) measures it.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from vfm_analysis.controllers import laws
+
+# ------------------------------------------------------------------ kernel
+
+# Floating-point freedoms of the kernel: fused multiply-adds and reciprocals.
+# No "reassoc": vectorised sums whose split depends on the arrays' alignment
+# made runs differ in the last digit between processes, and a run must be
+# repeatable bit for bit. The price: the node sums no longer vectorise, about
+# 4 us instead of 1.7 us per step at N = 100 (N = 10 is unchanged, about
+# 0.8 us; see reports/performance.md). No "nnan"/"ninf": the divergence check must still
+# see NaN and inf; and no "nsz" (with "reassoc" it let LLVM fold np.isfinite
+# of a sum to true, which hid a diverging run).
+_FAST = {"contract", "arcp"}
+
+
+@numba.njit(cache=True)
+def _bounds(t, k):
+    """(lambda_1, lambda_2, lambda_3) at time t [s]."""
+    q = laws.K_PERF
+    lam1, _ = laws.performance(t, k[q], k[q + 1], k[q + 2])
+    lam2, _ = laws.performance(t, k[q + 3], k[q + 4], k[q + 5])
+    lam3, _ = laws.performance(t, k[q + 6], k[q + 7], k[q + 8])
+    return lam1, lam2, lam3
+
+
+@numba.njit(cache=True)
+def _pi(e, lam):
+    """laws.pi_term, with eps = 1/2 log1p(2 e / (lambda - e)): as accurate as arctanh(e / lambda), half the cost."""
+    eps = 0.5 * np.log1p(2.0 * e / (lam - e))
+    return eps * (1.5 * e * e - 0.5 * lam * lam) - 1.5 * lam * e
+
+
+@numba.njit(cache=True)
+def _stiffness_band(n, dx):
+    """Khat = D^T diag(nuc) D (see fd.stiffness_matrix) as 5 diagonals: band[d, j] = Khat[j, j + d - 2]."""
+    band = np.zeros((5, n))
+    inv = 1.0 / (dx * dx)
+    for i in range(n + 1):  # row i of D: kappa_i, with nuc_0 = nuc_N = dx/2
+        nuc = 0.5 * dx if (i == 0 or i == n) else dx
+        if i == 0:
+            cols = (0, -1, -1)
+            coef = (2.0 * inv, 0.0, 0.0)
+        elif i == n:
+            continue  # kappa_N = 0: the free end
+        else:
+            cols = (i - 2, i - 1, i)  # w_{i-1}, w_i, w_{i+1} as columns
+            coef = (inv, -2.0 * inv, inv)
+        for a in range(3):
+            for b in range(3):
+                ca, cb = cols[a], cols[b]
+                if 0 <= ca < n and 0 <= cb < n:
+                    band[cb - ca + 2, ca] += nuc * coef[a] * coef[b]
+    return band
+
+
+@numba.njit(cache=True)
+def _rk4_entry(stage, y_i, acc_i, d, half, dt, sixth):
+    """One scalar entry through the RK4 stages: (new y, new acc, next stage's state)."""
+    if stage == 0:
+        return y_i, d, y_i + half * d
+    if stage == 3:
+        y_new = y_i + sixth * (acc_i + d)
+        return y_new, acc_i, y_new
+    return y_i, acc_i + 2.0 * d, y_i + (half if stage == 1 else dt) * d
+
+
+@numba.njit(cache=True, fastmath=_FAST, error_model="numpy")
+def _march(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
+           states, inputs, sample_index, crossed, evaluate, dy_out, u_out):
+    """The compiled core: RK4 steps of the fused right-hand side, or one evaluation.
+
+    The right-hand side fuses :func:`laws.law_inputs` and
+    :func:`fd.accelerations` into one pass over the nodes, and is written
+    once, inside the stage loop. numba reference-counts every array passed to
+    a function or sliced, at the cost of an atomic operation each: so the
+    views are made once, before the loop, and the loop calls no function that
+    takes an array. Views indexed from 0 also keep numba from emitting
+    negative-index checks, which would turn vectorised loads into gathers.
+    The stiffness acts through its five diagonals on views of the state
+    itself, and the RK4 update of the link's entries is done in the node loop
+    that computes their rates, so no rate array is written and read back.
+
+    With ``evaluate`` true, writes f(t, y) at t = step0 * dt into ``dy_out``
+    and the inputs (tau, u_m, u_L) into ``u_out`` and returns (0, 0, 0,
+    breach). Otherwise advances ``y`` in place by up to ``n_steps`` steps (see
+    :func:`_integrate`) and returns (status, steps_taken, next_sample_index,
+    breach_index).
+    """
+    size = y.size
+    iv = 4 + n  # offset of w_t in the state
+    tmp = y.copy()  # the state a stage evaluates
+    acc = np.zeros(size)  # k1 + 2 k2 + 2 k3 so far (k1 alone after the first stage)
+    force = np.zeros(n)  # the link forces of a stage
+    band = _stiffness_band(n, k[laws.K_DX])
+    tip_unit = np.zeros(n)
+    tip_unit[n - 1] = 1.0  # the tip force enters the node loop, which stays branch-free
+    w = tmp[2 : 2 + n]
+    w_t = tmp[iv : iv + n]
+    y_w = y[2 : 2 + n]
+    y_v = y[iv : iv + n]
+    acc_w = acc[2 : 2 + n]
+    acc_v = acc[iv : iv + n]
+    # (Khat w)_j = sum_d band[d, j] w_{j+d-1}, and w_{j+d-1} is tmp[j + d]; the band is zero where a
+    # neighbour does not exist, so the neighbouring entries of the state read there count for nothing.
+    t0 = tmp[0:n]
+    t1 = tmp[1 : 1 + n]
+    t3 = tmp[3 : 3 + n]
+    t4 = tmp[4 : 4 + n]
+    b0 = band[0]
+    b1 = band[1]
+    b2 = band[2]
+    b3 = band[3]
+    b4 = band[4]
+
+    g = k[laws.K_G]
+    rho = k[laws.K_RHO]
+    dx = k[laws.K_DX]
+    S1 = k[laws.K_S1]
+    tip_mass = k[laws.K_M]
+    thd = k[laws.K_THD]
+    rd = k[laws.K_RD]
+    inv = 1.0 / (dx * dx)
+    half = 0.5 * dt
+    sixth = dt / 6.0
+    pf = laws.K_PERF
+    inf1, inf2, inf3 = k[pf + 1], k[pf + 4], k[pf + 7]
+    decay1 = np.exp(-k[pf + 2] * half)
+    decay2 = np.exp(-k[pf + 5] * half)
+    decay3 = np.exp(-k[pf + 8] * half)
+    mass_free = 0.0
+    inv_mass = np.empty(n)
+    for j in range(n):
+        mass_free += masses[j]
+        inv_mass[j] = 1.0 / masses[j]
+
+    t = step0 * dt
+    lam1, lam2, lam3 = _bounds(t, k)
+    pending = -1  # row of a stored sample whose inputs are still to be written
+    # One more pass than steps: its first stage gives the inputs of a sample
+    # stored by the last step (or, with ``evaluate``, is all there is to do).
+    last = 0 if evaluate else n_steps
+    for step in range(last + 1):
+        # lambda at t + dt/2 from lambda(t): the decaying part times exp(-l dt/2), one exp fewer per bound.
+        h1 = (lam1 - inf1) * decay1 + inf1
+        h2 = (lam2 - inf2) * decay2 + inf2
+        h3 = (lam3 - inf3) * decay3 + inf3
+        t_next = (step0 + step + 1) * dt
+        n1, n2, n3 = _bounds(t_next, k)
+        for stage in range(4):
+            if stage == 0:
+                l1, l2, l3 = lam1, lam2, lam3
+            elif stage == 3:
+                l1, l2, l3 = n1, n2, n3
+            else:
+                l1, l2, l3 = h1, h2, h3
+
+            # ---- the right-hand side dy = f(tmp) ----
+            theta = tmp[0]
+            theta_t = tmp[2 + n]
+            r_t = tmp[3 + n]
+            wL = tmp[1 + n]
+            wL_t = tmp[3 + 2 * n]
+            e1 = theta - thd
+            e2 = tmp[1] - rd
+            e3 = wL
+            breach = 0
+            if case == 2:
+                if abs(e1) >= l1:
+                    breach = 1
+                elif abs(e2) >= l2:
+                    breach = 2
+                elif abs(e3) >= l3:
+                    breach = 3
+            s = np.sin(theta)
+            c = np.cos(theta)
+            gc = g * c
+            # Each law is, per node, f_j = -EI_x (Khat w)_j - nu_j (a_w w_j
+            # + a_v w_t_j + a_i (w_j - w0_j) - a_0), plus a tip force; as laws.law_inputs.
+            if breach != 0:
+                tau = u_m = u_L = 0.0
+            elif case == 0:
+                stiffness = k[laws.K_EIEFF]
+                a_w = a_v = a_i = a_0 = 0.0
+                tau = u_m = u_L = tip = 0.0
+            elif case == 1:
+                p = laws.K_PID
+                pg = k[laws.K_PG]
+                stiffness = k[laws.K_EIEFF]
+                a_w = pg * k[p + 9]
+                a_v = pg * k[p + 10]
+                a_i = pg * k[p + 11]
+                a_0 = pg * k[laws.K_PID_SIGN] * g * rho * k[laws.K_C1] * c
+                tau = -k[p] * e1 - k[p + 1] * theta_t - k[p + 2] * tmp[4 + 2 * n]
+                u_m = -k[p + 3] * e2 - k[p + 4] * r_t - k[p + 5] * tmp[5 + 2 * n]
+                u_L = -k[p + 6] * e3 - k[p + 7] * wL_t - k[p + 8] * tmp[6 + 2 * n] + tip_mass * gc
+                # Boundary voltage (38): a tip force (h_L^2/beta_L) w_xxx(L), w_xxx(L) = -kappa_{N-1}/dx.
+                shear = -(tmp[1 + n] - 2.0 * tmp[n] + tmp[n - 1]) * inv / dx
+                tip = u_L + k[laws.K_PID_BOUNDARY] * k[laws.K_SOFT] * shear
+            else:
+                p = laws.K_PROP
+                stiffness = k[laws.K_EI]
+                a_w = k[p + 6]
+                a_v = k[p + 7]
+                a_i = 0.0
+                a_0 = g * rho * c
+                tau = -k[p] * e1 - k[p + 1] * theta_t + _pi(e1, l1)
+                u_m = -k[p + 2] * e2 - k[p + 3] * r_t + _pi(e2, l2)
+                u_L = -k[p + 4] * e3 - k[p + 5] * wL_t + tip_mass * gc + _pi(e3, l3)
+                tip = u_L
+            if breach == 0:
+                A = 0.0  # sum mu w^2
+                B = 0.0  # sum mu w
+                C = 0.0  # sum mu w w_t
+                D = 0.0  # sum mu w_t
+                integral = 0.0  # int_0^L w dx, for the gravity torque
+                sum_xf = 0.0
+                sum_f = 0.0
+                th2 = theta_t * theta_t
+                for j in range(n):
+                    mu = masses[j]
+                    wj = w[j]
+                    vj = w_t[j]
+                    A += mu * wj * wj
+                    B += mu * wj
+                    C += mu * wj * vj
+                    D += mu * vj
+                    integral += weights[j] * wj
+                    khat = b0[j] * t0[j] + b1[j] * t1[j] + b2[j] * wj + b3[j] * t3[j] + b4[j] * t4[j]
+                    f = -stiffness * khat - weights[j] * (a_w * wj + a_v * vj + a_i * (wj - w0[j]) - a_0)
+                    # Centrifugal and gravity forces of the node, without the rigid-body coupling; the tip force.
+                    f += mu * (th2 * wj - gc) + tip * tip_unit[j]
+                    force[j] = f
+                    sum_xf += nodes[j] * f
+                    sum_f += f
+                if case != 0:  # gravity compensation of (23)/(62)
+                    tau += g * (S1 * c - s * (tip_mass * wL + rho * integral))
+                F_theta = tau - 2.0 * theta_t * C - g * (S1 * c - s * B)
+                F_r = u_m + S1 * c * th2 - s * th2 * B + 2.0 * c * theta_t * D
+                # Schur complement of the diagonal link block (S1 = sum mu x cancels).
+                a11 = k[laws.K_IH] + A
+                a12 = -c * B
+                a22 = k[laws.K_MTOT] - s * s * mass_free
+                b_1 = F_theta - sum_xf
+                b_2 = F_r + s * sum_f
+                det = a11 * a22 - a12 * a12
+                theta_tt = (a22 * b_1 - a12 * b_2) / det
+                r_tt = (a11 * b_2 - a12 * b_1) / det
+                sr = s * r_tt
+                # The RK4 update of the link's entries, fused with their rates (w_t, w_tt):
+                # k1 -> acc, tmp = y + h k; ...; y += dt/6 (k1 + 2 k2 + 2 k3 + k4).
+                total = 0.0
+                if stage == 0:
+                    for j in range(n):
+                        d_w = w_t[j]
+                        d_v = force[j] * inv_mass[j] - nodes[j] * theta_tt + sr
+                        acc_w[j] = d_w
+                        acc_v[j] = d_v
+                        w[j] = y_w[j] + half * d_w
+                        w_t[j] = y_v[j] + half * d_v
+                elif stage == 3:
+                    for j in range(n):
+                        d_w = w_t[j]
+                        d_v = force[j] * inv_mass[j] - nodes[j] * theta_tt + sr
+                        new_w = y_w[j] + sixth * (acc_w[j] + d_w)
+                        new_v = y_v[j] + sixth * (acc_v[j] + d_v)
+                        y_w[j] = new_w
+                        y_v[j] = new_v
+                        w[j] = new_w
+                        w_t[j] = new_v
+                        total += new_w + new_v
+                else:
+                    step_h = half if stage == 1 else dt
+                    for j in range(n):
+                        d_w = w_t[j]
+                        d_v = force[j] * inv_mass[j] - nodes[j] * theta_tt + sr
+                        acc_w[j] += 2.0 * d_w
+                        acc_v[j] += 2.0 * d_v
+                        w[j] = y_w[j] + step_h * d_w
+                        w_t[j] = y_v[j] + step_h * d_v
+                # The seven scalar entries: theta, r, their rates, the integral states z.
+                for i, d in ((0, theta_t), (1, r_t), (2 + n, theta_tt), (3 + n, r_tt),
+                             (4 + 2 * n, e1), (5 + 2 * n, e2), (6 + 2 * n, e3)):
+                    y[i], acc[i], tmp[i] = _rk4_entry(stage, y[i], acc[i], d, half, dt, sixth)
+                    total += y[i]
+
+            if stage == 0:
+                if pending >= 0:  # the law at a stored sample: its inputs
+                    inputs[pending, 0] = tau
+                    inputs[pending, 1] = u_m
+                    inputs[pending, 2] = u_L
+                    pending = -1
+                if evaluate:
+                    u_out[0] = tau
+                    u_out[1] = u_m
+                    u_out[2] = u_L
+                    if breach == 0:  # after the first stage, acc holds k1 = f(t, y)
+                        for i in range(size):
+                            dy_out[i] = acc[i]
+                    return 0, 0, 0, breach
+                if step == last:
+                    return 0, n_steps, sample_index, 0
+            if breach != 0:
+                return 1, step, sample_index, breach
+            if stage == 3 and not np.isfinite(total):  # a NaN or an infinity anywhere: the sum is not finite
+                return 2, step, sample_index, 0
+
+        t = t_next
+        lam1, lam2, lam3 = n1, n2, n3
+        if abs(y[0] - thd) >= lam1 and np.isnan(crossed[0]):
+            crossed[0] = t
+        if abs(y[1] - rd) >= lam2 and np.isnan(crossed[1]):
+            crossed[1] = t
+        if abs(y[1 + n]) >= lam3 and np.isnan(crossed[2]):
+            crossed[2] = t
+        if sample_index < states.shape[0] and (step0 + step + 1) % every == 0:
+            for i in range(size):
+                states[sample_index, i] = y[i]
+            pending = sample_index
+            sample_index += 1
+    return 0, n_steps, sample_index, 0  # not reached: the last pass returns
+
+
+@numba.njit(cache=True)
+def _derivative(case, t, y, dy, n, w0, k, nodes, weights, masses, kappa, f_w, out_inputs):
+    """dy = f(t, y) of the packed state; fills ``out_inputs`` with (tau, u_m, u_L).
+
+    Returns 0, or i (1..3) when the proposed law's |e_i| has reached
+    lambda_i(t) (dy is then left untouched and the inputs are zero).
+    ``kappa`` and ``f_w`` are kept for compatibility and not used.
+    """
+    no_samples = np.zeros((0, y.size))
+    no_inputs = np.zeros((0, 3))
+    crossed = np.full(3, np.nan)
+    # The core evaluates at step0 * dt: t = 1 * t.
+    _, _, _, breach = _march(case, y.copy(), 1, t, 0, 1, n, w0, k, nodes, weights, masses,
+                             no_samples, no_inputs, 0, crossed, True, dy, out_inputs)
+    return breach
+
+
+@numba.njit(cache=True)
+def _integrate(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
+               states, inputs, sample_index, crossed):
+    """Advance ``y`` by up to ``n_steps`` RK4 steps in place.
+
+    A sample (state and inputs) is stored whenever the global step count is a
+    multiple of ``every``; ``sample_index`` is the next free row. ``crossed``
+    receives the first time each |e_i| >= lambda_i (monitoring, all cases).
+    Returns (status, steps_taken, next_sample_index, breach_index).
+
+    The bounds lambda_i are evaluated once per distinct stage time (t, t +
+    dt/2, t + dt; the half step from lambda(t) by its decay factor), and the
+    inputs of a sample are those of the next step's first stage, which
+    evaluates the law at exactly the stored state and time.
+    """
+    return _march(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
+                  states, inputs, sample_index, crossed, False, np.zeros(0), np.zeros(3))

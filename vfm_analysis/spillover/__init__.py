@@ -1,0 +1,1 @@
+"""Control and observation spillover: truth models, truncation designs, the paper's realisations."""
