@@ -82,7 +82,7 @@ def test_monte_carlo_samples_are_numpys_draws_in_spec_order():
 
 
 @pytest.mark.parametrize("tables, message", [
-    ({"grid": {"plant.beta": [1.0]}}, "did you mean 'beta_L'"),
+    ({"grid": {"plant.betaL": [1.0]}}, "did you mean 'beta_L'"),
     ({"grid": {"plnt.M": [1.0]}}, "did you mean 'plant'"),
     ({"grid": {"M": [1.0]}}, "table.key"),
     ({"grid": {"plant.M": []}}, "non-empty"),
@@ -245,7 +245,7 @@ def test_resume_after_a_killed_sweep_runs_only_the_missing_runs(tmp_path):
 
 def test_cli_bad_spec_exits_2_in_one_line_and_writes_nothing(tmp_path, capsys):
     bad = tmp_path / "bad.toml"
-    bad.write_text('[sweep]\ncase = "proposed"\n[grid]\n"plant.beta" = [50.0]\n')
+    bad.write_text('[sweep]\ncase = "proposed"\n[grid]\n"plant.betaL" = [50.0]\n')
     assert main(["sweep", str(bad), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("vfm: error:") and "did you mean 'beta_L'" in err and "\n" not in err

@@ -76,6 +76,13 @@ class Plant:
         Impermittivity per unit length [m^3/F, as printed].
     g : float
         Gravity [m/s^2] (not printed by the paper; 9.8 is used).
+    eta : float
+        Kelvin-Voigt (strain-rate) damping time constant of the link [s]: the
+        bending moment is EI (w_xx + eta w_xxt). 0, the paper's undamped
+        model, by default.
+    zeta : float
+        Modal damping ratio [-] given to every mode of the clamped link. 0 by
+        default.
     """
 
     L: float = 0.6
@@ -91,6 +98,8 @@ class Plant:
     h_L: float = 2.0
     beta_L: float = 50.0
     g: float = 9.8
+    eta: float = 0.0
+    zeta: float = 0.0
 
     @property
     def EI_eff(self) -> float:
@@ -360,6 +369,9 @@ def validate(p: Params) -> None:
             raise ValueError(f"plant.{key} must be positive, got {getattr(plant, key)!r}")
     if plant.g < 0:
         raise ValueError(f"plant.g must be non-negative, got {plant.g!r}")
+    for key in ("eta", "zeta"):
+        if getattr(plant, key) < 0:
+            raise ValueError(f"plant.{key} must be non-negative, got {getattr(plant, key)!r}")
     if plant.EI_eff <= 0:
         raise ValueError(
             f"plant.EI - h_L^2/beta_L must be positive (open-circuit stiffness), got {plant.EI_eff!r}"
