@@ -46,43 +46,16 @@ __all__ = [
 #: Case names and their integer codes in the kernel.
 CASES = {"open": 0, "pid": 1, "proposed": 2}
 
-# Layout of the packed constants handed to the compiled kernel.
-K_IH, K_MTOT, K_S1, K_G, K_EIEFF, K_EI, K_RHO, K_M, K_L, K_PG, K_SOFT = range(11)
-K_THD, K_RD = 11, 12
-K_PERF = 13  # 9 values: (lambda_0, lambda_inf, l) for i = 1..3
-K_PROP = 22  # kp1 kd1 kp2 kd2 kp3 kd3 kp4 kd4
-K_PID = 30  # k1..k12
-K_PID_SIGN, K_PID_BOUNDARY, K_C1, K_DX = 42, 43, 44, 45
-N_CONST = 46
+# The packed constants of the compiled kernel: named offsets (see layout.KernelConstants).
+from vfm_analysis.controllers.layout import (  # noqa: E402, F401 (re-exported: the first layout's names)
+    K_C1, K_DX, K_EI, K_EIEFF, K_G, K_IH, K_L, K_M, K_MTOT, K_PERF, K_PG, K_PID, K_PID_BOUNDARY,
+    K_PID_SIGN, K_PROP, K_RD, K_RHO, K_S1, K_SOFT, K_THD, N_CONST, KernelConstants,
+)
 
 
 def pack_constants(params, grid) -> np.ndarray:
-    """Pack the parameters into the flat float array read by the kernel."""
-    pl = params.plant
-    k = np.zeros(N_CONST)
-    k[K_IH] = pl.I_h
-    k[K_MTOT] = pl.m + pl.M + pl.rho * pl.L
-    k[K_S1] = grid.first_moment
-    k[K_G] = pl.g
-    k[K_EIEFF] = pl.EI_eff
-    k[K_EI] = pl.EI
-    k[K_RHO] = pl.rho
-    k[K_M] = pl.M
-    k[K_L] = pl.L
-    k[K_PG] = pl.piezo_gain
-    k[K_SOFT] = pl.h_L**2 / pl.beta_L
-    k[K_THD] = params.setpoint.theta_d
-    k[K_RD] = params.setpoint.r_d
-    k[K_PERF : K_PERF + 9] = np.ravel(params.performance.bounds())
-    g = params.proposed
-    k[K_PROP : K_PROP + 8] = (g.kp1, g.kd1, g.kp2, g.kd2, g.kp3, g.kd3, g.kp4, g.kd4)
-    pid = params.pid
-    k[K_PID : K_PID + 12] = [getattr(pid, f"k{i}") for i in range(1, 13)]
-    k[K_PID_SIGN] = 1.0 if params.choices.pid_gravity_sign == "compensating" else -1.0
-    k[K_PID_BOUNDARY] = 1.0 if params.choices.pid_boundary_voltage == "law38" else 0.0
-    k[K_C1] = pl.c1
-    k[K_DX] = grid.dx
-    return k
+    """Pack the parameters into the flat float array read by the kernel (:class:`KernelConstants`)."""
+    return KernelConstants.from_params(params, grid).pack()
 
 
 @numba.njit(cache=True)

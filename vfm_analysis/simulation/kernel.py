@@ -12,7 +12,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from vfm_analysis.controllers import laws
+from vfm_analysis.controllers import laws, layout
 
 # ------------------------------------------------------------------ kernel
 
@@ -78,21 +78,129 @@ def _rk4_entry(stage, y_i, acc_i, d, half, dt, sixth):
     return y_i, acc_i + 2.0 * d, y_i + (half if stage == 1 else dt) * d
 
 
+#: Kernel code of the plant alone: inputs (tau, u_m, u_L) from the constants
+#: K_U_TAU, K_U_M, K_U_L and nodal forces from the ``forcing`` array; no law, no voltage.
+PLANT = 3
+
+
+@numba.njit(inline="always")
+def _law(case, theta_t, r_t, wL_t, errors, z, shear, c, lams, plant, prop, pid):
+    """The case's inputs at one stage, from scalars and tuples of scalars only.
+
+    ``errors`` = (e1, e2, e3), ``z`` the integral states, ``shear`` =
+    w_xxx(L), ``lams`` the bounds at the stage time; ``plant``, ``prop`` and
+    ``pid`` are the constants (see :func:`_unpack`). Returns (breach, tau,
+    u_m, u_L, tip, stiffness, a_w, a_v, a_i, a_0): the law is, per node, f_j
+    = -EI_x (Khat w)_j - nu_j (a_w w_j + a_v w_t_j + a_i (w_j - w0_j) - a_0)
+    plus the tip force ``tip``, as laws.law_inputs; tau lacks the gravity
+    compensation of (23)/(62), which needs the node pass.
+    """
+    g, rho, tip_mass, EI_eff, EI, pg, soft, c1, sign, boundary, u_tau, u_cart, u_tip = plant
+    kp1, kd1, kp2, kd2, kp3, kd3, kp4, kd4 = prop
+    k1, k2, k3, k4, k5, k6, k7, k8, k9, k10, k11, k12 = pid
+    e1, e2, e3 = errors
+    l1, l2, l3 = lams
+    breach = 0
+    if case == 2:
+        if abs(e1) >= l1:
+            breach = 1
+        elif abs(e2) >= l2:
+            breach = 2
+        elif abs(e3) >= l3:
+            breach = 3
+    gc = g * c
+    stiffness = EI_eff
+    a_w = a_v = a_i = a_0 = 0.0
+    tau = u_m = u_L = tip = 0.0
+    if breach != 0 or case == 0:
+        pass
+    elif case == 1:
+        a_w = pg * k10
+        a_v = pg * k11
+        a_i = pg * k12
+        a_0 = pg * sign * g * rho * c1 * c
+        tau = -k1 * e1 - k2 * theta_t - k3 * z[0]
+        u_m = -k4 * e2 - k5 * r_t - k6 * z[1]
+        u_L = -k7 * e3 - k8 * wL_t - k9 * z[2] + tip_mass * gc
+        tip = u_L + boundary * soft * shear  # the boundary voltage (38): a tip force (h_L^2/beta_L) w_xxx(L)
+    elif case == 2:
+        stiffness = EI
+        a_w = kp4
+        a_v = kd4
+        a_0 = g * rho * c
+        tau = -kp1 * e1 - kd1 * theta_t + _pi(e1, l1)
+        u_m = -kp2 * e2 - kd2 * r_t + _pi(e2, l2)
+        u_L = -kp3 * e3 - kd3 * wL_t + tip_mass * gc + _pi(e3, l3)
+        tip = u_L
+    else:  # PLANT: the inputs are given
+        tau = u_tau
+        u_m = u_cart
+        u_L = u_tip
+        tip = u_L
+    return breach, tau, u_m, u_L, tip, stiffness, a_w, a_v, a_i, a_0
+
+
+@numba.njit(inline="always")
+def _unpack(k):
+    """The constants read by :func:`_law` and :func:`_rigid_accelerations`, as tuples of floats.
+
+    Tuples of floats cost nothing to pass; an array passed to a helper in the
+    stage loop costs reference counting (measured: 2.4x per step at N = 10).
+    """
+    plant = (k[layout.K_G], k[layout.K_RHO], k[layout.K_M], k[layout.K_EIEFF], k[layout.K_EI], k[layout.K_PG],
+             k[layout.K_SOFT], k[layout.K_C1], k[layout.K_PID_SIGN], k[layout.K_PID_BOUNDARY],
+             k[layout.K_U_TAU], k[layout.K_U_M], k[layout.K_U_L])
+    prop = (k[layout.K_KP1], k[layout.K_KD1], k[layout.K_KP2], k[layout.K_KD2], k[layout.K_KP3], k[layout.K_KD3],
+            k[layout.K_KP4], k[layout.K_KD4])
+    pid = (k[layout.K_K1], k[layout.K_K2], k[layout.K_K3], k[layout.K_K4], k[layout.K_K5], k[layout.K_K6],
+           k[layout.K_K7], k[layout.K_K8], k[layout.K_K9], k[layout.K_K10], k[layout.K_K11], k[layout.K_K12])
+    rigid = (k[layout.K_IH], k[layout.K_MTOT], k[layout.K_S1], k[layout.K_G])
+    return plant, prop, pid, rigid
+
+
+@numba.njit(inline="always")
+def _rigid_accelerations(rigid, s, c, theta_t, tau, u_m, sums, mass_free):
+    """theta_tt, r_tt from the 2 x 2 Schur complement of the diagonal link block (S1 = sum mu x cancels).
+
+    ``sums`` = (A, B, C, D, sum x f, sum f) of the node pass: sum mu w^2, sum mu w, sum mu w w_t, sum mu w_t.
+    """
+    I_h, m_tot, S1, g = rigid
+    A, B, C, D, sum_xf, sum_f = sums
+    th2 = theta_t * theta_t
+    F_theta = tau - 2.0 * theta_t * C - g * (S1 * c - s * B)
+    F_r = u_m + S1 * c * th2 - s * th2 * B + 2.0 * c * theta_t * D
+    a11 = I_h + A
+    a12 = -c * B
+    a22 = m_tot - s * s * mass_free
+    b_1 = F_theta - sum_xf
+    b_2 = F_r + s * sum_f
+    det = a11 * a22 - a12 * a12
+    return (a22 * b_1 - a12 * b_2) / det, (a11 * b_2 - a12 * b_1) / det
+
+
 @numba.njit(cache=True, fastmath=_FAST, error_model="numpy")
 def _march(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
-           states, inputs, sample_index, crossed, evaluate, dy_out, u_out):
+           states, inputs, sample_index, crossed, evaluate, dy_out, u_out, forcing, damping):
     """The compiled core: RK4 steps of the fused right-hand side, or one evaluation.
 
-    The right-hand side fuses :func:`laws.law_inputs` and
-    :func:`fd.accelerations` into one pass over the nodes, and is written
-    once, inside the stage loop. numba reference-counts every array passed to
-    a function or sliced, at the cost of an atomic operation each: so the
-    views are made once, before the loop, and the loop calls no function that
-    takes an array. Views indexed from 0 also keep numba from emitting
+    The right-hand side fuses the law (:func:`_law`, as :func:`laws.law_inputs`)
+    and :func:`fd.accelerations` (:func:`_rigid_accelerations`) into one pass
+    over the nodes per stage. numba reference-counts every array passed to a
+    function or sliced, at the cost of an atomic operation each: so the views
+    are made once, before the loop, the helpers called in the loop take
+    scalars and tuples of scalars only (inlined), and the node loops that
+    need arrays stay here. Views indexed from 0 also keep numba from emitting
     negative-index checks, which would turn vectorised loads into gathers.
     The stiffness acts through its five diagonals on views of the state
     itself, and the RK4 update of the link's entries is done in the node loop
     that computes their rates, so no rate array is written and read back.
+
+    ``damping`` is None (undamped) or an array: then the Kelvin-Voigt force
+    -k[K_ETA] EI_x Khat w_t acts and, if ``damping`` is N x N (C), the modal
+    damping force -C w_t; a state of size 2N + 8 then integrates the
+    dissipated power into its last entry [J]. ``forcing`` is None or the
+    nodal forces [N] added to the link (the plant case, ``case == PLANT``).
+    Each combination of None and array compiles its own specialisation.
 
     With ``evaluate`` true, writes f(t, y) at t = step0 * dt into ``dy_out``
     and the inputs (tau, u_m, u_L) into ``u_out`` and returns (0, 0, 0,
@@ -105,38 +213,36 @@ def _march(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
     tmp = y.copy()  # the state a stage evaluates
     acc = np.zeros(size)  # k1 + 2 k2 + 2 k3 so far (k1 alone after the first stage)
     force = np.zeros(n)  # the link forces of a stage
-    band = _stiffness_band(n, k[laws.K_DX])
+    damp = np.zeros(n)  # the modal damping forces -C w_t of a stage
+    dx = k[layout.K_DX]
+    band = _stiffness_band(n, dx)
     tip_unit = np.zeros(n)
     tip_unit[n - 1] = 1.0  # the tip force enters the node loop, which stays branch-free
-    w = tmp[2 : 2 + n]
-    w_t = tmp[iv : iv + n]
-    y_w = y[2 : 2 + n]
-    y_v = y[iv : iv + n]
-    acc_w = acc[2 : 2 + n]
-    acc_v = acc[iv : iv + n]
+    w, w_t = tmp[2 : 2 + n], tmp[iv : iv + n]
+    y_w, y_v = y[2 : 2 + n], y[iv : iv + n]
+    acc_w, acc_v = acc[2 : 2 + n], acc[iv : iv + n]
     # (Khat w)_j = sum_d band[d, j] w_{j+d-1}, and w_{j+d-1} is tmp[j + d]; the band is zero where a
     # neighbour does not exist, so the neighbouring entries of the state read there count for nothing.
-    t0 = tmp[0:n]
-    t1 = tmp[1 : 1 + n]
-    t3 = tmp[3 : 3 + n]
-    t4 = tmp[4 : 4 + n]
-    b0 = band[0]
-    b1 = band[1]
-    b2 = band[2]
-    b3 = band[3]
-    b4 = band[4]
+    # The same holds around w_t at offset iv (the entries next to it are theta_t, r_t and z1, z2).
+    t0, t1, t3, t4 = tmp[0:n], tmp[1 : 1 + n], tmp[3 : 3 + n], tmp[4 : 4 + n]
+    v0, v1 = tmp[iv - 2 : iv - 2 + n], tmp[iv - 1 : iv - 1 + n]
+    v3, v4 = tmp[iv + 1 : iv + 1 + n], tmp[iv + 2 : iv + 2 + n]
+    b0, b1, b2, b3, b4 = band[0], band[1], band[2], band[3], band[4]
+    # None for ``damping`` or ``forcing`` compiles a specialisation without them (numba prunes the
+    # branches on 'is None'): the paper's undamped runs keep today's loop and speed.
+    modal = False if damping is None else damping.shape[0] == n
+    work = size > 7 + 2 * n  # the state carries the dissipated work
 
-    g = k[laws.K_G]
-    rho = k[laws.K_RHO]
-    dx = k[laws.K_DX]
-    S1 = k[laws.K_S1]
-    tip_mass = k[laws.K_M]
-    thd = k[laws.K_THD]
-    rd = k[laws.K_RD]
+    plant, prop, pid, rigid = _unpack(k)
+    g, rho, tip_mass = plant[0], plant[1], plant[2]
+    S1 = rigid[2]
+    kv_eta = k[layout.K_ETA]
+    thd = k[layout.K_THETA_D]
+    rd = k[layout.K_R_D]
     inv = 1.0 / (dx * dx)
     half = 0.5 * dt
     sixth = dt / 6.0
-    pf = laws.K_PERF
+    pf = layout.K_PERF
     inf1, inf2, inf3 = k[pf + 1], k[pf + 4], k[pf + 7]
     decay1 = np.exp(-k[pf + 2] * half)
     decay2 = np.exp(-k[pf + 5] * half)
@@ -162,73 +268,36 @@ def _march(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
         n1, n2, n3 = _bounds(t_next, k)
         for stage in range(4):
             if stage == 0:
-                l1, l2, l3 = lam1, lam2, lam3
+                lams = (lam1, lam2, lam3)
             elif stage == 3:
-                l1, l2, l3 = n1, n2, n3
+                lams = (n1, n2, n3)
             else:
-                l1, l2, l3 = h1, h2, h3
+                lams = (h1, h2, h3)
 
             # ---- the right-hand side dy = f(tmp) ----
             theta = tmp[0]
             theta_t = tmp[2 + n]
             r_t = tmp[3 + n]
             wL = tmp[1 + n]
-            wL_t = tmp[3 + 2 * n]
-            e1 = theta - thd
-            e2 = tmp[1] - rd
-            e3 = wL
-            breach = 0
-            if case == 2:
-                if abs(e1) >= l1:
-                    breach = 1
-                elif abs(e2) >= l2:
-                    breach = 2
-                elif abs(e3) >= l3:
-                    breach = 3
+            errors = (theta - thd, tmp[1] - rd, wL)
             s = np.sin(theta)
             c = np.cos(theta)
             gc = g * c
-            # Each law is, per node, f_j = -EI_x (Khat w)_j - nu_j (a_w w_j
-            # + a_v w_t_j + a_i (w_j - w0_j) - a_0), plus a tip force; as laws.law_inputs.
-            if breach != 0:
-                tau = u_m = u_L = 0.0
-            elif case == 0:
-                stiffness = k[laws.K_EIEFF]
-                a_w = a_v = a_i = a_0 = 0.0
-                tau = u_m = u_L = tip = 0.0
-            elif case == 1:
-                p = laws.K_PID
-                pg = k[laws.K_PG]
-                stiffness = k[laws.K_EIEFF]
-                a_w = pg * k[p + 9]
-                a_v = pg * k[p + 10]
-                a_i = pg * k[p + 11]
-                a_0 = pg * k[laws.K_PID_SIGN] * g * rho * k[laws.K_C1] * c
-                tau = -k[p] * e1 - k[p + 1] * theta_t - k[p + 2] * tmp[4 + 2 * n]
-                u_m = -k[p + 3] * e2 - k[p + 4] * r_t - k[p + 5] * tmp[5 + 2 * n]
-                u_L = -k[p + 6] * e3 - k[p + 7] * wL_t - k[p + 8] * tmp[6 + 2 * n] + tip_mass * gc
-                # Boundary voltage (38): a tip force (h_L^2/beta_L) w_xxx(L), w_xxx(L) = -kappa_{N-1}/dx.
-                shear = -(tmp[1 + n] - 2.0 * tmp[n] + tmp[n - 1]) * inv / dx
-                tip = u_L + k[laws.K_PID_BOUNDARY] * k[laws.K_SOFT] * shear
-            else:
-                p = laws.K_PROP
-                stiffness = k[laws.K_EI]
-                a_w = k[p + 6]
-                a_v = k[p + 7]
-                a_i = 0.0
-                a_0 = g * rho * c
-                tau = -k[p] * e1 - k[p + 1] * theta_t + _pi(e1, l1)
-                u_m = -k[p + 2] * e2 - k[p + 3] * r_t + _pi(e2, l2)
-                u_L = -k[p + 4] * e3 - k[p + 5] * wL_t + tip_mass * gc + _pi(e3, l3)
-                tip = u_L
+            shear = -(tmp[1 + n] - 2.0 * tmp[n] + tmp[n - 1]) * inv / dx  # w_xxx(L) = -kappa_{N-1}/dx
+            breach, tau, u_m, u_L, tip, stiffness, a_w, a_v, a_i, a_0 = _law(
+                case, theta_t, r_t, tmp[3 + 2 * n], errors, (tmp[4 + 2 * n], tmp[5 + 2 * n], tmp[6 + 2 * n]),
+                shear, c, lams, plant, prop, pid)
             if breach == 0:
-                A = 0.0  # sum mu w^2
-                B = 0.0  # sum mu w
-                C = 0.0  # sum mu w w_t
-                D = 0.0  # sum mu w_t
+                if damping is not None and modal:
+                    for j in range(n):
+                        acc_d = 0.0
+                        for i in range(n):
+                            acc_d += damping[j, i] * w_t[i]
+                        damp[j] = -acc_d
+                kv = kv_eta * stiffness  # Kelvin-Voigt: the stiffness operator acting on w_t, times eta
+                A = B = C = D = 0.0  # sum mu w^2, sum mu w, sum mu w w_t, sum mu w_t
                 integral = 0.0  # int_0^L w dx, for the gravity torque
-                sum_xf = 0.0
-                sum_f = 0.0
+                sum_xf = sum_f = power = 0.0
                 th2 = theta_t * theta_t
                 for j in range(n):
                     mu = masses[j]
@@ -243,22 +312,20 @@ def _march(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
                     f = -stiffness * khat - weights[j] * (a_w * wj + a_v * vj + a_i * (wj - w0[j]) - a_0)
                     # Centrifugal and gravity forces of the node, without the rigid-body coupling; the tip force.
                     f += mu * (th2 * wj - gc) + tip * tip_unit[j]
+                    if damping is not None:  # Kelvin-Voigt and modal damping: their power is dissipated
+                        khat_v = b0[j] * v0[j] + b1[j] * v1[j] + b2[j] * vj + b3[j] * v3[j] + b4[j] * v4[j]
+                        dissipative = damp[j] - kv * khat_v
+                        f += dissipative
+                        power -= vj * dissipative
+                    if forcing is not None:  # the given nodal forces (plant case)
+                        f += forcing[j]
                     force[j] = f
                     sum_xf += nodes[j] * f
                     sum_f += f
-                if case != 0:  # gravity compensation of (23)/(62)
+                if case == 1 or case == 2:  # gravity compensation of (23)/(62)
                     tau += g * (S1 * c - s * (tip_mass * wL + rho * integral))
-                F_theta = tau - 2.0 * theta_t * C - g * (S1 * c - s * B)
-                F_r = u_m + S1 * c * th2 - s * th2 * B + 2.0 * c * theta_t * D
-                # Schur complement of the diagonal link block (S1 = sum mu x cancels).
-                a11 = k[laws.K_IH] + A
-                a12 = -c * B
-                a22 = k[laws.K_MTOT] - s * s * mass_free
-                b_1 = F_theta - sum_xf
-                b_2 = F_r + s * sum_f
-                det = a11 * a22 - a12 * a12
-                theta_tt = (a22 * b_1 - a12 * b_2) / det
-                r_tt = (a11 * b_2 - a12 * b_1) / det
+                theta_tt, r_tt = _rigid_accelerations(rigid, s, c, theta_t, tau, u_m,
+                                                      (A, B, C, D, sum_xf, sum_f), mass_free)
                 sr = s * r_tt
                 # The RK4 update of the link's entries, fused with their rates (w_t, w_tt):
                 # k1 -> acc, tmp = y + h k; ...; y += dt/6 (k1 + 2 k2 + 2 k3 + k4).
@@ -292,9 +359,14 @@ def _march(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
                         w[j] = y_w[j] + step_h * d_w
                         w_t[j] = y_v[j] + step_h * d_v
                 # The seven scalar entries: theta, r, their rates, the integral states z.
+                e1, e2, e3 = errors
                 for i, d in ((0, theta_t), (1, r_t), (2 + n, theta_tt), (3 + n, r_tt),
                              (4 + 2 * n, e1), (5 + 2 * n, e2), (6 + 2 * n, e3)):
                     y[i], acc[i], tmp[i] = _rk4_entry(stage, y[i], acc[i], d, half, dt, sixth)
+                    total += y[i]
+                if damping is not None and work:  # the dissipated work, integrated by the same stages
+                    i = 7 + 2 * n
+                    y[i], acc[i], tmp[i] = _rk4_entry(stage, y[i], acc[i], power, half, dt, sixth)
                     total += y[i]
 
             if stage == 0:
@@ -347,7 +419,7 @@ def _derivative(case, t, y, dy, n, w0, k, nodes, weights, masses, kappa, f_w, ou
     crossed = np.full(3, np.nan)
     # The core evaluates at step0 * dt: t = 1 * t.
     _, _, _, breach = _march(case, y.copy(), 1, t, 0, 1, n, w0, k, nodes, weights, masses,
-                             no_samples, no_inputs, 0, crossed, True, dy, out_inputs)
+                             no_samples, no_inputs, 0, crossed, True, dy, out_inputs, None, None)
     return breach
 
 
@@ -367,4 +439,4 @@ def _integrate(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, mas
     evaluates the law at exactly the stored state and time.
     """
     return _march(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
-                  states, inputs, sample_index, crossed, False, np.zeros(0), np.zeros(3))
+                  states, inputs, sample_index, crossed, False, np.zeros(0), np.zeros(3), None, None)

@@ -159,13 +159,15 @@ def simulate(
     inputs = np.zeros((n_samples, 3))
     crossed = np.full(3, np.nan)
     code = laws.CASES[case]
+    forcing = None
+    damping = None
 
     # Sample 0: the initial state and the inputs there.
     # The compiled core is called directly (not through the njit wrappers _derivative and
     # _integrate): each wrapper would compile its own copy of it.
     u0 = np.zeros(3)
     _, _, _, breach0 = _march(code, y, 0, dt, 0, every, n, w0, k, grid.nodes, grid.weights, grid.masses,
-                              states, inputs, 0, crossed, True, np.zeros(y.size), u0)
+                              states, inputs, 0, crossed, True, np.zeros(y.size), u0, forcing, damping)
     states[0] = y
     inputs[0] = u0
     next_sample = 1
@@ -191,7 +193,7 @@ def simulate(
             todo = min(chunk, n_steps - steps_done)
             code_out, taken, next_sample, breach_i = _march(
                 code, y, steps_done, dt, todo, every, n, w0, k, grid.nodes, grid.weights, grid.masses,
-                states, inputs, next_sample, crossed, False, no_output, no_inputs,
+                states, inputs, next_sample, crossed, False, no_output, no_inputs, forcing, damping,
             )
             steps_done += taken
             if bar is not None:
