@@ -1,1 +1,2 @@
-"""Control laws: the paper's three cases and the prescribed-performance tools."""
+"""Controllers: the interface (:mod:`.base`), the paper's laws (:mod:`.paper`, :mod:`.laws`), python-control
+systems (:mod:`.statespace`) and plain functions (:mod:`.callable`) as controllers."""

@@ -1,4 +1,4 @@
-"""Quantities evaluated along sampled trajectories: voltage, energy, Lyapunov V.
+"""Quantities evaluated along sampled trajectories: voltage, energy, dissipated power, Lyapunov V.
 
 All functions take sampled arrays (leading axis = time) on a :class:`fd.Grid`,
 with w, w_t at the free nodes x_1..x_N unless said otherwise.
@@ -7,19 +7,13 @@ with w, w_t at the free nodes x_1..x_N unless said otherwise.
 from __future__ import annotations
 
 import numpy as np
-from scipy.integrate import cumulative_trapezoid
 
-from vfm_analysis.model import fd
 from vfm_analysis.controllers import laws
+from vfm_analysis.controllers import paper as paper_laws
+from vfm_analysis.controllers.paper import double_integral
+from vfm_analysis.model import fd
 
 __all__ = ["double_integral", "curvature", "voltage", "total_energy", "lyapunov"]
-
-
-def double_integral(f: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """int_0^x int_0^chi f dsigma dchi by the trapezoidal rule, along the last axis."""
-    # The rule is linear: apply it twice to the identity once, then one matrix product for all samples.
-    once = cumulative_trapezoid(np.eye(np.size(x)), x, axis=0, initial=0.0)
-    return np.asarray(f) @ (once @ once).T
 
 
 def curvature(grid: fd.Grid, w_nodes: np.ndarray) -> np.ndarray:
@@ -27,38 +21,15 @@ def curvature(grid: fd.Grid, w_nodes: np.ndarray) -> np.ndarray:
     return fd.curvatures(np.atleast_2d(w_nodes), grid.dx)
 
 
-def voltage(case: str, params, grid: fd.Grid, theta, w, w_t) -> np.ndarray:
-    """Piezo voltage v(x, t) [V] of the law as written, at all grid points.
+def voltage(case, params, grid: fd.Grid, theta, w, w_t) -> np.ndarray:
+    """Piezo voltage v(x, t) [V] a law applies, at all grid points: the controller's own
+    :meth:`~vfm_analysis.controllers.base.Controller.voltage`.
 
-    Case 3 (26): kp4 c1 II[w] + kd4 c1 II[w_t] - g rho c1 x^2 cos(theta)/2 + c2 w_xx;
-    Case 2 (65): k10 II[w] + k11 II[w_t] + k12 II[w - w(x,0)] -/+ g rho c1 x^2 cos(theta)/2;
-    Case 1: 0. ``w`` and ``w_t`` include the clamp column (shape (S, N+1)).
+    ``case`` is a case name (``open``, ``pid``, ``proposed``) or a controller
+    object; ``w`` and ``w_t`` include the clamp column (shape (S, N+1)).
     """
-    w = np.asarray(w)
-    if case == "open":
-        return np.zeros_like(w)
-    pl = params.plant
-    x = grid.x
-    c = np.cos(np.asarray(theta))[:, None]
-    gravity = pl.g * pl.rho * pl.c1 * x[None, :] ** 2 * c / 2.0
-    if case == "proposed":
-        g = params.proposed
-        return (
-            g.kp4 * pl.c1 * double_integral(w, x)
-            + g.kd4 * pl.c1 * double_integral(w_t, x)
-            - gravity
-            + pl.c2 * curvature(grid, w[:, 1:])
-        )
-    if case == "pid":
-        k = params.pid
-        sign = 1.0 if params.choices.pid_gravity_sign == "compensating" else -1.0
-        return (
-            k.k10 * double_integral(w, x)
-            + k.k11 * double_integral(w_t, x)
-            + k.k12 * double_integral(w - w[:1], x)
-            - sign * gravity
-        )
-    raise ValueError(f"unknown case {case!r}; allowed: {', '.join(laws.CASES)}")
+    controller = paper_laws.law(case) if isinstance(case, str) else case
+    return controller.voltage(params, grid, theta, np.asarray(w), np.asarray(w_t))
 
 
 def total_energy(params, grid: fd.Grid, theta, w, theta_t, r_t, w_t, *, kinetic=None) -> np.ndarray:

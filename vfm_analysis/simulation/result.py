@@ -21,7 +21,7 @@ class SimulationResult:
     Attributes
     ----------
     case : str
-        ``open``, ``pid`` or ``proposed``.
+        ``open``, ``pid`` or ``proposed``, or the name of the controller run.
     status : str
         ``completed``, ``funnel_breach``, ``diverged`` or ``interrupted``.
     message : str
@@ -55,6 +55,10 @@ class SimulationResult:
         Time step [s], N, wall-clock time [s], steps taken.
     params : Params
         The parameters of the run.
+    dissipated : ndarray (S,)
+        Work done by the link's damping (Kelvin-Voigt eta, modal zeta) since
+        t = 0 [J], integrated with the state by the same RK4 stages; zeros
+        when undamped. For the open loop, energy + dissipated is conserved.
     """
 
     case: str
@@ -84,19 +88,23 @@ class SimulationResult:
     wall_s: float
     steps: int
     params: Params = field(repr=False)
+    dissipated: np.ndarray | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
+        if self.dissipated is None:
+            object.__setattr__(self, "dissipated", np.zeros(self.t.size))
         if self.status not in STATUSES:
             raise ValueError(f"status {self.status!r} is not one of {STATUSES}")
         n = self.t.size
-        for name in ("theta", "theta_t", "r", "r_t", "tau", "u_m", "u_L", "energy", "lyapunov"):
+        for name in ("theta", "theta_t", "r", "r_t", "tau", "u_m", "u_L", "energy", "lyapunov", "dissipated"):
             if getattr(self, name).shape != (n,):
                 raise ValueError(f"{name} must have shape ({n},)")
         for name in ("w", "w_t", "v"):
             if getattr(self, name).shape != (n, self.x.size):
                 raise ValueError(f"{name} must have shape ({n}, {self.x.size})")
         for a in (self.t, self.x, self.theta, self.theta_t, self.r, self.r_t, self.w, self.w_t,
-                  self.tau, self.u_m, self.u_L, self.v, self.e, self.lam, self.energy, self.lyapunov):
+                  self.tau, self.u_m, self.u_L, self.v, self.e, self.lam, self.energy, self.lyapunov,
+                  self.dissipated):
             a.setflags(write=False)
 
     @property
@@ -122,6 +130,8 @@ class SimulationResult:
             out[f"lambda{i + 1}"] = self.lam[i]
         out["energy"] = self.energy
         out["lyapunov"] = self.lyapunov
+        if self.params.plant.eta > 0 or self.params.plant.zeta > 0:  # undamped files stay as they were
+            out["dissipated"] = self.dissipated
         return out
 
     def summary(self) -> dict:

@@ -32,15 +32,22 @@ from __future__ import annotations
 import time
 
 import numpy as np
+import scipy.linalg
 
 from vfm_analysis.controllers import laws
+from vfm_analysis.controllers import paper as paper_laws
+from vfm_analysis.controllers.base import Controller
+from vfm_analysis.controllers.callable import FunctionController
+from vfm_analysis.controllers.layout import KernelConstants
+from vfm_analysis.controllers.statespace import SystemController
 from vfm_analysis.model import fd
 from vfm_analysis.model.params import Numerics, Params, paper
+from vfm_analysis.simulation import generic
 from vfm_analysis.simulation.kernel import _march
 from vfm_analysis.simulation.result import STATUSES, SimulationResult
 from vfm_analysis.simulation.stability import MAX_STEPS, check_feasible, default_dt, stable_dt
 
-__all__ = ["simulate", "SimulationResult", "stable_dt", "check_feasible", "STATUSES", "MAX_STEPS"]
+__all__ = ["simulate", "SimulationResult", "stable_dt", "check_feasible", "STATUSES", "MAX_STEPS", "damping_matrix"]
 
 _STATUS_CODES = {0: "completed", 1: "funnel_breach", 2: "diverged"}
 
@@ -48,10 +55,11 @@ _STATUS_CODES = {0: "completed", 1: "funnel_breach", 2: "diverged"}
 # ------------------------------------------------------------------ driver
 
 
-def _initial_state(params: Params, grid: fd.Grid) -> np.ndarray:
+def _initial_state(params: Params, grid: fd.Grid, work: bool = False) -> np.ndarray:
+    """(theta, r, w, theta_t, r_t, w_t, z1, z2, z3[, dissipated work]) at t = 0."""
     n = grid.intervals
     init = params.initial
-    y = np.zeros(2 * n + 7)
+    y = np.zeros(2 * n + 7 + int(work))
     y[0] = init.theta
     y[1] = init.r
     y[2 : 2 + n] = init.w_L * fd.static_tip_shape(grid.nodes, grid.length)
@@ -95,8 +103,48 @@ def _resolve_numerics(params: Params, intervals, dt, t_end, sample_rate):
     return intervals, dt, t_end, every, n_steps
 
 
+def _controller_of(controller):
+    """The controller object of what ``simulate`` was given."""
+    import control as ct
+
+    if isinstance(controller, str):
+        return paper_laws.law(controller)
+    if isinstance(controller, Controller):
+        return controller
+    if isinstance(controller, ct.InputOutputSystem):
+        return SystemController(controller)
+    if callable(controller):
+        return FunctionController(controller)
+    raise ValueError(f"controller must be a case name ({', '.join(paper_laws.PAPER_LAWS)}), a Controller, a "
+                     f"control.StateSpace/NonlinearIOSystem or a callable f(t, measurements), "
+                     f"got {type(controller).__name__}")
+
+
+def damping_matrix(grid: fd.Grid, EI: float, zeta: float) -> np.ndarray:
+    """C = M Phi diag(2 zeta omega_i) Phi^T M [N s/m]: ratio zeta on every mode of the clamped grid link.
+
+    Phi are the mass-normalised generalised eigenvectors of (EI Khat, M), M = diag(node masses);
+    then Phi^T C Phi = diag(2 zeta omega_i).
+    """
+    M = np.diag(grid.masses)
+    omega2, phi = scipy.linalg.eigh(EI * fd.stiffness_matrix(grid), M)
+    omega = np.sqrt(np.clip(omega2, 0.0, None))
+    Mphi = M @ phi
+    return (Mphi * (2.0 * zeta * omega)) @ Mphi.T
+
+
+def _damping(params: Params, grid: fd.Grid, EI: float):
+    """The kernel's damping argument: None undamped, else C (N x N) or an empty array (Kelvin-Voigt only)."""
+    pl = params.plant
+    if pl.eta == 0.0 and pl.zeta == 0.0:
+        return None
+    if pl.zeta == 0.0:
+        return np.zeros((0, 0))
+    return damping_matrix(grid, EI, pl.zeta)
+
+
 def simulate(
-    case: str,
+    controller,
     params: Params | None = None,
     *,
     intervals: int | None = None,
@@ -105,15 +153,27 @@ def simulate(
     sample_rate: float | None = None,
     progress: bool | None = None,
 ) -> SimulationResult:
-    """Simulate the nonlinear FD model under one of the paper's cases.
+    """Simulate the nonlinear FD model under one of the paper's laws or a controller of your own.
 
     Parameters
     ----------
-    case : {"open", "pid", "proposed"}
-        Case 1 (no control), Case 2 (PID with gravity compensation) or
-        Case 3 (the proposed prescribed-performance control).
+    controller : str, Controller, control.StateSpace, control.NonlinearIOSystem or callable
+        ``"open"`` (Case 1, no control), ``"pid"`` (Case 2, PID with gravity
+        compensation) or ``"proposed"`` (Case 3, the prescribed-performance
+        control): these run in the compiled fused kernel. Or a
+        :class:`~vfm_analysis.controllers.base.Controller`; a python-control
+        system whose input names are measurements (``theta``, ``theta_t``,
+        ``r``, ``r_t``, ``w_L``, ``w_L_t``) and output names actuators
+        (``tau``, ``u_m``, ``u_L``); or a function ``f(t, measurements: dict)
+        -> dict`` of actuators (also ``w``, ``w_t`` nodal arrays in, ``f_w``
+        nodal forces out). Actuators not named are zero; no error signals
+        are formed (the set point is the controller's business). These run
+        on the generic path: the compiled plant, the controller called per
+        RK4 stage from Python (a function: about 60 times slower per step
+        than the fused kernel at N = 10, see :mod:`vfm_analysis.controllers.callable`).
     params : Params, optional
-        Parameters; the paper's by default.
+        Parameters; the paper's by default. ``plant.eta`` (Kelvin-Voigt) and
+        ``plant.zeta`` (modal damping) damp the link.
     intervals : int, optional
         Number N of intervals on the link (default ``params.numerics``, 10).
     dt : float, optional
@@ -132,15 +192,16 @@ def simulate(
     SimulationResult
         Never raises for a funnel breach or a divergence: the result's
         ``status`` and ``message`` say what happened and when, and it holds
-        the trajectory up to that time.
+        the trajectory up to that time. ``case`` is the case or the
+        controller's name; the funnel fields are computed against the
+        params' performance bounds for every controller.
 
     Raises
     ------
     ValueError
         Unknown case, bad grid, a time step above the stability bound, etc.
     """
-    if case not in laws.CASES:
-        raise ValueError(f"unknown case {case!r}; allowed: {', '.join(laws.CASES)}")
+    law = _controller_of(controller)
     params = paper() if params is None else params
     if not isinstance(params, Params):
         raise ValueError(f"params must be a Params, got {type(params).__name__}")
@@ -150,17 +211,20 @@ def simulate(
     params = params.replace(numerics={"intervals": intervals, "dt": dt, "t_end": t_end,
                                       "sample_rate": requested_rate})
     grid = fd.Grid.make(params.plant, intervals)
+    if not isinstance(law, paper_laws.PaperLaw):
+        return _simulate_generic(law, params, grid, dt, t_end, every, n_steps, progress)
+    case = law.name
     n = grid.intervals
-    y = _initial_state(params, grid)
+    damping = _damping(params, grid, params.plant.EI if case == "proposed" else params.plant.EI_eff)
+    y = _initial_state(params, grid, work=damping is not None)
     w0 = y[2 : 2 + n].copy()
-    k = laws.pack_constants(params, grid)
+    k = law.constants(params, grid).pack()
     n_samples = n_steps // every + 1
     states = np.zeros((n_samples, y.size))
     inputs = np.zeros((n_samples, 3))
     crossed = np.full(3, np.nan)
-    code = laws.CASES[case]
+    code = law.kernel_code
     forcing = None
-    damping = None
 
     # Sample 0: the initial state and the inputs there.
     # The compiled core is called directly (not through the njit wrappers _derivative and
@@ -175,13 +239,7 @@ def simulate(
     # Chunks keep the compiled loop long while letting a progress bar and Ctrl-C through.
     chunk = max(every, min(n_steps, (20000 // every) * every))
     expected_s = n_steps * (4e-7 + 1.5e-8 * n)  # the kernel's cost per step, measured (benchmarks/)
-    show = progress if progress is not None else expected_s > 2.0
-    bar = None
-    if show:
-        from tqdm import tqdm
-
-        bar = tqdm(total=round(t_end, 6), unit="s sim", desc=f"{case} N={n}", leave=False,
-                   bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s [{elapsed}<{remaining}]")
+    bar = _bar(progress, expected_s, t_end, f"{case} N={n}")
 
     status, breach, steps_done, stop_time = "completed", 0, 0, None
     no_output, no_inputs = np.zeros(0), np.zeros(3)  # written only when evaluating
@@ -207,21 +265,69 @@ def simulate(
             bar.close()
     wall = time.perf_counter() - start
 
+    message = _message(status, breach, stop_time, t_end, steps_done)
     if status == "funnel_breach":
-        message = (f"funnel breach: |e{breach}| reached lambda{breach} at t = {stop_time:.6g} s "
-                   f"(the proposed law (21) is undefined there); partial result saved")
         crossed[breach - 1] = stop_time if np.isnan(crossed[breach - 1]) else crossed[breach - 1]
-    elif status == "diverged":
-        message = f"diverged: the state became non-finite at t = {stop_time:.6g} s; partial result saved"
-    elif status == "interrupted":
-        message = f"interrupted at t = {stop_time:.6g} s; partial result saved"
-    else:
-        message = f"completed {t_end:g} s in {steps_done} steps"
-    return _assemble(case, status, message, stop_time, params, grid, states[:next_sample],
+    return _assemble(law, status, message, stop_time, params, grid, states[:next_sample],
                      inputs[:next_sample], every * dt, dt, crossed, wall, steps_done)
 
 
-def _assemble(case, status, message, stop_time, params, grid, states, inputs, sample_dt, dt,
+def _bar(progress, expected_s, t_end, desc):
+    show = progress if progress is not None else expected_s > 2.0
+    if not show:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=round(t_end, 6), unit="s sim", desc=desc, leave=False,
+                bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s [{elapsed}<{remaining}]")
+
+
+def _message(status, breach, stop_time, t_end, steps_done):
+    if status == "funnel_breach":
+        return (f"funnel breach: |e{breach}| reached lambda{breach} at t = {stop_time:.6g} s "
+                f"(the proposed law (21) is undefined there); partial result saved")
+    if status == "diverged":
+        return f"diverged: the state became non-finite at t = {stop_time:.6g} s; partial result saved"
+    if status == "interrupted":
+        return f"interrupted at t = {stop_time:.6g} s; partial result saved"
+    return f"completed {t_end:g} s in {steps_done} steps"
+
+
+def _simulate_generic(controller, params, grid, dt, t_end, every, n_steps, progress):
+    """A controller object on the generic path (:mod:`vfm_analysis.simulation.generic`)."""
+    run = controller.prepare(params, grid)
+    fastest = run.fastest_rate() if hasattr(run, "fastest_rate") else 0.0
+    if fastest * dt > 2.5:  # RK4's stability interval on the real axis is 2.78
+        raise ValueError(f"dt = {dt:g} s is too long for the controller's fastest mode ({fastest:.4g} 1/s); "
+                         f"allowed: dt <= {2.5 / fastest:.4g} s")
+    n = grid.intervals
+    damping = _damping(params, grid, params.plant.EI_eff)
+    y0 = _initial_state(params, grid, work=True)
+    k = KernelConstants.from_params(params, grid).pack()
+    x0 = run.initial_state(params)
+    perf = params.performance.bounds()
+
+    def bounds(t):
+        return [laws.performance(t, *b)[0] for b in perf]
+
+    bar = _bar(progress, n_steps * 3e-5, t_end, f"{run.name} N={n}")
+    start = time.perf_counter()
+    try:
+        code, steps, states, inputs, crossed = generic.integrate(
+            run, y0, x0, n, k, grid, damping, dt, n_steps, every, params.setpoint.theta_d,
+            params.setpoint.r_d, bounds, bar)
+    finally:
+        if bar is not None:
+            bar.close()
+    wall = time.perf_counter() - start
+    status = {0: "completed", 2: "diverged", 3: "interrupted"}[code]
+    stop_time = None if status == "completed" else steps * dt
+    message = _message(status, 0, stop_time, t_end, steps)
+    return _assemble(run, status, message, stop_time, params, grid, states, inputs, every * dt, dt, crossed,
+                     wall, steps)
+
+
+def _assemble(controller, status, message, stop_time, params, grid, states, inputs, sample_dt, dt,
               crossed, wall, steps) -> SimulationResult:
     from vfm_analysis.simulation import observables
 
@@ -239,14 +345,15 @@ def _assemble(case, status, message, stop_time, params, grid, states, inputs, sa
     e = np.array([theta - params.setpoint.theta_d, r - params.setpoint.r_d, w[:, -1]])
     held = tuple(bool(np.isnan(c)) for c in crossed)
     first = tuple(None if np.isnan(c) else float(c) for c in crossed)
-    v = observables.voltage(case, params, grid, theta, w, w_t)
+    v = controller.voltage(params, grid, theta, w, w_t)
+    dissipated = states[:, 2 * n + 7].copy() if states.shape[1] > 2 * n + 7 else np.zeros(t.size)
     kinetic = fd.kinetic_energy(grid, params.plant, theta, w[:, 1:], theta_t, r_t, w_t[:, 1:])
     energy = observables.total_energy(params, grid, theta, w[:, 1:], theta_t, r_t, w_t[:, 1:], kinetic=kinetic)
     lyap = observables.lyapunov(params, grid, t, theta, r, w[:, 1:], theta_t, r_t, w_t[:, 1:], kinetic=kinetic)
     return SimulationResult(
-        case=case, status=status, message=message, stop_time=stop_time, t=t, x=grid.x.copy(),
+        case=controller.name, status=status, message=message, stop_time=stop_time, t=t, x=grid.x.copy(),
         theta=theta, theta_t=theta_t, r=r, r_t=r_t, w=w, w_t=w_t,
         tau=inputs[:, 0].copy(), u_m=inputs[:, 1].copy(), u_L=inputs[:, 2].copy(), v=v,
         e=e, lam=lam, energy=energy, lyapunov=lyap, funnel_held=held, first_crossing=first,
-        dt=dt, intervals=n, wall_s=wall, steps=steps, params=params,
+        dt=dt, intervals=n, wall_s=wall, steps=steps, params=params, dissipated=dissipated,
     )

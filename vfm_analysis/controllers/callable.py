@@ -1,0 +1,53 @@
+"""A plain Python function as a controller: ``f(t, measurements) -> actuators``.
+
+It runs on the simulator's generic path: the compiled plant right-hand side
+with the inputs given per RK4 stage, and the function called once per stage
+from Python. Measured on the paper grid (N = 10, dt = 2e-4 s), a trivial
+function costs about 25 us per step against 0.4 us for the fused kernel of
+the paper's laws, i.e. roughly 60 times slower (a 4 s run: about half a
+second instead of 10 ms).
+
+Examples
+--------
+>>> c = FunctionController(lambda t, m: {"tau": -5.0 * m["theta_t"]}, name="damper")
+>>> c.output(0.0, None, {"theta_t": 2.0})
+{'tau': -10.0}
+"""
+
+from __future__ import annotations
+
+from vfm_analysis.controllers.base import ACTUATORS, EXTRA_ACTUATORS, EXTRA_MEASUREMENTS, MEASUREMENTS, Controller
+
+__all__ = ["FunctionController"]
+
+
+class FunctionController(Controller):
+    """Wrap ``f(t, measurements: dict) -> dict`` of actuators (names not returned are zero).
+
+    Parameters
+    ----------
+    function : callable
+        Called with the time [s] and a dict of every measurement (see
+        :mod:`vfm_analysis.controllers.base`); returns a dict of actuators.
+    name : str, optional
+        Label of the result (default the function's ``__name__``, or ``custom``).
+    """
+
+    measurements = MEASUREMENTS + EXTRA_MEASUREMENTS
+    actuators = ACTUATORS + EXTRA_ACTUATORS
+
+    def __init__(self, function, name: str | None = None):
+        if not callable(function):
+            raise ValueError(f"function must be callable, got {type(function).__name__}")
+        self.function = function
+        given = getattr(function, "__name__", "") if name is None else name
+        self.name = "custom" if not given or given == "<lambda>" else str(given)
+
+    def output(self, t, x, measured):
+        out = self.function(t, measured)
+        if not isinstance(out, dict):
+            raise ValueError(f"the controller function must return a dict of actuators, got {type(out).__name__}")
+        bad = [k for k in out if k not in self.actuators]
+        if bad:
+            raise ValueError(f"actuator {bad[0]!r} not allowed; allowed: {', '.join(self.actuators)}")
+        return out

@@ -1,0 +1,220 @@
+"""The paper's three laws as controller objects: open loop, PID (62)-(65), proposed (23)-(26).
+
+Each is a :class:`~vfm_analysis.controllers.base.Controller` with a kernel
+code: the simulator runs it in the compiled fused kernel, fed by the packed
+constants of :class:`~vfm_analysis.controllers.layout.KernelConstants`. The
+same law is also available unfused (:class:`Unfused`, whose ``output`` is
+:func:`~vfm_analysis.controllers.laws.law_inputs`), so it can run on the
+generic path as a check of that path. Each law also
+gives the voltage it applies (:meth:`PaperLaw.voltage`) and its
+linearisation about the set point (:meth:`PaperLaw.linearisation`).
+
+Examples
+--------
+>>> law("proposed").kernel_code, law("pid").states
+(2, ('z1', 'z2', 'z3'))
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.integrate import cumulative_trapezoid
+
+from vfm_analysis.controllers import laws
+from vfm_analysis.controllers.base import (
+    ACTUATORS, EXTRA_ACTUATORS, EXTRA_MEASUREMENTS, MEASUREMENTS, Controller, Linearisation,
+)
+from vfm_analysis.controllers.layout import KernelConstants
+from vfm_analysis.model import fd
+
+__all__ = ["PaperLaw", "OpenLoop", "PID", "Proposed", "PAPER_LAWS", "law", "Unfused", "double_integral"]
+
+
+def double_integral(f: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """int_0^x int_0^chi f dsigma dchi by the trapezoidal rule, along the last axis."""
+    # The rule is linear: apply it twice to the identity once, then one matrix product for all samples.
+    once = cumulative_trapezoid(np.eye(np.size(x)), x, axis=0, initial=0.0)
+    return np.asarray(f) @ (once @ once).T
+
+
+class PaperLaw(Controller):
+    """One of the paper's laws; ``kernel_code`` selects it in the compiled kernel."""
+
+    kernel_code: int = -1
+    measurements = MEASUREMENTS + EXTRA_MEASUREMENTS
+    actuators = ACTUATORS + EXTRA_ACTUATORS
+
+    def constants(self, params, grid) -> KernelConstants:
+        """The packed constants of a run (all laws share one layout)."""
+        return KernelConstants.from_params(params, grid)
+
+    def output(self, t, x, measured):
+        raise ValueError(f"{self.name} runs in the compiled kernel; for the generic path use Unfused({self.name!r})")
+
+    def _gravity_voltage(self, params, grid, theta):
+        pl = params.plant
+        c = np.cos(np.asarray(theta))[:, None]
+        return pl.g * pl.rho * pl.c1 * grid.x[None, :] ** 2 * c / 2.0
+
+    def _blocks(self, params, ops):
+        nq = ops.size + 2
+        z = np.zeros((nq, nq))
+        return z, z.copy(), np.zeros((nq, 0)), np.zeros((0, nq)), np.zeros((nq, 2))
+
+
+class OpenLoop(PaperLaw):
+    """Case 1: no control (EI_eff, no voltage)."""
+
+    name = "open"
+    kernel_code = 0
+
+    def linearisation(self, params, ops):
+        return Linearisation(*self._blocks(params, ops))
+
+
+class PID(PaperLaw):
+    """Case 2: PID (62)-(64) with gravity compensation and the distributed voltage (65).
+
+    Its states are the integrals z = (int e1, int e2, int e3) of the errors
+    e1 = theta - theta_d, e2 = r - r_d, e3 = w_L.
+    """
+
+    name = "pid"
+    kernel_code = 1
+    states = ("z1", "z2", "z3")
+
+    def voltage(self, params, grid, theta, w, w_t):
+        """(65): k10 II[w] + k11 II[w_t] + k12 II[w - w(x,0)] -/+ g rho c1 x^2 cos(theta)/2 [V]."""
+        w = np.asarray(w)
+        k = params.pid
+        x = grid.x
+        sign = 1.0 if params.choices.pid_gravity_sign == "compensating" else -1.0
+        return (k.k10 * double_integral(w, x) + k.k11 * double_integral(w_t, x)
+                + k.k12 * double_integral(w - w[:1], x) - sign * self._gravity_voltage(params, grid, theta))
+
+    def linearisation(self, params, ops):
+        """v_xx = k10 w + k11 w_t + k12 (w - w0) (without c1) and, with (38), the tip force (h_L^2/beta_L) w_xxx(L)."""
+        K, D, _, _, F = self._blocks(params, ops)
+        k = params.pid
+        pl = params.plant
+        pg = pl.piezo_gain
+        link = slice(2, ops.size + 2)
+        tip = ops.tip
+        K[0, 0], D[0, 0] = k.k1, k.k2
+        K[1, 1], D[1, 1] = k.k4, k.k5
+        K[link, link] = pg * (k.k10 + k.k12) * ops.overlap + k.k7 * np.outer(tip, tip)
+        if params.choices.pid_boundary_voltage == "law38":
+            K[link, link] -= (pl.h_L**2 / pl.beta_L) * np.outer(tip, ops.tip_shear)
+        D[link, link] = pg * k.k11 * ops.overlap + k.k8 * np.outer(tip, tip)
+        Kz = np.zeros((ops.size + 2, 3))
+        Kz[0, 0], Kz[1, 1], Kz[link, 2] = k.k3, k.k6, k.k9 * tip
+        Ez = np.zeros((3, ops.size + 2))
+        Ez[0, 0], Ez[1, 1], Ez[2, link] = 1.0, 1.0, tip
+        F[0, 0], F[1, 1] = k.k1, k.k4
+        return Linearisation(K, D, Kz, Ez, F)
+
+
+class Proposed(PaperLaw):
+    """Case 3: the prescribed-performance law (23)-(25), the voltage (26) and the boundary voltage (38)."""
+
+    name = "proposed"
+    kernel_code = 2
+
+    def voltage(self, params, grid, theta, w, w_t):
+        """(26): kp4 c1 II[w] + kd4 c1 II[w_t] - g rho c1 x^2 cos(theta)/2 + c2 w_xx [V]."""
+        w = np.asarray(w)
+        pl = params.plant
+        g = params.proposed
+        x = grid.x
+        return (g.kp4 * pl.c1 * double_integral(w, x) + g.kd4 * pl.c1 * double_integral(w_t, x)
+                - self._gravity_voltage(params, grid, theta) + pl.c2 * fd.curvatures(np.atleast_2d(w[:, 1:]), grid.dx))
+
+    def linearisation(self, params, ops, lambdas=None):
+        """Pi(e, lambda) ~ -2 lambda e adds 2 lambda_i to each error's gain (lambda_i_inf by default)."""
+        K, D, Kz, Ez, F = self._blocks(params, ops)
+        g = params.proposed
+        pl = params.plant
+        perf = params.performance
+        lam = (perf.lambda1_inf, perf.lambda2_inf, perf.lambda3_inf) if lambdas is None else lambdas
+        k1, k2, k3 = g.kp1 + 2 * lam[0], g.kp2 + 2 * lam[1], g.kp3 + 2 * lam[2]
+        link = slice(2, ops.size + 2)
+        tip = ops.tip
+        K[0, 0], D[0, 0] = k1, g.kd1
+        K[1, 1], D[1, 1] = k2, g.kd2
+        # (26) with (38) restores EI (adds h_L^2/beta_L to the plant's EI_eff) and adds kp4, kd4.
+        K[link, link] = (pl.EI - pl.EI_eff) * ops.bending + g.kp4 * ops.overlap + k3 * np.outer(tip, tip)
+        D[link, link] = g.kd4 * ops.overlap + g.kd3 * np.outer(tip, tip)
+        F[0, 0], F[1, 1] = k1, k2
+        return Linearisation(K, D, Kz, Ez, F)
+
+
+#: The paper's laws by case name.
+PAPER_LAWS = {"open": OpenLoop(), "pid": PID(), "proposed": Proposed()}
+
+
+def law(case: str) -> PaperLaw:
+    """The paper's law of ``case`` (``open``, ``pid`` or ``proposed``)."""
+    if case not in PAPER_LAWS:
+        raise ValueError(f"unknown case {case!r}; allowed: {', '.join(PAPER_LAWS)}")
+    return PAPER_LAWS[case]
+
+
+class Unfused(Controller):
+    """A paper law on the simulator's generic path, unfused (a check of that path against the kernel)."""
+
+    def __init__(self, case: str):
+        self.law = law(case)
+        self.name = self.law.name
+        self.measurements = self.law.measurements
+        self.actuators = self.law.actuators
+        self.states = self.law.states
+
+    def prepare(self, params, grid):
+        return _Unfused(self.law, params, grid)
+
+    def output(self, t, x, measured):
+        raise ValueError(f"{self.name}: call prepare(params, grid) first (the law needs the grid)")
+
+
+class _Unfused(Controller):
+    """A paper law bound to one run, evaluated by :func:`laws.law_inputs` (the generic path's form).
+
+    The plant of the generic path already has the stiffness -EI_eff Khat w and
+    the tip force u_L; the law's nodal forces are returned net of both as ``f_w``.
+    """
+
+    def __init__(self, law_, params, grid):
+        self.law = law_
+        self.name = law_.name
+        self.measurements = law_.measurements
+        self.actuators = law_.actuators
+        self.states = law_.states
+        self.k = law_.constants(params, grid).pack()
+        self.grid = grid
+        self.EI_eff = params.plant.EI_eff
+        self.w0 = params.initial.w_L * fd.static_tip_shape(grid.nodes, grid.length)
+        self.thd, self.rd = params.setpoint.theta_d, params.setpoint.r_d
+        n = grid.intervals
+        self._kappa, self._khat, self._f = np.zeros(n + 1), np.zeros(n), np.zeros(n)
+
+    def output(self, t, x, m):
+        z = x if len(self.states) else np.zeros(3)
+        w, w_t = np.ascontiguousarray(m["w"]), np.ascontiguousarray(m["w_t"])
+        tau, u_m, u_L, breach = laws.law_inputs(self.law.kernel_code, t, m["theta"], m["r"], w, m["theta_t"],
+                                                m["r_t"], w_t, z, self.w0, self.k, self.grid.weights,
+                                                self._kappa, self._f)
+        if breach:
+            nan = float("nan")
+            return {"tau": nan, "u_m": nan, "u_L": nan}
+        fd.apply_stiffness(w, self.grid.dx, self._kappa, self._khat)
+        f_w = self._f + self.EI_eff * self._khat
+        f_w[-1] -= u_L
+        return {"tau": tau, "u_m": u_m, "u_L": u_L, "f_w": f_w}
+
+    def dynamics(self, t, x, m):
+        if not self.states:
+            return np.zeros(0)
+        return np.array([m["theta"] - self.thd, m["r"] - self.rd, m["w_L"]])
+
+    def voltage(self, params, grid, theta, w, w_t):
+        return self.law.voltage(params, grid, theta, w, w_t)

@@ -1,0 +1,92 @@
+"""A python-control system as a controller: inputs named by measurements, outputs by actuators.
+
+A ``control.StateSpace`` runs through its matrices, x_t = A x + B y,
+u = C x + D y; a ``control.NonlinearIOSystem`` through its own
+``dynamics`` and ``output``. Its states are integrated by the simulator with
+the plant's RK4 stages (they are part of the state vector).
+
+Examples
+--------
+>>> import control as ct
+>>> pd = ct.ss([], [], [], [[-20.0, -5.0]], inputs=["theta", "theta_t"], outputs=["tau"], name="pd")
+>>> c = SystemController(pd)
+>>> c.name, c.measurements, c.actuators
+('pd', ('theta', 'theta_t'), ('tau',))
+>>> c.output(0.0, np.zeros(0), {"theta": 0.1, "theta_t": 0.0})
+{'tau': -2.0}
+"""
+
+from __future__ import annotations
+
+import control as ct
+import numpy as np
+
+from vfm_analysis.controllers.base import (
+    ACTUATORS, MEASUREMENTS, Controller, check_signals,
+)
+
+__all__ = ["SystemController"]
+
+
+class SystemController(Controller):
+    """Wrap a ``control.StateSpace`` or ``control.NonlinearIOSystem`` with named signals.
+
+    Parameters
+    ----------
+    system : control.StateSpace or control.NonlinearIOSystem
+        Inputs named from :data:`~vfm_analysis.controllers.base.MEASUREMENTS`
+        (scalars), outputs from ``tau``, ``u_m``, ``u_L``.
+    x0 : array_like, optional
+        Initial state (default zeros).
+    """
+
+    def __init__(self, system, x0=None):
+        if not isinstance(system, ct.InputOutputSystem):
+            raise ValueError(f"system must be a control.StateSpace or NonlinearIOSystem, got {type(system).__name__}")
+        self.system = system
+        self.name = system.name
+        self.measurements = check_signals("controller input", system.input_labels, MEASUREMENTS)
+        self.actuators = check_signals("controller output", system.output_labels, ACTUATORS)
+        self.states = tuple(system.state_labels)
+        n = len(self.states)
+        self._x0 = np.zeros(n) if x0 is None else np.asarray(x0, dtype=float).reshape(-1)
+        if self._x0.size != n:
+            raise ValueError(f"x0 must have {n} entries (the system's states), got {self._x0.size}")
+        self._linear = isinstance(system, ct.StateSpace)
+        if self._linear:
+            self._A, self._B, self._C, self._D = (np.atleast_2d(np.asarray(m, dtype=float))
+                                                  for m in (system.A, system.B, system.C, system.D))
+            if system.isdtime(strict=True):
+                raise ValueError("system must be continuous-time (dt = 0)")
+
+    def initial_state(self, params):
+        return self._x0.copy()
+
+    def fastest_rate(self) -> float:
+        """max |eigenvalue of A| [1/s] of a StateSpace (0 without states): bounds the time step."""
+        if not self._linear or self._A.size == 0:
+            return 0.0
+        return float(np.max(np.abs(np.linalg.eigvals(self._A))))
+
+    def _input(self, measured):
+        return np.array([measured[name] for name in self.measurements], dtype=float)
+
+    def output(self, t, x, measured):
+        y = self._input(measured)
+        if self._linear:
+            u = self._D @ y
+            if self._A.size:
+                u = u + self._C @ x
+        else:
+            u = np.asarray(self.system.output(t, x, y), dtype=float).reshape(-1)
+        return dict(zip(self.actuators, u.tolist()))
+
+    def dynamics(self, t, x, measured):
+        if not self.states:
+            return np.zeros(0)
+        y = self._input(measured)
+        if self._linear:
+            return self._A @ x + self._B @ y
+        return np.asarray(self.system.dynamics(t, x, y), dtype=float).reshape(-1)
+
+

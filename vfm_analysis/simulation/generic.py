@@ -1,0 +1,125 @@
+"""The generic path of the simulator: any controller around the compiled plant.
+
+The plant's right-hand side is the kernel's (:func:`kernel._march` in its
+plant case, inputs given per evaluation); the controller is called from
+Python once per RK4 stage, and its own states are integrated with the same
+stages (they follow the plant's entries in the state vector). A controller
+without direct feedthrough and one with it are treated alike: the
+actuators of a stage are those of the stage's state.
+
+Cost: one step is four controller calls and four compiled evaluations,
+about 25-60 us at N = 10 (see :mod:`vfm_analysis.controllers.callable`),
+against 0.4 us for the fused kernel of the paper's laws.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from vfm_analysis.controllers import layout
+from vfm_analysis.simulation.kernel import PLANT, _march
+
+__all__ = ["plant_derivative", "measurements", "integrate"]
+
+
+@numba.njit(cache=True)
+def plant_derivative(y, dy, n, k, nodes, weights, masses, forcing, damping):
+    """dy = f(y) of the plant alone, inputs (tau, u_m, u_L) in k[K_U_TAU:K_U_L+1], nodal forces ``forcing``.
+
+    ``damping`` is None (undamped) or the damping array of :func:`kernel._march`.
+    """
+    no_samples = np.zeros((0, y.size))
+    no_inputs = np.zeros((0, 3))
+    crossed = np.full(3, np.nan)
+    u = np.zeros(3)
+    _march(PLANT, y.copy(), 0, 1.0, 0, 1, n, np.zeros(n), k, nodes, weights, masses,
+           no_samples, no_inputs, 0, crossed, True, dy, u, forcing, damping)
+
+
+def measurements(y: np.ndarray, n: int) -> dict:
+    """The measurements of the plant state ``y`` (see :mod:`vfm_analysis.controllers.base`)."""
+    return {"theta": float(y[0]), "theta_t": float(y[2 + n]), "r": float(y[1]), "r_t": float(y[3 + n]),
+            "w_L": float(y[1 + n]), "w_L_t": float(y[3 + 2 * n]), "w": y[2 : 2 + n], "w_t": y[4 + n : 4 + 2 * n]}
+
+
+class _Closed:
+    """f(t, Y) of plant and controller together, Y = (plant state, controller states)."""
+
+    def __init__(self, controller, n, k, grid, damping, size):
+        self.c = controller
+        self.n = n
+        self.k = k.copy()
+        self.grid = grid
+        self.damping = damping
+        self.size = size  # of the plant's part
+        self.forcing = np.zeros(n)
+        self.dy = np.zeros(size)
+
+    def __call__(self, t, Y):
+        n, size = self.n, self.size
+        yp = Y[:size]
+        xc = Y[size:]
+        m = measurements(yp, n)
+        u = self.c.output(t, xc, m)
+        k = self.k
+        k[layout.K_U_TAU] = u.get("tau", 0.0)
+        k[layout.K_U_M] = u.get("u_m", 0.0)
+        k[layout.K_U_L] = u.get("u_L", 0.0)
+        f_w = u.get("f_w")
+        if f_w is None:
+            self.forcing[:] = 0.0
+        else:
+            self.forcing[:] = f_w
+        g = self.grid
+        plant_derivative(yp, self.dy, n, k, g.nodes, g.weights, g.masses, self.forcing, self.damping)
+        out = np.empty(Y.size)
+        out[:size] = self.dy
+        if Y.size > size:
+            out[size:] = self.c.dynamics(t, xc, m)
+        return out, (k[layout.K_U_TAU], k[layout.K_U_M], k[layout.K_U_L])
+
+
+def integrate(controller, y0, x0, n, k, grid, damping, dt, n_steps, every, thd, rd, bounds, bar=None):
+    """Classical RK4 of plant and controller with a fixed step; samples every ``every`` steps.
+
+    Returns (status code, steps taken, states (S, size), inputs (S, 3), crossed), the codes as the kernel's
+    (0 completed, 2 diverged, 3 interrupted); ``bounds(t)`` gives (lambda_1, lambda_2, lambda_3).
+    """
+    size = y0.size
+    f = _Closed(controller, n, k, grid, damping, size)
+    Y = np.concatenate([y0, np.asarray(x0, dtype=float)])
+    n_samples = n_steps // every + 1
+    states = np.zeros((n_samples, size))
+    inputs = np.zeros((n_samples, 3))
+    crossed = np.full(3, np.nan)
+    sample = 0
+    status, steps = 0, 0
+    half = 0.5 * dt
+    try:
+        for step in range(n_steps + 1):
+            t = step * dt
+            k1, u = f(t, Y)
+            if step % every == 0 and sample < n_samples:
+                states[sample] = Y[:size]
+                inputs[sample] = u
+                sample += 1
+            if step == n_steps:
+                break
+            k2, _ = f(t + half, Y + half * k1)
+            k3, _ = f(t + half, Y + half * k2)
+            k4, _ = f(t + dt, Y + dt * k3)
+            Y = Y + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+            steps = step + 1
+            if not np.all(np.isfinite(Y)):
+                status = 2
+                break
+            lam = bounds(steps * dt)
+            for i, e in enumerate((Y[0] - thd, Y[1] - rd, Y[1 + n])):
+                if abs(e) >= lam[i] and np.isnan(crossed[i]):
+                    crossed[i] = steps * dt
+            if bar is not None and steps % 1000 == 0:
+                bar.update(1000 * dt)
+    except KeyboardInterrupt:
+        status = 3
+    return status, steps, states[:sample], inputs[:sample], crossed
