@@ -7,8 +7,10 @@ manipulator with prescribed performance", J. Sound Vib. (2018).
 
 from vfm_analysis.model.params import Params, load, paper
 from vfm_analysis.results.files import save_params as save
+from vfm_analysis.simulation.plant import plant_system
 from vfm_analysis.simulation.simulate import SimulationResult, simulate, stable_dt
 
 from vfm_analysis._version import __version__
 
-__all__ = ["Params", "SimulationResult", "load", "paper", "save", "simulate", "stable_dt", "__version__"]
+__all__ = ["Params", "SimulationResult", "load", "paper", "plant_system", "save", "simulate", "stable_dt",
+           "__version__"]

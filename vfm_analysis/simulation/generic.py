@@ -14,27 +14,12 @@ against 0.4 us for the fused kernel of the paper's laws.
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 
 from vfm_analysis.controllers import layout
-from vfm_analysis.simulation.kernel import PLANT, _march
+from vfm_analysis.simulation.kernel import plant_derivative
 
 __all__ = ["plant_derivative", "measurements", "integrate"]
-
-
-@numba.njit(cache=True)
-def plant_derivative(y, dy, n, k, nodes, weights, masses, forcing, damping):
-    """dy = f(y) of the plant alone, inputs (tau, u_m, u_L) in k[K_U_TAU:K_U_L+1], nodal forces ``forcing``.
-
-    ``damping`` is None (undamped) or the damping array of :func:`kernel._march`.
-    """
-    no_samples = np.zeros((0, y.size))
-    no_inputs = np.zeros((0, 3))
-    crossed = np.full(3, np.nan)
-    u = np.zeros(3)
-    _march(PLANT, y.copy(), 0, 1.0, 0, 1, n, np.zeros(n), k, nodes, weights, masses,
-           no_samples, no_inputs, 0, crossed, True, dy, u, forcing, damping)
 
 
 def measurements(y: np.ndarray, n: int) -> dict:

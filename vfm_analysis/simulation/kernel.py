@@ -440,3 +440,19 @@ def _integrate(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, mas
     """
     return _march(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
                   states, inputs, sample_index, crossed, False, np.zeros(0), np.zeros(3), None, None)
+
+
+@numba.njit(cache=True)
+def plant_derivative(y, dy, n, k, nodes, weights, masses, forcing, damping):
+    """dy = f(y) of the plant alone, inputs (tau, u_m, u_L) in k[K_U_TAU:K_U_L+1], nodal forces ``forcing``.
+
+    ``damping`` is None (undamped) or the damping array of :func:`_march`. It lives in this
+    file so that numba's disk cache is invalidated with the kernel's: a cached function is not
+    recompiled when a function it calls changes in another file.
+    """
+    no_samples = np.zeros((0, y.size))
+    no_inputs = np.zeros((0, 3))
+    crossed = np.full(3, np.nan)
+    u = np.zeros(3)
+    _march(PLANT, y.copy(), 0, 1.0, 0, 1, n, np.zeros(n), k, nodes, weights, masses,
+           no_samples, no_inputs, 0, crossed, True, dy, u, forcing, damping)
