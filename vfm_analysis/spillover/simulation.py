@@ -9,10 +9,9 @@ generalised eigenvectors of EI_eff Khat and the node masses); the share
 carried by the modes beyond the design's n is the time-domain measure of
 spillover.
 
-The time stepping is the simulator's (classical RK4 with the joint 2 x 2
-solve of :func:`vfm_analysis.model.fd.accelerations`), driven from Python because
-the controller is an arbitrary state-space system: a few seconds per run
-at N = 20.
+The time stepping is the simulator's generic path (the compiled plant, the
+controller called per RK4 stage; :class:`SpilloverController` wraps a
+design as a controller object).
 """
 
 from __future__ import annotations
@@ -22,12 +21,14 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
+from vfm_analysis.controllers.base import Controller as ControllerBase
 from vfm_analysis.model import fd
 from vfm_analysis.model.params import Params, paper
 from vfm_analysis.simulation.simulate import default_dt, simulate
 from vfm_analysis.spillover.models import Controller, PlantModel, plant_model
 
-__all__ = ["ResidualEnergy", "clamped_modes", "residual_energy", "simulate_controller", "paper_residual_energy"]
+__all__ = ["ResidualEnergy", "clamped_modes", "residual_energy", "SpilloverController", "simulate_controller",
+           "paper_residual_energy"]
 
 
 def clamped_modes(grid: fd.Grid, plant) -> tuple[np.ndarray, np.ndarray]:
@@ -92,9 +93,75 @@ def residual_energy(name, t, w, w_t, grid, plant, design_modes, status="complete
                           design_modes, status, stop_time)
 
 
+class SpilloverController(ControllerBase):
+    """A truncation design (:class:`~vfm_analysis.spillover.models.Controller`) as a controller object.
+
+    Its measurement rows and actuation columns are those of the FD ``truth``
+    (of the simulator's grid); it measures the deviation (theta - theta_d,
+    r - r_d, w, rates) and adds the gravity feed-forward of (23)-(26), which
+    cancels gravity exactly on every coordinate. A run whose deflection
+    exceeds 10 L is stopped as diverged (the output turns NaN).
+    """
+
+    measurements = ("theta", "r", "w", "theta_t", "r_t", "w_t")
+    actuators = ("tau", "u_m", "f_w")
+
+    def __init__(self, controller: Controller, truth: PlantModel):
+        self.design = controller
+        self.name = controller.name
+        self.truth = truth
+        sysc = controller.system
+        self.states = tuple(sysc.state_labels)
+        self.Ak, self.Bk, self.Ck, self.Dk = (np.atleast_2d(np.asarray(m, dtype=float))
+                                              for m in (sysc.A, sysc.B, sysc.C, sysc.D))
+        self.C = controller.measurement(truth)
+        self.act = controller.actuation(truth)
+
+    def prepare(self, params, grid):
+        self.params = params
+        self.grid = grid
+        return self
+
+    def fastest_rate(self) -> float:
+        return float(np.max(np.abs(np.linalg.eigvals(self.Ak)))) if self.states else 0.0
+
+    def initial_state(self, params):
+        x = np.zeros(len(self.states))
+        if self.design.kind == "lqr_observer":
+            # The observer starts from the measured errors of theta and r (its first two states).
+            x[0], x[1] = params.initial.theta - params.setpoint.theta_d, params.initial.r - params.setpoint.r_d
+        return x
+
+    def _measured(self, m):
+        sp = self.params.setpoint
+        dev = np.concatenate([[m["theta"] - sp.theta_d, m["r"] - sp.r_d], m["w"], [m["theta_t"], m["r_t"]], m["w_t"]])
+        return self.C @ dev
+
+    def output(self, t, x, m):
+        pl = self.params.plant
+        if np.max(np.abs(m["w"])) > 10 * pl.L:
+            nan = float("nan")
+            return {"tau": nan, "u_m": nan}
+        y = self._measured(m)
+        u = self.Dk @ y + (self.Ck @ x if self.states else 0.0)
+        F = self.act @ u
+        s, c = np.sin(m["theta"]), np.cos(m["theta"])
+        tau = F[0] + pl.g * (self.grid.first_moment * c - s * (self.grid.masses @ m["w"]))
+        return {"tau": tau, "u_m": F[1], "f_w": F[2:] + self.grid.masses * pl.g * c}
+
+    def dynamics(self, t, x, m):
+        if not self.states:
+            return np.zeros(0)
+        return self.Ak @ x + self.Bk @ self._measured(m)
+
+
 def simulate_controller(controller: Controller, params: Params | None = None, *, intervals: int = 20,
                         t_end: float = 4.0, sample_rate: float = 200.0, truth: PlantModel | None = None):
     """Run a linear controller on the nonlinear FD model through the set-point manoeuvre.
+
+    The run is the simulator's generic path (:func:`vfm_analysis.simulate` with a
+    :class:`SpilloverController`), with the step inside RK4's stability region
+    for the controller's fastest mode too.
 
     Returns
     -------
@@ -102,72 +169,15 @@ def simulate_controller(controller: Controller, params: Params | None = None, *,
         Sampled trajectory (w, w_t at the free nodes) and how the run ended.
     """
     params = paper() if params is None else params
-    pl = params.plant
-    grid = fd.Grid.make(pl, intervals)
     truth = plant_model("fd", intervals, params) if truth is None else truth
-    n = grid.intervals
-    nq = n + 2
-    C = controller.measurement(truth)
-    act = controller.actuation(truth)
-    sysc = controller.system
-    Ak, Bk, Ck, Dk = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (sysc.A, sysc.B, sysc.C, sysc.D))
-    nk = sysc.nstates
+    wrapped = SpilloverController(controller, truth)
     dt = default_dt(params, intervals)
-    if nk:
-        fastest = np.max(np.abs(np.linalg.eigvals(Ak)))
+    fastest = wrapped.fastest_rate()
+    if fastest:
         dt = min(dt, 2.0 / fastest)  # inside RK4's stability region for the controller too
     steps = int(np.ceil(t_end / dt))
-    dt = t_end / steps
-    every = max(1, int(round(1.0 / (sample_rate * dt))))
-    khat = fd.stiffness_matrix(grid)
-    m_tot = pl.m + pl.M + pl.rho * pl.L
-    S1 = grid.first_moment
-    thd, rd = params.setpoint.theta_d, params.setpoint.r_d
-    out_w = np.zeros(n)
-
-    def deriv(y):
-        q, q_t, xc = y[:nq], y[nq : 2 * nq], y[2 * nq :]
-        dev = np.concatenate([[q[0] - thd, q[1] - rd], q[2:], q_t])
-        meas = C @ dev
-        u = (Ck @ xc if nk else 0.0) + Dk @ meas
-        F = act @ u
-        theta, w = q[0], q[2:]
-        s, c = np.sin(theta), np.cos(theta)
-        # Gravity feed-forward of (23)-(26): it cancels gravity exactly on every coordinate.
-        tau = F[0] + pl.g * (S1 * c - s * (grid.masses @ w))
-        f_w = -pl.EI_eff * (khat @ w) + F[2:] + grid.masses * pl.g * c
-        th_tt, r_tt = fd.accelerations(s, c, q_t[0], w, q_t[2:], tau, F[1], f_w, grid.masses, grid.nodes,
-                                       pl.I_h, m_tot, S1, pl.g, out_w)
-        dy = np.empty_like(y)
-        dy[:nq] = q_t
-        dy[nq] = th_tt
-        dy[nq + 1] = r_tt
-        dy[nq + 2 : 2 * nq] = out_w
-        if nk:
-            dy[2 * nq :] = Ak @ xc + Bk @ meas
-        return dy
-
-    y = np.zeros(2 * nq + nk)
-    y[0], y[1] = params.initial.theta, params.initial.r
-    if controller.kind == "lqr_observer":
-        # The observer starts from the measured errors of theta and r (its first two states).
-        y[2 * nq], y[2 * nq + 1] = y[0] - thd, y[1] - rd
-    samples = [y.copy()]
-    status, stop = "completed", None
-    for step in range(steps):
-        k1 = deriv(y)
-        k2 = deriv(y + 0.5 * dt * k1)
-        k3 = deriv(y + 0.5 * dt * k2)
-        k4 = deriv(y + dt * k3)
-        y = y + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-        if not np.all(np.isfinite(y)) or np.max(np.abs(y[2:nq])) > 10 * pl.L:
-            status, stop = "diverged", (step + 1) * dt
-            break
-        if (step + 1) % every == 0:
-            samples.append(y.copy())
-    Y = np.array(samples)
-    t = np.arange(Y.shape[0]) * every * dt
-    return t, Y[:, 0], Y[:, 1], Y[:, 2:nq], Y[:, nq + 2 : 2 * nq], status, stop
+    res = simulate(wrapped, params, intervals=intervals, dt=t_end / steps, t_end=t_end, sample_rate=sample_rate)
+    return res.t, res.theta, res.r, res.w[:, 1:], res.w_t[:, 1:], res.status, res.stop_time
 
 
 def paper_residual_energy(params: Params | None = None, *, intervals: int = 20, design_modes=(1, 2, 3, 4, 6),

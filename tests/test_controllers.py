@@ -1,0 +1,314 @@
+"""Controllers as objects: the paper's laws through the new interface against trajectories stored
+from the kernel before it was restructured, the named constant layout, the generic path (the
+unfused laws, a function, a StateSpace) against the fused kernel, damping's energy balance, and
+the spillover designs on the generic path against the integrator they replaced."""
+
+from dataclasses import fields
+from pathlib import Path
+
+import control as ct
+import numpy as np
+import pytest
+
+from vfm_analysis import paper, simulate
+from vfm_analysis.controllers import layout
+from vfm_analysis.controllers.base import Controller
+from vfm_analysis.controllers.paper import PAPER_LAWS, Unfused, law
+from vfm_analysis.controllers.statespace import SystemController
+from vfm_analysis.linear import models as linear
+from vfm_analysis.model import fd
+
+PAPER = paper()
+DATA = Path(__file__).parent / "data" / "paper_cases_1s.npz"
+SIGNALS = ("theta", "theta_t", "r", "r_t", "w", "w_t", "tau", "u_m", "u_L", "energy", "v")
+
+
+# ------------------------------------------------------------------ the paper's laws
+
+
+@pytest.mark.parametrize("n", [10, 20])
+@pytest.mark.parametrize("case", ["open", "pid", "proposed"])
+def test_paper_laws_reproduce_the_stored_trajectories(case, n):
+    """Stored from the kernel before the controllers became objects (1 s, 100 Hz samples).
+
+    The arithmetic is unchanged, so the runs are identical bit for bit, by name and as objects.
+    """
+    ref = np.load(DATA)
+    for given in (case, law(case)):
+        res = simulate(given, PAPER, intervals=n, t_end=1.0, sample_rate=100.0)
+        assert res.case == case and res.status == "completed"
+        for name in SIGNALS:
+            np.testing.assert_array_equal(getattr(res, name), ref[f"{case}_N{n}_{name}"], err_msg=name)
+        assert not res.dissipated.any()
+
+
+@pytest.mark.parametrize("case", ["open", "pid", "proposed"])
+def test_generic_path_runs_the_unfused_laws_as_the_kernel(case):
+    """laws.law_inputs per RK4 stage from Python, around the kernel's plant case, equals the fused kernel.
+
+    Same RK4, same law, the sums in another order: agreement to 1e-12 relative is rounding.
+    """
+    a = simulate(case, PAPER, intervals=10, t_end=0.2, sample_rate=100.0)
+    b = simulate(Unfused(case), PAPER, intervals=10, t_end=0.2, sample_rate=100.0)
+    assert b.case == case and b.status == "completed"
+    for name in ("theta", "r", "w", "w_t", "tau", "u_m", "u_L", "v"):
+        x, y = getattr(a, name), getattr(b, name)
+        np.testing.assert_allclose(y, x, rtol=0, atol=1e-12 * np.max(np.abs(x)), err_msg=name)
+
+
+def test_layout_offsets_are_the_field_positions():
+    names = [f.name for f in fields(layout.KernelConstants)]
+    assert layout.N_CONST == len(names)
+    for name, i in layout.OFFSETS.items():
+        assert getattr(layout, f"K_{name.upper()}", i) == i, name
+    short = {"I_h": "K_IH", "m_tot": "K_MTOT", "EI_eff": "K_EIEFF", "piezo_gain": "K_PG", "softening": "K_SOFT",
+             "pid_gravity_sign": "K_PID_SIGN", "pid_boundary": "K_PID_BOUNDARY"}
+    for name, const in short.items():
+        assert getattr(layout, const) == layout.OFFSETS[name]
+    grid = fd.Grid.make(PAPER.plant, 10)
+    k = layout.KernelConstants.from_params(PAPER, grid).pack()
+    assert k[layout.K_KP4] == PAPER.proposed.kp4 and k[layout.K_K12] == PAPER.pid.k12
+    assert k[layout.K_LAMBDA3_INF] == PAPER.performance.lambda3_inf and k[layout.K_DX] == grid.dx
+
+
+@pytest.mark.parametrize("case", ["pid", "proposed"])
+def test_linearisation_is_the_linear_models_feedback(case):
+    """The law's linearisation added to the free plant gives linear.assemble's closed loop."""
+    p = PAPER
+    ops = linear.fd_operators(p.plant, 8)
+    plant = linear.assemble("plant", ops, p)
+    closed = linear.assemble(case, ops, p)
+    lin = law(case).linearisation(p, ops)
+    np.testing.assert_allclose(plant.stiffness + lin.stiffness, closed.stiffness, rtol=1e-13, atol=1e-9)
+    np.testing.assert_allclose(plant.damping + lin.damping, closed.damping, rtol=1e-13, atol=1e-9)
+    if case == "pid":
+        np.testing.assert_array_equal(lin.integral_force, closed.integral_force)
+
+
+def test_voltage_is_the_laws():
+    from vfm_analysis.simulation import observables
+
+    res = simulate("proposed", PAPER, intervals=10, t_end=0.05)
+    grid = fd.Grid.make(PAPER.plant, 10)
+    v = observables.voltage("proposed", PAPER, grid, res.theta, res.w, res.w_t)
+    np.testing.assert_array_equal(v, res.v)
+    assert not observables.voltage("open", PAPER, grid, res.theta, res.w, res.w_t).any()
+
+
+# ------------------------------------------------------------------ user controllers
+
+
+def test_a_function_without_outputs_is_the_open_loop():
+    a = simulate("open", PAPER, intervals=10, t_end=0.1)
+    b = simulate(lambda t, m: {}, PAPER, intervals=10, t_end=0.1)
+    assert b.case == "custom"
+    for name in ("theta", "r", "w"):
+        np.testing.assert_allclose(getattr(b, name), getattr(a, name), rtol=0,
+                                   atol=1e-12 * np.max(np.abs(getattr(a, name))))
+    assert np.isnan(b.lyapunov).any() or np.isfinite(b.lyapunov).all()  # computed for information
+
+
+def test_statespace_pd_equals_the_same_function():
+    """A static StateSpace and the function computing the same law give the same run."""
+    gains = np.array([[-60.0, -12.0, 0.0, 0.0], [0.0, 0.0, -80.0, -40.0]])
+    pd = ct.ss([], [], [], gains, inputs=["theta", "theta_t", "r", "r_t"], outputs=["tau", "u_m"], name="pd")
+
+    def f(t, m):
+        return {"tau": -60.0 * m["theta"] - 12.0 * m["theta_t"], "u_m": -80.0 * m["r"] - 40.0 * m["r_t"]}
+
+    p = PAPER.replace(initial={"theta": 0.1, "r": 0.05})
+    a = simulate(pd, p, intervals=10, t_end=0.2)
+    b = simulate(f, p, intervals=10, t_end=0.2)
+    assert a.case == "pd" and b.case == "f"
+    np.testing.assert_allclose(a.theta, b.theta, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(a.tau, b.tau, rtol=0, atol=1e-11)
+    assert abs(a.tau[0] - (-60.0 * 0.1)) < 1e-12  # the inputs of a sample are the law at that sample
+    assert not a.u_L.any()  # an actuator the controller does not name is zero
+
+
+def test_controller_states_are_integrated():
+    """An integrator state x_t = theta, output tau = -k x: the StateSpace's state follows theta."""
+    sys = ct.ss([[0.0]], [[1.0]], [[-50.0]], [[0.0]], inputs=["theta"], outputs=["tau"], states=["x"], name="i")
+
+    class Same(Controller):
+        name = "same"
+        measurements = ("theta",)
+        actuators = ("tau",)
+        states = ("x",)
+
+        def output(self, t, x, m):
+            return {"tau": -50.0 * x[0]}
+
+        def dynamics(self, t, x, m):
+            return np.array([m["theta"]])
+
+    p = PAPER.replace(initial={"theta": 0.1})
+    a = simulate(sys, p, intervals=10, t_end=0.2)
+    b = simulate(Same(), p, intervals=10, t_end=0.2)
+    np.testing.assert_allclose(a.tau, b.tau, rtol=1e-13, atol=1e-15)
+    assert abs(a.tau[-1]) > 0
+
+
+@pytest.mark.parametrize("bad, match", [
+    ("pd", "unknown case"),
+    (3.0, "controller must be"),
+    (ct.ss([], [], [], [[1.0]], inputs=["theta_tt"], outputs=["tau"]), "controller input 'theta_tt' not allowed"),
+    (ct.ss([], [], [], [[1.0]], inputs=["theta"], outputs=["torque"]), "controller output 'torque' not allowed"),
+    (lambda t, m: {"force": 1.0}, "actuator 'force' not allowed"),
+])
+def test_bad_controllers_are_refused(bad, match):
+    with pytest.raises(ValueError, match=match):
+        simulate(bad, PAPER, intervals=10, t_end=0.01)
+
+
+def test_a_controller_too_fast_for_the_step_is_refused():
+    fast = ct.ss([[-1e5]], [[1.0]], [[1.0]], [[0.0]], inputs=["theta"], outputs=["tau"])
+    with pytest.raises(ValueError, match="too long for the controller"):
+        simulate(fast, PAPER, intervals=10, t_end=0.01)
+
+
+def test_system_controller_signals():
+    c = SystemController(ct.ss([[-1.0]], [[1.0, 0.0]], [[2.0]], [[0.0, 3.0]], inputs=["w_L", "w_L_t"],
+                               outputs=["u_L"], name="tip"))
+    assert (c.measurements, c.actuators, c.states) == (("w_L", "w_L_t"), ("u_L",), ("x[0]",))
+    assert c.output(0.0, np.array([1.0]), {"w_L": 0.0, "w_L_t": 1.0}) == {"u_L": 5.0}
+    assert set(PAPER_LAWS) == {"open", "pid", "proposed"}
+
+
+# ------------------------------------------------------------------ damping
+
+
+def _energy_drift(params, dt, t_end=0.5):
+    res = simulate("open", params, intervals=10, t_end=t_end, dt=dt, sample_rate=200.0)
+    assert res.status == "completed"
+    return res, res.energy + res.dissipated - res.energy[0]
+
+
+@pytest.mark.parametrize("g", [0.0, 9.81])
+@pytest.mark.parametrize("damping", [{"eta": 1e-3}, {"zeta": 0.05}, {"eta": 5e-4, "zeta": 0.02}])
+def test_energy_plus_dissipated_work_is_conserved(g, damping):
+    """Open loop, damped: E(t) + W(t) = E(0). The dissipated work W is integrated by the same RK4
+    stages, so the balance holds to RK4's global error, O(dt^4): the drift at dt must be within
+    twice its Richardson estimate (16/15) |drift(dt) - drift(dt/2)|, plus the rounding of the
+    energy's scale accumulated over the steps (steps * eps * scale)."""
+    p = PAPER.replace(plant={"g": g, **damping}, performance={"lambda3_0": 0.05},
+                      initial={"w_L": 0.02, "theta_t": 0.5})
+    res, drift = _energy_drift(p, 2e-4)
+    _, drift_half = _energy_drift(p, 1e-4)
+    assert res.dissipated[-1] > 1e-4 * res.energy[0]  # a real dissipation (7e-6 J of 0.03 J at the least)
+    assert np.all(np.diff(res.dissipated) >= 0)
+    scale = np.max(np.abs(res.energy)) + np.max(res.dissipated)
+    estimate = 16 / 15 * np.max(np.abs(drift - drift_half))
+    rounding = 2 * res.steps * np.finfo(float).eps * scale
+    assert np.max(np.abs(drift)) <= 2 * estimate + rounding
+    assert np.max(np.abs(drift)) < 1e-6 * res.dissipated[-1]  # the balance closes, it is not a loose bound
+
+
+def test_modal_damping_matrix_gives_each_clamped_mode_the_ratio():
+    from vfm_analysis.simulation.simulate import damping_matrix
+    import scipy.linalg
+
+    grid = fd.Grid.make(PAPER.plant, 12)
+    K = PAPER.plant.EI_eff * fd.stiffness_matrix(grid)
+    M = np.diag(grid.masses)
+    C = damping_matrix(grid, PAPER.plant.EI_eff, 0.03)
+    omega2, phi = scipy.linalg.eigh(K, M)
+    np.testing.assert_allclose(phi.T @ C @ phi, np.diag(2 * 0.03 * np.sqrt(omega2)), atol=1e-9 * np.sqrt(omega2[-1]))
+
+
+def test_undamped_results_carry_no_dissipated_array():
+    res = simulate("open", PAPER, intervals=10, t_end=0.01)
+    assert "dissipated" not in res.arrays() and not res.dissipated.any()
+    damped = simulate("open", PAPER.replace(plant={"eta": 1e-5}), intervals=10, t_end=0.01)
+    assert "dissipated" in damped.arrays()
+
+
+# ------------------------------------------------------------------ spillover designs
+
+
+def _old_simulate_controller(controller, params, intervals, t_end, sample_rate, truth):
+    """The second integrator that spillover/simulation.py had before the generic path (verbatim logic)."""
+    pl = params.plant
+    grid = fd.Grid.make(pl, intervals)
+    n = grid.intervals
+    nq = n + 2
+    C = controller.measurement(truth)
+    act = controller.actuation(truth)
+    sysc = controller.system
+    Ak, Bk, Ck, Dk = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (sysc.A, sysc.B, sysc.C, sysc.D))
+    nk = sysc.nstates
+    from vfm_analysis.simulation.stability import default_dt
+
+    dt = default_dt(params, intervals)
+    if nk:
+        dt = min(dt, 2.0 / np.max(np.abs(np.linalg.eigvals(Ak))))
+    steps = int(np.ceil(t_end / dt))
+    dt = t_end / steps
+    every = max(1, int(round(1.0 / (sample_rate * dt))))
+    khat = fd.stiffness_matrix(grid)
+    m_tot = pl.m + pl.M + pl.rho * pl.L
+    S1 = grid.first_moment
+    thd, rd = params.setpoint.theta_d, params.setpoint.r_d
+    out_w = np.zeros(n)
+
+    def deriv(y):
+        q, q_t, xc = y[:nq], y[nq : 2 * nq], y[2 * nq :]
+        meas = C @ np.concatenate([[q[0] - thd, q[1] - rd], q[2:], q_t])
+        u = (Ck @ xc if nk else 0.0) + Dk @ meas
+        F = act @ u
+        s, c = np.sin(q[0]), np.cos(q[0])
+        tau = F[0] + pl.g * (S1 * c - s * (grid.masses @ q[2:]))
+        f_w = -pl.EI_eff * (khat @ q[2:]) + F[2:] + grid.masses * pl.g * c
+        th_tt, r_tt = fd.accelerations(s, c, q_t[0], q[2:], q_t[2:], tau, F[1], f_w, grid.masses, grid.nodes,
+                                       pl.I_h, m_tot, S1, pl.g, out_w)
+        dy = np.empty_like(y)
+        dy[:nq] = q_t
+        dy[nq], dy[nq + 1] = th_tt, r_tt
+        dy[nq + 2 : 2 * nq] = out_w
+        if nk:
+            dy[2 * nq :] = Ak @ xc + Bk @ meas
+        return dy
+
+    y = np.zeros(2 * nq + nk)
+    y[0], y[1] = params.initial.theta, params.initial.r
+    if controller.kind == "lqr_observer":
+        y[2 * nq], y[2 * nq + 1] = y[0] - thd, y[1] - rd
+    samples = [y.copy()]
+    stop = None
+    for step in range(steps):
+        k1 = deriv(y)
+        k2 = deriv(y + 0.5 * dt * k1)
+        k3 = deriv(y + 0.5 * dt * k2)
+        k4 = deriv(y + dt * k3)
+        y = y + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        if not np.all(np.isfinite(y)) or np.max(np.abs(y[2:nq])) > 10 * pl.L:
+            stop = (step + 1) * dt
+            break
+        if (step + 1) % every == 0:
+            samples.append(y.copy())
+    Y = np.array(samples)
+    return (Y[:, 0], Y[:, 1], Y[:, 2:nq], Y[:, nq + 2 : 2 * nq]), stop, dt
+
+
+@pytest.mark.parametrize("kind", ["lqr_observer", "modal_pd"])
+def test_spillover_designs_on_the_generic_path_match_the_old_integrator(kind):
+    from vfm_analysis.spillover import models as sm
+    from vfm_analysis.spillover.simulation import simulate_controller
+
+    n = 10
+    design = sm.plant_model("modal", 2, PAPER)
+    c = sm.lqr_observer(design, PAPER) if kind == "lqr_observer" else sm.modal_pd(design, PAPER)
+    truth = sm.plant_model("fd", n, PAPER)
+    t, theta, r, w, w_t, status, stop = simulate_controller(c, PAPER, intervals=n, t_end=0.1, truth=truth)
+    ref, old_stop, dt = _old_simulate_controller(c, PAPER, n, 0.1, 200.0, truth)
+    # The 2-mode observer design is unstable on this truth (spillover) and stops as diverged, the
+    # modal PD is passive and completes; the new path stops at most one step after the old (a stage
+    # beyond 10 L makes the controller return NaN, and the state is non-finite at the end of that step).
+    assert status == ("diverged" if kind == "lqr_observer" else "completed")
+    assert (stop is None) == (old_stop is None)
+    if stop is not None:
+        assert 0 <= stop - old_stop <= 1.001 * dt
+    # The same RK4 and the same forces, the sums in another order: rounding (1e-10 of each signal's scale).
+    for got, want in zip((theta, r, w, w_t), ref):
+        m = min(len(got), len(want))
+        np.testing.assert_allclose(got[:m], want[:m], rtol=0, atol=1e-10 * np.max(np.abs(want[:m])))
