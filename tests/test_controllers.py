@@ -205,8 +205,9 @@ def test_energy_plus_dissipated_work_is_conserved(g, damping):
 
 
 def test_modal_damping_matrix_gives_each_clamped_mode_the_ratio():
-    from vfm_analysis.simulation.simulate import damping_matrix
     import scipy.linalg
+
+    from vfm_analysis.simulation.simulate import damping_matrix
 
     grid = fd.Grid.make(PAPER.plant, 12)
     K = PAPER.plant.EI_eff * fd.stiffness_matrix(grid)
@@ -299,7 +300,7 @@ def test_spillover_designs_on_the_generic_path_match_the_old_integrator(kind):
     design = sm.plant_model("modal", 2, PAPER)
     c = sm.lqr_observer(design, PAPER) if kind == "lqr_observer" else sm.modal_pd(design, PAPER)
     truth = sm.plant_model("fd", n, PAPER)
-    t, theta, r, w, w_t, status, stop = simulate_controller(c, PAPER, intervals=n, t_end=0.1, truth=truth)
+    _, theta, r, w, w_t, status, stop = simulate_controller(c, PAPER, intervals=n, t_end=0.1, truth=truth)
     ref, old_stop, dt = _old_simulate_controller(c, PAPER, n, 0.1, 200.0, truth)
     # The 2-mode observer design is unstable on this truth (spillover) and stops as diverged, the
     # modal PD is passive and completes; the new path stops at most one step after the old (a stage

@@ -105,7 +105,7 @@ def test_lqr_in_the_simulator_and_in_python_control_agree():
     cl = ct.interconnect([plant_system(p, n), ctrl], inputs=[], outputs=["theta", "r", "w_L"])
     x0 = np.concatenate([plant_initial_state(p, n), np.zeros(ctrl.nstates)])
     resp = ct.input_output_response(cl, res.t, 0, x0, solve_ivp_method="DOP853",
-                                    solve_ivp_kwargs=dict(rtol=1e-11, atol=1e-13))
+                                    solve_ivp_kwargs={"rtol": 1e-11, "atol": 1e-13})
     for i, name in enumerate(("theta", "r", "w_L")):
         a, b = getattr(res, name), getattr(half, name)
         # RK4's global error at dt is (16/15) |y(dt) - y(dt/2)| (Richardson, fourth order); DOP853 at

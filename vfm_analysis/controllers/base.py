@@ -36,8 +36,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["MEASUREMENTS", "EXTRA_MEASUREMENTS", "ACTUATORS", "EXTRA_ACTUATORS", "Controller", "Linearisation",
-           "check_signals"]
+__all__ = [
+    "ACTUATORS",
+    "EXTRA_ACTUATORS",
+    "EXTRA_MEASUREMENTS",
+    "MEASUREMENTS",
+    "Controller",
+    "Linearisation",
+    "check_signals",
+]
 
 #: Scalar measurements offered to every controller.
 MEASUREMENTS = ("theta", "theta_t", "r", "r_t", "w_L", "w_L_t")
@@ -106,7 +113,7 @@ class Controller(abc.ABC):
     #: Names of the controller's own states.
     states: tuple = ()
 
-    def prepare(self, params, grid) -> "Controller":
+    def prepare(self, params, grid) -> Controller:
         """The controller for one run on ``grid`` with ``params`` (default: itself)."""
         return self
 

@@ -16,7 +16,13 @@ Examples
 
 from __future__ import annotations
 
-from vfm_analysis.controllers.base import ACTUATORS, EXTRA_ACTUATORS, EXTRA_MEASUREMENTS, MEASUREMENTS, Controller
+from vfm_analysis.controllers.base import (
+    ACTUATORS,
+    EXTRA_ACTUATORS,
+    EXTRA_MEASUREMENTS,
+    MEASUREMENTS,
+    Controller,
+)
 
 __all__ = ["FunctionController"]
 

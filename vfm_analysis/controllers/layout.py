@@ -23,7 +23,7 @@ from dataclasses import astuple, dataclass, fields
 
 import numpy as np
 
-__all__ = ["KernelConstants", "N_CONST", "OFFSETS"]
+__all__ = ["N_CONST", "OFFSETS", "KernelConstants"]
 
 
 @dataclass(frozen=True)
@@ -126,7 +126,7 @@ class KernelConstants:
     u_L: float = 0.0
 
     @classmethod
-    def from_params(cls, params, grid) -> "KernelConstants":
+    def from_params(cls, params, grid) -> KernelConstants:
         """The constants of ``params`` (a :class:`~vfm_analysis.model.params.Params`) on ``grid``."""
         pl = params.plant
         pr = params.proposed

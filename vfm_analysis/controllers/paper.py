@@ -22,12 +22,17 @@ from scipy.integrate import cumulative_trapezoid
 
 from vfm_analysis.controllers import laws
 from vfm_analysis.controllers.base import (
-    ACTUATORS, EXTRA_ACTUATORS, EXTRA_MEASUREMENTS, MEASUREMENTS, Controller, Linearisation,
+    ACTUATORS,
+    EXTRA_ACTUATORS,
+    EXTRA_MEASUREMENTS,
+    MEASUREMENTS,
+    Controller,
+    Linearisation,
 )
 from vfm_analysis.controllers.layout import KernelConstants
 from vfm_analysis.model import fd
 
-__all__ = ["PaperLaw", "OpenLoop", "PID", "Proposed", "PAPER_LAWS", "law", "Unfused", "double_integral"]
+__all__ = ["PAPER_LAWS", "PID", "OpenLoop", "PaperLaw", "Proposed", "Unfused", "double_integral", "law"]
 
 
 def double_integral(f: np.ndarray, x: np.ndarray) -> np.ndarray:

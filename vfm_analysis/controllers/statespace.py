@@ -22,7 +22,10 @@ import control as ct
 import numpy as np
 
 from vfm_analysis.controllers.base import (
-    ACTUATORS, MEASUREMENTS, Controller, check_signals,
+    ACTUATORS,
+    MEASUREMENTS,
+    Controller,
+    check_signals,
 )
 
 __all__ = ["SystemController"]

@@ -19,13 +19,14 @@ import numpy as np
 from vfm_analysis.controllers import layout
 from vfm_analysis.simulation.kernel import plant_derivative
 
-__all__ = ["plant_derivative", "measurements", "integrate"]
+__all__ = ["integrate", "measurements", "plant_derivative"]
 
 
 def measurements(y: np.ndarray, n: int) -> dict:
     """The measurements of the plant state ``y`` (see :mod:`vfm_analysis.controllers.base`)."""
-    return {"theta": float(y[0]), "theta_t": float(y[2 + n]), "r": float(y[1]), "r_t": float(y[3 + n]),
-            "w_L": float(y[1 + n]), "w_L_t": float(y[3 + 2 * n]), "w": y[2 : 2 + n], "w_t": y[4 + n : 4 + 2 * n]}
+    v = y[: 4 + 2 * n].tolist()  # one conversion to floats, then plain indexing
+    return {"theta": v[0], "theta_t": v[2 + n], "r": v[1], "r_t": v[3 + n], "w_L": v[1 + n],
+            "w_L_t": v[3 + 2 * n], "w": y[2 : 2 + n], "w_t": y[4 + n : 4 + 2 * n]}
 
 
 class _Closed:
@@ -35,34 +36,32 @@ class _Closed:
         self.c = controller
         self.n = n
         self.k = k.copy()
-        self.grid = grid
+        self.args = (grid.nodes, grid.weights, grid.masses)
         self.damping = damping
         self.size = size  # of the plant's part
+        self.zero = np.zeros(n)
         self.forcing = np.zeros(n)
         self.dy = np.zeros(size)
+        self.has_states = len(controller.states) > 0
 
     def __call__(self, t, Y):
-        n, size = self.n, self.size
+        size = self.size
         yp = Y[:size]
         xc = Y[size:]
-        m = measurements(yp, n)
+        m = measurements(yp, self.n)
         u = self.c.output(t, xc, m)
-        k = self.k
-        k[layout.K_U_TAU] = u.get("tau", 0.0)
-        k[layout.K_U_M] = u.get("u_m", 0.0)
-        k[layout.K_U_L] = u.get("u_L", 0.0)
+        inputs = (u.get("tau", 0.0), u.get("u_m", 0.0), u.get("u_L", 0.0))
+        self.k[layout.K_U_TAU : layout.K_U_L + 1] = inputs
         f_w = u.get("f_w")
         if f_w is None:
-            self.forcing[:] = 0.0
+            forcing = self.zero
         else:
-            self.forcing[:] = f_w
-        g = self.grid
-        plant_derivative(yp, self.dy, n, k, g.nodes, g.weights, g.masses, self.forcing, self.damping)
-        out = np.empty(Y.size)
-        out[:size] = self.dy
-        if Y.size > size:
-            out[size:] = self.c.dynamics(t, xc, m)
-        return out, (k[layout.K_U_TAU], k[layout.K_U_M], k[layout.K_U_L])
+            forcing = self.forcing
+            forcing[:] = f_w
+        plant_derivative(yp, self.dy, self.n, self.k, *self.args, forcing, self.damping)
+        if not self.has_states:
+            return self.dy.copy(), inputs
+        return np.concatenate([self.dy, self.c.dynamics(t, xc, m)]), inputs
 
 
 def integrate(controller, y0, x0, n, k, grid, damping, dt, n_steps, every, thd, rd, bounds, bar=None):

@@ -27,7 +27,7 @@ from vfm_analysis.model import fd
 from vfm_analysis.model.params import Params, paper
 from vfm_analysis.simulation import generic
 
-__all__ = ["plant_system", "plant_states", "plant_initial_state"]
+__all__ = ["plant_initial_state", "plant_states", "plant_system"]
 
 
 def plant_states(intervals: int) -> list[str]:
