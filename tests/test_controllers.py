@@ -313,3 +313,39 @@ def test_spillover_designs_on_the_generic_path_match_the_old_integrator(kind):
     for got, want in zip((theta, r, w, w_t), ref):
         m = min(len(got), len(want))
         np.testing.assert_allclose(got[:m], want[:m], rtol=0, atol=1e-10 * np.max(np.abs(want[:m])))
+
+
+@pytest.mark.parametrize("case", ["open", "pid", "proposed"])
+def test_kelvin_voigt_force_is_eta_times_the_cases_stiffness_on_w_t(case):
+    """The kernel's f with eta minus f without is the response to -eta EI_x Khat w_t alone (EI for the
+    proposed law, which restores it, EI_eff otherwise), solved by fd.accelerations with the dense Khat.
+
+    At w = 0 the accelerations are linear in that force, so the difference is exact up to rounding.
+    """
+    from vfm_analysis.controllers import laws
+    from vfm_analysis.simulation.kernel import _derivative
+
+    eta, n = 1e-3, 8
+    p = PAPER.replace(plant={"eta": eta})
+    grid = fd.Grid.make(p.plant, n)
+    k = laws.pack_constants(p, grid)
+    k0 = k.copy()
+    k0[layout.K_ETA] = 0.0
+    y = np.zeros(2 * n + 7)
+    y[0], y[1] = p.setpoint.theta_d, p.setpoint.r_d
+    w_t = 1e-3 * np.random.default_rng(0).standard_normal(n)
+    y[4 + n : 4 + 2 * n] = w_t
+    dy = {}
+    for key, kk in (("damped", k), ("undamped", k0)):
+        dy[key] = np.zeros_like(y)
+        _derivative(laws.CASES[case], 0.5, y, dy[key], n, np.zeros(n), kk, grid.nodes, grid.weights, grid.masses,
+                    np.zeros(n + 1), np.zeros(n), np.zeros(3))
+    EI = p.plant.EI if case == "proposed" else p.plant.EI_eff
+    f = -eta * EI * fd.stiffness_matrix(grid) @ w_t
+    pl = p.plant
+    out = np.zeros(n)
+    th_tt, _ = fd.accelerations(np.sin(y[0]), np.cos(y[0]), 0.0, np.zeros(n), w_t, 0.0, 0.0, f, grid.masses,
+                                grid.nodes, pl.I_h, pl.m + pl.M + pl.rho * pl.L, grid.first_moment, 0.0, out)
+    diff = dy["damped"] - dy["undamped"]
+    np.testing.assert_allclose(diff[4 + n : 4 + 2 * n], out, rtol=0, atol=1e-12 * np.max(np.abs(out)))
+    assert abs(diff[2 + n] - th_tt) <= 1e-10 * abs(th_tt)

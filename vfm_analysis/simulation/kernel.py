@@ -412,14 +412,20 @@ def _derivative(case, t, y, dy, n, w0, k, nodes, weights, masses, kappa, f_w, ou
 
     Returns 0, or i (1..3) when the proposed law's |e_i| has reached
     lambda_i(t) (dy is then left untouched and the inputs are zero).
+    The Kelvin-Voigt damping k[K_ETA] acts; modal damping (a matrix) does not
+    (see :func:`plant_derivative` and ``simulate.damping_matrix`` for it).
     ``kappa`` and ``f_w`` are kept for compatibility and not used.
     """
     no_samples = np.zeros((0, y.size))
     no_inputs = np.zeros((0, 3))
     crossed = np.full(3, np.nan)
     # The core evaluates at step0 * dt: t = 1 * t.
-    _, _, _, breach = _march(case, y.copy(), 1, t, 0, 1, n, w0, k, nodes, weights, masses,
-                             no_samples, no_inputs, 0, crossed, True, dy, out_inputs, None, None)
+    if k[layout.K_ETA] != 0.0:  # Kelvin-Voigt damping (each call site compiles its own specialisation)
+        _, _, _, breach = _march(case, y.copy(), 1, t, 0, 1, n, w0, k, nodes, weights, masses,
+                                 no_samples, no_inputs, 0, crossed, True, dy, out_inputs, None, np.zeros((0, 0)))
+    else:
+        _, _, _, breach = _march(case, y.copy(), 1, t, 0, 1, n, w0, k, nodes, weights, masses,
+                                 no_samples, no_inputs, 0, crossed, True, dy, out_inputs, None, None)
     return breach
 
 
