@@ -84,81 +84,6 @@ PLANT = 3
 
 
 @numba.njit(inline="always")
-def _law(case, theta_t, r_t, wL_t, errors, z, shear, c, lams, plant, prop, pid):
-    """The case's inputs at one stage, from scalars and tuples of scalars only.
-
-    ``errors`` = (e1, e2, e3), ``z`` the integral states, ``shear`` =
-    w_xxx(L), ``lams`` the bounds at the stage time; ``plant``, ``prop`` and
-    ``pid`` are the constants (see :func:`_unpack`). Returns (breach, tau,
-    u_m, u_L, tip, stiffness, a_w, a_v, a_i, a_0): the law is, per node, f_j
-    = -EI_x (Khat w)_j - nu_j (a_w w_j + a_v w_t_j + a_i (w_j - w0_j) - a_0)
-    plus the tip force ``tip``, as laws.law_inputs; tau lacks the gravity
-    compensation of (23)/(62), which needs the node pass.
-    """
-    g, rho, tip_mass, EI_eff, EI, pg, soft, c1, sign, boundary, u_tau, u_cart, u_tip = plant
-    kp1, kd1, kp2, kd2, kp3, kd3, kp4, kd4 = prop
-    k1, k2, k3, k4, k5, k6, k7, k8, k9, k10, k11, k12 = pid
-    e1, e2, e3 = errors
-    l1, l2, l3 = lams
-    breach = 0
-    if case == 2:
-        if abs(e1) >= l1:
-            breach = 1
-        elif abs(e2) >= l2:
-            breach = 2
-        elif abs(e3) >= l3:
-            breach = 3
-    gc = g * c
-    stiffness = EI_eff
-    a_w = a_v = a_i = a_0 = 0.0
-    tau = u_m = u_L = tip = 0.0
-    if breach != 0 or case == 0:
-        pass
-    elif case == 1:
-        a_w = pg * k10
-        a_v = pg * k11
-        a_i = pg * k12
-        a_0 = pg * sign * g * rho * c1 * c
-        tau = -k1 * e1 - k2 * theta_t - k3 * z[0]
-        u_m = -k4 * e2 - k5 * r_t - k6 * z[1]
-        u_L = -k7 * e3 - k8 * wL_t - k9 * z[2] + tip_mass * gc
-        tip = u_L + boundary * soft * shear  # the boundary voltage (38): a tip force (h_L^2/beta_L) w_xxx(L)
-    elif case == 2:
-        stiffness = EI
-        a_w = kp4
-        a_v = kd4
-        a_0 = g * rho * c
-        tau = -kp1 * e1 - kd1 * theta_t + _pi(e1, l1)
-        u_m = -kp2 * e2 - kd2 * r_t + _pi(e2, l2)
-        u_L = -kp3 * e3 - kd3 * wL_t + tip_mass * gc + _pi(e3, l3)
-        tip = u_L
-    else:  # PLANT: the inputs are given
-        tau = u_tau
-        u_m = u_cart
-        u_L = u_tip
-        tip = u_L
-    return breach, tau, u_m, u_L, tip, stiffness, a_w, a_v, a_i, a_0
-
-
-@numba.njit(inline="always")
-def _unpack(k):
-    """The constants read by :func:`_law` and :func:`_rigid_accelerations`, as tuples of floats.
-
-    Tuples of floats cost nothing to pass; an array passed to a helper in the
-    stage loop costs reference counting (measured: 2.4x per step at N = 10).
-    """
-    plant = (k[layout.K_G], k[layout.K_RHO], k[layout.K_M], k[layout.K_EIEFF], k[layout.K_EI], k[layout.K_PG],
-             k[layout.K_SOFT], k[layout.K_C1], k[layout.K_PID_SIGN], k[layout.K_PID_BOUNDARY],
-             k[layout.K_U_TAU], k[layout.K_U_M], k[layout.K_U_L])
-    prop = (k[layout.K_KP1], k[layout.K_KD1], k[layout.K_KP2], k[layout.K_KD2], k[layout.K_KP3], k[layout.K_KD3],
-            k[layout.K_KP4], k[layout.K_KD4])
-    pid = (k[layout.K_K1], k[layout.K_K2], k[layout.K_K3], k[layout.K_K4], k[layout.K_K5], k[layout.K_K6],
-           k[layout.K_K7], k[layout.K_K8], k[layout.K_K9], k[layout.K_K10], k[layout.K_K11], k[layout.K_K12])
-    rigid = (k[layout.K_IH], k[layout.K_MTOT], k[layout.K_S1], k[layout.K_G])
-    return plant, prop, pid, rigid
-
-
-@numba.njit(inline="always")
 def _rigid_accelerations(rigid, s, c, theta_t, tau, u_m, sums, mass_free):
     """theta_tt, r_tt from the 2 x 2 Schur complement of the diagonal link block (S1 = sum mu x cancels).
 
@@ -183,13 +108,14 @@ def _march(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
            states, inputs, sample_index, crossed, evaluate, dy_out, u_out, forcing, damping):
     """The compiled core: RK4 steps of the fused right-hand side, or one evaluation.
 
-    The right-hand side fuses the law (:func:`_law`, as :func:`laws.law_inputs`)
-    and :func:`fd.accelerations` (:func:`_rigid_accelerations`) into one pass
+    The right-hand side fuses the law (as :func:`laws.law_inputs`) and
+    :func:`fd.accelerations` (:func:`_rigid_accelerations`) into one pass
     over the nodes per stage. numba reference-counts every array passed to a
     function or sliced, at the cost of an atomic operation each: so the views
     are made once, before the loop, the helpers called in the loop take
     scalars and tuples of scalars only (inlined), and the node loops that
-    need arrays stay here. Views indexed from 0 also keep numba from emitting
+    need arrays stay here (helpers over arrays made a step 2.4 times slower
+    at N = 10, measured). Views indexed from 0 also keep numba from emitting
     negative-index checks, which would turn vectorised loads into gathers.
     The stiffness acts through its five diagonals on views of the state
     itself, and the RK4 update of the link's entries is done in the node loop
@@ -218,24 +144,38 @@ def _march(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
     band = _stiffness_band(n, dx)
     tip_unit = np.zeros(n)
     tip_unit[n - 1] = 1.0  # the tip force enters the node loop, which stays branch-free
-    w, w_t = tmp[2 : 2 + n], tmp[iv : iv + n]
-    y_w, y_v = y[2 : 2 + n], y[iv : iv + n]
-    acc_w, acc_v = acc[2 : 2 + n], acc[iv : iv + n]
+    w = tmp[2 : 2 + n]
+    w_t = tmp[iv : iv + n]
+    y_w = y[2 : 2 + n]
+    y_v = y[iv : iv + n]
+    acc_w = acc[2 : 2 + n]
+    acc_v = acc[iv : iv + n]
     # (Khat w)_j = sum_d band[d, j] w_{j+d-1}, and w_{j+d-1} is tmp[j + d]; the band is zero where a
     # neighbour does not exist, so the neighbouring entries of the state read there count for nothing.
     # The same holds around w_t at offset iv (the entries next to it are theta_t, r_t and z1, z2).
-    t0, t1, t3, t4 = tmp[0:n], tmp[1 : 1 + n], tmp[3 : 3 + n], tmp[4 : 4 + n]
-    v0, v1 = tmp[iv - 2 : iv - 2 + n], tmp[iv - 1 : iv - 1 + n]
-    v3, v4 = tmp[iv + 1 : iv + 1 + n], tmp[iv + 2 : iv + 2 + n]
-    b0, b1, b2, b3, b4 = band[0], band[1], band[2], band[3], band[4]
+    t0 = tmp[0:n]
+    t1 = tmp[1 : 1 + n]
+    t3 = tmp[3 : 3 + n]
+    t4 = tmp[4 : 4 + n]
+    v0 = tmp[iv - 2 : iv - 2 + n]
+    v1 = tmp[iv - 1 : iv - 1 + n]
+    v3 = tmp[iv + 1 : iv + 1 + n]
+    v4 = tmp[iv + 2 : iv + 2 + n]
+    b0 = band[0]
+    b1 = band[1]
+    b2 = band[2]
+    b3 = band[3]
+    b4 = band[4]
     # None for ``damping`` or ``forcing`` compiles a specialisation without them (numba prunes the
     # branches on 'is None'): the paper's undamped runs keep today's loop and speed.
     modal = False if damping is None else damping.shape[0] == n
     work = size > 7 + 2 * n  # the state carries the dissipated work
 
-    plant, prop, pid, rigid = _unpack(k)
-    g, rho, tip_mass = plant[0], plant[1], plant[2]
-    S1 = rigid[2]
+    g = k[layout.K_G]
+    rho = k[layout.K_RHO]
+    tip_mass = k[layout.K_M]
+    S1 = k[layout.K_S1]
+    rigid = (k[layout.K_IH], k[layout.K_MTOT], S1, g)  # the constants of _rigid_accelerations
     kv_eta = k[layout.K_ETA]
     thd = k[layout.K_THETA_D]
     rd = k[layout.K_R_D]
@@ -279,14 +219,61 @@ def _march(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
             theta_t = tmp[2 + n]
             r_t = tmp[3 + n]
             wL = tmp[1 + n]
-            errors = (theta - thd, tmp[1] - rd, wL)
+            wL_t = tmp[3 + 2 * n]
+            e1 = theta - thd
+            e2 = tmp[1] - rd
+            e3 = wL
+            l1, l2, l3 = lams
+            breach = 0
+            if case == 2:
+                if abs(e1) >= l1:
+                    breach = 1
+                elif abs(e2) >= l2:
+                    breach = 2
+                elif abs(e3) >= l3:
+                    breach = 3
             s = np.sin(theta)
             c = np.cos(theta)
             gc = g * c
-            shear = -(tmp[1 + n] - 2.0 * tmp[n] + tmp[n - 1]) * inv / dx  # w_xxx(L) = -kappa_{N-1}/dx
-            breach, tau, u_m, u_L, tip, stiffness, a_w, a_v, a_i, a_0 = _law(
-                case, theta_t, r_t, tmp[3 + 2 * n], errors, (tmp[4 + 2 * n], tmp[5 + 2 * n], tmp[6 + 2 * n]),
-                shear, c, lams, plant, prop, pid)
+            # Each law is, per node, f_j = -EI_x (Khat w)_j - nu_j (a_w w_j + a_v w_t_j + a_i (w_j - w0_j)
+            # - a_0), plus a tip force; as laws.law_inputs. The law stays written out here: as an inlined
+            # helper (scalars in, ten values out) it cost 10 % per step at N = 100 (measured).
+            if breach != 0:
+                tau = u_m = u_L = 0.0
+            elif case == 0:
+                stiffness = k[layout.K_EIEFF]
+                a_w = a_v = a_i = a_0 = 0.0
+                tau = u_m = u_L = tip = 0.0
+            elif case == 1:
+                pg = k[layout.K_PG]
+                stiffness = k[layout.K_EIEFF]
+                a_w = pg * k[layout.K_K10]
+                a_v = pg * k[layout.K_K11]
+                a_i = pg * k[layout.K_K12]
+                a_0 = pg * k[layout.K_PID_SIGN] * g * rho * k[layout.K_C1] * c
+                tau = -k[layout.K_K1] * e1 - k[layout.K_K2] * theta_t - k[layout.K_K3] * tmp[4 + 2 * n]
+                u_m = -k[layout.K_K4] * e2 - k[layout.K_K5] * r_t - k[layout.K_K6] * tmp[5 + 2 * n]
+                u_L = -k[layout.K_K7] * e3 - k[layout.K_K8] * wL_t - k[layout.K_K9] * tmp[6 + 2 * n] + tip_mass * gc
+                # Boundary voltage (38): a tip force (h_L^2/beta_L) w_xxx(L), w_xxx(L) = -kappa_{N-1}/dx.
+                shear = -(tmp[1 + n] - 2.0 * tmp[n] + tmp[n - 1]) * inv / dx
+                tip = u_L + k[layout.K_PID_BOUNDARY] * k[layout.K_SOFT] * shear
+            elif case == 2:
+                stiffness = k[layout.K_EI]
+                a_w = k[layout.K_KP4]
+                a_v = k[layout.K_KD4]
+                a_i = 0.0
+                a_0 = g * rho * c
+                tau = -k[layout.K_KP1] * e1 - k[layout.K_KD1] * theta_t + _pi(e1, l1)
+                u_m = -k[layout.K_KP2] * e2 - k[layout.K_KD2] * r_t + _pi(e2, l2)
+                u_L = -k[layout.K_KP3] * e3 - k[layout.K_KD3] * wL_t + tip_mass * gc + _pi(e3, l3)
+                tip = u_L
+            else:  # PLANT: the inputs are given
+                stiffness = k[layout.K_EIEFF]
+                a_w = a_v = a_i = a_0 = 0.0
+                tau = k[layout.K_U_TAU]
+                u_m = k[layout.K_U_M]
+                u_L = k[layout.K_U_L]
+                tip = u_L
             if breach == 0:
                 if damping is not None and modal:
                     for j in range(n):
@@ -359,7 +346,6 @@ def _march(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
                         w[j] = y_w[j] + step_h * d_w
                         w_t[j] = y_v[j] + step_h * d_v
                 # The seven scalar entries: theta, r, their rates, the integral states z.
-                e1, e2, e3 = errors
                 for i, d in ((0, theta_t), (1, r_t), (2 + n, theta_tt), (3 + n, r_tt),
                              (4 + 2 * n, e1), (5 + 2 * n, e2), (6 + 2 * n, e3)):
                     y[i], acc[i], tmp[i] = _rk4_entry(stage, y[i], acc[i], d, half, dt, sixth)
