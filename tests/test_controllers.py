@@ -349,3 +349,14 @@ def test_kelvin_voigt_force_is_eta_times_the_cases_stiffness_on_w_t(case):
     diff = dy["damped"] - dy["undamped"]
     np.testing.assert_allclose(diff[4 + n : 4 + 2 * n], out, rtol=0, atol=1e-12 * np.max(np.abs(out)))
     assert abs(diff[2 + n] - th_tt) <= 1e-10 * abs(th_tt)
+
+
+def test_a_step_too_long_for_the_damping_is_refused():
+    """eta = 1e-2 s overdamps the grid's fastest mode: its fast root ~eta omega_max^2 is beyond 2.78 / dt;
+    zeta = 3 likewise. The refused run would indeed blow up: at half the allowed rate it does not."""
+    with pytest.raises(ValueError, match="too long for the damping"):
+        simulate("open", PAPER.replace(plant={"eta": 1e-2}), intervals=10, t_end=0.01)
+    with pytest.raises(ValueError, match="allowed: dt <="):
+        simulate("open", PAPER.replace(plant={"zeta": 3.0}), intervals=10, t_end=0.01)
+    ok = simulate("open", PAPER.replace(plant={"zeta": 0.9}), intervals=10, t_end=0.05)  # z <= 1: no limit
+    assert ok.status == "completed"

@@ -2,10 +2,10 @@
 
 It runs on the simulator's generic path: the compiled plant right-hand side
 with the inputs given per RK4 stage, and the function called once per stage
-from Python. Measured on the paper grid (N = 10, dt = 2e-4 s), a trivial
-function costs about 25 us per step against 0.4 us for the fused kernel of
-the paper's laws, i.e. roughly 60 times slower (a 4 s run: about half a
-second instead of 10 ms).
+from Python. Measured (CPU time, a one-line function, default dt): about
+30 us per step at N = 10, 50-75 times the fused kernel of the paper's laws
+(0.4-0.55 us), and about 50 us at N = 100, 15-25 times the kernel (2-3 us).
+A 4 s run at N = 10 takes about 0.6 s instead of 10 ms.
 
 Examples
 --------

@@ -7,9 +7,10 @@ stages (they follow the plant's entries in the state vector). A controller
 without direct feedthrough and one with it are treated alike: the
 actuators of a stage are those of the stage's state.
 
-Cost: one step is four controller calls and four compiled evaluations,
-about 25-60 us at N = 10 (see :mod:`vfm_analysis.controllers.callable`),
-against 0.4 us for the fused kernel of the paper's laws.
+Cost: one step is four controller calls and four compiled evaluations:
+about 30 us at N = 10 for a one-line Python function, 60 us for a
+12-state StateSpace, against 0.4-0.55 us for the fused kernel of the
+paper's laws (see :mod:`vfm_analysis.controllers.callable`).
 """
 
 from __future__ import annotations

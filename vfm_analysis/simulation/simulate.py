@@ -13,6 +13,13 @@ bound is therefore ``dt_max = 2 sqrt(2) / omega_max`` with omega_max computed
 from the grid's own stiffness and mass (largest generalised eigenvalue) and
 the stiffer of EI and EI_eff, since Case 3 restores EI.
 
+Controllers of the user's (a :class:`~vfm_analysis.controllers.base.Controller`,
+a python-control system, a function) run on the generic path of
+:mod:`vfm_analysis.simulation.generic`. Damping: ``plant.eta`` (Kelvin-Voigt,
+the force -eta EI_x Khat w_t with the stiffness the case uses) and
+``plant.zeta`` (modal, -C w_t with :func:`damping_matrix`); the result's
+``dissipated`` is their work, integrated with the state.
+
 Cost: one step is O(N). The compiled core (``_march``) fuses the control law
 and the 2 x 2 Schur solve of :func:`fd.accelerations` into one pass over the
 nodes per stage, evaluates the performance bounds once per stage time and
@@ -133,6 +140,28 @@ def damping_matrix(grid: fd.Grid, EI: float, zeta: float) -> np.ndarray:
     return (Mphi * (2.0 * zeta * omega)) @ Mphi.T
 
 
+def _check_damping_step(params: Params, intervals: int, dt: float) -> None:
+    """Refuse a step that RK4 cannot take with the damping's fastest decay.
+
+    A mode omega with damping ratio z has roots omega (-z +/- sqrt(z^2 - 1)): for z <= 1 of
+    modulus omega, which the undamped bound already covers; for z > 1 the fast real root
+    omega (z + sqrt(z^2 - 1)) must stay within RK4's real-axis interval, |lambda| dt <= 2.78.
+    Kelvin-Voigt gives z = eta omega / 2 (largest at omega_max = 2 sqrt(2) / stable_dt, the
+    undamped bound's frequency), modal damping z = zeta.
+    """
+    pl = params.plant
+    if pl.eta == 0.0 and pl.zeta == 0.0:
+        return
+    omega = 2.0 * np.sqrt(2.0) / stable_dt(params, intervals)
+    rate = 0.0
+    for z in (pl.eta * omega / 2.0, pl.zeta):
+        if z > 1.0:
+            rate = max(rate, omega * (z + np.sqrt(z * z - 1.0)))
+    if rate * dt > 2.78:
+        raise ValueError(f"dt = {dt:g} s is too long for the damping (plant.eta = {pl.eta:g} s, plant.zeta = "
+                         f"{pl.zeta:g}) on intervals = {intervals}; allowed: dt <= {2.78 / rate:.4g} s")
+
+
 def _damping(params: Params, grid: fd.Grid, EI: float):
     """The kernel's damping argument: None undamped, else C (N x N) or an empty array (Kelvin-Voigt only)."""
     pl = params.plant
@@ -169,8 +198,8 @@ def simulate(
         nodal forces out). Actuators not named are zero; no error signals
         are formed (the set point is the controller's business). These run
         on the generic path: the compiled plant, the controller called per
-        RK4 stage from Python (a function: about 60 times slower per step
-        than the fused kernel at N = 10, see :mod:`vfm_analysis.controllers.callable`).
+        RK4 stage from Python (a function: about 30 us per step at N = 10,
+        50-75 times the fused kernel; see :mod:`vfm_analysis.controllers.callable`).
     params : Params, optional
         Parameters; the paper's by default. ``plant.eta`` (Kelvin-Voigt) and
         ``plant.zeta`` (modal damping) damp the link.
@@ -210,6 +239,7 @@ def simulate(
     requested_rate = params.numerics.sample_rate if sample_rate is None else float(sample_rate)
     params = params.replace(numerics={"intervals": intervals, "dt": dt, "t_end": t_end,
                                       "sample_rate": requested_rate})
+    _check_damping_step(params, intervals, dt)
     grid = fd.Grid.make(params.plant, intervals)
     if not isinstance(law, paper_laws.PaperLaw):
         return _simulate_generic(law, params, grid, dt, t_end, every, n_steps, progress)
