@@ -353,10 +353,10 @@ def test_kelvin_voigt_force_is_eta_times_the_cases_stiffness_on_w_t(case):
 
 def test_a_step_too_long_for_the_damping_is_refused():
     """eta = 1e-2 s overdamps the grid's fastest mode: its fast root ~eta omega_max^2 is beyond 2.78 / dt;
-    zeta = 3 likewise. The refused run would indeed blow up: at half the allowed rate it does not."""
+    zeta = 5 likewise (omega_max (5 + sqrt 24) dt = 3.4 at N = 10). A ratio up to 1 sets no limit."""
     with pytest.raises(ValueError, match="too long for the damping"):
         simulate("open", PAPER.replace(plant={"eta": 1e-2}), intervals=10, t_end=0.01)
     with pytest.raises(ValueError, match="allowed: dt <="):
-        simulate("open", PAPER.replace(plant={"zeta": 3.0}), intervals=10, t_end=0.01)
+        simulate("open", PAPER.replace(plant={"zeta": 5.0}), intervals=10, t_end=0.01)
     ok = simulate("open", PAPER.replace(plant={"zeta": 0.9}), intervals=10, t_end=0.05)  # z <= 1: no limit
     assert ok.status == "completed"
