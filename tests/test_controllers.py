@@ -351,12 +351,21 @@ def test_kelvin_voigt_force_is_eta_times_the_cases_stiffness_on_w_t(case):
     assert abs(diff[2 + n] - th_tt) <= 1e-10 * abs(th_tt)
 
 
-def test_a_step_too_long_for_the_damping_is_refused():
-    """eta = 1e-2 s overdamps the grid's fastest mode: its fast root ~eta omega_max^2 is beyond 2.78 / dt;
-    zeta = 5 likewise (omega_max (5 + sqrt 24) dt = 3.4 at N = 10). A ratio up to 1 sets no limit."""
-    with pytest.raises(ValueError, match="too long for the damping"):
-        simulate("open", PAPER.replace(plant={"eta": 1e-2}), intervals=10, t_end=0.01)
-    with pytest.raises(ValueError, match="allowed: dt <="):
-        simulate("open", PAPER.replace(plant={"zeta": 5.0}), intervals=10, t_end=0.01)
-    ok = simulate("open", PAPER.replace(plant={"zeta": 0.9}), intervals=10, t_end=0.05)  # z <= 1: no limit
-    assert ok.status == "completed"
+@pytest.mark.parametrize("damping", [{"zeta": 20.0}, {"eta": 3e-2}])
+def test_a_step_too_long_for_the_damping_is_refused(damping, monkeypatch):
+    """Heavy damping overdamps the grid's fastest mode; its fast real root must stay within RK4's
+    interval 2.78 / dt. The bound is sharp: with the check off, 5 % above it the run blows up,
+    5 % below it completes. A ratio up to 1 sets no limit."""
+    import re
+
+    from vfm_analysis.simulation import simulate as module
+
+    p = PAPER.replace(plant=damping)
+    with pytest.raises(ValueError, match="too long for the damping") as info:
+        simulate("open", p, intervals=10, t_end=0.01)
+    limit = float(re.search(r"dt <= ([0-9.e+-]+) s", str(info.value)).group(1))
+    monkeypatch.setattr(module, "_check_damping_step", lambda *a: None)
+    assert simulate("open", p, intervals=10, t_end=0.2, dt=1.05 * limit).status == "diverged"
+    assert simulate("open", p, intervals=10, t_end=0.2, dt=0.95 * limit).status == "completed"
+    monkeypatch.undo()
+    assert simulate("open", PAPER.replace(plant={"zeta": 0.9}), intervals=10, t_end=0.05).status == "completed"

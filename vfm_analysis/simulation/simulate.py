@@ -140,26 +140,29 @@ def damping_matrix(grid: fd.Grid, EI: float, zeta: float) -> np.ndarray:
     return (Mphi * (2.0 * zeta * omega)) @ Mphi.T
 
 
-def _check_damping_step(params: Params, intervals: int, dt: float) -> None:
+def _check_damping_step(params: Params, grid: fd.Grid, EI: float, dt: float) -> None:
     """Refuse a step that RK4 cannot take with the damping's fastest decay.
 
     A mode omega with damping ratio z has roots omega (-z +/- sqrt(z^2 - 1)): for z <= 1 of
     modulus omega, which the undamped bound already covers; for z > 1 the fast real root
     omega (z + sqrt(z^2 - 1)) must stay within RK4's real-axis interval, |lambda| dt <= 2.78.
-    Kelvin-Voigt gives z = eta omega / 2 (largest at omega_max = 2 sqrt(2) / stable_dt, the
-    undamped bound's frequency), modal damping z = zeta.
+    Kelvin-Voigt gives z = eta omega / 2, largest at the grid's highest clamped-link frequency
+    omega_max (of EI Khat and the node masses), modal damping z = zeta.
     """
     pl = params.plant
     if pl.eta == 0.0 and pl.zeta == 0.0:
         return
-    omega = 2.0 * np.sqrt(2.0) / stable_dt(params, intervals)
+    n = grid.intervals
+    top = scipy.linalg.eigh(EI * fd.stiffness_matrix(grid), np.diag(grid.masses), eigvals_only=True,
+                            subset_by_index=[n - 1, n - 1])
+    omega = float(np.sqrt(top[0]))
     rate = 0.0
     for z in (pl.eta * omega / 2.0, pl.zeta):
         if z > 1.0:
             rate = max(rate, omega * (z + np.sqrt(z * z - 1.0)))
     if rate * dt > 2.78:
         raise ValueError(f"dt = {dt:g} s is too long for the damping (plant.eta = {pl.eta:g} s, plant.zeta = "
-                         f"{pl.zeta:g}) on intervals = {intervals}; allowed: dt <= {2.78 / rate:.4g} s")
+                         f"{pl.zeta:g}) on intervals = {n}; allowed: dt <= {2.78 / rate:.4g} s")
 
 
 def _damping(params: Params, grid: fd.Grid, EI: float):
@@ -239,13 +242,14 @@ def simulate(
     requested_rate = params.numerics.sample_rate if sample_rate is None else float(sample_rate)
     params = params.replace(numerics={"intervals": intervals, "dt": dt, "t_end": t_end,
                                       "sample_rate": requested_rate})
-    _check_damping_step(params, intervals, dt)
     grid = fd.Grid.make(params.plant, intervals)
     if not isinstance(law, paper_laws.PaperLaw):
         return _simulate_generic(law, params, grid, dt, t_end, every, n_steps, progress)
     case = law.name
     n = grid.intervals
-    damping = _damping(params, grid, params.plant.EI if case == "proposed" else params.plant.EI_eff)
+    EI = params.plant.EI if case == "proposed" else params.plant.EI_eff  # the stiffness the law leaves
+    _check_damping_step(params, grid, EI, dt)
+    damping = _damping(params, grid, EI)
     y = _initial_state(params, grid, work=damping is not None)
     w0 = y[2 : 2 + n].copy()
     k = law.constants(params, grid).pack()
@@ -331,6 +335,7 @@ def _simulate_generic(controller, params, grid, dt, t_end, every, n_steps, progr
         raise ValueError(f"dt = {dt:g} s is too long for the controller's fastest mode ({fastest:.4g} 1/s); "
                          f"allowed: dt <= {2.5 / fastest:.4g} s")
     n = grid.intervals
+    _check_damping_step(params, grid, params.plant.EI_eff, dt)
     damping = _damping(params, grid, params.plant.EI_eff)
     y0 = _initial_state(params, grid, work=True)
     k = KernelConstants.from_params(params, grid).pack()
