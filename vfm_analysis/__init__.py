@@ -5,6 +5,7 @@ state-feedback control of constrained moving vehicle-mounted flexible
 manipulator with prescribed performance", J. Sound Vib. (2018).
 """
 
+from vfm_analysis.controllers.base import Controller
 from vfm_analysis.model.params import Params, load, paper
 from vfm_analysis.results.files import save_params as save
 from vfm_analysis.simulation.plant import plant_system
@@ -12,5 +13,5 @@ from vfm_analysis.simulation.simulate import SimulationResult, simulate, stable_
 
 from vfm_analysis._version import __version__
 
-__all__ = ["Params", "SimulationResult", "load", "paper", "plant_system", "save", "simulate", "stable_dt",
-           "__version__"]
+__all__ = ["Controller", "Params", "SimulationResult", "load", "paper", "plant_system", "save", "simulate",
+           "stable_dt", "__version__"]

@@ -5,6 +5,12 @@ and the 2 x 2 Schur solve of :func:`vfm_analysis.model.fd.accelerations` into on
 the nodes per stage, evaluates the performance bounds once per stage time and
 takes a sample's inputs from the next step's first stage. It is cached on
 disk by numba; ``benchmarks/run.py`` (``vfm bench``) measures it.
+
+The constants are the packed :class:`~vfm_analysis.controllers.layout.KernelConstants`,
+read through its named offsets. The same core, in its plant case (:data:`PLANT`),
+is the right-hand side of the generic path and of :func:`vfm_analysis.plant_system`
+(:func:`plant_derivative`). Damping and given nodal forces are arguments that
+are None for the paper's undamped runs, which compiles them out.
 """
 
 from __future__ import annotations
