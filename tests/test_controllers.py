@@ -369,3 +369,17 @@ def test_a_step_too_long_for_the_damping_is_refused(damping, monkeypatch):
     assert simulate("open", p, intervals=10, t_end=0.2, dt=0.95 * limit).status == "completed"
     monkeypatch.undo()
     assert simulate("open", PAPER.replace(plant={"zeta": 0.9}), intervals=10, t_end=0.05).status == "completed"
+
+
+def test_nonlinear_io_system_controller_equals_its_statespace():
+    """The same integrator law as a NonlinearIOSystem (dynamics/output called) and as a StateSpace."""
+    lin = ct.ss([[-2.0]], [[1.0, 0.0]], [[-30.0]], [[0.0, -8.0]], inputs=["theta", "theta_t"], outputs=["tau"],
+                states=["x"], name="lin")
+    nl = ct.nlsys(lambda t, x, u, p: -2.0 * x + u[0], lambda t, x, u, p: -30.0 * x - 8.0 * u[1],
+                  inputs=["theta", "theta_t"], outputs=["tau"], states=["x"], name="nl")
+    p = PAPER.replace(initial={"theta": 0.1})
+    a = simulate(lin, p, intervals=10, t_end=0.1)
+    b = simulate(nl, p, intervals=10, t_end=0.1)
+    assert b.case == "nl"
+    np.testing.assert_allclose(b.tau, a.tau, rtol=1e-12, atol=1e-13)
+    np.testing.assert_allclose(b.theta, a.theta, rtol=1e-12, atol=1e-15)
