@@ -217,11 +217,15 @@ def test_modal_damping_matrix_gives_each_clamped_mode_the_ratio():
     np.testing.assert_allclose(phi.T @ C @ phi, np.diag(2 * 0.03 * np.sqrt(omega2)), atol=1e-9 * np.sqrt(omega2[-1]))
 
 
-def test_undamped_results_carry_no_dissipated_array():
+def test_damped_results_save_in_the_fixed_file_format(tmp_path):
+    from vfm_analysis.results.files import load_result, save_result
+
     res = simulate("open", PAPER, intervals=10, t_end=0.01)
-    assert "dissipated" not in res.arrays() and not res.dissipated.any()
+    assert not res.dissipated.any()
     damped = simulate("open", PAPER.replace(plant={"eta": 1e-5}), intervals=10, t_end=0.01)
-    assert "dissipated" in damped.arrays()
+    assert damped.dissipated[-1] > 0
+    save_result(damped, tmp_path / "run")
+    assert load_result(tmp_path / "run") is not None
 
 
 # ------------------------------------------------------------------ spillover designs

@@ -59,6 +59,7 @@ class SimulationResult:
         Work done by the link's damping (Kelvin-Voigt eta, modal zeta) since
         t = 0 [J], integrated with the state by the same RK4 stages; zeros
         when undamped. For the open loop, energy + dissipated is conserved.
+        Not (yet) one of the arrays of ``result.npz`` (:meth:`arrays`), whose format is fixed.
     """
 
     case: str
@@ -130,8 +131,6 @@ class SimulationResult:
             out[f"lambda{i + 1}"] = self.lam[i]
         out["energy"] = self.energy
         out["lyapunov"] = self.lyapunov
-        if self.params.plant.eta > 0 or self.params.plant.zeta > 0:  # undamped files stay as they were
-            out["dissipated"] = self.dissipated
         return out
 
     def summary(self) -> dict:
