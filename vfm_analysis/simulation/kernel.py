@@ -120,8 +120,10 @@ def _march(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
     function or sliced, at the cost of an atomic operation each: so the views
     are made once, before the loop, the helpers called in the loop take
     scalars and tuples of scalars only (inlined), and the node loops that
-    need arrays stay here (helpers over arrays made a step 2.4 times slower
-    at N = 10, measured). Views indexed from 0 also keep numba from emitting
+    need arrays stay here. Measured (CPU time against the undivided kernel):
+    the RK4 link update as an inlined helper over the views made a step 1.8
+    times slower at N = 10 and 15 % slower at N = 100; the law as an inlined
+    scalar helper, 10 % at N = 100; the rigid-body solve as one, nothing. Views indexed from 0 also keep numba from emitting
     negative-index checks, which would turn vectorised loads into gathers.
     The stiffness acts through its five diagonals on views of the state
     itself, and the RK4 update of the link's entries is done in the node loop
