@@ -363,7 +363,6 @@ def write_result_files(result, directory: str | Path, *, argv: Sequence[str] | N
     summary = result.summary()
     summary.update({
         "t_end": params.numerics.t_end,
-        "sample_rate": params.numerics.sample_rate,
         "version": __version__,
         "argv": list(argv) if argv is not None else None,
         "cwd": os.getcwd(),  # relative paths of argv are relative to it

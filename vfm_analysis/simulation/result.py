@@ -105,6 +105,30 @@ class SimulationResult:
         return self.w[:, -1]
 
     @property
+    def sample_rate(self) -> float | None:
+        """Rate [Hz] of the samples in ``t``: a whole number of samples per ``t_end``.
+
+        It is the requested ``params.numerics.sample_rate`` when that rate
+        divides the run, else the nearest rate that does
+        (``round(t_end * rate) / t_end``); None for a run shorter than one
+        sampling interval (only the t = 0 sample).
+
+        Examples
+        --------
+        >>> from vfm_analysis import simulate, paper
+        >>> res = simulate("open", paper(), t_end=0.0105, sample_rate=1000.0)
+        >>> res.sample_rate, float(res.t[-1])
+        (952.3809523809523, 0.0105)
+        """
+        t_end = float(self.params.numerics.t_end)
+        if self.t.size >= 2:
+            every = max(1, int(round((self.t[1] - self.t[0]) / self.dt)))
+            count = int(round(t_end / (every * self.dt)))
+        else:
+            count = int(round(t_end * self.params.numerics.sample_rate))
+        return count / t_end if count >= 1 else None
+
+    @property
     def steps_per_second(self) -> float:
         """Time steps per wall-clock second."""
         return self.steps / self.wall_s if self.wall_s > 0 else float("inf")
@@ -137,6 +161,8 @@ class SimulationResult:
             "dt": self.dt,
             "t_end": self.params.numerics.t_end,
             "t_last": float(self.t[-1]),
+            "sample_rate": self.sample_rate,
+            "sample_rate_requested": float(self.params.numerics.sample_rate),
             "steps": self.steps,
             "wall_s": self.wall_s,
             "steps_per_second": self.steps_per_second,

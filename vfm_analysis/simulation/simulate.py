@@ -86,12 +86,21 @@ def _resolve_numerics(params: Params, intervals, dt, t_end, sample_rate):
         raise ValueError(f"dt = {dt:g} s is above the stability bound {bound:.4g} s for intervals = {intervals}")
     if sample_rate > 1.0 / dt * (1 + 1e-9):
         raise ValueError(f"sample_rate = {sample_rate:g} Hz is above 1/dt = {1.0 / dt:g} Hz")
-    every = max(1, int(round(1.0 / (sample_rate * dt))))
-    n_steps = int(round(t_end / dt))
-    if abs(n_steps * dt - t_end) > 1e-9 * max(1.0, t_end):
-        # A step that does not divide t_end is shortened so that the run ends at t_end.
-        n_steps = int(np.ceil(t_end / dt))
-        dt = t_end / n_steps
+    # Exact sampling: the run is cut into a whole number of sampling intervals (the requested rate
+    # when it divides t_end, else the nearest rate that does, n_samples / t_end), each a whole number
+    # `every` of steps, so that the last sample is at t_end and every sample is at k * t_end / n_samples.
+    n_samples = int(round(t_end * sample_rate))
+    if n_samples < 1:
+        # A run shorter than one sampling interval (a warm-up): only the t = 0 sample.
+        n_steps = max(1, int(np.ceil(t_end / dt * (1 - 1e-12))))
+        return intervals, t_end / n_steps, t_end, n_steps + 1, n_steps
+    interval = t_end / n_samples
+    # The largest step not above the given (or automatic) one that divides the sampling interval;
+    # a step within 1e-9 relative of dividing it is kept as given (2e-4 s at 1000 Hz).
+    every = max(1, int(np.ceil(interval / dt * (1 - 1e-9))))
+    if abs(every * dt - interval) > 1e-9 * interval:
+        dt = interval / every
+    n_steps = every * n_samples
     return intervals, dt, t_end, every, n_steps
 
 
@@ -118,11 +127,17 @@ def simulate(
         Number N of intervals on the link (default ``params.numerics``, 10).
     dt : float, optional
         Time step [s]. Default: the paper's 2e-4 s where stable, else 80 % of
-        the stability bound. A step above the bound is refused.
+        the stability bound. A step above the bound is refused. A step that
+        does not divide the sampling interval is shortened to the largest
+        one that does (``result.dt`` is the step taken).
     t_end : float, optional
         Simulated time [s] (default 4).
     sample_rate : float, optional
-        Output sampling rate [Hz] (default 1000), at most 1/dt.
+        Output sampling rate [Hz] (default 1000), at most 1/dt. The samples
+        are at k t_end / n (k = 0..n, the last at t_end) with
+        n = round(t_end * sample_rate): the requested rate when it divides
+        the run, else the nearest rate that does (``result.sample_rate``;
+        ``summary.json`` gives both).
     progress : bool, optional
         Show a progress bar on stderr; default: only for runs expected to
         take more than about two seconds.
@@ -224,7 +239,11 @@ def _assemble(case, status, message, stop_time, params, grid, states, inputs, sa
     from vfm_analysis.simulation import observables
 
     n = grid.intervals
-    t = np.arange(states.shape[0]) * sample_dt
+    # Samples at k * t_end / n_samples (_resolve_numerics makes the run a whole number of sampling
+    # intervals); linspace puts the last one at t_end exactly, not a few ulps off.
+    span = params.numerics.t_end
+    count = max(1, int(round(span / sample_dt)))
+    t = np.linspace(0.0, span, count + 1)[: states.shape[0]]
     theta = states[:, 0].copy()
     r = states[:, 1].copy()
     w = np.zeros((t.size, n + 1))
