@@ -788,6 +788,34 @@ class Table:
         return out
 
 
+    def to_pandas(self):
+        """The table as a pandas DataFrame: the columns in file order, one row per run.
+
+        The same frame as ``pandas.read_csv`` of the ``runs.csv`` it was read
+        from (rows sorted by ``run``); needs pandas (the ``formats`` extra).
+
+        Raises
+        ------
+        ImportError
+            If pandas is not installed, with the command that installs it.
+        """
+        try:
+            import pandas as pd
+        except ImportError as exc:  # pragma: no cover - depends on the environment
+            raise ImportError('Table.to_pandas needs pandas: pip install "vfm_analysis[formats]"') from exc
+        return pd.DataFrame({c: np.asarray(self.data[c]) for c in self.columns}, columns=list(self.columns))
+
+    def to_parquet(self, path: str | Path) -> Path:
+        """Write the table as Parquet (through :meth:`to_pandas`; needs pyarrow); returns the path."""
+        try:
+            import pyarrow  # noqa: F401
+        except ImportError as exc:  # pragma: no cover - depends on the environment
+            raise ImportError('Table.to_parquet needs pyarrow: pip install "vfm_analysis[formats]"') from exc
+        path = Path(path)
+        self.to_pandas().to_parquet(path, index=False)
+        return path
+
+
 def _read_rows(path: Path, columns: tuple | None) -> tuple[tuple, list[list[str]], bool]:
     """Header, complete rows and whether a partial last line was found."""
     raw = path.read_bytes()
