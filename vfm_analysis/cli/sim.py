@@ -39,6 +39,9 @@ EXIT_STOPPED = 3
 
 CASE_CHOICES = ("open", "pid", "proposed")
 
+#: Output formats of ``vfm simulate --format``.
+FORMATS = ("npz", "netcdf")
+
 
 #: The arrays the paper's figures draw (energy and V are not drawn; V is NaN outside a funnel by definition).
 PLOTTED_ARRAYS = tuple(name for name in io.RESULT_ARRAYS if name not in ("energy", "lyapunov"))
@@ -65,6 +68,10 @@ def register(subparsers) -> None:
     p.add_argument("--sample-rate", type=float, metavar="HZ", help="output rate [Hz] (overrides [numerics])")
     p.add_argument("--out", required=True, type=Path, metavar="DIR", help="result directory to create")
     p.add_argument("--plot", action="store_true", help="also draw the paper's figures of this case into DIR")
+    p.add_argument("--format", choices=FORMATS, default="npz",
+                   help="npz: result.npz (always written, read by load_result); netcdf: also result.nc, "
+                        "the xarray Dataset of SimulationResult.to_xarray (needs the formats extra: "
+                        'pip install "vfm_analysis[formats]") (default: %(default)s)')
     p.add_argument("--force", action="store_true", help="replace an existing result directory")
     bar = p.add_mutually_exclusive_group()
     bar.add_argument("--progress", dest="progress", action="store_const", const=True, default=None,
@@ -130,12 +137,17 @@ def run_simulate(args) -> int:
     params = run_params_from(args)
     out = io.check_destination(args.out, force=args.force)
     check_run(params)
+    if getattr(args, "format", "npz") == "netcdf":
+        _check_netcdf()
     result = simulate(args.case, params, progress=getattr(args, "progress", None))
     argv = _command_line(args, "simulate", [("case", "--case"), ("config", "--config"), *_NUMERICS_OPTIONS,
-                                            ("out", "--out"), ("plot", "--plot"), ("force", "--force")])
+                                            ("out", "--out"), ("plot", "--plot"), ("format", "--format"),
+                                            ("force", "--force")])
     bad = nonfinite_arrays(result) if args.plot else []
     with io.atomic_directory(out, force=args.force) as tmp:
         io.write_result_files(result, tmp, argv=argv)
+        if getattr(args, "format", "npz") == "netcdf":
+            result.to_xarray().to_netcdf(tmp / "result.nc")
         if args.plot and not bad:
             from vfm_analysis.plotting.paper import write_figures
 
@@ -151,6 +163,20 @@ def run_simulate(args) -> int:
     print(f"{result.case}: {result.message}, {result.wall_s:.2f} s wall ({result.steps_per_second:.3g} steps/s); "
           f"saved to {out}")
     return 0
+
+
+def _check_netcdf() -> None:
+    """Refuse ``--format netcdf`` before the run when xarray or a NetCDF engine is missing."""
+    import importlib.util
+
+    if importlib.util.find_spec("xarray") is None:
+        raise ValueError('--format netcdf needs xarray: pip install "vfm_analysis[formats]"')
+    def has(module):
+        return importlib.util.find_spec(module) is not None
+
+    if not (has("netCDF4") or (has("h5netcdf") and has("h5py"))):
+        raise ValueError('--format netcdf needs a NetCDF engine (h5netcdf with h5py, or netCDF4): '
+                         'pip install "vfm_analysis[formats]"')
 
 
 def run_params(args) -> int:

@@ -3,7 +3,9 @@
 A result directory holds
 
 * ``result.npz`` -- the arrays of :meth:`SimulationResult.arrays` under the
-  names of :data:`RESULT_ARRAYS` (w, w_t and v of shape (len(t), len(x)));
+  names of :data:`RESULT_ARRAYS` (w, w_t and v of shape (len(t), len(x));
+  w_L = w[:, -1], the tip deflection; files written before it was stored
+  are still read, w_L then taken from w);
 * ``summary.json`` -- :meth:`SimulationResult.summary` plus the package
   version, the full parameter set of the run (nested tables), the sample
   rate and the command line;
@@ -73,9 +75,12 @@ __all__ = [
 
 #: Names (and order) of the arrays in ``result.npz``.
 RESULT_ARRAYS = (
-    "t", "x", "theta", "theta_t", "r", "r_t", "w", "w_t", "tau", "u_m", "u_L", "v",
+    "t", "x", "theta", "theta_t", "r", "r_t", "w", "w_t", "w_L", "tau", "u_m", "u_L", "v",
     "e1", "e2", "e3", "lambda1", "lambda2", "lambda3", "energy", "lyapunov",
 )
+
+#: The arrays of files written before ``w_L`` (= ``w[:, -1]``) was stored; still read.
+_RESULT_ARRAYS_V1 = tuple(name for name in RESULT_ARRAYS if name != "w_L")
 
 #: Files of a result directory; ``summary.json`` is written last and marks it complete.
 RESULT_FILES = ("result.npz", "params.toml", "summary.json")
@@ -501,7 +506,10 @@ def _read_arrays(npz_path: Path) -> dict:
         raise ValueError(f"cannot read {npz_path}: {exc.strerror}") from None
     except (ValueError, EOFError, KeyError, zipfile.BadZipFile, zlib.error) as exc:
         raise ValueError(f"{npz_path} is damaged or truncated ({_first_line(exc)})") from None
-    if names != RESULT_ARRAYS:
+    if names == _RESULT_ARRAYS_V1 and data["w"].ndim == 2:  # an older file: the tip column is w_L
+        data["w_L"] = data["w"][:, -1].copy()
+        data = {name: data[name] for name in RESULT_ARRAYS}
+    elif names != RESULT_ARRAYS:
         raise ValueError(f"{npz_path} holds {sorted(names)}, expected {list(RESULT_ARRAYS)}")
     t, x = data["t"], data["x"]
     if t.ndim != 1 or t.size < 1 or x.ndim != 1 or x.size < 2:
@@ -512,6 +520,8 @@ def _read_arrays(npz_path: Path) -> dict:
             raise ValueError(f"{npz_path}: {name} has shape {a.shape}, expected {expected}")
         if a.dtype.kind != "f":
             raise ValueError(f"{npz_path}: {name} has dtype {a.dtype}, expected floating point")
+    if not np.array_equal(data["w_L"], data["w"][:, -1], equal_nan=True):
+        raise ValueError(f"{npz_path}: w_L differs from the tip column of w (mixed-up or edited file)")
     return data
 
 

@@ -9,9 +9,34 @@ import numpy as np
 
 from vfm_analysis.model.params import Params
 
-__all__ = ["SimulationResult", "STATUSES"]
+__all__ = ["SimulationResult", "STATUSES", "VARIABLES"]
 
 STATUSES = ("completed", "funnel_breach", "diverged", "interrupted")
+
+#: ``{name: (units, long name, the paper's symbol)}`` of every array of a result (xarray attributes).
+VARIABLES = {
+    "t": ("s", "time", "t"),
+    "x": ("m", "position along the link from the clamp", "x"),
+    "theta": ("rad", "joint angle", "θ(t)"),
+    "theta_t": ("rad/s", "joint angular rate", "θ̇(t)"),
+    "r": ("m", "vehicle (cart) position", "r(t)"),
+    "r_t": ("m/s", "vehicle (cart) speed", "ṙ(t)"),
+    "w": ("m", "elastic deflection of the link", "w(x, t)"),
+    "w_t": ("m/s", "deflection rate of the link", "ẇ(x, t)"),
+    "w_L": ("m", "tip deflection", "w(L, t)"),
+    "tau": ("N m", "joint torque", "τ(t)"),
+    "u_m": ("N", "vehicle force", "u_m(t)"),
+    "u_L": ("N", "tip force", "u_L(t)"),
+    "v": ("V", "piezo voltage of the law", "v(x, t)"),
+    "e1": ("rad", "joint angle error theta - theta_d", "e_1(t)"),
+    "e2": ("m", "vehicle position error r - r_d", "e_2(t)"),
+    "e3": ("m", "tip deflection error w(L, t)", "e_3(t)"),
+    "lambda1": ("rad", "performance bound of e1", "λ_1(t)"),
+    "lambda2": ("m", "performance bound of e2", "λ_2(t)"),
+    "lambda3": ("m", "performance bound of e3", "λ_3(t)"),
+    "energy": ("J", "total energy E_k + E_p", "E(t)"),
+    "lyapunov": ("J", "Lyapunov function V1 + V2 + V3 of (27)-(30), J-like units (NaN outside a funnel)", "V(t)"),
+}
 
 
 @dataclass(frozen=True)
@@ -137,7 +162,7 @@ class SimulationResult:
         """The arrays under the names used in ``result.npz``."""
         out = {
             "t": self.t, "x": self.x, "theta": self.theta, "theta_t": self.theta_t,
-            "r": self.r, "r_t": self.r_t, "w": self.w, "w_t": self.w_t,
+            "r": self.r, "r_t": self.r_t, "w": self.w, "w_t": self.w_t, "w_L": self.w_L,
             "tau": self.tau, "u_m": self.u_m, "u_L": self.u_L, "v": self.v,
         }
         for i in range(3):
@@ -147,6 +172,86 @@ class SimulationResult:
         out["energy"] = self.energy
         out["lyapunov"] = self.lyapunov
         return out
+
+    def to_xarray(self):
+        """The trajectory as an ``xarray.Dataset`` with coordinates ``t`` [s] and ``x`` [m].
+
+        Every variable of ``result.npz`` (and ``w_L``) is a data variable with
+        its ``units``, a ``long_name`` and the paper's ``symbol`` as
+        attributes; the run's settings and status are dataset attributes
+        (``params`` holds the parameter set as TOML). Write it with
+        ``to_netcdf("result.nc")`` (``vfm simulate --format netcdf``). Needs
+        xarray (``pip install "vfm_analysis[formats]"``).
+
+        Examples
+        --------
+        >>> from vfm_analysis import simulate, paper
+        >>> ds = simulate("proposed", paper(), t_end=0.01).to_xarray()  # doctest: +SKIP
+        >>> ds["w"].dims, ds["w"].attrs["units"]  # doctest: +SKIP
+        (('t', 'x'), 'm')
+        """
+        try:
+            import xarray as xr
+        except ImportError as exc:  # pragma: no cover - depends on the environment
+            raise ImportError('SimulationResult.to_xarray needs xarray: pip install "vfm_analysis[formats]"') from exc
+        from vfm_analysis.model.params import to_toml
+
+        arrays = self.arrays()
+        data = {}
+        for name, a in arrays.items():
+            if name in ("t", "x"):
+                continue
+            dims = ("t", "x") if a.ndim == 2 else ("t",)
+            units, long_name, symbol = VARIABLES[name]
+            data[name] = (dims, np.array(a), {"units": units, "long_name": long_name, "symbol": symbol})
+        coords = {name: (name, np.array(arrays[name]), dict(zip(("units", "long_name", "symbol"), VARIABLES[name])))
+                  for name in ("t", "x")}
+        nan = float("nan")
+        attrs = {
+            "title": f"vfm_analysis simulation, case {self.case}",
+            "case": self.case, "status": self.status, "message": self.message,
+            "stop_time": nan if self.stop_time is None else float(self.stop_time),
+            "intervals": int(self.intervals), "dt": float(self.dt), "steps": int(self.steps),
+            "t_end": float(self.params.numerics.t_end),
+            "sample_rate": nan if self.sample_rate is None else float(self.sample_rate),
+            "sample_rate_requested": float(self.params.numerics.sample_rate),
+            # NetCDF has no booleans: 1 = the funnel held, 0 = it was crossed.
+            "funnel_held": np.array(self.funnel_held, dtype=np.int8),
+            "first_crossing": np.array([nan if c is None else float(c) for c in self.first_crossing]),
+            "params": to_toml(self.params),
+        }
+        return xr.Dataset(data, coords=coords, attrs=attrs)
+
+    def to_timeresponse(self):
+        """The run as a python-control ``TimeResponseData``.
+
+        Outputs ``theta``, ``r``, ``w_L``; inputs ``tau``, ``u_m``, ``u_L``
+        (the names of the linear models' signals, :mod:`vfm_analysis.linear.models`);
+        states ``theta``, ``r``, ``w[1..N]``, ``theta_t``, ``r_t``,
+        ``w_t[1..N]`` as in the FD ``StateSpace``; SI units. ``sysname`` is
+        ``<case>_nonlinear_<N>``, so ``control.time_response_plot`` titles it
+        cleanly.
+
+        Examples
+        --------
+        >>> from vfm_analysis import simulate, paper
+        >>> resp = simulate("pid", paper(), t_end=0.01).to_timeresponse()
+        >>> resp.output_labels, resp.input_labels, resp.outputs.shape
+        (['theta', 'r', 'w_L'], ['tau', 'u_m', 'u_L'], (3, 11))
+        """
+        import control as ct
+
+        n = self.x.size - 1
+        states = np.vstack([self.theta, self.r, self.w[:, 1:].T, self.theta_t, self.r_t, self.w_t[:, 1:].T])
+        names = (["theta", "r"] + [f"w[{j}]" for j in range(1, n + 1)] + ["theta_t", "r_t"]
+                 + [f"w_t[{j}]" for j in range(1, n + 1)])
+        return ct.TimeResponseData(
+            np.array(self.t), np.vstack([self.theta, self.r, self.w_L]), states,
+            np.vstack([self.tau, self.u_m, self.u_L]),
+            output_labels=["theta", "r", "w_L"], input_labels=["tau", "u_m", "u_L"], state_labels=names,
+            sysname=f"{self.case}_nonlinear_{n}", title=f"{self.case}: nonlinear FD model, N = {n}",
+            plot_inputs=True,
+        )
 
     def summary(self) -> dict:
         """JSON-ready summary: settings, final and peak errors, funnels, input ranges."""
