@@ -1,0 +1,95 @@
+"""Write the API reference pages ``docs/api/*.rst`` from the modules' ``__all__``.
+
+Run ``python docs/api_pages.py`` after adding a public name; ``tests/test_docs.py``
+fails while a public name is missing from the pages. Each page documents the
+modules of one stage with autodoc (``automodule`` with ``:members:``, which
+follows ``__all__``) and lists every public name in an autosummary table.
+"""
+
+from __future__ import annotations
+
+import ast
+import importlib
+import importlib.util
+from pathlib import Path
+
+#: ``{page: (title, intro, [module, ...])}``: the stages of the package, bottom to top.
+PAGES = {
+    "model": ("Model: parameters, physics, finite differences",
+              "Parameters and TOML files, the clamped link's frequency equation and the FD scheme.",
+              ["vfm_analysis.model.params", "vfm_analysis.model.physics", "vfm_analysis.model.fd"]),
+    "controllers": ("Controllers", "The control laws of the paper's three cases.",
+                    ["vfm_analysis.controllers.laws"]),
+    "simulation": ("Simulation", "Time stepping of the nonlinear FD model and the result object.",
+                   ["vfm_analysis.simulation.simulate", "vfm_analysis.simulation.result",
+                    "vfm_analysis.simulation.stability", "vfm_analysis.simulation.observables"]),
+    "linear": ("Linear models", "Linearised FD and truncated-modal models as python-control systems, "
+               "eigenvalues, frequency responses, convergence.",
+               ["vfm_analysis.linear.models", "vfm_analysis.linear.modal", "vfm_analysis.linear.analysis"]),
+    "spillover": ("Spillover", "Truth models, truncation designs and the paper's realisations.",
+                  ["vfm_analysis.spillover.models", "vfm_analysis.spillover.simulation",
+                   "vfm_analysis.spillover.study"]),
+    "results": ("Result files", "``result.npz``, ``summary.json``, ``params.toml`` and atomic writes.",
+                ["vfm_analysis.results.files"]),
+    "studies": ("Sweeps and Monte Carlo studies",
+                "Sweep specs, execution (serial or Dask) and tables; also importable as ``vfm_analysis.sweep``.",
+                ["vfm_analysis.studies.sweep"]),
+    "plotting": ("Plotting", "Every figure of the package: ``*_plot``-style functions take ``ax=None`` "
+                 "(or ``fig=None``) and return what they drew.",
+                 ["vfm_analysis.plotting.simulation", "vfm_analysis.plotting.paper",
+                  "vfm_analysis.plotting.linear", "vfm_analysis.plotting.spillover",
+                  "vfm_analysis.plotting.sweep", "vfm_analysis.plotting.performance"]),
+}
+
+
+def _defined(module: str) -> set[str]:
+    """Names bound at the top level of a module's source by a def, class or assignment (not an import)."""
+    spec = importlib.util.find_spec(module)
+    tree = ast.parse(Path(spec.origin).read_text(encoding="utf-8"))
+    names = set()
+    for node in tree.body:
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+            names.add(node.name)
+        elif isinstance(node, (ast.Assign, ast.AnnAssign)):
+            for target in node.targets if isinstance(node, ast.Assign) else [node.target]:
+                names |= {n.id for n in ast.walk(target) if isinstance(n, ast.Name)}
+    return names
+
+
+def public_names(module: str) -> list[str]:
+    """The names a module defines and exports: its ``__all__`` minus what it imports from elsewhere."""
+    mod = importlib.import_module(module)
+    defined = _defined(module)
+    return [name for name in getattr(mod, "__all__", ()) if name in defined]
+
+
+def reexported(module: str) -> list[str]:
+    """Names of ``__all__`` imported from another module (documented there)."""
+    mod = importlib.import_module(module)
+    return [n for n in getattr(mod, "__all__", ()) if n not in public_names(module)]
+
+
+def page(name: str) -> str:
+    title, intro, modules = PAGES[name]
+    lines = [title, "=" * len(title), "", intro, ""]
+    for module in modules:
+        lines += [f"``{module}``", "-" * (len(module) + 4), "", f".. automodule:: {module}",
+                  "   :members:"]
+        skip = reexported(module)
+        if skip:
+            lines.append(f"   :exclude-members: {', '.join(skip)}")
+        lines += ["", f".. currentmodule:: {module}", "", ".. autosummary::", ""]
+        lines += [f"   {n}" for n in public_names(module)]
+        lines.append("")
+    return "\n".join(lines)
+
+
+def main() -> None:
+    here = Path(__file__).resolve().parent / "api"
+    here.mkdir(exist_ok=True)
+    for name in PAGES:
+        (here / f"{name}.rst").write_text(page(name), encoding="utf-8")
+
+
+if __name__ == "__main__":
+    main()
