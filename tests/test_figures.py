@@ -56,9 +56,13 @@ def test_tracking_panels_use_the_paper_legends_and_set_points(results):
 
 def test_surfaces_are_3d_with_units(results):
     fig = draw(18, results)
-    assert [ax.name for ax in fig.axes] == ["3d", "3d"]
-    assert all(ax.get_zlabel() == "Distributed control voltage v(x,t) (V)" for ax in fig.axes)
-    assert all(ax.get_xlabel() == "x (m)" and ax.get_ylabel() == "Time (s)" for ax in fig.axes)
+    surfaces = [ax for ax in fig.axes if ax.name == "3d"]
+    assert len(surfaces) == 2
+    assert all(ax.get_zlabel() == "Distributed control voltage v(x,t) (V)" for ax in surfaces)
+    assert all(ax.get_xlabel() == "x (m)" and ax.get_ylabel() == "Time (s)" for ax in surfaces)
+    # Each surface has its colour bar, labelled with the quantity.
+    bars = [ax for ax in fig.axes if ax.name != "3d"]
+    assert [ax.get_ylabel() for ax in bars] == ["Distributed control voltage v(x,t) (V)"] * 2
 
 
 def test_surface_covers_the_data_range():
@@ -118,3 +122,132 @@ def test_settling_time_of_an_exponential():
 def test_settling_thresholds_follow_the_definition():
     p = paper()
     assert settling_thresholds(p, (-0.2, -1.0, 0.0)) == pytest.approx((0.004, 0.02, p.performance.lambda3_inf))
+
+
+# ------------------------------------------------------------------ layout: no overlapping or cut text
+
+
+def drawn_texts(fig):
+    """Every non-empty Text a draw of ``fig`` shows: titles, axis labels, offset texts, the tick
+    labels of the ticks in view, legend entries, free texts, in every axes and inset."""
+
+    def axes_texts(ax):
+        out = [ax.title, ax._left_title, ax._right_title, *ax.texts]
+        for axis in [ax.xaxis, ax.yaxis] + ([ax.zaxis] if hasattr(ax, "zaxis") else []):
+            out += [axis.label, axis.get_offset_text()]
+            for tick in axis._update_ticks():  # the ticks inside the view interval, as drawn
+                out += [tick.label1, tick.label2]
+        legend = ax.get_legend()
+        if legend is not None and legend.get_visible():
+            out += [*legend.get_texts(), legend.get_title()]
+        for child in ax.child_axes:
+            if child.get_visible():
+                out += axes_texts(child)
+        return out
+
+    texts = list(fig.texts) + ([fig._suptitle] if fig._suptitle is not None else [])
+    for ax in fig.axes:
+        if ax.get_visible():
+            texts += axes_texts(ax)
+    fig.canvas.draw()  # tick labels positioned (3-D axes place them while drawing)
+    seen, shown = set(), []
+    for text in texts:
+        if id(text) not in seen and text.get_visible() and text.get_text().strip():
+            seen.add(id(text))
+            shown.append(text)
+    return shown
+
+
+def layout_problems(fig) -> list[str]:
+    """Texts that overlap another text of the figure or reach outside the figure."""
+    renderer = fig.canvas.get_renderer()
+    boxes = [(text, text.get_window_extent(renderer)) for text in drawn_texts(fig)]
+    width, height = fig.bbox.width, fig.bbox.height
+    # Half a pixel: boxes that only touch (adjacent tick labels, rounding of positions) are fine.
+    slack = 0.5
+    found = []
+    for text, box in boxes:
+        if box.x0 < -slack or box.y0 < -slack or box.x1 > width + slack or box.y1 > height + slack:
+            found.append(f"{text.get_text()!r} reaches outside the figure")
+    for i, (a, box_a) in enumerate(boxes):
+        for b, box_b in boxes[i + 1 :]:
+            dx = min(box_a.x1, box_b.x1) - max(box_a.x0, box_b.x0)
+            dy = min(box_a.y1, box_b.y1) - max(box_a.y0, box_b.y0)
+            if dx > slack and dy > slack:
+                found.append(f"{a.get_text()!r} overlaps {b.get_text()!r}")
+    return found
+
+
+def test_layout_check_finds_overlapping_and_cut_text():
+    # The check must be able to fail: two texts on top of each other, one past the right edge.
+    fig, ax = plt.subplots()
+    ax.text(0.5, 0.5, "first label")
+    ax.text(0.5, 0.5, "second label")
+    fig.text(0.98, 0.5, "a caption that runs out of the figure")
+    problems = layout_problems(fig)
+    assert "'first label' overlaps 'second label'" in problems
+    assert "'a caption that runs out of the figure' reaches outside the figure" in problems
+    # Crowded tick labels are found too.
+    fig, ax = plt.subplots(figsize=(1.5, 1.5))
+    ax.set_xticks(np.linspace(0, 1, 30))
+    assert any("overlaps" in p for p in layout_problems(fig))
+
+
+@pytest.fixture(scope="module")
+def full_runs():
+    # The paper's 4 s runs: the tick labels and scaled units depend on the data's range.
+    return {case: simulate(case, paper()) for case in ("open", "pid", "proposed")}
+
+
+_SURFACES = (3, 4, 10, 11, 18)
+
+
+def test_no_2d_figure_of_vfm_figures_has_overlapping_or_cut_text(full_runs):
+    _assert_clean_layouts(full_runs, [n for n in FIGURE_NUMBERS if n not in _SURFACES])
+
+
+@pytest.mark.slow
+def test_no_figure_of_vfm_figures_has_overlapping_or_cut_text(full_runs):
+    _assert_clean_layouts(full_runs, FIGURE_NUMBERS)  # the 3-D surfaces take about 3 s each
+
+
+def _assert_clean_layouts(full_runs, numbers):
+    found = {}
+    for number in numbers:
+        fig = draw(number, full_runs)
+        found[number] = layout_problems(fig)
+        plt.close(fig)
+    assert not any(found.values()), {n: p for n, p in found.items() if p}
+
+
+def test_one_case_figures_of_simulate_plot_keep_their_captions_inside(full_runs):
+    # vfm simulate --plot draws one panel per figure: the longest caption (Fig. 9) used to be cut at both edges.
+    for number in (9, 10, 14, 18):
+        fig = draw(number, {"proposed": full_runs["proposed"]})
+        assert layout_problems(fig) == [], number
+        plt.close(fig)
+
+
+def test_a_stopped_run_is_marked_in_its_figures():
+    # A heavier payload (M = 0.1) breaches the tip funnel within 0.05 s.
+    res = simulate("proposed", paper().replace(plant={"M": 0.1}), t_end=0.5)
+    assert res.status == "funnel_breach"
+    for number in (7, 14, 18):
+        fig = draw(number, {"proposed": res})
+        titles = [ax.get_title() for ax in fig.axes if ax.get_title()]
+        assert any(f"stopped at t = {res.stop_time:.3g} s: funnel breach" in t for t in titles), titles
+        if number != 18:  # 2-D panels: a vertical line at the stop time
+            assert any(np.all(np.asarray(line.get_xdata()) == res.stop_time)
+                       for ax in fig.axes for line in ax.get_lines())
+        assert layout_problems(fig) == [], number
+        plt.close(fig)
+
+
+def test_small_data_are_shown_in_scaled_units_not_with_an_offset(full_runs):
+    fig = draw(14, full_runs)
+    assert [ax.get_ylabel() for ax in fig.axes if ax.get_ylabel()][:2] == ["Boundary deflection error (mm)"] * 2
+    line = next(line for line in fig.axes[0].get_lines() if line.get_label() == "$w(L,t)$")
+    np.testing.assert_allclose(line.get_ydata(), 1e3 * full_runs["pid"].w[:, -1], rtol=1e-15)
+    fig.canvas.draw()
+    assert all(not ax.yaxis.get_offset_text().get_text() for ax in fig.axes)
+    plt.close(fig)

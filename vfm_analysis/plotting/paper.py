@@ -23,12 +23,13 @@ Examples
 
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
 from typing import Mapping
 
 import numpy as np
 
-from vfm_analysis.plotting import case_label, funnel, signal, surface, tracking
+from vfm_analysis.plotting.simulation import case_label, funnel, mark_stop, signal, surface, tracking
 
 __all__ = ["FIGURE_NUMBERS", "CAPTIONS", "FIGURE_CASES", "numbers_for", "draw", "write_figures", "file_name"]
 
@@ -146,19 +147,42 @@ def draw(number: int, results: Mapping[str, object], *, fig=None):
             ax = fig.add_subplot(1, len(cases), col + 1, projection="3d")
             surface(data["t"], data["x"], data[key], zlabel=zlabel, ax=ax,
                     title=f"{heading}\n{title}" if heading else title)
-            continue
-        if rows == 2:
+            panels = [ax]
+        elif rows == 2:
             top = fig.add_subplot(2, len(cases), col + 1)
             bottom = fig.add_subplot(2, len(cases), len(cases) + col + 1)
             _two_row_panel(kind, data, setpoint, top, bottom)
             top.set_title(title)
-            continue
-        ax = fig.add_subplot(1, len(cases), col + 1)
-        _single_panel(kind, case, data, ax)
-        ax.set_title(title)
-    fig.suptitle(f"Fig. {number}. {CAPTIONS[number]}", fontsize="medium")
-    fig.tight_layout()
+            panels = [top, bottom]
+        else:
+            ax = fig.add_subplot(1, len(cases), col + 1)
+            _single_panel(kind, case, data, ax)
+            ax.set_title(title)
+            panels = [ax]
+        status, stop_time = _stop(res)
+        if status != "completed" and stop_time is not None:
+            for i, ax in enumerate(panels):
+                mark_stop(ax, stop_time, status, title=i == 0)
+    # Wrapped to the figure's width (about 13 characters per inch at the medium font): a one-panel
+    # figure is too narrow for the longest captions on one line.
+    caption = textwrap.fill(f"Fig. {number}. {CAPTIONS[number]}", width=int(13 * width))
+    fig.suptitle(caption, fontsize="medium")
+    if kind.endswith("_surface"):
+        # tight_layout does not see the 3-D axes' labels: room set by hand for the z label on the
+        # left, the two-line titles on top and the colour bar on the right.
+        fig.subplots_adjust(left=0.8 / width, right=1 - 0.4 / width, bottom=0.03, top=0.82, wspace=0.3)
+    else:
+        fig.tight_layout()
     return fig
+
+
+def _stop(res) -> tuple[str, float | None]:
+    """Status and stop time of a result (a SimulationResult or a StoredResult)."""
+    status = getattr(res, "status", "completed")
+    stop = getattr(res, "stop_time", None)
+    if stop is None and hasattr(res, "summary") and isinstance(res.summary, dict):
+        stop = res.summary.get("stop_time")
+    return status, stop
 
 
 def _two_row_panel(kind, data, setpoint, top, bottom):
@@ -179,8 +203,6 @@ def _two_row_panel(kind, data, setpoint, top, bottom):
         tracking(t, data["w_t"][:, -1], 0.0, label="Speed of boundary deflection",
                  desired_label="Desired speed of boundary deflection",
                  ylabel=f"Speed of boundary deflection {_SPEED}", ax=bottom)
-        for ax in (top, bottom):
-            ax.ticklabel_format(axis="y", style="sci", scilimits=(-2, 2))
 
 
 def _single_panel(kind, case, data, ax):
@@ -194,8 +216,6 @@ def _single_panel(kind, case, data, ax):
         zoom = (t[-1] - 0.1, t[-1]) if case == "proposed" and t[-1] > 0.2 else None
         funnel(t, data[kind], data[f"lambda{i}"], name=f"e_{i}", ylabel=ylabel, error_label=error_label,
                zoom=zoom, ax=ax)
-        if i == "3":
-            ax.ticklabel_format(axis="y", style="sci", scilimits=(-2, 2))
     else:
         ylabel = {"tau": r"Control input $\tau(t)$ (N m)", "u_m": "Control input $u_m(t)$ (N)",
                   "u_L": "Boundary control input $u_L(t)$ (N)"}[kind]

@@ -24,11 +24,13 @@ Examples
 
 from __future__ import annotations
 
+import re
+
 import matplotlib.pyplot as plt
 import numpy as np
-from matplotlib.ticker import FuncFormatter
+from matplotlib.ticker import FuncFormatter, MaxNLocator
 
-__all__ = ["tracking", "funnel", "surface", "signal", "case_label"]
+__all__ = ["tracking", "funnel", "surface", "signal", "case_label", "scaled_unit", "mark_stop"]
 
 _TIME = "Time (s)"
 
@@ -44,6 +46,50 @@ def case_label(case: str) -> str:
     if case not in _CASE_LABELS:
         raise ValueError(f"unknown case {case!r}; allowed: {', '.join(_CASE_LABELS)}")
     return _CASE_LABELS[case]
+
+
+_UNIT = re.compile(r"\(([^()]*)\)\s*$")
+
+
+def scaled_unit(label: str, *values) -> tuple[float, str]:
+    """A factor and label that show small or large data in scaled units, not with an offset multiplier.
+
+    The unit is the last parenthesis of ``label``; data whose peak is below
+    0.01 of it are shown in milli- (below 1e-5: micro-) units, data above
+    1e4 in kilo-units. Returns ``(factor, label)``; multiply the data by
+    ``factor``.
+
+    Examples
+    --------
+    >>> scaled_unit("Boundary deflection (m)", [0.0, -8e-4])
+    (1000.0, 'Boundary deflection (mm)')
+    >>> scaled_unit("Angle tracking (rad)", [0.2])
+    (1.0, 'Angle tracking (rad)')
+    """
+    match = _UNIT.search(label)
+    finite = [np.abs(np.asarray(v, dtype=float)) for v in values]
+    finite = [a[np.isfinite(a)] for a in finite]
+    peak = max((float(a.max()) for a in finite if a.size), default=0.0)
+    if match is None or peak == 0.0 or 1e-2 <= peak < 1e4:
+        return 1.0, label
+    factor, prefix = (1e6, "µ") if peak < 1e-5 else (1e3, "m") if peak < 1e-2 else (1e-3, "k")
+    unit = match.group(1)
+    return factor, label[: match.start(1)] + prefix + unit + label[match.end(1):]
+
+
+def mark_stop(ax, stop_time: float, status: str, *, title: bool = True) -> None:
+    """Mark where a run stopped early: a vertical line at ``stop_time`` [s] and (``title``) the reason in the title.
+
+    For a 3-D axes only the title says it.
+    """
+    reason = status.replace("_", " ")
+    if getattr(ax, "name", "") != "3d":
+        ax.axvline(stop_time, color="k", ls=":", lw=1.2)
+    if not title:
+        return
+    title = ax.get_title()
+    ax.set_title(f"{title}\nstopped at t = {stop_time:.3g} s: {reason}" if title else
+                 f"stopped at t = {stop_time:.3g} s: {reason}", fontsize="medium", color="firebrick")
 
 
 def _axes(ax, projection=None):
@@ -76,8 +122,9 @@ def tracking(t, y, desired, *, label: str, desired_label: str, ylabel: str, ax=N
     ax = _axes(ax)
     t = np.asarray(t)
     desired = np.broadcast_to(np.asarray(desired, dtype=float), t.shape)
-    line = ax.plot(t, y, "b-", lw=1.2, label=label)[0]
-    ref = ax.plot(t, desired, "r--", lw=1.2, label=desired_label)[0]
+    factor, ylabel = scaled_unit(ylabel, y, desired)
+    line = ax.plot(t, factor * np.asarray(y), "b-", lw=1.2, label=label)[0]
+    ref = ax.plot(t, factor * desired, "r--", lw=1.2, label=desired_label)[0]
     ax.set_xlabel(_TIME)
     ax.set_ylabel(ylabel)
     ax.set_xlim(t[0], t[-1])
@@ -90,7 +137,8 @@ def signal(t, y, *, ylabel: str, label: str | None = None, ax=None):
     """One signal against time (the paper's control-input panels); returns the Line2D."""
     ax = _axes(ax)
     t = np.asarray(t)
-    line = ax.plot(t, y, "b-", lw=1.2, label=label)[0]
+    factor, ylabel = scaled_unit(ylabel, y)
+    line = ax.plot(t, factor * np.asarray(y), "b-", lw=1.2, label=label)[0]
     ax.set_xlabel(_TIME)
     ax.set_ylabel(ylabel)
     ax.set_xlim(t[0], t[-1])
@@ -127,10 +175,13 @@ def funnel(t, e, lam, *, name: str, ylabel: str | None = None, error_label: str 
     error_label = error_label or f"${name}(t)$"
     index = name.split("_")[-1]
     bound_label = bound_label or rf"$\pm\lambda_{index}(t)$"
+    factor, ylabel = scaled_unit(ylabel, e, lam) if ylabel else (1.0, None)
+    e = factor * np.asarray(e, dtype=float)
+    lam = factor * np.asarray(lam, dtype=float)
     drawn = {
         "error": ax.plot(t, e, "b-", lw=1.2, label=error_label)[0],
         "upper": ax.plot(t, lam, "r--", lw=1.2, label=bound_label)[0],
-        "lower": ax.plot(t, -np.asarray(lam), "r--", lw=1.2)[0],
+        "lower": ax.plot(t, -lam, "r--", lw=1.2)[0],
         "inset": None,
     }
     ax.set_xlabel(_TIME)
@@ -148,13 +199,21 @@ def funnel(t, e, lam, *, name: str, ylabel: str | None = None, error_label: str 
             inset.plot(t[inside], -np.asarray(lam)[inside], "r--", lw=1.0)
             inset.set_xlim(t0, t1)
             inset.tick_params(labelsize="x-small")
-            inset.ticklabel_format(axis="y", style="sci", scilimits=(-2, 2))
-            inset.yaxis.get_offset_text().set_fontsize("x-small")
+            # Plain tick labels in the units of the main axes: an offset text ("1e-5") would sit on the
+            # main axes' curves above the inset.
+            inset.yaxis.set_major_formatter(FuncFormatter(_plain))
+            inset.xaxis.set_major_locator(MaxNLocator(4))
             drawn["inset"] = inset
     return drawn
 
 
-def surface(t, x, z, *, zlabel: str, title: str | None = None, rows: int = 400, ax=None):
+def _plain(value, _position=None) -> str:
+    """A tick label without offset or float noise: 0.0004, -2e-05, 3."""
+    return f"{round(value, 12):.3g}"
+
+
+def surface(t, x, z, *, zlabel: str, title: str | None = None, rows: int = 400, ax=None,
+            colorbar: bool = True):
     """A field z(x, t) as a 3-D surface over x [m] and time [s] (Figs. 3, 4, 10, 11, 18).
 
     Parameters
@@ -172,6 +231,8 @@ def surface(t, x, z, *, zlabel: str, title: str | None = None, rows: int = 400, 
         Largest number of time rows drawn (matplotlib samples the rows evenly).
     ax : Axes3D, optional
         A ``projection="3d"`` axes; a new one when ``None``.
+    colorbar : bool
+        Add a colour bar of z next to the axes.
 
     Returns
     -------
@@ -186,17 +247,26 @@ def surface(t, x, z, *, zlabel: str, title: str | None = None, rows: int = 400, 
     z = np.asarray(z)
     if z.shape != (t.size, x.size):
         raise ValueError(f"z has shape {z.shape}, expected (len(t), len(x)) = ({t.size}, {x.size})")
+    factor, zlabel = scaled_unit(zlabel, z)
     X, T = np.meshgrid(x, t)
-    mesh = ax.plot_surface(X, T, z, cmap="viridis", rcount=min(rows, t.size), ccount=x.size,
+    mesh = ax.plot_surface(X, T, factor * z, cmap="viridis", rcount=min(rows, t.size), ccount=x.size,
                            linewidth=0.2, edgecolor="k", antialiased=True)
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel(_TIME)
+    ax.set_xlabel("x (m)", labelpad=6)
+    ax.set_ylabel(_TIME, labelpad=14)
     ax.set_zlabel(zlabel, labelpad=14)  # clear of the tick labels
     ax.set_xlim(x[0], x[-1])
     ax.set_ylim(t[0], t[-1])
-    # Plain tick labels (0.0004, not an offset "1e-4" that 3-D axes place on top of the label).
-    ax.zaxis.set_major_formatter(FuncFormatter(lambda value, _: f"{round(value, 12):.3g}"))
+    # Few ticks on the foreshortened axes (time recedes along the view), plain z tick labels.
+    ax.xaxis.set_major_locator(MaxNLocator(4, prune="lower"))  # x = 0 is the corner shared with t = 0
+    ax.yaxis.set_major_locator(MaxNLocator(5, steps=[1, 2, 2.5, 5, 10]))
+    ax.zaxis.set_major_locator(MaxNLocator(6))
+    ax.zaxis.set_major_formatter(FuncFormatter(_plain))
     ax.view_init(elev=25, azim=-120)  # time receding to the left, x towards the tip on the right
     if title:
         ax.set_title(title, fontsize="medium")
+    if colorbar:
+        bar = ax.figure.colorbar(mesh, ax=ax, shrink=0.6, pad=0.12, location="right")
+        bar.set_label(zlabel)
+        bar.formatter = FuncFormatter(_plain)
+        bar.update_ticks()
     return mesh
