@@ -240,7 +240,7 @@ def test_signals_are_named():
     assert sys.output_labels == ["theta", "r", "w_L"]
     plant = linear.state_space("plant", "modal", PAPER, modes=3)
     assert plant.state_labels == ["theta", "r", "q[1]", "q[2]", "q[3]", "theta_t", "r_t", "q_t[1]", "q_t[2]", "q_t[3]"]
-    assert plant.input_labels == ["tau", "u_m", "u_L", "v_mode[1]", "v_mode[2]", "v_mode[3]"]
+    assert plant.input_labels == ["tau", "u_m", "u_L", "v_xx", "v_mode[1]", "v_mode[2]", "v_mode[3]"]
     clamped = linear.state_space("clamped", "fd", PAPER, intervals=4)
     assert clamped.input_labels == ["u_L"] and clamped.output_labels == ["w_L"]
 
@@ -284,7 +284,7 @@ def test_banded_and_dense_frequency_responses_agree_on_a_fine_grid():
      "compensating"),
     (lambda: linear.state_space("plant", "fd", params={"plant": {}}), "params must be a Params"),
     (lambda: linear.second_order("plant", "fd", intervals=6).frequency_response([1.0], "torque", "theta"),
-     "unknown input 'torque'; allowed: tau, u_m, u_L, v_xx\\[1\\]..v_xx\\[6\\]"),
+     "unknown input 'torque'; allowed: tau, u_m, u_L, v_xx, v_xx\\[1\\]..v_xx\\[6\\]"),
     (lambda: linear.second_order("plant", "fd", intervals=6).frequency_response([0.0], "tau", "theta"), "omega"),
 ])
 def test_bad_input_is_refused_with_a_message(call, match):

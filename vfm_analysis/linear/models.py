@@ -41,8 +41,12 @@ Configurations (:data:`CASES`):
 ``plant``
     The free plant with the gravity feed-forward of (23)-(26) and nothing
     else: EI_eff, the rigid-body modes of theta and r at 0. Inputs tau, u_m,
-    u_L and the piezo input (FD: v_xx[j] at the nodes [V/m^2], with v_x(L) = 0
-    as in Case 1; modal: v_mode[k] = int v_xx phi_k dx [V/m]).
+    u_L, ``v_xx`` (a piezo voltage of uniform curvature v_xx along the link
+    [V/m^2], the same input in both families) and the family's own piezo
+    inputs (FD: v_xx[j] at the nodes [V/m^2], with v_x(L) = 0 as in Case 1;
+    modal: v_mode[k] = int v_xx phi_k dx [V/m]); compare the families
+    through ``v_xx``, not through the per-node or per-mode inputs, which are
+    different quantities.
 ``pid``
     Case 2 closed loop (62)-(65) with its integral states z1 = int e1,
     z2 = int e2, z3 = int e3; needs the compensating gravity sign (with the
@@ -89,6 +93,7 @@ __all__ = [
     "assemble",
     "second_order",
     "state_space",
+    "subsystem",
     "rate_name",
 ]
 
@@ -412,7 +417,7 @@ def _name_list(names) -> str:
     while i < len(names):
         head = names[i].partition("[")[0]
         j = i
-        while j + 1 < len(names) and "[" in names[j + 1] and names[j + 1].partition("[")[0] == head:
+        while "[" in names[i] and j + 1 < len(names) and "[" in names[j + 1] and names[j + 1].partition("[")[0] == head:
             j += 1
         if j - i >= 2 and "[" in names[i]:
             out.append(f"{names[i]}..{names[j]}")
@@ -497,9 +502,15 @@ def assemble(case: str, ops: LinkOperators, params: Params, *, lambdas=None) -> 
         K[link, link] = pl.EI_eff * ops.bending
         piezo = np.zeros((nq, ops.piezo.shape[1]))
         piezo[link] = -pl.piezo_gain * ops.piezo
+        # The input both families share: a voltage of uniform curvature v_xx along the link [V/m^2].
+        # Its load -(b h_L/beta_L) v_xx acts on each coordinate through int phi dx, which is
+        # (rho int phi + M phi(L) - M phi(L)) / rho = (mass_sum - M tip) / rho in either family.
+        uniform = np.zeros((nq, 1))
+        uniform[link, 0] = -pl.piezo_gain * (ops.mass_sum - pl.M * ops.tip) / pl.rho
         return SecondOrderModel(
             case, ops.model, n, coords, M, D, K,
-            input_matrix=np.hstack([actuators, piezo]), inputs=("tau", "u_m", "u_L") + ops.piezo_names,
+            input_matrix=np.hstack([actuators, uniform, piezo]),
+            inputs=("tau", "u_m", "u_L", "v_xx") + ops.piezo_names,
             output_matrix=C, outputs=outputs,
         )
 
@@ -572,6 +583,33 @@ def _resolve_size(model: str, params: Params, intervals, modes) -> int:
     return int(n)
 
 
+def subsystem(system, input: str, output: str):
+    """The single-input single-output part of a named ``control.StateSpace``, with a clean name.
+
+    ``system[output, input]`` names its result ``<name>$indexed``, which
+    python-control's ``bode_plot`` prints in titles; this names it
+    ``<name> <input>-><output>`` instead.
+
+    Parameters
+    ----------
+    system : control.StateSpace
+        A model of :func:`state_space` (any system with named signals).
+    input, output : str
+        Signal names; a ValueError lists the allowed ones.
+
+    Examples
+    --------
+    >>> sys = state_space("clamped", "modal", modes=2)
+    >>> subsystem(sys, "u_L", "w_L").name
+    'clamped_modal_2 u_L->w_L'
+    """
+    inputs, outputs = list(system.input_labels), list(system.output_labels)
+    _index("input", input, tuple(inputs))
+    _index("output", output, tuple(outputs))
+    part = system[outputs.index(output), inputs.index(input)]
+    return part.copy(name=f"{system.name} {input}->{output}")
+
+
 def second_order(case: str, model: str = "fd", params: Params | None = None, *,
                  intervals: int | None = None, modes: int | None = None, lambdas=None) -> SecondOrderModel:
     """Second-order linear model of a configuration; see :func:`state_space`."""
@@ -608,7 +646,16 @@ def state_space(case: str, model: str = "fd", params: Params | None = None, *,
     control.StateSpace
         States ``theta, r, w[1]..`` (or ``q[1]..``), their rates ``theta_t,
         r_t, w_t[1]..`` and, for ``pid``, ``z1, z2, z3``; named inputs and
-        outputs (see the module docstring).
+        outputs (see the module docstring); named ``<case>_<model>_<size>``.
+
+    Notes
+    -----
+    ``control.frequency_response`` of an FD model solves a dense system per
+    frequency, 20-200 times slower than the banded solve of
+    :meth:`SecondOrderModel.frequency_response` (``second_order(...)``),
+    which :func:`vfm_analysis.linear.analysis.bode_data` uses; prefer those
+    for fine grids. Take one channel with :func:`subsystem` (clean name for
+    ``bode_plot`` titles) rather than ``sys[i, j]``.
 
     Examples
     --------
