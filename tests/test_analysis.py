@@ -72,7 +72,8 @@ def test_eigen_summary_of_the_clamped_link():
     assert s.frequencies == pytest.approx(clamped_frequencies(PAPER.plant, 6), rel=1e-11)
     assert s.exact_frequencies == pytest.approx(clamped_frequencies(PAPER.plant, 6), rel=1e-15)
     d = s.to_dict()
-    assert set(d) == {"case", "model", "intervals", "modes", "eigenvalues", "spectral_abscissa", "frequencies_rad_s"}
+    assert set(d) == {"case", "model", "intervals", "modes", "eigenvalues", "spectral_abscissa", "frequencies_rad_s",
+                      "damping_ratios", "natural_frequencies_rad_s"}
     assert d["intervals"] is None and d["modes"] == 6 and len(d["eigenvalues"]) == 12
     json.dumps(d)
 

@@ -37,11 +37,15 @@ def test_eig_json_gives_the_frequency_equation_for_the_clamped_modal_model(capsy
     code, out, err = run(capsys, "eig", "--case", "clamped", "--model", "modal", "--modes", "4", "--json")
     assert code == 0 and err == ""
     data = json.loads(out)
-    assert set(data) == {"case", "model", "intervals", "modes", "eigenvalues", "spectral_abscissa", "frequencies_rad_s"}
+    assert set(data) == {"case", "model", "intervals", "modes", "eigenvalues", "spectral_abscissa", "frequencies_rad_s",
+                         "damping_ratios", "natural_frequencies_rad_s"}
     assert (data["case"], data["model"], data["intervals"], data["modes"]) == ("clamped", "modal", None, 4)
     assert data["frequencies_rad_s"] == pytest.approx(clamped_frequencies(PAPER.plant, 4), rel=1e-11)
     ev = np.array(data["eigenvalues"])
     assert ev.shape == (8, 2)
+    # The undamped clamped link: zeta = 0 and wn = the frequencies, each twice (+/- i omega).
+    assert data["damping_ratios"] == pytest.approx([0.0] * 8, abs=1e-9)
+    assert sorted(data["natural_frequencies_rad_s"])[::2] == pytest.approx(data["frequencies_rad_s"], rel=1e-11)
     assert np.all(np.diff(np.hypot(ev[:, 0], ev[:, 1])) >= -1e-9)  # sorted by modulus
 
 
@@ -49,8 +53,13 @@ def test_eig_text_lists_every_eigenvalue_sorted_with_the_abscissa(capsys):
     n = 12
     code, out, _ = run(capsys, "eig", "--case", "proposed", "--intervals", str(n))
     assert code == 0
-    rows = [line for line in out.splitlines() if not line.startswith("#")]
-    values = np.array([complex(line.replace(" ", "")) for line in rows])
+    rows = [line.split() for line in out.splitlines() if not line.startswith("#")]
+    values = np.array([complex(row[0] + row[1]) for row in rows])
+    # Damping ratio and natural frequency columns, as python-control's damp() defines them.
+    zeta = np.array([float(row[2]) for row in rows])
+    wn = np.array([float(row[3]) for row in rows])
+    np.testing.assert_allclose(wn, np.abs(values), rtol=1e-9)
+    np.testing.assert_allclose(zeta, -values.real / np.abs(values), atol=1e-6)
     assert values.size == 2 * (n + 2)
     assert np.all(np.diff(np.abs(values)) >= -1e-9 * np.abs(values[1:]))
     reference = np.linalg.eigvals(linear.state_space("proposed", "fd", PAPER, intervals=n).A)
@@ -149,6 +158,8 @@ def test_convergence_writes_tables_plots_and_orders(tmp_path, capsys):
     assert all(1.9 < o < 2.1 for o in orders)
     assert summary["eigen"]["clamped/modal"]["orders"] == [None, None]  # exact to rounding
     assert "clamped/fd: observed orders" in out
+    # A nan order says why: the modal clamped link is exact to rounding at every n.
+    assert "clamped/modal: observed orders nan, nan (nan: exact to rounding at every level" in out
     table = np.loadtxt(out_dir / "eigen_clamped_fd.csv", delimiter=",", skiprows=1)
     assert table[:, 0].tolist() == [10, 20, 40]
     assert table[-1, 2] == pytest.approx(clamped_frequencies(PAPER.plant, 1)[0], rel=1e-3)

@@ -60,16 +60,21 @@ def register(subparsers) -> None:
                     "frequency responses as n grows. Writes CSV tables, PNG plots and convergence.json "
                     "into a new directory DIR (atomically).",
     )
-    p.add_argument("--fd-sizes", default="10,20,40,80,160,320", metavar="LIST", help="N levels")
-    p.add_argument("--modal-sizes", default="2,4,8,16,32,64", metavar="LIST", help="n levels")
+    p.add_argument("--fd-sizes", default="10,20,40,80,160,320", metavar="LIST", help="N levels (default: %(default)s)")
+    p.add_argument("--modal-sizes", default="2,4,8,16,32,64", metavar="LIST", help="n levels (default: %(default)s)")
     p.add_argument("--distance-modes", default="1,2,3,4,6,8,12,16,24,32", metavar="LIST",
-                   help="n of the response distances (FD reference: the largest N)")
+                   help="n of the response distances; the FD reference is the largest N (default: %(default)s)")
     p.add_argument("--cases", default=",".join(CASE_CHOICES), metavar="LIST",
-                   help="configurations to study (default: all four)")
-    p.add_argument("--count", type=int, default=4, metavar="K", help="eigenvalues followed per configuration (4)")
-    p.add_argument("--config", type=Path, metavar="FILE", help="parameter file (TOML)")
+                   help="configurations to study (default: %(default)s)")
+    p.add_argument("--count", type=int, default=4, metavar="K", help="eigenvalues followed per configuration (default: %(default)s)")
+    p.add_argument("--config", type=Path, metavar="FILE", help="parameter file (TOML; default: the paper's)")
     p.add_argument("--out", required=True, type=Path, metavar="DIR", help="directory to create")
     p.add_argument("--force", action="store_true", help="replace an existing DIR written by this command")
+    bar = p.add_mutually_exclusive_group()
+    bar.add_argument("--progress", dest="progress", action="store_const", const=True, default=None,
+                     help="show a progress bar on stderr (default: when stderr is a terminal)")
+    bar.add_argument("--no-progress", dest="progress", action="store_const", const=False,
+                     help="no progress bar")
     p.set_defaults(func=run_convergence)
 
 
@@ -133,8 +138,9 @@ def run_eig(args) -> int:
     size = f"N = {s.intervals}" if s.model == "fd" else f"n = {s.modes}"
     print(f"# {s.case}, {s.model} model, {size}: {s.eigenvalues.size} eigenvalues [1/s], "
           f"sorted by modulus then imaginary part")
-    for z in s.eigenvalues:
-        print(f"{z.real: .10e} {z.imag:+.10e}j")
+    print("# eigenvalue [1/s], damping ratio zeta = -Re/|lambda| (nan at 0), natural frequency |lambda| [rad/s]")
+    for z, zeta, wn in zip(s.eigenvalues, s.damping_ratios, s.natural_frequencies):
+        print(f"{z.real: .10e} {z.imag:+.10e}j  {zeta: .6f}  {wn:.10e}")
     print(f"# spectral abscissa: {s.spectral_abscissa:.10e} 1/s")
     if s.frequencies is not None:
         print("# natural frequencies [rad/s]: model, frequency equation, relative difference")
@@ -222,15 +228,45 @@ def run_convergence(args) -> int:
         raise ValueError(f"--cases {args.cases!r} repeats a case")
     params = _params(args)
     io.check_destination(args.out, force=args.force, marker="convergence.json")
-    study = convergence_study(params, fd_sizes=fd_sizes, modal_sizes=modal_sizes, count=args.count,
-                              distance_modes=distance_modes, cases=cases,
-                              progress=lambda text: print(f"vfm convergence: {text}", file=sys.stderr))
+    from vfm_analysis.linear.analysis import BODE_PAIRS
+
+    # One step per eigenvalue study (fd, modal) and per response distance of each configuration.
+    total = sum(2 + (1 if case == "clamped" else len(BODE_PAIRS)) for case in cases)
+    show = args.progress if getattr(args, "progress", None) is not None else sys.stderr.isatty()
+    from tqdm import tqdm
+
+    with tqdm(total=total, desc="vfm convergence", unit="step", disable=not show, leave=False) as bar:
+        def step(text, started=[]):
+            if started:
+                bar.update(1)
+            started.append(text)
+            bar.set_postfix_str(text)
+
+        study = convergence_study(params, fd_sizes=fd_sizes, modal_sizes=modal_sizes, count=args.count,
+                                  distance_modes=distance_modes, cases=cases, progress=step)
+        bar.update(1)
     from vfm_analysis.reporting.linear import write_convergence_files
 
     with io.atomic_directory(args.out, force=args.force, marker="convergence.json") as tmp:
         summary = write_convergence_files(study, tmp)
+    import numpy as np
+
+    unexplained = False
     for key, entry in summary["eigen"].items():
         orders = ", ".join("nan" if o is None else f"{o:.2f}" for o in entry["orders"])
-        print(f"{key}: observed orders {orders}")
+        note = ""
+        if any(o is None for o in entry["orders"]):
+            case, model = key.split("/")
+            errors = study.eigen[(case, model)].errors
+            finite = errors[np.isfinite(errors)]
+            if finite.size and np.all(finite <= 1e-12):
+                note = " (nan: exact to rounding at every level, nothing to fit)"
+            else:
+                unexplained = True
+                note = " (nan: see below)"
+        print(f"{key}: observed orders {orders}{note}")
+    if unexplained:
+        print("# nan: no order could be fitted: fewer than two successive levels whose error is above 1e-12 "
+              "and still decreasing (the error stagnates at rounding or grows from the coarsest level)")
     print(args.out)
     return 0

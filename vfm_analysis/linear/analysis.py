@@ -162,14 +162,31 @@ class EigenSummary:
     frequencies: np.ndarray | None = None
     exact_frequencies: np.ndarray | None = None
 
+    @property
+    def natural_frequencies(self) -> np.ndarray:
+        """|lambda| of every eigenvalue [rad/s] (``control.damp``'s wn)."""
+        return np.abs(self.eigenvalues)
+
+    @property
+    def damping_ratios(self) -> np.ndarray:
+        """-Re(lambda) / |lambda| of every eigenvalue (``control.damp``'s zeta); NaN at lambda = 0."""
+        wn = self.natural_frequencies
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.where(wn > 0, -self.eigenvalues.real / np.where(wn > 0, wn, 1.0), np.nan)
+
     def to_dict(self) -> dict:
         """The JSON object of ``vfm eig --json``."""
+        def num(v):
+            return None if not np.isfinite(v) else float(v)
+
         out = {
             "case": self.case,
             "model": self.model,
             "intervals": self.intervals,
             "modes": self.modes,
             "eigenvalues": [[float(z.real), float(z.imag)] for z in self.eigenvalues],
+            "damping_ratios": [num(v) for v in self.damping_ratios],
+            "natural_frequencies_rad_s": [float(v) for v in self.natural_frequencies],
             "spectral_abscissa": self.spectral_abscissa,
             "frequencies_rad_s": None if self.frequencies is None else [float(w) for w in self.frequencies],
         }
