@@ -115,7 +115,7 @@ class Reading:
     scale_check: bool = True
 
 
-# Read from /work/shared/seeds/xing-liu-2018-jsv.txt (tick labels of each panel).
+# Read from the paper's extracted text (the tick labels of each panel).
 PAPER_READINGS = (
     Reading(3, "open", "w", (-0.4, 0.4), "surface, axis +/-0.4 m; 'unstable'"),
     Reading(4, "open", "w_t", (-2.0, 2.0), "surface, axis +/-2 m/s"),
