@@ -169,7 +169,8 @@ def test_params_prints_and_writes_the_defaults(tmp_path, capsys):
     tomllib.loads(out)
     target = tmp_path / "p.toml"
     assert run(capsys, "params", "--out", target)[0] == 0
-    assert target.read_text() == to_toml(paper())
+    assert from_toml(target.read_text()) == paper()
+    assert target.read_text() == out  # the same annotated text as on stdout
     code, _, err = run(capsys, "params", "--out", target)
     assert code == 2 and len(err.splitlines()) == 1
 

@@ -11,10 +11,20 @@ import inspect
 import sys
 from pathlib import Path
 
-__all__ = ["register", "run_report", "EXIT_WRITER_FAILED"]
+__all__ = ["register", "run_report", "report_names", "EXIT_WRITER_FAILED"]
 
 #: Exit code when at least one report writer failed.
 EXIT_WRITER_FAILED = 1
+
+
+def report_names() -> list[str]:
+    """Names of the report writers in the order ``vfm report`` runs them (without importing them)."""
+    import pkgutil
+
+    from vfm_analysis import reporting
+
+    names = [m.name for m in pkgutil.iter_modules(reporting.__path__) if not m.name.startswith("_")]
+    return sorted(names, key=lambda n: (reporting.ORDER.index(n) if n in reporting.ORDER else len(reporting.ORDER), n))
 
 
 def register(subparsers) -> None:
@@ -26,10 +36,12 @@ def register(subparsers) -> None:
     )
     p.add_argument("--out", type=Path, default=Path("reports"), metavar="DIR",
                    help="reports directory (default: reports)")
-    p.add_argument("--only", nargs="+", metavar="NAME", help="run only these writers (e.g. paper)")
+    p.add_argument("--only", nargs="+", metavar="NAME",
+                   help=f"run only these writers, of: {', '.join(report_names())}")
     p.add_argument("--no-progress", action="store_true", help="no progress messages on stderr")
     p.add_argument("--full", action="store_true",
-                   help="rerun the long studies (the robustness sweep) instead of reusing their stored tables")
+                   help="rerun the long studies, the robustness sweeps and the benchmarks; without it their "
+                        "stored results (reports/data/*.csv, benchmarks/results.json) are reused")
     p.set_defaults(func=run_report)
 
 

@@ -73,15 +73,13 @@ def register(subparsers) -> None:
                         "the xarray Dataset of SimulationResult.to_xarray (needs the formats extra: "
                         'pip install "vfm_analysis[formats]") (default: %(default)s)')
     p.add_argument("--force", action="store_true", help="replace an existing result directory")
-    bar = p.add_mutually_exclusive_group()
-    bar.add_argument("--progress", dest="progress", action="store_const", const=True, default=None,
-                     help="always show a progress bar on stderr (default: for runs expected to take > 2 s)")
-    bar.add_argument("--no-progress", dest="progress", action="store_const", const=False,
-                     help="never show a progress bar")
+    _progress_options(p, "always show progress bars on stderr (default: for runs expected to take > 2 s, "
+                         "and for --plot when stderr is a terminal)")
     p.set_defaults(func=run_simulate)
 
     p = subparsers.add_parser("params", help="print the paper's parameters as TOML",
-                              description="Print (or write) the default parameter set, the paper's, as TOML.")
+                              description="Print (or write) the default parameter set, the paper's, as TOML, "
+                                          "with the unit and meaning of every key as a comment.")
     p.add_argument("--out", type=Path, metavar="FILE", help="write to FILE instead of stdout")
     p.add_argument("--force", action="store_true", help="replace an existing FILE")
     p.set_defaults(func=run_params)
@@ -95,7 +93,21 @@ def register(subparsers) -> None:
     p.add_argument("--out", required=True, type=Path, metavar="DIR", help="directory to create")
     p.add_argument("--config", type=Path, metavar="FILE", help="parameter file (default: the paper's)")
     p.add_argument("--force", action="store_true", help="replace an existing figure directory")
+    _progress_options(p, "show progress bars on stderr (default: when stderr is a terminal)")
     p.set_defaults(func=run_figures)
+
+
+def _progress_options(parser, help_on: str) -> None:
+    bar = parser.add_mutually_exclusive_group()
+    bar.add_argument("--progress", dest="progress", action="store_const", const=True, default=None, help=help_on)
+    bar.add_argument("--no-progress", dest="progress", action="store_const", const=False,
+                     help="never show a progress bar")
+
+
+def _show_progress(args) -> bool:
+    """``--progress``/``--no-progress``, else whether stderr is a terminal."""
+    chosen = getattr(args, "progress", None)
+    return sys.stderr.isatty() if chosen is None else bool(chosen)
 
 
 def _command_line(args, name: str, options) -> list[str]:
@@ -151,7 +163,7 @@ def run_simulate(args) -> int:
         if args.plot and not bad:
             from vfm_analysis.plotting.paper import write_figures
 
-            write_figures({result.case: result}, tmp)
+            write_figures({result.case: result}, tmp, progress=_show_progress(args))
     note = f"; figures not drawn: non-finite values in {', '.join(bad)}" if bad else ""
     if result.status != "completed":
         print(f"vfm: run stopped, status {result.status} at t = {result.stop_time:.6g} s: {result.message}; "
@@ -179,9 +191,86 @@ def _check_netcdf() -> None:
                          'pip install "vfm_analysis[formats]"')
 
 
+#: Unit and meaning of every key of the parameter file, written as TOML comments by ``vfm params``.
+PARAM_NOTES = {
+    "plant": {
+        "L": "[m] link length", "rho": "[kg/m] mass per unit length of the smart link",
+        "M": "[kg] tip payload mass", "EI": "[N m^2] flexural rigidity of the smart link",
+        "I_h": "[kg m^2] hub inertia", "m": "[kg] cart (vehicle) mass",
+        "a": "[m] link thickness (not used by the equations)", "b": "[m] width of link and piezo layers",
+        "c1p": "[m] piezo layer thickness (not used by the equations)",
+        "c2p": "[m] piezo layer thickness (not used by the equations)",
+        "h_L": "[V m^2, as printed] piezo coupling per unit length",
+        "beta_L": "[m^3/F, as printed] impermittivity per unit length", "g": "[m/s^2] gravity",
+        "eta": "[s] Kelvin-Voigt damping time constant of the link (0: undamped, the paper's)",
+        "zeta": "[-] modal damping ratio of every clamped-link mode (0: undamped)",
+    },
+    "performance": {
+        **{f"lambda{i}_0": f"[{u}] bound lambda{i} at t = 0 on |e{i}|, {what}"
+           for i, u, what in ((1, "rad", "e1 = theta - theta_d"), (2, "m", "e2 = r - r_d"), (3, "m", "e3 = w(L)"))},
+        **{f"lambda{i}_inf": f"[{u}] bound lambda{i} as t -> infinity" for i, u in ((1, "rad"), (2, "m"), (3, "m"))},
+        **{f"l{i}": f"[1/s] decay rate of lambda{i}(t)" for i in (1, 2, 3)},
+    },
+    "setpoint": {"theta_d": "[rad] desired joint angle", "r_d": "[m] desired cart position"},
+    "initial": {"theta": "[rad] initial joint angle", "theta_t": "[rad/s] initial joint rate",
+                "r": "[m] initial cart position", "r_t": "[m/s] initial cart speed",
+                "w_L": "[m] initial tip deflection (static cantilever shape)"},
+    "proposed": {
+        "kp1": "[N m/rad] tau: gain on e1 (23)", "kd1": "[N m s/rad] tau: gain on e1_t (23)",
+        "kp2": "[N/m] u_m: gain on e2 (24)", "kd2": "[N s/m] u_m: gain on e2_t (24)",
+        "kp3": "[N/m] u_L: gain on e3 (25)", "kd3": "[N s/m] u_L: gain on e3_t (25)",
+        "kp4": "[N/m^2] piezo voltage (26): distributed spring on w",
+        "kd4": "[N s/m^2] piezo voltage (26): distributed damper on w_t",
+    },
+    "pid": {
+        "k1": "[N m/rad] tau: proportional on e1 (62)", "k2": "[N m s/rad] tau: derivative on e1 (62)",
+        "k3": "[N m/(rad s)] tau: integral of e1 (62)", "k4": "[N/m] u_m: proportional on e2 (63)",
+        "k5": "[N s/m] u_m: derivative on e2 (63)", "k6": "[N/(m s)] u_m: integral of e2 (63)",
+        "k7": "[N/m] u_L: proportional on e3 (64)", "k8": "[N s/m] u_L: derivative on e3 (64)",
+        "k9": "[N/(m s)] u_L: integral of e3 (64)", "k10": "[N/m^2] piezo (65): on w",
+        "k11": "[N s/m^2] piezo (65): on w_t", "k12": "[N/(m^2 s)] piezo (65): on the integral of w_t",
+    },
+    "numerics": {
+        "intervals": "[-] N, equal intervals on the link (dx = L/N)",
+        "dt": "[s] time step; absent: the paper's 2e-4 s where stable, else 80 % of the stability bound",
+        "t_end": "[s] simulated time",
+        "sample_rate": "[Hz] output rate (the nearest rate that divides t_end is used)",
+    },
+    "choices": {
+        "pid_gravity_sign": "compensating | as_printed: sign of the gravity term of (65)",
+        "pid_boundary_voltage": "law38 | zero: v_x(L, t) under PID",
+    },
+}
+
+
+def annotated_toml(text: str) -> str:
+    """``text`` (a parameter file) with each known key's unit and meaning as a trailing comment.
+
+    Comments do not change what the file loads as.
+
+    Examples
+    --------
+    >>> print(annotated_toml("[plant]\\nL = 0.6\\n"), end="")
+    [plant]
+    L = 0.6  # [m] link length
+    """
+    table, out = None, []
+    for line in text.splitlines():
+        stripped = line.strip()
+        if stripped.startswith("[") and stripped.endswith("]"):
+            table = stripped.strip("[]").strip()
+        elif "=" in stripped and not stripped.startswith("#") and "#" not in stripped:
+            key = stripped.split("=", 1)[0].strip()
+            note = PARAM_NOTES.get(table, {}).get(key)
+            if note:
+                line = f"{line}  # {note}"
+        out.append(line)
+    return "\n".join(out) + ("\n" if text.endswith("\n") else "")
+
+
 def run_params(args) -> int:
-    """``vfm params``: the paper's parameters as TOML on stdout or in a file."""
-    text = to_toml(paper())
+    """``vfm params``: the paper's parameters as TOML (each key's unit and meaning as a comment)."""
+    text = annotated_toml(to_toml(paper()))
     if args.out is None:
         sys.stdout.write(text)
     else:
@@ -198,8 +287,12 @@ def run_figures(args) -> int:
     out = io.check_destination(args.out, force=args.force, marker="figures.json")
     check_run(params)
     results = {}
-    for case in CASE_CHOICES:
-        results[case] = simulate(case, params)
+    show = _show_progress(args)
+    from tqdm import tqdm
+
+    for case in tqdm(CASE_CHOICES, desc="simulations", unit="run", disable=not show, leave=False,
+                     mininterval=0):
+        results[case] = simulate(case, params, progress=False if not show else None)
         if results[case].status == "interrupted":  # Ctrl-C stops everything; what was computed is drawn
             break
     not_run = [case for case in CASE_CHOICES if case not in results]
@@ -210,7 +303,7 @@ def run_figures(args) -> int:
     from vfm_analysis._version import __version__
 
     with io.atomic_directory(out, force=args.force, marker="figures.json") as tmp:
-        paths = write_figures(results, tmp)
+        paths = write_figures(results, tmp, progress=show)
         manifest = {
             "version": __version__,
             "argv": _command_line(args, "figures", [("out", "--out"), ("config", "--config"), ("force", "--force")]),

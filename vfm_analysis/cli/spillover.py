@@ -47,7 +47,8 @@ def register(subparsers) -> None:
     p.add_argument("--paper-intervals", default=",".join(map(str, DEFAULTS["paper_intervals"])), metavar="LIST",
                    help="N for the paper's control on the FD truth (default 10,20,40,80,160)")
     p.add_argument("--sample-rates", default=",".join(f"{r:g}" for r in DEFAULTS["sample_rates"]),
-                   metavar="LIST", help="sampling rates [Hz] of the backward-difference implementation")
+                   metavar="LIST", help="sampling rates [Hz] of the backward-difference implementation "
+                                       "(default %(default)s)")
     p.add_argument("--modal-truth", type=int, default=DEFAULTS["modal_truth_modes"], metavar="n",
                    help="modes of the modal truth (default 20)")
     p.add_argument("--sim-intervals", type=int, default=DEFAULTS["sim_intervals"], metavar="N",

@@ -222,7 +222,8 @@ def _single_panel(kind, case, data, ax):
         signal(t, data[kind], ylabel=ylabel, ax=ax)
 
 
-def write_figures(results: Mapping[str, object], out_dir: str | Path, *, numbers=None, dpi: int = 100) -> list[Path]:
+def write_figures(results: Mapping[str, object], out_dir: str | Path, *, numbers=None, dpi: int = 100,
+                  progress: bool = False) -> list[Path]:
     """Draw and save figures as ``figNN.png`` in ``out_dir`` (which must exist).
 
     Parameters
@@ -235,6 +236,8 @@ def write_figures(results: Mapping[str, object], out_dir: str | Path, *, numbers
         Figures to draw; default: every figure that shows one of the given cases.
     dpi : int
         Resolution of the PNG files.
+    progress : bool
+        Show a progress bar (tqdm, on stderr) over the figures.
 
     Returns
     -------
@@ -246,8 +249,11 @@ def write_figures(results: Mapping[str, object], out_dir: str | Path, *, numbers
     out_dir = Path(out_dir)
     if numbers is None:
         numbers = [n for n in FIGURE_NUMBERS if any(c in results for c in FIGURE_CASES[n])]
+    from tqdm import tqdm
+
     written = []
-    for number in numbers:
+    for number in tqdm(list(numbers), desc="figures", unit="fig", disable=not progress, leave=False,
+                       mininterval=0):
         fig = draw(number, results)
         try:
             path = out_dir / file_name(number)

@@ -221,8 +221,12 @@ def simulate(
     wall = time.perf_counter() - start
 
     if status == "funnel_breach":
+        perf = params.performance
+        unit = ("rad", "m", "m")[breach - 1]
         message = (f"funnel breach: |e{breach}| reached lambda{breach} at t = {stop_time:.6g} s "
-                   f"(the proposed law (21) is undefined there); partial result saved")
+                   f"(the proposed law (21) is undefined there); partial result saved; to give the error more "
+                   f"room widen [performance] lambda{breach}_0 (now {getattr(perf, f'lambda{breach}_0'):g} {unit}) "
+                   f"or slow its decay l{breach} (now {getattr(perf, f'l{breach}'):g} 1/s)")
         crossed[breach - 1] = stop_time if np.isnan(crossed[breach - 1]) else crossed[breach - 1]
     elif status == "diverged":
         message = f"diverged: the state became non-finite at t = {stop_time:.6g} s; partial result saved"
