@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import matplotlib
 
 matplotlib.use("Agg")
@@ -251,3 +253,66 @@ def test_small_data_are_shown_in_scaled_units_not_with_an_offset(full_runs):
     fig.canvas.draw()
     assert all(not ax.yaxis.get_offset_text().get_text() for ax in fig.axes)
     plt.close(fig)
+
+
+# ------------------------------------------------------------------ layout of the report figures
+
+
+@pytest.fixture
+def checked_savefig(monkeypatch):
+    """Every figure saved meanwhile is checked for overlapping or cut text: ``{file name: problems}``."""
+    import matplotlib.figure
+    from pathlib import Path
+
+    found = {}
+    original = matplotlib.figure.Figure.savefig
+
+    def savefig(fig, fname, *args, **kwargs):
+        found[Path(fname).name] = layout_problems(fig)
+        return original(fig, fname, *args, **kwargs)
+
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", savefig)
+    return found
+
+
+REPORTS = Path(__file__).resolve().parents[1] / "reports"
+
+
+def test_robustness_and_performance_report_figures_have_clean_layouts(tmp_path, checked_savefig):
+    import json
+
+    from vfm_analysis import sweep
+    from vfm_analysis.reporting import performance, robustness
+
+    tables = {case: sweep.read_table(REPORTS / "data" / f"robustness_{case}.csv") for case in ("pid", "proposed")}
+    robustness._figures(tmp_path, tables)
+    results = json.loads((REPORTS.parent / "benchmarks" / "results.json").read_text())
+    performance._figures(results, tmp_path)
+    assert set(checked_savefig) == {"funnel_share.png", "histograms.png", "sensitivity.png", "scaling.png"}
+    assert not any(checked_savefig.values()), {k: v for k, v in checked_savefig.items() if v}
+
+
+def test_convergence_figures_have_clean_layouts(tmp_path, checked_savefig):
+    from vfm_analysis.linear import analysis
+    from vfm_analysis.reporting.linear import write_convergence_files
+
+    study = analysis.convergence_study(fd_sizes=(10, 20, 40, 80), modal_sizes=(2, 4, 8, 16, 32),
+                                       distance_modes=(1, 2, 4, 8))
+    write_convergence_files(study, tmp_path)
+    assert "convergence_proposed.png" in checked_savefig
+    assert not any(checked_savefig.values()), {k: v for k, v in checked_savefig.items() if v}
+
+
+@pytest.mark.slow
+def test_linear_and_spillover_report_figures_have_clean_layouts(tmp_path, checked_savefig):
+    from vfm_analysis.reporting import linear as linear_report
+    from vfm_analysis.reporting.spillover import write_outputs
+    from vfm_analysis.spillover import study
+
+    linear_report.write(tmp_path, progress=False, fd_sizes=(10, 20, 40), modal_sizes=(2, 4, 8), cross_intervals=(10,))
+    small = study.run(intervals=20, modes=(1, 2), patches=(1, 2), paper_intervals=(10, 20), sample_rates=(1e3, 1e4),
+                      modal_truth_modes=8, sim_intervals=10, progress=False)
+    write_outputs(small, tmp_path / "spillover")
+    assert {"bode_plant.png", "eigenvalues_pid.png", "eigenvalue_maps.png", "abscissa_vs_modes.png"} <= set(
+        checked_savefig)
+    assert not any(checked_savefig.values()), {k: v for k, v in checked_savefig.items() if v}

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.ticker import NullFormatter
 
 __all__ = ["bode", "eigenvalue_map", "eigen_convergence", "response_distance", "cross_validation"]
 
@@ -148,6 +149,9 @@ def eigen_convergence(conv, ax=None):
         lines.append(ax.loglog(conv.sizes, err, "o-", ms=4, label=label)[0])
     what = "N (intervals)" if conv.model == "fd" else "n (modes)"
     ax.set_xlabel(what)
+    # The levels as plain tick labels (log-axis minor labels such as 3x10^0 crowd at small n).
+    ax.set_xticks([int(n) for n in conv.sizes], [str(int(n)) for n in conv.sizes])
+    ax.xaxis.set_minor_formatter(NullFormatter())
     if conv.error_kind == "exact":
         ax.set_ylabel("|lambda - exact| / |exact|")
     else:

@@ -30,6 +30,9 @@ from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.ticker import MaxNLocator
+
+from vfm_analysis.plotting.simulation import scaled_unit
 
 __all__ = ["metric_line", "metric_heatmap", "metric_histogram", "funnel_share", "standard_figures"]
 
@@ -135,6 +138,11 @@ def metric_histogram(values, *, xlabel: str, label: str | None = None, bins=20, 
     v = v[np.isfinite(v)]
     if logx:
         v = v[v > 0]
+    elif v.size:
+        # Scaled units (mm, not 0.00072 m or an offset multiplier) on a linear axis.
+        factor, xlabel = scaled_unit(xlabel, v)
+        v = factor * v
+        bins = bins if np.isscalar(bins) else factor * np.asarray(bins, dtype=float)
     ax.set_xlabel(xlabel)
     ax.set_ylabel("runs")
     ax.grid(True, alpha=0.3)
@@ -146,15 +154,29 @@ def metric_histogram(values, *, xlabel: str, label: str | None = None, bins=20, 
             ax.text(0.5, 0.5, "undefined in every run", transform=ax.transAxes, ha="center", va="center",
                     fontsize="small")
         return []
+    # Counts are whole runs: integer ticks; head room above the bars for the legend.
+    ax.yaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.margins(y=0.45)
     if logx:
-        if np.isscalar(bins):
-            lo, hi = v.min(), v.max()
-            bins = np.geomspace(lo, hi * (1 + 1e-9) if hi > lo else lo * 10, int(bins) + 1)
         ax.set_xscale("log")
+    centre, spread = float(np.median(v)), float(v.max() - v.min())
+    if spread <= 1e-3 * abs(centre):
+        # (Nearly) one value in every run: a histogram would be one thin bar; a line as high as the
+        # number of runs says it with its value (and its spread, when there is one).
+        value = f"{centre:.4g}" if spread <= 1e-9 * abs(centre) else f"{centre:.4g} +/- {spread / 2:.1g}"
+        line = ax.vlines(centre, 0, v.size, color=color, lw=3, alpha=0.8,
+                         label=f"{label + ': ' if label else ''}{value}, all {v.size} runs")
+        ax.set_ylim(bottom=0)
+        ax.legend(loc="upper center", fontsize="x-small")
+        return [line]
+    if logx and np.isscalar(bins):
+        lo, hi = v.min(), v.max()
+        bins = np.geomspace(lo, hi * (1 + 1e-9), int(bins) + 1)
     _, _, patches = ax.hist(v, bins=bins, histtype="stepfilled", alpha=0.45, edgecolor="k", lw=0.6, color=color,
                             label=None if label is None else f"{label} ({v.size} runs)")
     if label:
-        ax.legend(loc="best", fontsize="small")
+        ax.legend(loc="upper center", fontsize="x-small")
+    ax.xaxis.set_major_locator(MaxNLocator(5) if not logx else ax.xaxis.get_major_locator())
     return list(patches) if not isinstance(patches, list) else patches
 
 
