@@ -60,7 +60,8 @@ def spillover_abscissa(designs, ax=None, *, truth_model="fd"):
     ax.set_yscale("symlog", linthresh=1e-2)
     ax.set_xlabel("design modes n")
     ax.set_ylabel("spectral abscissa [1/s] (o truth, x design)")
-    ax.legend(fontsize="x-small", ncol=1)
+    # Beside the axes, not over the curves (seven designs fill the upper half of the plot).
+    ax.legend(fontsize="x-small", ncol=1, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)
     return ax
 
 
