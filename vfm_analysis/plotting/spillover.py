@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.ticker import NullFormatter
 
 __all__ = ["spillover_eigenvalue_map", "spillover_abscissa", "spillover_residual_energy", "spillover_paper"]
 
@@ -18,8 +19,8 @@ def spillover_eigenvalue_map(evaluation, ax=None):
     """Closed-loop eigenvalues of one design on its design model and on the truth.
 
     Real parts on a symmetric-log axis (instability shows on the right),
-    imaginary parts [rad/s] on a log axis; the truth's residual frequencies
-    are marked on the right edge.
+    imaginary parts [rad/s] on a symmetric-log axis too, so that real
+    eigenvalues sit at Im = 0 (a log axis would have to move them).
     """
     ax = _axes(ax)
     for eig, style, label in ((evaluation.eigenvalues_truth, dict(marker=".", color="tab:red", s=12),
@@ -28,10 +29,17 @@ def spillover_eigenvalue_map(evaluation, ax=None):
                                                                    edgecolors="tab:blue", s=36),
                                f"on the design model (n = {evaluation.design_modes})")):
         upper = eig[eig.imag >= 0]
-        ax.scatter(upper.real, np.maximum(upper.imag, 1e-1), label=label, **style)
+        ax.scatter(upper.real, upper.imag, label=label, **style)
     ax.axvline(0.0, color="k", lw=0.8)
     ax.set_xscale("symlog", linthresh=1e-2)
-    ax.set_yscale("log")
+    ax.set_yscale("symlog", linthresh=1.0)
+    ax.set_ylim(bottom=-0.3)
+    # Every other decade on the real axis: a label per decade crowds (-10^3 ... 10^2 in 5 cm).
+    lo, hi = ax.get_xlim()
+    decades = range(-2, 9, 2)
+    ticks = sorted([-(10.0**k) for k in decades if -(10.0**k) >= lo] + [0.0] + [10.0**k for k in decades if 10.0**k <= hi])
+    ax.set_xticks(ticks)
+    ax.xaxis.set_minor_formatter(NullFormatter())
     ax.set_xlabel("Re(s) [1/s]")
     ax.set_ylabel("Im(s) [rad/s]")
     ax.set_title(evaluation.name)
