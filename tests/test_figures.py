@@ -136,6 +136,8 @@ def drawn_texts(fig):
     def axes_texts(ax):
         out = [ax.title, ax._left_title, ax._right_title, *ax.texts]
         for axis in [ax.xaxis, ax.yaxis] + ([ax.zaxis] if hasattr(ax, "zaxis") else []):
+            if not axis.get_visible():  # e.g. the shared x axis of a twinx: not drawn
+                continue
             out += [axis.label, axis.get_offset_text()]
             for tick in axis._update_ticks():  # the ticks inside the view interval, as drawn
                 out += [tick.label1, tick.label2]
