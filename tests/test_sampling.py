@@ -69,3 +69,13 @@ def test_run_shorter_than_one_sampling_interval_keeps_only_t0():
     res = simulate("proposed", paper(), t_end=5e-4, sample_rate=1000.0)
     assert res.t.tolist() == [0.0] and res.sample_rate is None
     assert res.steps * res.dt == pytest.approx(5e-4, rel=1e-12)
+
+
+def test_cli_says_when_the_rate_was_changed(tmp_path, capsys):
+    from vfm_analysis.cli import main
+
+    assert main(["simulate", "--case", "open", "--t-end", "0.0105", "--out", str(tmp_path / "r")]) == 0
+    err = capsys.readouterr().err
+    assert "sample_rate = 1000 Hz does not divide t_end = 0.0105 s; sampled at 952.380952" in err
+    assert main(["simulate", "--case", "open", "--t-end", "0.01", "--out", str(tmp_path / "s")]) == 0
+    assert "does not divide" not in capsys.readouterr().err

@@ -165,6 +165,11 @@ def run_simulate(args) -> int:
 
             write_figures({result.case: result}, tmp, progress=_show_progress(args))
     note = f"; figures not drawn: non-finite values in {', '.join(bad)}" if bad else ""
+    requested = params.numerics.sample_rate
+    if result.sample_rate is not None and abs(result.sample_rate - requested) > 1e-9 * requested:
+        print(f"vfm: sample_rate = {requested:g} Hz does not divide t_end = {params.numerics.t_end:g} s; "
+              f"sampled at {result.sample_rate:.10g} Hz instead (the nearest rate that does; see summary.json)",
+              file=sys.stderr)
     if result.status != "completed":
         print(f"vfm: run stopped, status {result.status} at t = {result.stop_time:.6g} s: {result.message}; "
               f"result in {out}{note}", file=sys.stderr)
