@@ -318,3 +318,19 @@ def test_linear_and_spillover_report_figures_have_clean_layouts(tmp_path, checke
     assert {"bode_plant.png", "eigenvalues_pid.png", "eigenvalue_maps.png", "abscissa_vs_modes.png"} <= set(
         checked_savefig)
     assert not any(checked_savefig.values()), {k: v for k, v in checked_savefig.items() if v}
+
+
+def test_sweep_standard_figures_have_clean_layouts(tmp_path, checked_savefig):
+    from vfm_analysis import sweep
+    from vfm_analysis.plotting.sweep import standard_figures
+
+    spec = sweep.parse_spec({
+        "sweep": {"case": "proposed", "runs": 8, "seed": 3,
+                  "metrics": ["funnel_held", "settling_time", "peak_inputs", "final_errors", "peak_errors"]},
+        "fixed": {"numerics": {"t_end": 0.3}},
+        "distributions": {"plant.M": {"distribution": "uniform", "relative": 0.2}},
+    })
+    out = sweep.run(spec, tmp_path / "s", serial=True, progress=False, log=None)
+    standard_figures(sweep.load(out.out_dir), tmp_path / "figures")
+    assert {"funnel_share.png", "histograms.png"} <= set(checked_savefig)
+    assert not any(checked_savefig.values()), {k: v for k, v in checked_savefig.items() if v}

@@ -48,13 +48,14 @@ def case_label(case: str) -> str:
     return _CASE_LABELS[case]
 
 
-_UNIT = re.compile(r"\(([^()]*)\)\s*$")
+_UNIT = re.compile(r"\(([^()]*)\)[\s|]*$")  # the last parenthesis, also in "|final e3 (m)|"
 
 
 def scaled_unit(label: str, *values) -> tuple[float, str]:
     """A factor and label that show small or large data in scaled units, not with an offset multiplier.
 
-    The unit is the last parenthesis of ``label``; data whose peak is below
+    The unit is the last parenthesis of ``label`` (followed at most by
+    spaces or ``|``); data whose peak is below
     0.01 of it are shown in milli- (below 1e-5: micro-) units, data above
     1e4 in kilo-units. Returns ``(factor, label)``; multiply the data by
     ``factor``.
@@ -65,6 +66,8 @@ def scaled_unit(label: str, *values) -> tuple[float, str]:
     (1000.0, 'Boundary deflection (mm)')
     >>> scaled_unit("Angle tracking (rad)", [0.2])
     (1.0, 'Angle tracking (rad)')
+    >>> scaled_unit("|final e3 (m)|", [1.4e-4, 1.6e-4])
+    (1000.0, '|final e3 (mm)|')
     """
     match = _UNIT.search(label)
     finite = [np.abs(np.asarray(v, dtype=float)) for v in values]
