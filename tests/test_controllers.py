@@ -369,8 +369,10 @@ def test_a_step_too_long_for_the_damping_is_refused(damping, monkeypatch):
         simulate("open", p, intervals=10, t_end=0.01)
     limit = float(re.search(r"dt <= ([0-9.e+-]+) s", str(info.value)).group(1))
     monkeypatch.setattr(module, "_check_damping_step", lambda *a: None)
-    assert simulate("open", p, intervals=10, t_end=0.2, dt=1.05 * limit).status == "diverged"
-    assert simulate("open", p, intervals=10, t_end=0.2, dt=0.95 * limit).status == "completed"
+    # One sample per step and t_end a whole number of steps, so that exact sampling keeps dt as given.
+    for factor, status in ((1.05, "diverged"), (0.95, "completed")):
+        step = factor * limit
+        assert simulate("open", p, intervals=10, t_end=400 * step, dt=step, sample_rate=1.0 / step).status == status
     monkeypatch.undo()
     assert simulate("open", PAPER.replace(plant={"zeta": 0.9}), intervals=10, t_end=0.05).status == "completed"
 

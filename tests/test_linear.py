@@ -253,9 +253,16 @@ def test_second_order_frequency_response_matches_python_control(case, model, siz
     m = linear.second_order(case, model, PAPER, **size)
     sys = m.state_space()
     omega = np.logspace(-1, 3, 37) * 1.0173  # off the undamped resonances
+    # Reference: C (jw I - A)^-1 B + D by a dense LU solve on the StateSpace's own matrices. Not
+    # ct.frequency_response: with slycot installed it evaluates through tb05ad, whose Hessenberg
+    # reduction is accurate only to about 1e-7 relative on these lightly damped models.
+    A, B, C, D = (np.asarray(a) for a in (sys.A, sys.B, sys.C, sys.D))
+    eye = np.eye(A.shape[0])
     for inp in m.inputs[:3]:
+        j = sys.find_input(inp)
         for out in m.outputs:
-            ref = ct.frequency_response(sys[sys.find_output(out), sys.find_input(inp)], omega).complex.ravel()
+            i = sys.find_output(out)
+            ref = np.array([C[i] @ np.linalg.solve(1j * w * eye - A, B[:, j]) + D[i, j] for w in omega])
             ours = m.frequency_response(omega, inp, out)
             assert np.max(np.abs(ours - ref) / np.abs(ref)) < 1e-8
 
