@@ -47,8 +47,11 @@ class SimulationResult:
     lyapunov : ndarray (S,)
         V(t) of (27)-(30) with the proposed gains; NaN where an error is
         outside its bound (V3 undefined there).
-    funnel_held : tuple of bool
-        Whether |e_i| < lambda_i at every step, for i = 1, 2, 3.
+    funnel_held : tuple of (bool or None)
+        Whether |e_i| < lambda_i at every step, for i = 1, 2, 3: True only
+        for a run that completed without crossing it, False once it was
+        crossed, None (undecided) for a run that stopped before the end
+        without crossing it.
     first_crossing : tuple of (float or None)
         First time [s] each bound was crossed.
     dt, intervals, wall_s, steps
@@ -142,7 +145,8 @@ class SimulationResult:
             "steps_per_second": self.steps_per_second,
             "final_errors": {f"e{i + 1}": float(self.e[i, -1]) for i in range(3)},
             "max_abs_errors": {f"e{i + 1}": float(np.max(np.abs(self.e[i]))) for i in range(3)},
-            "funnel_held": {f"e{i + 1}": bool(self.funnel_held[i]) for i in range(3)},
+            "funnel_held": {f"e{i + 1}": None if self.funnel_held[i] is None else bool(self.funnel_held[i])
+                            for i in range(3)},
             "first_crossing_s": {f"e{i + 1}": f(self.first_crossing[i]) for i in range(3)},
             "inputs": {
                 name: {"min": float(np.min(a)), "max": float(np.max(a))}

@@ -67,6 +67,8 @@ def _resolve_numerics(params: Params, intervals, dt, t_end, sample_rate):
     if isinstance(intervals, bool) or not isinstance(intervals, (int, np.integer)) or intervals < 4:
         raise ValueError(f"intervals must be an integer of at least 4, got {intervals!r}")
     intervals = int(intervals)
+    if isinstance(t_end, (bool, np.bool_)) or (t_end is not None and not isinstance(t_end, (int, float, np.number))):
+        raise ValueError(f"t_end must be a number of seconds, got {t_end!r}")
     t_end = num.t_end if t_end is None else float(t_end)
     if not np.isfinite(t_end) or t_end <= 0:
         raise ValueError(f"t_end must be positive, got {t_end!r}")
@@ -87,6 +89,9 @@ def _resolve_numerics(params: Params, intervals, dt, t_end, sample_rate):
     if sample_rate > 1.0 / dt * (1 + 1e-9):
         raise ValueError(f"sample_rate = {sample_rate:g} Hz is above 1/dt = {1.0 / dt:g} Hz")
     every = max(1, int(round(1.0 / (sample_rate * dt))))
+    if t_end < dt * (1 - 1e-9):
+        raise ValueError(f"t_end = {t_end:g} s is shorter than one time step (dt = {dt:g} s); "
+                         f"ask for at least dt")
     n_steps = int(round(t_end / dt))
     if abs(n_steps * dt - t_end) > 1e-9 * max(1.0, t_end):
         # A step that does not divide t_end is shortened so that the run ends at t_end.
@@ -205,12 +210,19 @@ def simulate(
             bar.close()
     wall = time.perf_counter() - start
 
+    # A stop inside the first step is not "at t = 0 s": the step's stages reach up to t = dt.
+    if status == "completed":
+        when = ""
+    elif steps_done == 0 and not breach0:
+        when = f"within the first step (t < dt = {dt:.6g} s)"
+    else:
+        when = f"at t = {stop_time:.6g} s"
     if status == "funnel_breach":
-        message = (f"funnel breach: |e{breach}| reached lambda{breach} at t = {stop_time:.6g} s "
+        message = (f"funnel breach: |e{breach}| reached lambda{breach} {when} "
                    f"(the proposed law (21) is undefined there); partial result saved")
         crossed[breach - 1] = stop_time if np.isnan(crossed[breach - 1]) else crossed[breach - 1]
     elif status == "diverged":
-        message = f"diverged: the state became non-finite at t = {stop_time:.6g} s; partial result saved"
+        message = f"diverged: the state became non-finite {when}; partial result saved"
     elif status == "interrupted":
         message = f"interrupted at t = {stop_time:.6g} s; partial result saved"
     else:
@@ -235,7 +247,9 @@ def _assemble(case, status, message, stop_time, params, grid, states, inputs, sa
     r_t = states[:, 3 + n].copy()
     lam = np.array([laws.performance(t, *b)[0] for b in params.performance.bounds()])
     e = np.array([theta - params.setpoint.theta_d, r - params.setpoint.r_d, w[:, -1]])
-    held = tuple(bool(np.isnan(c)) for c in crossed)
+    # Held only if the run completed without crossing; a crossing is a definite "no"; a run that
+    # stopped (breach of another funnel, divergence, Ctrl-C) leaves the others undecided (None).
+    held = tuple(False if not np.isnan(c) else (True if status == "completed" else None) for c in crossed)
     first = tuple(None if np.isnan(c) else float(c) for c in crossed)
     v = observables.voltage(case, params, grid, theta, w, w_t)
     kinetic = fd.kinetic_energy(grid, params.plant, theta, w[:, 1:], theta_t, r_t, w_t[:, 1:])
