@@ -70,15 +70,31 @@ def test_log_grid_is_geometric():
     assert np.allclose([a["plant.EI"] for a in spec.assignments()], [0.1, math.sqrt(0.1), 1.0], rtol=1e-12)
 
 
-def test_monte_carlo_samples_are_numpys_draws_in_spec_order():
+def test_monte_carlo_samples_are_numpys_draws_per_run_in_spec_order():
     spec = monte_carlo(runs=50, seed=7)
-    rng = np.random.default_rng(7)
-    m = rng.uniform(0.03 * 0.8, 0.03 * 1.2, 50)
-    ei = rng.normal(0.2, 0.01, 50)
+    m, ei = [], []
+    for i in range(50):  # one stream per run, the parameters in spec order, 12 significant digits
+        rng = np.random.default_rng([7, i])
+        m.append(float(f"{rng.uniform(0.03 * 0.8, 0.03 * 1.2):.12g}"))
+        ei.append(float(f"{rng.normal(0.2, 0.01):.12g}"))
     got = spec.assignments()
-    assert np.array_equal([a["plant.M"] for a in got], m)
-    assert np.array_equal([a["plant.EI"] for a in got], ei)
+    assert [a["plant.M"] for a in got] == m
+    assert [a["plant.EI"] for a in got] == ei
     assert spec.with_case("pid").assignments() == got  # Case 2 and Case 3 see the same plants
+
+
+def test_changing_runs_keeps_the_plants_of_the_first_runs():
+    assert monte_carlo(runs=80, seed=7).assignments()[:20] == monte_carlo(runs=20, seed=7).assignments()
+
+
+def test_drawn_and_ranged_values_are_written_as_they_were_run(tmp_path):
+    # linspace(0.1, 0.7, 4)[1] is 0.30000000000000004 in floating point; the grid runs 0.3.
+    spec = spec_of(grid={"proposed.kp1": {"start": 0.1, "stop": 0.7, "num": 4}}, metrics=("funnel_held",),
+                   fixed={"numerics": {"t_end": 0.01}})
+    assert spec.grid[0] == (0.1, 0.3, 0.5, 0.7)
+    out = sweep.run(spec, tmp_path / "g", serial=True, progress=False, log=None)
+    text = out.table.read_text()
+    assert "0.30000000000000004" not in text and ",0.3," in text
 
 
 @pytest.mark.parametrize("tables, message", [
@@ -194,13 +210,20 @@ def test_local_cluster_with_two_workers_gives_the_serial_table(tmp_path):
 def test_without_dask_the_sweep_runs_serially_and_says_so(tmp_path, monkeypatch):
     monkeypatch.setattr(sweep, "_have_distributed", lambda: False)
     messages = []
-    out = sweep.run(monte_carlo(runs=2), tmp_path / "s", progress=False, log=messages.append)
+    out = sweep.run(monte_carlo(runs=2), tmp_path / "s", serial=False, progress=False, log=messages.append)
     assert out.executor == "serial" and out.counts == {"completed": 2}
     assert len(messages) == 1 and "serially" in messages[0] and "vfm_analysis[sweep]" in messages[0]
     for options in ({"scheduler": "tcp://127.0.0.1:1"}, {"workers": 2}):
         with pytest.raises(ValueError, match="need dask.distributed"):
             sweep.run(monte_carlo(runs=2), tmp_path / "t", progress=False, log=None, **options)
     assert not (tmp_path / "t").exists()
+
+
+def test_a_sweep_too_small_for_dask_runs_serially_and_says_why(tmp_path):
+    messages = []
+    out = sweep.run(monte_carlo(runs=2), tmp_path / "s", progress=False, log=messages.append)
+    assert out.executor == "serial" and "too few for a dask cluster" in out.why_serial
+    assert len(messages) == 1 and "serially" in messages[0] and "--workers" in messages[0]
 
 
 def test_resume_after_a_killed_sweep_runs_only_the_missing_runs(tmp_path):

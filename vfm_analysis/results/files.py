@@ -64,6 +64,7 @@ __all__ = [
     "atomic_directory",
     "check_destination",
     "check_writable_parent",
+    "strict_summary",
     "write_text_atomic",
     "run_params",
     "write_result_files",
@@ -94,8 +95,11 @@ def check_destination(out_dir: str | Path, *, force: bool = False, marker: str =
     force : bool
         Allow replacing an existing directory written by this package.
     marker : str
-        File whose presence shows that an existing directory was written by
-        this package (an empty directory may always be replaced with ``force``).
+        File that the command writes last (``summary.json`` for results): an
+        existing directory may be replaced only if it holds it and nothing
+        but the entries of the command's manifest
+        (:data:`vfm_analysis.results.manifest.WRITTEN`); an empty directory
+        may always be replaced with ``force``.
 
     Returns
     -------
@@ -105,9 +109,11 @@ def check_destination(out_dir: str | Path, *, force: bool = False, marker: str =
     Raises
     ------
     ValueError
-        If ``out_dir`` exists and may not be replaced, or its nearest existing
-        parent is not a writable directory (checked before any long
-        computation, so that a read-only folder is refused at once).
+        If ``out_dir`` exists and may not be replaced (the message names the
+        first foreign entry), is the working directory or one of its
+        parents, or its nearest existing parent is not a writable directory
+        (checked before any long computation, so that a read-only folder is
+        refused at once).
 
     Examples
     --------
@@ -121,16 +127,28 @@ def check_destination(out_dir: str | Path, *, force: bool = False, marker: str =
     ...
     ValueError: cannot create ...: ... is not a directory
     """
+    from vfm_analysis.results.manifest import COMMANDS, foreign_entries
+
     out = Path(out_dir)
     if out.exists() or out.is_symlink():
         if out.is_symlink() or not out.is_dir():
             raise ValueError(f"output path {out} exists and is not a directory; refusing to replace it")
         if not force:
             raise ValueError(f"output directory {out} already exists; pass --force to replace it")
-        if any(out.iterdir()) and not (out / marker).is_file():
-            raise ValueError(
-                f"output directory {out} is not empty and has no {marker}; refusing to replace it even with --force"
-            )
+        here = Path.cwd().resolve()
+        target = out.resolve()
+        if target == here or target in here.parents:
+            raise ValueError(f"output directory {out} is the working directory or one of its parents; "
+                             f"refusing to replace it even with --force (choose a new folder)")
+        if any(out.iterdir()):
+            if not (out / marker).is_file():
+                raise ValueError(f"output directory {out} is not empty and has no {marker}; refusing to "
+                                 f"replace it even with --force")
+            foreign = foreign_entries(out, marker)
+            if foreign:
+                raise ValueError(f"output directory {out} holds {foreign[0]}, which "
+                                 f"{COMMANDS.get(marker, 'this command')} does not write; refusing to replace "
+                                 f"it even with --force (move it away or choose another folder)")
     check_writable_parent(out)
     return out
 
@@ -186,8 +204,9 @@ def atomic_directory(out_dir: str | Path, *, force: bool = False, marker: str = 
     >>> sorted(p.name for p in out.iterdir())
     ['a.txt']
     """
-    out = check_destination(out_dir, force=force, marker=marker)
-    created = [p for p in reversed(out.absolute().parents) if not p.exists()]  # outermost first
+    check_destination(out_dir, force=force, marker=marker)
+    out = Path(os.path.abspath(out_dir))  # "." and "a/.." have no name to make a sibling of
+    created = [p for p in reversed(out.parents) if not p.exists()]  # outermost first
     out.parent.mkdir(parents=True, exist_ok=True)
     try:
         tmp = _fresh_sibling(out, "tmp")
@@ -197,7 +216,7 @@ def atomic_directory(out_dir: str | Path, *, force: bool = False, marker: str = 
     try:
         yield tmp
         # Checked again: the directory may have appeared while we were computing.
-        check_destination(out, force=force, marker=marker)
+        check_destination(out_dir, force=force, marker=marker)
         if out.exists():
             old = _fresh_sibling(out, "old")
             os.rename(out, old / out.name)
@@ -206,7 +225,7 @@ def atomic_directory(out_dir: str | Path, *, force: bool = False, marker: str = 
             except BaseException:
                 os.rename(old / out.name, out)
                 raise
-            shutil.rmtree(old, ignore_errors=True)
+            _remove_written(old, out.name, marker)
         else:
             os.rename(tmp, out)
     except OSError as exc:
@@ -220,6 +239,37 @@ def atomic_directory(out_dir: str | Path, *, force: bool = False, marker: str = 
         shutil.rmtree(tmp, ignore_errors=True)
         _remove_empty(created)
         raise
+
+
+def _remove_written(old: Path, name: str, marker: str) -> None:
+    """Delete the replaced directory (moved to ``old/name``): only the entries the manifest names.
+
+    Anything else (a file that appeared after the check) is kept: the
+    directory holding it is left in place and named in a warning.
+    """
+    import warnings
+
+    from vfm_analysis.results.manifest import _matches, patterns_for
+
+    patterns = patterns_for(marker)
+    root = old / name
+    for directory, dirs, files in os.walk(root, topdown=False):
+        base = Path(directory)
+        for entry in files + [d for d in dirs if (base / d).is_symlink()]:
+            path = base / entry
+            if _matches(path.relative_to(root).as_posix(), patterns):
+                path.unlink(missing_ok=True)
+        for entry in dirs:
+            try:
+                (base / entry).rmdir()
+            except OSError:
+                pass
+    for folder in (root, old):
+        try:
+            folder.rmdir()
+        except OSError:
+            warnings.warn(f"kept {old}: it holds files that were not written by this package", stacklevel=3)
+            return
 
 
 def _remove_empty(folders) -> None:
@@ -369,7 +419,8 @@ def write_result_files(result, directory: str | Path, *, argv: Sequence[str] | N
         "cwd": os.getcwd(),  # relative paths of argv are relative to it
         "params": asdict(params),
     })
-    text = json.dumps(summary, indent=2) + "\n"  # before any file: a failure leaves nothing written
+    summary = strict_summary(summary)
+    text = json.dumps(summary, indent=2, allow_nan=False) + "\n"  # before any file: a failure leaves nothing
     with _naming(directory / "result.npz"):
         with open(directory / "result.npz", "wb") as handle:
             np.savez(handle, **arrays)
@@ -378,6 +429,22 @@ def write_result_files(result, directory: str | Path, *, argv: Sequence[str] | N
     with _naming(directory / "summary.json"):  # last: it marks the directory complete
         (directory / "summary.json").write_text(text, encoding="utf-8")
     return summary
+
+
+def strict_summary(summary: dict) -> dict:
+    """``summary`` with non-finite numbers as null and ``null_values`` saying which and why.
+
+    A diverged run has infinite or NaN errors and inputs; JSON has no such
+    numbers, so they are written as ``null`` and listed in ``null_values``
+    (``{"final_errors.e1": "non-finite: the run diverged ..."}``).
+    """
+    from vfm_analysis.results.strict import clean
+
+    cleaned, nulls = clean(summary)
+    if nulls:
+        why = f"non-finite value (status {summary.get('status')}: {summary.get('message')})"
+        cleaned["null_values"] = {path: why for path in nulls}
+    return cleaned
 
 
 @contextmanager

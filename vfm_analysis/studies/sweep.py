@@ -29,10 +29,13 @@ The spec is a TOML file::
     "proposed.kd1" = { start = 5, stop = 20, num = 4 }          # linspace; scale = "log" for geomspace
 
 Grid runs follow ``itertools.product`` over the parameters in the order of
-the spec (the last one varies fastest). Monte Carlo samples come from
-``numpy.random.default_rng(seed)``, drawing all runs of the first parameter,
-then all of the second, and so on, so the same spec and seed give the same
-table, whichever case is run (Case 2 and Case 3 see the same plants).
+the spec (the last one varies fastest). Each Monte Carlo run draws from its
+own stream, ``numpy.random.default_rng([seed, run])``, the parameters in
+spec order, so the same spec and seed give the same table whichever case is
+run (Case 2 and Case 3 see the same plants), and changing ``runs`` keeps the
+plants of the first runs. Drawn values and ranges (``start, stop, num``) are
+rounded to 12 significant digits before they are run, so the CSV states
+exactly the values simulated (no ``2.4290000000000003``).
 
 Output directory: ``sweep.json`` (the canonical spec, checked on
 ``resume``), ``runs.csv`` (rows appended and flushed as runs finish, sorted
@@ -106,6 +109,15 @@ __all__ = [
     "column_label",
     "TABLE_FILE",
     "META_FILE",
+    "LOCK_FILE",
+    "SIGNIFICANT_DIGITS",
+    "STARTUP_S",
+    "estimated_seconds",
+    "max_local_workers",
+    "run_chunk",
+    "summary_statistics",
+    "format_statistics",
+    "warm_up",
 ]
 
 TABLE_FILE = "runs.csv"
@@ -115,6 +127,8 @@ RUNS_DIR = "runs"
 FAILED_STATUSES = ("funnel_breach", "diverged", "invalid", "error")
 _SIMULATED = ("completed", "funnel_breach", "diverged")
 _MAX_RUNS = 1_000_000
+#: Significant digits of drawn and ranged parameter values (what is run is what the table says).
+SIGNIFICANT_DIGITS = 12
 _SPEC_TABLES = ("sweep", "fixed", "grid", "distributions")
 _SWEEP_KEYS = ("case", "config", "metrics", "runs", "seed", "save_runs")
 _DISTRIBUTIONS = {"uniform": ("low", "high"), "normal": ("mean", "std")}
@@ -179,9 +193,18 @@ def settling_times(result) -> tuple:
     return tuple(out)
 
 
+def _all_held(held) -> bool | None:
+    """True if every funnel held, False if any was crossed, else None (undecided)."""
+    if any(h is False for h in held):
+        return False
+    if all(h is True for h in held):
+        return True
+    return None
+
+
 def _funnel_held(result):
-    held = [bool(h) for h in result.funnel_held]
-    return {"funnel_held": all(held), **{f"funnel_held_{e}": h for e, h in zip(_ERRORS, held)}}
+    held = [None if h is None else bool(h) for h in result.funnel_held]
+    return {"funnel_held": _all_held(held), **{f"funnel_held_{e}": h for e, h in zip(_ERRORS, held)}}
 
 
 def _settling(result):
@@ -221,7 +244,9 @@ def _spectral_abscissa(result):
 
 METRICS: dict[str, Metric] = {m.name: m for m in (
     Metric("funnel_held", ("funnel_held", "funnel_held_e1", "funnel_held_e2", "funnel_held_e3"),
-           "whether |e_i| < lambda_i(t) at every step (all three, and each)", _funnel_held),
+           "whether |e_i| < lambda_i(t) at every step (all three, and each): True only for a run that "
+           "completed inside the funnel, False once it was crossed, empty (undecided) for a run that "
+           "stopped first", _funnel_held),
     Metric("settling_time", ("settling_e1", "settling_e2", "settling_e3"),
            "settling time [s]: first time after which |e_i| <= lambda_i_inf to the end (NaN: not settled)",
            _settling),
@@ -359,9 +384,19 @@ class Spec:
         """Parameter values of every run, ``[{name: value}, ...]`` indexed by run."""
         if self.kind == "grid":
             return [dict(zip(self.parameters, point)) for point in itertools.product(*self.grid)]
-        rng = np.random.default_rng(self.seed)
-        draws = [d.sample(rng, self.runs) for d in self.distributions]
-        return [{d.name: float(draws[j][i]) for j, d in enumerate(self.distributions)} for i in range(self.runs)]
+        return [self.draw(i) for i in range(self.runs)]
+
+    def draw(self, index: int) -> dict:
+        """The parameter values of Monte Carlo run ``index``.
+
+        Each run has its own stream, ``numpy.random.default_rng([seed,
+        index])``, drawing the parameters in spec order, so run ``index``
+        draws the same plant whatever ``runs`` is. Values are rounded to
+        :data:`SIGNIFICANT_DIGITS` significant digits before they are run, so
+        that the table states exactly what was simulated.
+        """
+        rng = np.random.default_rng([self.seed, int(index)])
+        return {d.name: _rounded(float(d.sample(rng, 1)[0])) for d in self.distributions}
 
     def canonical(self) -> dict:
         """JSON-ready description of everything that determines the table."""
@@ -373,10 +408,21 @@ class Spec:
             "distributions": [asdict(d) for d in self.distributions],
             "runs": self.runs,
             "seed": self.seed,
+            "sampling": (f"numpy.random.default_rng([seed, run]) per run, values to {SIGNIFICANT_DIGITS} "
+                         f"significant digits"),
             "metrics": list(self.metrics),
             "columns": list(self.columns()),
             "base": asdict(self.base),
         }
+
+
+def _rounded(value: float) -> float:
+    """``value`` to :data:`SIGNIFICANT_DIGITS` significant digits (0.1 + 0.2 -> 0.3).
+
+    >>> _rounded(2.4290000000000003), _rounded(1 / 3)
+    (2.429, 0.333333333333)
+    """
+    return float(f"{value:.{SIGNIFICANT_DIGITS}g}")
 
 
 def _field_default(table: str, key: str):
@@ -440,8 +486,8 @@ def _grid_values(name: str, spec) -> tuple:
         if not isinstance(default, float) and default is not None:
             raise ValueError(f"{where}: a range needs a real-valued parameter; give a list of values")
         num = _number(f"{where}.num", spec["num"], integer=True)
-        if num < 1:
-            raise ValueError(f"{where}.num must be at least 1, got {num}")
+        if num < 1 or num > _MAX_RUNS:  # checked before anything is allocated
+            raise ValueError(f"{where}.num must be between 1 and {_MAX_RUNS}, got {num}")
         start, stop = _number(f"{where}.start", spec["start"]), _number(f"{where}.stop", spec["stop"])
         scale = spec.get("scale", "linear")
         if scale == "linear":
@@ -452,7 +498,11 @@ def _grid_values(name: str, spec) -> tuple:
             values = np.geomspace(start, stop, num)
         else:
             raise ValueError(f"{where}.scale = {scale!r} is not allowed; allowed: linear, log")
-        return tuple(float(v) for v in values)
+        values = tuple(_rounded(float(v)) for v in values)
+        if len(set(values)) != len(values):
+            raise ValueError(f"{where}: {num} points from {start!r} to {stop!r} are not distinct at "
+                             f"{SIGNIFICANT_DIGITS} significant digits")
+        return values
     if not isinstance(spec, list) or not spec:
         raise ValueError(f"{where} must be a non-empty list of values or a table {{start, stop, num}}, got {spec!r}")
     if isinstance(default, str):
@@ -502,6 +552,8 @@ def _distribution(name: str, spec, base: Params) -> Distribution:
         a, b = _number(f"{where}.{a_key}", spec[a_key]), _number(f"{where}.{b_key}", spec[b_key])
     if kind == "uniform" and not a < b:
         raise ValueError(f"{where}: low = {a!r} must be below high = {b!r}")
+    if not math.isfinite(b - a) or not math.isfinite(a + b):
+        raise ValueError(f"{where}: the range from {a!r} to {b!r} is too wide to sample in floating point")
     if kind == "normal" and not b > 0:
         raise ValueError(f"{where}: std must be positive, got {b!r}")
     return Distribution(name, kind, float(a), float(b))
@@ -580,7 +632,13 @@ def parse_spec(data: dict, *, root: str | Path | None = None) -> Spec:
         for key in ("runs", "seed"):
             if key in head:
                 raise ValueError(f"sweep.{key} applies to Monte Carlo sweeps only; a grid runs every point once")
-        grid = tuple(_grid_values(name, values) for name, values in flat.items())
+        grid = []
+        for name, values in flat.items():
+            grid.append(_grid_values(name, values))
+            if math.prod(len(v) for v in grid) > _MAX_RUNS:  # before the next axis is built
+                raise ValueError(f"the grid has more than {_MAX_RUNS} points (at {name}); at most "
+                                 f"{_MAX_RUNS} runs are allowed")
+        grid = tuple(grid)
         runs, seed, dists = math.prod(len(v) for v in grid), None, ()
         kind = "grid"
     else:
@@ -591,8 +649,8 @@ def parse_spec(data: dict, *, root: str | Path | None = None) -> Spec:
             if key not in head:
                 raise ValueError(f"sweep.{key} is missing; a Monte Carlo sweep needs runs and seed (integers)")
         runs = head["runs"]
-        if isinstance(runs, bool) or not isinstance(runs, int) or runs < 1:
-            raise ValueError(f"sweep.runs must be a positive integer, got {runs!r}")
+        if isinstance(runs, bool) or not isinstance(runs, int) or not 1 <= runs <= _MAX_RUNS:
+            raise ValueError(f"sweep.runs must be an integer from 1 to {_MAX_RUNS}, got {runs!r}")
         seed = head["seed"]
         if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
             raise ValueError(f"sweep.seed must be a non-negative integer, got {seed!r}")
@@ -646,8 +704,10 @@ def run_one(spec: Spec, index: int, values: Mapping, run_dir: str | None = None)
 
     Never raises for a bad sample or a failed simulation: those are rows with
     status ``invalid`` or ``error`` and the message; metric columns are NaN
-    (False for funnel flags) where there is no simulation. Ctrl-C during the
-    run raises KeyboardInterrupt (no row: the run is repeated on resume).
+    (None, an empty cell, for funnel flags) where there is no simulation.
+    Ctrl-C during the run raises KeyboardInterrupt, and a failure of the
+    machine (OSError such as a full disk while writing ``run_dir``,
+    MemoryError) propagates: no row, the run is repeated on resume.
     """
     from vfm_analysis.simulation.simulate import simulate
 
@@ -655,13 +715,15 @@ def run_one(spec: Spec, index: int, values: Mapping, run_dir: str | None = None)
     row.update(values)
     for name in spec.metrics:
         for col in METRICS[name].columns:
-            row[col] = False if col.startswith("funnel_held") else math.nan
+            row[col] = None if col.startswith("funnel_held") else math.nan
     try:
         params = _apply(spec.base, values)
         result = simulate(spec.case, params, progress=False)
     except ValueError as exc:
         row.update(status="invalid", message=_one_line(exc))
         return row
+    except (OSError, MemoryError):  # the machine's fault, not the run's: no row, repeated on resume
+        raise
     except Exception as exc:  # a crash in one run must not end the sweep; the row says what happened
         row.update(status="error", message=_one_line(f"{type(exc).__name__}: {exc}"))
         return row
@@ -705,6 +767,8 @@ def _kind(name: str) -> str:
 
 
 def _format(value) -> str:
+    if value is None:  # an undecided funnel flag
+        return ""
     if isinstance(value, (bool, np.bool_)):
         return "True" if value else "False"
     if isinstance(value, (int, np.integer)):
@@ -718,9 +782,9 @@ def _parse(kind: str, text: str):
     if kind == "int":
         return int(text)
     if kind == "bool":
-        if text not in ("True", "False"):
-            raise ValueError(f"expected True or False, got {text!r}")
-        return text == "True"
+        if text not in ("True", "False", ""):
+            raise ValueError(f"expected True, False or empty (undecided), got {text!r}")
+        return None if text == "" else text == "True"
     if kind == "float":
         return float(text)
     return text
@@ -742,11 +806,17 @@ class Table:
         Column names in file order.
     data : dict of str to ndarray
         Columns (int ``run``; str ``case``/``status``/``message``; bool
-        ``funnel_held*``; float elsewhere, NaN where undefined).
+        ``funnel_held*``, True only where the funnel is known to have held;
+        float elsewhere, NaN where undefined).
+    undecided : dict of str to ndarray
+        For each ``funnel_held*`` column, True where the run stopped before
+        the funnel could be decided (an empty cell in the CSV; the bool
+        column is False there).
     """
 
     columns: tuple
     data: dict = field(repr=False)
+    undecided: dict = field(default_factory=dict, repr=False)
 
     def __len__(self) -> int:
         return 0 if not self.columns else int(self.data[self.columns[0]].size)
@@ -776,8 +846,10 @@ class Table:
         """Share of simulated runs (completed, funnel_breach, diverged) whose funnels held.
 
         Returns ``{"e1": f, "e2": f, "e3": f, "all": f}`` in [0, 1]; runs with
-        status ``invalid`` or ``error`` are not counted. NaN without any
-        simulated run.
+        status ``invalid`` or ``error`` are not counted. A funnel counts as
+        held only where it is known to have held (a run that completed inside
+        it): a run that stopped before deciding (a divergence, say) counts as
+        not held, never as held. NaN without any simulated run.
         """
         simulated = np.isin(self["status"], _SIMULATED)
         out = {}
@@ -833,13 +905,20 @@ def read_table(path: str | Path) -> Table:
     ordered = [parsed[i] for i in sorted(parsed)]
     dtypes = {"int": np.int64, "bool": bool, "float": float, "str": object}
     data = {}
+    undecided = {}
     for j, (name, kind) in enumerate(zip(header, kinds)):
-        column = np.array([r[j] for r in ordered], dtype=dtypes[kind])
+        cells = [r[j] for r in ordered]
+        if kind == "bool":
+            unknown = np.array([c is None for c in cells], dtype=bool)
+            unknown.setflags(write=False)
+            undecided[name] = unknown
+            cells = [bool(c) for c in cells]
+        column = np.array(cells, dtype=dtypes[kind])
         if kind == "str":
             column = column.astype(str) if column.size else np.array([], dtype=str)
         column.setflags(write=False)
         data[name] = column
-    return Table(columns=header, data=data)
+    return Table(columns=header, data=data, undecided=undecided)
 
 
 # ---------------------------------------------------------------- execution
@@ -858,16 +937,25 @@ class SweepOutcome:
     total : int
         Runs in the spec.
     ran : tuple of int
-        Run indices executed by this call (those missing from the table).
+        Run indices executed and stored by this call.
     reused : int
         Rows found in the table before this call (``resume``).
     counts : dict
         ``{status: rows}`` of the whole table after this call.
     executor : str
         How the runs were executed (serial, LocalCluster of K workers, or
-        the scheduler address).
+        the scheduler address), and why serial when it was chosen.
     wall_s : float
         Wall-clock time of this call [s].
+    lost : tuple of (int, str)
+        Runs that could not be stored for a reason outside the run (a full
+        disk, a worker that died), with the reason; they are not in the
+        table, so ``resume`` runs them again.
+    statistics : dict
+        :func:`summary_statistics` of the table (also in ``sweep.json``).
+    why_serial : str
+        Why the runs went serially when dask was not refused explicitly
+        (too small a sweep, dask missing); empty otherwise.
     """
 
     out_dir: Path
@@ -878,6 +966,9 @@ class SweepOutcome:
     counts: dict
     executor: str
     wall_s: float
+    lost: tuple = ()
+    statistics: dict = field(default_factory=dict, repr=False)
+    why_serial: str = ""
 
     @property
     def failed(self) -> int:
@@ -904,25 +995,158 @@ def _write_atomic(path: Path, text: str) -> None:
         tmp.write_text(text, encoding="utf-8", newline="")
 
 
-def _prepare(spec: Spec, out: Path, resume: bool, log) -> dict[int, list[str]] | None:
+# ------------------------------------------------------------------ sizes and costs
+
+#: Most workers a LocalCluster may have, per core of this machine (each is a process with open sockets and pipes).
+_WORKERS_PER_CORE = 4
+#: Tasks per worker: enough to balance the load, few enough that dask's per-task cost (a few ms, plus
+#: pickling the spec) is amortised over many runs.
+_TASKS_PER_WORKER = 4
+#: Estimated cost [s] of starting a LocalCluster and loading the compiled kernels in its workers, and of
+#: connecting to a running scheduler; a sweep whose serial cost is below twice this cannot gain from two workers.
+STARTUP_S = {"local": 4.0, "scheduler": 1.0}
+#: Per-run cost [s] outside the time stepping (assembling the result, metrics, a row), measured on the paper's grid.
+_PER_RUN_S = 0.02
+
+
+def max_local_workers() -> int:
+    """The most workers :func:`run` starts in a LocalCluster: 4 per core."""
+    return _WORKERS_PER_CORE * (os.cpu_count() or 1)
+
+
+def estimated_seconds(spec: Spec) -> float:
+    """Rough serial cost [s] of a sweep: its runs times the cost of one run of the base parameters.
+
+    From the kernel's measured cost per step (``4e-7 + 1.5e-8 N`` s, see
+    :mod:`vfm_analysis.simulation.simulate`) and the base step and span;
+    infinite when the base step cannot be resolved (the runs will say why).
+    """
+    from vfm_analysis.simulation.stability import default_dt
+
+    num = spec.base.numerics
+    try:
+        dt = num.dt if num.dt is not None else default_dt(spec.base, num.intervals)
+    except (ValueError, ArithmeticError):
+        return math.inf
+    steps = num.t_end / dt
+    return spec.runs * (steps * (4e-7 + 1.5e-8 * num.intervals) + _PER_RUN_S)
+
+
+def _chunks(pending: list, workers: int) -> list[list]:
+    """``pending`` split into consecutive chunks, about :data:`_TASKS_PER_WORKER` per worker."""
+    size = max(1, math.ceil(len(pending) / (max(1, workers) * _TASKS_PER_WORKER)))
+    return [pending[i:i + size] for i in range(0, len(pending), size)]
+
+
+# ------------------------------------------------------------------ the folder and its lock
+
+LOCK_FILE = ".sweep.lock"
+
+
+class _FolderLock:
+    """An exclusive ``fcntl.flock`` on ``DIR/.sweep.lock``: one sweep per folder at a time.
+
+    The lock is released when the process ends, however it ends (the kernel
+    drops it), so a killed sweep never leaves a stale lock. The file itself
+    stays (removing a lock file races with the next sweep opening it).
+    Where ``fcntl`` is missing (Windows) no lock is taken.
+    """
+
+    def __init__(self, out: Path):
+        self.out = out
+        self.fd = None
+        self.created: list[Path] = []
+
+    def acquire(self) -> None:
+        try:
+            import fcntl
+        except ImportError:  # pragma: no cover - not on POSIX
+            return
+        self.created = [p for p in (*reversed(self.out.absolute().parents), self.out.absolute())
+                        if not p.exists()]
+        if self.out.exists() and not self.out.is_dir():
+            raise ValueError(f"--out {self.out} exists and is not a directory")
+        from vfm_analysis.results.files import check_writable_parent
+
+        if not self.out.exists():
+            check_writable_parent(self.out)
+        self.out.mkdir(parents=True, exist_ok=True)
+        path = self.out / LOCK_FILE
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            holder = os.read(fd, 64).decode("ascii", "replace").strip()
+            os.close(fd)
+            who = f" (process {holder})" if holder.isdigit() else ""
+            raise ValueError(f"another sweep is writing to {self.out}{who}; wait for it to finish, "
+                             f"or choose another --out") from None
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()}\n".encode())
+        self.fd = fd
+
+    def release(self, *, remove_created: bool = False) -> None:
+        """Drop the lock; with ``remove_created``, also the lock file and the folders made for it (if empty)."""
+        if self.fd is None:
+            return
+        if remove_created and self.created:
+            (self.out / LOCK_FILE).unlink(missing_ok=True)
+            for folder in reversed(self.created):
+                try:
+                    folder.rmdir()
+                except OSError:
+                    break
+        os.close(self.fd)
+        self.fd = None
+
+
+def _holds_a_sweep(out: Path) -> bool:
+    return (out / TABLE_FILE).exists() or (out / META_FILE).exists()
+
+
+def _clear(out: Path) -> None:
+    """Remove a previous sweep from ``out`` (``force``): only the entries ``vfm sweep`` writes, refusing others."""
+    from vfm_analysis.results.manifest import _matches, foreign_entries, patterns_for
+
+    foreign = foreign_entries(out, META_FILE)
+    if foreign:
+        raise ValueError(f"--out {out} holds {foreign[0]}, which vfm sweep does not write; refusing to replace "
+                         f"it even with --force (move it away or choose another --out)")
+    patterns = patterns_for(META_FILE)
+    for directory, dirs, files in os.walk(out, topdown=False):
+        base = Path(directory)
+        for name in files:
+            path = base / name
+            relative = path.relative_to(out).as_posix()
+            if relative != LOCK_FILE and _matches(relative, patterns):
+                path.unlink()
+        for name in dirs:
+            (base / name).rmdir()
+
+
+def _prepare(spec: Spec, out: Path, resume: bool, log, force: bool = False) -> dict[int, list[str]] | None:
     """Check the sweep directory; the rows already stored by run index, or None for a new sweep.
 
-    A new sweep's directory is not created here (see :func:`_create`), so that
-    a failure before the first run (e.g. an unreachable scheduler) leaves nothing behind.
+    Called with the folder's lock held. A new sweep's files are not written
+    here (see :func:`_create`).
     """
     table = out / TABLE_FILE
     meta = out / META_FILE
     canonical = spec.canonical()
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out {out} exists and is not a directory")
-    if table.exists() or meta.exists():
+    if force and out.exists():
+        _clear(out)
+    if _holds_a_sweep(out):
         if not resume:
-            raise ValueError(f"{out} already holds a sweep; pass --resume to continue it or choose another --out")
+            raise ValueError(f"{out} already holds a sweep; pass --resume to continue it, --force to replace it, "
+                             "or choose another --out")
         try:
             stored = json.loads(meta.read_text(encoding="utf-8"))["spec"]
         except (OSError, ValueError, KeyError, TypeError):
             raise ValueError(f"{meta} is missing or unreadable; cannot check that {out} belongs to this spec") from None
-        if stored != json.loads(json.dumps(canonical)):
+        if not isinstance(stored, dict) or stored != json.loads(json.dumps(canonical)):
+            stored = stored if isinstance(stored, dict) else {}
             differ = [k for k in canonical if stored.get(k) != json.loads(json.dumps(canonical[k]))]
             raise ValueError(f"{out} holds a sweep of a different spec (differs in: {', '.join(differ) or 'layout'}); "
                              "resume with the same spec or choose another --out")
@@ -939,19 +1163,29 @@ def _prepare(spec: Spec, out: Path, resume: bool, log) -> dict[int, list[str]] |
         for row in rows:
             done.setdefault(int(row[0]), row)
         return done
-    if out.exists() and any(out.iterdir()):
-        raise ValueError(f"--out {out} is a non-empty directory that holds no sweep; choose a new or empty directory")
+    others = sorted(p.name for p in out.iterdir() if p.name != LOCK_FILE) if out.exists() else []
+    if others:
+        raise ValueError(f"--out {out} is a non-empty directory that holds no sweep (it holds {others[0]}); "
+                         "choose a new or empty directory")
     if resume and log:
         log(f"nothing to resume in {out}: starting the sweep")
     return None
 
 
+def _meta_text(spec: Spec, statistics: dict | None = None) -> str:
+    from vfm_analysis._version import __version__
+    from vfm_analysis.results.strict import dumps
+
+    meta = {"version": __version__, "spec": spec.canonical()}
+    if statistics is not None:
+        meta["statistics"] = statistics
+    return dumps(meta, indent=1) + "\n"
+
+
 def _create(spec: Spec, out: Path) -> None:
     """Write a new sweep directory: sweep.json and the table's header."""
-    from vfm_analysis._version import __version__
-
     out.mkdir(parents=True, exist_ok=True)
-    _write_atomic(out / META_FILE, json.dumps({"version": __version__, "spec": spec.canonical()}, indent=1) + "\n")
+    _write_atomic(out / META_FILE, _meta_text(spec))
     _write_atomic(out / TABLE_FILE, _row_line(spec.columns(), {c: c for c in spec.columns()}))
 
 
@@ -967,6 +1201,65 @@ def _finish_table(spec: Spec, table: Path) -> None:
     for index in sorted(unique):
         writer.writerow(unique[index])
     _write_atomic(table, buffer.getvalue())
+
+
+#: Significant digits of the statistics in sweep.json (sums of many floats differ in the last digits
+#: between machines and orders of summation; ten digits are reproducible).
+_STAT_DIGITS = 10
+
+
+def summary_statistics(table: Table) -> dict:
+    """Counts, funnel shares and per-metric statistics of a sweep table (JSON-ready, strict).
+
+    ``metrics`` holds, for every metric column, over the completed runs with
+    a finite value: ``n``, ``mean``, ``std`` (population), ``min``,
+    ``median`` and ``max``, to 10 significant digits (None where there is no
+    value). ``undecided`` counts the rows whose funnel could not be decided.
+
+    Examples
+    --------
+    >>> t = Table(columns=("run", "status", "peak_tau"), data={"run": np.arange(3),
+    ...     "status": np.array(["completed", "completed", "diverged"]), "peak_tau": np.array([1.0, 3.0, 9.0])})
+    >>> summary_statistics(t)["metrics"]["peak_tau"]
+    {'n': 2, 'mean': 2.0, 'std': 1.0, 'min': 1.0, 'median': 2.0, 'max': 3.0}
+    """
+    def r(x):
+        return float(f"{x:.{_STAT_DIGITS}g}") if math.isfinite(x) else None
+
+    completed = table["status"] == "completed"
+    metrics = {}
+    for col in table.metric_columns:
+        if col.startswith("funnel_held"):
+            continue
+        values = np.asarray(table[col], dtype=float)[completed]
+        values = values[np.isfinite(values)]
+        if values.size:
+            metrics[col] = {"n": int(values.size), "mean": r(float(np.mean(values))), "std": r(float(np.std(values))),
+                            "min": r(float(np.min(values))), "median": r(float(np.median(values))),
+                            "max": r(float(np.max(values)))}
+        else:
+            metrics[col] = {"n": 0, "mean": None, "std": None, "min": None, "median": None, "max": None}
+    out = {"runs": len(table), "status": table.status_counts(), "metrics": metrics}
+    if "funnel_held" in table.columns:
+        out["funnel_share"] = {k: (r(v) if math.isfinite(v) else None) for k, v in table.funnel_share().items()}
+        out["undecided"] = {c: int(np.sum(m)) for c, m in table.undecided.items()}
+    return out
+
+
+def format_statistics(statistics: dict) -> list[str]:
+    """Lines describing :func:`summary_statistics` (for the command line)."""
+    lines = []
+    if "funnel_share" in statistics:
+        share = statistics["funnel_share"]
+        parts = ", ".join(f"{k} {'n/a' if v is None else f'{100 * v:.1f} %'}" for k, v in share.items())
+        lines.append(f"funnels held (share of simulated runs): {parts}")
+    for col, s in statistics["metrics"].items():
+        if s["n"]:
+            lines.append(f"{column_label(col)}: median {s['median']:.4g}, mean {s['mean']:.4g}, "
+                         f"range [{s['min']:.4g}, {s['max']:.4g}] over {s['n']} completed runs")
+        else:
+            lines.append(f"{column_label(col)}: no finite value among the completed runs")
+    return lines
 
 
 class _Progress:
@@ -996,10 +1289,31 @@ class _Progress:
     def close(self) -> None:
         if self.bar is not None:
             self.bar.close()
+            self.bar = None
+
+
+# ------------------------------------------------------------------ dask
+
+
+def _quiet_distributed() -> None:
+    """Silence distributed's loggers in this process (shutdown chatter after Ctrl-C or a lost worker)."""
+    import logging
+
+    for name in ("distributed", "tornado", "asyncio"):
+        logging.getLogger(name).setLevel(logging.CRITICAL)
+
+
+def warm_up() -> str:
+    """Load the compiled kernels in this process (a tiny run); what a dask worker does once, before its tasks."""
+    from vfm_analysis.simulation.simulate import simulate
+
+    simulate("proposed", paper(), intervals=4, t_end=1e-3, progress=False)
+    return "ready"
 
 
 def _dask_client(scheduler: str | None, workers: int | None):
     import logging
+    import signal
 
     from distributed import Client, LocalCluster
 
@@ -1017,18 +1331,63 @@ def _dask_client(scheduler: str | None, workers: int | None):
                 raise ValueError(f"--workers {workers}: the cluster at {scheduler} has only {have} workers after 60 s") from None
         return client, None, f"dask scheduler {scheduler}"
     n = workers if workers is not None else (os.cpu_count() or 1)
-    # One thread per worker process: the numba kernels hold the GIL.
+    # Ctrl-C in a terminal goes to the whole process group: the workers ignore it (they inherit SIG_IGN) and
+    # this process, which handles it, closes them; otherwise each worker prints its own traceback.
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
+        # One thread per worker process: the numba kernels hold the GIL.
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
                                silence_logs=logging.CRITICAL)
     except RuntimeError as exc:
         raise OSError(f"cannot start a dask LocalCluster of {n} workers: {_one_line(exc)}") from None
+    finally:
+        signal.signal(signal.SIGINT, previous)
     return Client(cluster), cluster, f"dask LocalCluster of {n} worker{'s' * (n != 1)}"
 
 
+def _close(client, cluster, *, quick: bool = False) -> None:
+    if quick:
+        _quiet_distributed()
+    if client is not None:
+        try:
+            client.close(timeout=2 if quick else 10)
+        except Exception:  # closing a broken connection: nothing more to do
+            pass
+    if cluster is not None:
+        try:
+            cluster.close(timeout=5 if quick else 30)
+        except Exception:
+            pass
+
+
+def run_chunk(spec: Spec, items: list) -> tuple[list, list]:
+    """Run ``[(index, values, run_dir), ...]``: the rows, and ``(index, reason)`` of runs that could not be stored.
+
+    A run whose result directory cannot be written (a full disk) or which
+    runs out of memory is not a row: it failed for a reason outside the run
+    and is repeated on resume.
+    """
+    rows, lost = [], []
+    for index, values, run_dir in items:
+        try:
+            rows.append(run_one(spec, index, values, run_dir))
+        except (OSError, MemoryError) as exc:
+            lost.append((int(index), _error_line(exc)))
+    return rows, lost
+
+
+def _error_line(exc: BaseException) -> str:
+    """One line for an exception, naming the file of an OSError."""
+    if isinstance(exc, OSError) and exc.strerror:
+        where = f"{exc.filename}: " if exc.filename is not None else ""
+        return _one_line(f"{where}{exc.strerror}")
+    text = str(exc).strip()
+    return _one_line(f"{type(exc).__name__}: {text.splitlines()[0]}" if text else type(exc).__name__)
+
+
 def run(spec: Spec, out_dir: str | Path, *, resume: bool = False, scheduler: str | None = None,
-        workers: int | None = None, serial: bool = False, save_runs: bool | None = None,
-        progress: bool = True, log: Callable | None = _stderr) -> SweepOutcome:
+        workers: int | None = None, serial: bool | None = None, save_runs: bool | None = None,
+        progress: bool = True, log: Callable | None = _stderr, force: bool = False) -> SweepOutcome:
     """Run a sweep, storing each row as it finishes.
 
     Parameters
@@ -1036,7 +1395,7 @@ def run(spec: Spec, out_dir: str | Path, *, resume: bool = False, scheduler: str
     spec : Spec
         The sweep.
     out_dir : path
-        Sweep directory; must be new or empty unless ``resume``.
+        Sweep directory; must be new or empty unless ``resume`` or ``force``.
     resume : bool
         Continue the sweep stored in ``out_dir``: runs whose rows are present
         are skipped, the rest are run. The stored spec must be the same.
@@ -1044,26 +1403,40 @@ def run(spec: Spec, out_dir: str | Path, *, resume: bool = False, scheduler: str
         Address of an existing dask scheduler (``tcp://host:port``). Per-run
         directories then need a file system shared with the workers.
     workers : int, optional
-        Workers of the LocalCluster (default: this machine's cores); with
-        ``scheduler``, wait until the cluster has this many.
-    serial : bool
-        Run in this process, without dask.
+        Workers of the LocalCluster (default: this machine's cores, at most
+        :func:`max_local_workers`); with ``scheduler``, wait until the
+        cluster has this many.
+    serial : bool, optional
+        True: run in this process, without dask. False: use dask. None (the
+        default): dask when ``scheduler`` or ``workers`` is given, or when the
+        sweep's estimated serial cost (:func:`estimated_seconds`) is above
+        twice the cost of starting a cluster (:data:`STARTUP_S`); serial
+        otherwise, and ``log`` says so.
     save_runs : bool, optional
         Write ``runs/NNNNNN/`` result directories (default: the spec's).
     progress : bool
         Show a progress bar (runs done, failed, remaining) on stderr.
     log : callable or None
-        Receives one-line messages (serial fallback, resume); stderr by default.
+        Receives one-line messages (serial choice, resume); stderr by default.
+    force : bool
+        Replace a sweep stored in ``out_dir`` (only the files ``vfm sweep``
+        writes; anything else there is refused).
 
     Returns
     -------
     SweepOutcome
+        Runs that could not be stored (``lost``: a full disk, a dead worker)
+        are left out of the table and repeated by ``resume``; :func:`run`
+        then raises OSError after storing everything else.
 
     Raises
     ------
     ValueError
         Bad options, an ``out_dir`` holding something else, a resume with a
-        different spec, an unreachable scheduler.
+        different spec, an unreachable scheduler, another sweep writing to
+        ``out_dir`` (a lock refuses it).
+    OSError
+        Some runs could not be stored (after every other row is stored).
     KeyboardInterrupt
         After storing every finished row (continue with ``resume=True``).
     """
@@ -1071,95 +1444,133 @@ def run(spec: Spec, out_dir: str | Path, *, resume: bool = False, scheduler: str
         raise ValueError(f"spec must be a Spec, got {type(spec).__name__}")
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise ValueError(f"workers must be a positive integer, got {workers!r}")
+    if workers is not None and scheduler is None and workers > max_local_workers():
+        raise ValueError(f"--workers {workers}: a local cluster may have at most {max_local_workers()} workers "
+                         f"({_WORKERS_PER_CORE} per core of this machine)")
     if serial and (scheduler is not None or workers is not None):
         raise ValueError("serial runs use no dask workers; drop --scheduler/--workers or --serial")
+    if resume and force:
+        raise ValueError("--resume continues the stored sweep and --force replaces it; choose one")
+    note = ""
+    if serial is None:
+        if scheduler is not None or workers is not None:
+            serial = False
+        else:
+            cost = estimated_seconds(spec)
+            serial = cost < 2 * STARTUP_S["local"]
+            if serial:
+                note = (f" (estimated {cost:.2g} s of runs: too few for a dask cluster, whose start costs about "
+                        f"{STARTUP_S['local']:.0f} s, to gain; pass --workers K to use one anyway)")
     if not serial and not _have_distributed():
         if scheduler is not None or workers is not None:
             raise ValueError("--scheduler/--workers need dask.distributed: pip install 'vfm_analysis[sweep]'")
-        if log:
-            log("dask.distributed is not installed: running the sweep serially in this process "
-                "(pip install 'vfm_analysis[sweep]' to run in parallel)")
+        note = " (dask.distributed is not installed; pip install 'vfm_analysis[sweep]' to run in parallel)"
         serial = True
     save_runs = spec.save_runs if save_runs is None else bool(save_runs)
 
     start = time.perf_counter()
     out = Path(out_dir)
-    stored = _prepare(spec, out, resume, log)
-    done = {} if stored is None else stored
-    table_path = out / TABLE_FILE
-    assignments = spec.assignments()
-    columns = spec.columns()
-    pending = [i for i in range(spec.runs) if i not in done]
-    if done and log:
-        log(f"resuming: {len(done)} of {spec.runs} runs already in {table_path}, {len(pending)} to run")
-    status_col = columns.index("status")
-    failed_before = sum(row[status_col] != "completed" for row in done.values())
-
-    def run_dir(i):
-        return str(out / RUNS_DIR / f"{i:06d}") if save_runs else None
-
-    ran: list[int] = []
-    executor = "serial"
-    client = cluster = None
-    if pending and not serial:
-        client, cluster, executor = _dask_client(scheduler, workers)
-    if stored is None:
-        try:
-            _create(spec, out)
-        except BaseException:
-            if client is not None:
-                client.close()
-            if cluster is not None:
-                cluster.close()
-            raise
-    bar = _Progress(spec.runs, len(done), failed_before, progress and bool(pending))
+    lock = _FolderLock(out)
+    lock.acquire()
+    started = False
     try:
-        with open(table_path, "a", encoding="utf-8", newline="") as table:
-            def store(row):
-                table.write(_row_line(columns, row))
-                table.flush()  # a killed sweep keeps every finished row
-                ran.append(row["run"])
-                bar.update(row["status"])
+        stored = _prepare(spec, out, resume, log, force=force)
+        done = {} if stored is None else stored
+        table_path = out / TABLE_FILE
+        assignments = spec.assignments()
+        columns = spec.columns()
+        pending = [i for i in range(spec.runs) if i not in done]
+        if done and log:
+            log(f"resuming: {len(done)} of {spec.runs} runs already in {table_path}, {len(pending)} to run")
+        status_col = columns.index("status")
+        failed_before = sum(row[status_col] != "completed" for row in done.values())
 
-            if pending and not serial:
-                from distributed import as_completed
+        def run_dir(i):
+            return str(out / RUNS_DIR / f"{i:06d}") if save_runs else None
 
-                futures = {client.submit(run_one, spec, i, assignments[i], run_dir(i), pure=False): i
-                           for i in pending}
-                for future in as_completed(futures):
-                    i = futures.pop(future)
+        ran: list[int] = []
+        lost: list[tuple] = []
+        executor = "serial"
+        if serial and note and pending and log:
+            log(f"running serially{note}")
+        client = cluster = None
+        if pending and not serial:
+            client, cluster, executor = _dask_client(scheduler, workers)
+        if stored is None:
+            try:
+                _create(spec, out)
+            except BaseException:
+                _close(client, cluster, quick=True)
+                raise
+        started = True
+        bar = _Progress(spec.runs, len(done), failed_before, progress and bool(pending))
+        interrupted = False
+        try:
+            with open(table_path, "a", encoding="utf-8", newline="") as table:
+                def store(row):
                     try:
-                        row = future.result()
-                    except Exception as exc:  # e.g. a worker that died: the row says so
-                        row = _failed_row(spec, i, assignments[i], f"{type(exc).__name__}: {exc}")
-                    store(row)
-            else:
-                for i in pending:
-                    store(run_one(spec, i, assignments[i], run_dir(i)))
-    except KeyboardInterrupt:
-        bar.close()
-        if log:
-            log(f"interrupted: {len(done) + len(ran)} of {spec.runs} runs stored in {table_path}; "
-                "continue with --resume")
-        raise
+                        table.write(_row_line(columns, row))
+                        table.flush()  # a killed sweep keeps every finished row
+                    except OSError as exc:
+                        raise OSError(exc.errno, exc.strerror, os.fspath(table_path)) from exc
+                    ran.append(row["run"])
+                    bar.update(row["status"])
+
+                if pending and not serial:
+                    from distributed import as_completed
+
+                    try:
+                        client.run(warm_up)  # every worker loads the compiled kernels once, in parallel
+                    except Exception as exc:
+                        raise OSError(f"the dask workers could not load the simulator: {_error_line(exc)}") from None
+                    n_workers = len(client.scheduler_info().get("workers", {})) or 1
+                    futures = {}
+                    for chunk in _chunks(pending, n_workers):
+                        items = [(i, assignments[i], run_dir(i)) for i in chunk]
+                        futures[client.submit(run_chunk, spec, items, pure=False)] = chunk
+                    try:
+                        for future in as_completed(futures):
+                            chunk = futures.pop(future)
+                            try:
+                                rows, failures = future.result()
+                            except Exception as exc:  # a worker that died, a lost connection: not the runs' fault
+                                rows, failures = [], [(i, _error_line(exc)) for i in chunk]
+                            for row in rows:
+                                store(row)
+                            lost.extend(failures)
+                    except BaseException:
+                        _quiet_distributed()
+                        client.cancel(list(futures))
+                        raise
+                else:
+                    for i in pending:
+                        rows, failures = run_chunk(spec, [(i, assignments[i], run_dir(i))])
+                        for row in rows:
+                            store(row)
+                        lost.extend(failures)
+        except KeyboardInterrupt:
+            interrupted = True
+            bar.close()
+            if log:
+                log(f"interrupted: {len(done) + len(ran)} of {spec.runs} runs stored in {table_path}; "
+                    "continue with --resume")
+            raise
+        finally:
+            bar.close()
+            _close(client, cluster, quick=interrupted)
+        _finish_table(spec, table_path)
+        table = read_table(table_path)
+        statistics = summary_statistics(table)
+        _write_atomic(out / META_FILE, _meta_text(spec, statistics))
     finally:
-        bar.close()
-        if client is not None:
-            client.close()
-        if cluster is not None:
-            cluster.close()
-    _finish_table(spec, table_path)
-    counts = read_table(table_path).status_counts()
+        lock.release(remove_created=not started)
+    if lost:
+        first_index, first_reason = lost[0]
+        raise OSError(f"{len(lost)} of {len(pending)} runs could not be stored (run {first_index}: {first_reason}); "
+                      f"the other rows are in {table_path}; fix the cause and continue with --resume")
     return SweepOutcome(out_dir=out, table=table_path, total=spec.runs, ran=tuple(sorted(ran)), reused=len(done),
-                        counts=counts, executor=executor, wall_s=time.perf_counter() - start)
-
-
-def _failed_row(spec: Spec, index: int, values: Mapping, message: str) -> dict:
-    row = {"run": int(index), "case": spec.case, "status": "error", "message": _one_line(message), **values}
-    for name in spec.metrics:
-        for col in METRICS[name].columns:
-            row[col] = False if col.startswith("funnel_held") else math.nan
-    return row
+                        counts=table.status_counts(), executor=executor, wall_s=time.perf_counter() - start,
+                        lost=tuple(lost), statistics=statistics, why_serial=note.strip(" ()") if serial else "")
 
 
 # -------------------------------------------------------------- stored sweep
@@ -1219,13 +1630,33 @@ class Sweep:
 
 
 def load(path: str | Path) -> Sweep:
-    """Read a sweep directory written by :func:`run` (finished or not)."""
+    """Read a sweep directory written by :func:`run` (finished or not).
+
+    Raises
+    ------
+    ValueError
+        One line naming the file, if ``sweep.json`` or ``runs.csv`` is
+        missing, damaged or not what :func:`run` writes.
+    """
     path = Path(path)
     meta = path / META_FILE
     if not meta.is_file():
         raise ValueError(f"{path} is not a sweep directory: {META_FILE} is missing")
     try:
         spec = json.loads(meta.read_text(encoding="utf-8"))["spec"]
+    except OSError as exc:
+        raise ValueError(f"cannot read {meta}: {exc.strerror or exc}") from None
     except (ValueError, KeyError, TypeError) as exc:
-        raise ValueError(f"{meta} is unreadable: {exc}") from None
+        raise ValueError(f"{meta} is unreadable: {_one_line(exc)}") from None
+    expected = {"case": str, "kind": str, "parameters": list, "grid": list}
+    if not isinstance(spec, dict):
+        raise ValueError(f"{meta} is damaged: its spec is not a JSON object")
+    for key, kind in expected.items():
+        if not isinstance(spec.get(key), kind):
+            raise ValueError(f"{meta} is damaged: spec.{key} is missing or not a {kind.__name__}")
+    if spec["kind"] not in ("grid", "monte_carlo"):
+        raise ValueError(f"{meta} is damaged: spec.kind = {spec['kind']!r} is not grid or monte_carlo")
+    if spec["kind"] == "grid" and (len(spec["grid"]) != len(spec["parameters"])
+                                   or not all(isinstance(v, list) and v for v in spec["grid"])):
+        raise ValueError(f"{meta} is damaged: spec.grid does not list values for each parameter")
     return Sweep(path=path, spec=spec, table=read_table(path / TABLE_FILE))
