@@ -156,7 +156,7 @@ def test_funnel_breach_exits_3_and_keeps_the_partial_result(tmp_path, capsys):
     stored = load_result(out)
     t = stored.arrays()["t"]
     assert t[-1] <= stop < t[-1] + 1e-3 + 1e-12  # saved up to the last sample before the breach
-    i = [k for k, held in summary["funnel_held"].items() if not held]
+    i = [k for k, held in summary["funnel_held"].items() if held is False]  # crossed; the others undecided
     assert i, summary["funnel_held"]
     assert summary["first_crossing_s"][i[0]] == pytest.approx(stop)
     assert summary["t_end"] == 1.0  # the configured time, not the stop time

@@ -172,7 +172,7 @@ def test_debug_shows_the_traceback(tmp_path):
     plain = subprocess.run(base + args, capture_output=True, text=True, timeout=300)
     debug = subprocess.run(base + ["--debug"] + args, capture_output=True, text=True, timeout=300)
     assert plain.returncode == 2 and len(plain.stderr.splitlines()) == 1
-    assert debug.returncode == 1 and "Traceback" in debug.stderr
+    assert debug.returncode == 2 and "Traceback" in debug.stderr  # the traceback, and the bad input's exit code
     assert "ValueError: numerics.intervals must be at least 4" in debug.stderr
     assert listing(tmp_path) == []
 

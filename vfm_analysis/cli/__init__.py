@@ -10,10 +10,12 @@ and turns errors into one-line messages on stderr:
   folder, full disk; ``MemoryError``);
 * exit 130: Ctrl-C at a moment when nothing could be saved (a simulation
   interrupted inside its time loop saves its partial result instead, and
-  ``vfm simulate`` exits with 3);
+  ``vfm simulate`` exits with 3); SIGTERM and SIGHUP (how batch schedulers
+  such as Slurm or Kubernetes stop a job, and a closed terminal) are
+  handled like Ctrl-C, with exit 143 and 129 when nothing could be saved;
 * exit 1: anything else, an internal error, reported in one line too.
 
-``--debug`` re-raises instead, with the full traceback. Warnings raised by
+``--debug`` prints the full traceback too, with the same exit codes. Warnings raised by
 the numerics are collected and summarised, one line each, after the command.
 
 The literal command line is handed to the subcommand as
@@ -23,10 +25,13 @@ The literal command line is handed to the subcommand as
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
 import os
 import pkgutil
+import signal
 import sys
+import traceback
 import warnings
 
 from vfm_analysis._version import __version__
@@ -109,9 +114,67 @@ def _report_warnings(caught) -> None:
         print(f"vfm: warning: and {len(seen) - _MAX_WARNINGS} more (rerun with --debug to see them)", file=sys.stderr)
 
 
+class _Stopped(KeyboardInterrupt):
+    """SIGTERM or SIGHUP, raised where Ctrl-C would be, so that the same code saves what it can."""
+
+    def __init__(self, signum: int):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+def _raise_stopped(signum, frame):
+    raise _Stopped(signum)
+
+
+#: Signals handled like Ctrl-C (those that exist on this platform).
+STOP_SIGNALS = tuple(getattr(signal, name) for name in ("SIGTERM", "SIGHUP") if hasattr(signal, name))
+
+
+def _install_stop_handlers() -> dict:
+    """Handle SIGTERM and SIGHUP like Ctrl-C; returns the previous handlers (restored after the command)."""
+    previous = {}
+    for signum in STOP_SIGNALS:
+        if signal.getsignal(signum) is signal.SIG_DFL:  # leave nohup's SIG_IGN, and a caller's own handler
+            try:
+                previous[signum] = signal.signal(signum, _raise_stopped)
+            except ValueError:  # not the main thread: signals cannot be handled here
+                break
+    return previous
+
+
+def _interrupted_code(exc: KeyboardInterrupt) -> int:
+    signum = getattr(exc, "signum", signal.SIGINT)
+    name = "interrupted" if signum == signal.SIGINT else f"stopped by {signal.Signals(signum).name}"
+    print(f"vfm: {name}", file=sys.stderr)
+    return 128 + int(signum)
+
+
+class _ClosedStream:
+    """Stands for a standard output that was closed before start (``vfm params >&-``): writing fails."""
+
+    def write(self, text):
+        raise OSError(errno.EBADF, "standard output is closed", "<stdout>")
+
+    def flush(self):
+        pass
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``vfm`` console script; returns the exit code."""
+    previous = _install_stop_handlers()
+    try:
+        return _main(argv)
+    except KeyboardInterrupt as exc:  # at start-up or while reporting: quiet, nothing was written
+        return _interrupted_code(exc)
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+
+
+def _main(argv: list[str] | None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    if sys.stdout is None:
+        sys.stdout = _ClosedStream()
     import matplotlib
 
     matplotlib.use("Agg")  # the command line only writes files; never open a window
@@ -124,7 +187,11 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_USAGE
     args.command_line = ["vfm", *argv]
     if args.debug:
-        return int(args.func(args) or 0)
+        try:
+            return int(args.func(args) or 0)
+        except (ValueError, OSError, MemoryError):  # the traceback, and still the exit code of a bad input
+            traceback.print_exc()
+            return EXIT_USAGE
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("default")
         try:
@@ -140,9 +207,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"vfm: error: not enough memory ({one_line(exc)}); ask for fewer intervals, samples or modes",
                   file=sys.stderr)
             return EXIT_USAGE
-        except KeyboardInterrupt:
-            print("vfm: interrupted", file=sys.stderr)
-            return EXIT_INTERRUPTED
+        except KeyboardInterrupt as exc:
+            return _interrupted_code(exc)
         except Exception as exc:  # an internal error: still one line; --debug shows the traceback
             print(f"vfm: internal error: {one_line(exc)} (rerun with --debug for the traceback)", file=sys.stderr)
             return EXIT_INTERNAL

@@ -1,7 +1,7 @@
 """``vfm sweep``: parameter sweeps and Monte Carlo studies, and their standard plots.
 
     vfm sweep SPEC.toml --out DIR [--scheduler ADDRESS] [--workers K] [--serial]
-                                  [--resume] [--save-runs] [--no-progress]
+                                  [--resume | --force] [--save-runs] [--no-progress]
     vfm sweep --plot DIR [--figures FIGDIR]
 
 The spec format is described in :mod:`vfm_analysis.studies.sweep`.
@@ -34,8 +34,11 @@ def register(subparsers) -> None:
         help="run a parameter sweep or Monte Carlo study (dask.distributed), or plot one",
         description="Run the nonlinear model over a grid of parameter values or over samples of "
                     "parameter distributions, one table row per run; or draw the standard plots of a "
-                    "stored sweep. Runs go to a dask LocalCluster on this machine's cores by default, "
-                    "to an existing cluster with --scheduler, or serially without dask.",
+                    "stored sweep. Runs go to a dask LocalCluster on this machine's cores when the sweep is "
+                    "large enough to gain from one (else serially, and the output says so), to a given "
+                    "number of local workers with --workers, to an existing cluster with --scheduler, or "
+                    "serially with --serial. One sweep at a time may write to a folder (a lock refuses a "
+                    "second).",
     )
     p.add_argument("spec", nargs="?", type=Path, metavar="SPEC.toml", help="sweep spec (TOML)")
     p.add_argument("--out", type=Path, metavar="DIR", help="sweep directory (runs.csv, sweep.json, runs/)")
@@ -44,6 +47,8 @@ def register(subparsers) -> None:
                    help="workers of the local cluster (default: all cores); with --scheduler, wait for K workers")
     p.add_argument("--serial", action="store_true", help="run in this process without dask")
     p.add_argument("--resume", action="store_true", help="continue the sweep in DIR, skipping finished runs")
+    p.add_argument("--force", action="store_true",
+                   help="replace the sweep stored in DIR (only files vfm sweep writes; anything else is refused)")
     p.add_argument("--save-runs", action="store_true", help="also write one result directory per run (DIR/runs/)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--plot", type=Path, metavar="DIR", help="draw the standard plots of the sweep in DIR")
@@ -58,7 +63,7 @@ def _main(args) -> int:
         running = [name for name, given in (
             ("SPEC", args.spec is not None), ("--out", args.out is not None), ("--scheduler", args.scheduler),
             ("--workers", args.workers is not None), ("--serial", args.serial), ("--resume", args.resume),
-            ("--save-runs", args.save_runs)) if given]
+            ("--force", args.force), ("--save-runs", args.save_runs)) if given]
         if running:
             raise UsageError(f"--plot DIR draws a stored sweep; it takes no {', '.join(running)}")
         from vfm_analysis.plotting.sweep import standard_figures
@@ -75,9 +80,13 @@ def _main(args) -> int:
         raise UsageError("--out DIR is required to run a sweep")
     spec = sweep.load_spec(args.spec)
     outcome = sweep.run(spec, args.out, resume=args.resume, scheduler=args.scheduler, workers=args.workers,
-                        serial=args.serial, save_runs=True if args.save_runs else None,
-                        progress=not args.no_progress)
+                        serial=True if args.serial else None, save_runs=True if args.save_runs else None,
+                        progress=not args.no_progress, force=args.force)
     counts = ", ".join(f"{n} {status}" for status, n in sorted(outcome.counts.items()))
-    print(f"{outcome.total} runs in {outcome.table} ({counts}); ran {len(outcome.ran)} here, "
-          f"{outcome.reused} were stored; {outcome.executor}, {outcome.wall_s:.1f} s")
+    reused = f", {outcome.reused} taken from the table already there (--resume)" if args.resume else ""
+    why = f" ({outcome.why_serial})" if outcome.why_serial else ""
+    print(f"{outcome.total} runs in {outcome.table} ({counts}): {len(outcome.ran)} run now{reused}; "
+          f"{outcome.executor}{why}, {outcome.wall_s:.1f} s")
+    for line in sweep.format_statistics(outcome.statistics):
+        print(f"  {line}")
     return 0

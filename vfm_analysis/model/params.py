@@ -285,7 +285,7 @@ class Params:
             current = getattr(self, name)
             if isinstance(values, dict):
                 _check_keys(name, values, current)
-                changed[name] = replace(current, **values)
+                changed[name] = replace(current, **{k: _plain(name, k, v) for k, v in values.items()})
             else:
                 changed[name] = values
         return replace(self, **changed)
@@ -306,6 +306,22 @@ _GROUP_CLASSES = {
 # Physical constants that must be strictly positive (g may be zero: a
 # gravity-free check is a legitimate study).
 _POSITIVE_PLANT = ("L", "rho", "M", "EI", "I_h", "m", "a", "b", "c1p", "c2p", "h_L", "beta_L")
+
+
+def _plain(group: str, key: str, value: Any) -> Any:
+    """A numpy scalar as the Python number it holds (np.float64(0.05) -> 0.05, np.int64(20) -> 20).
+
+    Integers given for real-valued keys become floats, as in a TOML file. A
+    numpy bool stays refused like a Python bool (validation names it).
+    """
+    if hasattr(value, "dtype") and getattr(value, "shape", None) == () and hasattr(value, "item"):
+        kind = value.dtype.kind
+        if kind in "iuf":
+            value = value.item()  # a float32 keeps its own value (0.05 as float32 is 0.0500000007...)
+    default = getattr(_GROUP_CLASSES[group](), key) if group in _GROUP_CLASSES else None
+    if isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
+        value = float(value)
+    return value
 
 
 def paper() -> Params:
@@ -483,26 +499,79 @@ def from_dict(data: dict, base: Params | None = None) -> Params:
     return replace(base, **groups)
 
 
-def from_toml(text: str, base: Params | None = None) -> Params:
-    """Parse a TOML document into :class:`Params` (missing keys keep defaults)."""
+def parse_toml(text: str) -> dict:
+    """``tomllib.loads`` with one-line ValueErrors: malformed text, a document nested too deeply.
+
+    A leading UTF-8 byte order mark (written by some Windows editors) is
+    accepted and dropped; TOML itself does not allow it.
+    """
+    if not isinstance(text, str):
+        raise ValueError(f"a TOML document must be text (str), got {type(text).__name__}")
+    if text.startswith("\ufeff"):
+        text = text[1:]
     try:
-        data = tomllib.loads(text)
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ValueError(f"malformed TOML: {exc}") from None
-    return from_dict(data, base)
+    except RecursionError:
+        raise ValueError("malformed TOML: tables or arrays nested too deeply") from None
+
+
+def from_toml(text: str, base: Params | None = None) -> Params:
+    """Parse a TOML document into :class:`Params` (missing keys keep defaults).
+
+    Examples
+    --------
+    >>> from_toml("[plant]\nM = 0.05").plant.M
+    0.05
+    >>> from_toml(123)
+    Traceback (most recent call last):
+    ...
+    ValueError: a TOML document must be text (str), got int
+    """
+    return from_dict(parse_toml(text), base)
+
+
+#: Largest config or spec file read [bytes]; the package's own are a few kB.
+MAX_TOML_BYTES = 1_000_000
 
 
 def read_toml_text(path: str | Path, what: str = "config") -> str:
-    """The text of a TOML file, with one-line errors naming it as ``what`` (config, spec, ...)."""
+    """The text of a TOML file, with one-line errors naming it as ``what`` (config, spec, ...).
+
+    Only a regular file of at most :data:`MAX_TOML_BYTES` is read: a FIFO,
+    a device (``/dev/zero``) or a huge file is refused at once, before any
+    read that could block or exhaust memory. A UTF-8 byte order mark is
+    dropped (see :func:`parse_toml`).
+    """
+    import os
+    import stat
+
     path = Path(path)
-    if path.is_dir():
-        raise ValueError(f"{what} {path} is a directory, not a TOML file")
     try:
-        return path.read_text(encoding="utf-8")
+        info = os.stat(path)
     except FileNotFoundError:
         raise ValueError(f"{what} file {path} does not exist") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ValueError(f"cannot read {what} {path}: {exc}") from None
+    except OSError as exc:
+        raise ValueError(f"cannot read {what} {path}: {exc.strerror or exc}") from None
+    if stat.S_ISDIR(info.st_mode):
+        raise ValueError(f"{what} {path} is a directory, not a TOML file")
+    if not stat.S_ISREG(info.st_mode):
+        raise ValueError(f"{what} {path} is not a regular file (a device, FIFO or socket); give a TOML file")
+    if info.st_size > MAX_TOML_BYTES:
+        raise ValueError(f"{what} {path} is {info.st_size} bytes; at most {MAX_TOML_BYTES} are read")
+    try:
+        with open(path, "rb") as handle:
+            data = handle.read(MAX_TOML_BYTES + 1)  # the file may have grown since the stat
+    except OSError as exc:
+        raise ValueError(f"cannot read {what} {path}: {exc.strerror or exc}") from None
+    if len(data) > MAX_TOML_BYTES:
+        raise ValueError(f"{what} {path} is over {MAX_TOML_BYTES} bytes; at most {MAX_TOML_BYTES} are read")
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"cannot read {what} {path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    return text[1:] if text.startswith("\ufeff") else text
 
 
 def load(path: str | Path, base: Params | None = None) -> Params:

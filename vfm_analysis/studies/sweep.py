@@ -668,16 +668,14 @@ def parse_spec(data: dict, *, root: str | Path | None = None) -> Spec:
 
 def load_spec(path: str | Path) -> Spec:
     """Read and validate a sweep spec TOML file; errors name the file and the key."""
-    import tomllib
-
-    from vfm_analysis.model.params import read_toml_text
+    from vfm_analysis.model.params import parse_toml, read_toml_text
 
     path = Path(path)
     text = read_toml_text(path, "spec")
     try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"{path}: malformed TOML: {exc}") from None
+        data = parse_toml(text)
+    except ValueError as exc:
+        raise ValueError(f"{path}: {exc}") from None
     try:
         return parse_spec(data, root=path.parent)
     except ValueError as exc:
