@@ -101,9 +101,9 @@ def test_bode_writes_the_overlay_and_one_csv_per_model(tmp_path, capsys):
                          "--omega-min", "0.5", "--omega-max", "500", "--out", str(out_dir))
     assert code == 0, err
     names = sorted(p.name for p in out_dir.iterdir())
-    assert names == ["bode_plant_tau_w_L.png", "bode_plant_tau_w_L_fd.csv", "bode_plant_tau_w_L_modal.csv"]
-    assert (out_dir / "bode_plant_tau_w_L.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    data = _read_csv(out_dir / "bode_plant_tau_w_L_fd.csv")
+    assert names == ["bode_plant_tau_w_L_N8_n4.png", "bode_plant_tau_w_L_fd_N8.csv", "bode_plant_tau_w_L_modal_n4.csv"]
+    assert (out_dir / "bode_plant_tau_w_L_N8_n4.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    data = _read_csv(out_dir / "bode_plant_tau_w_L_fd_N8.csv")
     assert data.shape == (40, 3)
     assert data[0, 0] == pytest.approx(0.5) and data[-1, 0] == pytest.approx(500.0)
     sys = linear.state_space("plant", "fd", PAPER, intervals=8)
@@ -117,7 +117,8 @@ def test_bode_of_one_model(tmp_path, capsys):
     code, _, _ = run(capsys, "bode", "--case", "proposed", "--input", "u_m", "--output", "r", "--model", "modal",
                      "--modes", "3", "--points", "10", "--out", str(tmp_path))
     assert code == 0
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["bode_proposed_u_m_r.png", "bode_proposed_u_m_r_modal.csv"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bode_proposed_u_m_r_modal_n3.csv",
+                                                          "bode_proposed_u_m_r_n3.png"]
 
 
 @pytest.mark.parametrize("extra, message", [

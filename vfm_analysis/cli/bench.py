@@ -35,9 +35,27 @@ def run_bench(args) -> int:
     """Run the suite; exit code 0 (targets missed are reported in the table, not as an error)."""
     from vfm_analysis.reporting.performance import benchmarks_dir, load_benchmarks
 
+    from vfm_analysis.results.files import check_files, check_writable_parent
+
     bench = load_benchmarks()
     if args.results is None:
         args.results = benchmarks_dir() / "results.json"
     if args.reports_dir is None:
         args.reports_dir = benchmarks_dir().parent / "reports"
-    return bench.run(args)
+    # Checked before minutes of measuring: the JSON's folder, and the reports folder with --report.
+    results = Path(args.results)
+    if not results.parent.is_dir():
+        raise ValueError(f"--results {results}: directory {results.parent} does not exist")
+    check_files([results], force=True)
+    if args.report:
+        if Path(args.reports_dir).exists() and not Path(args.reports_dir).is_dir():
+            raise ValueError(f"--reports-dir {args.reports_dir} exists and is not a directory")
+        check_writable_parent(Path(args.reports_dir) / "performance.md")
+    leftover = results.with_name(f".{results.name}.tmp")  # the suite's temporary file, if it is stopped mid-write
+    existed = leftover.exists()
+    try:
+        return bench.run(args)
+    except BaseException:
+        if not existed:
+            leftover.unlink(missing_ok=True)
+        raise

@@ -15,6 +15,10 @@ from pathlib import Path
 __all__ = ["register", "parse_int_list", "parse_models"]
 
 CASE_CHOICES = ("clamped", "plant", "pid", "proposed")
+#: Largest FD grid of the dense linear analyses (a dense eigenproblem of 2N+4 states: ~0.3 GB at N = 2000).
+MAX_INTERVALS = 2000
+#: Most frequencies of a Bode computation.
+MAX_POINTS = 100_000
 
 
 def register(subparsers) -> None:
@@ -38,7 +42,9 @@ def register(subparsers) -> None:
         "bode", help="Bode overlay of FD and modal frequency responses (PNG + CSV)",
         description="Frequency response from one input to one output for each model family asked, "
                     "overlaid in one Bode figure (PNG), and one CSV per model (omega in rad/s, "
-                    "magnitude, phase in degrees). Files are named bode_<case>_<input>_<output>[_<model>].",
+                    "magnitude, phase in degrees). Files are named bode_<case>_<input>_<output>_N<N>_n<n>.png "
+                    "and bode_<case>_<input>_<output>_<model>_<N or n>.csv (only the models asked); existing "
+                    "files are replaced only with --force.",
     )
     p.add_argument("--case", required=True, choices=CASE_CHOICES, help="configuration")
     p.add_argument("--input", required=True, metavar="NAME", help="input signal, e.g. tau, u_m, u_L, theta_d")
@@ -51,6 +57,7 @@ def register(subparsers) -> None:
     p.add_argument("--points", type=int, default=1000, metavar="K", help="log-spaced frequencies (1000)")
     p.add_argument("--config", type=Path, metavar="FILE", help="parameter file (TOML)")
     p.add_argument("--out", required=True, type=Path, metavar="DIR", help="directory for the PNG and CSV files")
+    p.add_argument("--force", action="store_true", help="replace existing files of the same names")
     p.set_defaults(func=run_bode)
 
     p = subparsers.add_parser(
@@ -114,6 +121,12 @@ def parse_models(text: str) -> tuple[str, ...]:
 
 
 def _check_sizes(args, models) -> None:
+    intervals = getattr(args, "intervals", None)
+    if intervals is not None and intervals > MAX_INTERVALS and not getattr(args, "slowest", None):
+        raise ValueError(f"--intervals must be at most {MAX_INTERVALS} for a dense analysis, got {intervals}")
+    points = getattr(args, "points", None)
+    if points is not None and points > MAX_POINTS:
+        raise ValueError(f"--points must be at most {MAX_POINTS}, got {points}")
     if args.intervals is not None and "fd" not in models:
         raise ValueError(f"--intervals applies to the fd model only (got --model {','.join(models)})")
     if args.modes is not None and "modal" not in models:
@@ -128,7 +141,13 @@ def run_eig(args) -> int:
     params = _params(args)
     s = eigen_summary(args.case, args.model, params, intervals=args.intervals, modes=args.modes)
     if args.json:
-        print(json.dumps(s.to_dict()))
+        from vfm_analysis.results.strict import clean
+
+        data, nulls = clean(s.to_dict())
+        if nulls:  # JSON has no NaN or infinity: null, and say why
+            data["status"] = ("non-finite values (null) in " + ", ".join(nulls[:3]) + (" ..." if len(nulls) > 3 else "")
+                              + ": the parameters overflow double precision in the linear model")
+        print(json.dumps(data, allow_nan=False))
         return 0
     size = f"N = {s.intervals}" if s.model == "fd" else f"n = {s.modes}"
     print(f"# {s.case}, {s.model} model, {size}: {s.eigenvalues.size} eigenvalues [1/s], "
@@ -156,6 +175,19 @@ def _prepare_dir(out: Path) -> None:
         raise ValueError(f"--out {out} exists and is not a directory")
 
 
+def bode_names(args, models, params) -> dict:
+    """The files of ``vfm bode``: ``{"png": path, "fd": path, "modal": path}`` for the models asked."""
+    from vfm_analysis.linear.models import DEFAULT_MODES
+
+    sizes = {"fd": f"N{args.intervals if args.intervals is not None else params.numerics.intervals}",
+             "modal": f"n{args.modes if args.modes is not None else DEFAULT_MODES}"}
+    stem = f"bode_{args.case}_{_safe(args.input)}_{_safe(args.output)}"
+    names = {"png": args.out / f"{stem}_{'_'.join(sizes[m] for m in models)}.png"}
+    for m in models:
+        names[m] = args.out / f"{stem}_{m}_{sizes[m]}.csv"
+    return names
+
+
 def _safe(name: str) -> str:
     return name.replace("[", "").replace("]", "")
 
@@ -164,11 +196,15 @@ def run_bode(args) -> int:
     """Compute the responses, then write the PNG and the CSV files."""
     from vfm_analysis.linear.analysis import bode_data, default_omega
 
+    from vfm_analysis.results.files import check_files, write_files_atomic
+
     models = parse_models(args.model)
     _check_sizes(args, models)
     _prepare_dir(args.out)
     params = _params(args)
     omega = default_omega(args.points, args.omega_min, args.omega_max)
+    names = bode_names(args, models, params)
+    check_files(names.values(), force=getattr(args, "force", False))  # before computing
     responses = bode_data(args.case, models, input=args.input, output=args.output, params=params,
                           intervals=args.intervals, modes=args.modes, omega=omega)
     import matplotlib.pyplot as plt
@@ -177,17 +213,11 @@ def run_bode(args) -> int:
 
     drawn = bode(responses)
     fig = drawn["axes"][0].figure
-    args.out.mkdir(parents=True, exist_ok=True)
-    stem = f"bode_{args.case}_{_safe(args.input)}_{_safe(args.output)}"
-    written = []
+    writers = {names["png"]: lambda p: fig.savefig(p, dpi=120, bbox_inches="tight", format="png")}
+    for data in responses:
+        writers[names[data.model]] = lambda p, d=data: p.write_text(d.csv_text(), encoding="utf-8")
     try:
-        png = args.out / f"{stem}.png"
-        _write_atomic(png, lambda p: fig.savefig(p, dpi=120, bbox_inches="tight", format="png"))
-        written.append(png)
-        for data in responses:
-            csv = args.out / f"{stem}_{data.model}.csv"
-            _write_atomic(csv, lambda p, d=data: p.write_text(d.csv_text(), encoding="utf-8"))
-            written.append(csv)
+        written = write_files_atomic(writers, force=getattr(args, "force", False))  # the PNG and CSVs as one unit
     finally:
         plt.close(fig)
     for path in written:
@@ -205,6 +235,8 @@ def run_convergence(args) -> int:
     distance_modes = parse_int_list(args.distance_modes, "--distance-modes")
     if fd_sizes[0] < 4:
         raise ValueError(f"--fd-sizes must start at 4 or more, got {args.fd_sizes!r}")
+    if fd_sizes[-1] > MAX_INTERVALS:
+        raise ValueError(f"--fd-sizes must stay at or below {MAX_INTERVALS}, got {args.fd_sizes!r}")
     if modal_sizes[0] < 1 or distance_modes[0] < 1:
         raise ValueError("--modal-sizes and --distance-modes must be positive")
     from vfm_analysis.linear.modal import MAX_MODES

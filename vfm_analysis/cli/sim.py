@@ -172,19 +172,26 @@ def run_figures(args) -> int:
     out = io.check_destination(args.out, force=args.force, marker="figures.json")
     check_run(params)
     results = {}
-    for case in CASE_CHOICES:
-        results[case] = simulate(case, params)
-        if results[case].status == "interrupted":  # Ctrl-C stops everything; what was computed is drawn
-            break
+    try:
+        for case in CASE_CHOICES:
+            results[case] = simulate(case, params)
+            if results[case].status == "interrupted":  # Ctrl-C stops everything; what was computed is drawn
+                break
+    except KeyboardInterrupt:  # between two runs (or before the time loop): keep the finished runs
+        if not results:
+            raise
     not_run = [case for case in CASE_CHOICES if case not in results]
-    for case, r in results.items():
-        bad = nonfinite_arrays(r)
-        if bad:
-            raise ValueError(f"figures not drawn: the {case} run has non-finite values in {', '.join(bad)}")
+    # A run with non-finite values (a divergence) is not drawn; the others are, as simulate --plot does.
+    not_drawn = {case: f"non-finite values in {', '.join(bad)}"
+                 for case, r in results.items() if (bad := nonfinite_arrays(r))}
+    drawn = {case: r for case, r in results.items() if case not in not_drawn}
+    if not drawn:
+        first = next(iter(not_drawn))
+        raise ValueError(f"figures not drawn: the {first} run has {not_drawn[first]}")
     from vfm_analysis._version import __version__
 
     with io.atomic_directory(out, force=args.force, marker="figures.json") as tmp:
-        paths = write_figures(results, tmp)
+        paths = write_figures(drawn, tmp)
         manifest = {
             "version": __version__,
             "argv": _command_line(args, "figures", [("out", "--out"), ("config", "--config"), ("force", "--force")]),
@@ -193,14 +200,20 @@ def run_figures(args) -> int:
             "runs": {case: {"status": r.status, "message": r.message, "stop_time": r.stop_time}
                      for case, r in results.items()},
             "not_run": not_run,
+            "not_drawn": not_drawn,
         }
-        (tmp / "figures.json").write_text(json.dumps(manifest, indent=2) + "\n", encoding="utf-8")
+        (tmp / "figures.json").write_text(json.dumps(manifest, indent=2, allow_nan=False) + "\n",
+                                          encoding="utf-8")
     stopped = [r for r in results.values() if r.status != "completed"]
-    if stopped:
-        first = stopped[0]
+    if stopped or not_run or not_drawn:
         skipped = f"; not run: {', '.join(not_run)}" if not_run else ""
-        print(f"vfm: {first.case} run {first.status} at t = {first.stop_time:.6g} s; figures show the partial "
-              f"result{skipped}, in {out}", file=sys.stderr)
-        return EXIT_STOPPED
+        undrawn = "".join(f"; {case} not drawn ({why})" for case, why in not_drawn.items())
+        if stopped:
+            first = stopped[0]
+            head = f"{first.case} run {first.status} at t = {first.stop_time:.6g} s; figures show the partial result"
+        else:
+            head = "interrupted between runs; figures show the finished runs"
+        print(f"vfm: {head}{skipped}{undrawn}, in {out}", file=sys.stderr)
+        return EXIT_STOPPED  # a partial set of figures was saved
     print(f"wrote {len(paths)} figures to {out}")
     return 0

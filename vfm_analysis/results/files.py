@@ -66,6 +66,8 @@ __all__ = [
     "check_writable_parent",
     "strict_summary",
     "write_text_atomic",
+    "check_files",
+    "write_files_atomic",
     "run_params",
     "write_result_files",
     "save_result",
@@ -321,6 +323,73 @@ def atomic_file(path: str | Path) -> Iterator[Path]:
     except BaseException:
         Path(name).unlink(missing_ok=True)
         raise
+
+
+def check_files(paths, *, force: bool = False) -> list[Path]:
+    """Refuse output files that exist (unless ``force``), are directories, or whose folder cannot be written.
+
+    Checked before any computation, so that an unwritable destination is
+    found at once. Returns the paths.
+    """
+    paths = [Path(p) for p in paths]
+    for path in paths:
+        if path.is_dir():
+            raise ValueError(f"output file {path} is a directory")
+        if (path.exists() or path.is_symlink()) and not force:
+            raise ValueError(f"output file {path} already exists; pass --force to replace it")
+        if path.parent.exists() and not path.parent.is_dir():
+            raise ValueError(f"cannot create {path}: {path.parent} is not a directory")
+        check_writable_parent(path)
+    return paths
+
+
+def write_files_atomic(writers: dict, *, force: bool = False) -> list[Path]:
+    """Write several files as one unit: each to a temporary sibling, then all moved into place.
+
+    ``writers`` maps each path to ``write(tmp_path)``. Nothing appears until
+    every file is complete: a failure or an interruption while writing
+    (a full disk, Ctrl-C, SIGTERM) removes the temporary files and leaves
+    every destination as it was. The final renames follow one another
+    without any computation in between.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> d = pathlib.Path(tempfile.mkdtemp())
+    >>> [p.name for p in write_files_atomic({d / "a.txt": lambda p: p.write_text("a"),
+    ...                                      d / "b.txt": lambda p: p.write_text("b")})]
+    ['a.txt', 'b.txt']
+    """
+    paths = check_files(writers, force=force)
+    umask = os.umask(0)
+    os.umask(umask)
+    for path in paths:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    temporary: dict[Path, str] = {}
+    current = None
+    try:
+        for path, write in zip(paths, writers.values()):
+            current = path
+            fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp" + path.suffix, dir=path.parent)
+            os.close(fd)
+            temporary[path] = name
+            write(Path(name))
+            os.chmod(name, 0o666 & ~umask)
+        check_files(paths, force=force)  # again: a file may have appeared while we were computing
+        for path in paths:
+            current = path
+            os.replace(temporary.pop(path), path)
+    except OSError as exc:
+        for name in temporary.values():
+            Path(name).unlink(missing_ok=True)
+        if exc.errno is None or exc.strerror is None:
+            raise
+        raise OSError(exc.errno, exc.strerror, os.fspath(current)) from exc
+    except BaseException:
+        for name in temporary.values():
+            Path(name).unlink(missing_ok=True)
+        raise
+    return paths
 
 
 def write_text_atomic(path: str | Path, text: str, *, force: bool = True) -> Path:
