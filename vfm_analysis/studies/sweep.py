@@ -1054,6 +1054,7 @@ class _FolderLock:
         self.out = out
         self.fd = None
         self.created: list[Path] = []
+        self.lock_created = False
 
     def acquire(self) -> None:
         try:
@@ -1070,6 +1071,7 @@ class _FolderLock:
             check_writable_parent(self.out)
         self.out.mkdir(parents=True, exist_ok=True)
         path = self.out / LOCK_FILE
+        self.lock_created = not path.exists()
         fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -1087,7 +1089,7 @@ class _FolderLock:
         """Drop the lock; with ``remove_created``, also the lock file and the folders made for it (if empty)."""
         if self.fd is None:
             return
-        if remove_created and self.created:
+        if remove_created and (self.created or self.lock_created):
             (self.out / LOCK_FILE).unlink(missing_ok=True)
             for folder in reversed(self.created):
                 try:
@@ -1106,6 +1108,10 @@ def _clear(out: Path) -> None:
     """Remove a previous sweep from ``out`` (``force``): only the entries ``vfm sweep`` writes, refusing others."""
     from vfm_analysis.results.manifest import _matches, foreign_entries, patterns_for
 
+    here = Path.cwd().resolve()
+    if out.resolve() == here or out.resolve() in here.parents:
+        raise ValueError(f"--out {out} is the working directory or one of its parents; refusing to replace it "
+                         f"even with --force (choose a new folder)")
     foreign = foreign_entries(out, META_FILE)
     if foreign:
         raise ValueError(f"--out {out} holds {foreign[0]}, which vfm sweep does not write; refusing to replace "

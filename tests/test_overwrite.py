@@ -1,0 +1,194 @@
+"""``--force`` replaces only what the package wrote; one overwrite rule for every command that writes.
+
+The reference is the manifest of each command (what it writes,
+:data:`vfm_analysis.results.manifest.WRITTEN`): a folder that holds a
+marker file but also anything else (a user's ``thesis.tex``, a ``data/``
+folder, a hidden file) must survive ``--force`` byte for byte, and the
+message must name the foreign entry. ``--out .`` must never be replaced.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import pytest
+
+from helpers_faults import listing, run_cli, snapshot
+from vfm_analysis import paper, simulate
+from vfm_analysis.results import files as io
+from vfm_analysis.results.manifest import WRITTEN, foreign_entries
+from vfm_analysis.studies import sweep
+
+SWEEP_SPEC = ('[sweep]\ncase = "proposed"\nmetrics = ["funnel_held"]\n[fixed.numerics]\nt_end = 0.01\n'
+              '[grid]\n"proposed.kp1" = [30, 40]\n')
+
+
+def _spec(folder: Path) -> Path:
+    path = folder / "spec.toml"
+    path.write_text(SWEEP_SPEC)
+    return path
+
+
+# Every command that writes a folder, with its marker file and a command line that writes it.
+COMMANDS = {
+    "simulate": ("summary.json", lambda d, out: ["simulate", "--case", "open", "--t-end", "0.01", "--out", out]),
+    "figures": ("figures.json", lambda d, out: ["figures", "--out", out]),
+    "convergence": ("convergence.json", lambda d, out: ["convergence", "--cases", "clamped", "--fd-sizes", "8,16",
+                                                        "--modal-sizes", "2,4", "--distance-modes", "1,2",
+                                                        "--out", out]),
+    "spillover": ("spillover.json", lambda d, out: ["spillover", "--no-simulate", "--out", out]),
+    "sweep": ("sweep.json", lambda d, out: ["sweep", _spec(d), "--serial", "--no-progress", "--out", out]),
+}
+
+# What a user may keep next to a marker file (a marker may even be an empty "{}").
+FOREIGN = {
+    "a thesis beside it": {"thesis.tex": b"\\documentclass{article}"},
+    "a data folder": {"data/raw.csv": b"t,x\n0,1\n"},
+    "a hidden file": {".notes": b"keep me"},
+    "a foreign file in a known folder": {"runs/notes.txt": b"mine"},
+}
+
+
+def _folder(base: Path, marker: str, extra: dict) -> Path:
+    folder = base / "out"
+    folder.mkdir()
+    (folder / marker).write_text("{}")
+    for name, data in extra.items():
+        (folder / name).parent.mkdir(parents=True, exist_ok=True)
+        (folder / name).write_bytes(data)
+    return folder
+
+
+@pytest.fixture
+def nothing_runs(monkeypatch):
+    """The refusal must come before any computation."""
+    def forbidden(*args, **kwargs):
+        raise AssertionError("nothing should be computed for a refused destination")
+
+    from vfm_analysis.cli import linear as cli_linear, sim as cli_sim
+    from vfm_analysis.spillover import study
+
+    monkeypatch.setattr(cli_sim, "simulate", forbidden)
+    monkeypatch.setattr(study, "run", forbidden)
+    monkeypatch.setattr("vfm_analysis.linear.analysis.convergence_study", forbidden)
+    monkeypatch.setattr(sweep, "run_one", forbidden)
+    return cli_linear
+
+
+@pytest.mark.parametrize("what", list(FOREIGN))
+@pytest.mark.parametrize("command", list(COMMANDS))
+def test_force_never_deletes_a_file_the_package_did_not_write(tmp_path, capsys, nothing_runs, command, what):
+    marker, argv = COMMANDS[command]
+    extra = FOREIGN[what]
+    if command != "sweep" and what == "a foreign file in a known folder":
+        extra = {"figures/notes.txt": b"mine"}
+    folder = _folder(tmp_path, marker, extra)
+    before = snapshot(tmp_path)
+    code, _, err = run_cli(capsys, *argv(tmp_path, folder), "--force")
+    assert code == 2 and len(err.splitlines()) == 1, err
+    foreign = next(iter(extra)).split("/")[0]
+    assert foreign in err and "refusing" in err, err
+    after = snapshot(tmp_path)
+    after.pop("spec.toml", None)
+    before.pop("spec.toml", None)
+    assert after == before
+
+
+@pytest.mark.parametrize("command", list(COMMANDS))
+def test_out_dot_with_force_is_refused_and_leaves_nothing(tmp_path, capsys, nothing_runs, monkeypatch, command):
+    marker, argv = COMMANDS[command]
+    work = tmp_path / "work"
+    work.mkdir()
+    (work / marker).write_text("{}")  # even a folder that looks like ours
+    monkeypatch.chdir(work)
+    before = snapshot(tmp_path)
+    code, _, err = run_cli(capsys, *argv(tmp_path, Path(".")), "--force")
+    assert code == 2 and len(err.splitlines()) == 1, err
+    after = snapshot(tmp_path)
+    after.pop("spec.toml", None)
+    before.pop("spec.toml", None)
+    assert after == before
+    assert not [p for p in tmp_path.rglob("*") if p.name.endswith((".old", ".tmp"))]
+
+
+def test_force_replaces_a_result_the_package_wrote(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert run_cli(capsys, "simulate", "--case", "open", "--t-end", "0.01", "--out", out)[0] == 0
+    first = (out / "summary.json").read_bytes()
+    code, _, err = run_cli(capsys, "simulate", "--case", "open", "--t-end", "0.02", "--out", out, "--force")
+    assert code == 0, err
+    assert json.loads((out / "summary.json").read_text())["t_end"] == 0.02 and first != (out / "summary.json").read_bytes()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]  # no .old or .tmp sibling left
+
+
+def test_a_file_appearing_during_the_run_is_kept(tmp_path, capsys, monkeypatch):
+    out = tmp_path / "run"
+    io.save_result(simulate("open", paper(), t_end=0.01), out)
+    from vfm_analysis.cli import sim as cli_sim
+
+    real = cli_sim.simulate
+
+    def slow(*args, **kwargs):
+        (out / "thesis.tex").write_text("written while the run was computing")
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(cli_sim, "simulate", slow)
+    code, _, err = run_cli(capsys, "simulate", "--case", "open", "--t-end", "0.01", "--out", out, "--force")
+    assert code == 2 and "thesis.tex" in err
+    assert (out / "thesis.tex").read_text() == "written while the run was computing"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
+
+
+def test_every_marker_has_a_manifest_covering_what_its_command_writes(tmp_path, capsys):
+    # The manifest is checked against real outputs: a folder written by the command holds no foreign entry.
+    out = tmp_path / "run"
+    assert run_cli(capsys, "simulate", "--case", "proposed", "--t-end", "0.01", "--out", out, "--plot")[0] == 0
+    assert foreign_entries(out, "summary.json") == []
+    spec = _spec(tmp_path)
+    assert run_cli(capsys, "sweep", spec, "--serial", "--no-progress", "--save-runs", "--out", tmp_path / "s")[0] == 0
+    assert run_cli(capsys, "sweep", "--plot", tmp_path / "s")[0] == 0
+    assert foreign_entries(tmp_path / "s", "sweep.json") == []
+    assert set(WRITTEN) == {"summary.json", "figures.json", "convergence.json", "spillover.json", "sweep.json"}
+
+
+# ------------------------------------------------------------------ bode: files, not a folder
+
+
+BODE = ["bode", "--case", "plant", "--input", "tau", "--output", "w_L", "--intervals", "6", "--modes", "3",
+        "--points", "20"]
+
+
+def test_bode_refuses_to_overwrite_without_force_and_names_n_and_N(tmp_path, capsys):
+    out = tmp_path / "b"
+    code, stdout, err = run_cli(capsys, *BODE, "--out", out)
+    assert code == 0, err
+    names = sorted(p.name for p in out.iterdir())
+    assert names == ["bode_plant_tau_w_L_N6_n3.png", "bode_plant_tau_w_L_fd_N6.csv", "bode_plant_tau_w_L_modal_n3.csv"]
+    (out / "mine.txt").write_text("a user's file in the same folder")
+    before = snapshot(out)
+    code, _, err = run_cli(capsys, *BODE, "--out", out)
+    assert code == 2 and "--force" in err and len(err.splitlines()) == 1
+    assert snapshot(out) == before
+    assert run_cli(capsys, *BODE, "--out", out, "--force")[0] == 0
+    assert (out / "mine.txt").read_text() == "a user's file in the same folder"
+    # Another grid is another file, not an overwrite; the same modal file again is refused.
+    assert run_cli(capsys, *[a if a != "6" else "8" for a in BODE], "--out", out)[0] == 2
+    fd_only = ["bode", "--case", "plant", "--input", "tau", "--output", "w_L", "--model", "fd", "--intervals", "8",
+               "--points", "20", "--out", out]
+    assert run_cli(capsys, *fd_only)[0] == 0
+    assert {"bode_plant_tau_w_L_N8.png", "bode_plant_tau_w_L_fd_N8.csv"} <= {p.name for p in out.iterdir()}
+
+
+def test_sweep_force_replaces_a_stored_sweep(tmp_path, capsys):
+    spec = _spec(tmp_path)
+    out = tmp_path / "s"
+    assert run_cli(capsys, "sweep", spec, "--serial", "--no-progress", "--out", out)[0] == 0
+    code, _, err = run_cli(capsys, "sweep", spec, "--serial", "--no-progress", "--out", out)
+    assert code == 2 and "--force" in err
+    table = (out / "runs.csv").read_bytes()
+    assert run_cli(capsys, "sweep", spec, "--serial", "--no-progress", "--out", out, "--force")[0] == 0
+    assert (out / "runs.csv").read_bytes() == table
+    code, _, err = run_cli(capsys, "sweep", spec, "--serial", "--no-progress", "--out", out, "--force", "--resume")
+    assert code == 2 and "choose one" in err
