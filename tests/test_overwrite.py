@@ -18,7 +18,6 @@ import pytest
 from helpers_faults import listing, run_cli, snapshot
 from vfm_analysis import paper, simulate
 from vfm_analysis.results import files as io
-from vfm_analysis.results.manifest import WRITTEN, foreign_entries
 from vfm_analysis.studies import sweep
 
 SWEEP_SPEC = ('[sweep]\ncase = "proposed"\nmetrics = ["funnel_held"]\n[fixed.numerics]\nt_end = 0.01\n'
@@ -143,6 +142,8 @@ def test_a_file_appearing_during_the_run_is_kept(tmp_path, capsys, monkeypatch):
 
 def test_every_marker_has_a_manifest_covering_what_its_command_writes(tmp_path, capsys):
     # The manifest is checked against real outputs: a folder written by the command holds no foreign entry.
+    from vfm_analysis.results.manifest import WRITTEN, foreign_entries
+
     out = tmp_path / "run"
     assert run_cli(capsys, "simulate", "--case", "proposed", "--t-end", "0.01", "--out", out, "--plot")[0] == 0
     assert foreign_entries(out, "summary.json") == []
