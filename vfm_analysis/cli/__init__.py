@@ -101,6 +101,15 @@ def one_line(exc: BaseException) -> str:
     return lines[0] if lines else type(exc).__name__
 
 
+def _explained(exc: BaseException) -> str:
+    """:func:`one_line`, with a bare linear-algebra failure ("Singular matrix") put in context."""
+    text = one_line(exc)
+    if type(exc).__name__ == "LinAlgError":
+        return (f"a linear solve of the model failed ({text}): the matrices are singular or not finite for these "
+                f"parameters; check the [plant] constants and gains (or the frequencies asked)")
+    return text
+
+
 def _report_warnings(caught) -> None:
     seen = []
     for w in caught:
@@ -201,7 +210,7 @@ def _main(argv: list[str] | None) -> int:
             os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
             return 1
         except (ValueError, OSError) as exc:
-            print(f"vfm: error: {one_line(exc)}", file=sys.stderr)
+            print(f"vfm: error: {_explained(exc)}", file=sys.stderr)
             return EXIT_USAGE
         except MemoryError as exc:
             print(f"vfm: error: not enough memory ({one_line(exc)}); ask for fewer intervals, samples or modes",

@@ -632,13 +632,15 @@ def parse_spec(data: dict, *, root: str | Path | None = None) -> Spec:
         for key in ("runs", "seed"):
             if key in head:
                 raise ValueError(f"sweep.{key} applies to Monte Carlo sweeps only; a grid runs every point once")
-        grid = []
+        declared = 1  # the grid's size from the spec alone, before any axis is built
         for name, values in flat.items():
-            grid.append(_grid_values(name, values))
-            if math.prod(len(v) for v in grid) > _MAX_RUNS:  # before the next axis is built
+            size = values.get("num") if isinstance(values, dict) else len(values) if isinstance(values, list) else 1
+            if isinstance(size, (int, float)) and not isinstance(size, bool) and math.isfinite(size) and size >= 1:
+                declared *= int(size)
+            if declared > _MAX_RUNS:
                 raise ValueError(f"the grid has more than {_MAX_RUNS} points (at {name}); at most "
                                  f"{_MAX_RUNS} runs are allowed")
-        grid = tuple(grid)
+        grid = tuple(_grid_values(name, values) for name, values in flat.items())
         runs, seed, dists = math.prod(len(v) for v in grid), None, ()
         kind = "grid"
     else:

@@ -1,0 +1,253 @@
+"""Hostile inputs: sizes refused before anything is allocated or read, files that are not files, API gaps.
+
+Each refusal is checked the way a user meets it: one line, exit 2, nothing
+written; and where the danger is memory or a hang, the allocation or the
+read is made to fail loudly if it is reached (``np.linspace`` patched, a
+FIFO with no writer run in a subprocess with a bound), so that the test
+proves the check comes first.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from helpers_faults import listing, run_cli
+from vfm_analysis import paper, simulate
+from vfm_analysis.model import params as params_module
+from vfm_analysis.studies import sweep
+
+
+def assert_one_line(code, err, fragment=None):
+    lines = err.strip().splitlines()
+    assert code == 2, err
+    assert len(lines) == 1 and lines[0].startswith("vfm: error: "), err
+    if fragment is not None:
+        assert fragment in lines[0], lines[0]
+
+
+# ------------------------------------------------------------------ sizes
+
+HUGE_SPECS = {
+    "grid num = 1e8": {"grid": {"plant.M": {"start": 0.01, "stop": 0.05, "num": 100_000_000}}},
+    "grid num = 1e9": {"grid": {"plant.M": {"start": 0.01, "stop": 0.05, "num": 1_000_000_000}}},
+    "two ranges of 1e4 (1e8 points)": {"grid": {"plant.M": {"start": 0.01, "stop": 0.05, "num": 10_000},
+                                                "plant.EI": {"start": 0.1, "stop": 0.3, "num": 10_000}}},
+    "runs = 1e9": {"sweep": {"runs": 1_000_000_000, "seed": 1},
+                   "distributions": {"plant.M": {"distribution": "uniform", "relative": 0.1}}},
+    "uniform from -1e308 to 1e308": {"sweep": {"runs": 4, "seed": 1},
+                                     "distributions": {"plant.M": {"distribution": "uniform", "low": -1e308,
+                                                                   "high": 1e308}}},
+    "grid of 0 points": {"grid": {"plant.M": {"start": 0.01, "stop": 0.05, "num": 0}}},
+}
+
+
+@pytest.mark.parametrize("name", list(HUGE_SPECS))
+def test_huge_sweeps_are_refused_before_anything_is_allocated(monkeypatch, name):
+    def no_allocation(*args, **kwargs):
+        raise AssertionError("the grid was allocated before its size was checked")
+
+    monkeypatch.setattr(np, "linspace", no_allocation)
+    monkeypatch.setattr(np, "geomspace", no_allocation)
+    tables = {k: dict(v) for k, v in HUGE_SPECS[name].items()}
+    head = {"case": "proposed", **tables.pop("sweep", {})}
+    with pytest.raises(ValueError) as info:
+        sweep.parse_spec({"sweep": head, **tables})
+    assert "\n" not in str(info.value)
+
+
+CLI_SIZES = {
+    "bode --points 1e7": (["bode", "--case", "plant", "--input", "tau", "--output", "theta", "--points", "10000000"],
+                          "--points must be at most"),
+    "bode --intervals 20000": (["bode", "--case", "plant", "--input", "tau", "--output", "theta", "--model", "fd",
+                                "--intervals", "20000"], "--intervals must be at most"),
+    "eig --intervals 20000": (["eig", "--case", "proposed", "--intervals", "20000"], "--intervals must be at most"),
+    "convergence --fd-sizes 10,20000": (["convergence", "--fd-sizes", "10,20000"], "--fd-sizes must stay at or below"),
+    "sweep --workers 10000": (["sweep", "SPEC", "--workers", "10000"], "at most"),
+}
+
+
+@pytest.mark.parametrize("name", list(CLI_SIZES))
+def test_sizes_on_the_command_line_are_refused_at_once(tmp_path, capsys, monkeypatch, name):
+    argv, fragment = CLI_SIZES[name]
+    spec = tmp_path / "spec.toml"
+    spec.write_text('[sweep]\ncase = "proposed"\n[grid]\n"proposed.kp1" = [30, 40]\n')
+    argv = [str(spec) if a == "SPEC" else a for a in argv]
+
+    def forbidden(*args, **kwargs):
+        raise AssertionError("nothing should be computed")
+
+    monkeypatch.setattr("vfm_analysis.linear.analysis.eigen_summary", forbidden)
+    monkeypatch.setattr("vfm_analysis.linear.analysis.bode_data", forbidden)
+    monkeypatch.setattr("vfm_analysis.linear.analysis.convergence_study", forbidden)
+    monkeypatch.setattr(sweep, "_dask_client", forbidden)
+    out = [] if argv[0] == "eig" else ["--out", tmp_path / "out"]
+    code, _, err = run_cli(capsys, *argv, *out)
+    assert_one_line(code, err, fragment)
+    assert listing(tmp_path) == ["spec.toml"]
+
+
+# ------------------------------------------------------------------ files that are not TOML files
+
+
+def _fifo(tmp_path: Path) -> Path:
+    path = tmp_path / "fifo.toml"
+    os.mkfifo(path)
+    return path
+
+
+NOT_FILES = {
+    "/dev/zero": lambda tmp: Path("/dev/zero"),
+    "/dev/urandom": lambda tmp: Path("/dev/urandom"),
+    "a FIFO with no writer": _fifo,
+    "a 2 MB file": lambda tmp: (tmp / "big.toml", (tmp / "big.toml").write_text("# x\n" * 500_000))[0],
+    "a directory": lambda tmp: tmp,
+}
+
+
+@pytest.mark.parametrize("command", ["simulate", "sweep"])
+@pytest.mark.parametrize("name", list(NOT_FILES))
+def test_a_config_or_spec_that_is_not_a_small_regular_file_is_refused_at_once(tmp_path, name, command):
+    if name.startswith("/dev/") and not Path(name).exists():
+        pytest.skip(f"{name} is not available here")
+    path = NOT_FILES[name](tmp_path)
+    if command == "simulate":
+        argv = ["simulate", "--case", "open", "--config", path, "--out", tmp_path / "never"]
+    else:
+        argv = ["sweep", path, "--out", tmp_path / "never"]
+    # In a subprocess, bounded: an unguarded read of a FIFO blocks for ever, of /dev/zero until memory runs out.
+    proc = subprocess.run([sys.executable, "-m", "vfm_analysis", *map(str, argv)], capture_output=True, text=True,
+                          timeout=120)
+    assert_one_line(proc.returncode, proc.stderr)
+    assert not (tmp_path / "never").exists()
+
+
+NESTED = {
+    "arrays nested 10000 deep": "a = " + "[" * 10_000 + "]" * 10_000 + "\n",
+    "inline tables nested 10000 deep": "a = " + "{b = " * 10_000 + "1" + "}" * 10_000 + "\n",
+}
+
+
+@pytest.mark.parametrize("name", list(NESTED))
+def test_deeply_nested_toml_is_a_bad_input_not_an_internal_error(tmp_path, capsys, name):
+    config = tmp_path / "deep.toml"
+    config.write_text(NESTED[name])
+    code, _, err = run_cli(capsys, "simulate", "--case", "open", "--config", config, "--out", tmp_path / "never")
+    assert_one_line(code, err)
+    spec = tmp_path / "spec.toml"
+    spec.write_text(NESTED[name])
+    code, _, err = run_cli(capsys, "sweep", spec, "--out", tmp_path / "never")
+    assert_one_line(code, err)
+    assert not (tmp_path / "never").exists()
+
+
+def test_a_utf8_byte_order_mark_is_accepted(tmp_path):
+    config = tmp_path / "bom.toml"
+    config.write_bytes("\ufeff[plant]\nM = 0.04\n".encode("utf-8"))
+    assert params_module.load(config).plant.M == 0.04
+    spec = tmp_path / "spec.toml"
+    spec.write_bytes('\ufeff[sweep]\ncase = "pid"\n[grid]\n"pid.k1" = [30, 40]\n'.encode("utf-8"))
+    assert sweep.load_spec(spec).runs == 2
+
+
+def test_a_file_that_is_not_utf8_is_refused_in_one_line(tmp_path, capsys):
+    config = tmp_path / "latin1.toml"
+    config.write_bytes("[plant]\n# caf\xe9\nM = 0.04\n".encode("latin-1"))
+    code, _, err = run_cli(capsys, "simulate", "--case", "open", "--config", config, "--out", tmp_path / "never")
+    assert_one_line(code, err, "not UTF-8")
+
+
+# ------------------------------------------------------------------ API gaps
+
+BAD_T_END = {
+    "t_end=True": (True, "t_end must be a number"),
+    "t_end='4'": ("4", "t_end must be a number"),
+    "t_end=1e-9 (fewer than one step)": (1e-9, "shorter than one time step"),
+}
+
+
+@pytest.mark.parametrize("name", list(BAD_T_END))
+def test_simulate_refuses_a_t_end_it_cannot_honour(name):
+    value, fragment = BAD_T_END[name]
+    with pytest.raises(ValueError, match=fragment):
+        simulate("proposed", paper(), t_end=value)
+
+
+NUMPY_SCALARS = {
+    "np.float64": ({"plant": {"M": np.float64(0.05)}}, ("plant", "M"), 0.05),
+    "np.float32": ({"plant": {"M": np.float32(0.5)}}, ("plant", "M"), 0.5),  # 0.5 is exact in float32
+    "np.int64 for a real value": ({"plant": {"M": np.int64(1)}}, ("plant", "M"), 1.0),
+    "np.int64 for intervals": ({"numerics": {"intervals": np.int64(20)}}, ("numerics", "intervals"), 20),
+}
+
+
+@pytest.mark.parametrize("name", list(NUMPY_SCALARS))
+def test_params_replace_accepts_numpy_scalars(name):
+    groups, (table, key), expected = NUMPY_SCALARS[name]
+    p = paper().replace(**groups)
+    value = getattr(getattr(p, table), key)
+    assert value == expected and type(value) is type(expected)
+
+
+@pytest.mark.parametrize("value", [np.bool_(True), np.float64("nan")])
+def test_params_replace_still_refuses_numpy_bools_and_nan(value):
+    with pytest.raises(ValueError, match="plant.M"):
+        paper().replace(plant={"M": value})
+
+
+@pytest.mark.parametrize("value", [123, b"[plant]\nM = 0.04\n", None])
+def test_from_toml_of_something_else_than_text_is_a_value_error(value):
+    with pytest.raises(ValueError, match="must be text"):
+        params_module.from_toml(value)
+
+
+# ------------------------------------------------------------------ messages and exit codes
+
+CORRUPT_SWEEP_JSON = {
+    "truncated": "{",
+    "an array": "[]",
+    "spec not an object": '{"spec": 1}',
+    "spec without parameters": '{"spec": {"kind": "grid", "case": "pid"}}',
+    "grid not matching its parameters": '{"spec": {"kind": "grid", "case": "pid", "parameters": ["pid.k1"], '
+                                        '"grid": []}}',
+    "unknown kind": '{"spec": {"kind": "lattice", "case": "pid", "parameters": [], "grid": []}}',
+}
+
+
+@pytest.mark.parametrize("name", list(CORRUPT_SWEEP_JSON))
+def test_plotting_a_sweep_with_a_corrupt_sweep_json_is_one_line(tmp_path, capsys, name):
+    folder = tmp_path / "s"
+    folder.mkdir()
+    (folder / "sweep.json").write_text(CORRUPT_SWEEP_JSON[name])
+    (folder / "runs.csv").write_text("run,case,status,message\n")
+    code, _, err = run_cli(capsys, "sweep", "--plot", folder)
+    assert_one_line(code, err, "sweep.json")
+
+
+def test_a_closed_stdout_is_one_line_exit_2():
+    # `vfm params >&-`: the interpreter starts without a standard output.
+    command = f"exec {sys.executable} -m vfm_analysis params >&-"
+    proc = subprocess.run(["sh", "-c", command], stderr=subprocess.PIPE, text=True, timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.strip().splitlines() == ["vfm: error: <stdout>: standard output is closed"]
+
+
+def test_a_bare_singular_matrix_is_explained(tmp_path, capsys, monkeypatch):
+    def singular(*args, **kwargs):
+        raise np.linalg.LinAlgError("Singular matrix")
+
+    monkeypatch.setattr("vfm_analysis.linear.analysis.eigen_summary", singular)
+    code, _, err = run_cli(capsys, "eig", "--case", "proposed")
+    assert_one_line(code, err, "a linear solve of the model failed (Singular matrix)")
+    assert "[plant]" in err
+
+
+def test_debug_keeps_exit_2_for_a_bad_input(tmp_path, capsys):
+    code, _, err = run_cli(capsys, "--debug", "simulate", "--case", "open", "--intervals", "3", "--out", tmp_path / "r")
+    assert code == 2 and "Traceback" in err and "numerics.intervals must be at least 4" in err
+    assert listing(tmp_path) == []
