@@ -131,7 +131,13 @@ class _Stopped(KeyboardInterrupt):
         self.signum = signum
 
 
+#: The last stop signal received during this command (a KeyboardInterrupt re-raised by the code it
+#: interrupted, e.g. after saving a partial result, no longer carries it).
+_received: list[int] = []
+
+
 def _raise_stopped(signum, frame):
+    _received.append(signum)
     raise _Stopped(signum)
 
 
@@ -152,7 +158,7 @@ def _install_stop_handlers() -> dict:
 
 
 def _interrupted_code(exc: KeyboardInterrupt) -> int:
-    signum = getattr(exc, "signum", signal.SIGINT)
+    signum = getattr(exc, "signum", None) or (_received[-1] if _received else signal.SIGINT)
     name = "interrupted" if signum == signal.SIGINT else f"stopped by {signal.Signals(signum).name}"
     print(f"vfm: {name}", file=sys.stderr)
     return 128 + int(signum)
@@ -170,6 +176,7 @@ class _ClosedStream:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``vfm`` console script; returns the exit code."""
+    _received.clear()
     previous = _install_stop_handlers()
     try:
         return _main(argv)
