@@ -1,0 +1,271 @@
+"""Sweeps under faults: full disks, dead workers, concurrent writers, real command-line clusters.
+
+References: a row is a fact about a run, so a run that could not be
+stored because of the machine (a full disk, a worker that died) must not
+appear as a row at all (the next ``--resume`` repeats it), and the table of
+a sweep must be the same bytes whatever executed it (serial, a
+LocalCluster, a cluster started as ``dask scheduler`` + ``dask worker``).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from helpers_faults import ENOSPC_MESSAGE, full_disk, run_cli, strict_json
+from vfm_analysis.studies import sweep
+
+SPEC = """
+[sweep]
+case = "proposed"
+runs = {runs}
+seed = 9
+metrics = ["funnel_held", "final_errors"]
+[fixed.numerics]
+t_end = {t_end}
+[distributions]
+plant.M = {{ distribution = "uniform", relative = 0.2 }}
+plant.EI = {{ distribution = "uniform", relative = 0.1 }}
+"""
+
+
+def write_spec(folder: Path, runs: int = 6, t_end: float = 0.05) -> Path:
+    path = folder / f"spec_{runs}_{t_end}.toml"
+    path.write_text(SPEC.format(runs=runs, t_end=t_end))
+    return path
+
+
+def rows(out: Path) -> list[str]:
+    return (out / sweep.TABLE_FILE).read_text().splitlines()[1:]
+
+
+@pytest.fixture(scope="module")
+def threaded_cluster():
+    """A dask cluster of two worker threads in this process: the test's patches reach the workers."""
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None) as c:
+        yield c.scheduler_address
+
+
+# ------------------------------------------------------------------ full disk
+
+
+@pytest.mark.parametrize("executor", ["serial", "dask"])
+def test_a_full_disk_under_save_runs_stores_no_false_row_and_resume_repairs_it(tmp_path, capsys, monkeypatch,
+                                                                               executor, request):
+    spec = write_spec(tmp_path)
+    out = tmp_path / "s"
+    where = ["--serial"] if executor == "serial" else ["--scheduler", request.getfixturevalue("threaded_cluster")]
+    with monkeypatch.context() as patch:
+        hit = full_disk(patch, lambda name: f"{os.sep}runs{os.sep}" in name and name.endswith("result.npz"))
+        code, _, err = run_cli(capsys, "sweep", spec, "--out", out, "--save-runs", "--no-progress", *where)
+    assert hit, "the fault was not injected"
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    assert "result.npz" in err and ENOSPC_MESSAGE in err and "--resume" in err  # names the file, says what to do
+    assert rows(out) == []  # no row claims an error for runs that did not fail
+    strict_json((out / "sweep.json").read_text())
+    code, _, err = run_cli(capsys, "sweep", spec, "--out", out, "--save-runs", "--no-progress", "--resume", *where)
+    assert code == 0, err
+    fresh = tmp_path / "fresh"
+    assert run_cli(capsys, "sweep", spec, "--out", fresh, "--save-runs", "--no-progress", "--serial")[0] == 0
+    assert (out / "runs.csv").read_bytes() == (fresh / "runs.csv").read_bytes()
+
+
+def test_a_full_disk_while_writing_the_table_names_it(tmp_path, capsys, monkeypatch):
+    spec = write_spec(tmp_path)
+    out = tmp_path / "s"
+    real = open
+
+    class Full:
+        def __init__(self, handle):
+            self.handle = handle
+
+        def write(self, text):
+            raise OSError(28, ENOSPC_MESSAGE)
+
+        def __getattr__(self, name):
+            return getattr(self.handle, name)
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            self.handle.close()
+
+    def table_full(file, mode="r", *args, **kwargs):
+        handle = real(file, mode, *args, **kwargs)
+        return Full(handle) if str(file).endswith("runs.csv") and mode == "a" else handle
+
+    monkeypatch.setattr("builtins.open", table_full)
+    code, _, err = run_cli(capsys, "sweep", spec, "--out", out, "--serial", "--no-progress")
+    assert code == 2 and err.strip() == f"vfm: error: {out / 'runs.csv'}: {ENOSPC_MESSAGE}"
+
+
+# ------------------------------------------------------------------ dead workers
+
+
+def test_a_lost_worker_leaves_its_runs_for_resume_and_says_so_in_one_line(tmp_path, capsys, monkeypatch,
+                                                                          threaded_cluster):
+    from distributed.comm.core import CommClosedError
+
+    spec = write_spec(tmp_path, runs=16)
+    out = tmp_path / "s"
+    real = sweep.run_chunk
+
+    def dies_on_run_3(spec_, items):
+        if any(i == 3 for i, _, _ in items):
+            raise CommClosedError("worker tcp://127.0.0.1:4242 died")
+        return real(spec_, items)
+
+    with monkeypatch.context() as patch:
+        patch.setattr(sweep, "run_chunk", dies_on_run_3)
+        code, _, err = run_cli(capsys, "sweep", write_spec(tmp_path, runs=16), "--out", out, "--scheduler",
+                               threaded_cluster, "--no-progress")
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    assert "CommClosedError" in err and "could not be stored" in err
+    stored = {int(r.split(",")[0]) for r in rows(out)}
+    assert 3 not in stored and stored  # the dead worker's runs are missing, not rows with status "error"
+    assert all(",error," not in r for r in rows(out))
+    assert run_cli(capsys, "sweep", spec, "--out", out, "--scheduler", threaded_cluster, "--no-progress",
+                   "--resume")[0] == 0
+    assert {int(r.split(",")[0]) for r in rows(out)} == set(range(16))
+
+
+@pytest.mark.slow  # dask retries the connection for its 15 s timeout
+def test_an_unreachable_scheduler_is_one_line_and_leaves_nothing(tmp_path, capsys):
+    pytest.importorskip("distributed")
+    out = tmp_path / "s"
+    code, _, err = run_cli(capsys, "sweep", write_spec(tmp_path), "--out", out, "--scheduler", "tcp://127.0.0.1:9",
+                           "--no-progress")
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "cannot connect" in err
+    assert not out.exists()
+
+
+# ------------------------------------------------------------------ concurrent writers
+
+
+def test_two_concurrent_sweeps_on_one_folder_one_refused_the_other_complete(tmp_path):
+    spec = write_spec(tmp_path, runs=200, t_end=1.0)
+    out = tmp_path / "s"
+    argv = [sys.executable, "-m", "vfm_analysis", "sweep", str(spec), "--out", str(out), "--serial", "--no-progress"]
+    first = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and first.poll() is None and not (
+            (out / "runs.csv").exists() and len(rows(out)) >= 1):
+        time.sleep(0.01)
+    second = subprocess.run(argv, capture_output=True, text=True, timeout=300)  # while the first is writing
+    _, first_err = first.communicate(timeout=300)
+    assert first.returncode == 0, first_err
+    assert second.returncode == 2 and len(second.stderr.strip().splitlines()) == 1, second.stderr
+    assert "another sweep is writing to" in second.stderr, second.stderr
+    assert {int(r.split(",")[0]) for r in rows(out)} == set(range(200)) and len(rows(out)) == 200
+
+
+def test_two_sweeps_started_together_on_a_new_folder_never_mix_their_rows(tmp_path):
+    spec = write_spec(tmp_path, runs=30, t_end=0.6)
+    out = tmp_path / "s"
+    argv = [sys.executable, "-m", "vfm_analysis", "sweep", str(spec), "--out", str(out), "--serial", "--no-progress"]
+    procs = [subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for _ in range(2)]
+    results = [p.communicate(timeout=300) for p in procs]
+    codes = sorted(p.returncode for p in procs)
+    # Whichever starts second is refused: by the lock while the first runs, or as a finished sweep after it.
+    assert codes == [0, 2], results
+    refused = next(err for p, (_, err) in zip(procs, results) if p.returncode == 2)
+    assert ("another sweep is writing to" in refused or "already holds a sweep" in refused), refused
+    assert len(rows(out)) == 30 and {int(r.split(",")[0]) for r in rows(out)} == set(range(30))
+
+
+def test_a_held_lock_refuses_a_resume_and_touches_nothing(tmp_path):
+    spec = sweep.load_spec(write_spec(tmp_path))
+    out = tmp_path / "s"
+    sweep.run(spec, out, serial=True, progress=False, log=None)
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    lock = sweep._FolderLock(out)
+    lock.acquire()
+    try:
+        with pytest.raises(ValueError, match=f"another sweep is writing to {out}"):
+            sweep.run(spec, out, resume=True, serial=True, progress=False, log=None)
+    finally:
+        lock.release()
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+
+
+def test_a_killed_sweep_leaves_no_stale_lock(tmp_path):
+    spec = write_spec(tmp_path, runs=30, t_end=0.6)
+    out = tmp_path / "s"
+    proc = subprocess.Popen([sys.executable, "-m", "vfm_analysis", "sweep", str(spec), "--out", str(out), "--serial",
+                             "--no-progress"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not ((out / "runs.csv").exists() and len(rows(out)) >= 2):
+        time.sleep(0.02)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=30)
+    resumed = sweep.run(sweep.load_spec(spec), out, resume=True, serial=True, progress=False, log=None)
+    assert resumed.total == 30 and len(rows(out)) == 30
+
+
+# ------------------------------------------------------------------ executors give the same table
+
+
+def test_statistics_are_printed_and_stored(tmp_path, capsys):
+    out = tmp_path / "s"
+    code, stdout, _ = run_cli(capsys, "sweep", write_spec(tmp_path), "--out", out, "--serial", "--no-progress")
+    assert code == 0
+    assert "were stored" not in stdout and "6 run now" in stdout
+    stats = strict_json((out / "sweep.json").read_text())["statistics"]
+    table = sweep.read_table(out / "runs.csv")
+    e1 = [float(v) for v in table["final_e1"]]
+    assert stats["runs"] == 6 and stats["status"] == {"completed": 6}
+    assert stats["metrics"]["final_e1"]["min"] == float(f"{min(e1):.10g}")
+    assert stats["metrics"]["final_e1"]["max"] == float(f"{max(e1):.10g}")
+    assert f"{stats['metrics']['final_e1']['median']:.4g}" in stdout
+    assert "funnels held" in stdout
+
+
+def _start(argv, log: Path) -> subprocess.Popen:
+    return subprocess.Popen(argv, stdout=open(log, "wb"), stderr=subprocess.STDOUT, start_new_session=True)
+
+
+@pytest.mark.slow  # starts a scheduler and two worker processes (about 15 s on two shared cores)
+def test_a_command_line_cluster_gives_the_serial_table(tmp_path, capsys):
+    pytest.importorskip("distributed")
+    dask = shutil.which("dask")
+    if dask is None:
+        pytest.skip("the dask command is not installed")
+    spec = write_spec(tmp_path, runs=24, t_end=0.2)
+    address_file = tmp_path / "scheduler.json"
+    procs = [_start([dask, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard", "--scheduler-file",
+                     str(address_file)], tmp_path / "scheduler.log")]
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and not address_file.exists():
+            time.sleep(0.1)
+        address = json.loads(address_file.read_text())["address"]
+        assert address.startswith("tcp://127.0.0.1:")
+        for k in range(2):
+            procs.append(_start([dask, "worker", address, "--nthreads", "1", "--host", "127.0.0.1",
+                                 "--no-dashboard"], tmp_path / f"worker{k}.log"))
+        code, stdout, err = run_cli(capsys, "sweep", spec, "--out", tmp_path / "cluster", "--scheduler", address,
+                                    "--workers", "2", "--no-progress")
+        assert code == 0, err
+        assert f"dask scheduler {address}" in stdout
+    finally:
+        for p in reversed(procs):
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGTERM)
+        for p in procs:
+            try:
+                p.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                os.killpg(p.pid, signal.SIGKILL)
+                p.wait(timeout=30)
+    assert run_cli(capsys, "sweep", spec, "--out", tmp_path / "serial", "--serial", "--no-progress")[0] == 0
+    assert (tmp_path / "cluster" / "runs.csv").read_bytes() == (tmp_path / "serial" / "runs.csv").read_bytes()
