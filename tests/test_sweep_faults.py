@@ -269,3 +269,34 @@ def test_a_command_line_cluster_gives_the_serial_table(tmp_path, capsys):
                 p.wait(timeout=30)
     assert run_cli(capsys, "sweep", spec, "--out", tmp_path / "serial", "--serial", "--no-progress")[0] == 0
     assert (tmp_path / "cluster" / "runs.csv").read_bytes() == (tmp_path / "serial" / "runs.csv").read_bytes()
+
+
+def test_runs_are_grouped_into_a_few_tasks_per_worker_in_order():
+    pending = list(range(200))
+    chunks = sweep._chunks(pending, workers=2)
+    assert [i for c in chunks for i in c] == pending  # every run once, in order
+    assert len(chunks) == 2 * sweep._TASKS_PER_WORKER and len({len(c) for c in chunks}) == 1
+    assert sweep._chunks([5, 7], workers=8) == [[5], [7]]
+
+
+def test_a_sweep_large_enough_goes_to_dask_and_a_small_one_does_not(tmp_path, monkeypatch):
+    called = []
+
+    class Stop(Exception):
+        pass
+
+    def record(scheduler, workers):
+        called.append((scheduler, workers))
+        raise Stop
+
+    monkeypatch.setattr(sweep, "_dask_client", record)
+    monkeypatch.setattr(sweep, "warm_up", lambda metrics=(): "ready")
+    monkeypatch.setattr(os, "cpu_count", lambda: 2)
+    big = sweep.load_spec(write_spec(tmp_path, runs=2000, t_end=4.0))  # ~60 s of runs by the estimate
+    assert sweep.estimated_seconds(big) > 2 * sweep.STARTUP_S["local"]
+    with pytest.raises(Stop):
+        sweep.run(big, tmp_path / "big", progress=False, log=None)
+    assert called == [(None, None)] and not (tmp_path / "big").exists()  # nothing left by a failed start
+    small = sweep.load_spec(write_spec(tmp_path, runs=4, t_end=0.05))
+    out = sweep.run(small, tmp_path / "small", progress=False, log=None)
+    assert out.executor == "serial" and called == [(None, None)]

@@ -1002,9 +1002,10 @@ _WORKERS_PER_CORE = 4
 #: Tasks per worker: enough to balance the load, few enough that dask's per-task cost (a few ms, plus
 #: pickling the spec) is amortised over many runs.
 _TASKS_PER_WORKER = 4
-#: Estimated cost [s] of starting a LocalCluster and loading the compiled kernels in its workers, and of
-#: connecting to a running scheduler; a sweep whose serial cost is below twice this cannot gain from two workers.
-STARTUP_S = {"local": 4.0, "scheduler": 1.0}
+#: Estimated cost [s] of starting a LocalCluster whose workers are forked from this (warmed-up) process, and
+#: of connecting to a running scheduler; a sweep whose serial cost is below twice this cannot gain from two
+#: workers (with two workers the runs take half as long, so the saving is half the serial cost).
+STARTUP_S = {"local": 1.5, "scheduler": 1.0}
 #: Per-run cost [s] outside the time stepping (assembling the result, metrics, a row), measured on the paper's grid.
 _PER_RUN_S = 0.02
 
@@ -1041,6 +1042,22 @@ def _chunks(pending: list, workers: int) -> list[list]:
 # ------------------------------------------------------------------ the folder and its lock
 
 LOCK_FILE = ".sweep.lock"
+#: Descriptors of the locks held by this process; a forked child (a local dask worker) drops its copies, so
+#: that the lock goes with this process and never outlives it in a worker.
+_HELD_LOCKS: set[int] = set()
+
+
+def _drop_inherited_locks() -> None:
+    for fd in list(_HELD_LOCKS):
+        try:
+            os.close(fd)
+        except OSError:
+            pass
+    _HELD_LOCKS.clear()
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_drop_inherited_locks)
 
 
 class _FolderLock:
@@ -1086,6 +1103,7 @@ class _FolderLock:
         os.ftruncate(fd, 0)
         os.write(fd, f"{os.getpid()}\n".encode())
         self.fd = fd
+        _HELD_LOCKS.add(fd)
 
     def release(self, *, remove_created: bool = False) -> None:
         """Drop the lock; with ``remove_created``, also the lock file and the folders made for it (if empty)."""
@@ -1098,6 +1116,7 @@ class _FolderLock:
                     folder.rmdir()
                 except OSError:
                     break
+        _HELD_LOCKS.discard(self.fd)
         os.close(self.fd)
         self.fd = None
 
@@ -1309,11 +1328,19 @@ def _quiet_distributed() -> None:
         logging.getLogger(name).setLevel(logging.CRITICAL)
 
 
-def warm_up() -> str:
-    """Load the compiled kernels in this process (a tiny run); what a dask worker does once, before its tasks."""
+def warm_up(metrics=()) -> str:
+    """Load the compiled kernels and what ``metrics`` need in this process, once, before any run.
+
+    A tiny run loads the simulator's compiled kernels from numba's cache;
+    ``spectral_abscissa`` also imports the linear models (python-control,
+    scipy). Each dask worker does this once (:func:`run` calls it on every
+    worker, and in this process before forking local workers).
+    """
     from vfm_analysis.simulation.simulate import simulate
 
     simulate("proposed", paper(), intervals=4, t_end=1e-3, progress=False)
+    if "spectral_abscissa" in metrics:
+        _linear_module()
     return "ready"
 
 
@@ -1336,18 +1363,39 @@ def _dask_client(scheduler: str | None, workers: int | None):
                 client.close()
                 raise ValueError(f"--workers {workers}: the cluster at {scheduler} has only {have} workers after 60 s") from None
         return client, None, f"dask scheduler {scheduler}"
+    import dask
+    import multiprocessing
+
     n = workers if workers is not None else (os.cpu_count() or 1)
+    # Workers forked from this process start in a fraction of a second with the compiled kernels already
+    # loaded (warm_up ran here); spawned ones import numpy, numba and the package and load the kernels each
+    # (seconds per worker). Fork unless the user configured another start method, and where it exists.
+    method = dask.config.get("distributed.worker.multiprocessing-method", "spawn")
+    fork = method == "spawn" and sys.platform.startswith("linux") and "fork" in multiprocessing.get_all_start_methods()
     # Ctrl-C in a terminal goes to the whole process group: the workers ignore it (they inherit SIG_IGN) and
-    # this process, which handles it, closes them; otherwise each worker prints its own traceback.
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # this process, which handles it, closes them; otherwise each worker prints its own traceback. They get
+    # the default SIGTERM and SIGHUP (the nanny stops them with SIGTERM), not this process's handlers.
+    dispositions = {signal.SIGINT: signal.SIG_IGN}
+    for name in ("SIGTERM", "SIGHUP"):
+        if hasattr(signal, name):
+            dispositions[getattr(signal, name)] = signal.SIG_DFL
+    previous = {signum: signal.signal(signum, how) for signum, how in dispositions.items()}
     try:
         # One thread per worker process: the numba kernels hold the GIL.
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                               silence_logs=logging.CRITICAL)
+        options = dict(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                       silence_logs=logging.CRITICAL)
+        try:
+            with dask.config.set({"distributed.worker.multiprocessing-method": "fork" if fork else method}):
+                cluster = LocalCluster(**options)
+        except RuntimeError:
+            if not fork:
+                raise
+            cluster = LocalCluster(**options)  # fork refused (a sandbox, say): the configured method
     except RuntimeError as exc:
         raise OSError(f"cannot start a dask LocalCluster of {n} workers: {_one_line(exc)}") from None
     finally:
-        signal.signal(signal.SIGINT, previous)
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
     return Client(cluster), cluster, f"dask LocalCluster of {n} worker{'s' * (n != 1)}"
 
 
@@ -1461,12 +1509,15 @@ def run(spec: Spec, out_dir: str | Path, *, resume: bool = False, scheduler: str
     if serial is None:
         if scheduler is not None or workers is not None:
             serial = False
+        elif (os.cpu_count() or 1) < 2:
+            serial = True
+            note = " (one core: a dask cluster cannot run anything in parallel here)"
         else:
             cost = estimated_seconds(spec)
             serial = cost < 2 * STARTUP_S["local"]
             if serial:
                 note = (f" (estimated {cost:.2g} s of runs: too few for a dask cluster, whose start costs about "
-                        f"{STARTUP_S['local']:.0f} s, to gain; pass --workers K to use one anyway)")
+                        f"{STARTUP_S['local']:.2g} s, to gain; pass --workers K to use one anyway)")
     if not serial and not _have_distributed():
         if scheduler is not None or workers is not None:
             raise ValueError("--scheduler/--workers need dask.distributed: pip install 'vfm_analysis[sweep]'")
@@ -1501,6 +1552,8 @@ def run(spec: Spec, out_dir: str | Path, *, resume: bool = False, scheduler: str
             log(f"running serially{note}")
         client = cluster = None
         if pending and not serial:
+            if scheduler is None:
+                warm_up(spec.metrics)  # here first: the local workers are forked from this process
             client, cluster, executor = _dask_client(scheduler, workers)
         if stored is None:
             try:
@@ -1526,7 +1579,7 @@ def run(spec: Spec, out_dir: str | Path, *, resume: bool = False, scheduler: str
                     from distributed import as_completed
 
                     try:
-                        client.run(warm_up)  # every worker loads the compiled kernels once, in parallel
+                        client.run(warm_up, spec.metrics)  # every worker loads the kernels once, in parallel
                     except Exception as exc:
                         raise OSError(f"the dask workers could not load the simulator: {_error_line(exc)}") from None
                     n_workers = len(client.scheduler_info().get("workers", {})) or 1
