@@ -46,11 +46,25 @@ times, so it is byte-for-byte reproducible.
 Statuses in the table: those of :class:`~vfm_analysis.SimulationResult`
 (``completed``, ``funnel_breach``, ``diverged``), ``invalid`` (the sampled
 parameters were refused with a ValueError) and ``error`` (any other
-exception, with its type and message). A run is *failed* unless completed.
+exception of the run, with its type and message). A run is *failed* unless
+completed. The funnel columns hold ``True`` only for a run that completed
+inside the funnel, ``False`` once it was crossed, and an empty cell
+(undecided) for a run that stopped before it could be decided. A run that
+could not be stored because of the machine (a full disk while writing its
+result directory, a worker that died, memory) is not a row: :func:`run`
+stores every other row, then raises OSError naming the cause, and
+``resume`` repeats those runs.
 
 Execution uses ``dask.distributed`` (a ``LocalCluster`` on this machine's
-cores, or an existing scheduler); without it the runs go serially in this
-process.
+cores, or an existing scheduler) when the sweep is large enough to gain
+from it (:func:`estimated_seconds` against :data:`STARTUP_S`), serially in
+this process otherwise (and the log says why). Runs are grouped into a few
+tasks per worker (:func:`run_chunk`), so dask's per-task cost is paid a few
+times, not once per run; local workers are forked from this process after
+it has loaded the compiled kernels (:func:`warm_up`), remote ones run the
+warm-up once. The table is the same bytes whatever the executor. A lock
+file (``.sweep.lock``, ``fcntl.flock``) refuses a second sweep on a folder
+that one is writing to.
 
 Examples
 --------
