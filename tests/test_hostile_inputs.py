@@ -95,6 +95,13 @@ def test_sizes_on_the_command_line_are_refused_at_once(tmp_path, capsys, monkeyp
 # ------------------------------------------------------------------ files that are not TOML files
 
 
+def _limit_memory() -> None:
+    import resource
+
+    limit = 3 * 1024**3
+    resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+
+
 def _fifo(tmp_path: Path) -> Path:
     path = tmp_path / "fifo.toml"
     os.mkfifo(path)
@@ -120,9 +127,10 @@ def test_a_config_or_spec_that_is_not_a_small_regular_file_is_refused_at_once(tm
         argv = ["simulate", "--case", "open", "--config", path, "--out", tmp_path / "never"]
     else:
         argv = ["sweep", path, "--out", tmp_path / "never"]
-    # In a subprocess, bounded: an unguarded read of a FIFO blocks for ever, of /dev/zero until memory runs out.
+    # In a subprocess, bounded in time and memory: an unguarded read of a FIFO blocks for ever, of /dev/zero
+    # grows until memory runs out (on a shared machine, everyone's); 3 GB of address space is plenty for a refusal.
     proc = subprocess.run([sys.executable, "-m", "vfm_analysis", *map(str, argv)], capture_output=True, text=True,
-                          timeout=120)
+                          timeout=120, preexec_fn=_limit_memory)
     assert_one_line(proc.returncode, proc.stderr)
     assert not (tmp_path / "never").exists()
 
