@@ -10,12 +10,11 @@ message must name the foreign entry. ``--out .`` must never be replaced.
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import pytest
 
-from helpers_faults import listing, run_cli, snapshot
+from helpers_faults import run_cli, snapshot
 from vfm_analysis import paper, simulate
 from vfm_analysis.results import files as io
 from vfm_analysis.studies import sweep

@@ -10,12 +10,10 @@ under test (the handler then raises where the signal lands).
 
 from __future__ import annotations
 
-import json
 import os
 import re
 import signal
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest

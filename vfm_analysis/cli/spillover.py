@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 
@@ -77,7 +76,9 @@ def run_spillover(args) -> int:
     with io.atomic_directory(args.out, force=args.force, marker="spillover.json") as tmp:
         write_outputs(study, tmp)
     if args.json:
-        print(json.dumps(study.as_json()))
+        from vfm_analysis.results.strict import dumps
+
+        print(dumps(study.as_json()))  # strict JSON: a non-finite number is null
     else:
         print(f"spillover: {len(study.designs) + len(study.paper)} evaluations written to {args.out}")
     return 0
