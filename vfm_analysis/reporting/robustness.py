@@ -286,7 +286,8 @@ def _markdown(reports_dir: Path, specs: dict, tables: dict, figures: list[Path])
         "",
         "## Set-up",
         "",
-        f"- {spec.runs} plants drawn with `numpy.random.default_rng({spec.seed})`, uniform: {ranges} "
+        f"- {spec.runs} plants, run k drawn with `numpy.random.default_rng([{spec.seed}, k])` and rounded to "
+        f"12 significant digits, uniform: {ranges} "
         "(+/- 20 % of Table 1). Both cases run the *same* plants (the samples do not depend on the case).",
         f"- The paper's numerics: N = {base.numerics.intervals} intervals, dt = 2e-4 s, t_end = "
         f"{_fmt(base.numerics.t_end)} s; set points theta_d = {_fmt(base.setpoint.theta_d)} rad, "
