@@ -522,7 +522,7 @@ def from_toml(text: str, base: Params | None = None) -> Params:
 
     Examples
     --------
-    >>> from_toml("[plant]\nM = 0.05").plant.M
+    >>> from_toml("plant.M = 0.05").plant.M
     0.05
     >>> from_toml(123)
     Traceback (most recent call last):
