@@ -82,6 +82,8 @@ def _resolve_numerics(params: Params, intervals, dt, t_end, sample_rate):
     if isinstance(intervals, bool) or not isinstance(intervals, (int, np.integer)) or intervals < 4:
         raise ValueError(f"intervals must be an integer of at least 4, got {intervals!r}")
     intervals = int(intervals)
+    if isinstance(t_end, (bool, np.bool_)) or (t_end is not None and not isinstance(t_end, (int, float, np.number))):
+        raise ValueError(f"t_end must be a number of seconds, got {t_end!r}")
     t_end = num.t_end if t_end is None else float(t_end)
     if not np.isfinite(t_end) or t_end <= 0:
         raise ValueError(f"t_end must be positive, got {t_end!r}")
@@ -101,6 +103,9 @@ def _resolve_numerics(params: Params, intervals, dt, t_end, sample_rate):
         raise ValueError(f"dt = {dt:g} s is above the stability bound {bound:.4g} s for intervals = {intervals}")
     if sample_rate > 1.0 / dt * (1 + 1e-9):
         raise ValueError(f"sample_rate = {sample_rate:g} Hz is above 1/dt = {1.0 / dt:g} Hz")
+    if t_end < dt * (1 - 1e-9):
+        raise ValueError(f"t_end = {t_end:g} s is shorter than one time step (dt = {dt:g} s); "
+                         f"ask for at least dt")
     # Exact sampling: the run is cut into a whole number of sampling intervals (the requested rate
     # when it divides t_end, else the nearest rate that does, n_samples / t_end), each a whole number
     # `every` of steps, so that the last sample is at t_end and every sample is at k * t_end / n_samples.
@@ -314,7 +319,10 @@ def simulate(
             bar.close()
     wall = time.perf_counter() - start
 
-    message = _message(status, breach, stop_time, t_end, steps_done, params.performance)
+    # A stop inside the first step is not "at t = 0 s": the step's stages reach up to t = dt.
+    when = (f"within the first step (t < dt = {dt:.6g} s)" if status != "completed" and steps_done == 0
+            and not breach0 else None)
+    message = _message(status, breach, stop_time, t_end, steps_done, params.performance, when)
     if status == "funnel_breach":
         crossed[breach - 1] = stop_time if np.isnan(crossed[breach - 1]) else crossed[breach - 1]
     return _assemble(law, status, message, stop_time, params, grid, states[:next_sample],
@@ -331,9 +339,11 @@ def _bar(progress, expected_s, t_end, desc):
                 bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} s [{elapsed}<{remaining}]")
 
 
-def _message(status, breach, stop_time, t_end, steps_done, performance=None):
+def _message(status, breach, stop_time, t_end, steps_done, performance=None, when=None):
+    """How a run ended, in one line; ``when`` replaces "at t = ..." (a stop inside the first step)."""
+    when = f"at t = {stop_time:.6g} s" if when is None and stop_time is not None else when
     if status == "funnel_breach":
-        message = (f"funnel breach: |e{breach}| reached lambda{breach} at t = {stop_time:.6g} s "
+        message = (f"funnel breach: |e{breach}| reached lambda{breach} {when} "
                    f"(the proposed law (21) is undefined there); partial result saved")
         if performance is not None:  # point to the setting that gives the error more room
             unit = ("rad", "m", "m")[breach - 1]
@@ -342,7 +352,7 @@ def _message(status, breach, stop_time, t_end, steps_done, performance=None):
                         f"(now {getattr(performance, f'l{breach}'):g} 1/s)")
         return message
     if status == "diverged":
-        return f"diverged: the state became non-finite at t = {stop_time:.6g} s; partial result saved"
+        return f"diverged: the state became non-finite {when}; partial result saved"
     if status == "interrupted":
         return f"interrupted at t = {stop_time:.6g} s; partial result saved"
     return f"completed {t_end:g} s in {steps_done} steps"
@@ -403,7 +413,9 @@ def _assemble(controller, status, message, stop_time, params, grid, states, inpu
     r_t = states[:, 3 + n].copy()
     lam = np.array([laws.performance(t, *b)[0] for b in params.performance.bounds()])
     e = np.array([theta - params.setpoint.theta_d, r - params.setpoint.r_d, w[:, -1]])
-    held = tuple(bool(np.isnan(c)) for c in crossed)
+    # Held only if the run completed without crossing; a crossing is a definite "no"; a run that
+    # stopped (breach of another funnel, divergence, Ctrl-C) leaves the others undecided (None).
+    held = tuple(False if not np.isnan(c) else (True if status == "completed" else None) for c in crossed)
     first = tuple(None if np.isnan(c) else float(c) for c in crossed)
     v = controller.voltage(params, grid, theta, w, w_t)
     dissipated = states[:, 2 * n + 7].copy() if states.shape[1] > 2 * n + 7 else np.zeros(t.size)
