@@ -15,7 +15,9 @@ Both are written in second-order form about the set point,
     M qdd + D qd + K q + Kz z = B u,   zd = Ez q + Fz u,   y = C q,
 
 (z: the integral states of Case 2) and turned into a ``control.StateSpace``
-with states (q, q_t, z). The link enters only through the operators of
+with states (q, q_t, z). The link's structural damping (``[plant] eta``,
+Kelvin-Voigt, and ``zeta``, modal; both 0 by default, the paper's undamped
+link) enters D in every configuration (:func:`structural_damping`). The link enters only through the operators of
 :class:`LinkOperators`: the mass and coupling moments of the kinetic energy
 T = 1/2 J0 theta_t^2 + 1/2 m_tot r_t^2 - S1 s0 theta_t r_t
 + 1/2 int rho w_t^2 + rho x theta_t w_t - rho s0 r_t w_t (+ M terms at the tip),
@@ -86,6 +88,7 @@ __all__ = [
     "SecondOrderModel",
     "fd_operators",
     "modal_operators",
+    "structural_damping",
     "assemble",
     "second_order",
     "state_space",
@@ -130,6 +133,10 @@ class LinkOperators:
         Names of the k piezo inputs.
     hub_inertia, first_moment, total_mass : float
         J0 = I_h + int rho x^2 + M L^2 [kg m^2], S1 [kg m], m + M + rho L [kg].
+    damping : ndarray (n, n)
+        Structural damping of the link [N s/m per unit c]: the generalised
+        forces are -damping @ c_t (see :func:`structural_damping`); zero when
+        ``[plant] eta`` and ``zeta`` are 0.
     """
 
     model: str
@@ -147,6 +154,55 @@ class LinkOperators:
     hub_inertia: float
     first_moment: float
     total_mass: float
+    damping: np.ndarray | None = None
+
+    @property
+    def structural_damping(self) -> np.ndarray:
+        """The damping matrix, zeros when none was given."""
+        return np.zeros((self.size, self.size)) if self.damping is None else self.damping
+
+
+def structural_damping(plant, mass: np.ndarray, bending: np.ndarray) -> np.ndarray:
+    """Damping matrix of the link from ``plant.eta`` and ``plant.zeta`` [N s/m per unit coordinate].
+
+    Two standard models (model.md 8b), added:
+
+    * Kelvin-Voigt (strain-rate): the dissipative moment eta EI_eff w_xxt, so
+      that the damping is stiffness-proportional to the open-circuit link,
+      eta EI_eff ``bending``; each mode of the clamped link then decays at
+      eta omega_k^2 / 2 exactly (omega_k its undamped frequency).
+    * Modal: C = M Phi diag(2 zeta omega_k) Phi^T M with Phi the mass-normalised
+      modes of the clamped link (EI_eff ``bending`` Phi = M Phi diag(omega^2)),
+      so that every clamped-link mode has the damping ratio zeta.
+
+    Parameters
+    ----------
+    plant : Plant
+        eta [s], zeta [-] and EI_eff [N m^2] are used.
+    mass, bending : ndarray (n, n)
+        The link's mass [kg] and bending form int w_xx^2 [1/m^3] in its coordinates.
+
+    Examples
+    --------
+    >>> from vfm_analysis.model.params import Plant
+    >>> ops = fd_operators(Plant(eta=1e-4), 10)
+    >>> bool(np.allclose(ops.damping, 1e-4 * Plant().EI_eff * ops.bending))
+    True
+    """
+    n = mass.shape[0]
+    D = np.zeros((n, n))
+    stiffness = plant.EI_eff * bending
+    if plant.eta:
+        D += plant.eta * stiffness
+    if plant.zeta:
+        import scipy.linalg
+
+        omega2, phi = scipy.linalg.eigh(0.5 * (stiffness + stiffness.T), 0.5 * (mass + mass.T))
+        omega = np.sqrt(np.clip(omega2, 0.0, None))
+        mphi = mass @ phi
+        D += (mphi * (2.0 * plant.zeta * omega)) @ mphi.T
+        D = 0.5 * (D + D.T)
+    return D
 
 
 def fd_operators(plant, intervals: int) -> LinkOperators:
@@ -181,6 +237,7 @@ def fd_operators(plant, intervals: int) -> LinkOperators:
         hub_inertia=plant.I_h + float(grid.masses @ grid.nodes**2),
         first_moment=grid.first_moment,
         total_mass=plant.m + plant.M + plant.rho * plant.L,
+        damping=structural_damping(plant, np.diag(grid.masses), khat),
     )
 
 
@@ -212,6 +269,7 @@ def modal_operators(plant, modes: int) -> LinkOperators:
         hub_inertia=g.hub_inertia,
         first_moment=g.first_moment,
         total_mass=g.total_mass,
+        damping=structural_damping(plant, g.mass, g.bending),
     )
 
 
@@ -457,7 +515,7 @@ def assemble(case: str, ops: LinkOperators, params: Params, *, lambdas=None) -> 
     if case == "clamped":
         return SecondOrderModel(
             case, ops.model, n, ops.names,
-            mass=ops.mass.copy(), damping=np.zeros((n, n)), stiffness=pl.EI_eff * ops.bending,
+            mass=ops.mass.copy(), damping=ops.structural_damping.copy(), stiffness=pl.EI_eff * ops.bending,
             input_matrix=tip[:, None].copy(), inputs=("u_L",),
             output_matrix=tip[None, :].copy(), outputs=("w_L",),
         )
@@ -478,6 +536,7 @@ def assemble(case: str, ops: LinkOperators, params: Params, *, lambdas=None) -> 
     M[1, link] = M[link, 1] = -s0 * ops.mass_sum
     M[link, link] = ops.mass
     D = np.zeros((nq, nq))
+    D[link, link] = ops.structural_damping  # the link's own damping, under every control
     K = np.zeros((nq, nq))
     coords = ("theta", "r") + ops.names
     C = np.zeros((3, nq))
@@ -519,7 +578,7 @@ def assemble(case: str, ops: LinkOperators, params: Params, *, lambdas=None) -> 
         K[1, 1], D[1, 1] = k2, g.kd2
         # (26) with (38) restores EI and adds the distributed spring kp4 and damper kd4.
         K[link, link] = pl.EI * ops.bending + g.kp4 * ops.overlap + k3 * tip_outer
-        D[link, link] = g.kd4 * ops.overlap + g.kd3 * tip_outer
+        D[link, link] += g.kd4 * ops.overlap + g.kd3 * tip_outer
         setpoints[0, 0], setpoints[1, 1] = k1, k2
         return SecondOrderModel(
             case, ops.model, n, coords, M, D, K,
@@ -536,7 +595,7 @@ def assemble(case: str, ops: LinkOperators, params: Params, *, lambdas=None) -> 
     K[link, link] = pl.EI_eff * ops.bending + pg * (k.k10 + k.k12) * ops.overlap + k.k7 * tip_outer
     if params.choices.pid_boundary_voltage == "law38":
         K[link, link] -= (pl.h_L**2 / pl.beta_L) * np.outer(tip, ops.tip_shear)
-    D[link, link] = pg * k.k11 * ops.overlap + k.k8 * tip_outer
+    D[link, link] += pg * k.k11 * ops.overlap + k.k8 * tip_outer
     Kz = np.zeros((nq, 3))
     Kz[0, 0] = k.k3
     Kz[1, 1] = k.k6

@@ -24,7 +24,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import brentq
 
-__all__ = ["frequency_function", "frequency_roots", "clamped_frequencies", "mode_shape"]
+__all__ = ["frequency_function", "frequency_roots", "clamped_frequencies", "damped_clamped_eigenvalues",
+           "mode_shape"]
 
 
 def frequency_function(beta_L: float, mass_ratio: float) -> float:
@@ -85,6 +86,42 @@ def clamped_frequencies(plant, count: int, EI: float | None = None) -> np.ndarra
     EI = plant.EI_eff if EI is None else EI
     betas = np.array(frequency_roots(plant.M / (plant.rho * plant.L), count)) / plant.L
     return betas**2 * np.sqrt(EI / plant.rho)
+
+
+def damped_clamped_eigenvalues(plant, count: int) -> np.ndarray:
+    """Eigenvalues [1/s] of the clamped link with the structural damping of ``plant``.
+
+    Each undamped mode omega_k (:func:`clamped_frequencies`, EI_eff) obeys
+    q_tt + (2 zeta omega_k + eta omega_k^2) q_t + omega_k^2 q = 0 when the
+    moment is EI_eff (w_xx + eta w_xxt) (Kelvin-Voigt damping is
+    stiffness-proportional) and zeta is the modal damping ratio, so
+
+        s = -omega_k (z_k +/- sqrt(z_k^2 - 1)),   z_k = zeta + eta omega_k / 2,
+
+    i.e. s = -eta omega^2/2 +/- i omega sqrt(1 - (eta omega/2)^2) for
+    Kelvin-Voigt alone; modes with z_k > 1 are overdamped (two real roots).
+
+    Returns
+    -------
+    ndarray, complex, shape (count, 2)
+        Both roots of every mode; for an underdamped mode the first has
+        Im s > 0, for an overdamped one the first is the slower.
+
+    Examples
+    --------
+    >>> from vfm_analysis.model.params import Plant
+    >>> s = damped_clamped_eigenvalues(Plant(zeta=0.02), 2)
+    >>> bool(np.allclose(-s.real / np.abs(s), 0.02))
+    True
+    """
+    omega = clamped_frequencies(plant, count)
+    z = plant.zeta + 0.5 * plant.eta * omega
+    under = z < 1.0
+    osc = omega * np.sqrt(np.clip(1.0 - z**2, 0.0, None))
+    split = omega * np.sqrt(np.clip(z**2 - 1.0, 0.0, None))
+    first = np.where(under, -omega * z + 1j * osc, -omega * z + split)
+    second = np.where(under, -omega * z - 1j * osc, -omega * z - split)
+    return np.stack([first, second], axis=1)
 
 
 def mode_shape(plant, k: int, x: np.ndarray, derivative: int = 0) -> np.ndarray:
