@@ -117,9 +117,27 @@ def test_paper_control_is_stable_on_every_fd_truth(params, intervals):
     ev = sp.paper_on_truth(intervals, params)
     assert ev.stable
     assert ev.min_damping > 0
-    # Every flexible mode decays at least at the distributed damper's rate kd4 / (2 rho).
+    # Every oscillatory flexible mode decays at least at the distributed damper's rate kd4 / (2 rho).
     flexible = ev.eigenvalues[np.abs(ev.eigenvalues.imag) > 100]
     assert np.max(flexible.real) < -0.99 * params.proposed.kd4 / (2 * params.plant.rho)
+
+
+def test_first_two_link_modes_of_the_paper_loop_are_overdamped(params):
+    """Hub and cart held: the link block has two slow real branches, not 125 1/s (issue 10)."""
+    from vfm_analysis.spillover.verdicts import link_block_rates
+
+    rates = link_block_rates(params, 80)
+    assert rates["overdamped"]
+    slow = sorted(-s.real for s in rates["slowest"])
+    # Independent reference: the same link block from the Galerkin (analytic clamped modes) model.
+    so = linear.second_order("proposed", "modal", params, modes=12)
+    A, _ = sp._first_order(so.mass[2:, 2:], so.damping[2:, 2:], so.stiffness[2:, 2:], np.zeros((12, 1)))
+    ref = np.linalg.eigvals(A)
+    ref = np.sort(-ref.real[np.abs(ref.imag) < 1e-9])[:2]
+    # FD at N = 80 against 12 modes: both discretisation errors are below 1e-3 relative for these modes.
+    assert np.allclose(slow, ref, rtol=5e-3)
+    assert 1.0 < slow[0] < 5.0 and 10.0 < slow[1] < 50.0  # "near -2.5 and -23 1/s" of the issue
+    assert rates["slowest_oscillatory_decay"] == pytest.approx(params.proposed.kd4 / (2 * params.plant.rho), rel=1e-3)
 
 
 def test_weak_form_of_the_curvature_feedback_restores_EI(params):
@@ -156,15 +174,42 @@ def test_residual_energy_split_of_a_single_mode(params):
 def test_cli_writes_the_summary(tmp_path, capsys):
     out = tmp_path / "sp"
     code = main(["spillover", "--intervals", "20", "--modes", "1,2", "--patches", "2", "--paper-intervals", "10",
-                 "--sample-rates", "1e5", "--modal-truth", "6", "--no-simulate", "--out", str(out), "--json"])
+                 "--sample-rates", "1e5", "--modal-truth", "6", "--no-simulate", "--convergence-intervals", "20,40",
+                 "--out", str(out), "--json"])
     assert code == 0
     summary = json.loads(capsys.readouterr().out)
     kinds = {d["kind"] for d in summary["designs"]}
     assert kinds == {"lqr_observer", "modal_pd", "paper", "paper_patches", "paper_sampled"}
     for d in summary["designs"]:
         for key in ("name", "kind", "design_modes", "patches", "truth", "spectral_abscissa_design",
-                    "spectral_abscissa_truth"):
+                    "spectral_abscissa_truth", "realisation", "sample_rate", "reduction", "critical_damping",
+                    "convergence"):
             assert key in d
+        assert set(d["truth"]) >= {"model", "intervals", "eta", "zeta"}
+        assert d["truth"]["eta"] == 0 and d["truth"]["zeta"] == 0
+        crit = d["critical_damping"]
+        assert set(crit) >= {"eta", "zeta", "eta_max", "zeta_max"}
+        for which in ("eta", "zeta"):
+            assert crit[which] is None or crit[which] >= 0
+        if d["kind"].startswith("paper"):
+            assert d["realisation"] in ("as_printed", "free_end", "collocated_patches")
+            assert d["reduction"] is None
+        else:
+            assert d["realisation"] is None and d["reduction"] == "modal"
+        if d["truth"]["model"] == "fd" and d["kind"] != "paper":
+            assert d["convergence"]["intervals"] == [20, 40]
+            assert len(d["convergence"]["critical_eta"]) == 2
+    realisations = {(d["realisation"], d["patches"]) for d in summary["designs"] if d["kind"] == "paper_patches"}
+    assert realisations == {("as_printed", None), ("as_printed", 2), ("free_end", None), ("free_end", 2),
+                            ("collocated_patches", 2)}
+    assert {d["sample_rate"] for d in summary["designs"] if d["kind"] == "paper_sampled"} == {1e5}
+    # CSV rows are distinguishable by their columns.
+    import csv as _csv
+
+    rows = list(_csv.DictReader((out / "spillover.csv").read_text().splitlines()))
+    keys = [tuple(r[k] for k in ("kind", "design_modes", "observer_scale", "strain", "realisation", "patches",
+                                 "sample_rate_hz", "filter", "truth_model", "truth_size")) for r in rows]
+    assert len(keys) == len(set(keys)) == len(summary["designs"])
     assert json.loads((out / "spillover.json").read_text()) == summary
     assert (out / "abscissa_vs_modes.png").stat().st_size > 0
 
@@ -175,3 +220,186 @@ def test_cli_refuses_bad_lists(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "positive integers" in err[0]
     assert not (tmp_path / "x").exists()
+
+
+# ------------------------------------------------------------------ realisations of (26)
+
+
+@pytest.mark.parametrize("N", [10, 20, 40, 80])
+def test_free_end_realisation_through_the_weak_form_is_the_papers_closed_loop(params, N):
+    """(26) from the free end through -(b h/beta) D^T diag(nuc) v equals (11)+(13)+(38) as linear.py assembles it."""
+    truth = sp.plant_model("fd", N, params)
+    M, D, K = sp.realisation_matrices(truth, "free_end")
+    ref = linear.second_order("proposed", "fd", params, intervals=N)
+    # To rounding: entries of K reach EI * 6/dx^4 ~ 1e8 at N = 80; 1e-13 relative is a few ulps.
+    assert np.allclose(M, ref.mass, rtol=0, atol=1e-15)
+    assert np.max(np.abs(K - ref.stiffness)) <= 1e-13 * np.max(np.abs(ref.stiffness))
+    assert np.max(np.abs(D - ref.damping)) <= 1e-13 * np.max(np.abs(ref.damping))
+    # ... and as printed it is not: the linear function of x it adds acts at the free end only.
+    _, Dp, Kp = sp.realisation_matrices(truth, "as_printed")
+    diff = np.abs(Kp - ref.stiffness) > 1e-9 * np.max(np.abs(ref.stiffness))
+    assert diff.any()
+
+
+def test_double_integrals_from_either_end_are_second_order_and_exact_for_constants(params):
+    L = params.plant.L
+    for N in (10, 40):
+        grid = fd.Grid.make(params.plant, N)
+        one = np.ones(N)
+        x = grid.x
+        assert np.allclose(sp.double_integral_matrix(grid, "free_end") @ one, (L - x) ** 2 / 2, atol=1e-15)
+    # w = cos(k x): int_x^L int_chi^L w = (cos(kL) - cos(kx))/k^2 + (L - x) sin(kL)/k  (by hand).
+    k = 3.0
+    errors = []
+    for N in (20, 40, 80):
+        grid = fd.Grid.make(params.plant, N)
+        x = grid.x
+        exact = (np.cos(k * L) - np.cos(k * x)) / k**2 + (L - x) * np.sin(k * L) / k
+        errors.append(np.max(np.abs(sp.double_integral_matrix(grid, "free_end") @ np.cos(k * grid.nodes) - exact)))
+    rates = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
+    assert np.all(rates > 1.8)
+    # From the clamp, w = sin(k x) (w(0) = 0): int_0^x int_0^chi w = x/k - sin(kx)/k^2.
+    errors = []
+    for N in (20, 40, 80):
+        grid = fd.Grid.make(params.plant, N)
+        exact = grid.x / k - np.sin(k * grid.x) / k**2
+        errors.append(np.max(np.abs(sp.double_integral_matrix(grid, "clamp") @ np.sin(k * grid.nodes) - exact)))
+    assert np.all(np.log2(np.array(errors[:-1]) / np.array(errors[1:])) > 1.8)
+
+
+def test_collocated_patch_law_is_passive_and_stable(params):
+    truth = sp.plant_model("fd", 40, params)
+    for P in (1, 2, 4, 8):
+        M, D, K = sp.realisation_matrices(truth, "collocated_patches", P)
+        # Symmetric additions (collocated): the piezo part of K and D is symmetric positive semi-definite.
+        _, D0, K0 = sp.realisation_matrices(truth, "collocated_patches", P)
+        assert np.allclose(K, K.T, atol=1e-9 * np.abs(K).max())
+        assert np.allclose(D, D.T, atol=1e-9 * np.abs(D).max())
+        assert np.min(np.linalg.eigvalsh(0.5 * (D + D.T))) > -1e-9 * np.abs(D).max()
+        assert sp.paper_patches(patches=P, realisation="collocated_patches", truth=truth).stable
+
+
+def test_realisation_arguments_are_checked(params):
+    truth = sp.plant_model("fd", 20, params)
+    with pytest.raises(ValueError, match="realisation"):
+        sp.realisation_matrices(truth, "sideways")
+    with pytest.raises(ValueError, match="patches"):
+        sp.realisation_matrices(truth, "collocated_patches")
+    with pytest.raises(ValueError, match="filter"):
+        sp.sampled_eigenvalues(truth, 1e3, "gaussian")
+
+
+# ------------------------------------------------------------------ critical damping
+
+
+def _unstable_for_every_damping(params):
+    """A modal PD whose theta loop has a negative stiffness: a rigid-body instability no link damping reaches."""
+    c = sp.modal_pd(sp.plant_model("modal", 2, params), params)
+    Dk = np.array(c.system.D, dtype=float)
+    Dk[0, 0] = +params.proposed.kp1  # tau = +kp1 (theta - theta_d): an unstable real root sqrt(kp1 / J0)
+    import control as ct
+
+    system = ct.ss(np.zeros((0, 0)), np.zeros((0, Dk.shape[1])), np.zeros((Dk.shape[0], 0)), Dk)
+    return dataclasses.replace(c, system=system)
+
+
+def test_critical_damping_zero_none_and_a_bracketed_value(params):
+    from vfm_analysis.spillover import critical as cr
+
+    truth = sp.plant_model("fd", 20, params)
+    stable = cr.critical_damping(cr.LoopSpec.design(sp.modal_pd(sp.plant_model("modal", 2, params), params)),
+                                 truth, "eta")
+    assert stable.value == 0 and stable.marginal  # passive: residual modes undamped, not growing
+    bad = cr.LoopSpec.design(_unstable_for_every_damping(params))
+    for which in ("eta", "zeta"):
+        c = cr.critical_damping(bad, truth, which)
+        assert c.value is None
+        assert c.upper == (cr.ETA_MAX if which == "eta" else cr.ZETA_MAX)
+    lqr = cr.LoopSpec.design(sp.lqr_observer(sp.plant_model("modal", 2, params), params, strain=False))
+    c = cr.critical_damping(lqr, truth, "eta")
+    assert c.value is not None and cr.ETA_MIN < c.value < cr.ETA_MAX
+    # The answer is stable and 5 % less is not: checked here by direct eigenvalues.
+    for value, expect in ((c.value, True), (c.value / (1 + cr.BISECTION_RTOL), False)):
+        eig = sp.design_eigenvalues(lqr.controller, truth.damped(eta=value))
+        assert bool(np.max(eig.real) <= sp.stability_tolerance(eig)) is expect
+    # A guess from a coarser grid reaches the same bracket.
+    assert cr.critical_damping(lqr, truth, "eta", guess=c.value * 3).value == pytest.approx(c.value, rel=0.11)
+
+
+def test_damped_truth_carries_its_damping_into_every_loop(params):
+    truth = sp.plant_model("fd", 20, params).damped(eta=1e-5)
+    assert truth.eta == 1e-5 and truth.zeta == 0
+    ops = linear.fd_operators(params.replace(plant={"eta": 1e-5}).plant, 20)
+    assert np.allclose(truth.second_order.damping[2:, 2:], ops.damping)
+    ev = sp.paper_on_truth(truth=truth)
+    assert ev.truth_eta == 1e-5
+    # The paper's loop with damping: its oscillatory modes decay faster than undamped.
+    und = sp.paper_on_truth(truth=sp.plant_model("fd", 20, params))
+    assert np.max(ev.eigenvalues[np.abs(ev.eigenvalues.imag) > 100].real) < \
+        np.max(und.eigenvalues[np.abs(und.eigenvalues.imag) > 100].real)
+
+
+# ------------------------------------------------------------------ verdicts
+
+
+@pytest.fixture(scope="module")
+def small_study():
+    from vfm_analysis.spillover.study import run
+
+    return run(intervals=20, modes=(2,), patches=(2,), paper_intervals=(10, 20), observer_scales=(1.0,),
+               sample_rates=(1e4,), modal_truth_modes=8, convergence_intervals=(20, 40), simulate=False,
+               progress=False)
+
+
+def _plant_unstable(ev, rate=5.0):
+    """The same evaluation with one planted eigenvalue growing at ``rate`` [1/s]."""
+    planted = np.append(ev.eigenvalues, rate + 300j)
+    return dataclasses.replace(ev, eigenvalues=planted, spectral_abscissa=float(np.max(planted.real)))
+
+
+def test_verdicts_flip_with_a_planted_instability(small_study):
+    from vfm_analysis.spillover.verdicts import verdicts
+
+    v = verdicts(small_study)
+    assert v["paper_model"].status == "holds"
+    assert v["realisation"].status == "free_end_is_paper"
+    assert v["truncation"].status == "spills"
+    papers = tuple(_plant_unstable(p) if p.variant == "distributed" and p.intervals == 20 else p
+                   for p in small_study.paper)
+    planted = dataclasses.replace(small_study, paper=papers)
+    w = verdicts(planted)
+    assert w["paper_model"].status == "fails"
+    assert w["paper_model"].heading != v["paper_model"].heading
+    assert w["realisation"].status == "free_end_differs"  # the free-end loop no longer equals the paper's
+    assert w["answer"].status == "fails"
+    # Truncation designs made stable on the truth: the verdict says there is no spillover.
+    calm = tuple(dataclasses.replace(d, spectral_abscissa_truth=-1.0, eigenvalues_truth=-1.0 - np.abs(d.eigenvalues_truth))
+                 for d in small_study.designs)
+    assert verdicts(dataclasses.replace(small_study, designs=calm))["truncation"].status == "no_spillover"
+
+
+def test_convergence_verdict_flips_when_a_value_moves(small_study):
+    from vfm_analysis.spillover import critical as cr
+    from vfm_analysis.spillover.verdicts import verdicts
+
+    stab = list(small_study.paper_stability)
+    i = next(i for i, p in enumerate(small_study.paper)
+             if p.variant == "patches" and p.realisation == "free_end" and p.patches is None)
+    c = stab[i].convergence
+    moved = dataclasses.replace(c, abscissa=(-1.0, -7.0))  # planted: the rate changes 7-fold from N = 20 to 40
+    stab[i] = dataclasses.replace(stab[i], convergence=moved)
+    before = verdicts(small_study)["convergence"].text
+    after = verdicts(dataclasses.replace(small_study, paper_stability=tuple(stab)))["convergence"]
+    assert "from the free end, distributed (rate)" in after.text
+    assert "from the free end, distributed (rate)" not in before
+    assert cr.Convergence((1, 2), (-1.0, -1.05), (), ()).abscissa_converged
+
+
+def test_report_renders_the_verdicts_it_is_given(small_study):
+    from vfm_analysis.reporting.spillover import render
+    from vfm_analysis.spillover.verdicts import verdicts
+
+    text = render(small_study, "figs")
+    for item in verdicts(small_study).items:
+        assert item.heading in text
+    assert "125 1/s for every N" not in text

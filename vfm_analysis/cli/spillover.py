@@ -35,9 +35,11 @@ def register(subparsers) -> None:
 
     p = subparsers.add_parser(
         "spillover", help="control/observation spillover: truncation designs vs the paper's control",
-        description="Designs on n-mode truncations (LQR+Kalman, modal PD) and the paper's control (as modelled, "
-                    "on P patches, sampled) evaluated on a large FD truth; writes spillover.json, spillover.csv "
-                    "and figures to DIR.")
+        description="Designs on n-mode truncations (LQR+Kalman, modal PD) and the paper's control (as modelled; "
+                    "(26) as printed and from the free end, distributed and on P patches; a collocated patch law; "
+                    "sampled) evaluated on a large FD truth, each with its critical structural damping (eta, zeta) "
+                    "and its convergence in N; the truth's own damping is [plant] eta, zeta of --config. Writes "
+                    "spillover.json, spillover.csv and figures to DIR.")
     p.add_argument("--intervals", type=int, default=DEFAULTS["intervals"], metavar="N",
                    help=f"FD truth intervals (default {DEFAULTS['intervals']})")
     p.add_argument("--modes", default=",".join(map(str, DEFAULTS["modes"])), metavar="LIST",
@@ -46,6 +48,9 @@ def register(subparsers) -> None:
                    help="piezo patch counts P, each dividing N (default 1,2,4,8)")
     p.add_argument("--paper-intervals", default=",".join(map(str, DEFAULTS["paper_intervals"])), metavar="LIST",
                    help="N for the paper's control on the FD truth (default 10,20,40,80,160)")
+    p.add_argument("--convergence-intervals", default=",".join(map(str, DEFAULTS["convergence_intervals"])),
+                   metavar="LIST", help="FD grids on which every rate and critical damping is recomputed "
+                                        "(default 80,160,320; 'none' skips the convergence study)")
     p.add_argument("--sample-rates", default=",".join(f"{r:g}" for r in DEFAULTS["sample_rates"]),
                    metavar="LIST", help="sampling rates [Hz] of the backward-difference implementation")
     p.add_argument("--modal-truth", type=int, default=DEFAULTS["modal_truth_modes"], metavar="n",
@@ -72,6 +77,8 @@ def run_spillover(args) -> int:
     io.check_destination(args.out, force=args.force, marker="spillover.json")
     study = run(p, intervals=args.intervals, modes=_int_list(args.modes), patches=_int_list(args.patches),
                 paper_intervals=_int_list(args.paper_intervals), sample_rates=_float_list(args.sample_rates),
+                convergence_intervals=(() if args.convergence_intervals.strip().lower() == "none"
+                                       else _int_list(args.convergence_intervals)),
                 modal_truth_modes=args.modal_truth, sim_intervals=args.sim_intervals,
                 simulate=not args.no_simulate, progress=sys.stderr.isatty())
     with io.atomic_directory(args.out, force=args.force, marker="spillover.json") as tmp:

@@ -5,7 +5,8 @@ from __future__ import annotations
 import matplotlib.pyplot as plt
 import numpy as np
 
-__all__ = ["spillover_eigenvalue_map", "spillover_abscissa", "spillover_residual_energy", "spillover_paper"]
+__all__ = ["spillover_eigenvalue_map", "spillover_abscissa", "spillover_residual_energy", "spillover_paper",
+           "spillover_critical_damping", "spillover_convergence"]
 
 
 def _axes(ax, figsize=(6.4, 4.2)):
@@ -69,9 +70,10 @@ def spillover_residual_energy(energies, ax=None):
     ax = _axes(ax)
     for r in energies:
         label = r.name + (f" [{r.status} at {r.stop_time:.3g} s]" if r.status != "completed" else "")
-        ax.plot(r.t, r.share, label=label)
+        # The share where the link holds at least 1 % of its peak energy (as the table's peak share).
+        ax.plot(r.t, r.significant_share, label=label)
     ax.set_xlabel("t [s]")
-    ax.set_ylabel("residual share of link energy [-]")
+    ax.set_ylabel("residual share of link energy [-]\n(where the link holds >= 1 % of its peak energy)")
     ax.set_ylim(0, 1)
     ax.legend(fontsize="x-small")
     return ax
@@ -91,4 +93,64 @@ def spillover_paper(papers, ax=None):
     twin.set_ylabel("smallest damping ratio [-]")
     lines = ax.get_lines() + twin.get_lines()
     ax.legend(lines, [line.get_label() for line in lines], fontsize="small")
+    return ax
+
+
+def spillover_critical_damping(rows, ax=None, *, band=None, upper=None, xlabel="critical damping"):
+    """Critical damping of each loop on a log axis, with the band of real links shaded.
+
+    Parameters
+    ----------
+    rows : sequence of (label, value)
+        ``value`` 0 (stable undamped: drawn at the left edge, open marker),
+        positive, or None (unstable over the range: drawn at ``upper`` with
+        an arrow).
+    band : (float, float), optional
+        Damping of real links, shaded.
+    upper : float, optional
+        Largest value tried.
+    """
+    rows = list(rows)
+    ax = _axes(ax, figsize=(7.5, 0.28 * len(rows) + 1.4))
+    y = np.arange(len(rows))[::-1]
+    values = [v for _, v in rows if v]
+    lo = min(values + ([band[0]] if band else [])) / 30 if (values or band) else 1e-12
+    hi = upper if upper is not None else max(values + [1.0])
+    for yi, (_, v) in zip(y, rows):
+        if v is None:
+            ax.plot([hi], [yi], ">", color="tab:red")
+        elif v == 0:
+            ax.plot([lo], [yi], "o", mfc="none", color="tab:green")
+        else:
+            ax.plot([v], [yi], "o", color="tab:blue")
+    if band is not None:
+        ax.axvspan(band[0], band[1], color="tab:orange", alpha=0.25, label="real metal links")
+        ax.legend(fontsize="x-small", loc="lower right")
+    ax.set_xscale("log")
+    ax.set_xlim(lo / 2, hi * 3)
+    ax.set_yticks(y)
+    ax.set_yticklabels([label for label, _ in rows], fontsize="x-small")
+    ax.set_xlabel(xlabel + " (open circle: stable undamped; red arrow: unstable over the range)")
+    return ax
+
+
+def spillover_convergence(series, ax=None, *, ylabel="", logy=True):
+    """Values of several loops against the FD grid N.
+
+    Parameters
+    ----------
+    series : sequence of (label, intervals, values)
+        ``values`` may hold None (not plotted) and 0 (drawn on a linear axis only).
+    """
+    ax = _axes(ax)
+    for label, n, values in series:
+        pts = [(a, b) for a, b in zip(n, values) if b is not None and (b > 0 or not logy)]
+        if pts:
+            ax.plot(*zip(*pts), "o-", label=label, ms=3)
+    ax.set_xscale("log", base=2)
+    if logy:
+        ax.set_yscale("log")
+    ax.set_xlabel("FD intervals N")
+    ax.set_ylabel(ylabel)
+    ax.legend(fontsize="xx-small", ncol=2)
     return ax

@@ -2,9 +2,10 @@
 
 :func:`write_outputs` turns a :class:`~vfm_analysis.spillover.study.SpilloverStudy`
 into files (JSON summary, CSV table, figures); ``vfm spillover`` uses it.
-:func:`write` runs the default study and writes the Markdown report with the
-verdict; ``vfm report`` calls it. Every number in the report comes from the
-study run by that command.
+:func:`write` runs the default study and writes the Markdown report; ``vfm
+report`` calls it. Every number in the report comes from the study run by
+that command, and every verdict from
+:func:`vfm_analysis.spillover.verdicts.verdicts`: this module only formats.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from vfm_analysis.results import files as io
 from vfm_analysis.model.params import Params, paper
 from vfm_analysis.spillover.settings import DEFAULTS
 from vfm_analysis.spillover.study import SpilloverStudy, run
+from vfm_analysis.spillover.verdicts import verdicts
 
 __all__ = ["write", "write_outputs", "render", "REPORT_NAME", "FIGURE_DIR", "REGENERATE"]
 
@@ -45,26 +47,67 @@ def _fmt(value, digits: int = 3) -> str:
 
 
 def _label(d) -> str:
-    if d.kind == "lqr_observer":
+    """Row label of a design or a realisation of the paper's law."""
+    kind = getattr(d, "kind", None)
+    if kind == "lqr_observer":
         strain = "theta, r, w_L + strain" if d.settings.get("strain") else "theta, r, w_L"
-        return f"LQR + Kalman ({strain}), observer x{d.settings.get('observer_scale'):g}"
-    return f"modal PD, collocated (zeta {d.settings.get('damping'):g})"
+        return f"LQR + Kalman ({strain}), observer x{d.settings.get('observer_scale'):g}, n = {d.design_modes}"
+    if kind == "modal_pd":
+        return f"modal PD, collocated (zeta {d.settings.get('damping'):g}), n = {d.design_modes}"
+    if d.variant == "distributed":
+        return "paper, as modelled ((11), (13), (38))"
+    if d.variant == "sampled":
+        filt = "" if d.filter is None else f", {d.filter.replace('_', ' ')}"
+        return f"sampled free-end law, {d.sample_rate:g} Hz{filt}"
+    where = "distributed" if d.patches is None else f"P = {d.patches}"
+    return {"as_printed": f"(26) as printed, {where}", "free_end": f"(26) from the free end, {where}",
+            "collocated_patches": f"collocated patch law, {where}"}[d.realisation]
 
 
 def table_csv(study: SpilloverStudy) -> str:
-    """One CSV row per design and truth, and per variant of the paper's control."""
+    """One CSV row per design and truth, and per realisation of the paper's control.
+
+    Rows are told apart by kind, design_modes, observer_scale, strain, realisation, patches,
+    sample_rate, filter, truth_model and truth_size; floats as in the JSON (4 significant digits).
+    """
     buf = _stringio.StringIO()
-    fields = ["name", "kind", "design_modes", "patches", "sample_rate_hz", "truth_model", "truth_size",
-              "spectral_abscissa_design", "spectral_abscissa_truth", "residual_min_damping", "residual_shift",
+    fields = ["name", "kind", "design_modes", "reduction", "observer_scale", "strain", "realisation", "patches",
+              "sample_rate_hz", "filter", "truth_model", "truth_size", "truth_eta_s", "truth_zeta",
+              "spectral_abscissa_design", "spectral_abscissa_truth", "critical_eta_s", "critical_zeta",
+              "eta_max_s", "zeta_max", "residual_min_damping", "residual_shift",
               "control_spillover_max", "observation_spillover_max", "h2_residual", "min_damping"]
-    writer = csv.DictWriter(buf, fieldnames=fields)
+    writer = csv.DictWriter(buf, fieldnames=fields, lineterminator="\n")
     writer.writeheader()
     for entry in study.as_json()["designs"]:
         row = {k: entry.get(k) for k in fields}
+        settings = entry.get("settings") or {}
+        row["observer_scale"] = settings.get("observer_scale")
+        row["strain"] = settings.get("strain")
+        row["sample_rate_hz"] = entry.get("sample_rate")
         row["truth_model"] = entry["truth"]["model"]
         row["truth_size"] = entry["truth"]["intervals"] or entry["truth"]["modes"]
+        row["truth_eta_s"] = entry["truth"]["eta"]
+        row["truth_zeta"] = entry["truth"]["zeta"]
+        crit = entry.get("critical_damping") or {}
+        row["critical_eta_s"] = crit.get("eta")
+        row["critical_zeta"] = crit.get("zeta")
+        row["eta_max_s"] = crit.get("eta_max")
+        row["zeta_max"] = crit.get("zeta_max")
         writer.writerow(row)
     return buf.getvalue()
+
+
+def _fd_entries(study):
+    """(evaluation, stability) of every loop on the main FD truth, designs first."""
+    N = study.settings["intervals"]
+    out = []
+    for ev, st in study.entries():
+        if hasattr(ev, "eigenvalues_design"):
+            if ev.truth_model == "fd" and ev.truth_size == N:
+                out.append((ev, st))
+        elif ev.variant != "distributed" and ev.intervals == N:
+            out.append((ev, st))
+    return out
 
 
 def write_outputs(study: SpilloverStudy, directory: Path) -> dict[str, Path]:
@@ -80,12 +123,39 @@ def write_outputs(study: SpilloverStudy, directory: Path) -> dict[str, Path]:
     files["json"] = directory / "spillover.json"
     (directory / "spillover.csv").write_text(table_csv(study), encoding="utf-8")
     files["csv"] = directory / "spillover.csv"
+    v = verdicts(study)
+
+    entries = _fd_entries(study)
+    if entries and all(st is not None for _, st in entries):
+        fig, axes = plt.subplots(1, 2, figsize=(14, 0.24 * len(entries) + 1.6), constrained_layout=True)
+        plotting.spillover_critical_damping([(_label(e), st.eta.value) for e, st in entries], ax=axes[0],
+                                            band=v.eta_band, upper=entries[0][1].eta.upper,
+                                            xlabel="critical Kelvin-Voigt eta [s]")
+        plotting.spillover_critical_damping([(_label(e), st.zeta.value) for e, st in entries], ax=axes[1],
+                                            band=v.zeta_band, upper=entries[0][1].zeta.upper,
+                                            xlabel="critical modal zeta [-]")
+        axes[1].set_yticklabels([])
+        fig.suptitle(f"critical damping on the FD truth (N = {study.settings['intervals']})", fontsize="small")
+        files["critical"] = _save(fig, directory / "critical_damping.png")
+
+    conv = [(e, st) for e, st in entries if st is not None and st.convergence is not None]
+    if conv:
+        fig, axes = plt.subplots(1, 3, figsize=(16, 5.5), constrained_layout=True)
+        plotting.spillover_convergence([(_label(e), st.convergence.intervals, [abs(a) for a in st.convergence.abscissa])
+                                        for e, st in conv], ax=axes[0], ylabel="|spectral abscissa| undamped [1/s]")
+        plotting.spillover_convergence([(_label(e), st.convergence.intervals, [c.value for c in st.convergence.eta])
+                                        for e, st in conv], ax=axes[1], ylabel="critical eta [s]")
+        plotting.spillover_convergence([(_label(e), st.convergence.intervals, [c.value for c in st.convergence.zeta])
+                                        for e, st in conv], ax=axes[2], ylabel="critical zeta [-]")
+        for ax in axes[1:]:
+            ax.get_legend().remove()
+        files["convergence"] = _save(fig, directory / "convergence_in_N.png")
 
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.6), constrained_layout=True)
     plotting.spillover_abscissa(study.designs, ax=axes[0], truth_model="fd")
-    axes[0].set_title(f"truncation designs on the FD truth (N = {study.settings['intervals']})")
+    axes[0].set_title(f"truncation designs on the FD truth (N = {study.settings['intervals']}), undamped")
     plotting.spillover_abscissa(study.designs, ax=axes[1], truth_model="modal")
-    axes[1].set_title(f"on the modal truth (n = {study.settings['modal_truth_modes']})")
+    axes[1].set_title(f"on the modal truth (n = {study.settings['modal_truth_modes']}), undamped")
     files["abscissa"] = _save(fig, directory / "abscissa_vs_modes.png")
 
     fd_designs = [d for d in study.designs if d.truth_model == "fd"]
@@ -100,12 +170,12 @@ def write_outputs(study: SpilloverStudy, directory: Path) -> dict[str, Path]:
                                  squeeze=False)
         for ax, d in zip(axes[0], picks):
             plotting.spillover_eigenvalue_map(d, ax=ax)
-            ax.set_title(_label(d) + f", n = {d.design_modes}", fontsize="small")
+            ax.set_title(_label(d), fontsize="small")
         files["eigenvalues"] = _save(fig, directory / "eigenvalue_maps.png")
 
     fig, ax = plt.subplots(figsize=(6.4, 4.2), constrained_layout=True)
     plotting.spillover_paper(study.paper, ax=ax)
-    ax.set_title("the paper's control on the FD truth")
+    ax.set_title("the paper's control on the FD truth, undamped")
     files["paper"] = _save(fig, directory / "paper_vs_N.png")
 
     if study.residual_energy:
@@ -122,209 +192,214 @@ def write_outputs(study: SpilloverStudy, directory: Path) -> dict[str, Path]:
 def _save(fig, path: Path) -> Path:
     import matplotlib.pyplot as plt
 
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, metadata={"Software": None})
     plt.close(fig)
     return path
 
 
+#: Sources of the reference band of structural damping (cited in the report).
+DAMPING_SOURCES = (
+    "L. Cremer, M. Heckl, B. A. T. Petersson, *Structure-Borne Sound*, 3rd ed., Springer, 2005, "
+    "ch. 3 (loss factors of materials: of order 1e-4 for aluminium and steel themselves, far more in "
+    "jointed and coated structures).",
+    "C. F. Beards, *Structural Vibration: Analysis and Damping*, Arnold, 1996, ch. 3 (damping of built-up "
+    "metal structures; loss factors of 1e-3 to a few 1e-2, i.e. damping ratios zeta = loss factor / 2).",
+    "B. J. Lazan, *Damping of Materials and Members in Structural Mechanics*, Pergamon, 1968 (material "
+    "damping of structural metals against stress amplitude).",
+)
+
+
+def _crit_text(c) -> str:
+    if c is None:
+        return "-"
+    if c.value is None:
+        return f"> {c.upper:g}"
+    if c.value == 0:
+        return "0 (marginal)" if c.marginal else "0"
+    if c.value <= c.lower:
+        return f"<= {c.lower:g}"
+    return _fmt(c.value, 2)
+
+
+def _conv_cells(st) -> list[str]:
+    if st is None or st.convergence is None:
+        return ["-", "-", "-"]
+    c = st.convergence
+    mark = lambda ok: "" if ok else " (not converged)"  # noqa: E731
+    return [" / ".join(_fmt(a, 3) for a in c.abscissa) + mark(c.abscissa_converged),
+            " / ".join(_crit_text(x) for x in c.eta) + mark(c.eta_converged),
+            " / ".join(_crit_text(x) for x in c.zeta) + mark(c.zeta_converged)]
+
+
 def render(study: SpilloverStudy, figure_dir: str, command: str = REGENERATE) -> str:
-    """The Markdown report (numbers from ``study``)."""
+    """The Markdown report (numbers and verdicts from ``study``; this function only formats)."""
     s = study.settings
     N = s["intervals"]
-    designs = study.designs
+    v = verdicts(study)
+    grids = s.get("convergence_intervals", [])
     lines = [
         "# Spillover: the paper's PDE-based control against designs on an ODE truncation",
         "",
         f"Regenerate with `{command}` (the same study with its JSON and CSV: `vfm spillover --out DIR`). "
-        f"Every number below comes from that run "
-        f"(FD truth N = {N}, modal truth n = {s['modal_truth_modes']}, design orders n = {s['modes']}).",
+        f"Every number below comes from that run: FD truth N = {N} (and N = {', '.join(map(str, grids))} for "
+        f"convergence), modal truth n = {s['modal_truth_modes']}, design orders n = {s['modes']}, truth damping "
+        f"eta = {s.get('eta', 0):g} s, zeta = {s.get('zeta', 0):g} unless stated.",
         "",
         "The paper (Section 4, last paragraph) claims: *\"compared to the traditional ODE model with modal "
         "truncation, there is no control spillover problem in the proposed control method based on the "
         "infinite dimensional PDE model.\"*",
         "",
+        "## Verdict",
+        "",
     ]
-    lines += _verdict(study)
-    lines += ["", "## 1. Truncation designs on the truth", "",
-              "Each controller is designed on the n-mode assumed-modes model (actuators tau, u_m, u_L) and "
-              "closed around the truth. *Control spillover* is the norm of the residual modes' rows of the "
-              "truth's input matrix in its mass-normalised modal coordinates (Balas' B_R), *observation "
-              "spillover* the norm of their columns of the measurement matrix (C_R; rates weighted by omega). "
-              "`shift` is the largest move of a residual eigenvalue +/- i omega_k relative to omega_k; "
-              "`H2` is the open-loop H2 norm from the actuators to the residual modal coordinates with a "
-              "reference damping of 1 %.", "",
-              "| design | n | truth | abscissa design [1/s] | abscissa truth [1/s] | min residual damping | "
-              "shift | max B_R | max C_R | H2 |",
-              "|---|---|---|---|---|---|---|---|---|---|"]
-    for d in sorted(designs, key=lambda d: (d.kind, not d.settings.get("strain", False),
-                                              d.settings.get("observer_scale", 0), d.truth_model, d.design_modes)):
-        truth = f"{d.truth_model} {d.truth_size}"
+    for item in v.items:
+        lines.append(f"* **{item.heading}.** {item.text}")
+    lines += [
+        "",
+        "## 1. Critical structural damping (the headline)",
+        "",
+        "A stability verdict on an undamped truth says little: real links are damped. For every design and "
+        "realisation, the table gives the smallest structural damping of the truth's link for which the closed "
+        "loop is stable: Kelvin-Voigt (moment EI_eff (w_xx + eta w_xxt), every clamped mode damped at "
+        "eta omega^2 / 2) and, separately, modal damping (ratio zeta on every clamped-link mode). "
+        f"0 = stable undamped; `> max` = unstable over the whole range tried (eta up to {s['eta_range'][1]:g} s, "
+        f"zeta up to {s['zeta_range'][1]:g}); `<= min` = stable already at the smallest value tried "
+        f"({s['eta_range'][0]:g} s, {s['zeta_range'][0]:g}). Found by bisection in log scale on the spectral "
+        f"abscissa to {s['bisection_rtol']:.0%}. *Stable* means spectral abscissa <= {s['stability_rtol']:g} "
+        f"max|s|: the undamped residual modes of a passive loop are marginal (rounding puts their real parts at "
+        f"about +/-1e-9 1/s), the rigid-body modes are controlled in every loop, and the smallest genuine growth "
+        f"rate found is {v.tolerance_margin:.3g} times the largest tolerance.",
+        "",
+        f"*Real links* (shaded in the figure): modal damping ratios of light metal structures are about "
+        f"{v.zeta_band[0]:.1%} to {v.zeta_band[1]:.0%} in their first modes (sources below). Kelvin-Voigt damping "
+        f"gives mode k the ratio eta omega_k / 2, so a ratio zeta on mode k is eta = 2 zeta / omega_k; over the "
+        f"first two clamped modes of this link that is eta = {v.eta_band[0]:.2g} to {v.eta_band[1]:.2g} s. "
+        "Kelvin-Voigt damping grows with frequency (the ratio of mode k is proportional to omega_k), which real "
+        "metals do not show; the modal-zeta column is the conservative one for instabilities in high modes.",
+        "",
+        f"| loop (FD truth N = {N}) | undamped abscissa [1/s] | critical eta [s] | vs real links | "
+        "critical zeta [-] | vs real links |",
+        "|---|---|---|---|---|---|",
+    ]
+    from vfm_analysis.spillover.verdicts import band_class
+
+    entries = _fd_entries(study)
+    for ev, st in entries:
+        a = ev.spectral_abscissa_truth if hasattr(ev, "spectral_abscissa_truth") else ev.spectral_abscissa
+        stable = ev.stable_truth if hasattr(ev, "stable_truth") else ev.stable
+        lines.append(f"| {_label(ev)} | {'stable' if stable else _fmt(a)} | {_crit_text(st.eta if st else None)} | "
+                     f"{band_class(st.eta.value, v.eta_band) if st else '-'} | {_crit_text(st.zeta if st else None)} | "
+                     f"{band_class(st.zeta.value, v.zeta_band) if st else '-'} |")
+    lines += ["", f"![critical damping]({figure_dir}/critical_damping.png)", "",
+              "Sources of the band: " + " ".join(f"[{i + 1}] {src}" for i, src in enumerate(DAMPING_SOURCES)), ""]
+
+    lines += [
+        "## 2. Convergence in N",
+        "",
+        f"Each value on N = {' / '.join(map(str, grids))}; converged when the last two agree to "
+        f"{s['convergence_rtol']:.0%} (spectral abscissae below 1e-3 1/s count as marginal and agree). "
+        "Instabilities that live in the highest modes of the grid grow with N; those values are not properties "
+        "of the link (an Euler-Bernoulli model is not valid at those wavelengths) but of the grid, and are "
+        "marked *not converged*.",
+        "",
+        "| loop | undamped abscissa [1/s] | critical eta [s] | critical zeta [-] |",
+        "|---|---|---|---|",
+    ]
+    for ev, st in entries:
+        lines.append(f"| {_label(ev)} | " + " | ".join(_conv_cells(st)) + " |")
+    lines += ["", f"![convergence]({figure_dir}/convergence_in_N.png)", ""]
+
+    lines += [
+        "## 3. Truncation designs on the truth",
+        "",
+        "Each controller is designed on the n-mode assumed-modes model (actuators tau, u_m, u_L) and closed "
+        "around the undamped truth. The spillover measures are dimensionless, in the truth's mass-normalised "
+        f"modal coordinates eta_k, with the reference modal energy E_ref = {s['reference_energy_J']:g} J (a mode "
+        "of energy E_ref has amplitude sqrt(2 E_ref)/omega_k): *B_R* (control spillover) = |phi_k^T B U| / "
+        "(omega_k sqrt(2 E_ref)), the square root of the static energy the reference inputs U (10 N m, 40 N, "
+        "1 N) put into residual mode k over E_ref; *C_R* (observation spillover) = the signal-to-noise ratio of "
+        "residual mode k at energy E_ref in the controller's measurements (noise 1e-3 rad, 1e-3 m, 1e-4 m, "
+        "1e-3 1/m; rates in the same numbers per second). *sqrt(zeta) H2* [s^-1/2]: the open-loop H2 norm from "
+        "the reference-scaled actuators to the residual energy amplitudes omega_k eta_k / sqrt(2 E_ref) for a "
+        "light uniform modal damping zeta, times sqrt(zeta): independent of zeta, so it is the zeta -> 0 limit "
+        "in which the stability columns are computed (one damping assumption, none, in every column). "
+        "`shift`: the largest move of a residual eigenvalue +/- i omega_k relative to omega_k.",
+        "",
+        "| design | truth | abscissa design [1/s] | abscissa truth [1/s] | min residual damping | shift | "
+        "max B_R | max C_R | sqrt(zeta) H2 [s^-1/2] | critical eta [s] | critical zeta |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    pairs = [(d, st) for d, st in study.entries() if hasattr(d, "eigenvalues_design")]
+    for d, st in sorted(pairs, key=lambda r: (r[0].kind, not r[0].settings.get("strain", False),
+                                              r[0].settings.get("observer_scale", 0), r[0].truth_model,
+                                              r[0].design_modes)):
         lines.append(
-            f"| {_label(d)} | {d.design_modes} | {truth} | {_fmt(d.spectral_abscissa_design)} | "
-            f"{_fmt(d.spectral_abscissa_truth)} | {_fmt(d.residual_min_damping)} | {_fmt(d.residual_shift)} | "
+            f"| {_label(d)} | {d.truth_model} {d.truth_size} | {_fmt(d.spectral_abscissa_design)} | "
+            f"{'stable' if d.stable_truth else _fmt(d.spectral_abscissa_truth)} | "
+            f"{_fmt(_noise_free(d.residual_min_damping))} | {_fmt(d.residual_shift)} | "
             f"{_fmt(float(np.max(d.control_spillover, initial=0)))} | "
-            f"{_fmt(float(np.max(d.observation_spillover, initial=0)))} | {_fmt(d.h2_residual)} |")
+            f"{_fmt(float(np.max(d.observation_spillover, initial=0)))} | {_fmt(d.h2_residual)} | "
+            f"{_crit_text(st.eta if st else None)} | {_crit_text(st.zeta if st else None)} |")
     lines += ["", f"![abscissa against n]({figure_dir}/abscissa_vs_modes.png)", "",
               f"![eigenvalue maps]({figure_dir}/eigenvalue_maps.png)", ""]
-    lines += ["## 2. The paper's control on the FD truth", "",
+
+    lines += ["## 4. The paper's control as modelled, on the FD truth", "",
               "Case 3 linearised at t -> infinity (each Pi(e, lambda) -> -2 lambda_inf e), with the voltage as "
-              "the simulator applies it: v_xx of (26) in (11) and v_x(L) of (38) in (13).", "",
-              "| N | spectral abscissa [1/s] | smallest damping ratio | slowest flexible decay rate [1/s] |",
-              "|---|---|---|---|"]
-    for p in sorted((p for p in study.paper if p.variant == "distributed"), key=lambda p: p.intervals):
-        decay = _slowest_flexible_decay(p)
-        lines.append(f"| {p.intervals} | {_fmt(p.spectral_abscissa, 6)} | {_fmt(p.min_damping)} | {_fmt(decay, 4)} |")
+              "the simulator applies it: v_xx of (26) in (11) and v_x(L) of (38) in (13); undamped link. "
+              + v["paper_model"].text, "",
+              "| N | spectral abscissa [1/s] | smallest damping ratio | critical eta [s] | critical zeta |",
+              "|---|---|---|---|---|"]
+    for p, st in sorted(((p, st) for p, st in study.entries()
+                         if getattr(p, "variant", None) == "distributed"), key=lambda r: r[0].intervals):
+        lines.append(f"| {p.intervals} | {_fmt(p.spectral_abscissa, 6)} | {_fmt(p.min_damping)} | "
+                     f"{_crit_text(st.eta if st else None)} | {_crit_text(st.zeta if st else None)} |")
     lines += ["", f"![paper vs N]({figure_dir}/paper_vs_N.png)", "",
-              "The damping *ratio* of the highest mode falls as 1/N^2 because every flexible mode decays at "
-              "the same rate kd4/(2 rho) = {:.4g} 1/s (the distributed damper kd4 acts on every wavelength "
-              "alike): the ratio -Re/|s| shrinks only because |s| grows.".format(
-                  paper().proposed.kd4 / (2 * paper().plant.rho)), ""]
-    lines += ["## 3. Actuation and sensing the paper assumes away", "",
-              f"FD truth N = {N}. *Patches*: the voltage is uniform on each of P equal piezo patches and "
-              "equals the patch average of v(x, t) of (26) (gravity fed forward); it acts through the piezo's "
-              "weak form -(b h_L/beta_L) int v delta(w_xx) dx (moment pairs at the patch ends), so v_x(L) = 0 "
-              "and (38) is not available. *Distributed, weak form*: v(x, t) of (26) applied point by point "
-              "through the same physics, which does not impose v(L) = 0 (model.md 8.3). *Sampled*: theta, r, "
-              "w_L and their rates measured continuously (Remark 1), the distributed voltage computed every "
-              "T from sampled w with w_t = (w_k - w_k-1)/T and held (exact discrete-time closed loop).", "",
-              "| variant | P | sample rate [Hz] | spectral abscissa [1/s] | smallest damping | spectral radius |",
-              "|---|---|---|---|---|---|"]
+              "The smallest damping *ratio* falls as 1/N^2 only because the grid adds ever faster modes that "
+              "all decay at the rate of the distributed damper; it is not a loss of stability.", ""]
+
+    lines += ["## 5. Realisations of the voltage (26)", "",
+              f"FD truth N = {N}, undamped. The voltage acts on the link only through the piezo's weak form "
+              "-(b h_L/beta_L) int v delta(w_xx) dx, i.e. through v_xx, v(L) and v_x(L). *(26) as printed*: "
+              "double integrals from x = 0; *from the free end*: int_x^L int_chi^L, which gives the same v_xx, "
+              "v(L) = c2 w_xx(L) = 0 and v_x(L) = c2 w_xxx(L), i.e. (38) since c2 = h_L/b; *P = ...*: the voltage "
+              "uniform on P equal patches, equal to the patch average; *collocated patch law*: each patch's "
+              "voltage from its own mean curvature and curvature rate, v_p = c2 (kbar_p + T_d kbar_p_t), T_d "
+              "matching kd4 on the first mode; *sampled*: theta, r, w_L and their rates measured continuously "
+              "(Remark 1), the free-end voltage computed every T from sampled w with w_t = (w_k - w_k-1)/T and "
+              "held (exact discrete-time loop); *modal lowpass*: the sensed field first projected on the "
+              "clamped-link modes below 2 pi f_s / 10.", "",
+              "| realisation | spectral abscissa [1/s] | smallest damping | spectral radius |", "|---|---|---|---|"]
     for p in study.paper:
         if p.variant == "distributed":
             continue
-        lines.append(f"| {p.name} | {_fmt(p.patches) if p.patches else '-'} | "
-                     f"{_fmt(p.sample_rate) if p.sample_rate else '-'} | {_fmt(p.spectral_abscissa)} | "
-                     f"{_fmt(p.min_damping)} | {_fmt(p.spectral_radius, 6) if p.spectral_radius else '-'} |")
+        lines.append(f"| {_label(p)} | {_fmt(p.spectral_abscissa)} | {_fmt(_noise_free(p.min_damping))} | "
+                     f"{_fmt(p.spectral_radius, 6) if p.spectral_radius else '-'} |")
     if study.diagnostics:
-        lines += ["", "What destabilises it: the same variants with terms of (26) switched off.", "",
+        lines += ["", "The same with terms of (26) switched off (as printed, distributed; and sampled at the "
+                  "highest rate):", "",
                   "| variant | spectral abscissa [1/s] | spectral radius |", "|---|---|---|"]
         for p in study.diagnostics:
             lines.append(f"| {p.name} | {_fmt(p.spectral_abscissa)} | "
                          f"{_fmt(p.spectral_radius, 6) if p.spectral_radius else '-'} |")
     if study.residual_energy:
-        lines += ["", "## 4. Time domain: residual-mode energy in the nonlinear simulator", "",
+        lines += ["", "## 6. Time domain: residual-mode energy in the nonlinear simulator", "",
                   f"The set-point manoeuvre of the paper (rest to theta_d, r_d), nonlinear FD model at "
-                  f"N = {s['sim_intervals']}, gravity fed forward. Share = energy of the clamped-link modes "
-                  "beyond n over the link's vibration energy; *weighted* = int residual dt / int total dt; "
-                  "*peak* = largest share while the link holds at least 1 % of its peak energy.", "",
-                  "| run | n | status | weighted share | peak share |", "|---|---|---|---|---|"]
+                  f"N = {s['sim_intervals']}, gravity fed forward, undamped link. Share = energy of the "
+                  "clamped-link modes beyond n over the link's vibration energy; *weighted* = int residual dt / "
+                  "int total dt; *peak* = largest share while the link holds at least 1 % of its peak energy "
+                  "(the figure draws the share only there); *final* = the share at the end of the run.", "",
+                  "| run | n | status | weighted share | peak share | final share |", "|---|---|---|---|---|---|"]
         for r in study.residual_energy:
             status = r.status if r.status == "completed" else f"{r.status} at {r.stop_time:.3g} s"
             lines.append(f"| {r.name} | {r.design_modes} | {status} | {_fmt(r.weighted_share)} | "
-                         f"{_fmt(r.peak_share)} |")
+                         f"{_fmt(r.peak_share)} | {_fmt(r.final_share)} |")
         lines += ["", f"![residual energy]({figure_dir}/residual_energy.png)"]
-    lines += ["", "## What it means", ""] + _meaning(study)
     return "\n".join(lines) + "\n"
 
 
-def _verdict(study: SpilloverStudy) -> list[str]:
-    fd_lqr = [d for d in study.designs if d.kind == "lqr_observer" and d.truth_model == "fd"]
-    unstable_lqr = [d for d in fd_lqr if d.stable_design and not d.stable_truth]
-    pd = [d for d in study.designs if d.kind == "modal_pd" and d.truth_model == "fd"]
-    pd_ok = all(d.spectral_abscissa_truth < 1e-6 for d in pd)
-    papers = [p for p in study.paper if p.variant == "distributed"]
-    paper_ok = all(p.stable for p in papers)
-    patches = [p for p in study.paper if p.variant == "patches"]
-    patches_ok = [p for p in patches if p.stable]
-    sampled = [p for p in study.paper if p.variant == "sampled"]
-    sampled_ok = [p for p in sampled if p.stable]
-    Ns = ", ".join(str(p.intervals) for p in sorted(papers, key=lambda p: p.intervals))
-    spread = float(np.ptp([p.spectral_abscissa for p in papers])) if papers else float("nan")
-    decays = [_slowest_flexible_decay(p) for p in papers] or [float("nan")]
-    out = ["## Verdict", ""]
-    out.append(
-        f"* **Holds, for the law as the paper models it.** With the distributed voltage entering through v_xx "
-        f"in (11) and v_x(L) by (38), the linearised Case 3 closed loop on the FD truth is "
-        f"{'stable for every N tried (' + Ns + ')' if paper_ok else 'NOT stable for every N tried'}; "
-        f"its spectral abscissa stays within {_fmt(spread)} 1/s of {_fmt(papers[0].spectral_abscissa, 6)} 1/s "
-        f"for every N (the slowest motion is a rigid-body mode), and the slowest flexible mode decays at "
-        + (f"{_fmt(min(decays), 4)} 1/s for every N" if _fmt(min(decays), 4) == _fmt(max(decays), 4)
-           else f"{_fmt(min(decays), 4)} to {_fmt(max(decays), 4)} 1/s")
-        + ", however many modes the grid resolves. "
-        "There is no truncation, hence nothing residual to spill into: the feedback damps every wavelength "
-        "alike (collocated, distributed sensing and actuation).")
-    strain = [d for d in fd_lqr if d.settings.get("strain")]
-    plain = [d for d in fd_lqr if not d.settings.get("strain")]
-    worst_plain = max(plain, key=lambda d: d.spectral_abscissa_truth) if plain else None
-    if worst_plain is not None:
-        eig = worst_plain.eigenvalues_truth
-        freq = abs(eig[np.argmax(eig.real)].imag)
-    out.append(
-        f"* **Truncation designs do spill over.** {len(unstable_lqr)} of {len(fd_lqr)} observer-based LQR "
-        f"designs that are stable on their n-mode model are unstable on the FD truth. With strain gauges "
-        f"(which see high modes through w_xx ~ beta^2) the truth's spectral abscissa reaches "
-        f"{_fmt(min(d.spectral_abscissa_truth for d in strain))} to {_fmt(max(d.spectral_abscissa_truth for d in strain))} 1/s"
-        + _strain_runs(study) + "; with theta, r, w_L only it is "
-        f"{_fmt(min(d.spectral_abscissa_truth for d in plain))} to {_fmt(max(d.spectral_abscissa_truth for d in plain))} 1/s"
-        + (f", the worst mode at {freq:.3g} rad/s, far above the design band" if worst_plain is not None else "")
-        + " (observation spillover through w_L and control spillover through u_L together; first-order "
-        "perturbation theory predicts the same shift, see tests/test_spillover.py). The collocated modal PD, "
-        f"whose sensors and actuators share their weights, {'stays stable on every truth' if pd_ok else 'does not stay stable'}: "
-        f"it has nonzero spillover measures, but collocation makes it passive, so spillover costs damping, "
-        f"not stability.")
-    out.append(
-        f"* **Fails once the actuation the paper assumes away is made physical.** With the voltage on P "
-        f"piezo patches (P = {', '.join(str(p.patches) for p in patches if p.patches)}), "
-        f"{len(patches_ok)} of {len([p for p in patches if p.patches])} patch layouts are stable, and the "
-        f"law (26) applied as a physical distributed voltage is "
-        f"{'stable' if any(p.stable for p in patches if p.patches is None) else 'unstable'}: the double "
-        f"integrals of (26) make v(L) and v_x(L) nonzero, which the paper's (11), (13) and (38) leave out "
-        f"(model.md 8.3). With w_t by backward differences of samples and "
-        f"the voltage held, {len(sampled_ok)} of {len(sampled)} sample rates tried "
-        f"({', '.join(f'{p.sample_rate:g} Hz' for p in sampled)}) give a stable loop on the N = "
-        f"{study.settings['intervals']} truth. " + _diagnosis(study)
-        + " This is spillover by another route: a PDE-based law needs the whole field, and any realisable "
-        "sensing and actuation truncates it.")
-    return out
-
-
-def _slowest_flexible_decay(p) -> float:
-    """-max Re over the flexible modes (|Im| > 100 rad/s, well above the rigid-body dynamics) [1/s]."""
-    flex = p.eigenvalues[np.abs(p.eigenvalues.imag) > 100.0]
-    return float(-np.max(flex.real)) if flex.size else float("nan")
-
-
-def _strain_runs(study: SpilloverStudy) -> str:
-    runs = [r for r in study.residual_energy if r.name.endswith("strain")]
-    if not runs:
-        return ""
-    diverged = [r for r in runs if r.status == "diverged"]
-    if not diverged:
-        return f", though its {len(runs)} nonlinear runs complete"
-    last = max(r.stop_time for r in diverged)
-    return f", and {len(diverged)} of its {len(runs)} nonlinear runs diverge, all by t = {last:.2g} s"
-
-
-def _diagnosis(study: SpilloverStudy) -> str:
-    """Which terms of (26) the diagnostics show to be the destabilising ones."""
-    def stable(variant, label):
-        found = [p for p in study.diagnostics if p.variant == variant and p.name.endswith(", " + label)]
-        return found[0].stable if found else None
-
-    parts = []
-    if stable("patches", "kd4 = 0") and stable("patches", "kp4 = 0") is False:
-        parts.append("the weak-form instability goes with kd4 (the double integral of w_t, whose boundary "
-                     "terms at x = L feed the tip velocity back)")
-    if stable("sampled", "kp4 = kd4 = 0") is False:
-        parts.append("the sampled one remains with the curvature feedback c2 w_xx and (38) alone, which cancel "
-                     "the piezo softening on every mode; held over a period, that stiffness lags and "
-                     "destabilises the modes far above the Nyquist rate")
-    if not parts:
-        return "The diagnostics of section 3 do not single out one term of (26)."
-    return "The diagnostics of section 3 locate the failures: " + "; ".join(parts) + "."
-
-
-def _meaning(study: SpilloverStudy) -> list[str]:
-    return [
-        "* The paper's claim is true of its idealised model and false as an engineering statement. The "
-        "absence of spillover comes from distributed, collocated sensing and actuation with no delay; it is "
-        "not a property of designing on a PDE instead of an ODE.",
-        "* An ODE-truncation design is safe on the truth when it is collocated (passive); an observer-based "
-        "design is not, and the more its sensors see the high modes (strain), the worse.",
-        "* Before implementing (23)-(26), check the patch layout and the sampling rate against the truth "
-        "model with `vfm spillover --patches ... --intervals ...`: the FD truth resolves the modes that the "
-        "hold and the patches destabilise.",
-    ]
+def _noise_free(x):
+    """A damping ratio below 1e-8 is an undamped mode's rounding noise: shown as 0."""
+    return 0.0 if x is not None and np.isfinite(x) and abs(x) < 1e-8 else x
 
 
 def write(reports_dir: str | Path = "reports", *, progress: bool = True, params: Params | None = None,

@@ -34,6 +34,7 @@ True
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import control as ct
@@ -58,6 +59,18 @@ __all__ = [
     "paper_on_truth",
     "paper_patches",
     "paper_sampled",
+    "design_plant",
+    "design_eigenvalues",
+    "REALISATIONS",
+    "SAMPLING_FILTERS",
+    "REFERENCE_ENERGY",
+    "STABILITY_RTOL",
+    "stability_tolerance",
+    "double_integral_matrix",
+    "realisation_matrices",
+    "realisation_eigenvalues",
+    "sampled_eigenvalues",
+    "collocated_rate_time",
     "damping_ratios",
     "spectral_abscissa",
 ]
@@ -66,8 +79,8 @@ __all__ = [
 ACTUATORS = ("tau", "u_m", "u_L")
 #: Points (as fractions of L) of the strain gauges used by the observer designs.
 STRAIN_POINTS = (0.25, 0.5)
-#: Modal damping assumed only to make the open-loop H2 norm of the residual modes finite.
-REFERENCE_DAMPING = 0.01
+#: Reference modal energy [J] of the dimensionless spillover measures (the LQR's energy scale).
+REFERENCE_ENERGY = 1e-6
 # Energy [J] weighted like the tracking errors in the LQR cost.
 _ENERGY_SCALE = 1e-6
 # Sensor noise of theta [rad], r [m], w_L [m] and strain [1/m] assumed by the Kalman observer.
@@ -75,6 +88,9 @@ _SENSOR_NOISE = (1e-3, 1e-3, 1e-4)
 _STRAIN_NOISE = 1e-3
 # Rates [rad/s, m/s] of theta and r weighted like the errors.
 _RIGID_RATE = 1.0
+# Reference sizes of tau [N m], u_m [N], u_L [N] (the scale of the paper's peaks): the LQR's R and the
+# input scale of the dimensionless control spillover.
+_INPUT_SCALE = (10.0, 40.0, 1.0)
 
 
 def spectral_abscissa(A: np.ndarray) -> float:
@@ -112,6 +128,12 @@ class PlantModel:
         Mass-normalised mode shapes in the coordinates (columns).
     strain_rows : ndarray (len(STRAIN_POINTS), nq)
         w_xx at the strain-gauge points [1/m] per unit coordinate.
+    params : Params
+        The parameters it was built from; ``params.plant.eta``, ``zeta`` are
+        the link's structural damping in ``second_order.damping``.
+    reduction : str or None
+        How the model was reduced when it serves as a design model
+        (``"modal"``: truncated clamped-link modes); None for a truth.
     """
 
     model: str
@@ -122,6 +144,28 @@ class PlantModel:
     shapes: np.ndarray
     strain_rows: np.ndarray
     params: Params = field(repr=False)
+    reduction: str | None = None
+
+    @property
+    def eta(self) -> float:
+        """Kelvin-Voigt time constant of the link in this model [s]."""
+        return float(self.params.plant.eta)
+
+    @property
+    def zeta(self) -> float:
+        """Modal damping ratio of the link in this model [-]."""
+        return float(self.params.plant.zeta)
+
+    def damped(self, eta: float | None = None, zeta: float | None = None) -> "PlantModel":
+        """The same model with the link's structural damping set to ``eta`` [s] and/or ``zeta`` [-]."""
+        changes = {k: float(v) for k, v in (("eta", eta), ("zeta", zeta)) if v is not None}
+        if not changes:
+            return self
+        params = self.params.replace(plant=changes)
+        ops = (linear.fd_operators(params.plant, self.size) if self.model == "fd"
+               else linear.modal_operators(params.plant, self.size))
+        so = linear.assemble("plant", ops, params)
+        return dataclasses.replace(self, second_order=so, ops=ops, params=params)
 
     @property
     def nq(self) -> int:
@@ -181,8 +225,42 @@ def _first_order(M, D, K, B):
     return A, Bx
 
 
+def design_plant(second_order: linear.SecondOrderModel, ops: linear.LinkOperators, params: Params,
+                 strain_rows: np.ndarray, reduction: str) -> PlantModel:
+    """A design model from any reduced second-order model of the free plant.
+
+    Every design path (the measures of :func:`evaluate`, critical damping and
+    convergence in N of :mod:`vfm_analysis.spillover.critical`) takes a
+    :class:`PlantModel`, so a design built on another reduction (for instance
+    balanced truncation) reuses them unchanged.
+
+    Parameters
+    ----------
+    second_order : linear.SecondOrderModel
+        The reduced plant: coordinates theta, r and the reduced link
+        coordinates; inputs tau, u_m, u_L (and any piezo inputs).
+    ops : linear.LinkOperators
+        The link operators in the reduced coordinates (tip, mass, ...).
+    params : Params
+    strain_rows : ndarray (len(STRAIN_POINTS), nq)
+        w_xx at the strain-gauge points per unit reduced coordinate [1/m].
+    reduction : str
+        Name of the reduction (``"modal"``, ``"balanced"``, ...).
+    """
+    so = second_order
+    omega2, shapes = scipy.linalg.eigh(so.stiffness, so.mass)
+    omega2 = np.clip(omega2, 0.0, None)
+    order = np.argsort(omega2)
+    return PlantModel(ops.model, int(ops.size), so, ops, np.sqrt(omega2[order]), shapes[:, order],
+                      np.asarray(strain_rows, dtype=float), params, reduction)
+
+
 def plant_model(model: str, size: int, params: Params | None = None) -> PlantModel:
     """The free plant (``linear`` configuration ``plant``) with its modes and strain sensors.
+
+    The link's structural damping ``params.plant.eta``, ``zeta`` is in its
+    damping matrix; the modes (:attr:`PlantModel.shapes`) are the undamped ones.
+    A modal model is marked ``reduction = "modal"`` (a design model); an FD one None.
 
     Parameters
     ----------
@@ -214,7 +292,8 @@ def plant_model(model: str, size: int, params: Params | None = None) -> PlantMod
             strain[i, 2:] = [np.interp(xs, grid.x, D[:, j]) for j in range(size)]
     else:
         strain[:, 2:] = modal.mode_basis(params.plant, size).shape(points, 2).T
-    return PlantModel(model, int(size), so, ops, np.sqrt(omega2[order]), shapes[:, order], strain, params)
+    return PlantModel(model, int(size), so, ops, np.sqrt(omega2[order]), shapes[:, order], strain, params,
+                      "modal" if model == "modal" else None)
 
 
 # ------------------------------------------------------------------ designs
@@ -240,6 +319,12 @@ class Controller:
         ``f(plant_model) -> (nq, k)`` generalised-force columns of the outputs.
     design : PlantModel
         The design model.
+    input_scale : ndarray (k,)
+        Reference size of each actuator command (its units), for the
+        dimensionless control spillover.
+    measurement_noise : ndarray (p,)
+        Noise level of each measured signal (its units; rates in the same
+        number per second), for the dimensionless observation spillover.
     """
 
     name: str
@@ -250,6 +335,13 @@ class Controller:
     actuation: object
     design: PlantModel
     settings: dict = field(default_factory=dict)
+    input_scale: np.ndarray | None = None
+    measurement_noise: np.ndarray | None = None
+
+    @property
+    def reduction(self) -> str | None:
+        """The design model's reduction (``"modal"`` for the truncation designs)."""
+        return self.design.reduction
 
 
 def lqr_observer(design: PlantModel, params: Params | None = None, *, observer_scale: float = 1.0,
@@ -293,7 +385,7 @@ def lqr_observer(design: PlantModel, params: Params | None = None, *, observer_s
     Q[nq, nq] += 1.0 / _RIGID_RATE**2
     Q[nq + 1, nq + 1] += 1.0 / _RIGID_RATE**2
     Q = 0.5 * (Q + Q.T)
-    R = np.diag([1 / 10.0**2, 1 / 40.0**2, 1 / 1.0**2])
+    R = np.diag(1.0 / np.square(_INPUT_SCALE))
     K, _, _ = ct.lqr(A, B, Q, R)
     noise = np.array(list(_SENSOR_NOISE) + ([_STRAIN_NOISE] * len(STRAIN_POINTS) if strain else []))
     # Outputs scaled to unit noise keep the Riccati equation well conditioned.
@@ -314,7 +406,8 @@ def lqr_observer(design: PlantModel, params: Params | None = None, *, observer_s
         return truth.input_columns(ACTUATORS)
 
     return Controller(f"lqr_observer n={design.size}", "lqr_observer", design.size, system, measurement,
-                      actuation, design, {"observer_scale": observer_scale, "strain": strain})
+                      actuation, design, {"observer_scale": observer_scale, "strain": strain},
+                      input_scale=np.array(_INPUT_SCALE), measurement_noise=noise)
 
 
 def modal_pd(design: PlantModel, params: Params | None = None, *, damping: float = 0.2) -> Controller:
@@ -360,8 +453,10 @@ def modal_pd(design: PlantModel, params: Params | None = None, *, damping: float
         cols[2:, 2:] = truth.ops.mass @ c[2:] / m_star
         return cols
 
+    noise = np.array(list(_SENSOR_NOISE[:2]) + [_SENSOR_NOISE[2]] * n)
     return Controller(f"modal_pd n={n}", "modal_pd", n, system, measurement, actuation, design,
-                      {"damping": damping})
+                      {"damping": damping}, input_scale=np.array(list(_INPUT_SCALE[:2]) + [_INPUT_SCALE[2]] * n),
+                      measurement_noise=np.concatenate([noise, noise]))
 
 
 # ------------------------------------------------------------------ evaluation
@@ -380,11 +475,18 @@ class DesignEvaluation:
     residual_frequencies : ndarray
         Undamped frequencies of the truth's residual modes [rad/s].
     control_spillover, observation_spillover : ndarray
-        Per residual mode: ||phi_k^T B|| over the controller's actuators and
-        ||C phi_k|| over its position (and rate) measurements (Balas' B_R, C_R).
+        Per residual mode, dimensionless, in mass-normalised modal
+        coordinates (Balas' B_R, C_R): control = |phi_k^T B U| / (omega_k
+        sqrt(2 E_ref)), the square root of the static modal energy under the
+        reference inputs U (``Controller.input_scale``) over
+        :data:`REFERENCE_ENERGY`; observation = the signal-to-noise ratio
+        (``Controller.measurement_noise``) of the mode at energy E_ref,
+        positions and rates together.
     h2_residual : float
-        H2 norm from the actuators to the residual modal coordinates, open
-        loop, with the reference damping :data:`REFERENCE_DAMPING` [m/N...].
+        sqrt(zeta) times the open-loop H2 norm from the reference-scaled
+        actuators to the residual modes' energy amplitudes omega eta /
+        sqrt(2 E_ref), for light uniform modal damping zeta (independent of
+        zeta, so it holds in the zeta -> 0 limit of the stability columns) [s^-1/2].
     residual_shift : float
         Largest distance from an open-loop residual eigenvalue +/- i omega_k
         to the nearest closed-loop eigenvalue on the truth, relative to omega_k.
@@ -409,14 +511,19 @@ class DesignEvaluation:
     residual_shift: float
     residual_min_damping: float
     settings: dict = field(default_factory=dict)
+    truth_eta: float = 0.0
+    truth_zeta: float = 0.0
+    reduction: str | None = None
 
     @property
     def stable_design(self) -> bool:
-        return self.spectral_abscissa_design < 0
+        """Spectral abscissa on the design model within :func:`stability_tolerance` of 0 or below."""
+        return self.spectral_abscissa_design <= stability_tolerance(self.eigenvalues_design)
 
     @property
     def stable_truth(self) -> bool:
-        return self.spectral_abscissa_truth < 0
+        """Spectral abscissa on the truth within :func:`stability_tolerance` of 0 or below."""
+        return self.spectral_abscissa_truth <= stability_tolerance(self.eigenvalues_truth)
 
     def as_dict(self, residual_listed: int = 10) -> dict:
         """JSON-ready measures (the first ``residual_listed`` residual modes listed)."""
@@ -424,10 +531,14 @@ class DesignEvaluation:
             "name": self.name,
             "kind": self.kind,
             "design_modes": self.design_modes,
+            "reduction": self.reduction,
+            "realisation": None,
             "patches": None,
+            "sample_rate": None,
             "truth": {"model": self.truth_model,
                       "intervals": self.truth_size if self.truth_model == "fd" else None,
-                      "modes": self.truth_size if self.truth_model == "modal" else None},
+                      "modes": self.truth_size if self.truth_model == "modal" else None,
+                      "eta": self.truth_eta, "zeta": self.truth_zeta},
             "spectral_abscissa_design": self.spectral_abscissa_design,
             "spectral_abscissa_truth": self.spectral_abscissa_truth,
             "stable_design": self.stable_design,
@@ -468,6 +579,11 @@ def _close_loop(controller: Controller, truth: PlantModel, *, stiffness=None, da
     return Acl
 
 
+def design_eigenvalues(controller: Controller, truth: PlantModel) -> np.ndarray:
+    """Closed-loop eigenvalues [1/s] of a design around a truth (with the truth's damping)."""
+    return np.linalg.eigvals(_close_loop(controller, truth))
+
+
 def evaluate(controller: Controller, truth: PlantModel) -> DesignEvaluation:
     """Close a truncation design around a truth and measure its spillover.
 
@@ -482,20 +598,30 @@ def evaluate(controller: Controller, truth: PlantModel) -> DesignEvaluation:
     if truth.size <= n and truth.model == "modal":
         raise ValueError(f"the truth must have more than the design's {n} modes, got {truth.size}")
     eig_design = np.linalg.eigvals(_close_loop(controller, controller.design))
-    eig_truth = np.linalg.eigvals(_close_loop(controller, truth))
+    eig_truth = design_eigenvalues(controller, truth)
     residual = np.arange(2 + n, truth.nq)
     shapes = truth.shapes[:, residual]
     omega = truth.frequencies[residual]
     B = controller.actuation(truth)
     C = controller.measurement(truth)
     nq = truth.nq
-    b_res = shapes.T @ B  # modal inputs of the residual modes
-    control = np.linalg.norm(b_res, axis=1)
-    # A mode seen through position rows (amplitude 1) and rate rows (amplitude omega).
-    observation = np.hypot(np.linalg.norm(C[:, :nq] @ shapes, axis=0),
-                           omega * np.linalg.norm(C[:, nq:] @ shapes, axis=0))
-    # Each residual mode, eta_tt + 2 z w eta_t + w^2 eta = b u, has H2^2 = |b|^2 / (4 z w^3).
-    h2 = float(np.sqrt(np.sum(control**2 / (4 * REFERENCE_DAMPING * omega**3)))) if omega.size else 0.0
+    u_ref = np.ones(B.shape[1]) if controller.input_scale is None else controller.input_scale
+    sigma = np.ones(C.shape[0]) if controller.measurement_noise is None else controller.measurement_noise
+    # Dimensionless measures in mass-normalised modal coordinates eta_k (phi^T M phi = 1), with the
+    # reference modal energy E_ref: a mode of energy E_ref has amplitude sqrt(2 E_ref)/omega_k.
+    b_res = shapes.T @ (B * u_ref[None, :])  # modal forces of the reference inputs
+    amp = np.sqrt(2.0 * REFERENCE_ENERGY)
+    # Control: sqrt(static modal energy / E_ref) under the reference inputs, |b u| / (omega sqrt(2 E_ref)).
+    control = np.linalg.norm(b_res, axis=1) / (omega * amp)
+    # Observation: signal-to-noise of the mode at energy E_ref, positions (amplitude) and rates (omega x).
+    Cs = C / sigma[:, None]
+    observation = amp * np.hypot(np.linalg.norm(Cs[:, :nq] @ shapes, axis=0) / omega,
+                                 np.linalg.norm(Cs[:, nq:] @ shapes, axis=0))
+    # Each residual mode with light modal damping zeta, eta_tt + 2 zeta w eta_t + w^2 eta = b u, has
+    # H2^2 = |b|^2 / (4 zeta w^3) to its coordinate; to the energy amplitude w eta / sqrt(2 E_ref):
+    # |b|^2 / (8 E_ref zeta w). sqrt(zeta) H2 does not depend on zeta: the zeta -> 0 limit the stability
+    # columns assume, with the same (light, uniform) damping assumption.
+    h2 = float(np.sqrt(np.sum(np.linalg.norm(b_res, axis=1) ** 2 / (8.0 * REFERENCE_ENERGY * omega))))
     shift = 0.0
     for w_k in omega:
         shift = max(shift, np.min(np.abs(eig_truth - 1j * w_k)) / w_k)
@@ -505,23 +631,30 @@ def evaluate(controller: Controller, truth: PlantModel) -> DesignEvaluation:
         controller.name, controller.kind, n, truth.model, truth.size,
         float(np.max(eig_design.real)), float(np.max(eig_truth.real)), eig_design, eig_truth,
         omega, control, observation, h2, float(shift), min_damping, dict(controller.settings),
+        truth.eta, truth.zeta, controller.reduction,
     )
 
 
 # ------------------------------------------------------------------ the paper's control
 
+#: Realisations of the distributed voltage (26) (model.md 8.3).
+REALISATIONS = ("as_printed", "free_end", "collocated_patches")
+#: Filters of the sensed field of the sampled law: none, or the modal (spatial) low-pass that keeps only
+#: the clamped-link modes below the control bandwidth 2 pi f_s / 10 (the usual tenth of the sample rate).
+SAMPLING_FILTERS = (None, "modal_lowpass")
+
 
 @dataclass(frozen=True)
 class PaperEvaluation:
-    """The paper's control (Case 3 linearised) on a truth, in one actuation variant.
+    """The paper's control (Case 3 linearised) on an FD truth, in one realisation.
 
     Attributes
     ----------
     name : str
     variant : str
-        ``distributed`` (as the simulator: (11) with v_xx, (13) with (38)),
-        ``patches`` (P uniform patches) or ``sampled`` (backward differences,
-        zero-order hold).
+        ``distributed`` ((11) with v_xx, (13) with (38), as the simulator),
+        ``patches`` (a realisation of the voltage through the piezo's weak
+        form, distributed or on P patches) or ``sampled`` (zero-order hold).
     intervals : int
         N of the FD truth.
     patches : int or None
@@ -535,6 +668,12 @@ class PaperEvaluation:
         Smallest damping ratio over the flexible modes.
     spectral_radius : float or None
         ``sampled`` only: largest |eigenvalue| of the discrete closed loop.
+    realisation : str
+        One of :data:`REALISATIONS`.
+    filter : str or None
+        ``sampled`` only: one of :data:`SAMPLING_FILTERS`.
+    truth_eta, truth_zeta : float
+        The truth's structural damping [s], [-].
     """
 
     name: str
@@ -546,10 +685,14 @@ class PaperEvaluation:
     spectral_abscissa: float
     min_damping: float
     spectral_radius: float | None = None
+    realisation: str = "free_end"
+    filter: str | None = None
+    truth_eta: float = 0.0
+    truth_zeta: float = 0.0
 
     @property
     def stable(self) -> bool:
-        return self.spectral_abscissa < 0
+        return self.spectral_abscissa <= stability_tolerance(self.eigenvalues)
 
     def as_dict(self) -> dict:
         kind = "paper" if self.variant == "distributed" else f"paper_{self.variant}"
@@ -557,9 +700,14 @@ class PaperEvaluation:
             "name": self.name,
             "kind": kind,
             "design_modes": None,
+            "reduction": None,
+            "realisation": self.realisation,
             "patches": self.patches,
+            "sample_rate": self.sample_rate,
             "sample_rate_hz": self.sample_rate,
-            "truth": {"model": "fd", "intervals": self.intervals, "modes": None},
+            "filter": self.filter,
+            "truth": {"model": "fd", "intervals": self.intervals, "modes": None,
+                      "eta": self.truth_eta, "zeta": self.truth_zeta},
             "spectral_abscissa_design": None,
             "spectral_abscissa_truth": self.spectral_abscissa,
             "stable_truth": self.stable,
@@ -568,22 +716,49 @@ class PaperEvaluation:
         }
 
 
+#: Relative rounding level of a closed loop's eigenvalues: a loop counts as stable when its spectral
+#: abscissa is at most STABILITY_RTOL times its largest |eigenvalue| (see :func:`stability_tolerance`).
+STABILITY_RTOL = 1e-10
+
+
+def stability_tolerance(eigenvalues) -> float:
+    """Largest spectral abscissa [1/s] still counted as stable (rounding of marginal modes).
+
+    A backward-stable eigensolver returns the eigenvalues of A + E with
+    ||E|| ~ eps ||A||; an undamped (marginal) mode s = i omega then moves by
+    up to about eps ||A|| kappa, with ||A|| ~ max|s|^2 / max|s| = max|s| in
+    the first-order form and kappa the eigenvector conditioning (measured
+    up to ~1e4 for these loops). eps kappa ~ 2e-12, so 1e-10 max|s| bounds
+    the rounding with margin: at N = 320 (max|s| ~ 1.4e6 rad/s) it is
+    1.4e-4 1/s, while every genuine growth rate of the study is above
+    1e-3 1/s (checked by the study: :attr:`SpilloverVerdicts`). The
+    rigid-body modes are controlled in every loop, so no eigenvalue is
+    structurally at 0.
+    """
+    s = np.asarray(eigenvalues)
+    s = s[np.isfinite(s)]
+    return STABILITY_RTOL * float(np.max(np.abs(s), initial=1.0))
+
+
 def _flexible_min_damping(eigenvalues, floor: float = 1.0) -> float:
     s = eigenvalues[np.abs(eigenvalues) > floor]
     return float(np.min(damping_ratios(s))) if s.size else np.nan
 
 
-def paper_on_truth(intervals: int, params: Params | None = None) -> PaperEvaluation:
-    """Case 3 linearised at t -> infinity on the FD truth with N intervals, as simulated."""
+def _fd_truth(truth, intervals, params) -> PlantModel:
+    if truth is not None:
+        if truth.model != "fd":
+            raise ValueError(f"the paper's law needs an FD truth, got a {truth.model!r} model")
+        return truth
     params = paper() if params is None else params
-    A = linear.state_space("proposed", "fd", params, intervals=intervals).A
-    eig = np.linalg.eigvals(A)
-    return PaperEvaluation(f"paper N={intervals}", "distributed", intervals, None, None, eig,
-                           float(np.max(eig.real)), _flexible_min_damping(eig))
+    return plant_model("fd", intervals, params)
 
 
 def _rigid_and_tip_feedback(params: Params, so: linear.SecondOrderModel, ops) -> tuple[np.ndarray, np.ndarray]:
-    """Stiffness and damping of (23)-(25) linearised (Pi -> -2 lambda_inf e) on theta, r, w_L."""
+    """Stiffness and damping of (23)-(25) linearised (Pi -> -2 lambda_inf e) on theta, r, w_L.
+
+    Starts from the plant's K and D (EI_eff and the link's structural damping).
+    """
     g = params.proposed
     perf = params.performance
     K = so.stiffness.copy()
@@ -596,6 +771,22 @@ def _rigid_and_tip_feedback(params: Params, so: linear.SecondOrderModel, ops) ->
     K[2:, 2:] += (g.kp3 + 2 * perf.lambda3_inf) * tip
     D[2:, 2:] += g.kd3 * tip
     return K, D
+
+
+def paper_on_truth(intervals: int | None = None, params: Params | None = None, *,
+                   truth: PlantModel | None = None) -> PaperEvaluation:
+    """Case 3 linearised at t -> infinity on the FD truth with N intervals, as simulated.
+
+    (11) with v_xx of (26) and (13) with (38): EI restored, the distributed
+    spring kp4 and damper kd4; the truth's structural damping added.
+    """
+    truth = _fd_truth(truth, intervals, params)
+    params = truth.params
+    A = linear.state_space("proposed", "fd", params, intervals=truth.size).A
+    eig = np.linalg.eigvals(A)
+    return PaperEvaluation(f"paper N={truth.size}", "distributed", truth.size, None, None, eig,
+                           float(np.max(eig.real)), _flexible_min_damping(eig), realisation="free_end",
+                           truth_eta=truth.eta, truth_zeta=truth.zeta)
 
 
 def _patch_operators(grid: fd.Grid, patches: int):
@@ -617,80 +808,158 @@ def _patch_operators(grid: fd.Grid, patches: int):
     return average, spread
 
 
-def _double_integral_matrix(grid: fd.Grid) -> np.ndarray:
-    """II: int_0^x int_0^chi w at the grid points per unit w_1..w_N (trapezoidal, as observables)."""
-    from vfm_analysis.simulation.observables import double_integral
+def double_integral_matrix(grid: fd.Grid, origin: str) -> np.ndarray:
+    """(N+1, N): V = II w at the grid points, a discrete double integral of the nodal w_1..w_N.
 
-    n = grid.intervals
-    eye = np.zeros((n, n + 1))
-    eye[:, 1:] = np.eye(n)
-    return double_integral(eye, grid.x).T
+    V is the solution of the central second difference (V_{i+1} - 2 V_i +
+    V_{i-1}) / dx^2 = w_i started from one end with the Taylor values of
+    V(end) = V_x(end) = 0, V_xx = w:
 
+    ``origin="clamp"`` (the double integrals of (26) as printed, from x = 0)
+        V_0 = 0, V_1 = dx^2 w_0 / 2 = 0, then forward;
+    ``origin="free_end"`` (int_x^L int_chi^L)
+        V_N = 0, V_{N-1} = dx^2 w_N / 2, then backward.
 
-def paper_patches(intervals: int, patches: int | None, params: Params | None = None) -> PaperEvaluation:
-    """The paper's law with the voltage uniform on P equal piezo patches.
-
-    Each patch carries the average over the patch of v(x, t) of (26) without
-    its gravity term (gravity is fed forward): kp4 c1 II[w] + kd4 c1 II[w_t]
-    + c2 w_xx. A piecewise-constant voltage acts through the piezo's weak
-    form, the generalised force -(b h_L/beta_L) int v delta(w_xx) dx (moment
-    pairs at the patch ends); v_x(L) = 0 inside the last patch, so (38) is
-    not available and the link keeps EI_eff. ``patches=None`` applies v(x, t)
-    of (26) point by point through the same weak form (a distributed voltage
-    that is not required to vanish at L, as the paper's (11), (13) implicitly
-    require; model.md 8.3).
+    Second-order accurate for smooth w (the trapezoidal double integral is
+    another such rule); the free-end one is also what the piezo's discrete
+    weak form needs to act like the paper's (11) and (13) with (38), which
+    ``tests/test_spillover.py`` checks.
     """
-    params = paper() if params is None else params
+    n = grid.intervals
+    h2 = grid.dx**2
+    wfull = np.zeros((n + 1, n))  # w at grid points 0..N per unit w_1..w_N
+    wfull[1:] = np.eye(n)
+    V = np.zeros((n + 1, n))
+    if origin == "clamp":
+        V[1] = 0.5 * h2 * wfull[0]
+        for i in range(1, n):
+            V[i + 1] = 2 * V[i] - V[i - 1] + h2 * wfull[i]
+    elif origin == "free_end":
+        V[n - 1] = 0.5 * h2 * wfull[n]
+        for i in range(n - 1, 0, -1):
+            V[i - 1] = 2 * V[i] - V[i + 1] + h2 * wfull[i]
+    else:
+        raise ValueError(f"origin must be 'clamp' or 'free_end', got {origin!r}")
+    return V
+
+
+def _check_patches(patches):
+    if patches is None:
+        return None
+    if isinstance(patches, bool) or not isinstance(patches, (int, np.integer)) or patches < 1:
+        raise ValueError(f"patches must be a positive integer, got {patches!r}")
+    return int(patches)
+
+
+def collocated_rate_time(params: Params) -> float:
+    """T_d [s] of the collocated patch law, v_p = c2 (kbar_p + T_d kbar_p_t).
+
+    Chosen so that, on the first clamped mode (wavenumber beta_1), the
+    curvature-rate feedback (h_L^2/beta_L) T_d int phi''^2 equals the paper's
+    distributed damper kd4 int phi^2 in the limit of many patches, i.e.
+    T_d = kd4 / ((h_L^2/beta_L) beta_1^4) (int phi''^2 = beta^4 int phi^2 for
+    a sinusoid-dominated shape).
+    """
+    from vfm_analysis.model.physics import frequency_roots
+
+    pl = params.plant
+    beta1 = frequency_roots(pl.M / (pl.rho * pl.L), 1)[0] / pl.L
+    return params.proposed.kd4 / ((pl.h_L**2 / pl.beta_L) * beta1**4)
+
+
+def realisation_matrices(truth: PlantModel, realisation: str, patches: int | None = None):
+    """Closed-loop (M, D, K) of the paper's law in a realisation of its voltage, on an FD truth.
+
+    The voltage v(x, t) acts through the piezo's weak form: generalised
+    forces -(b h_L/beta_L) int v delta(w_xx) dx, discretely
+    -(b h_L/beta_L) D^T diag(nuc) v at the grid points (the scheme's own
+    curvature rows and weights), which with (23)-(25) linearised gives the
+    closed loop. Gravity is fed forward (it cancels) and left out.
+
+    ``as_printed`` / ``free_end``
+        v = c2 w_xx + kp4 c1 II[w] + kd4 c1 II[w_t] with the double integrals
+        from x = 0 (as printed) or from the free end
+        (:func:`double_integral_matrix`); ``patches=P`` makes v uniform on P
+        equal patches, equal to the patch average.
+    ``collocated_patches``
+        P patches, each with v_p = c2 (kbar_p + T_d kbar_p_t) from its own
+        mean curvature kbar_p (:func:`collocated_rate_time`): sensor and
+        actuator share the patch, the loop is passive.
+    """
+    if realisation not in REALISATIONS:
+        raise ValueError(f"unknown realisation {realisation!r}; allowed: {', '.join(REALISATIONS)}")
+    patches = _check_patches(patches)
+    if realisation == "collocated_patches" and patches is None:
+        raise ValueError("the collocated_patches realisation needs a number of patches")
+    params = truth.params
     pl = params.plant
     g = params.proposed
-    grid = fd.Grid.make(pl, intervals)
-    so = linear.second_order("plant", "fd", params, intervals=intervals)
-    ops = linear.fd_operators(pl, intervals)
-    K, D = _rigid_and_tip_feedback(params, so, ops)
+    grid = fd.Grid.make(pl, truth.size)
+    so = truth.second_order
+    K, D = _rigid_and_tip_feedback(params, so, truth.ops)
     curv = fd.curvature_matrix(grid.intervals, grid.dx)
     nuc = np.full(grid.intervals + 1, grid.dx)
     nuc[0] = nuc[-1] = grid.dx / 2
-    II = _double_integral_matrix(grid)
     if patches is None:
         shape = np.eye(grid.intervals + 1)
     else:
-        if isinstance(patches, bool) or not isinstance(patches, (int, np.integer)) or patches < 1:
-            raise ValueError(f"patches must be a positive integer, got {patches!r}")
-        average, spread = _patch_operators(grid, int(patches))
+        average, spread = _patch_operators(grid, patches)
         shape = spread @ average
-    # Generalised force -pg curv^T diag(nuc) shape v_grid.
-    act = pl.piezo_gain * curv.T @ (nuc[:, None] * shape)
-    K[2:, 2:] += act @ (g.kp4 * pl.c1 * II + pl.c2 * curv)
-    D[2:, 2:] += act @ (g.kd4 * pl.c1 * II)
-    A, _ = _first_order(so.mass, D, K, np.zeros((so.mass.shape[0], 1)))
-    eig = np.linalg.eigvals(A)
-    label = "distributed (26), weak form" if patches is None else f"{patches} patches"
-    return PaperEvaluation(f"paper {label} N={intervals}", "patches", intervals, patches, None, eig,
-                           float(np.max(eig.real)), _flexible_min_damping(eig))
+    act = pl.piezo_gain * curv.T @ (nuc[:, None] * shape)  # force = -act @ v_grid
+    if realisation == "collocated_patches":
+        Td = collocated_rate_time(params)
+        K[2:, 2:] += pl.c2 * act @ curv
+        D[2:, 2:] += pl.c2 * Td * act @ curv
+    else:
+        II = double_integral_matrix(grid, "clamp" if realisation == "as_printed" else "free_end")
+        K[2:, 2:] += act @ (g.kp4 * pl.c1 * II + pl.c2 * curv)
+        D[2:, 2:] += act @ (g.kd4 * pl.c1 * II)
+    return so.mass, D, K
 
 
-def paper_sampled(intervals: int, sample_rate: float, params: Params | None = None) -> PaperEvaluation:
-    """The paper's law with w_t by backward differences of samples and the voltage held.
+def realisation_eigenvalues(truth: PlantModel, realisation: str, patches: int | None = None) -> np.ndarray:
+    """Closed-loop eigenvalues [1/s] of :func:`realisation_matrices`."""
+    M, D, K = realisation_matrices(truth, realisation, patches)
+    A, _ = _first_order(M, D, K, np.zeros((M.shape[0], 1)))
+    return np.linalg.eigvals(A)
 
-    theta, r, w_L and their rates are measured directly (Remark 1: encoder,
-    tachometer, laser and speed sensors) and fed back continuously. The
-    distributed voltage is computed every T = 1/sample_rate from the
-    sampled w(x, t_k): w_xx and w_xxx(L) by the spatial differences of the
-    scheme, w_t by (w_k - w_{k-1}) / T, and held over the period (zero-order
-    hold). The closed loop is exact in discrete time: x_{k+1} = Phi x_k +
-    Gamma F_k with the previous sample as an extra state.
+
+def paper_patches(intervals: int | None = None, patches: int | None = None, params: Params | None = None, *,
+                  realisation: str = "as_printed", truth: PlantModel | None = None) -> PaperEvaluation:
+    """The paper's law in a realisation of its voltage (:func:`realisation_matrices`) on an FD truth.
+
+    ``patches=None`` applies the distributed v(x, t) point by point through
+    the weak form; with ``realisation="free_end"`` that is the paper's
+    closed loop (11), (13), (38) exactly, with ``"as_printed"`` it leaves
+    the moment v(L) and the force v_x(L) - c2 w_xxx(L) at the free end
+    (model.md 8.3).
     """
-    params = paper() if params is None else params
+    truth = _fd_truth(truth, intervals, params)
+    eig = realisation_eigenvalues(truth, realisation, patches)
+    where = "distributed" if patches is None else f"{patches} patches"
+    label = {"as_printed": "(26) as printed", "free_end": "(26) from the free end",
+             "collocated_patches": "collocated patch law"}[realisation]
+    return PaperEvaluation(f"paper {label}, {where}, N={truth.size}", "patches", truth.size, patches, None, eig,
+                           float(np.max(eig.real)), _flexible_min_damping(eig), realisation=realisation,
+                           truth_eta=truth.eta, truth_zeta=truth.zeta)
+
+
+def sampled_eigenvalues(truth: PlantModel, sample_rate: float, filter: str | None = None
+                        ) -> tuple[np.ndarray, float]:
+    """(s [1/s], spectral radius) of the sampled free-end law on an FD truth; see :func:`paper_sampled`."""
     if not np.isfinite(sample_rate) or sample_rate <= 0:
         raise ValueError(f"sample_rate must be positive, got {sample_rate!r}")
+    if filter not in SAMPLING_FILTERS:
+        raise ValueError(f"unknown filter {filter!r}; allowed: {', '.join(map(str, SAMPLING_FILTERS))}")
+    params = truth.params
     pl = params.plant
     g = params.proposed
     T = 1.0 / sample_rate
-    so = linear.second_order("plant", "fd", params, intervals=intervals)
-    ops = linear.fd_operators(pl, intervals)
+    so = truth.second_order
+    ops = truth.ops
     K, D = _rigid_and_tip_feedback(params, so, ops)
     nq = so.mass.shape[0]
-    n = intervals
+    n = truth.size
     # Held generalised forces on the link nodes.
     Bf = np.zeros((nq, n))
     Bf[2:] = np.eye(n)
@@ -702,10 +971,17 @@ def paper_sampled(intervals: int, sample_rate: float, params: Params | None = No
     block[:nx, nx:] = B * T
     E = scipy.linalg.expm(block)
     Phi, Gamma = E[:nx, :nx], E[:nx, nx:]
-    # F_k = -nu (kp4 w_k + kd4 (w_k - w_{k-1})/T) - (h^2/beta) Khat w_k  (the simulator's (26) with (38)).
+    # The free-end voltage through the weak form (exactly (26) with (38), see realisation_matrices):
+    # F_k = -nu (kp4 w_k + kd4 (w_k - w_{k-1})/T) - (h^2/beta) Khat w_k.
     nu = np.diag(ops.overlap)
     Fw = -np.diag(nu) * (g.kp4 + g.kd4 / T) - (pl.h_L**2 / pl.beta_L) * ops.bending
     Fprev = np.diag(nu) * (g.kd4 / T)
+    if filter == "modal_lowpass":
+        # Sensed field projected on the clamped-link modes below the bandwidth 2 pi f_s / 10.
+        omega2, phi = scipy.linalg.eigh(pl.EI_eff * ops.bending, ops.mass)
+        keep = phi[:, np.sqrt(np.clip(omega2, 0, None)) < 2 * np.pi * sample_rate / 10]
+        W = keep @ keep.T @ ops.mass
+        Fw, Fprev = Fw @ W, Fprev @ W
     Sel = np.zeros((n, nx))
     Sel[:, 2 : 2 + n] = np.eye(n)
     Acl = np.zeros((nx + n, nx + n))
@@ -713,8 +989,29 @@ def paper_sampled(intervals: int, sample_rate: float, params: Params | None = No
     Acl[:nx, nx:] = Gamma @ Fprev
     Acl[nx:, :nx] = Sel
     z = np.linalg.eigvals(Acl)
-    z = z[np.abs(z) > 1e-300]
-    s = np.log(z.astype(complex)) / T
     radius = float(np.max(np.abs(z)))
-    return PaperEvaluation(f"paper sampled {sample_rate:g} Hz N={intervals}", "sampled", intervals, None,
-                           float(sample_rate), s, float(np.max(s.real)), _flexible_min_damping(s), radius)
+    z = z[np.abs(z) > 1e-300]
+    return np.log(z.astype(complex)) / T, radius
+
+
+def paper_sampled(intervals: int | None = None, sample_rate: float = 1e4, params: Params | None = None, *,
+                  filter: str | None = None, truth: PlantModel | None = None) -> PaperEvaluation:
+    """The free-end realisation with w sampled, w_t by backward differences and the voltage held.
+
+    theta, r, w_L and their rates are measured directly (Remark 1: encoder,
+    tachometer, laser and speed sensors) and fed back continuously. The
+    distributed voltage is computed every T = 1/sample_rate from the
+    sampled w(x, t_k): w_xx and w_xxx(L) by the spatial differences of the
+    scheme, w_t by (w_k - w_{k-1}) / T, and held over the period (zero-order
+    hold); ``filter="modal_lowpass"`` first projects the sensed field on the
+    clamped-link modes below 2 pi f_s / 10 (a spatial anti-aliasing filter:
+    the modes above are neither sensed nor driven). The
+    closed loop is exact in discrete time: x_{k+1} = Phi x_k + Gamma F_k
+    with the previous sample as an extra state.
+    """
+    truth = _fd_truth(truth, intervals, params)
+    s, radius = sampled_eigenvalues(truth, sample_rate, filter)
+    tag = "" if filter is None else f", {filter}"
+    return PaperEvaluation(f"paper sampled {sample_rate:g} Hz{tag} N={truth.size}", "sampled", truth.size, None,
+                           float(sample_rate), s, float(np.max(s.real)), _flexible_min_damping(s), radius,
+                           realisation="free_end", filter=filter, truth_eta=truth.eta, truth_zeta=truth.zeta)

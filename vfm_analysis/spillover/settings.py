@@ -5,9 +5,11 @@ DEFAULTS = dict(
     intervals=80,
     modes=(1, 2, 3, 4, 6),
     patches=(1, 2, 4, 8),
-    paper_intervals=(10, 20, 40, 80, 160),
+    paper_intervals=(10, 20, 40, 80, 160, 320),
     observer_scales=(1e-2, 1.0, 1e2),
     sample_rates=(1e3, 1e4, 1e5),
+    sampling_filters=(None, "modal_lowpass"),
+    convergence_intervals=(80, 160, 320),
     modal_truth_modes=20,
     sim_intervals=20,
 )

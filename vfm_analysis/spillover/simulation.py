@@ -70,10 +70,24 @@ class ResidualEnergy:
             return np.where(self.total > 1e-300, self.residual / self.total, 0.0)
 
     @property
+    def significant(self) -> np.ndarray:
+        """Samples where the link holds at least 1 % of its peak energy (below, the share is noise)."""
+        return self.total >= 0.01 * np.max(self.total, initial=0.0)
+
+    @property
+    def significant_share(self) -> np.ndarray:
+        """:attr:`share` where :attr:`significant`, NaN elsewhere (what :attr:`peak_share` maximises)."""
+        return np.where(self.significant, self.share, np.nan)
+
+    @property
     def peak_share(self) -> float:
         """Largest share once the link holds at least 1 % of its peak energy."""
-        significant = self.total >= 0.01 * np.max(self.total, initial=0.0)
-        return float(np.max(self.share[significant], initial=0.0))
+        return float(np.max(self.share[self.significant], initial=0.0))
+
+    @property
+    def final_share(self) -> float:
+        """The share at the last sample (the figure's right end)."""
+        return float(self.share[-1]) if self.share.size else 0.0
 
     @property
     def weighted_share(self) -> float:

@@ -1,22 +1,30 @@
 """The whole spillover study behind ``vfm spillover`` and ``reports/spillover.md``.
 
-It gathers, for the paper's parameters:
+It gathers, for the given parameters (the paper's by default):
 
 1. truncation designs (LQR with a Kalman observer, with and without strain
    gauges, over several observer bandwidths; collocated modal PD) on n-mode
    models, each evaluated on the FD truth (N intervals) and on a modal truth
    with many modes;
-2. the paper's control on the FD truth for a range of N;
-3. the paper's control with the voltage restricted to P piezo patches, and
-   with w_t by backward differences of sampled measurements;
-4. the residual-mode energy share in nonlinear simulations of the set-point
+2. the paper's control, as modelled ((11), (13), (38)), on the FD truth for
+   a range of N;
+3. realisations of its voltage (26) through the piezo's weak form: as
+   printed (double integrals from x = 0) and from the free end, distributed
+   and as patch averages on P patches, and a collocated patch law; the
+   free-end law sampled with zero-order hold, with and without a spatial
+   filter of the sensed field;
+4. for every design and realisation on an FD truth, the critical structural
+   damping (Kelvin-Voigt eta and modal zeta, :mod:`vfm_analysis.spillover.critical`)
+   and the undamped spectral abscissa and both critical dampings on the
+   grids ``convergence_intervals``;
+5. the residual-mode energy share in nonlinear simulations of the set-point
    manoeuvre (truncation designs against the paper's control).
 
 Examples
 --------
 >>> study = run(intervals=20, modes=(2,), patches=(2,), paper_intervals=(10,),
 ...             observer_scales=(1.0,), sample_rates=(1e4,), modal_truth_modes=8,
-...             simulate=False, progress=False)
+...             convergence_intervals=(20, 40), simulate=False, progress=False)
 >>> sorted({d["kind"] for d in study.as_json()["designs"]})
 ['lqr_observer', 'modal_pd', 'paper', 'paper_patches', 'paper_sampled']
 """
@@ -29,33 +37,116 @@ from dataclasses import dataclass, field
 
 from vfm_analysis.model import fd
 from vfm_analysis.model.params import Params, paper
-from vfm_analysis.spillover.models import ( DesignEvaluation, PaperEvaluation, evaluate, lqr_observer, modal_pd, paper_on_truth, paper_patches, paper_sampled, plant_model, )
+from vfm_analysis.spillover import critical as cr
+from vfm_analysis.spillover.models import (
+    REALISATIONS, REFERENCE_ENERGY, SAMPLING_FILTERS, STABILITY_RTOL, DesignEvaluation, PaperEvaluation,
+    lqr_observer, modal_pd, paper_patches, paper_sampled, plant_model,
+)
 from vfm_analysis.spillover.settings import DEFAULTS
 from vfm_analysis.spillover.simulation import ResidualEnergy, paper_residual_energy, residual_energy, simulate_controller
 
-__all__ = ["SpilloverStudy", "run"]
+__all__ = ["Stability", "SpilloverStudy", "run", "rounded", "JSON_DIGITS"]
+
+#: Significant digits of every float in the JSON summary (committed outputs identical on every machine).
+JSON_DIGITS = 4
+
+
+def rounded(obj, digits: int = JSON_DIGITS):
+    """``obj`` with every float rounded to ``digits`` significant digits (recursively)."""
+    if isinstance(obj, bool) or obj is None:
+        return obj
+    if isinstance(obj, float):
+        return float(f"{obj:.{digits}g}") if obj == obj and abs(obj) != float("inf") else None
+    if isinstance(obj, dict):
+        return {k: rounded(v, digits) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [rounded(v, digits) for v in obj]
+    return obj
+
+
+@dataclass(frozen=True)
+class Stability:
+    """Critical damping of one loop on its truth, and (FD truths) its convergence in N.
+
+    Attributes
+    ----------
+    eta, zeta : CriticalDamping
+        On the entry's truth.
+    convergence : Convergence or None
+        Undamped spectral abscissa and critical dampings on ``convergence_intervals``
+        (None for modal truths).
+    """
+
+    eta: cr.CriticalDamping
+    zeta: cr.CriticalDamping
+    convergence: cr.Convergence | None = None
+
+    def as_dict(self) -> dict:
+        return {
+            "critical_damping": {"eta": cr._round(self.eta.value), "zeta": cr._round(self.zeta.value),
+                                 "eta_max": self.eta.upper, "zeta_max": self.zeta.upper,
+                                 "eta_min": self.eta.lower, "zeta_min": self.zeta.lower,
+                                 "marginal": self.eta.marginal,
+                                 "regains_instability": self.eta.regains_instability or self.zeta.regains_instability},
+            "convergence": None if self.convergence is None else self.convergence.as_dict(),
+        }
+
 
 @dataclass(frozen=True)
 class SpilloverStudy:
-    """All results of the study (see the module docstring)."""
+    """All results of the study (see the module docstring).
+
+    ``design_stability[i]`` belongs to ``designs[i]`` and ``paper_stability[i]``
+    to ``paper[i]``.
+    """
 
     designs: tuple[DesignEvaluation, ...]
     paper: tuple[PaperEvaluation, ...]
     residual_energy: tuple[ResidualEnergy, ...]
     settings: dict = field(default_factory=dict)
-    #: Variants of the paper's law with some terms switched off, to find what destabilises it.
+    #: Variants of the as-printed law with some terms switched off, to find what destabilises it.
     diagnostics: tuple[PaperEvaluation, ...] = ()
+    design_stability: tuple[Stability, ...] = ()
+    paper_stability: tuple[Stability, ...] = ()
+    #: The parameters of the run (not serialised; the verdicts read kd4, rho and the clamped frequencies).
+    params: Params | None = field(default=None, repr=False, compare=False)
+
+    def entries(self):
+        """(evaluation, Stability or None) for every design and every variant of the paper's law."""
+        ds = self.design_stability or (None,) * len(self.designs)
+        ps = self.paper_stability or (None,) * len(self.paper)
+        return list(zip(self.designs, ds)) + list(zip(self.paper, ps))
 
     def as_json(self) -> dict:
-        """The JSON summary ``{"designs": [...], "residual_energy": [...], "settings": {...}}``."""
-        entries = [d.as_dict() for d in self.designs] + [p.as_dict() for p in self.paper]
+        """The JSON summary ``{"designs": [...], "residual_energy": [...], "settings": {...}}``.
+
+        Floats are rounded to :data:`JSON_DIGITS` significant digits; a
+        spectral abscissa within the rounding tolerance of 0 is written as 0.
+        """
+        entries = []
+        for ev, st in self.entries():
+            d = ev.as_dict()
+            tol = STABILITY_RTOL * float(max(abs(ev.eigenvalues_truth if hasattr(ev, "eigenvalues_truth")
+                                                 else ev.eigenvalues).max(), 1.0))
+            for key in ("spectral_abscissa_truth", "spectral_abscissa_design"):
+                if d.get(key) is not None and abs(d[key]) <= tol:
+                    d[key] = 0.0
+            for key in ("residual_min_damping", "min_damping"):
+                if d.get(key) is not None and abs(d[key]) < 1e-8:
+                    d[key] = 0.0  # an undamped mode: its ratio is rounding noise
+            if st is not None:
+                d.update(st.as_dict())
+            else:
+                d.update({"critical_damping": None, "convergence": None})
+            entries.append(d)
         energy = [
             {"name": r.name, "design_modes": r.design_modes, "status": r.status, "stop_time": r.stop_time,
              "peak_share": r.peak_share, "energy_weighted_share": r.weighted_share}
             for r in self.residual_energy
         ]
         diagnostics = [dict(p.as_dict(), name=p.name) for p in self.diagnostics]
-        out = {"designs": entries, "residual_energy": energy, "diagnostics": diagnostics, "settings": self.settings}
+        out = rounded({"designs": entries, "residual_energy": energy, "diagnostics": diagnostics,
+                       "settings": self.settings})
         json.dumps(out)  # fail here rather than in a half-written file
         return out
 
@@ -68,9 +159,21 @@ def _progress(enabled: bool, total: int, desc: str):
     return tqdm(total=total, desc=desc, leave=False)
 
 
+def _stability(loop: cr.LoopSpec, truth, params, convergence_intervals, evaluation) -> Stability:
+    eta = cr.critical_damping(loop, truth, "eta")
+    zeta = cr.critical_damping(loop, truth, "zeta")
+    conv = None
+    if truth.model == "fd" and convergence_intervals:
+        a = evaluation.spectral_abscissa_truth if hasattr(evaluation, "spectral_abscissa_truth") \
+            else evaluation.spectral_abscissa
+        conv = cr.convergence(loop, params, convergence_intervals, known={truth.size: (a, eta, zeta)})
+    return Stability(eta, zeta, conv)
+
+
 def run(params: Params | None = None, *, intervals: int = DEFAULTS["intervals"], modes=DEFAULTS["modes"],
         patches=DEFAULTS["patches"], paper_intervals=DEFAULTS["paper_intervals"],
         observer_scales=DEFAULTS["observer_scales"], sample_rates=DEFAULTS["sample_rates"],
+        sampling_filters=DEFAULTS["sampling_filters"], convergence_intervals=DEFAULTS["convergence_intervals"],
         modal_truth_modes: int = DEFAULTS["modal_truth_modes"], sim_intervals: int = DEFAULTS["sim_intervals"],
         simulate: bool = True, progress: bool = True) -> SpilloverStudy:
     """Run the spillover study.
@@ -78,19 +181,25 @@ def run(params: Params | None = None, *, intervals: int = DEFAULTS["intervals"],
     Parameters
     ----------
     params : Params, optional
-        The paper's by default.
+        The paper's by default; ``[plant] eta``, ``zeta`` give the truths'
+        (and design models') structural damping.
     intervals : int
-        N of the FD truth for the truncation designs and the patch/sampling variants.
+        N of the FD truth for the truncation designs and the realisations.
     modes : sequence of int
         Design orders n.
     patches : sequence of int
-        Patch counts P (each must divide ``intervals``).
+        Patch counts P (each must divide ``intervals`` and every N of ``convergence_intervals``).
     paper_intervals : sequence of int
-        N for the paper's control on the FD truth.
+        N for the paper's control (as modelled) on the FD truth.
     observer_scales : sequence of float
         Observer bandwidth factors of the LQR/Kalman designs.
     sample_rates : sequence of float
-        Sampling rates [Hz] of the backward-difference implementation.
+        Sampling rates [Hz] of the sampled law.
+    sampling_filters : sequence
+        Filters of the sampled law's sensed field (see ``SAMPLING_FILTERS``).
+    convergence_intervals : sequence of int
+        FD grids of the convergence study of every rate and critical damping
+        (empty: none).
     modal_truth_modes : int
         Modes of the modal truth (must exceed every n).
     sim_intervals : int
@@ -102,15 +211,31 @@ def run(params: Params | None = None, *, intervals: int = DEFAULTS["intervals"],
     """
     params = paper() if params is None else params
     modes = tuple(int(n) for n in modes)
+    convergence_intervals = tuple(int(n) for n in convergence_intervals)
     for name, values in (("modes", modes), ("paper_intervals", paper_intervals), ("patches", patches)):
         if not values or any(isinstance(v, bool) or int(v) != v or v < 1 for v in values):
             raise ValueError(f"{name} must be positive integers, got {list(values)!r}")
+    if any(n < 4 for n in convergence_intervals):
+        raise ValueError(f"convergence_intervals must be integers of at least 4, got {list(convergence_intervals)!r}")
     if modal_truth_modes <= max(modes):
         raise ValueError(f"modal_truth_modes = {modal_truth_modes} must exceed the largest design order {max(modes)}")
-    bad = [p for p in patches if intervals % p]
-    if bad:
-        raise ValueError(f"patches {bad} do not divide intervals = {intervals}")
+    for n in (intervals, *convergence_intervals):
+        bad = [p for p in patches if n % p]
+        if bad:
+            raise ValueError(f"patches {bad} do not divide intervals = {n}")
+    bad_filters = [f for f in sampling_filters if f not in SAMPLING_FILTERS]
+    if bad_filters:
+        raise ValueError(f"unknown sampling filter(s) {bad_filters}; allowed: {', '.join(map(str, SAMPLING_FILTERS))}")
+    with cr.single_threaded_blas():
+        return _run(params, intervals, modes, patches, paper_intervals, observer_scales, sample_rates,
+                    tuple(sampling_filters), convergence_intervals, modal_truth_modes, sim_intervals, simulate,
+                    progress)
+
+
+def _run(params, intervals, modes, patches, paper_intervals, observer_scales, sample_rates, sampling_filters,
+         convergence_intervals, modal_truth_modes, sim_intervals, simulate, progress):
     truths = (plant_model("fd", intervals, params), plant_model("modal", modal_truth_modes, params))
+    fd_truth = truths[0]
     controllers = []
     for n in modes:
         design = plant_model("modal", n, params)
@@ -118,7 +243,10 @@ def run(params: Params | None = None, *, intervals: int = DEFAULTS["intervals"],
             for scale in observer_scales:
                 controllers.append(lqr_observer(design, params, observer_scale=scale, strain=strain))
         controllers.append(modal_pd(design, params))
-    total = len(controllers) * len(truths) + len(paper_intervals) + len(patches) + 1 + len(sample_rates)
+    loops = ([cr.LoopSpec.weak_form(r, p) for r in ("as_printed", "free_end") for p in (None, *patches)]
+             + [cr.LoopSpec.weak_form("collocated_patches", p) for p in patches]
+             + [cr.LoopSpec.sampled(rate, f) for f in sampling_filters for rate in sample_rates])
+    total = len(controllers) * len(truths) + len(paper_intervals) + len(loops) + 1
     sims = [c for c in controllers if c.kind == "modal_pd" or
             (c.settings.get("observer_scale") == 1.0)] if simulate else []
     total += len(sims) + (1 if simulate else 0)
@@ -128,28 +256,35 @@ def run(params: Params | None = None, *, intervals: int = DEFAULTS["intervals"],
         if bar is not None:
             bar.update(1)
 
-    designs = []
+    designs, design_stability = [], []
     for c in controllers:
+        loop = cr.LoopSpec.design(c)
         for truth in truths:
-            designs.append(evaluate(c, truth))
+            ev = loop.evaluate(truth)
+            designs.append(ev)
+            design_stability.append(_stability(loop, truth, params, convergence_intervals, ev))
             tick()
-    papers = []
+    papers, paper_stability = [], []
     for n in paper_intervals:
-        papers.append(paper_on_truth(int(n), params))
+        truth = plant_model("fd", int(n), params)
+        loop = cr.LoopSpec.paper_law()
+        ev = loop.evaluate(truth)
+        papers.append(ev)
+        paper_stability.append(_stability(loop, truth, params, (), ev))
         tick()
-    for p in (None, *patches):
-        papers.append(paper_patches(intervals, p, params))
-        tick()
-    for rate in sample_rates:
-        papers.append(paper_sampled(intervals, float(rate), params))
+    for loop in loops:
+        ev = loop.evaluate(fd_truth)
+        papers.append(ev)
+        paper_stability.append(_stability(loop, fd_truth, params, convergence_intervals, ev))
         tick()
     diagnostics = []
     for label, gains in (("kp4 = 0", {"kp4": 0.0}), ("kd4 = 0", {"kd4": 0.0}), ("kp4 = kd4 = 0", {"kp4": 0.0, "kd4": 0.0})):
         varied = params.replace(proposed=gains)
-        weak = paper_patches(intervals, None, varied)
+        weak = paper_patches(intervals, None, varied, realisation="as_printed")
         diagnostics.append(dataclasses.replace(weak, name=f"{weak.name}, {label}"))
         held = paper_sampled(intervals, float(max(sample_rates)), varied)
         diagnostics.append(dataclasses.replace(held, name=f"{held.name}, {label}"))
+    tick()
     energies = []
     if simulate:
         sim_truth = plant_model("fd", sim_intervals, params)
@@ -165,9 +300,16 @@ def run(params: Params | None = None, *, intervals: int = DEFAULTS["intervals"],
         bar.close()
     settings = dict(intervals=intervals, modes=list(modes), patches=list(patches),
                     paper_intervals=[int(n) for n in paper_intervals], observer_scales=list(observer_scales),
-                    sample_rates=[float(r) for r in sample_rates], modal_truth_modes=modal_truth_modes,
-                    sim_intervals=sim_intervals, simulate=simulate)
-    return SpilloverStudy(tuple(designs), tuple(papers), tuple(energies), settings, tuple(diagnostics))
+                    sample_rates=[float(r) for r in sample_rates], sampling_filters=list(sampling_filters),
+                    realisations=list(REALISATIONS), convergence_intervals=list(convergence_intervals),
+                    modal_truth_modes=modal_truth_modes, sim_intervals=sim_intervals, simulate=simulate,
+                    eta=params.plant.eta, zeta=params.plant.zeta,
+                    eta_range=[cr.ETA_MIN, cr.ETA_MAX], zeta_range=[cr.ZETA_MIN, cr.ZETA_MAX],
+                    bisection_rtol=cr.BISECTION_RTOL, convergence_rtol=cr.CONVERGENCE_RTOL,
+                    stability_rtol=STABILITY_RTOL, reference_energy_J=REFERENCE_ENERGY,
+                    json_digits=JSON_DIGITS)
+    return SpilloverStudy(tuple(designs), tuple(papers), tuple(energies), settings, tuple(diagnostics),
+                          tuple(design_stability), tuple(paper_stability), params)
 
 
 def summary_rows(study: SpilloverStudy) -> dict[str, list]:

@@ -1,0 +1,395 @@
+"""Critical structural damping and convergence in N of every closed loop of the spillover study.
+
+A *loop* (:class:`LoopSpec`) is what is closed around a truth: a truncation
+design (any :class:`~vfm_analysis.spillover.models.Controller`, whatever
+reduction its design model came from) or a realisation of the paper's law
+(distributed, on patches, collocated, sampled). Given a truth
+:class:`~vfm_analysis.spillover.models.PlantModel`, a loop has closed-loop
+eigenvalues; giving the truth's link structural damping (Kelvin-Voigt eta
+or modal zeta, :meth:`PlantModel.damped`) moves them.
+
+:func:`critical_damping` finds the smallest damping for which the loop is
+stable on the truth, by bisection on the spectral abscissa: 0 when it is
+stable undamped, None when it is unstable over the whole range tried.
+:func:`convergence` repeats the undamped spectral abscissa and both critical
+dampings on a list of FD grids.
+
+"Stable" means spectral abscissa <= :func:`~vfm_analysis.spillover.models.stability_tolerance`
+(1e-10 max|s|): the undamped residual modes of a passive loop are marginal,
+and rounding puts their real parts at +/- 1e-9 1/s.
+
+Examples
+--------
+>>> from vfm_analysis import paper
+>>> from vfm_analysis.spillover import models as sp
+>>> truth = sp.plant_model("fd", 20, paper())
+>>> loop = LoopSpec.weak_form("free_end")
+>>> critical_damping(loop, truth, "eta").value
+0.0
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+from dataclasses import dataclass
+
+import numpy as np
+
+from vfm_analysis.spillover import models as sp
+
+__all__ = ["single_threaded_blas", "ETA_MAX", "ZETA_MAX", "ETA_MIN", "ZETA_MIN", "BISECTION_RTOL", "CONVERGENCE_RTOL", "RATE_FLOOR", "LoopSpec",
+           "CriticalDamping", "critical_damping", "Convergence", "convergence"]
+
+#: Largest Kelvin-Voigt time constant tried [s] (above any metal link: see reports/spillover.md).
+ETA_MAX = 1e-3
+#: Largest modal damping ratio tried [-].
+ZETA_MAX = 1.0
+#: Smallest values tried; a loop stable there is reported with that value (an upper bound).
+ETA_MIN = 1e-12
+ZETA_MIN = 1e-9
+#: Relative width of the final bisection bracket (in log scale: the answer is within 5 %).
+BISECTION_RTOL = 0.05
+#: Two grids agree when their values differ by at most this fraction (rates, critical damping).
+CONVERGENCE_RTOL = 0.1
+#: Spectral abscissae below this size [1/s] (time constants beyond 1000 s) count as marginal: two such
+#: values agree whatever their ratio (they are weakly damped undamped-limit modes, or rounding).
+RATE_FLOOR = 1e-3
+
+
+def _blas_thread_controls():
+    """(get, set) function pairs of every OpenBLAS loaded in this process (numpy's and scipy's)."""
+    try:
+        with open("/proc/self/maps", encoding="utf-8") as f:
+            paths = sorted({line.split()[-1] for line in f if "openblas" in line.lower() and ".so" in line})
+    except OSError:  # not Linux: leave the thread counts alone
+        return []
+    out = []
+    for path in paths:
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for get, put in (("scipy_openblas_get_num_threads64_", "scipy_openblas_set_num_threads64_"),
+                         ("scipy_openblas_get_num_threads", "scipy_openblas_set_num_threads"),
+                         ("openblas_get_num_threads64_", "openblas_set_num_threads64_"),
+                         ("openblas_get_num_threads", "openblas_set_num_threads")):
+            if hasattr(lib, get) and hasattr(lib, put):
+                out.append((getattr(lib, get), getattr(lib, put)))
+                break
+    return out
+
+
+@contextlib.contextmanager
+def single_threaded_blas():
+    """Run the block with one OpenBLAS thread (restored afterwards).
+
+    The study solves thousands of small dense eigenproblems (170 to 1300
+    states); a multithreaded BLAS gains nothing on them and, on a loaded
+    machine, oversubscription makes each one up to 100 times slower. Uses
+    threadpoolctl when installed, else the OpenBLAS libraries found in the
+    process; a no-op where neither applies. Results do not depend on it.
+    """
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:
+        threadpool_limits = None
+    if threadpool_limits is not None:
+        with threadpool_limits(1):
+            yield
+        return
+    controls = _blas_thread_controls()
+    saved = [get() for get, _ in controls]
+    for _, put in controls:
+        put(1)
+    try:
+        yield
+    finally:
+        for (_, put), n in zip(controls, saved):
+            put(n)
+
+
+@dataclass(frozen=True)
+class LoopSpec:
+    """A closed loop to put around any truth: a truncation design or a realisation of the paper's law.
+
+    Attributes
+    ----------
+    kind : str
+        ``lqr_observer``, ``modal_pd`` (or any design family) for a
+        ``controller``; ``paper``, ``paper_patches``, ``paper_sampled`` for the
+        paper's law.
+    controller : Controller or None
+    realisation : str or None
+        One of :data:`~vfm_analysis.spillover.models.REALISATIONS`.
+    patches : int or None
+    sample_rate : float or None
+        [Hz].
+    filter : str or None
+        Sampled only: :data:`~vfm_analysis.spillover.models.SAMPLING_FILTERS`.
+    """
+
+    kind: str
+    controller: object = None
+    realisation: str | None = None
+    patches: int | None = None
+    sample_rate: float | None = None
+    filter: str | None = None
+
+    @classmethod
+    def design(cls, controller) -> "LoopSpec":
+        """A truncation design (any reduction of its design model)."""
+        return cls(controller.kind, controller)
+
+    @classmethod
+    def paper_law(cls) -> "LoopSpec":
+        """The paper's closed loop (11), (13), (38) as the simulator has it."""
+        return cls("paper", realisation="free_end")
+
+    @classmethod
+    def weak_form(cls, realisation: str, patches: int | None = None) -> "LoopSpec":
+        """The law through the piezo's weak form (:func:`~vfm_analysis.spillover.models.realisation_matrices`)."""
+        return cls("paper_patches", realisation=realisation, patches=patches)
+
+    @classmethod
+    def sampled(cls, sample_rate: float, filter: str | None = None) -> "LoopSpec":
+        """The free-end law sampled with zero-order hold."""
+        return cls("paper_sampled", realisation="free_end", sample_rate=float(sample_rate), filter=filter)
+
+    @property
+    def needs_fd(self) -> bool:
+        """The paper's law is defined on the FD grid only."""
+        return self.controller is None
+
+    def eigenvalues(self, truth: sp.PlantModel) -> np.ndarray:
+        """Closed-loop eigenvalues [1/s] on ``truth`` (sampled: log(z)/T)."""
+        if self.controller is not None:
+            return sp.design_eigenvalues(self.controller, truth)
+        if self.kind == "paper":
+            from vfm_analysis.linear import models as linear
+
+            A = linear.state_space("proposed", "fd", truth.params, intervals=truth.size).A
+            return np.linalg.eigvals(A)
+        if self.kind == "paper_patches":
+            return sp.realisation_eigenvalues(truth, self.realisation, self.patches)
+        return sp.sampled_eigenvalues(truth, self.sample_rate, self.filter)[0]
+
+    def evaluate(self, truth: sp.PlantModel):
+        """The spillover measures of the loop on ``truth``."""
+        if self.controller is not None:
+            return sp.evaluate(self.controller, truth)
+        if self.kind == "paper":
+            return sp.paper_on_truth(truth=truth)
+        if self.kind == "paper_patches":
+            return sp.paper_patches(patches=self.patches, realisation=self.realisation, truth=truth)
+        return sp.paper_sampled(sample_rate=self.sample_rate, filter=self.filter, truth=truth)
+
+
+def _abscissa(loop: LoopSpec, truth: sp.PlantModel) -> tuple[float, float]:
+    """(spectral abscissa, stability tolerance) [1/s]."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = loop.eigenvalues(truth)
+    s = s[np.isfinite(s)]
+    return float(np.max(s.real)), sp.stability_tolerance(s)
+
+
+@dataclass(frozen=True)
+class CriticalDamping:
+    """The smallest structural damping of the truth's link for which a loop is stable.
+
+    Attributes
+    ----------
+    which : {"eta", "zeta"}
+        Kelvin-Voigt time constant [s] or modal damping ratio [-]; the other
+        one is held at the truth's value.
+    value : float or None
+        0: stable undamped; positive: the smallest value found stable (within
+        :data:`BISECTION_RTOL`; ``lower`` when already stable there); None:
+        unstable up to ``upper``.
+    lower, upper : float
+        The range searched.
+    marginal : bool
+        ``value == 0`` with the undamped spectral abscissa above -:data:`RATE_FLOOR`
+        (modes the loop leaves undamped or nearly so: time constants beyond 1000 s).
+    abscissa_undamped : float
+        Spectral abscissa at the truth's own damping [1/s].
+    regains_instability : bool
+        A decade point above ``value`` was found unstable (stability not
+        monotone in the damping).
+    evaluations : int
+        Eigenvalue problems solved.
+    """
+
+    which: str
+    value: float | None
+    lower: float
+    upper: float
+    marginal: bool
+    abscissa_undamped: float
+    regains_instability: bool
+    evaluations: int
+
+    def as_dict(self) -> dict:
+        return {"value": _round(self.value), "lower": self.lower, "upper": self.upper, "marginal": self.marginal,
+                "regains_instability": self.regains_instability}
+
+
+def _round(value, digits: int = 3):
+    """Float rounded to ``digits`` significant digits (committed outputs identical on every machine)."""
+    if value is None or not np.isfinite(value):
+        return None
+    return float(f"{value:.{digits}g}")
+
+
+def critical_damping(loop: LoopSpec, truth: sp.PlantModel, which: str, *, lower: float | None = None,
+                     upper: float | None = None, guess: float | None = None) -> CriticalDamping:
+    """Smallest eta [s] or zeta [-] making ``loop`` stable on ``truth``, by bisection in log scale.
+
+    Stable at the truth's own damping -> 0; unstable at ``upper`` -> None;
+    stable already at ``lower`` -> ``lower``; otherwise a bracket
+    (unstable, stable) is bisected in log scale down to a relative width
+    :data:`BISECTION_RTOL` and its stable end returned. The bracket starts
+    as (lower, upper), or, with ``guess`` (the value on a coarser grid),
+    as guess / 1.1 .. 1.1 guess widened by decades until it brackets. Then
+    the loop is checked at 10 times the answer (``regains_instability``:
+    stability is not assumed monotone in the damping, only tested there
+    and at ``upper``).
+
+    Parameters
+    ----------
+    loop : LoopSpec
+    truth : PlantModel
+    which : {"eta", "zeta"}
+    lower, upper : float, optional
+        Defaults :data:`ETA_MIN`, :data:`ETA_MAX` or :data:`ZETA_MIN`, :data:`ZETA_MAX`.
+    guess : float, optional
+        Expected answer (positive), to start from a narrow bracket.
+    """
+    if which not in ("eta", "zeta"):
+        raise ValueError(f"which must be 'eta' or 'zeta', got {which!r}")
+    lower = (ETA_MIN if which == "eta" else ZETA_MIN) if lower is None else float(lower)
+    upper = (ETA_MAX if which == "eta" else ZETA_MAX) if upper is None else float(upper)
+    if not 0 < lower < upper:
+        raise ValueError(f"need 0 < lower < upper, got lower = {lower!r}, upper = {upper!r}")
+    count = 0
+    cache = {}
+
+    def stable(value):
+        nonlocal count
+        value = float(min(max(value, lower), upper))
+        if value not in cache:
+            count += 1
+            a, tol = _abscissa(loop, truth.damped(**{which: value}))
+            cache[value] = a <= tol
+        return cache[value]
+
+    a0, tol0 = _abscissa(loop, truth)
+    count += 1
+    if a0 <= tol0:
+        return CriticalDamping(which, 0.0, lower, upper, bool(a0 > -RATE_FLOOR), a0, False, count)
+
+    def result(value, regains=False):
+        return CriticalDamping(which, value, lower, upper, False, a0, regains, count)
+
+    if guess is not None and lower < guess < upper:
+        lo, hi = guess / 1.1, guess * 1.1
+        while not stable(hi):
+            if hi >= upper:
+                return result(None)
+            lo, hi = hi, min(10.0 * hi, upper)
+        while stable(lo):
+            if lo <= lower:
+                return result(lower)
+            lo, hi = max(lo / 10.0, lower), lo
+    else:
+        if not stable(upper):
+            return result(None)
+        if stable(lower):
+            return result(lower)
+        lo, hi = lower, upper
+    lo, hi = np.log10(lo), np.log10(hi)
+    while hi - lo > np.log10(1.0 + BISECTION_RTOL):
+        mid = 0.5 * (lo + hi)
+        if stable(10.0**mid):
+            hi = mid
+        else:
+            lo = mid
+    value = float(10.0**hi)
+    regains = guess is None and value < upper and not stable(10.0 * value)
+    return result(value, regains)
+
+
+@dataclass(frozen=True)
+class Convergence:
+    """Undamped spectral abscissa and critical damping of one loop on a sequence of FD grids.
+
+    Attributes
+    ----------
+    intervals : tuple of int
+        The N of each value.
+    abscissa : tuple of float
+        Spectral abscissa at the truth's damping [1/s].
+    eta, zeta : tuple of CriticalDamping
+    """
+
+    intervals: tuple
+    abscissa: tuple
+    eta: tuple
+    zeta: tuple
+
+    @staticmethod
+    def _settled(values) -> bool:
+        if len(values) < 2:
+            return False
+        a, b = values[-2], values[-1]
+        if a is None or b is None:
+            return a is None and b is None
+        if a == 0 or b == 0:
+            return a == b
+        return abs(b - a) <= CONVERGENCE_RTOL * abs(b)
+
+    @property
+    def abscissa_converged(self) -> bool:
+        """The last two grids agree to :data:`CONVERGENCE_RTOL`, or both are below :data:`RATE_FLOOR`."""
+        if len(self.abscissa) >= 2 and all(abs(a) < RATE_FLOOR for a in self.abscissa[-2:]):
+            return True
+        return self._settled(list(self.abscissa))
+
+    @property
+    def eta_converged(self) -> bool:
+        return self._settled([c.value for c in self.eta])
+
+    @property
+    def zeta_converged(self) -> bool:
+        return self._settled([c.value for c in self.zeta])
+
+    def as_dict(self) -> dict:
+        return {
+            "intervals": list(self.intervals),
+            "spectral_abscissa": [_round(a, 4) for a in self.abscissa],
+            "critical_eta": [_round(c.value) for c in self.eta],
+            "critical_zeta": [_round(c.value) for c in self.zeta],
+            "converged": {"spectral_abscissa": self.abscissa_converged, "eta": self.eta_converged,
+                          "zeta": self.zeta_converged},
+        }
+
+
+def convergence(loop: LoopSpec, params, intervals, *, known: dict | None = None) -> Convergence:
+    """:class:`Convergence` of ``loop`` on FD truths with each N of ``intervals``.
+
+    ``known`` maps N to an already computed ``(abscissa, CriticalDamping eta,
+    CriticalDamping zeta)`` (the study's main grid) to avoid recomputing it.
+    """
+    known = {} if known is None else known
+    rows = []
+    for n in intervals:
+        if n in known:
+            rows.append(known[n])
+            continue
+        truth = sp.plant_model("fd", int(n), params)
+        a, _ = _abscissa(loop, truth)
+        guesses = [rows[-1][1].value, rows[-1][2].value] if rows else [None, None]
+        rows.append((a, critical_damping(loop, truth, "eta", guess=guesses[0] or None),
+                     critical_damping(loop, truth, "zeta", guess=guesses[1] or None)))
+    return Convergence(tuple(int(n) for n in intervals), tuple(r[0] for r in rows), tuple(r[1] for r in rows),
+                       tuple(r[2] for r in rows))

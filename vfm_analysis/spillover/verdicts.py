@@ -1,0 +1,318 @@
+"""The verdicts of the spillover study, computed from its data.
+
+:func:`verdicts` turns a :class:`~vfm_analysis.spillover.study.SpilloverStudy`
+into a frozen :class:`SpilloverVerdicts`: each :class:`Verdict` has a
+status computed from the numbers, a heading and a sentence built from them.
+``reporting/spillover.py`` only formats them; a change in the data (a
+planted instability, another damping, another grid) changes the verdicts.
+
+The reference band of real structural damping: light metal structures
+(aluminium, steel beams and built-up links) have modal damping ratios of
+about 0.1 % to 2 % in their first modes (:data:`ZETA_BAND`; sources in
+``reports/spillover.md``). A Kelvin-Voigt link gives mode k the ratio
+eta omega_k / 2, so matching a ratio zeta on mode k means eta = 2 zeta /
+omega_k; :func:`eta_band` takes the band over the first two clamped modes,
+2 zeta_min / omega_2 .. 2 zeta_max / omega_1.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+import numpy as np
+
+from vfm_analysis.linear import models as linear
+from vfm_analysis.model.physics import clamped_frequencies
+from vfm_analysis.spillover import critical as cr
+from vfm_analysis.spillover.models import _first_order
+
+__all__ = ["ZETA_BAND", "eta_band", "band_class", "Verdict", "SpilloverVerdicts", "verdicts", "link_block_rates"]
+
+#: Modal damping ratios [-] of real light metal links in their first modes (reports/spillover.md cites them).
+ZETA_BAND = (0.001, 0.02)
+
+
+def eta_band(plant) -> tuple[float, float]:
+    """Kelvin-Voigt eta [s] equivalent to :data:`ZETA_BAND` on the first two clamped modes (2 zeta / omega_k)."""
+    w = clamped_frequencies(plant, 2)
+    return 2.0 * ZETA_BAND[0] / w[1], 2.0 * ZETA_BAND[1] / w[0]
+
+
+def band_class(value, band) -> str:
+    """``"none needed"`` (0), ``"below"`` the band (any real link suffices), ``"within"``, ``"above"``
+    (more than real links have) or ``"unstable"`` (None: not stabilised over the range tried)."""
+    if value is None:
+        return "unstable"
+    if value == 0:
+        return "none needed"
+    if value <= band[0]:
+        return "below"
+    if value <= band[1]:
+        return "within"
+    return "above"
+
+
+def link_block_rates(params, intervals: int) -> dict:
+    """Eigenvalues of the link block of the paper's closed loop (hub and cart held) [1/s].
+
+    Returns the two slowest eigenvalues (real when overdamped), the slowest
+    decay rate among oscillatory ones with |Im s| > 100 rad/s, and
+    kd4 / (2 rho) of ``params``.
+    """
+    so = linear.second_order("proposed", "fd", params, intervals=intervals)
+    M, D, K = so.mass[2:, 2:], so.damping[2:, 2:], so.stiffness[2:, 2:]
+    A, _ = _first_order(M, D, K, np.zeros((M.shape[0], 1)))
+    s = np.linalg.eigvals(A)
+    s = s[np.argsort(-s.real)]
+    fast = s[np.abs(s.imag) > 100.0]
+    return {"slowest": [complex(v) for v in s[:2]],
+            "overdamped": bool(np.all(np.abs(s[:2].imag) < 1e-9 * np.abs(s[:2]))),
+            "slowest_oscillatory_decay": float(-np.max(fast.real)) if fast.size else float("nan"),
+            "kd4_over_2rho": params.proposed.kd4 / (2.0 * params.plant.rho)}
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """One verdict: ``status`` decides the heading; ``text`` carries the numbers."""
+
+    key: str
+    status: str
+    heading: str
+    text: str
+
+
+@dataclass(frozen=True)
+class SpilloverVerdicts:
+    """All verdicts of a study, in report order, and the reference damping bands."""
+
+    items: tuple
+    zeta_band: tuple
+    eta_band: tuple
+    tolerance_margin: float
+
+    def __getitem__(self, key: str) -> Verdict:
+        for v in self.items:
+            if v.key == key:
+                return v
+        raise KeyError(key)
+
+    @property
+    def keys(self) -> tuple:
+        return tuple(v.key for v in self.items)
+
+
+def _g(x, digits=3) -> str:
+    if x is None:
+        return "none up to the maximum"
+    return f"{x:.{digits}g}"
+
+
+def _crit(st, which):
+    return None if st is None else getattr(st, which).value
+
+
+def _range(values, unit="") -> str:
+    vals = [v for v in values if v is not None]
+    if not vals:
+        return "unstable up to the maximum" if values else "-"
+    lo, hi = min(vals), max(vals)
+    return f"{_g(lo)}{unit}" if _g(lo) == _g(hi) else f"{_g(lo)} to {_g(hi)}{unit}"
+
+
+def _count_classes(values, band) -> dict:
+    out = {}
+    for v in values:
+        c = band_class(v, band)
+        out[c] = out.get(c, 0) + 1
+    return out
+
+
+def _classes_text(counts: dict) -> str:
+    order = ("none needed", "below", "within", "above", "unstable")
+    words = {"none needed": "stable undamped", "below": "stabilised by less damping than any real link has",
+             "within": "needing damping within the band of real links",
+             "above": "needing more damping than real links have",
+             "unstable": "unstable over the whole range tried"}
+    return "; ".join(f"{counts[c]} {words[c]}" for c in order if counts.get(c))
+
+
+def verdicts(study, params=None) -> SpilloverVerdicts:
+    """Compute the verdicts of ``study`` (its ``params``, the paper's by default, give the band and kd4)."""
+    from vfm_analysis.model.params import paper
+
+    params = getattr(study, "params", None) or (paper() if params is None else params)
+    zband = ZETA_BAND
+    eband = eta_band(params.plant)
+    entries = study.entries()
+    items = []
+
+    # 1. The paper's loop as modelled, on every N.
+    papers = [(e, s) for e, s in entries if getattr(e, "variant", None) == "distributed"]
+    Ns = [e.intervals for e, _ in papers]
+    paper_ok = bool(papers) and all(e.stable for e, _ in papers)
+    abscissae = [e.spectral_abscissa for e, _ in papers]
+    n_link = max(Ns) if Ns else study.settings.get("intervals", 80)
+    rates = link_block_rates(params, int(n_link))
+    slow = rates["slowest"]
+    slow_text = (f"the first two link modes are overdamped, with slow branches at {slow[0].real:.3g} and "
+                 f"{slow[1].real:.3g} 1/s" if rates["overdamped"] else
+                 f"the slowest link eigenvalues are {slow[0]:.3g} and {slow[1]:.3g} 1/s")
+    items.append(Verdict(
+        "paper_model", "holds" if paper_ok else "fails",
+        "Holds for the law as the paper models it" if paper_ok else "Fails even for the law as the paper models it",
+        f"With v_xx of (26) in (11) and v_x(L) of (38) in (13), the linearised Case 3 loop on the FD truth is "
+        f"{'stable' if paper_ok else 'not stable'} on every N tried ({', '.join(map(str, Ns))}) with no "
+        f"structural damping; its spectral abscissa is {_range(abscissae, ' 1/s')} (a rigid-body mode). With hub "
+        f"and cart held (N = {n_link}), {slow_text}; the oscillatory link modes (|Im s| > 100 rad/s) decay at "
+        f"{rates['slowest_oscillatory_decay']:.4g} 1/s or faster, kd4/(2 rho) = {rates['kd4_over_2rho']:.4g} 1/s of "
+        f"these parameters."))
+
+    # 2. Realisations of (26) without patches.
+    def find(realisation, patches=None, kind="paper_patches"):
+        for e, s in entries:
+            if getattr(e, "variant", None) == "patches" and e.realisation == realisation and e.patches == patches:
+                return e, s
+        return None, None
+
+    fe, fs = find("free_end")
+    ap, aps = find("as_printed")
+    if fe is not None:
+        same = [p for p, _ in papers if p.intervals == fe.intervals]
+        equal = bool(same) and abs(fe.spectral_abscissa - same[0].spectral_abscissa) <= 1e-9 * max(
+            1.0, abs(same[0].spectral_abscissa))
+        ap_text = ""
+        if ap is not None:
+            ap_text = (f" Read as printed (double integrals from x = 0), the same law is "
+                       f"{'stable' if ap.stable else 'unstable'} (spectral abscissa {ap.spectral_abscissa:.3g} 1/s at "
+                       f"N = {ap.intervals}; critical damping eta {_g(_crit(aps, 'eta'))}, zeta "
+                       f"{_g(_crit(aps, 'zeta'))}): it differs from the free-end reading by a linear function of x, "
+                       f"which acts only at the free end, as the moment v(L) and the shear force v_x(L) - c2 w_xxx(L).")
+        items.append(Verdict(
+            "realisation", "free_end_is_paper" if (equal and fe.stable) else "free_end_differs",
+            "(26) read from the free end is the paper's closed loop" if (equal and fe.stable)
+            else "(26) read from the free end is not the paper's closed loop",
+            f"Through the piezo's weak form, the voltage of (26) with its double integrals taken from the free end "
+            f"gives spectral abscissa {fe.spectral_abscissa:.6g} 1/s at N = {fe.intervals}"
+            f"{', the same closed loop as (11), (13), (38)' if equal else ', not the closed loop of (11), (13), (38)'}"
+            f" (tests/test_spillover.py: equal matrices to rounding)." + ap_text))
+
+    # 3. Truncation designs on the FD truth.
+    fd_designs = [(e, s) for e, s in entries if hasattr(e, "eigenvalues_design") and e.truth_model == "fd"]
+    spill = [(e, s) for e, s in fd_designs if e.stable_design and not _stable_truth(e)]
+    lqr = [(e, s) for e, s in fd_designs if e.kind == "lqr_observer"]
+    pd = [(e, s) for e, s in fd_designs if e.kind == "modal_pd"]
+    pd_ok = bool(pd) and all(_crit(s, "eta") == 0 and _crit(s, "zeta") == 0 for _, s in pd)
+    strain = [(e, s) for e, s in lqr if e.settings.get("strain")]
+    plain = [(e, s) for e, s in lqr if not e.settings.get("strain")]
+    text = (f"{len(spill)} of {len(fd_designs)} truncation designs that are stable on their n-mode model are unstable "
+            f"on the undamped FD truth (N = {study.settings.get('intervals')}).")
+    for label, group in (("With strain gauges", strain), ("With theta, r, w_L only", plain)):
+        if group:
+            text += (f" {label}, the LQR + Kalman designs grow at {_range([e.spectral_abscissa_truth for e, _ in group], ' 1/s')}"
+                     f" undamped and need eta {_range([_crit(s, 'eta') for _, s in group], ' s')} or zeta "
+                     f"{_range([_crit(s, 'zeta') for _, s in group])} ({_classes_text(_count_classes([_crit(s, 'zeta') for _, s in group], zband))}).")
+    if pd:
+        text += (" The collocated modal PD is " + ("stable undamped on every truth (marginally: the residual modes it "
+                 "neither senses nor drives stay undamped)" if pd_ok else "not stable undamped on every truth") + ".")
+    items.append(Verdict("truncation", "spills" if spill else "no_spillover",
+                         "Truncation designs do spill over" if spill else "No truncation design spills over", text))
+
+    # 4. Patches and the collocated law.
+    patch_rows = [(e, s) for e, s in entries if getattr(e, "variant", None) == "patches" and e.patches]
+    text = ""
+    status = []
+    for realisation, label in (("as_printed", "As patch averages of (26) as printed"),
+                               ("free_end", "As patch averages of (26) from the free end"),
+                               ("collocated_patches", "With the collocated patch law")):
+        rows = [(e, s) for e, s in patch_rows if e.realisation == realisation]
+        if not rows:
+            continue
+        stable = [e.patches for e, _ in rows if e.stable]
+        zs = [_crit(s, "zeta") for _, s in rows]
+        status.append(f"{realisation}:{len(stable)}/{len(rows)}")
+        text += (f" {label} (P = {', '.join(str(e.patches) for e, _ in rows)}), {len(stable)} of {len(rows)} layouts "
+                 f"are stable undamped; critical zeta {_range(zs)}, eta {_range([_crit(s, 'eta') for _, s in rows], ' s')} "
+                 f"({_classes_text(_count_classes(zs, zband))}).")
+    unstable_patches = [e for e, _ in patch_rows if not e.stable and e.realisation != "collocated_patches"]
+    items.append(Verdict("patches", ";".join(status),
+                         "Patch averages of the paper's law are unstable" if unstable_patches
+                         else "Patch averages of the paper's law are stable", text.strip()))
+
+    # 5. Sampling.
+    sampled = [(e, s) for e, s in entries if getattr(e, "variant", None) == "sampled"]
+    if sampled:
+        parts = []
+        for e, s in sorted(sampled, key=lambda r: (str(r[0].filter), r[0].sample_rate)):
+            filt = "" if e.filter is None else f", {e.filter}"
+            parts.append(f"{e.sample_rate:g} Hz{filt}: {'stable' if e.stable else f'growth {e.spectral_abscissa:.3g} 1/s'}"
+                         f" undamped, eta {_g(_crit(s, 'eta'))} s ({band_class(_crit(s, 'eta'), eband)} the eta band) "
+                         f"or zeta {_g(_crit(s, 'zeta'))} ({band_class(_crit(s, 'zeta'), zband)} the zeta band)")
+        n_ok = sum(1 for e, _ in sampled if e.stable)
+        items.append(Verdict(
+            "sampled", f"{n_ok}/{len(sampled)}",
+            "The sampled law is unstable undamped" if n_ok < len(sampled) else "The sampled law is stable",
+            f"The free-end law with w sampled, w_t by backward differences and the voltage held (zero-order hold), "
+            f"on the N = {study.settings.get('intervals')} truth; critical damping: " + "; ".join(parts) + "."))
+
+    # 6. Convergence in N.
+    conv = [(e, s) for e, s in entries if s is not None and s.convergence is not None]
+    not_conv = []
+    for e, s in conv:
+        c = s.convergence
+        for name, ok in (("rate", c.abscissa_converged), ("eta", c.eta_converged), ("zeta", c.zeta_converged)):
+            if not ok:
+                not_conv.append(f"{re.sub(r',? N=[0-9]+$', '', e.name)} ({name})")
+    grids = study.settings.get("convergence_intervals", [])
+    total = 3 * len(conv)
+    items.append(Verdict(
+        "convergence", "converged" if not not_conv else f"{len(not_conv)}/{total} not converged",
+        "Every rate and critical damping is converged in N" if not not_conv
+        else "Not every rate and critical damping is converged in N",
+        f"Each of {len(conv)} loops on the FD truth was recomputed on N = {', '.join(map(str, grids))}; a value is "
+        f"converged when the last two grids agree to {cr.CONVERGENCE_RTOL:.0%} (rates below {cr.RATE_FLOOR:g} 1/s "
+        f"count as marginal). {total - len(not_conv)} of {total} values are converged"
+        + (": all." if not not_conv else "; not converged: " + ", ".join(not_conv) + ".")))
+
+    # Margin of the stability tolerance: smallest genuine growth rate over the largest tolerance.
+    growth = [_abscissa(e) for e, _ in entries if not _stable_truth(e)]
+    tols = [_tolerance(e) for e, _ in entries]
+    margin = (min(growth) / max(tols)) if growth and tols else float("inf")
+
+    # 7. The answer to the paper's claim.
+    realistic = []
+    for e, s in entries:
+        if getattr(e, "variant", None) in ("patches", "sampled") and not _stable_truth(e):
+            realistic.append(band_class(_crit(s, "zeta"), zband))
+    worst = "unstable" if "unstable" in realistic else "above" if "above" in realistic else \
+        "within" if "within" in realistic else "below" if realistic else "none needed"
+    answer_status = ("holds_ideal_only" if paper_ok and worst in ("unstable", "above", "within")
+                     else "holds" if paper_ok else "fails")
+    items.append(Verdict(
+        "answer", answer_status,
+        {"holds_ideal_only": "The claim holds for the idealised law only",
+         "holds": "The claim holds, with realistic damping, for every realisation tried",
+         "fails": "The claim fails"}[answer_status],
+        f"No spillover for the paper's idealised loop ({'stable' if paper_ok else 'not stable'} undamped on every grid). "
+        f"Of the {len(realistic)} realisable variants (patches, sampling) that are unstable undamped, the most "
+        f"demanding is '{worst}' with respect to the modal damping of real metal links "
+        f"(zeta {ZETA_BAND[0]:.1%} to {ZETA_BAND[1]:.0%})."))
+    return SpilloverVerdicts(tuple(items), zband, eband, float(margin))
+
+
+def _abscissa(e) -> float:
+    return e.spectral_abscissa_truth if hasattr(e, "spectral_abscissa_truth") else e.spectral_abscissa
+
+
+def _eig(e):
+    return e.eigenvalues_truth if hasattr(e, "eigenvalues_truth") else e.eigenvalues
+
+
+def _tolerance(e) -> float:
+    from vfm_analysis.spillover.models import stability_tolerance
+
+    return stability_tolerance(_eig(e))
+
+
+def _stable_truth(e) -> bool:
+    return _abscissa(e) <= _tolerance(e)
