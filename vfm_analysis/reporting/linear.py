@@ -587,15 +587,19 @@ def _render(params, tables, study, conv_summary, bodes, cross, timings, names, f
                      for conv_e in pidf.errors.T]
     marked = ["-" if not np.isfinite(o) else f"{o:.2f}" + ("*" if e < 1e-7 else "")
               for o, e in zip(local, finest_change)]
-    add(f"* **Except under PID with the boundary law (38).** Case 2 drives the tip with "
-        "(h_L^2/beta_L) w_xxx(L) but the link with no matching distributed term, so the closed loop's tip "
-        "shear condition involves EI while the link has EI_eff. The clamped modes satisfy the EI_eff "
-        "condition and can only approach the other one slowly: the modal eigenvalues converge at order "
-        f"about 1 in n (observed {', '.join(f'{o:.2f}' for o in pidm.orders if np.isfinite(o))}). The FD "
-        "model evaluates that tip term with its one-sided w_xxx(L) stencil, which is first order on its "
-        "own (inside Khat it is second order only together with the half cell): its local orders fall "
-        f"towards 1 as N grows (last pair: {', '.join(marked)}; * marks changes below 1e-7, where "
-        "rounding may already interfere). "
+    add(f"* **Except under PID with the boundary law (38).** Case 2 drives the tip with the point force "
+        "(h_L^2/beta_L) w_xxx(L): the first order comes from evaluating w_xxx(L) at the tip, a pointwise "
+        "trace of the third derivative in the tip equation (13). The modal model takes it from the truncated "
+        "series of clamped modes, whose w_xxx(L) converges slowly: its eigenvalues converge at order about 1 "
+        f"in n (observed {', '.join(f'{o:.2f}' for o in pidm.orders if np.isfinite(o))}). The FD model "
+        "evaluates it with the one-sided stencil of w_xxx(L), first order on its own (inside Khat the same "
+        "stencil is second order only together with the half cell): its local orders fall towards 1 as N "
+        f"grows (last pair: {', '.join(marked)}; * marks changes below 1e-7, where rounding may already "
+        "interfere). Putting the tip equation into the link's weak form removes the pointwise trace: with "
+        "w_xx(L) = 0, w_xxx(L) delta w(L) = int w_xxxx delta w dx - int w_xx delta w_xx dx, so the tip force "
+        "becomes a bending form (h_L^2/beta_L) int w_xx delta w_xx dx and a distributed term "
+        "(h_L^2/beta_L) int w_xxxx delta w dx, integrals that both families evaluate at their usual order; the package keeps the pointwise form (as the "
+        "simulator has it) and does not offer the weak one. "
         "For Case 2 both families need more resolution than for the other configurations, and the "
         "linear PID model at the paper's N carries an O(1/N) error in its link-dominated poles.")
     reach = []
