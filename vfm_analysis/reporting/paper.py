@@ -314,18 +314,24 @@ def _explanation(key, verdict, results, reading) -> str:
         res = results[key[1]]
         p = res.params.plant
         gravity = p.g * p.rho * p.c1 * p.L**2 / 2.0
-        middle = 0.5 * (reading.axis[0] + reading.axis[1])
+        # The gravity term of (26)/(65) without x^2/2 (v_xx's gravity part): -g rho c1 cos(theta(t)).
+        bare = -p.g * p.rho * p.c1 * np.cos(res.theta)
+        lo, hi = float(np.min(bare)), float(np.max(bare))
+        a, b = reading.axis
+        inside = a - 0.02 * (b - a) <= lo and hi <= b + 0.02 * (b - a)
         return (f"model.md 8.4: (26)/(65) with Tables 1-3 give v(L,0) = -g rho c1 L^2/2 = {-gravity:.3g} V from "
-                f"gravity alone; the computed v(L,t) ends at {res.v[-1, -1]:.3g} V. The paper's "
-                f"{reading.axis[0]:g}..{reading.axis[1]:g} V does not follow from its printed laws and constants "
-                f"(about {middle / -gravity:.2g} times the gravity term). At the clamp the printed law gives "
-                f"v(0,t) = {'c2 w_xx(0,t)' if key[1] == 'proposed' else '0'}, computed within "
-                f"{res.v[:, 0].min():.3g}..{res.v[:, 0].max():.3g} V, so a surface lying entirely within the "
-                "paper's axis cannot be the printed law; not explained.")
+                f"gravity alone; the computed v(L,t) ends at {res.v[-1, -1]:.3g} V, and at the clamp the printed law "
+                f"gives v(0,t) = {'c2 w_xx(0,t)' if key[1] == 'proposed' else '0'} (computed within "
+                f"{res.v[:, 0].min():.3g}..{res.v[:, 0].max():.3g} V), so the paper's surface is not the printed law. "
+                f"It is -g rho c1 cos(theta) = {-p.g * p.rho * p.c1:.4g} cos(theta) V, the gravity term of (26)/(65) "
+                f"without x^2/2 (the gravity part of v_xx): along this run it spans {lo:.4g}..{hi:.4g} V, "
+                + (f"inside the paper's {a:g}..{b:g} V axis: the paper appears to have plotted v_xx's gravity term, "
+                   "not v." if inside else f"not inside the paper's {a:g}..{b:g} V axis either."))
     if key[0] in (3, 4):
         return ("Case 1 deflects to nearly the link length (model.md 10): far beyond small-deflection theory, "
-                "so the size depends on the scheme, which the paper does not describe (model.md 7). The "
-                "package's value hardly changes on a finer grid (section Grid check).")
+                "but it is what the equations (9)-(15) give, not an artefact of the package's scheme: the same "
+                "runs on a finer grid give the same size (section Grid check). Why the paper's surface is "
+                "smaller is not known; its scheme is not described (model.md 7).")
     if key == (9, "proposed", "w_t_L"):
         return ("The excess is in the first transient, when tau and u_m are largest (Figs. 15-16); "
                 "same order of magnitude as the paper's.")
@@ -464,7 +470,14 @@ def render(results, rows, figure_paths, reports_dir, fine=None) -> str:
         "The paper gives no numbers for its figures; 'paper shows' is read from its text and axis tick "
         "labels (axis limits bound the curves, they are not peaks). Verdicts: *agrees* (inside the paper's "
         f"axis and at least {_SAME_SCALE:.0%} of it), *smaller* (inside, but under {_SAME_SCALE:.0%} of it), "
-        "*larger* (beyond the axis), *differs* (another range or behaviour).",
+        "*larger* (beyond the axis), *differs* (another range or behaviour). Exemptions from this rule: a "
+        "signal may overshoot the axis by 2 % of its span and still count as inside; "
+        + ", ".join(f"Fig. {r.figure}{_panel(r) and ' ' + _panel(r)} {r.quantity}" for r in PAPER_READINGS
+                    if not r.scale_check)
+        + " are exempt from the *smaller* test (their axes are drawn to include the set point); the funnel "
+        "figures 12-14 are judged by whether the error stays inside +/-lambda_i (held for the proposed "
+        "control, not for PID, as the paper shows), and the claims of Figs. 5 and 7-9 by convergence and "
+        "settling times (rows below), not by axis ranges.",
         "",
         "| Fig. | panel | quantity | paper shows | package computes | verdict |",
         "|---|---|---|---|---|---|",
