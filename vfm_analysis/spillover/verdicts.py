@@ -102,6 +102,11 @@ class SpilloverVerdicts:
         return tuple(v.key for v in self.items)
 
 
+_BAND_WORDS = {"none needed": "no damping needed", "below": "below the band of real links",
+               "within": "within the band of real links", "above": "above the band of real links",
+               "unstable": "not reached over the range"}
+
+
 def _g(x, digits=3) -> str:
     if x is None:
         return "none up to the maximum"
@@ -245,9 +250,12 @@ def verdicts(study, params=None) -> SpilloverVerdicts:
         parts = []
         for e, s in sorted(sampled, key=lambda r: (str(r[0].filter), r[0].sample_rate)):
             filt = "" if e.filter is None else f", {e.filter}"
-            parts.append(f"{e.sample_rate:g} Hz{filt}: {'stable' if e.stable else f'growth {e.spectral_abscissa:.3g} 1/s'}"
-                         f" undamped, eta {_g(_crit(s, 'eta'))} s ({band_class(_crit(s, 'eta'), eband)} the eta band) "
-                         f"or zeta {_g(_crit(s, 'zeta'))} ({band_class(_crit(s, 'zeta'), zband)} the zeta band)")
+            if e.stable:
+                parts.append(f"{e.sample_rate:g} Hz{filt}: stable undamped")
+                continue
+            parts.append(f"{e.sample_rate:g} Hz{filt}: growth {e.spectral_abscissa:.3g} 1/s undamped, stable from "
+                         f"eta {_g(_crit(s, 'eta'))} s ({_BAND_WORDS[band_class(_crit(s, 'eta'), eband)]}) or from "
+                         f"zeta {_g(_crit(s, 'zeta'))} ({_BAND_WORDS[band_class(_crit(s, 'zeta'), zband)]})")
         n_ok = sum(1 for e, _ in sampled if e.stable)
         items.append(Verdict(
             "sampled", f"{n_ok}/{len(sampled)}",
@@ -280,24 +288,39 @@ def verdicts(study, params=None) -> SpilloverVerdicts:
     margin = (min(growth) / max(tols)) if growth and tols else float("inf")
 
     # 7. The answer to the paper's claim.
-    realistic = []
-    for e, s in entries:
-        if getattr(e, "variant", None) in ("patches", "sampled") and not _stable_truth(e):
-            realistic.append(band_class(_crit(s, "zeta"), zband))
-    worst = "unstable" if "unstable" in realistic else "above" if "above" in realistic else \
-        "within" if "within" in realistic else "below" if realistic else "none needed"
-    answer_status = ("holds_ideal_only" if paper_ok and worst in ("unstable", "above", "within")
-                     else "holds" if paper_ok else "fails")
+    realisable = [(e, s) for e, s in entries if getattr(e, "variant", None) in ("patches", "sampled")
+                  and not (e.variant == "patches" and e.patches is None)]
+    counts = _count_classes([_crit(s, "zeta") for _, s in realisable], zband)
+    stable_names = [_short(e) for e, s in realisable if _crit(s, "zeta") == 0]
+    hard = counts.get("unstable", 0) + counts.get("above", 0)
+    if not paper_ok:
+        answer_status = "fails"
+    elif hard or counts.get("within", 0):
+        answer_status = "holds_ideal_only"
+    else:
+        answer_status = "holds"
+    answer_text = (
+        f"The paper's loop as modelled has no spillover: {'stable' if paper_ok else 'not stable'} undamped on every "
+        f"grid, with every wavelength damped alike by distributed, collocated, undelayed sensing and actuation. Of "
+        f"the {len(realisable)} realisable versions tried here (patch voltages, collocated patches, sampling), "
+        f"{_classes_text(counts)}, judged by the modal damping ratio zeta against the {ZETA_BAND[0]:.1%} to "
+        f"{ZETA_BAND[1]:.0%} of real metal links.")
+    if stable_names:
+        answer_text += " Stable without damping: " + ", ".join(stable_names) + "."
     items.append(Verdict(
         "answer", answer_status,
-        {"holds_ideal_only": "The claim holds for the idealised law only",
-         "holds": "The claim holds, with realistic damping, for every realisation tried",
-         "fails": "The claim fails"}[answer_status],
-        f"No spillover for the paper's idealised loop ({'stable' if paper_ok else 'not stable'} undamped on every grid). "
-        f"Of the {len(realistic)} realisable variants (patches, sampling) that are unstable undamped, the most "
-        f"demanding is '{worst}' with respect to the modal damping of real metal links "
-        f"(zeta {ZETA_BAND[0]:.1%} to {ZETA_BAND[1]:.0%})."))
+        {"holds_ideal_only": "The claim holds for the idealised law, not for every realisable version of it",
+         "holds": "The claim holds, with the damping of real links, for every realisable version tried",
+         "fails": "The claim fails"}[answer_status], answer_text))
     return SpilloverVerdicts(tuple(items), zband, eband, float(margin))
+
+
+def _short(e) -> str:
+    if e.variant == "sampled":
+        return f"sampled at {e.sample_rate:g} Hz" + ("" if e.filter is None else f" with the {e.filter.replace('_', ' ')}")
+    what = {"as_printed": "(26) as printed", "free_end": "(26) from the free end",
+            "collocated_patches": "the collocated patch law"}[e.realisation]
+    return f"{what} on {e.patches} patch{'es' if e.patches != 1 else ''}"
 
 
 def _abscissa(e) -> float:
