@@ -403,3 +403,33 @@ def test_report_renders_the_verdicts_it_is_given(small_study):
     for item in verdicts(small_study).items:
         assert item.heading in text
     assert "125 1/s for every N" not in text
+
+
+def test_a_design_on_any_reduced_model_reuses_the_same_measures(params, fd_truth):
+    """design_plant: a design model built from any reduced second-order model goes through the same path."""
+    from vfm_analysis.spillover import critical as cr
+
+    modal_design = sp.plant_model("modal", 2, params)
+    other = sp.design_plant(modal_design.second_order, modal_design.ops, params, modal_design.strain_rows,
+                            reduction="balanced")
+    assert other.reduction == "balanced"
+    a = sp.evaluate(sp.lqr_observer(modal_design, params, strain=False), fd_truth)
+    b = sp.evaluate(sp.lqr_observer(other, params, strain=False), fd_truth)
+    assert b.reduction == "balanced" and b.as_dict()["reduction"] == "balanced"
+    assert b.spectral_abscissa_truth == pytest.approx(a.spectral_abscissa_truth, rel=1e-9)
+    loop = cr.LoopSpec.design(sp.lqr_observer(other, params, strain=False))
+    assert cr.critical_damping(loop, fd_truth, "zeta").value is not None
+
+
+def test_spillover_reads_the_truth_damping_from_the_config(tmp_path, capsys):
+    cfg = tmp_path / "damped.toml"
+    cfg.write_text("[plant]\neta = 2e-6\nzeta = 0.001\n", encoding="utf-8")
+    out = tmp_path / "sp"
+    code = main(["spillover", "--intervals", "20", "--modes", "2", "--patches", "2", "--paper-intervals", "10",
+                 "--sample-rates", "1e4", "--modal-truth", "6", "--no-simulate", "--convergence-intervals", "none",
+                 "--config", str(cfg), "--out", str(out), "--json"])
+    assert code == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert {(d["truth"]["eta"], d["truth"]["zeta"]) for d in summary["designs"]} == {(2e-6, 0.001)}
+    assert summary["settings"]["eta"] == 2e-6
+    assert all(d["convergence"] is None for d in summary["designs"])
