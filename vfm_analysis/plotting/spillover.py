@@ -130,7 +130,8 @@ def spillover_critical_damping(rows, ax=None, *, band=None, upper=None, xlabel="
     ax.set_xlim(lo / 2, hi * 3)
     ax.set_yticks(y)
     ax.set_yticklabels([label for label, _ in rows], fontsize="x-small")
-    ax.set_xlabel(xlabel + " (open circle: stable undamped; red arrow: unstable over the range)")
+    ax.set_xlabel(xlabel)
+    ax.set_title("o open: stable undamped; > red: unstable over the whole range", fontsize="x-small")
     return ax
 
 
@@ -143,14 +144,20 @@ def spillover_convergence(series, ax=None, *, ylabel="", logy=True):
         ``values`` may hold None (not plotted) and 0 (drawn on a linear axis only).
     """
     ax = _axes(ax)
-    for label, n, values in series:
+    grids = set()
+    markers = "os^vD<>ph*"
+    for i, (label, n, values) in enumerate(series):
+        grids.update(n)
         pts = [(a, b) for a, b in zip(n, values) if b is not None and (b > 0 or not logy)]
         if pts:
-            ax.plot(*zip(*pts), "o-", label=label, ms=3)
+            ax.plot(*zip(*pts), "-", marker=markers[i % len(markers)], label=label, ms=3, lw=0.8)
     ax.set_xscale("log", base=2)
+    if grids:
+        ax.set_xticks(sorted(grids))
+        ax.set_xticklabels([str(g) for g in sorted(grids)])
+        ax.minorticks_off()
     if logy:
         ax.set_yscale("log")
     ax.set_xlabel("FD intervals N")
     ax.set_ylabel(ylabel)
-    ax.legend(fontsize="xx-small", ncol=2)
     return ax

@@ -140,15 +140,17 @@ def write_outputs(study: SpilloverStudy, directory: Path) -> dict[str, Path]:
 
     conv = [(e, st) for e, st in entries if st is not None and st.convergence is not None]
     if conv:
-        fig, axes = plt.subplots(1, 3, figsize=(16, 5.5), constrained_layout=True)
+        fig, axes = plt.subplots(1, 3, figsize=(16, 5.0 + 0.09 * len(conv)), constrained_layout=True)
         plotting.spillover_convergence([(_label(e), st.convergence.intervals, [abs(a) for a in st.convergence.abscissa])
                                         for e, st in conv], ax=axes[0], ylabel="|spectral abscissa| undamped [1/s]")
         plotting.spillover_convergence([(_label(e), st.convergence.intervals, [c.value for c in st.convergence.eta])
                                         for e, st in conv], ax=axes[1], ylabel="critical eta [s]")
         plotting.spillover_convergence([(_label(e), st.convergence.intervals, [c.value for c in st.convergence.zeta])
                                         for e, st in conv], ax=axes[2], ylabel="critical zeta [-]")
-        for ax in axes[1:]:
-            ax.get_legend().remove()
+        handles, labels = axes[0].get_legend_handles_labels()
+        fig.legend(handles, labels, loc="outside lower center", ncol=3, fontsize="x-small")
+        fig.suptitle("values on each FD grid (missing points: 0 = stable undamped, or none over the range)",
+                     fontsize="small")
         files["convergence"] = _save(fig, directory / "convergence_in_N.png")
 
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.6), constrained_layout=True)
