@@ -433,3 +433,21 @@ def test_spillover_reads_the_truth_damping_from_the_config(tmp_path, capsys):
     assert {(d["truth"]["eta"], d["truth"]["zeta"]) for d in summary["designs"]} == {(2e-6, 0.001)}
     assert summary["settings"]["eta"] == 2e-6
     assert all(d["convergence"] is None for d in summary["designs"])
+
+
+def test_patch_and_sampling_verdicts_follow_the_data(small_study):
+    from vfm_analysis.spillover.verdicts import verdicts
+
+    v = verdicts(small_study)
+    assert v["patches"].heading == "Patch averages of the paper's law are unstable"
+    assert v["sampled"].heading == "The sampled law is unstable undamped"
+
+    def calm(p):
+        if p.variant == "distributed" or (p.variant == "patches" and p.patches is None):
+            return p
+        s = -1.0 - np.abs(p.eigenvalues.real) + 1j * p.eigenvalues.imag
+        return dataclasses.replace(p, eigenvalues=s, spectral_abscissa=float(np.max(s.real)))
+
+    w = verdicts(dataclasses.replace(small_study, paper=tuple(calm(p) for p in small_study.paper)))
+    assert w["patches"].heading == "Patch averages of the paper's law are stable"
+    assert w["sampled"].heading == "The sampled law is stable"
