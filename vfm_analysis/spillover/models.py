@@ -15,12 +15,22 @@ frequency; the first two are the rigid-body modes of theta and r. Mode k is
 
 Designs (:func:`lqr_observer`, :func:`modal_pd`) are linear output-feedback
 controllers from the measured outputs to the actuators, as
-``control.StateSpace`` objects with named signals, built on the design
-model; :func:`evaluate` closes them around a truth and returns the
-:class:`DesignEvaluation` measures. The paper's control is evaluated by
-:func:`paper_on_truth` (as the simulator implements it), by
-:func:`paper_patches` (voltage uniform on P piezo patches) and by
-:func:`paper_sampled` (w_t by backward differences of samples, voltage held).
+``control.StateSpace`` objects with named signals, built on a design model
+(any :class:`PlantModel`; :func:`design_plant` makes one from any reduced
+second-order model); :func:`evaluate` closes them around a truth and returns
+the :class:`DesignEvaluation` measures (dimensionless, in mass-normalised
+modal coordinates). The paper's control is evaluated by
+:func:`paper_on_truth` (as the simulator implements it: (11), (13), (38)),
+by :func:`paper_patches` (its voltage (26) through the piezo's weak form:
+double integrals as printed or from the free end, distributed or on P
+patches, or the collocated patch law; :func:`realisation_matrices`) and by
+:func:`paper_sampled` (the free-end law with w sampled, w_t by backward
+differences and the voltage held, optionally with a spatial filter).
+
+Every truth carries the link's structural damping of its ``params``
+(``[plant] eta``, ``zeta``); :meth:`PlantModel.damped` changes it, and a
+loop counts as stable when its spectral abscissa is at most
+:func:`stability_tolerance`.
 
 Examples
 --------
