@@ -141,7 +141,8 @@ def write_outputs(study: SpilloverStudy, directory: Path) -> dict[str, Path]:
     conv = [(e, st) for e, st in entries if st is not None and st.convergence is not None]
     if conv:
         fig, axes = plt.subplots(1, 3, figsize=(16, 5.0 + 0.09 * len(conv)), constrained_layout=True)
-        plotting.spillover_convergence([(_label(e), st.convergence.intervals, [abs(a) for a in st.convergence.abscissa])
+        plotting.spillover_convergence([(_label(e), st.convergence.intervals,
+                                         [abs(a) for a in st.convergence.abscissa_reported])
                                         for e, st in conv], ax=axes[0], ylabel="|spectral abscissa| undamped [1/s]")
         plotting.spillover_convergence([(_label(e), st.convergence.intervals, [c.value for c in st.convergence.eta])
                                         for e, st in conv], ax=axes[1], ylabel="critical eta [s]")
@@ -228,7 +229,7 @@ def _conv_cells(st) -> list[str]:
         return ["-", "-", "-"]
     c = st.convergence
     mark = lambda ok: "" if ok else " (not converged)"  # noqa: E731
-    return [" / ".join(_fmt(a, 3) for a in c.abscissa) + mark(c.abscissa_converged),
+    return [" / ".join(_fmt(a, 3) if a else "0 (rounding)" for a in c.abscissa_reported) + mark(c.abscissa_converged),
             " / ".join(_crit_text(x) for x in c.eta) + mark(c.eta_converged),
             " / ".join(_crit_text(x) for x in c.zeta) + mark(c.zeta_converged)]
 

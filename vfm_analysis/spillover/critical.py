@@ -330,12 +330,22 @@ class Convergence:
     abscissa : tuple of float
         Spectral abscissa at the truth's damping [1/s].
     eta, zeta : tuple of CriticalDamping
+    tolerance : tuple of float
+        The stability tolerance of each grid [1/s]; an abscissa within it of
+        0 is rounding (reported as 0).
     """
 
     intervals: tuple
     abscissa: tuple
     eta: tuple
     zeta: tuple
+    tolerance: tuple = ()
+
+    @property
+    def abscissa_reported(self) -> tuple:
+        """:attr:`abscissa` with values within the stability tolerance of 0 set to 0 (rounding noise)."""
+        tol = self.tolerance or (0.0,) * len(self.abscissa)
+        return tuple(0.0 if abs(a) <= t else a for a, t in zip(self.abscissa, tol))
 
     @staticmethod
     def _settled(values) -> bool:
@@ -351,9 +361,10 @@ class Convergence:
     @property
     def abscissa_converged(self) -> bool:
         """The last two grids agree to :data:`CONVERGENCE_RTOL`, or both are below :data:`RATE_FLOOR`."""
-        if len(self.abscissa) >= 2 and all(abs(a) < RATE_FLOOR for a in self.abscissa[-2:]):
+        values = self.abscissa_reported
+        if len(values) >= 2 and all(abs(a) < RATE_FLOOR for a in values[-2:]):
             return True
-        return self._settled(list(self.abscissa))
+        return self._settled(list(values))
 
     @property
     def eta_converged(self) -> bool:
@@ -366,7 +377,7 @@ class Convergence:
     def as_dict(self) -> dict:
         return {
             "intervals": list(self.intervals),
-            "spectral_abscissa": [_round(a, 4) for a in self.abscissa],
+            "spectral_abscissa": [_round(a, 4) for a in self.abscissa_reported],
             "critical_eta": [_round(c.value) for c in self.eta],
             "critical_zeta": [_round(c.value) for c in self.zeta],
             "converged": {"spectral_abscissa": self.abscissa_converged, "eta": self.eta_converged,
@@ -378,7 +389,7 @@ def convergence(loop: LoopSpec, params, intervals, *, known: dict | None = None)
     """:class:`Convergence` of ``loop`` on FD truths with each N of ``intervals``.
 
     ``known`` maps N to an already computed ``(abscissa, CriticalDamping eta,
-    CriticalDamping zeta)`` (the study's main grid) to avoid recomputing it.
+    CriticalDamping zeta, tolerance)`` (the study's main grid) to avoid recomputing it.
     """
     known = {} if known is None else known
     rows = []
@@ -387,9 +398,9 @@ def convergence(loop: LoopSpec, params, intervals, *, known: dict | None = None)
             rows.append(known[n])
             continue
         truth = sp.plant_model("fd", int(n), params)
-        a, _ = _abscissa(loop, truth)
+        a, tol = _abscissa(loop, truth)
         guesses = [rows[-1][1].value, rows[-1][2].value] if rows else [None, None]
         rows.append((a, critical_damping(loop, truth, "eta", guess=guesses[0] or None),
-                     critical_damping(loop, truth, "zeta", guess=guesses[1] or None)))
+                     critical_damping(loop, truth, "zeta", guess=guesses[1] or None), tol))
     return Convergence(tuple(int(n) for n in intervals), tuple(r[0] for r in rows), tuple(r[1] for r in rows),
-                       tuple(r[2] for r in rows))
+                       tuple(r[2] for r in rows), tuple(r[3] for r in rows))

@@ -40,6 +40,7 @@ from vfm_analysis.model.params import Params, paper
 from vfm_analysis.spillover import critical as cr
 from vfm_analysis.spillover.models import (
     REALISATIONS, REFERENCE_ENERGY, SAMPLING_FILTERS, STABILITY_RTOL, DesignEvaluation, PaperEvaluation,
+    stability_tolerance,
     lqr_observer, modal_pd, paper_patches, paper_sampled, plant_model,
 )
 from vfm_analysis.spillover.settings import DEFAULTS
@@ -166,7 +167,9 @@ def _stability(loop: cr.LoopSpec, truth, params, convergence_intervals, evaluati
     if truth.model == "fd" and convergence_intervals:
         a = evaluation.spectral_abscissa_truth if hasattr(evaluation, "spectral_abscissa_truth") \
             else evaluation.spectral_abscissa
-        conv = cr.convergence(loop, params, convergence_intervals, known={truth.size: (a, eta, zeta)})
+        eig = evaluation.eigenvalues_truth if hasattr(evaluation, "eigenvalues_truth") else evaluation.eigenvalues
+        conv = cr.convergence(loop, params, convergence_intervals,
+                              known={truth.size: (a, eta, zeta, stability_tolerance(eig))})
     return Stability(eta, zeta, conv)
 
 
