@@ -270,8 +270,8 @@ def render(study: SpilloverStudy, figure_dir: str, command: str = REGENERATE) ->
         f"({s['eta_range'][0]:g} s, {s['zeta_range'][0]:g}). Found by bisection in log scale on the spectral "
         f"abscissa to {s['bisection_rtol']:.0%}. *Stable* means spectral abscissa <= {s['stability_rtol']:g} "
         f"max|s|: the undamped residual modes of a passive loop are marginal (rounding puts their real parts at "
-        f"about +/-1e-9 1/s), the rigid-body modes are controlled in every loop, and the smallest genuine growth "
-        f"rate found is {v.tolerance_margin:.3g} times the largest tolerance.",
+        f"about +/-1e-9 1/s), the rigid-body modes are controlled in every loop, and every unstable loop grows at "
+        f"least {v.tolerance_margin:.3g} times faster than its own tolerance.",
         "",
         f"*Real links* (shaded in the figure): modal damping ratios of light metal structures are about "
         f"{v.zeta_band[0]:.1%} to {v.zeta_band[1]:.0%} in their first modes (sources below). Kelvin-Voigt damping "

@@ -282,10 +282,9 @@ def verdicts(study, params=None) -> SpilloverVerdicts:
         f"count as marginal). {total - len(not_conv)} of {total} values are converged"
         + (": all." if not not_conv else "; not converged: " + ", ".join(not_conv) + ".")))
 
-    # Margin of the stability tolerance: smallest genuine growth rate over the largest tolerance.
-    growth = [_abscissa(e) for e, _ in entries if not _stable_truth(e)]
-    tols = [_tolerance(e) for e, _ in entries]
-    margin = (min(growth) / max(tols)) if growth and tols else float("inf")
+    # Margin of the stability tolerance: the smallest ratio, over the unstable loops, of growth rate to tolerance.
+    ratios = [_abscissa(e) / _tolerance(e) for e, _ in entries if not _stable_truth(e)]
+    margin = min(ratios) if ratios else float("inf")
 
     # 7. The answer to the paper's claim.
     realisable = [(e, s) for e, s in entries if getattr(e, "variant", None) in ("patches", "sampled")
@@ -304,7 +303,9 @@ def verdicts(study, params=None) -> SpilloverVerdicts:
         f"grid, with every wavelength damped alike by distributed, collocated, undelayed sensing and actuation. Of "
         f"the {len(realisable)} realisable versions tried here (patch voltages, collocated patches, sampling), "
         f"{_classes_text(counts)}, judged by the modal damping ratio zeta against the {ZETA_BAND[0]:.1%} to "
-        f"{ZETA_BAND[1]:.0%} of real metal links.")
+        f"{ZETA_BAND[1]:.0%} of real metal links; judged by Kelvin-Voigt damping (eta {eband[0]:.2g} to "
+        f"{eband[1]:.2g} s, whose damping ratio grows with frequency), "
+        f"{_classes_text(_count_classes([_crit(s, 'eta') for _, s in realisable], eband))}.")
     if stable_names:
         answer_text += " Stable without damping: " + ", ".join(stable_names) + "."
     items.append(Verdict(
