@@ -236,7 +236,7 @@ def test_free_end_realisation_through_the_weak_form_is_the_papers_closed_loop(pa
     assert np.max(np.abs(K - ref.stiffness)) <= 1e-13 * np.max(np.abs(ref.stiffness))
     assert np.max(np.abs(D - ref.damping)) <= 1e-13 * np.max(np.abs(ref.damping))
     # ... and as printed it is not: the linear function of x it adds acts at the free end only.
-    _, Dp, Kp = sp.realisation_matrices(truth, "as_printed")
+    _, _, Kp = sp.realisation_matrices(truth, "as_printed")
     diff = np.abs(Kp - ref.stiffness) > 1e-9 * np.max(np.abs(ref.stiffness))
     assert diff.any()
 
@@ -270,9 +270,8 @@ def test_double_integrals_from_either_end_are_second_order_and_exact_for_constan
 def test_collocated_patch_law_is_passive_and_stable(params):
     truth = sp.plant_model("fd", 40, params)
     for P in (1, 2, 4, 8):
-        M, D, K = sp.realisation_matrices(truth, "collocated_patches", P)
-        # Symmetric additions (collocated): the piezo part of K and D is symmetric positive semi-definite.
-        _, D0, K0 = sp.realisation_matrices(truth, "collocated_patches", P)
+        _, D, K = sp.realisation_matrices(truth, "collocated_patches", P)
+        # Symmetric additions (collocated): K and D stay symmetric, D positive semi-definite.
         assert np.allclose(K, K.T, atol=1e-9 * np.abs(K).max())
         assert np.allclose(D, D.T, atol=1e-9 * np.abs(D).max())
         assert np.min(np.linalg.eigvalsh(0.5 * (D + D.T))) > -1e-9 * np.abs(D).max()

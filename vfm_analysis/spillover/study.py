@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from dataclasses import dataclass, field
 
 from vfm_analysis.model import fd
@@ -57,7 +58,7 @@ def rounded(obj, digits: int = JSON_DIGITS):
     if isinstance(obj, bool) or obj is None:
         return obj
     if isinstance(obj, float):
-        return float(f"{obj:.{digits}g}") if obj == obj and abs(obj) != float("inf") else None
+        return float(f"{obj:.{digits}g}") if math.isfinite(obj) else None
     if isinstance(obj, dict):
         return {k: rounded(v, digits) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):

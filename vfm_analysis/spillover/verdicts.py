@@ -180,7 +180,7 @@ def verdicts(study, params=None) -> SpilloverVerdicts:
                 return e, s
         return None, None
 
-    fe, fs = find("free_end")
+    fe, _ = find("free_end")
     ap, aps = find("as_printed")
     if fe is not None:
         same = [p for p, _ in papers if p.intervals == fe.intervals]
