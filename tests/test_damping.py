@@ -125,3 +125,31 @@ def test_cli_eig_clamped_with_zeta_has_that_damping_ratio(tmp_path, capsys):
 def _eigs_from_json(out):
     eig = out["eigenvalues"] if isinstance(out, dict) else out
     return np.array([complex(e["real"], e["imag"]) if isinstance(e, dict) else complex(*e) for e in eig])
+
+
+def test_frequency_response_of_a_damped_mode_peaks_at_the_analytic_height():
+    """One clamped mode with modal damping zeta: |H(j w1)| from u_L to w_L = phi(L)^2 / (2 zeta w1^2 m*)."""
+    from vfm_analysis.linear import modal
+
+    zeta = 0.01
+    p = _params(zeta=zeta)
+    so = linear.second_order("clamped", "modal", p, modes=1)
+    basis = modal.mode_basis(p.plant, 1)
+    w1 = basis.frequencies()[0]
+    tip = basis.shape([p.plant.L])[0, 0]
+    H = so.frequency_response([w1], "u_L", "w_L")[0]
+    assert abs(H) == pytest.approx(tip**2 / (2 * zeta * w1**2 * basis.modal_mass), rel=1e-9)
+
+
+def test_cli_bode_reads_the_damping_from_the_config(tmp_path, capsys):
+    cfg = tmp_path / "damped.toml"
+    cfg.write_text("[plant]\nzeta = 0.02\n", encoding="utf-8")
+    out0, out1 = tmp_path / "b0", tmp_path / "b1"
+    common = ["bode", "--case", "clamped", "--input", "u_L", "--output", "w_L", "--model", "modal"]
+    assert main(common + ["--out", str(out0)]) == 0
+    assert main(common + ["--config", str(cfg), "--out", str(out1)]) == 0
+    capsys.readouterr()
+    files0 = sorted(p.name for p in out0.iterdir())
+    data = [f for f in files0 if f.endswith((".csv", ".json"))]
+    assert data, files0
+    assert (out0 / data[0]).read_bytes() != (out1 / data[0]).read_bytes()
