@@ -317,6 +317,117 @@ def lqr_observer(design: PlantModel, params: Params | None = None, *, observer_s
                       actuation, design, {"observer_scale": observer_scale, "strain": strain})
 
 
+def lqr_observer_first_order(design, params: Params | None = None, *, observer_scale: float = 1.0,
+                             strain: bool = True) -> Controller:
+    """The design of :func:`lqr_observer` on a first-order (projected) design model.
+
+    The weights of :func:`lqr_observer` are quadratic forms of physical
+    signals of the *source* plant: the errors of theta, r and w_L, the link's
+    elastic and kinetic energy, the rigid rates, the three actuator inputs,
+    the process noise at the actuators and the sensor noise of each
+    measurement. A design model of state z with x = V z on the source's
+    state x = (q, q_t) and the Petrov-Galerkin projection z_t = W^T (A V z + B u)
+    (W^T V = I) gets them as Q_z = V^T Q_x V, measurement rows C V and input
+    columns W^T B, so the design does not depend on the coordinates z: with
+    V = W = I on a modal :class:`PlantModel` it is the design of
+    :func:`lqr_observer`, and any invertible V gives the same closed loop.
+    The Riccati equations are solved by scipy's solver and their residuals
+    checked (:func:`lqr_observer` uses python-control's default solver,
+    slycot's where installed, which is inaccurate on modal models with
+    n >= 4; without slycot the two agree to rounding).
+
+    Parameters
+    ----------
+    design : object
+        The design model, with attributes ``source`` (a :class:`PlantModel`
+        whose coordinates define the physical signals), ``right`` V and
+        ``left`` W (2 nq, nz) with W^T V = I, ``size`` (the order n reported
+        as ``design_modes``) and ``name`` (a label, e.g. ``"balanced"``).
+    params : Params, optional
+        Defaults to ``design.source.params``.
+    observer_scale : float
+        Scales the assumed process noise, and with it the observer bandwidth.
+    strain : bool
+        Also measure strain at :data:`STRAIN_POINTS`.
+
+    Returns
+    -------
+    Controller
+        Kind ``lqr_observer``; its ``design`` is ``design``, its measurement
+        and actuation those of :func:`lqr_observer` on any truth.
+
+    Examples
+    --------
+    >>> from types import SimpleNamespace
+    >>> modal2 = plant_model("modal", 2, paper())
+    >>> eye = np.eye(2 * modal2.nq)
+    >>> c = lqr_observer_first_order(SimpleNamespace(source=modal2, right=eye, left=eye, size=2, name="modal"))
+    >>> bool(np.allclose(c.system.D, 0)), c.system.nstates
+    (True, 8)
+    """
+    source = design.source
+    params = source.params if params is None else params
+    if not np.isfinite(observer_scale) or observer_scale <= 0:
+        raise ValueError(f"observer_scale must be positive, got {observer_scale!r}")
+    V = np.asarray(design.right, dtype=float)
+    W = np.asarray(design.left, dtype=float)
+    nq = source.nq
+    if V.shape != W.shape or V.ndim != 2 or V.shape[0] != 2 * nq or V.shape[1] < 1:
+        raise ValueError(f"design.right and design.left must both be (2 nq = {2 * nq}, nz) matrices, "
+                         f"got {V.shape} and {W.shape}")
+    Cp, names = source.measurement_rows(strain)
+    full = source.state_space(ACTUATORS, Cp, np.zeros_like(Cp), names)
+    A = W.T @ full.A @ V
+    B = W.T @ full.B
+    C = full.C @ V
+    # The weights of lqr_observer on the source's physical state (q, q_t), then mapped by V.
+    so = source.second_order
+    Qx = np.zeros((2 * nq, 2 * nq))
+    for row, scale in zip(so.output_matrix, (0.01, 0.01, 1e-4)):
+        Qx[:nq, :nq] += np.outer(row, row) / scale**2
+    Qx[2:nq, 2:nq] += so.stiffness[2:, 2:] / _ENERGY_SCALE
+    Qx[nq + 2 :, nq + 2 :] += so.mass[2:, 2:] / _ENERGY_SCALE
+    Qx[nq, nq] += 1.0 / _RIGID_RATE**2
+    Qx[nq + 1, nq + 1] += 1.0 / _RIGID_RATE**2
+    Qx = 0.5 * (Qx + Qx.T)
+    Q = V.T @ Qx @ V
+    Q = 0.5 * (Q + Q.T)
+    R = np.diag([1 / 10.0**2, 1 / 40.0**2, 1 / 1.0**2])
+    # scipy's solver (with its balancing): slycot's sb02md, python-control's default when slycot is
+    # installed, leaves a relative residual of 0.1-1 on the modal models with n >= 4.
+    K, X, _ = ct.lqr(A, B, Q, R, method="scipy")
+    K = np.asarray(K)
+    noise = np.array(list(_SENSOR_NOISE) + ([_STRAIN_NOISE] * len(STRAIN_POINTS) if strain else []))
+    process = observer_scale * B @ B.T
+    process = 0.5 * (process + process.T)
+    Cs = C / noise[:, None]
+    L_scaled, P, _ = ct.lqe(A, np.eye(A.shape[0]), Cs, process, np.eye(noise.size), method="scipy")
+    for name, res, size in (
+        ("LQR", A.T @ X + X @ A - X @ B @ K + Q, max(np.abs(Q).max(), np.abs(X @ B @ K).max())),
+        ("Kalman", A @ P + P @ A.T - P @ Cs.T @ Cs @ P + process, max(np.abs(process).max(), np.abs(P @ Cs.T @ Cs @ P).max())),
+    ):
+        # Backward-stable solutions leave 1e-15..1e-8 of the size of the terms here (the latter on the
+        # stiff FD model at full order, N = 80); the failures this guards against leave 1e-1..1.
+        if np.abs(res).max() > 1e-6 * size:
+            raise RuntimeError(f"the {name} Riccati solution of the {design.name} n={design.size} design is inaccurate "
+                               f"(relative residual {np.abs(res).max() / size:.2g})")
+    L_gain = np.asarray(L_scaled) / noise[None, :]
+    Ac = A - B @ K - L_gain @ C
+    label = f"{design.name} n={design.size}"
+    system = ct.ss(Ac, L_gain, -K, np.zeros((3, C.shape[0])), inputs=list(names), outputs=list(ACTUATORS),
+                   states=[f"xhat[{i}]" for i in range(Ac.shape[0])], name=f"lqr_observer_{design.name}_n{design.size}")
+
+    def measurement(truth: PlantModel):
+        rows = truth.measurement_rows(strain)[0]
+        return np.hstack([rows, np.zeros_like(rows)])
+
+    def actuation(truth: PlantModel):
+        return truth.input_columns(ACTUATORS)
+
+    return Controller(f"lqr_observer {label}", "lqr_observer", int(design.size), system, measurement, actuation,
+                      design, {"observer_scale": observer_scale, "strain": strain})
+
+
 def modal_pd(design: PlantModel, params: Params | None = None, *, damping: float = 0.2) -> Controller:
     """Collocated modal PD on n modes: modal filters sense what modal actuation drives.
 
