@@ -1,5 +1,6 @@
 """The notebooks run top to bottom (so they cannot rot)."""
 
+import importlib.util
 from pathlib import Path
 
 import nbformat
@@ -9,13 +10,16 @@ from nbclient import NotebookClient
 NOTEBOOKS = sorted((Path(__file__).resolve().parent.parent / "notebooks").glob("*.ipynb"))
 
 
-def test_there_are_three_notebooks():
+def test_there_are_four_notebooks():
     assert [p.name for p in NOTEBOOKS] == [
-        "01_model_and_simulation.ipynb", "02_modal_truncation.ipynb", "03_spillover.ipynb"]
+        "01_model_and_simulation.ipynb", "02_modal_truncation.ipynb", "03_spillover.ipynb",
+        "04_balanced_truncation.ipynb"]
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
 def test_notebook_runs(path, tmp_path):
+    if path.name == "04_balanced_truncation.ipynb" and importlib.util.find_spec("slycot") is None:
+        pytest.skip("balanced truncation needs slycot: pip install -e '.[reduction]'")
     book = nbformat.read(path, as_version=4)
     client = NotebookClient(book, timeout=300, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}})
     client.execute()

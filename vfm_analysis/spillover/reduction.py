@@ -59,7 +59,7 @@ import numpy as np
 from vfm_analysis.model.params import Params, paper
 from vfm_analysis.spillover.models import (
     ACTUATORS, REFERENCE_DAMPING, STRAIN_POINTS, Controller, DesignEvaluation, PlantModel, _SENSOR_NOISE,
-    _STRAIN_NOISE, _close_loop, evaluate, lqr_observer, lqr_observer_first_order, plant_model,
+    _STRAIN_NOISE, _close_loop, evaluate, lqr_observer_first_order, plant_model,
 )
 from vfm_analysis.spillover.settings import DEFAULTS
 
@@ -584,16 +584,19 @@ def balanced_designs(params: Params | None = None, *, truth: PlantModel | None =
 def modal_designs(params: Params | None = None, *, truth: PlantModel | None = None, orders=DEFAULTS["modes"],
                   strain=(True, False), observer_scale: float = 1.0, critical=None,
                   eta_max: float = 1e-3) -> list[ReducedDesignEvaluation]:
-    """The study's modal designs (:func:`lqr_observer` on ``plant_model("modal", n)``), same measures.
+    """The study's modal designs, on ``plant_model("modal", n)``, through the same path as the balanced ones.
 
-    Parameters as :func:`balanced_designs`.
+    The design is :func:`lqr_observer_first_order` on the modal model (the
+    design of :func:`lqr_observer` with an accurate Riccati solution), the
+    measures those of :func:`evaluate_design`. Parameters as :func:`balanced_designs`.
     """
     params = paper() if params is None else params
     truth = _default_truth(params, truth)
     out = []
     for s in _strains(strain):
         for n in orders:
-            c = lqr_observer(plant_model("modal", int(n), params), params, observer_scale=observer_scale, strain=s)
+            design = projected(plant_model("modal", int(n), params))
+            c = lqr_observer_first_order(design, params, observer_scale=observer_scale, strain=s)
             out.append(ReducedDesignEvaluation(evaluate_design(c, truth), "modal", int(n), None, None,
                                                _critical(c, truth, critical, eta_max),
                                                eta_max if critical is not None else None))
