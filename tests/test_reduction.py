@@ -50,10 +50,11 @@ def _response(A, B, C, s):
 
 
 @needs_slycot
+@pytest.mark.parametrize("zeta", [red.BALANCING_DAMPING, 0.01])
 @pytest.mark.parametrize("strain", [True, False])
-def test_flexible_error_within_the_a_priori_bound(fd20, strain):
+def test_flexible_error_within_the_a_priori_bound(fd20, strain, zeta):
     orders = [1, 2, 4, 6, 20]
-    models = red.balanced_models(fd20, orders, strain=strain)
+    models = red.balanced_models(fd20, orders, strain=strain, reference_damping=zeta)
     so = fd20.second_order
     # Reference: modal sum from scipy's eigh of (K, M), with the reference damping on each flexible mode.
     w2, phi = scipy.linalg.eigh(so.stiffness, so.mass)
@@ -67,10 +68,12 @@ def test_flexible_error_within_the_a_priori_bound(fd20, strain):
     s = 1j * omega
     G = np.einsum("pk,km,fk->fpm", c, b, 1.0 / (s[:, None] ** 2 + 2 * z * w[None, :] * s[:, None] + w[None, :] ** 2))
     hsv = bm0.hankel_singular_values
-    # Slack: both responses carry rounding of eps times the conditioning of the balancing
-    # transformation, sqrt(sigma_1 / sigma_min), times the largest possible response
-    # ||G||_inf <= 2 sum(sigma); 1e3 covers the O(N) operations of each evaluation.
-    slack = 1e3 * EPS * np.sqrt(hsv[0] / hsv[-1]) * 2 * hsv.sum()
+    # Slack: the truncation is as accurate as its Gramians (relative _gramian_accuracy, see below;
+    # x10 as there, x2 for the two Gramians), or as the rounding amplified by the conditioning of the
+    # balancing transformation, sqrt(sigma_1 / sigma_min), whichever is larger, times the largest
+    # possible response ||G||_inf <= 2 sum(sigma).
+    delta = max(_gramian_accuracy(w, z), EPS * np.sqrt(hsv[0] / hsv[-1]))
+    slack = 20 * delta * 2 * hsv.sum()
     for bm in models:
         r = 2 * bm.size
         assert bm.hankel_bound == pytest.approx(2 * hsv[r:].sum(), rel=1e-15, abs=0)
@@ -81,19 +84,61 @@ def test_flexible_error_within_the_a_priori_bound(fd20, strain):
             assert err.max() >= hsv[r] * (1 - 1e-6)
 
 
+def _gramian_accuracy(w, zeta):
+    """Relative accuracy of the Gramians of a lightly damped system, eps ||A|| / sep.
+
+    The Lyapunov operator X -> A X + X A^T has separation sep ~ 2 zeta omega_1 (its smallest
+    eigenvalue, from the slowest mode) and norm ~ 2 omega_max; a backward-stable solver leaves
+    a relative error of about eps times their ratio.
+    """
+    return EPS * w[-1] / (2 * zeta * w[0])
+
+
+def _modal_flexible_system(plant, strain, bm):
+    """The scaled, reference-damped flexible part written from scipy's eigh of (K, M), mode by mode."""
+    so = plant.second_order
+    w2, phi = scipy.linalg.eigh(so.stiffness, so.mass)
+    w, phi = np.sqrt(w2[2:]), phi[:, 2:]
+    Cp, _ = plant.measurement_rows(strain)
+    c = Cp @ phi / bm.output_scale[:, None]
+    b = phi.T @ plant.input_columns(ACTUATORS) * bm.input_scale[None, :]
+    m = w.size
+    A = np.block([[np.zeros((m, m)), np.eye(m)], [-np.diag(w**2), -np.diag(2 * bm.reference_damping * w)]])
+    return ct.ss(A, np.vstack([np.zeros_like(b), b]), np.hstack([c, np.zeros_like(c)]), 0), w
+
+
 @needs_slycot
-def test_reduced_model_and_hsvs_match_slycot_ab09ad(fd20):
-    bms = red.balanced_models(fd20, [2, 20], strain=True)
-    full = bms[1].flexible_part()
-    ref_hsv = ct.hankel_singular_values(full)
-    # Relative to sigma_1: the Gramians are accurate to eps times their norm.
-    np.testing.assert_allclose(bms[0].hankel_singular_values, ref_hsv, rtol=0, atol=1e-9 * ref_hsv[0])
+@pytest.mark.parametrize("strain", [True, False])
+def test_reduced_model_and_hsvs_match_slycot_ab09ad(fd20, strain):
+    bm = red.balanced_model(fd20, 2, strain=strain)
+    full, w = _modal_flexible_system(fd20, strain, bm)
+    ref_hsv = ct.hankel_singular_values(full)  # sb03md Gramians and eig, in other coordinates
+    tol = 10 * _gramian_accuracy(w, bm.reference_damping)  # relative to sigma_1; x10 for the constants
+    np.testing.assert_allclose(bm.hankel_singular_values, ref_hsv, rtol=0, atol=tol * ref_hsv[0])
     ref = ct.balanced_reduction(full, 4)
     s = 1j * np.geomspace(1.0, 1e5, 400)
-    mine = bms[0].flexible_part()
+    mine = bm.flexible_part()
     G_ref, G = _response(ref.A, ref.B, ref.C, s), _response(mine.A, mine.B, mine.C, s)
-    # Two implementations of the same truncation: agree to rounding relative to the peak response.
-    assert np.abs(G - G_ref).max() <= 1e-8 * np.abs(G_ref).max()
+    # Two implementations of the same truncation agree to the accuracy of their Gramians (as above).
+    assert np.abs(G - G_ref).max() <= tol * np.abs(G_ref).max()
+
+
+@pytest.mark.slow
+@needs_slycot
+def test_projection_of_the_undamped_plant_stays_near_the_axis():
+    """The claim of BALANCING_DAMPING's comment, at N = 80 with strain."""
+    truth = plant_model("fd", 80)
+    for bm in red.balanced_models(truth, [6, 20, 40, 79], strain=True):
+        assert abs(bm.projection_abscissa) < 1e-2
+    assert red.balanced_model(truth, 60, strain=True, reference_damping=0.01).projection_abscissa > 1e2
+
+
+@pytest.mark.slow
+@needs_slycot
+def test_orders_below_the_rounding_level_are_refused():
+    truth = plant_model("fd", 80)
+    with pytest.raises(ValueError, match="rounding level"):
+        red.balanced_model(truth, 80, strain=False)
 
 
 @needs_slycot

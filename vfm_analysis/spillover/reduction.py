@@ -18,8 +18,7 @@ The balanced model of a plant (:func:`balanced_models`):
 * **Flexible part balanced.** The undamped flexible modes sit on the
   imaginary axis, where the Gramians do not exist; they are computed with
   the modal damping ratio ``reference_damping`` added to each flexible mode
-  (by default :data:`~vfm_analysis.spillover.models.REFERENCE_DAMPING`, the
-  assumption of the H2 column of the study), in the coordinates
+  (by default :data:`BALANCING_DAMPING`), in the coordinates
   (omega_k eta_k, eta_k_t), with the actuators scaled by the input scales of
   the LQR weights (10 N m, 40 N, 1 N) and the sensors by their noise, so the
   HSVs are dimensionless. The square-root method (Cholesky factors of the
@@ -28,7 +27,10 @@ The balanced model of a plant (:func:`balanced_models`):
 * **The design model** is the Petrov-Galerkin projection of the plant itself
   (its own damping, zero by default) on those states: at full order it is a
   similarity transform of the plant, so a design on it is the design on the
-  plant. The a-priori bound holds for the reference-damped flexible part:
+  plant; truncated, its poles leave the imaginary axis by
+  :attr:`BalancedModel.projection_abscissa` (the smaller, the closer the
+  reference-damped balancing is to the undamped limit). The a-priori bound
+  holds for the reference-damped flexible part:
   sup_w sigma_max(G(jw) - G_r(jw)) <= 2 sum of the discarded HSVs
   (:attr:`BalancedModel.hankel_bound`, in the scaled units).
 
@@ -58,7 +60,7 @@ import numpy as np
 
 from vfm_analysis.model.params import Params, paper
 from vfm_analysis.spillover.models import (
-    ACTUATORS, REFERENCE_DAMPING, STRAIN_POINTS, Controller, DesignEvaluation, PlantModel, _SENSOR_NOISE,
+    ACTUATORS, STRAIN_POINTS, Controller, DesignEvaluation, PlantModel, _SENSOR_NOISE,
     _STRAIN_NOISE, _close_loop, evaluate, lqr_observer_first_order, plant_model,
 )
 from vfm_analysis.spillover.settings import DEFAULTS
@@ -66,6 +68,7 @@ from vfm_analysis.spillover.settings import DEFAULTS
 __all__ = [
     "SLYCOT_MESSAGE",
     "INPUT_SCALES",
+    "BALANCING_DAMPING",
     "ProjectedDesign",
     "projected",
     "BalancedModel",
@@ -84,6 +87,12 @@ __all__ = [
 SLYCOT_MESSAGE = "balanced truncation needs slycot: pip install -e '.[reduction]'"
 #: Actuator scales [N m, N, N] of the LQR input weights; the balancing weights the inputs with them.
 INPUT_SCALES = (10.0, 40.0, 1.0)
+#: Modal damping ratio added to the undamped flexible modes for the Gramians. Small, so that the
+#: projection of the undamped plant on the balanced states stays close to conservative: at N = 80
+#: with strain its poles leave the imaginary axis by at most 1e-2 1/s up to n = 79 with 1e-4, but by
+#: up to 4e2 1/s at n = 60 with 1e-2 (the half-power bands 2 zeta omega of the dense high modes overlap
+#: and the balanced states mix them).
+BALANCING_DAMPING = 1e-4
 
 
 def _require_slycot() -> None:
@@ -224,10 +233,15 @@ class BalancedModel(ProjectedDesign):
 
     hankel_singular_values: np.ndarray = field(default=None, repr=False)
     hankel_bound: float = 0.0
-    reference_damping: float = REFERENCE_DAMPING
+    reference_damping: float = BALANCING_DAMPING
     strain: bool = True
     input_scale: np.ndarray = field(default=None, repr=False)
     output_scale: np.ndarray = field(default=None, repr=False)
+
+    @property
+    def projection_abscissa(self) -> float:
+        """max Re of the design model's open-loop poles [1/s] (0 for the undamped plant itself)."""
+        return float(np.max(np.linalg.eigvals(self.matrices(strain=self.strain)[0]).real))
 
     def reference_damping_matrix(self) -> np.ndarray:
         """D (nq, nq) of the source plus ``reference_damping`` on each flexible mode [N s/m ...]."""
@@ -322,7 +336,7 @@ def modal_truncation(source: PlantModel, n: int) -> ProjectedDesign:
 
 
 def balanced_models(source: PlantModel, orders, *, strain: bool = True,
-                    reference_damping: float = REFERENCE_DAMPING) -> tuple[BalancedModel, ...]:
+                    reference_damping: float = BALANCING_DAMPING) -> tuple[BalancedModel, ...]:
     """Balanced truncations of a plant model to several orders (one balancing).
 
     Parameters
@@ -382,11 +396,14 @@ def balanced_models(source: PlantModel, orders, *, strain: bool = True,
     except ImportError as exc:  # python-control's ControlSlycot
         raise ImportError(SLYCOT_MESSAGE) from exc
     U, hsv, Zt = np.linalg.svd(Ro @ Rc.T)
+    # SLICOT's default for the minimal order (ab09ad): HSVs below (number of states) eps sigma_1 are rounding.
+    resolved = int(np.sum(hsv > hsv.size * np.finfo(float).eps * hsv[0]))
     models = []
     for n in orders:
         r = 2 * n
-        if hsv[r - 1] <= 0:
-            raise ValueError(f"order {n} keeps a zero Hankel singular value (an uncontrollable or unobservable state)")
+        if r > resolved:
+            raise ValueError(f"orders: n = {n} keeps {r} balanced states, but only {resolved} Hankel singular values "
+                             f"are above the rounding level (n <= {resolved // 2} allowed here)")
         V_b = Rc.T @ Zt[:r].T / np.sqrt(hsv[:r])[None, :]
         W_b = Ro.T @ U[:, :r] / np.sqrt(hsv[:r])[None, :]
         V = np.hstack([T_r, T_f @ V_b])
@@ -397,7 +414,7 @@ def balanced_models(source: PlantModel, orders, *, strain: bool = True,
 
 
 def balanced_model(source: PlantModel, n: int, *, strain: bool = True,
-                   reference_damping: float = REFERENCE_DAMPING) -> BalancedModel:
+                   reference_damping: float = BALANCING_DAMPING) -> BalancedModel:
     """The balanced truncation of order n of a plant (see :func:`balanced_models`)."""
     return balanced_models(source, [n], strain=strain, reference_damping=reference_damping)[0]
 
@@ -537,7 +554,7 @@ def _strains(strain):
 
 def balanced_designs(params: Params | None = None, *, truth: PlantModel | None = None,
                      orders=DEFAULTS["modes"], strain=(True, False), observer_scale: float = 1.0,
-                     source: PlantModel | None = None, reference_damping: float = REFERENCE_DAMPING,
+                     source: PlantModel | None = None, reference_damping: float = BALANCING_DAMPING,
                      critical=None, eta_max: float = 1e-3) -> list[ReducedDesignEvaluation]:
     """LQR + Kalman designs on balanced truncations, evaluated on the truth.
 
