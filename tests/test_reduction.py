@@ -23,7 +23,11 @@ import scipy.optimize
 
 from vfm_analysis.spillover import models as sm
 from vfm_analysis.spillover import reduction as red
-from vfm_analysis.spillover.models import ACTUATORS, lqr_observer_first_order, plant_model
+from vfm_analysis.spillover.models import (
+    ACTUATORS,
+    lqr_observer_first_order,
+    plant_model,
+)
 
 EPS = np.finfo(float).eps
 needs_slycot = pytest.mark.skipif(importlib.util.find_spec("slycot") is None, reason=red.SLYCOT_MESSAGE)
@@ -233,7 +237,7 @@ def test_first_order_design_on_a_modal_model_is_the_lqr_of_its_physical_weights(
     c = lqr_observer_first_order(red.projected(modal), strain=False)
     nq = modal.nq
     so = modal.second_order
-    A, B, C = red.projected(modal).matrices(strain=False)
+    A, B, _ = red.projected(modal).matrices(strain=False)
     Cpos = np.zeros((5, 2 * nq))  # theta, r, w_L errors and the rigid rates
     Cpos[:3, :nq] = so.output_matrix
     Cpos[3, nq], Cpos[4, nq + 1] = 1.0, 1.0
@@ -283,7 +287,9 @@ def test_kelvin_voigt_modes_decay_at_eta_omega_squared_over_two(fd20):
 
 
 def test_critical_damping_answers(fd20):
-    truth_at = lambda eta: red.kelvin_voigt(fd20, eta)  # noqa: E731
+    def truth_at(eta):
+        return red.kelvin_voigt(fd20, eta)
+
     stable = lqr_observer_first_order(red.projected(fd20), strain=False)  # the design on the truth itself
     assert red.critical_damping(stable, truth_at) == 0.0
     # Positive feedback of theta: a rigid-body instability no link damping can remove.

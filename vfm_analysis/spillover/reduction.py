@@ -52,16 +52,25 @@ True
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import control as ct
 import numpy as np
 
 from vfm_analysis.model.params import Params, paper
 from vfm_analysis.spillover.models import (
-    ACTUATORS, STRAIN_POINTS, Controller, DesignEvaluation, PlantModel, _SENSOR_NOISE,
-    _STRAIN_NOISE, _close_loop, evaluate, lqr_observer_first_order, plant_model,
+    _SENSOR_NOISE,
+    _STRAIN_NOISE,
+    ACTUATORS,
+    STRAIN_POINTS,
+    Controller,
+    DesignEvaluation,
+    PlantModel,
+    _close_loop,
+    evaluate,
+    lqr_observer_first_order,
+    plant_model,
 )
 from vfm_analysis.spillover.settings import DEFAULTS
 
