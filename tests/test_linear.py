@@ -297,3 +297,16 @@ def test_banded_and_dense_frequency_responses_agree_on_a_fine_grid():
 def test_bad_input_is_refused_with_a_message(call, match):
     with pytest.raises(ValueError, match=match):
         call()
+
+
+@pytest.mark.parametrize("case", ["proposed", "pid"])
+def test_kelvin_voigt_damping_is_the_same_in_the_kernel_and_the_linear_model(case):
+    # The nonlinear simulator and linear.models were written separately; with eta > 0 the kernel's
+    # Jacobian (central differences, as above) must still equal the linear model's A.
+    params = _params_at(0.2, 1.0, plant={"eta": 2e-3})
+    n = 7
+    J, _ = _kernel_jacobian(case, params, n, t=1e3 if case == "proposed" else 0.0)
+    A, _, _, _ = linear.second_order(case, "fd", params, intervals=n).state_matrices()
+    _assert_close(A, J[: A.shape[0], : A.shape[0]])
+    undamped, _, _, _ = linear.second_order(case, "fd", _params_at(0.2, 1.0), intervals=n).state_matrices()
+    assert np.max(np.abs(A - undamped)) > 1e-3 * np.max(np.abs(A))  # the damping is seen at all

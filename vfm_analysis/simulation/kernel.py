@@ -289,7 +289,10 @@ def _march(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
                         for i in range(n):
                             acc_d += damping[j, i] * w_t[i]
                         damp[j] = -acc_d
-                kv = kv_eta * stiffness  # Kelvin-Voigt: the stiffness operator acting on w_t, times eta
+                # Kelvin-Voigt: eta times the open-circuit link's stiffness operator acting on w_t. A plant
+                # property, the same under every law (the voltage restores EI elastically, not viscously),
+                # so that each clamped-link mode decays at eta omega^2 / 2 (model.md 8b) as in linear.models.
+                kv = kv_eta * k[layout.K_EIEFF]
                 A = B = C = D = 0.0  # sum mu w^2, sum mu w, sum mu w w_t, sum mu w_t
                 integral = 0.0  # int_0^L w dx, for the gravity torque
                 sum_xf = sum_f = power = 0.0

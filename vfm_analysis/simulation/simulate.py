@@ -16,7 +16,7 @@ the stiffer of EI and EI_eff, since Case 3 restores EI.
 Controllers of the user's (a :class:`~vfm_analysis.controllers.base.Controller`,
 a python-control system, a function) run on the generic path of
 :mod:`vfm_analysis.simulation.generic`. Damping: ``plant.eta`` (Kelvin-Voigt,
-the force -eta EI_x Khat w_t with the stiffness the case uses) and
+the force -eta EI_eff Khat w_t, the open-circuit link's, under every law) and
 ``plant.zeta`` (modal, -C w_t with :func:`damping_matrix`); the result's
 ``dissipated`` is their work, integrated with the state.
 
@@ -160,18 +160,21 @@ def _check_damping_step(params: Params, grid: fd.Grid, EI: float, dt: float) -> 
     A mode omega with damping ratio z has roots omega (-z +/- sqrt(z^2 - 1)): for z <= 1 of
     modulus omega, which the undamped bound already covers; for z > 1 the fast real root
     omega (z + sqrt(z^2 - 1)) must stay within RK4's real-axis interval, |lambda| dt <= 2.78.
-    Kelvin-Voigt gives z = eta omega / 2, largest at the grid's highest clamped-link frequency
-    omega_max (of EI Khat and the node masses), modal damping z = zeta.
+    ``EI`` is the elastic stiffness the law leaves (EI under the proposed law, else EI_eff); the
+    damping is the open-circuit link's (EI_eff). At the grid's highest clamped-link eigenvalue
+    lambda (of Khat and the node masses, per unit rigidity) omega = sqrt(EI lambda), Kelvin-Voigt
+    gives z = eta EI_eff lambda / (2 omega) and modal damping z = zeta sqrt(EI_eff / EI).
     """
     pl = params.plant
     if pl.eta == 0.0 and pl.zeta == 0.0:
         return
     n = grid.intervals
-    top = scipy.linalg.eigh(EI * fd.stiffness_matrix(grid), np.diag(grid.masses), eigvals_only=True,
+    top = scipy.linalg.eigh(fd.stiffness_matrix(grid), np.diag(grid.masses), eigvals_only=True,
                             subset_by_index=[n - 1, n - 1])
-    omega = float(np.sqrt(top[0]))
+    lam = float(top[0])
+    omega = float(np.sqrt(EI * lam))
     rate = 0.0
-    for z in (pl.eta * omega / 2.0, pl.zeta):
+    for z in (pl.eta * pl.EI_eff * lam / (2.0 * omega), pl.zeta * np.sqrt(pl.EI_eff / EI)):
         if z > 1.0:
             rate = max(rate, omega * (z + np.sqrt(z * z - 1.0)))
     if rate * dt > 2.78:
@@ -267,9 +270,11 @@ def simulate(
         return _simulate_generic(law, params, grid, dt, t_end, every, n_steps, progress)
     case = law.name
     n = grid.intervals
-    EI = params.plant.EI if case == "proposed" else params.plant.EI_eff  # the stiffness the law leaves
-    _check_damping_step(params, grid, EI, dt)
-    damping = _damping(params, grid, EI)
+    # Structural damping is the plant's: defined on the open-circuit link (EI_eff) under every law,
+    # as in linear.models.structural_damping.
+    EI_link = params.plant.EI_eff
+    _check_damping_step(params, grid, params.plant.EI if case == "proposed" else EI_link, dt)
+    damping = _damping(params, grid, EI_link)
     y = _initial_state(params, grid, work=damping is not None)
     w0 = y[2 : 2 + n].copy()
     k = law.constants(params, grid).pack()
