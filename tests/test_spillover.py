@@ -195,7 +195,8 @@ def test_cli_writes_the_summary(tmp_path, capsys):
             assert d["realisation"] in ("as_printed", "free_end", "collocated_patches")
             assert d["reduction"] is None
         else:
-            assert d["realisation"] is None and d["reduction"] == "modal"
+            assert d["realisation"] is None and d["reduction"] in ("modal", "balanced")
+            assert ("hankel_bound" in d) == (d["reduction"] == "balanced")
         if d["truth"]["model"] == "fd" and d["kind"] != "paper":
             assert d["convergence"]["intervals"] == [20, 40]
             assert len(d["convergence"]["critical_eta"]) == 2

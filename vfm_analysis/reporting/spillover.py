@@ -346,6 +346,35 @@ def render(study: SpilloverStudy, figure_dir: str, command: str = REGENERATE) ->
     lines += ["", f"![abscissa against n]({figure_dir}/abscissa_vs_modes.png)", "",
               f"![eigenvalue maps]({figure_dir}/eigenvalue_maps.png)", ""]
 
+    from vfm_analysis.spillover.verdicts import family_pairs
+
+    family = family_pairs(study)
+    if family:
+        lines += [
+            "### Modal against balanced truncation",
+            "",
+            "The same LQR + Kalman design (weights on the physical signals theta, r, w_L and the inputs, so they "
+            "do not depend on the coordinates; observer scale 1) on design models of equal order n from two "
+            "families: the assumed-modes (modal) model, and a balanced truncation of the FD truth (rigid-body part "
+            "kept exactly; flexible part balanced on its Gramians with a reference modal damping of "
+            f"{s.get('balancing_damping', 0):g}, the design model being the same projection of the undamped plant). "
+            "*Hankel bound*: the a-priori bound 2 sum of the discarded Hankel singular values of the scaled "
+            "flexible part (dimensionless). Same truth, same measures, same critical-damping search.",
+            "",
+            f"| n | sensors | modal: abscissa truth [1/s] | modal: critical zeta | balanced: abscissa truth [1/s] "
+            f"| balanced: critical zeta | Hankel bound |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        for p in family:
+            lines.append(
+                f"| {p.design_modes} | {'theta, r, w_L, strain' if p.strain else 'theta, r, w_L'} | "
+                f"{'stable' if p.modal.stable_truth else _fmt(p.modal.spectral_abscissa_truth)} | "
+                f"{_crit_text(p.modal_stability.zeta if p.modal_stability else None)} | "
+                f"{'stable' if p.balanced.stable_truth else _fmt(p.balanced.spectral_abscissa_truth)} | "
+                f"{_crit_text(p.balanced_stability.zeta if p.balanced_stability else None)} | "
+                f"{_fmt(p.hankel_bound)} |")
+        lines += ["", v["reduction_family"].heading + ". " + v["reduction_family"].text, ""]
+
     lines += ["## 4. The paper's control as modelled, on the FD truth", "",
               "Case 3 linearised at t -> infinity (each Pi(e, lambda) -> -2 lambda_inf e), with the voltage as "
               "the simulator applies it: v_xx of (26) in (11) and v_x(L) of (38) in (13); undamped link. "

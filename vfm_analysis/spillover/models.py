@@ -396,12 +396,14 @@ def lqr_observer(design: PlantModel, params: Params | None = None, *, observer_s
     Q[nq + 1, nq + 1] += 1.0 / _RIGID_RATE**2
     Q = 0.5 * (Q + Q.T)
     R = np.diag(1.0 / np.square(_INPUT_SCALE))
-    K, _, _ = ct.lqr(A, B, Q, R)
+    # scipy's Riccati solver, not python-control's default: with slycot installed that is sb02md, which
+    # leaves relative residuals of 0.1-1 on these models (n >= 4), so the designs would depend on it.
+    K, _, _ = ct.lqr(A, B, Q, R, method="scipy")
     noise = np.array(list(_SENSOR_NOISE) + ([_STRAIN_NOISE] * len(STRAIN_POINTS) if strain else []))
     # Outputs scaled to unit noise keep the Riccati equation well conditioned.
     process = observer_scale * B @ B.T
     L_scaled, _, _ = ct.lqe(A, np.eye(A.shape[0]), C / noise[:, None], 0.5 * (process + process.T),
-                            np.eye(noise.size))
+                            np.eye(noise.size), method="scipy")
     L_gain = np.asarray(L_scaled) / noise[None, :]
     K = np.asarray(K)
     Ac = A - B @ K - L_gain @ C
@@ -527,8 +529,11 @@ def lqr_observer_first_order(design, params: Params | None = None, *, observer_s
     def actuation(truth: PlantModel):
         return truth.input_columns(ACTUATORS)
 
+    settings = {"observer_scale": observer_scale, "strain": strain}
+    if getattr(design, "hankel_bound", None) is not None:  # a balanced truncation's a-priori error bound
+        settings["hankel_bound"] = float(design.hankel_bound)
     return Controller(f"lqr_observer {label}", "lqr_observer", int(design.size), system, measurement, actuation,
-                      design, {"observer_scale": observer_scale, "strain": strain})
+                      design, settings)
 
 
 def modal_pd(design: PlantModel, params: Params | None = None, *, damping: float = 0.2) -> Controller:
@@ -718,7 +723,11 @@ def evaluate(controller: Controller, truth: PlantModel) -> DesignEvaluation:
     n = controller.design_modes
     if truth.size <= n and truth.model == "modal":
         raise ValueError(f"the truth must have more than the design's {n} modes, got {truth.size}")
-    eig_design = np.linalg.eigvals(_close_loop(controller, controller.design))
+    design = controller.design
+    # A first-order design model (a balanced truncation, spillover.reduction) closes its own loop;
+    # every measure on the truth below is the same whatever the design model.
+    loop = design.closed_loop(controller) if hasattr(design, "closed_loop") else _close_loop(controller, design)
+    eig_design = np.linalg.eigvals(loop)
     eig_truth = design_eigenvalues(controller, truth)
     residual = np.arange(2 + n, truth.nq)
     shapes = truth.shapes[:, residual]

@@ -75,6 +75,7 @@ from vfm_analysis.spillover.models import (
 from vfm_analysis.spillover.settings import DEFAULTS
 
 __all__ = [
+    "have_slycot",
     "SLYCOT_MESSAGE",
     "INPUT_SCALES",
     "BALANCING_DAMPING",
@@ -102,6 +103,15 @@ INPUT_SCALES = (10.0, 40.0, 1.0)
 #: up to 4e2 1/s at n = 60 with 1e-2 (the half-power bands 2 zeta omega of the dense high modes overlap
 #: and the balanced states mix them).
 BALANCING_DAMPING = 1e-4
+
+
+def have_slycot() -> bool:
+    """Whether slycot (the ``reduction`` extra) is installed."""
+    try:
+        import slycot  # noqa: F401
+    except ImportError:
+        return False
+    return True
 
 
 def _require_slycot() -> None:
@@ -141,6 +151,11 @@ class ProjectedDesign:
     left: np.ndarray
     size: int
     name: str
+
+    @property
+    def reduction(self) -> str | None:
+        """The family of the design model, ``"modal"`` or ``"balanced"`` (None for a full model)."""
+        return self.name if self.name in ("modal", "balanced") else None
 
     @property
     def nstates(self) -> int:
@@ -200,22 +215,14 @@ def projected(plant: PlantModel) -> ProjectedDesign:
 def evaluate_design(controller: Controller, truth: PlantModel) -> DesignEvaluation:
     """:func:`~vfm_analysis.spillover.models.evaluate` for a design on any design model.
 
-    Every measure on the truth is computed by ``evaluate`` itself. A design
-    on a :class:`PlantModel` is passed to it unchanged; for a design on a
-    :class:`ProjectedDesign`, whose first-order model ``evaluate`` cannot
-    close a loop around, the design-model eigenvalues come from
-    :meth:`ProjectedDesign.closed_loop`.
+    ``evaluate`` itself computes every measure; for a design on a
+    :class:`ProjectedDesign` it takes the design-model eigenvalues from
+    :meth:`ProjectedDesign.closed_loop`. This wrapper only checks the design model's type.
     """
     design = controller.design
-    if isinstance(design, PlantModel):
-        return evaluate(controller, truth)
-    if not isinstance(design, ProjectedDesign):
+    if not isinstance(design, (PlantModel, ProjectedDesign)):
         raise ValueError(f"controller.design must be a PlantModel or a ProjectedDesign, got {type(design).__name__}")
-    # evaluate closes the loop around controller.design too; given the truth there, its design-side
-    # numbers are replaced below by those of the first-order design model.
-    ev = evaluate(dataclasses.replace(controller, design=truth), truth)
-    eig = np.linalg.eigvals(design.closed_loop(controller))
-    return dataclasses.replace(ev, spectral_abscissa_design=float(np.max(eig.real)), eigenvalues_design=eig)
+    return evaluate(controller, truth)
 
 
 # ------------------------------------------------------------------ balanced truncation

@@ -42,7 +42,7 @@ from vfm_analysis.spillover import critical as cr
 from vfm_analysis.spillover.models import (
     REALISATIONS, REFERENCE_ENERGY, SAMPLING_FILTERS, STABILITY_RTOL, DesignEvaluation, PaperEvaluation,
     stability_tolerance,
-    lqr_observer, modal_pd, paper_patches, paper_sampled, plant_model,
+    lqr_observer, lqr_observer_first_order, modal_pd, paper_patches, paper_sampled, plant_model,
 )
 from vfm_analysis.spillover.settings import DEFAULTS
 from vfm_analysis.spillover.simulation import ResidualEnergy, paper_residual_energy, residual_energy, simulate_controller
@@ -110,6 +110,10 @@ class SpilloverStudy:
     diagnostics: tuple[PaperEvaluation, ...] = ()
     design_stability: tuple[Stability, ...] = ()
     paper_stability: tuple[Stability, ...] = ()
+    #: LQR + Kalman designs on balanced truncations of the FD truth (observer scale 1), with their
+    #: stability; empty where slycot is missing or ``balanced=False``.
+    balanced: tuple[DesignEvaluation, ...] = ()
+    balanced_stability: tuple[Stability, ...] = ()
     #: The parameters of the run (not serialised; the verdicts read kd4, rho and the clamped frequencies).
     params: Params | None = field(default=None, repr=False, compare=False)
 
@@ -126,7 +130,7 @@ class SpilloverStudy:
         spectral abscissa within the rounding tolerance of 0 is written as 0.
         """
         entries = []
-        for ev, st in self.entries():
+        for ev, st in self.entries() + list(zip(self.balanced, self.balanced_stability)):
             d = ev.as_dict()
             tol = STABILITY_RTOL * float(max(abs(ev.eigenvalues_truth if hasattr(ev, "eigenvalues_truth")
                                                  else ev.eigenvalues).max(), 1.0))
@@ -136,6 +140,8 @@ class SpilloverStudy:
             for key in ("residual_min_damping", "min_damping"):
                 if d.get(key) is not None and abs(d[key]) < 1e-8:
                     d[key] = 0.0  # an undamped mode: its ratio is rounding noise
+            if d.get("reduction") == "balanced":
+                d["hankel_bound"] = ev.settings.get("hankel_bound")
             if st is not None:
                 d.update(st.as_dict())
             else:
@@ -179,7 +185,7 @@ def run(params: Params | None = None, *, intervals: int = DEFAULTS["intervals"],
         observer_scales=DEFAULTS["observer_scales"], sample_rates=DEFAULTS["sample_rates"],
         sampling_filters=DEFAULTS["sampling_filters"], convergence_intervals=DEFAULTS["convergence_intervals"],
         modal_truth_modes: int = DEFAULTS["modal_truth_modes"], sim_intervals: int = DEFAULTS["sim_intervals"],
-        simulate: bool = True, progress: bool = True) -> SpilloverStudy:
+        simulate: bool = True, balanced: bool | None = None, progress: bool = True) -> SpilloverStudy:
     """Run the spillover study.
 
     Parameters
@@ -210,6 +216,11 @@ def run(params: Params | None = None, *, intervals: int = DEFAULTS["intervals"],
         N of the nonlinear simulations (time-domain measure).
     simulate : bool
         Run the nonlinear simulations.
+    balanced : bool, optional
+        Add the LQR + Kalman designs on balanced truncations of the FD truth
+        (:mod:`vfm_analysis.spillover.reduction`, observer scale 1, the same
+        orders, with and without strain), measured by the same code. Needs
+        slycot; default: where slycot is installed.
     progress : bool
         Progress bar on stderr.
     """
@@ -230,10 +241,42 @@ def run(params: Params | None = None, *, intervals: int = DEFAULTS["intervals"],
     bad_filters = [f for f in sampling_filters if f not in SAMPLING_FILTERS]
     if bad_filters:
         raise ValueError(f"unknown sampling filter(s) {bad_filters}; allowed: {', '.join(map(str, SAMPLING_FILTERS))}")
+    from vfm_analysis.spillover import reduction
+
+    if balanced is None:
+        balanced = reduction.have_slycot()
+    elif balanced:
+        reduction._require_slycot()
     with cr.single_threaded_blas():
-        return _run(params, intervals, modes, patches, paper_intervals, observer_scales, sample_rates,
-                    tuple(sampling_filters), convergence_intervals, modal_truth_modes, sim_intervals, simulate,
-                    progress)
+        study = _run(params, intervals, modes, patches, paper_intervals, observer_scales, sample_rates,
+                     tuple(sampling_filters), convergence_intervals, modal_truth_modes, sim_intervals, simulate,
+                     progress)
+        if balanced:
+            study = _with_balanced(study, params, modes, convergence_intervals, progress)
+    return study
+
+
+def _with_balanced(study, params, modes, convergence_intervals, progress):
+    """The study with the balanced-truncation designs added (same measures, critical damping, convergence)."""
+    from vfm_analysis.spillover import reduction
+
+    fd_truth = plant_model("fd", study.settings["intervals"], params)
+    controllers = [lqr_observer_first_order(bm, params, observer_scale=1.0, strain=strain)
+                   for strain in (True, False) for bm in reduction.balanced_models(fd_truth, modes, strain=strain)]
+    bar = _progress(progress, len(controllers), "balanced designs")
+    evaluations, stability = [], []
+    for c in controllers:
+        loop = cr.LoopSpec.design(c)
+        ev = loop.evaluate(fd_truth)
+        evaluations.append(ev)
+        stability.append(_stability(loop, fd_truth, params, convergence_intervals, ev))
+        if bar is not None:
+            bar.update(1)
+    if bar is not None:
+        bar.close()
+    settings = dict(study.settings, balanced=True, balancing_damping=reduction.BALANCING_DAMPING)
+    return dataclasses.replace(study, balanced=tuple(evaluations), balanced_stability=tuple(stability),
+                               settings=settings)
 
 
 def _run(params, intervals, modes, patches, paper_intervals, observer_scales, sample_rates, sampling_filters,

@@ -27,7 +27,8 @@ from vfm_analysis.model.physics import clamped_frequencies
 from vfm_analysis.spillover import critical as cr
 from vfm_analysis.spillover.models import _first_order
 
-__all__ = ["ZETA_BAND", "eta_band", "band_class", "Verdict", "SpilloverVerdicts", "verdicts", "link_block_rates"]
+__all__ = ["ZETA_BAND", "eta_band", "band_class", "Verdict", "SpilloverVerdicts", "verdicts", "link_block_rates",
+           "FamilyPair", "family_pairs"]
 
 #: Modal damping ratios [-] of real light metal links in their first modes (reports/spillover.md cites them).
 ZETA_BAND = (0.001, 0.02)
@@ -282,6 +283,10 @@ def verdicts(study, params=None) -> SpilloverVerdicts:
         f"count as marginal). {total - len(not_conv)} of {total} values are converged"
         + (": all." if not not_conv else "; not converged: " + ", ".join(not_conv) + ".")))
 
+    family = family_pairs(study)
+    if family:
+        items.append(_family_verdict(family, zband))
+
     # Margin of the stability tolerance: the smallest ratio, over the unstable loops, of growth rate to tolerance.
     ratios = [_abscissa(e) / _tolerance(e) for e, _ in entries if not _stable_truth(e)]
     margin = min(ratios) if ratios else float("inf")
@@ -340,3 +345,66 @@ def _tolerance(e) -> float:
 
 def _stable_truth(e) -> bool:
     return _abscissa(e) <= _tolerance(e)
+
+
+@dataclass(frozen=True)
+class FamilyPair:
+    """A modal and a balanced LQR + Kalman design of the same order and sensors, on the same FD truth."""
+
+    design_modes: int
+    strain: bool
+    modal: object
+    modal_stability: object
+    balanced: object
+    balanced_stability: object
+
+    @property
+    def hankel_bound(self) -> float | None:
+        return self.balanced.settings.get("hankel_bound")
+
+
+def family_pairs(study) -> list[FamilyPair]:
+    """Modal designs (observer scale 1, FD truth of the study's N) paired with the balanced designs."""
+    N = study.settings.get("intervals")
+    modal = {}
+    for ev, st in zip(study.designs, study.design_stability or (None,) * len(study.designs)):
+        if (ev.kind == "lqr_observer" and ev.truth_model == "fd" and ev.truth_size == N
+                and ev.settings.get("observer_scale") == 1.0):
+            modal[(ev.design_modes, bool(ev.settings.get("strain")))] = (ev, st)
+    pairs = []
+    for ev, st in zip(study.balanced, study.balanced_stability or (None,) * len(study.balanced)):
+        key = (ev.design_modes, bool(ev.settings.get("strain")))
+        if key in modal:
+            pairs.append(FamilyPair(key[0], key[1], *modal[key], ev, st))
+    return sorted(pairs, key=lambda p: (not p.strain, p.design_modes))
+
+
+def _family_verdict(pairs, zband) -> Verdict:
+    """Is the spillover of the truncation designs a property of modal truncation or of finite-order design?"""
+    differ = []
+    for p in pairs:
+        m_stable, b_stable = _stable_truth(p.modal), _stable_truth(p.balanced)
+        m_class = band_class(_crit(p.modal_stability, "zeta"), zband)
+        b_class = band_class(_crit(p.balanced_stability, "zeta"), zband)
+        if m_stable != b_stable or m_class != b_class:
+            differ.append(f"n = {p.design_modes}{' with strain' if p.strain else ''} (modal: "
+                          f"{'stable' if m_stable else 'unstable'}, zeta {m_class}; balanced: "
+                          f"{'stable' if b_stable else 'unstable'}, zeta {b_class})")
+    unstable_b = sum(not _stable_truth(p.balanced) for p in pairs)
+    orders = sorted({p.design_modes for p in pairs})
+    text = (f"LQR + Kalman designs on balanced truncations (rigid part kept, flexible part balanced) of the same "
+            f"orders n = {', '.join(map(str, orders))} and sensors as the modal designs, measured by the same code "
+            f"on the same undamped FD truth: {unstable_b} of {len(pairs)} are unstable on it. Truth abscissa, "
+            f"modal against balanced: " + "; ".join(
+                f"n = {p.design_modes}{' strain' if p.strain else ''}: {_g(_abscissa(p.modal))} / "
+                f"{_g(_abscissa(p.balanced))} 1/s" for p in pairs) + ".")
+    if not differ:
+        return Verdict("reduction_family", "same",
+                       "Balanced truncation spills over exactly as modal truncation does: the spillover belongs to "
+                       "finite-order observer-based design on an undamped truth, not to the choice of modal states",
+                       text + " Every pair has the same stability verdict and the same critical-damping class "
+                              "against real links.")
+    return Verdict("reduction_family", "differs",
+                   f"The reduction family changes the verdict for {len(differ)} of {len(pairs)} designs",
+                   text + " Pairs that differ: " + "; ".join(differ) + ".")
+
