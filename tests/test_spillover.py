@@ -208,7 +208,7 @@ def test_cli_writes_the_summary(tmp_path, capsys):
     import csv as _csv
 
     rows = list(_csv.DictReader((out / "spillover.csv").read_text().splitlines()))
-    keys = [tuple(r[k] for k in ("kind", "design_modes", "observer_scale", "strain", "realisation", "patches",
+    keys = [tuple(r[k] for k in ("kind", "design_modes", "reduction", "observer_scale", "strain", "realisation", "patches",
                                  "sample_rate_hz", "filter", "truth_model", "truth_size")) for r in rows]
     assert len(keys) == len(set(keys)) == len(summary["designs"])
     assert json.loads((out / "spillover.json").read_text()) == summary

@@ -67,7 +67,7 @@ def _label(d) -> str:
 def table_csv(study: SpilloverStudy) -> str:
     """One CSV row per design and truth, and per realisation of the paper's control.
 
-    Rows are told apart by kind, design_modes, observer_scale, strain, realisation, patches,
+    Rows are told apart by kind, design_modes, reduction, observer_scale, strain, realisation, patches,
     sample_rate, filter, truth_model and truth_size; floats as in the JSON (4 significant digits).
     """
     buf = _stringio.StringIO()
