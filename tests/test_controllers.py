@@ -72,17 +72,56 @@ def test_layout_offsets_are_the_field_positions():
 
 
 @pytest.mark.parametrize("case", ["pid", "proposed"])
-def test_linearisation_is_the_linear_models_feedback(case):
-    """The law's linearisation added to the free plant gives linear.assemble's closed loop."""
-    p = PAPER
-    ops = linear.fd_operators(p.plant, 8)
-    plant = linear.assemble("plant", ops, p)
-    closed = linear.assemble(case, ops, p)
+def test_linearisation_is_the_derivative_of_the_unfused_law(case):
+    """law.linearisation (which linear.assemble uses) against central differences of laws.law_inputs.
+
+    With g = 0 there is no gravity to cancel, so at the set point the generalised forces (tau, u_m,
+    f_w incl. u_L at the tip) of the law written separately in laws.law_inputs have the Jacobian
+    -(EI_eff Khat + K) in q, -D in q_t and -Kz in z. Central differences with h = 1e-6 are exact
+    to about h^2 |f^(3)| + eps |f| / h, some 1e-9 of the largest entry here.
+    """
+    from vfm_analysis.controllers import laws
+
+    n = 8
+    p = PAPER.replace(plant={"g": 0.0})
+    grid = fd.Grid.make(p.plant, n)
+    ops = linear.fd_operators(p.plant, n)
     lin = law(case).linearisation(p, ops)
-    np.testing.assert_allclose(plant.stiffness + lin.stiffness, closed.stiffness, rtol=1e-13, atol=1e-9)
-    np.testing.assert_allclose(plant.damping + lin.damping, closed.damping, rtol=1e-13, atol=1e-9)
+    k = laws.pack_constants(p, grid)
+    t = 1e3  # lambda_i = lambda_i_inf, the linearisation's default
+
+    def forces(q, q_t, z):
+        f_w = np.zeros(n)
+        tau, u_m, _, breach = laws.law_inputs(laws.CASES[case], t, q[0], q[1], q[2:].copy(), q_t[0], q_t[1],
+                                              q_t[2:].copy(), z.copy(), np.zeros(n), k, grid.weights,
+                                              np.zeros(n + 1), f_w)
+        assert breach == 0
+        return np.concatenate([[tau, u_m], f_w])
+
+    q0 = np.zeros(n + 2)
+    q0[0], q0[1] = p.setpoint.theta_d, p.setpoint.r_d
+    base = [q0, np.zeros(n + 2), np.zeros(3)]
+    h = 1e-6
+
+    def jac(which):
+        size = base[which].size
+        J = np.zeros((n + 2, size))
+        for i in range(size):
+            e = np.zeros(size)
+            e[i] = h
+            plus, minus = list(base), list(base)
+            plus[which], minus[which] = base[which] + e, base[which] - e
+            J[:, i] = (forces(*plus) - forces(*minus)) / (2 * h)
+        return J
+
+    elastic = np.zeros((n + 2, n + 2))
+    elastic[2:, 2:] = p.plant.EI_eff * fd.stiffness_matrix(grid)
+    K_num, D_num = -jac(0), -jac(1)
+    np.testing.assert_allclose(elastic + lin.stiffness, K_num, rtol=0, atol=1e-8 * np.max(np.abs(K_num)))
+    np.testing.assert_allclose(lin.damping, D_num, rtol=0, atol=1e-8 * max(np.max(np.abs(D_num)), 1.0))
     if case == "pid":
-        np.testing.assert_array_equal(lin.integral_force, closed.integral_force)
+        Kz = lin.integral_force
+        np.testing.assert_allclose(Kz, -jac(2), rtol=0, atol=1e-8 * np.max(np.abs(Kz)))
 
 
 def test_voltage_is_the_laws():

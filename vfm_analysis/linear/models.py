@@ -80,6 +80,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vfm_analysis.controllers import paper as paper_laws
 from vfm_analysis.model import fd
 from vfm_analysis.linear import modal
 from vfm_analysis.model.params import Params, paper
@@ -555,7 +556,6 @@ def assemble(case: str, ops: LinkOperators, params: Params, *, lambdas=None) -> 
     actuators[0, 0] = 1.0
     actuators[1, 1] = 1.0
     actuators[link, 2] = tip
-    tip_outer = np.outer(tip, tip)
 
     if case == "plant":
         K[link, link] = pl.EI_eff * ops.bending
@@ -573,54 +573,36 @@ def assemble(case: str, ops: LinkOperators, params: Params, *, lambdas=None) -> 
             output_matrix=C, outputs=outputs,
         )
 
-    setpoints = np.zeros((nq, 2))
+    # The feedback of the paper's law, linearised by the law itself (controllers.paper): the one
+    # home of each law, which the kernel (packed constants) and the voltage observable use too.
     inputs = ("tau", "u_m", "u_L", "theta_d", "r_d")
-    if case == "proposed":
-        g = params.proposed
-        if lambdas is None:
-            lambdas = (params.performance.lambda1_inf, params.performance.lambda2_inf,
-                       params.performance.lambda3_inf)
+    if case == "proposed" and lambdas is not None:
         lam = np.asarray(lambdas, dtype=float)
         if lam.shape != (3,) or not np.all(np.isfinite(lam)) or np.any(lam < 0):
             raise ValueError(f"lambdas must be three finite non-negative numbers, got {lambdas!r}")
-        # Pi(e, lambda) ~ -2 lambda e adds the stiffness 2 lambda_i to each error.
-        k1, k2, k3 = g.kp1 + 2 * lam[0], g.kp2 + 2 * lam[1], g.kp3 + 2 * lam[2]
-        K[0, 0], D[0, 0] = k1, g.kd1
-        K[1, 1], D[1, 1] = k2, g.kd2
-        # (26) with (38) restores EI and adds the distributed spring kp4 and damper kd4.
-        K[link, link] = pl.EI * ops.bending + g.kp4 * ops.overlap + k3 * tip_outer
-        D[link, link] += g.kd4 * ops.overlap + g.kd3 * tip_outer
-        setpoints[0, 0], setpoints[1, 1] = k1, k2
+        lin = paper_laws.law(case).linearisation(params, ops, lambdas=tuple(lam))
+    else:
+        lin = paper_laws.law(case).linearisation(params, ops)
+    K[link, link] = pl.EI_eff * ops.bending  # the plant's link; the law adds its own stiffness below
+    K += lin.stiffness
+    D += lin.damping
+    input_matrix = np.hstack([actuators, lin.setpoint_force])
+    if case == "proposed":
         return SecondOrderModel(
             case, ops.model, n, coords, M, D, K,
-            input_matrix=np.hstack([actuators, setpoints]), inputs=inputs,
+            input_matrix=input_matrix, inputs=inputs,
             output_matrix=C, outputs=outputs,
         )
-
-    # Case 2: PID (62)-(65); v_xx = k10 w + k11 w_t + k12 (w - w0) without c1,
-    # and, with the boundary law (38), the tip force (h_L^2/beta_L) w_xxx(L).
-    k = params.pid
-    pg = pl.piezo_gain
-    K[0, 0], D[0, 0] = k.k1, k.k2
-    K[1, 1], D[1, 1] = k.k4, k.k5
-    K[link, link] = pl.EI_eff * ops.bending + pg * (k.k10 + k.k12) * ops.overlap + k.k7 * tip_outer
-    if params.choices.pid_boundary_voltage == "law38":
-        K[link, link] -= (pl.h_L**2 / pl.beta_L) * np.outer(tip, ops.tip_shear)
-    D[link, link] += pg * k.k11 * ops.overlap + k.k8 * tip_outer
-    Kz = np.zeros((nq, 3))
-    Kz[0, 0] = k.k3
-    Kz[1, 1] = k.k6
-    Kz[link, 2] = k.k9 * tip
-    Ez = C.copy()  # z1_t = e1, z2_t = e2, z3_t = e3 = w_L
+    # Case 2: the integral states z1_t = e1, z2_t = e2, z3_t = e3 = w_L.
     Fz = np.zeros((3, 5))
     Fz[0, 3] = -1.0
     Fz[1, 4] = -1.0
-    setpoints[0, 0], setpoints[1, 1] = k.k1, k.k4
     return SecondOrderModel(
         case, ops.model, n, coords, M, D, K,
-        input_matrix=np.hstack([actuators, setpoints]), inputs=inputs,
+        input_matrix=input_matrix, inputs=inputs,
         output_matrix=C, outputs=outputs,
-        integrals=("z1", "z2", "z3"), integral_force=Kz, integral_rate=Ez, integral_input=Fz,
+        integrals=("z1", "z2", "z3"), integral_force=lin.integral_force, integral_rate=lin.integral_rate,
+        integral_input=Fz,
     )
 
 
