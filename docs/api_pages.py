@@ -13,33 +13,64 @@ import importlib
 import importlib.util
 from pathlib import Path
 
-#: ``{page: (title, intro, [module, ...])}``: the stages of the package, bottom to top.
-PAGES = {
+#: ``{page: (title, intro)}``: the stages of the package, bottom to top. Each page documents every
+#: module of its stage that has an ``__all__`` (found by :func:`stage_modules`), so a new module
+#: cannot be left out.
+STAGE_PAGES = {
     "model": ("Model: parameters, physics, finite differences",
-              "Parameters and TOML files, the clamped link's frequency equation and the FD scheme.",
-              ["vfm_analysis.model.params", "vfm_analysis.model.physics", "vfm_analysis.model.fd"]),
-    "controllers": ("Controllers", "The control laws of the paper's three cases.",
-                    ["vfm_analysis.controllers.laws"]),
-    "simulation": ("Simulation", "Time stepping of the nonlinear FD model and the result object.",
-                   ["vfm_analysis.simulation.simulate", "vfm_analysis.simulation.result",
-                    "vfm_analysis.simulation.stability", "vfm_analysis.simulation.observables"]),
+              "Parameters and TOML files, the clamped link's frequency equation and the FD scheme."),
+    "controllers": ("Controllers", "The controller interface, the paper's three laws as objects, "
+                    "python-control systems and plain functions as controllers, and the packed constants "
+                    "of the compiled kernel."),
+    "simulation": ("Simulation", "Time stepping of the nonlinear FD model, the plant as a python-control "
+                   "system, and the result object."),
     "linear": ("Linear models", "Linearised FD and truncated-modal models as python-control systems, "
-               "eigenvalues, frequency responses, convergence.",
-               ["vfm_analysis.linear.models", "vfm_analysis.linear.modal", "vfm_analysis.linear.analysis"]),
-    "spillover": ("Spillover", "Truth models, truncation designs and the paper's realisations.",
-                  ["vfm_analysis.spillover.models", "vfm_analysis.spillover.simulation",
-                   "vfm_analysis.spillover.study"]),
-    "results": ("Result files", "``result.npz``, ``summary.json``, ``params.toml`` and atomic writes.",
-                ["vfm_analysis.results.files"]),
+               "eigenvalues, frequency responses, convergence."),
+    "spillover": ("Spillover", "Truth models, truncation designs (modal and balanced), the paper's "
+                  "realisations, critical damping, convergence and the study's verdicts."),
+    "results": ("Result files", "``result.npz``, ``summary.json``, ``params.toml``, manifests and atomic, "
+                "strict-JSON writes."),
     "studies": ("Sweeps and Monte Carlo studies",
-                "Sweep specs, execution (serial or Dask) and tables; also importable as ``vfm_analysis.sweep``.",
-                ["vfm_analysis.studies.sweep"]),
+                "Sweep specs, execution (serial or Dask) and tables; also importable as ``vfm_analysis.sweep``."),
     "plotting": ("Plotting", "Every figure of the package: ``*_plot``-style functions take ``ax=None`` "
-                 "(or ``fig=None``) and return what they drew.",
-                 ["vfm_analysis.plotting.simulation", "vfm_analysis.plotting.paper",
-                  "vfm_analysis.plotting.linear", "vfm_analysis.plotting.spillover",
-                  "vfm_analysis.plotting.sweep", "vfm_analysis.plotting.performance"]),
+                 "(or ``fig=None``) and return what they drew."),
 }
+
+
+def stage_modules(stage: str) -> list[str]:
+    """The modules of ``vfm_analysis.<stage>`` that declare a public API (``__all__``), sorted."""
+    import pkgutil
+
+    package = importlib.import_module(f"vfm_analysis.{stage}")
+    found = []
+    for info in sorted(pkgutil.iter_modules(package.__path__), key=lambda i: i.name):
+        name = f"{package.__name__}.{info.name}"
+        if not info.ispkg and getattr(importlib.import_module(name), "__all__", None):
+            found.append(name)
+    return found
+
+
+class _Pages(dict):
+    """``{page: (title, intro, modules)}``, the modules looked up when asked for."""
+
+    def __getitem__(self, name):
+        title, intro = STAGE_PAGES[name]
+        return title, intro, stage_modules(name)
+
+    def __iter__(self):
+        return iter(STAGE_PAGES)
+
+    def __len__(self):
+        return len(STAGE_PAGES)
+
+    def __contains__(self, name):
+        return name in STAGE_PAGES
+
+    def items(self):
+        return [(name, self[name]) for name in self]
+
+
+PAGES = _Pages()
 
 
 def _defined(module: str) -> set[str]:
