@@ -102,19 +102,32 @@ def test_result_npz_holds_w_L_and_older_files_are_still_read(run, tmp_path):
     with np.load(out / "result.npz") as npz:
         assert "w_L" in npz.files
         np.testing.assert_array_equal(npz["w_L"], run.w[:, -1])
-    # A file of the previous format (no w_L): read, w_L taken from w.
+    # Files of the two previous formats (no dissipated work; before that, no w_L either): read, w_L
+    # taken from w, the dissipated work 0 (damping did not exist then).
     old = tmp_path / "old"
     io.save_result(run, old)
-    with np.load(old / "result.npz") as npz:
-        arrays = {name: npz[name] for name in npz.files if name != "w_L"}
-    with open(old / "result.npz", "wb") as handle:
-        np.savez(handle, **arrays)
-    stored = io.load_result(old)
-    assert tuple(stored.data) == io.RESULT_ARRAYS
-    np.testing.assert_array_equal(stored.data["w_L"], run.w[:, -1])
+    for dropped in (("dissipated",), ("dissipated", "w_L")):
+        with np.load(old / "result.npz") as npz:
+            arrays = {name: npz[name] for name in npz.files if name not in dropped}
+        with open(old / "result.npz", "wb") as handle:
+            np.savez(handle, **arrays)
+        stored = io.load_result(old)
+        assert tuple(stored.data) == io.RESULT_ARRAYS
+        np.testing.assert_array_equal(stored.data["w_L"], run.w[:, -1])
+        assert not stored.data["dissipated"].any()
     # A w_L that is not the tip column is refused.
     arrays["w_L"] = run.w[:, -2]
+    arrays["dissipated"] = run.dissipated
     with open(old / "result.npz", "wb") as handle:
         np.savez(handle, **{name: arrays[name] for name in io.RESULT_ARRAYS})
     with pytest.raises(ValueError, match="w_L differs"):
         io.load_result(old)
+
+
+def test_a_damped_run_saves_and_reads_back_its_dissipated_work(tmp_path):
+    from vfm_analysis import paper, simulate
+
+    res = simulate("open", paper().replace(plant={"eta": 1e-4}), t_end=0.05)
+    assert res.dissipated[-1] > 0  # the link's damping did work
+    out = io.save_result(res, tmp_path / "damped")
+    np.testing.assert_array_equal(io.load_result(out).data["dissipated"], res.dissipated)

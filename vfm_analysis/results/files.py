@@ -79,11 +79,13 @@ __all__ = [
 #: Names (and order) of the arrays in ``result.npz``.
 RESULT_ARRAYS = (
     "t", "x", "theta", "theta_t", "r", "r_t", "w", "w_t", "w_L", "tau", "u_m", "u_L", "v",
-    "e1", "e2", "e3", "lambda1", "lambda2", "lambda3", "energy", "lyapunov",
+    "e1", "e2", "e3", "lambda1", "lambda2", "lambda3", "energy", "lyapunov", "dissipated",
 )
 
-#: The arrays of files written before ``w_L`` (= ``w[:, -1]``) was stored; still read.
-_RESULT_ARRAYS_V1 = tuple(name for name in RESULT_ARRAYS if name != "w_L")
+#: The arrays of older files, still read: before ``dissipated`` (damping did not exist then, so it
+#: is 0) and, before that, before ``w_L`` (= ``w[:, -1]``) was stored.
+_RESULT_ARRAYS_V2 = tuple(name for name in RESULT_ARRAYS if name != "dissipated")
+_RESULT_ARRAYS_V1 = tuple(name for name in _RESULT_ARRAYS_V2 if name != "w_L")
 
 #: Files of a result directory; ``summary.json`` is written last and marks it complete.
 RESULT_FILES = ("result.npz", "params.toml", "summary.json")
@@ -644,6 +646,9 @@ def _read_arrays(npz_path: Path) -> dict:
         raise ValueError(f"{npz_path} is damaged or truncated ({_first_line(exc)})") from None
     if names == _RESULT_ARRAYS_V1 and data["w"].ndim == 2:  # an older file: the tip column is w_L
         data["w_L"] = data["w"][:, -1].copy()
+        names = _RESULT_ARRAYS_V2
+    if names == _RESULT_ARRAYS_V2 and data["t"].ndim == 1:  # written before damping: nothing dissipated
+        data["dissipated"] = np.zeros(data["t"].shape)
         data = {name: data[name] for name in RESULT_ARRAYS}
     elif names != RESULT_ARRAYS:
         raise ValueError(f"{npz_path} holds {sorted(names)}, expected {list(RESULT_ARRAYS)}")

@@ -36,6 +36,7 @@ VARIABLES = {
     "lambda3": ("m", "performance bound of e3", "λ_3(t)"),
     "energy": ("J", "total energy E_k + E_p", "E(t)"),
     "lyapunov": ("J", "Lyapunov function V1 + V2 + V3 of (27)-(30), J-like units (NaN outside a funnel)", "V(t)"),
+    "dissipated": ("J", "work dissipated by the link's structural damping since t = 0 (0 undamped)", "W_d(t)"),
 }
 
 
@@ -183,6 +184,7 @@ class SimulationResult:
             out[f"lambda{i + 1}"] = self.lam[i]
         out["energy"] = self.energy
         out["lyapunov"] = self.lyapunov
+        out["dissipated"] = self.dissipated
         return out
 
     def to_xarray(self):
