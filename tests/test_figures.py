@@ -11,7 +11,8 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 from vfm_analysis import paper, simulate
-from vfm_analysis.plotting.paper import FIGURE_CASES, FIGURE_NUMBERS, draw, numbers_for, write_figures  # noqa: E402
+from vfm_analysis.plotting.paper import FIGURE_CASES, FIGURE_NUMBERS, draw, draw_figures, numbers_for  # noqa: E402
+from vfm_analysis.reporting.figures import save_figures  # noqa: E402
 from vfm_analysis.plotting import funnel, surface, tracking  # noqa: E402
 from vfm_analysis.reporting.paper import settling_time, settling_thresholds  # noqa: E402
 
@@ -30,7 +31,7 @@ def _close_figures():
 def test_funnel_panel_draws_the_performance_function_of_16(results):
     # Fig. 12(b): the bounds drawn are lambda1(t) = (lambda_0 - lambda_inf) exp(-l t) + lambda_inf,
     # evaluated here from Table 2, and the error is theta - theta_d.
-    fig = draw(12, {"proposed": results["proposed"]})
+    fig = draw(12, {"proposed": results["proposed"]}).figure
     ax = fig.axes[0]
     res = results["proposed"]
     lines = {line.get_label(): line for line in ax.get_lines()}
@@ -43,7 +44,7 @@ def test_funnel_panel_draws_the_performance_function_of_16(results):
 
 
 def test_tracking_panels_use_the_paper_legends_and_set_points(results):
-    fig = draw(7, results)
+    fig = draw(7, results).figure
     titles = [ax.get_title() for ax in fig.axes if ax.get_title()]
     assert titles == ["(a) Case 2: PID control", "(b) Case 3: proposed control"]
     legends = sorted({text.get_text() for ax in fig.axes for text in ax.get_legend().get_texts()})
@@ -55,7 +56,7 @@ def test_tracking_panels_use_the_paper_legends_and_set_points(results):
 
 
 def test_surfaces_are_3d_with_units(results):
-    fig = draw(18, results)
+    fig = draw(18, results).figure
     assert [ax.name for ax in fig.axes] == ["3d", "3d"]
     assert all(ax.get_zlabel() == "Distributed control voltage v(x,t) (V)" for ax in fig.axes)
     assert all(ax.get_xlabel() == "x (m)" and ax.get_ylabel() == "Time (s)" for ax in fig.axes)
@@ -65,8 +66,7 @@ def test_surface_covers_the_data_range():
     t = np.linspace(0.0, 1.0, 30)
     x = np.linspace(0.0, 0.6, 7)
     z = np.outer(np.cos(3 * t), x**2)
-    mesh = surface(t, x, z, zlabel="Deflection (m)")
-    ax = mesh.axes
+    ax = surface(t, x, z, zlabel="Deflection (m)").axes[0]
     lo, hi = ax.get_zlim()
     assert lo <= z.min() and hi >= z.max()
     with pytest.raises(ValueError, match="expected"):
@@ -76,14 +76,14 @@ def test_surface_covers_the_data_range():
 def test_plot_helpers_return_what_they_drew():
     t = np.linspace(0.0, 1.0, 11)
     lines = tracking(t, t, 1.0, label="Position tracking", desired_label="Desired position", ylabel="r (m)")
-    assert [line.get_label() for line in lines] == ["Position tracking", "Desired position"]
+    assert [lines[k].get_label() for k in ("signal", "desired")] == ["Position tracking", "Desired position"]
     drawn = funnel(t, 0.1 * t, 1.0 - 0.5 * t, name="e_2")
     np.testing.assert_array_equal(drawn["lower"].get_ydata(), -(1.0 - 0.5 * t))
     assert drawn["inset"] is None
 
 
 def test_write_figures_one_file_per_figure(tmp_path, results):
-    written = write_figures(results, tmp_path, numbers=(3, 9, 14))
+    written = save_figures(draw_figures(results, numbers=(3, 9, 14)), tmp_path, dpi=100)
     assert [p.name for p in written] == ["fig03.png", "fig09.png", "fig14.png"]
     assert all(p.read_bytes()[:4] == b"\x89PNG" for p in written)
     assert plt.get_fignums() == []  # closed after saving

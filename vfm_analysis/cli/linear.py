@@ -176,7 +176,7 @@ def run_bode(args) -> int:
     from vfm_analysis.plotting import bode
 
     drawn = bode(responses)
-    fig = drawn["axes"][0].figure
+    fig = drawn.figure
     args.out.mkdir(parents=True, exist_ok=True)
     stem = f"bode_{args.case}_{_safe(args.input)}_{_safe(args.output)}"
     written = []

@@ -137,9 +137,10 @@ def run_simulate(args) -> int:
     with io.atomic_directory(out, force=args.force) as tmp:
         io.write_result_files(result, tmp, argv=argv)
         if args.plot and not bad:
-            from vfm_analysis.plotting.paper import write_figures
+            from vfm_analysis.plotting.paper import draw_figures
+            from vfm_analysis.reporting.figures import save_figures
 
-            write_figures({result.case: result}, tmp)
+            save_figures(draw_figures({result.case: result}), tmp, dpi=100)
     note = f"; figures not drawn: non-finite values in {', '.join(bad)}" if bad else ""
     if result.status != "completed":
         print(f"vfm: run stopped, status {result.status} at t = {result.stop_time:.6g} s: {result.message}; "
@@ -166,7 +167,8 @@ def run_params(args) -> int:
 
 def run_figures(args) -> int:
     """``vfm figures``: simulate the three cases and draw Figs. 3-18; 3 if a run stopped early."""
-    from vfm_analysis.plotting.paper import CAPTIONS, write_figures
+    from vfm_analysis.plotting.paper import CAPTIONS, draw_figures
+    from vfm_analysis.reporting.figures import save_figures
 
     params = load(args.config) if args.config is not None else paper()
     out = io.check_destination(args.out, force=args.force, marker="figures.json")
@@ -184,7 +186,7 @@ def run_figures(args) -> int:
     from vfm_analysis._version import __version__
 
     with io.atomic_directory(out, force=args.force, marker="figures.json") as tmp:
-        paths = write_figures(results, tmp)
+        paths = save_figures(draw_figures(results), tmp, dpi=100)
         manifest = {
             "version": __version__,
             "argv": _command_line(args, "figures", [("out", "--out"), ("config", "--config"), ("force", "--force")]),

@@ -62,9 +62,11 @@ def _main(args) -> int:
         if running:
             raise UsageError(f"--plot DIR draws a stored sweep; it takes no {', '.join(running)}")
         from vfm_analysis.plotting.sweep import standard_figures
+        from vfm_analysis.reporting.figures import save_figures
 
         data = sweep.load(args.plot)
-        for path in standard_figures(data, args.figures if args.figures is not None else args.plot / "figures"):
+        fig_dir = args.figures if args.figures is not None else args.plot / "figures"
+        for path in save_figures(standard_figures(data), fig_dir):
             print(path)
         return 0
     if args.figures is not None:

@@ -1,7 +1,8 @@
 """Plots of the linear models: Bode overlays, eigenvalue maps, convergence, cross-validation.
 
 Each function draws the data of a :mod:`vfm_analysis.linear.analysis` result on the
-axes given (new ones when ``None``) and returns what it drew. Frequencies
+axes given (new ones when ``None``) and returns a
+:class:`~vfm_analysis.plotting.result.PlotResult`. Frequencies
 are in rad/s, eigenvalues in 1/s.
 
 Examples
@@ -12,8 +13,8 @@ Examples
 >>> w = np.logspace(-1, 2, 50)
 >>> data = FrequencyData("plant", "fd", 10, "tau", "theta", w, 1.0 / (1j * w) ** 2)
 >>> drawn = bode([data])
->>> [line.get_label() for line in drawn["magnitude"]]
-['fd N=10']
+>>> [line.get_label() for line in drawn["magnitude"]], len(drawn.axes)
+(['fd N=10'], 2)
 """
 
 from __future__ import annotations
@@ -21,7 +22,9 @@ from __future__ import annotations
 import matplotlib.pyplot as plt
 import numpy as np
 
-__all__ = ["bode", "eigenvalue_map", "eigen_convergence", "response_distance", "cross_validation"]
+from vfm_analysis.plotting.result import PlotResult
+
+__all__ = ["bode", "eigenvalue_map", "eigen_convergence_plot", "response_distance_plot", "cross_validation"]
 
 _STYLES = {"fd": dict(color="tab:blue", ls="-", lw=1.6), "modal": dict(color="tab:red", ls="--", lw=1.3)}
 _UNITS = {"theta": "rad", "r": "m", "w_L": "m", "tau": "N m", "u_m": "N", "u_L": "N",
@@ -39,7 +42,7 @@ def _style(model: str, index: int, extra: int) -> dict:
     return dict(_EXTRA_STYLES[extra % len(_EXTRA_STYLES)])
 
 
-def bode(responses, axes=None) -> dict:
+def bode(responses, axes=None) -> PlotResult:
     """Overlay frequency responses on a magnitude and a phase axis.
 
     Parameters
@@ -52,8 +55,9 @@ def bode(responses, axes=None) -> dict:
 
     Returns
     -------
-    dict
-        ``{"magnitude": [Line2D...], "phase": [Line2D...], "axes": (ax_mag, ax_phase)}``.
+    PlotResult
+        Axes ``(magnitude, phase)``; artists ``magnitude`` and ``phase``
+        (lists of Line2D, one per response).
     """
     responses = list(responses)
     if not responses:
@@ -81,10 +85,10 @@ def bode(responses, axes=None) -> dict:
     ax_phase.set_ylabel("Phase (deg)")
     ax_phase.set_xlabel("Angular frequency (rad/s)")
     ax_phase.grid(True, which="both", alpha=0.3)
-    return {"magnitude": mags, "phase": phases, "axes": (ax_mag, ax_phase)}
+    return PlotResult.of((ax_mag, ax_phase), magnitude=mags, phase=phases)
 
 
-def eigenvalue_map(summaries, ax=None):
+def eigenvalue_map(summaries, ax=None) -> PlotResult:
     """Eigenvalues of several models in the complex plane (symlog real axis).
 
     Parameters
@@ -94,8 +98,8 @@ def eigenvalue_map(summaries, ax=None):
 
     Returns
     -------
-    list of PathCollection
-        One scatter per summary.
+    PlotResult
+        Artist ``eigenvalues``: one PathCollection (scatter) per summary.
     """
     if ax is None:
         _, ax = plt.subplots(figsize=(6.4, 4.8))
@@ -116,20 +120,22 @@ def eigenvalue_map(summaries, ax=None):
     ax.axvline(0.0, color="k", lw=0.6)
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best", fontsize="small")
-    return drawn
+    return PlotResult.of(ax, eigenvalues=drawn)
 
 
-def eigen_convergence(conv, ax=None):
+def eigen_convergence_plot(conv, ax=None) -> PlotResult:
     """Relative eigenvalue error (or change) against N or n, log-log, one line per eigenvalue.
 
     Parameters
     ----------
     conv : EigenConvergence
+        From :func:`vfm_analysis.linear.analysis.eigen_convergence`.
     ax : Axes, optional
 
     Returns
     -------
-    list of Line2D
+    PlotResult
+        Artist ``lines``: one Line2D per eigenvalue.
     """
     if ax is None:
         _, ax = plt.subplots(figsize=(6.4, 4.8))
@@ -155,20 +161,22 @@ def eigen_convergence(conv, ax=None):
     ax.set_title(f"{conv.case}, {conv.model}")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(loc="best", fontsize="x-small")
-    return lines
+    return PlotResult.of(ax, lines=lines)
 
 
-def response_distance(distances, ax=None):
+def response_distance_plot(distances, ax=None) -> PlotResult:
     """Relative distance of modal to FD frequency responses against n.
 
     Parameters
     ----------
     distances : sequence of ResponseDistance
+        From :func:`vfm_analysis.linear.analysis.response_distance`.
     ax : Axes, optional
 
     Returns
     -------
-    list of Line2D
+    PlotResult
+        Artist ``lines``: one Line2D per distance.
     """
     if ax is None:
         _, ax = plt.subplots(figsize=(6.4, 4.8))
@@ -183,10 +191,10 @@ def response_distance(distances, ax=None):
     ax.set_ylabel("||H_modal - H_fd|| / ||H_fd||")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(loc="best", fontsize="x-small")
-    return lines
+    return PlotResult.of(ax, lines=lines)
 
 
-def cross_validation(cv, axes=None) -> dict:
+def cross_validation(cv, axes=None) -> PlotResult:
     """Nonlinear and linear step responses of theta, r, w_L, one panel each.
 
     Parameters
@@ -196,12 +204,12 @@ def cross_validation(cv, axes=None) -> dict:
 
     Returns
     -------
-    dict
-        ``{output: [Line2D nonlinear, Line2D LTI, Line2D LTV]}`` and ``"axes"``.
+    PlotResult
+        Artists ``theta``, ``r``, ``w_L``: each ``[Line2D nonlinear, Line2D LTI, Line2D LTV]``.
     """
     if axes is None:
         _, axes = plt.subplots(3, 1, sharex=True, figsize=(6.4, 7.2))
-    out = {"axes": tuple(axes)}
+    out = {}
     ylabels = {"theta": "theta - theta_d0 (rad)", "r": "r - r_d0 (m)", "w_L": "w_L (m)"}
     for ax, name in zip(axes, ("theta", "r", "w_L")):
         out[name] = [
@@ -216,4 +224,4 @@ def cross_validation(cv, axes=None) -> dict:
         ax.legend(loc="best", fontsize="x-small")
     axes[-1].set_xlabel("Time (s)")
     axes[0].set_title(f"Case 3, step of {cv.theta_step:g} rad and {cv.r_step:g} m, N={cv.intervals}")
-    return out
+    return PlotResult.of(tuple(axes), **out)

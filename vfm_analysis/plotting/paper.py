@@ -16,21 +16,21 @@ Examples
 >>> res = simulate("proposed", paper(), t_end=0.05)
 >>> numbers_for("proposed")[:3]
 (7, 8, 9)
->>> fig = draw(12, {"proposed": res})
->>> [ax.get_title() for ax in fig.axes if ax.get_title()]
+>>> drawn = draw(12, {"proposed": res})
+>>> [ax.get_title() for ax in drawn.axes if ax.get_title()]
 ['(b) Case 3: proposed control']
 """
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Mapping
 
 import numpy as np
 
-from vfm_analysis.plotting import case_label, funnel, signal, surface, tracking
+from vfm_analysis.plotting.result import PlotResult
+from vfm_analysis.plotting.simulation import case_label, funnel, signal, surface, tracking
 
-__all__ = ["FIGURE_NUMBERS", "CAPTIONS", "FIGURE_CASES", "numbers_for", "draw", "write_figures", "file_name"]
+__all__ = ["FIGURE_NUMBERS", "CAPTIONS", "FIGURE_CASES", "numbers_for", "draw", "draw_figures", "file_name"]
 
 #: The paper's simulation figures.
 FIGURE_NUMBERS = tuple(range(3, 19))
@@ -97,7 +97,7 @@ def _check_number(number) -> int:
     return int(number)
 
 
-def draw(number: int, results: Mapping[str, object], *, fig=None):
+def draw(number: int, results: Mapping[str, object], *, fig=None) -> PlotResult:
     """Draw the paper's Fig. ``number`` from ``results`` (case name -> result).
 
     Parameters
@@ -112,7 +112,8 @@ def draw(number: int, results: Mapping[str, object], *, fig=None):
 
     Returns
     -------
-    matplotlib Figure
+    PlotResult
+        The figure and all its axes (panels, insets); no named artists.
 
     Raises
     ------
@@ -158,7 +159,7 @@ def draw(number: int, results: Mapping[str, object], *, fig=None):
         ax.set_title(title)
     fig.suptitle(f"Fig. {number}. {CAPTIONS[number]}", fontsize="medium")
     fig.tight_layout()
-    return fig
+    return PlotResult(fig, tuple(fig.axes))
 
 
 def _two_row_panel(kind, data, setpoint, top, bottom):
@@ -202,37 +203,23 @@ def _single_panel(kind, case, data, ax):
         signal(t, data[kind], ylabel=ylabel, ax=ax)
 
 
-def write_figures(results: Mapping[str, object], out_dir: str | Path, *, numbers=None, dpi: int = 100) -> list[Path]:
-    """Draw and save figures as ``figNN.png`` in ``out_dir`` (which must exist).
+def draw_figures(results: Mapping[str, object], *, numbers=None):
+    """Draw several of the paper's figures one after the other, with their file names (``figNN.png``).
 
     Parameters
     ----------
     results : mapping
         Case name -> result, as for :func:`draw`.
-    out_dir : path
-        Existing directory.
     numbers : iterable of int, optional
         Figures to draw; default: every figure that shows one of the given cases.
-    dpi : int
-        Resolution of the PNG files.
 
-    Returns
-    -------
-    list of Path
-        The files written, in figure order.
+    Yields
+    ------
+    (str, PlotResult)
+        In figure order, each drawn when asked for (so that a saver can close
+        it before the next): :func:`vfm_analysis.reporting.figures.save_figures`.
     """
-    import matplotlib.pyplot as plt
-
-    out_dir = Path(out_dir)
     if numbers is None:
         numbers = [n for n in FIGURE_NUMBERS if any(c in results for c in FIGURE_CASES[n])]
-    written = []
     for number in numbers:
-        fig = draw(number, results)
-        try:
-            path = out_dir / file_name(number)
-            fig.savefig(path, dpi=dpi)
-            written.append(path)
-        finally:
-            plt.close(fig)
-    return written
+        yield file_name(number), draw(number, results)

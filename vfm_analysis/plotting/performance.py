@@ -4,14 +4,16 @@ Examples
 --------
 >>> import numpy as np
 >>> drawn = time_scaling([10, 20, 40], [0.004, 0.01, 0.06], exponent=2.6, reference_size=40)
->>> sorted(drawn)
-['axes', 'fit', 'measured', 'model']
+>>> sorted(drawn.artists)
+['fit', 'measured', 'model']
 """
 
 from __future__ import annotations
 
 import matplotlib.pyplot as plt
 import numpy as np
+
+from vfm_analysis.plotting.result import PlotResult
 
 __all__ = ["time_scaling", "memory_scaling"]
 
@@ -23,7 +25,8 @@ def _axes(ax):
 
 
 def time_scaling(sizes, seconds, *, label="wall time per simulated second", exponent=None, reference_size=None,
-                 fit_from=None, extra=None, model=None, ylabel="time per simulated second [s]", ax=None):
+                 fit_from=None, extra=None, model=None, ylabel="time per simulated second [s]",
+                 ax=None) -> PlotResult:
     """Log-log plot of a cost against N, with a fitted power law N^p through one point.
 
     Parameters
@@ -46,15 +49,15 @@ def time_scaling(sizes, seconds, *, label="wall time per simulated second", expo
 
     Returns
     -------
-    dict
-        ``axes``, ``measured`` (line), ``fit`` (line or None), ``model`` (line or None) and one
+    PlotResult
+        Artists ``measured`` (line), ``fit`` (line or None), ``model`` (line or None) and one
         entry per ``extra`` label.
     """
     ax = _axes(ax)
     sizes = np.asarray(sizes, dtype=float)
     seconds = np.asarray(seconds, dtype=float)
     (measured,) = ax.loglog(sizes, seconds, "o-", label=label)
-    drawn = {"axes": ax, "measured": measured, "fit": None, "model": None}
+    drawn = {"measured": measured, "fit": None, "model": None}
     for name, values in (extra or {}).items():
         (drawn[name],) = ax.loglog(sizes, np.asarray(values, dtype=float), "s--", label=name, alpha=0.8)
     if model is not None:
@@ -71,21 +74,21 @@ def time_scaling(sizes, seconds, *, label="wall time per simulated second", expo
     ax.set_ylabel(ylabel)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()
-    return drawn
+    return PlotResult.of(ax, **drawn)
 
 
-def memory_scaling(sizes, peak_mb, *, runtime_mb=None, limit_mb=None, ax=None):
+def memory_scaling(sizes, peak_mb, *, runtime_mb=None, limit_mb=None, ax=None) -> PlotResult:
     """Peak resident memory of a run [MB] against N, with the runtime's own share and a limit.
 
     Returns
     -------
-    dict
-        ``axes``, ``peak`` (line), ``runtime`` (line or None), ``limit`` (line or None).
+    PlotResult
+        Artists ``peak`` (line), ``runtime`` (line or None), ``limit`` (line or None).
     """
     ax = _axes(ax)
     sizes = np.asarray(sizes, dtype=float)
     (peak,) = ax.plot(sizes, np.asarray(peak_mb, dtype=float), "o-", label="peak RSS of the run's process")
-    drawn = {"axes": ax, "peak": peak, "runtime": None, "limit": None}
+    drawn = {"peak": peak, "runtime": None, "limit": None}
     if runtime_mb is not None:
         (drawn["runtime"],) = ax.plot(sizes, np.asarray(runtime_mb, dtype=float), "s--",
                                       label="RSS before the run (interpreter, libraries)")
@@ -96,4 +99,4 @@ def memory_scaling(sizes, peak_mb, *, runtime_mb=None, limit_mb=None, ax=None):
     ax.set_ylim(bottom=0)
     ax.grid(True, alpha=0.3)
     ax.legend()
-    return drawn
+    return PlotResult.of(ax, **drawn)

@@ -1,24 +1,24 @@
 """Plots of simulated trajectories: time histories, funnels, 3-D surfaces.
 
-Each function draws on ``ax`` (a new figure when ``None``) and returns what it
-drew. Times are in s, lengths in m, angles in rad, as in the data given.
+Each function draws on ``ax`` (a new figure when ``None``) and returns a
+:class:`~vfm_analysis.plotting.result.PlotResult`. Times are in s, lengths in m, angles in rad, as in the data given.
 
 Examples
 --------
 >>> import numpy as np
 >>> from vfm_analysis.plotting import tracking, funnel, surface
 >>> t = np.linspace(0.0, 4.0, 81)
->>> lines = tracking(t, 0.2 * (1 - np.exp(-t)), 0.2, label="Angle tracking",
+>>> drawn = tracking(t, 0.2 * (1 - np.exp(-t)), 0.2, label="Angle tracking",
 ...                  desired_label="Desired angle", ylabel="Angle tracking (rad)")
->>> [line.get_label() for line in lines]
-['Angle tracking', 'Desired angle']
+>>> drawn["signal"].get_label(), drawn["desired"].get_label()
+('Angle tracking', 'Desired angle')
 >>> lam = 0.4 * np.exp(-t) + 0.01
 >>> drawn = funnel(t, 0.3 * np.exp(-2 * t), lam, name="e_1", zoom=(3.0, 4.0))
->>> sorted(drawn)
+>>> sorted(drawn.artists)
 ['error', 'inset', 'lower', 'upper']
 >>> x = np.linspace(0.0, 0.6, 11)
->>> mesh = surface(t, x, np.outer(np.sin(t), x), zlabel="Deflection (m)")
->>> mesh.axes.name
+>>> drawn = surface(t, x, np.outer(np.sin(t), x), zlabel="Deflection (m)")
+>>> drawn.axes[0].name
 '3d'
 """
 
@@ -27,6 +27,8 @@ from __future__ import annotations
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.ticker import FuncFormatter
+
+from vfm_analysis.plotting.result import PlotResult
 
 __all__ = ["tracking", "funnel", "surface", "signal", "case_label"]
 
@@ -53,7 +55,7 @@ def _axes(ax, projection=None):
     return ax
 
 
-def tracking(t, y, desired, *, label: str, desired_label: str, ylabel: str, ax=None):
+def tracking(t, y, desired, *, label: str, desired_label: str, ylabel: str, ax=None) -> PlotResult:
     """A signal and its set point against time (the paper's tracking panels).
 
     Parameters
@@ -70,8 +72,8 @@ def tracking(t, y, desired, *, label: str, desired_label: str, ylabel: str, ax=N
 
     Returns
     -------
-    list of Line2D
-        The signal and the set point.
+    PlotResult
+        Artists ``signal`` and ``desired`` (Line2D).
     """
     ax = _axes(ax)
     t = np.asarray(t)
@@ -83,11 +85,11 @@ def tracking(t, y, desired, *, label: str, desired_label: str, ylabel: str, ax=N
     ax.set_xlim(t[0], t[-1])
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best", fontsize="small")
-    return [line, ref]
+    return PlotResult.of(ax, signal=line, desired=ref)
 
 
-def signal(t, y, *, ylabel: str, label: str | None = None, ax=None):
-    """One signal against time (the paper's control-input panels); returns the Line2D."""
+def signal(t, y, *, ylabel: str, label: str | None = None, ax=None) -> PlotResult:
+    """One signal against time (the paper's control-input panels); artist ``signal`` (Line2D)."""
     ax = _axes(ax)
     t = np.asarray(t)
     line = ax.plot(t, y, "b-", lw=1.2, label=label)[0]
@@ -97,11 +99,11 @@ def signal(t, y, *, ylabel: str, label: str | None = None, ax=None):
     ax.grid(True, alpha=0.3)
     if label:
         ax.legend(loc="best", fontsize="small")
-    return line
+    return PlotResult.of(ax, signal=line)
 
 
 def funnel(t, e, lam, *, name: str, ylabel: str | None = None, error_label: str | None = None,
-           bound_label: str | None = None, zoom: tuple[float, float] | None = None, ax=None):
+           bound_label: str | None = None, zoom: tuple[float, float] | None = None, ax=None) -> PlotResult:
     """An error with its prescribed-performance funnel +/- lambda(t) (Figs. 12-14).
 
     Parameters
@@ -119,8 +121,8 @@ def funnel(t, e, lam, *, name: str, ylabel: str | None = None, error_label: str 
 
     Returns
     -------
-    dict
-        ``error``, ``upper``, ``lower`` (Line2D) and ``inset`` (Axes or None).
+    PlotResult
+        Artists ``error``, ``upper``, ``lower`` (Line2D) and ``inset`` (Axes or None).
     """
     ax = _axes(ax)
     t = np.asarray(t)
@@ -151,10 +153,10 @@ def funnel(t, e, lam, *, name: str, ylabel: str | None = None, error_label: str 
             inset.ticklabel_format(axis="y", style="sci", scilimits=(-2, 2))
             inset.yaxis.get_offset_text().set_fontsize("x-small")
             drawn["inset"] = inset
-    return drawn
+    return PlotResult.of(ax, **drawn)
 
 
-def surface(t, x, z, *, zlabel: str, title: str | None = None, rows: int = 400, ax=None):
+def surface(t, x, z, *, zlabel: str, title: str | None = None, rows: int = 400, ax=None) -> PlotResult:
     """A field z(x, t) as a 3-D surface over x [m] and time [s] (Figs. 3, 4, 10, 11, 18).
 
     Parameters
@@ -175,8 +177,8 @@ def surface(t, x, z, *, zlabel: str, title: str | None = None, rows: int = 400, 
 
     Returns
     -------
-    Poly3DCollection
-        The surface.
+    PlotResult
+        Artist ``surface`` (Poly3DCollection).
     """
     ax = _axes(ax, projection="3d")
     if getattr(ax, "name", "") != "3d":
@@ -199,4 +201,4 @@ def surface(t, x, z, *, zlabel: str, title: str | None = None, rows: int = 400, 
     ax.view_init(elev=25, azim=-120)  # time receding to the left, x towards the tip on the right
     if title:
         ax.set_title(title, fontsize="medium")
-    return mesh
+    return PlotResult.of(ax, surface=mesh)

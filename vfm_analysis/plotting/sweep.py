@@ -1,35 +1,38 @@
 """Plots of parameter sweeps and Monte Carlo studies.
 
-Each function draws on ``ax`` (a new figure when ``None``) and returns what it
-drew; :func:`standard_figures` writes the standard set of a stored sweep
-(:class:`vfm_analysis.studies.sweep.Sweep`) as PNG files.
+Each function draws on ``ax`` (a new figure when ``None``) and returns a
+:class:`~vfm_analysis.plotting.result.PlotResult`; :func:`standard_figures`
+draws the standard set of a stored sweep
+(:class:`vfm_analysis.studies.sweep.Sweep`), by file name; saving them is
+:func:`vfm_analysis.reporting.figures.save_figures`.
 
 Examples
 --------
 >>> import numpy as np
 >>> from vfm_analysis.plotting import metric_line, metric_heatmap, metric_histogram, funnel_share
->>> line = metric_line([20.0, 40.0, 60.0], [1.2, 0.9, 0.8], xlabel="proposed.kp1", ylabel="settling time (s)")
->>> line.get_xdata().tolist()
+>>> drawn = metric_line([20.0, 40.0, 60.0], [1.2, 0.9, 0.8], xlabel="proposed.kp1", ylabel="settling time (s)")
+>>> drawn["line"].get_xdata().tolist()
 [20.0, 40.0, 60.0]
->>> mesh = metric_heatmap([1.0, 2.0], [10.0, 20.0, 30.0], np.arange(6.0).reshape(2, 3),
+>>> drawn = metric_heatmap([1.0, 2.0], [10.0, 20.0, 30.0], np.arange(6.0).reshape(2, 3),
 ...                       xlabel="a", ylabel="b", zlabel="z")
->>> mesh.get_array().shape
+>>> drawn["mesh"].get_array().shape
 (3, 2)
->>> patches = metric_histogram([0.1, 0.2, np.nan, 0.25], xlabel="x", bins=4)
->>> len(patches)
+>>> drawn = metric_histogram([0.1, 0.2, np.nan, 0.25], xlabel="x", bins=4)
+>>> len(drawn["patches"])
 1
->>> bars = funnel_share({"Case 3": {"e1": 1.0, "e2": 1.0, "e3": 0.9, "all": 0.9}})
->>> [round(float(b.get_height()), 2) for b in bars[0]]
+>>> drawn = funnel_share({"Case 3": {"e1": 1.0, "e2": 1.0, "e3": 0.9, "all": 0.9}})
+>>> [round(float(b.get_height()), 2) for b in drawn["bars"][0]]
 [1.0, 1.0, 0.9, 0.9]
 """
 
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
+
+from vfm_analysis.plotting.result import PlotResult
 
 __all__ = ["metric_line", "metric_heatmap", "metric_histogram", "funnel_share", "standard_figures"]
 
@@ -42,7 +45,7 @@ def _axes(ax):
     return ax
 
 
-def metric_line(x, y, *, xlabel: str, ylabel: str, label: str | None = None, band=None, ax=None):
+def metric_line(x, y, *, xlabel: str, ylabel: str, label: str | None = None, band=None, ax=None) -> PlotResult:
     """A metric against one parameter, optionally with a shaded range.
 
     Parameters
@@ -60,21 +63,23 @@ def metric_line(x, y, *, xlabel: str, ylabel: str, label: str | None = None, ban
 
     Returns
     -------
-    Line2D
+    PlotResult
+        Artists ``line`` (Line2D) and ``band`` (PolyCollection or None).
     """
     ax = _axes(ax)
     line = ax.plot(x, y, "o-", lw=1.2, ms=3, label=label)[0]
+    shade = None
     if band is not None:
-        ax.fill_between(x, band[0], band[1], color=line.get_color(), alpha=0.2, lw=0)
+        shade = ax.fill_between(x, band[0], band[1], color=line.get_color(), alpha=0.2, lw=0)
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     ax.grid(True, alpha=0.3)
     if label:
         ax.legend(loc="best", fontsize="small")
-    return line
+    return PlotResult.of(ax, line=line, band=shade)
 
 
-def metric_heatmap(x, y, z, *, xlabel: str, ylabel: str, zlabel: str, ax=None):
+def metric_heatmap(x, y, z, *, xlabel: str, ylabel: str, zlabel: str, ax=None) -> PlotResult:
     """A metric over two parameters as a heat map (cells centred on the grid values).
 
     Parameters
@@ -91,7 +96,8 @@ def metric_heatmap(x, y, z, *, xlabel: str, ylabel: str, zlabel: str, ax=None):
 
     Returns
     -------
-    QuadMesh
+    PlotResult
+        Artists ``mesh`` (QuadMesh) and ``colorbar``.
     """
     ax = _axes(ax)
     z = np.asarray(z, dtype=float)
@@ -99,14 +105,14 @@ def metric_heatmap(x, y, z, *, xlabel: str, ylabel: str, zlabel: str, ax=None):
         raise ValueError(f"z has shape {z.shape}, expected (len(x), len(y)) = ({len(x)}, {len(y)})")
     mesh = ax.pcolormesh(np.asarray(x, dtype=float), np.asarray(y, dtype=float), z.T, shading="nearest",
                          cmap="viridis")
-    ax.figure.colorbar(mesh, ax=ax, label=zlabel)
+    colorbar = ax.figure.colorbar(mesh, ax=ax, label=zlabel)
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
-    return mesh
+    return PlotResult.of(ax, mesh=mesh, colorbar=colorbar)
 
 
 def metric_histogram(values, *, xlabel: str, label: str | None = None, bins=20, logx: bool = False,
-                     color=None, ax=None):
+                     color=None, ax=None) -> PlotResult:
     """Histogram of a metric over the runs of a Monte Carlo study (NaN values left out).
 
     Parameters
@@ -127,8 +133,8 @@ def metric_histogram(values, *, xlabel: str, label: str | None = None, bins=20, 
 
     Returns
     -------
-    list of Patch
-        The drawn histogram (empty when no value is finite).
+    PlotResult
+        Artist ``patches``: the drawn histogram (an empty list when no value is finite).
     """
     ax = _axes(ax)
     v = np.asarray(values, dtype=float)
@@ -145,7 +151,7 @@ def metric_histogram(values, *, xlabel: str, label: str | None = None, bins=20, 
         else:
             ax.text(0.5, 0.5, "undefined in every run", transform=ax.transAxes, ha="center", va="center",
                     fontsize="small")
-        return []
+        return PlotResult.of(ax, patches=[])
     if logx:
         if np.isscalar(bins):
             lo, hi = v.min(), v.max()
@@ -155,10 +161,10 @@ def metric_histogram(values, *, xlabel: str, label: str | None = None, bins=20, 
                             label=None if label is None else f"{label} ({v.size} runs)")
     if label:
         ax.legend(loc="best", fontsize="small")
-    return list(patches) if not isinstance(patches, list) else patches
+    return PlotResult.of(ax, patches=list(patches) if not isinstance(patches, list) else patches)
 
 
-def funnel_share(shares: dict, *, ax=None):
+def funnel_share(shares: dict, *, ax=None) -> PlotResult:
     """Share of runs whose performance funnels held, as grouped bars.
 
     Parameters
@@ -170,8 +176,8 @@ def funnel_share(shares: dict, *, ax=None):
 
     Returns
     -------
-    list of BarContainer
-        One per label.
+    PlotResult
+        Artist ``bars``: one BarContainer per label.
     """
     ax = _axes(ax)
     x = np.arange(len(_SHARE_KEYS))
@@ -188,7 +194,7 @@ def funnel_share(shares: dict, *, ax=None):
     ax.set_ylabel("share of runs with |e_i| < lambda_i(t) throughout")
     ax.grid(True, axis="y", alpha=0.3)
     ax.legend(loc="lower right", fontsize="small")
-    return drawn
+    return PlotResult.of(ax, bars=drawn)
 
 
 # ------------------------------------------------------------ standard set
@@ -207,11 +213,9 @@ def _panel_grid(n):
     return fig, list(axes.flat[:n])
 
 
-def _save(fig, path: Path) -> Path:
+def _finish(fig):
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return PlotResult(fig, tuple(fig.axes))
 
 
 def _title(sweep) -> str:
@@ -219,8 +223,8 @@ def _title(sweep) -> str:
     return f"{sweep.case}, {len(sweep.table)} runs ({counts or 'none yet'})"
 
 
-def standard_figures(sweep, fig_dir) -> list[Path]:
-    """Write the standard pictures of a stored sweep; returns the PNG paths.
+def standard_figures(sweep) -> dict:
+    """Draw the standard pictures of a stored sweep, by PNG file name.
 
     * ``funnel_share.png``: share of runs whose funnels held (e1, e2, e3, all);
     * grid of one parameter: ``metrics.png``, each metric against it;
@@ -233,24 +237,26 @@ def standard_figures(sweep, fig_dir) -> list[Path]:
     ----------
     sweep : vfm_analysis.studies.sweep.Sweep
         A sweep read with :func:`vfm_analysis.studies.sweep.load`.
-    fig_dir : path
-        Directory for the PNG files (created).
+
+    Returns
+    -------
+    dict of str to PlotResult
+        ``{file name: drawn figure}`` in drawing order (save them with
+        :func:`vfm_analysis.reporting.figures.save_figures`).
     """
     from vfm_analysis.studies.sweep import column_label
 
-    fig_dir = Path(fig_dir)
     table = sweep.table
     if len(table) == 0:
         raise ValueError(f"{sweep.path} holds no finished runs yet; nothing to plot")
-    fig_dir.mkdir(parents=True, exist_ok=True)
-    written = []
+    written = {}
     columns = _numeric_columns(table)
 
     if "funnel_held" in table.columns:
         fig, ax = plt.subplots(figsize=(6, 4))
         funnel_share({sweep.case: table.funnel_share()}, ax=ax)
         ax.set_title(_title(sweep), fontsize="small")
-        written.append(_save(fig, fig_dir / "funnel_share.png"))
+        written["funnel_share.png"] = _finish(fig)
 
     if sweep.kind == "grid":
         params = sweep.parameters
@@ -266,7 +272,7 @@ def standard_figures(sweep, fig_dir) -> list[Path]:
                 if not numeric[0]:
                     ax.set_xticks(x, values)
             fig.suptitle(_title(sweep), fontsize="small")
-            written.append(_save(fig, fig_dir / "metrics.png"))
+            written["metrics.png"] = _finish(fig)
         elif len(params) == 2 and all(numeric):
             for col in plotted:
                 axes_values, z = sweep.grid_array(col)
@@ -274,7 +280,7 @@ def standard_figures(sweep, fig_dir) -> list[Path]:
                 metric_heatmap(axes_values[0], axes_values[1], z, xlabel=column_label(params[0]),
                                ylabel=column_label(params[1]), zlabel=column_label(col), ax=ax)
                 ax.set_title(_title(sweep), fontsize="small")
-                written.append(_save(fig, fig_dir / f"heatmap_{col}.png"))
+                written[f"heatmap_{col}.png"] = _finish(fig)
         else:
             for k, name in enumerate(params):
                 fig, axes = _panel_grid(len(plotted))
@@ -290,7 +296,7 @@ def standard_figures(sweep, fig_dir) -> list[Path]:
                     if not numeric[k]:
                         ax.set_xticks(x, values)
                 fig.suptitle(_title(sweep) + "; mean and range over the other parameters", fontsize="small")
-                written.append(_save(fig, fig_dir / f"metrics_vs_{name}.png"))
+                written[f"metrics_vs_{name}.png"] = _finish(fig)
     else:
         fig, axes = _panel_grid(len(columns))
         for ax, col in zip(axes, columns):
@@ -303,7 +309,7 @@ def standard_figures(sweep, fig_dir) -> list[Path]:
             else:
                 metric_histogram(values, xlabel=column_label(col), ax=ax)
         fig.suptitle(_title(sweep), fontsize="small")
-        written.append(_save(fig, fig_dir / "histograms.png"))
+        written["histograms.png"] = _finish(fig)
     return written
 
 

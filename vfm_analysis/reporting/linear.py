@@ -33,6 +33,7 @@ from vfm_analysis.results import files as io
 from vfm_analysis.linear import models as linear
 from vfm_analysis.model.params import Params, paper
 from vfm_analysis.model.physics import clamped_frequencies
+from vfm_analysis.reporting.figures import save_figure
 
 __all__ = ["write", "write_convergence_files", "complex_text", "REPORT_NAME", "FIGURE_DIR", "REGENERATE"]
 
@@ -84,23 +85,21 @@ def _upper(values: np.ndarray, count: int) -> tuple[list, int]:
     return out, zeros
 
 
-def _save(fig, path: Path) -> str:
-    import matplotlib.pyplot as plt
-
-    fig.savefig(path, dpi=110, bbox_inches="tight")
-    plt.close(fig)
+def _save(fig, path: Path, previous: Path | None = None) -> str:
+    save_figure(fig, path, dpi=110, bbox_inches="tight", previous=None if previous is None else previous / path.name)
     return path.name
 
 
 # ------------------------------------------------------------------ convergence files
 
 
-def write_convergence_files(study: analysis.ConvergenceStudy, directory: Path) -> dict:
+def write_convergence_files(study: analysis.ConvergenceStudy, directory: Path, previous: Path | None = None) -> dict:
     """Write the convergence study's CSV tables, PNG plots and ``convergence.json``.
 
     Files: ``eigen_<case>_<model>.csv`` (size, then re, im, error per
     eigenvalue), ``distance.csv``, ``convergence_<case>.png`` (FD and modal
-    panels), ``distance.png``. Returns the JSON-ready summary.
+    panels), ``distance.png``. Returns the JSON-ready summary. ``previous``:
+    folder of earlier versions of the PNG files, kept when only rendering noise differs.
     """
     import matplotlib.pyplot as plt
 
@@ -143,11 +142,11 @@ def write_convergence_files(study: analysis.ConvergenceStudy, directory: Path) -
         fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
         for ax, model in zip(axes, ("fd", "modal")):
             if (case, model) in study.eigen:
-                plotting.eigen_convergence(study.eigen[(case, model)], ax=ax)
-        _save(fig, directory / f"convergence_{case}.png")
+                plotting.eigen_convergence_plot(study.eigen[(case, model)], ax=ax)
+        _save(fig, directory / f"convergence_{case}.png", previous)
     fig, ax = plt.subplots(figsize=(7.5, 5))
-    plotting.response_distance(study.distances, ax=ax)
-    _save(fig, directory / "distance.png")
+    plotting.response_distance_plot(study.distances, ax=ax)
+    _save(fig, directory / "distance.png", previous)
     (directory / "convergence.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
     return summary
 
@@ -315,22 +314,22 @@ def write(reports_dir: str | Path = "reports", *, progress: bool = True, params:
     figure_dir = reports_dir / FIGURE_DIR
     _say(progress, f"drawing into {figure_dir}")
     with io.atomic_directory(figure_dir, force=True, marker="figures.json") as tmp:
-        conv_summary = write_convergence_files(study, tmp)
+        conv_summary = write_convergence_files(study, tmp, figure_dir)
         names = {}
         for case in ("plant", "proposed"):
             fig, axes = plt.subplots(2, 4, figsize=(19, 7.5), sharex=True)
             for col, (inp, out) in enumerate(analysis.BODE_PAIRS):
                 plotting.bode(bodes[(case, inp, out)], axes=(axes[0, col], axes[1, col]))
-            names[f"bode_{case}"] = _save(fig, tmp / f"bode_{case}.png")
+            names[f"bode_{case}"] = _save(fig, tmp / f"bode_{case}.png", figure_dir)
         for case in linear.CASES:
             fig, ax = plt.subplots(figsize=(7, 5))
             plotting.eigenvalue_map([tables[case][1], tables[case][3]], ax=ax)
             ax.set_title(f"{case}: eigenvalues, FD N={fine_fd} and modal n={fine_modal}")
-            names[f"map_{case}"] = _save(fig, tmp / f"eigenvalues_{case}.png")
+            names[f"map_{case}"] = _save(fig, tmp / f"eigenvalues_{case}.png", figure_dir)
         for cv in cross:
             fig, axes = plt.subplots(3, 1, figsize=(7, 8), sharex=True)
             plotting.cross_validation(cv, axes=axes)
-            names[f"cross_{cv.intervals}"] = _save(fig, tmp / f"cross_validation_N{cv.intervals}.png")
+            names[f"cross_{cv.intervals}"] = _save(fig, tmp / f"cross_validation_N{cv.intervals}.png", figure_dir)
         manifest = {"version": __version__, "regenerate": REGENERATE, "figures": sorted(
             [p.name for p in tmp.iterdir() if p.suffix == ".png"])}
         (tmp / "figures.json").write_text(json.dumps(manifest, indent=2) + "\n", encoding="utf-8")

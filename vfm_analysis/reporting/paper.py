@@ -28,7 +28,8 @@ from pathlib import Path
 import numpy as np
 
 from vfm_analysis.results import files as io
-from vfm_analysis.plotting.paper import CAPTIONS, FIGURE_NUMBERS, write_figures
+from vfm_analysis.plotting.paper import CAPTIONS, FIGURE_NUMBERS, draw_figures
+from vfm_analysis.reporting.figures import save_figures
 from vfm_analysis.model.params import Params, paper
 from vfm_analysis.simulation.simulate import simulate
 
@@ -546,7 +547,8 @@ def write(reports_dir: str | Path = "reports", *, progress: bool = True, params:
     figure_dir = reports_dir / FIGURE_DIR
     _say(progress, f"drawing Figs. 3-18 into {figure_dir}")
     with io.atomic_directory(figure_dir, force=True, marker="figures.json") as tmp:
-        names = [p.name for p in write_figures(results, tmp, numbers=FIGURE_NUMBERS)]
+        names = [p.name for p in save_figures(draw_figures(results, numbers=FIGURE_NUMBERS), tmp, dpi=100,
+                                              previous=figure_dir)]
         manifest = {"version": __version__, "regenerate": REGENERATE,
                     "figures": {name: CAPTIONS[int(name[3:5])] for name in names}}
         (tmp / "figures.json").write_text(json.dumps(manifest, indent=2) + "\n", encoding="utf-8")

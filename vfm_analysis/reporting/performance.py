@@ -97,6 +97,7 @@ def _figures(results: dict, fig_dir: Path) -> list[Path]:
     import matplotlib.pyplot as plt
 
     from vfm_analysis.plotting import memory_scaling, time_scaling
+    from vfm_analysis.reporting.figures import save_figure
 
     s = results["scaling"]
     runs = s["runs"]
@@ -119,8 +120,7 @@ def _figures(results: dict, fig_dir: Path) -> list[Path]:
     axes[2].set_title("peak memory, 4 s at 1000 samples/s")
     fig.tight_layout()
     path = fig_dir / "scaling.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path, dpi=110, previous=path)
     return [path]
 
 

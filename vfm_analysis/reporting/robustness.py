@@ -193,6 +193,7 @@ def _figures(fig_dir: Path, tables: dict) -> list[Path]:
     import matplotlib.pyplot as plt
 
     from vfm_analysis.plotting import funnel_share, metric_histogram
+    from vfm_analysis.reporting.figures import save_figure
 
     fig_dir.mkdir(parents=True, exist_ok=True)
     written = []
@@ -202,8 +203,7 @@ def _figures(fig_dir: Path, tables: dict) -> list[Path]:
     ax.set_title(f"Funnels held over the whole 4 s, {len(tables['proposed'])} plants with +/- 20 % M, EI, rho, I_h",
                  fontsize="small")
     fig.tight_layout()
-    fig.savefig(fig_dir / "funnel_share.png", dpi=110)
-    plt.close(fig)
+    save_figure(fig, fig_dir / "funnel_share.png", dpi=110, previous=fig_dir / "funnel_share.png")
     written.append(fig_dir / "funnel_share.png")
 
     columns = [c for c, _ in _SUMMARY_ROWS if all(c in t.columns for t in tables.values())]
@@ -234,8 +234,7 @@ def _figures(fig_dir: Path, tables: dict) -> list[Path]:
                              color=_COLORS[case], ax=ax)
     fig.suptitle("Distributions over the 200 plants (same bins for both cases)", fontsize="small")
     fig.tight_layout()
-    fig.savefig(fig_dir / "histograms.png", dpi=110)
-    plt.close(fig)
+    save_figure(fig, fig_dir / "histograms.png", dpi=110, previous=fig_dir / "histograms.png")
     written.append(fig_dir / "histograms.png")
 
     params = tables["proposed"].parameters
@@ -260,8 +259,7 @@ def _figures(fig_dir: Path, tables: dict) -> list[Path]:
     axes[0, 0].legend(fontsize="x-small", markerscale=3)
     fig.suptitle("Metrics against the sampled parameters", fontsize="small")
     fig.tight_layout()
-    fig.savefig(fig_dir / "sensitivity.png", dpi=110)
-    plt.close(fig)
+    save_figure(fig, fig_dir / "sensitivity.png", dpi=110, previous=fig_dir / "sensitivity.png")
     written.append(fig_dir / "sensitivity.png")
     return written
 
