@@ -11,30 +11,14 @@ import pytest
 from vfm_analysis import paper, save
 
 from vfm_analysis.linear import models as linear
-from vfm_analysis.cli import main
 from vfm_analysis.model.physics import clamped_frequencies
 
 PAPER = paper()
 
 
-def run(capsys, *argv):
-    code = main(list(argv))
-    out, err = capsys.readouterr()
-    return code, out, err
 
-
-def run_exit(capsys, *argv):
-    """Run and accept argparse's SystemExit as an exit code."""
-    try:
-        code = main(list(argv))
-    except SystemExit as exc:
-        code = exc.code
-    out, err = capsys.readouterr()
-    return code, out, err
-
-
-def test_eig_json_gives_the_frequency_equation_for_the_clamped_modal_model(capsys):
-    code, out, err = run(capsys, "eig", "--case", "clamped", "--model", "modal", "--modes", "4", "--json")
+def test_eig_json_gives_the_frequency_equation_for_the_clamped_modal_model(cli):
+    code, out, err = cli("eig", "--case", "clamped", "--model", "modal", "--modes", "4", "--json")
     assert code == 0 and err == ""
     data = json.loads(out)
     assert set(data) == {"case", "model", "intervals", "modes", "eigenvalues", "spectral_abscissa", "frequencies_rad_s"}
@@ -45,9 +29,9 @@ def test_eig_json_gives_the_frequency_equation_for_the_clamped_modal_model(capsy
     assert np.all(np.diff(np.hypot(ev[:, 0], ev[:, 1])) >= -1e-9)  # sorted by modulus
 
 
-def test_eig_text_lists_every_eigenvalue_sorted_with_the_abscissa(capsys):
+def test_eig_text_lists_every_eigenvalue_sorted_with_the_abscissa(cli):
     n = 12
-    code, out, _ = run(capsys, "eig", "--case", "proposed", "--intervals", str(n))
+    code, out, _ = cli("eig", "--case", "proposed", "--intervals", str(n))
     assert code == 0
     rows = [line for line in out.splitlines() if not line.startswith("#")]
     values = np.array([complex(line.replace(" ", "")) for line in rows])
@@ -58,12 +42,12 @@ def test_eig_text_lists_every_eigenvalue_sorted_with_the_abscissa(capsys):
     assert abscissa == pytest.approx(np.max(reference.real), rel=1e-8) and abscissa < 0
 
 
-def test_eig_reads_a_config(tmp_path, capsys):
+def test_eig_reads_a_config(cli, tmp_path):
     # A heavier payload lowers the clamped frequencies exactly as the frequency equation says.
     heavy = PAPER.replace(plant={"M": 0.08})
     path = tmp_path / "heavy.toml"
     save(heavy, path)
-    code, out, _ = run(capsys, "eig", "--case", "clamped", "--model", "modal", "--modes", "3",
+    code, out, _ = cli("eig", "--case", "clamped", "--model", "modal", "--modes", "3",
                        "--config", str(path), "--json")
     assert code == 0
     assert json.loads(out)["frequencies_rad_s"] == pytest.approx(clamped_frequencies(heavy.plant, 3), rel=1e-11)
@@ -76,15 +60,15 @@ def test_eig_reads_a_config(tmp_path, capsys):
     (["eig", "--case", "plant", "--model", "modal", "--modes", "0"], "modes must be an integer from 1"),
     (["eig", "--case", "plant", "--config", "/nonexistent/p.toml"], "does not exist"),
 ])
-def test_eig_bad_input_is_one_line_and_exit_2(capsys, argv, message):
-    code, out, err = run_exit(capsys, *argv)
+def test_eig_bad_input_is_one_line_and_exit_2(cli, argv, message):
+    code, out, err = cli(*argv)
     assert code == 2 and out == ""
     assert err.count("\n") == 1 and err.startswith("vfm: error:") and message in err
     assert "Traceback" not in err
 
 
-def test_eig_unknown_case_is_refused_by_the_parser(capsys):
-    code, _, err = run_exit(capsys, "eig", "--case", "open")
+def test_eig_unknown_case_is_refused_by_the_parser(cli):
+    code, _, err = cli("eig", "--case", "open")
     assert code == 2 and "invalid choice" in err and err.count("\n") == 1
 
 
@@ -94,9 +78,9 @@ def _read_csv(path):
     return np.array(rows[1:], dtype=float)
 
 
-def test_bode_writes_the_overlay_and_one_csv_per_model(tmp_path, capsys):
+def test_bode_writes_the_overlay_and_one_csv_per_model(cli, tmp_path):
     out_dir = tmp_path / "bode"
-    code, out, err = run(capsys, "bode", "--case", "plant", "--input", "tau", "--output", "w_L",
+    code, out, err = cli("bode", "--case", "plant", "--input", "tau", "--output", "w_L",
                          "--model", "fd,modal", "--intervals", "8", "--modes", "4", "--points", "40",
                          "--omega-min", "0.5", "--omega-max", "500", "--out", str(out_dir))
     assert code == 0, err
@@ -113,8 +97,8 @@ def test_bode_writes_the_overlay_and_one_csv_per_model(tmp_path, capsys):
     assert np.allclose(np.exp(1j * wrapped), np.exp(1j * np.angle(ref.complex.ravel())), atol=1e-6)
 
 
-def test_bode_of_one_model(tmp_path, capsys):
-    code, _, _ = run(capsys, "bode", "--case", "proposed", "--input", "u_m", "--output", "r", "--model", "modal",
+def test_bode_of_one_model(cli, tmp_path):
+    code, _, _ = cli("bode", "--case", "proposed", "--input", "u_m", "--output", "r", "--model", "modal",
                      "--modes", "3", "--points", "10", "--out", str(tmp_path))
     assert code == 0
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bode_proposed_u_m_r.png", "bode_proposed_u_m_r_modal.csv"]
@@ -128,18 +112,18 @@ def test_bode_of_one_model(tmp_path, capsys):
     (["--input", "tau", "--output", "theta", "--points", "1"], "points must be an integer of at least 2"),
     (["--input", "tau", "--output", "theta", "--omega-min", "0"], "0 < low < high"),
 ])
-def test_bode_bad_input_writes_nothing(tmp_path, capsys, extra, message):
+def test_bode_bad_input_writes_nothing(cli, tmp_path, extra, message):
     out_dir = tmp_path / "never"
-    code, _, err = run_exit(capsys, "bode", "--case", "plant", "--intervals", "6", "--out", str(out_dir), *extra)
+    code, _, err = cli("bode", "--case", "plant", "--intervals", "6", "--out", str(out_dir), *extra)
     assert code == 2 and message in err and err.count("\n") == 1
     assert not out_dir.exists()
 
 
-def test_convergence_writes_tables_plots_and_orders(tmp_path, capsys):
+def test_convergence_writes_tables_plots_and_orders(cli, tmp_path):
     out_dir = tmp_path / "conv"
     argv = ["convergence", "--cases", "clamped,proposed", "--fd-sizes", "10,20,40", "--modal-sizes", "2,4",
             "--distance-modes", "1,3", "--count", "2", "--out", str(out_dir)]
-    code, out, err = run(capsys, *argv)
+    code, out, err = cli(*argv)
     assert code == 0, err
     names = {p.name for p in out_dir.iterdir()}
     assert {"convergence.json", "distance.csv", "distance.png", "convergence_clamped.png",
@@ -153,9 +137,9 @@ def test_convergence_writes_tables_plots_and_orders(tmp_path, capsys):
     assert table[:, 0].tolist() == [10, 20, 40]
     assert table[-1, 2] == pytest.approx(clamped_frequencies(PAPER.plant, 1)[0], rel=1e-3)
     # An existing directory is kept unless --force.
-    code, _, err = run_exit(capsys, *argv)
+    code, _, err = cli(*argv)
     assert code == 2 and "already exists" in err
-    code, _, _ = run(capsys, *argv, "--force")
+    code, _, _ = cli(*argv, "--force")
     assert code == 0
 
 
@@ -166,9 +150,9 @@ def test_convergence_writes_tables_plots_and_orders(tmp_path, capsys):
     (["--cases", "clamped,open"], "unknown case 'open'"),
     (["--count", "0"], "--count must be positive"),
 ])
-def test_convergence_bad_input_writes_nothing(tmp_path, capsys, extra, message):
+def test_convergence_bad_input_writes_nothing(cli, tmp_path, extra, message):
     out_dir = tmp_path / "never"
-    code, _, err = run_exit(capsys, "convergence", "--out", str(out_dir), *extra)
+    code, _, err = cli("convergence", "--out", str(out_dir), *extra)
     assert code == 2 and message in err and err.count("\n") == 1
     assert not out_dir.exists()
 

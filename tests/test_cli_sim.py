@@ -24,23 +24,15 @@ SUMMARY_FIELDS = (
 )
 
 
-def run(capsys, *argv):
-    try:
-        code = main([str(a) for a in argv])
-    except SystemExit as exc:  # argparse refuses bad arguments by exiting, as the console script would
-        code = exc.code
-    out, err = capsys.readouterr()
-    return code, out, err
-
 
 def assert_no_output(tmp_path, name="out"):
     # Neither the directory nor a temporary sibling of it.
     assert [p.name for p in tmp_path.iterdir() if name in p.name] == []
 
 
-def test_simulate_writes_the_documented_files(tmp_path, capsys):
+def test_simulate_writes_the_documented_files(cli, tmp_path):
     out = tmp_path / "out"
-    code, stdout, err = run(capsys, "simulate", "--case", "proposed", "--t-end", "0.05", "--out", out)
+    code, stdout, err = cli("simulate", "--case", "proposed", "--t-end", "0.05", "--out", out)
     assert code == 0, err
     assert sorted(p.name for p in out.iterdir()) == ["params.toml", "result.npz", "summary.json"]
     with np.load(out / "result.npz") as npz:
@@ -74,13 +66,13 @@ def test_simulate_writes_the_documented_files(tmp_path, capsys):
     assert "saved to" in stdout
 
 
-def test_round_trip_through_params_toml_is_bit_for_bit(tmp_path, capsys):
+def test_round_trip_through_params_toml_is_bit_for_bit(cli, tmp_path):
     first, second = tmp_path / "first", tmp_path / "second"
     # N = 30 needs a step below the paper's 2e-4 s: the automatic one must be recorded exactly.
-    code, _, err = run(capsys, "simulate", "--case", "pid", "--intervals", "30", "--t-end", "0.04",
+    code, _, err = cli("simulate", "--case", "pid", "--intervals", "30", "--t-end", "0.04",
                        "--sample-rate", "2500", "--out", first)
     assert code == 0, err
-    code, _, err = run(capsys, "simulate", "--case", "pid", "--config", first / "params.toml", "--out", second)
+    code, _, err = cli("simulate", "--case", "pid", "--config", first / "params.toml", "--out", second)
     assert code == 0, err
     a, b = load_result(first), load_result(second)
     for name in RESULT_ARRAYS:
@@ -90,14 +82,14 @@ def test_round_trip_through_params_toml_is_bit_for_bit(tmp_path, capsys):
     assert a.params.numerics.sample_rate == 2500.0
 
 
-def test_existing_out_is_refused_without_force(tmp_path, capsys):
+def test_existing_out_is_refused_without_force(cli, tmp_path):
     out = tmp_path / "out"
-    assert run(capsys, "simulate", "--case", "open", "--t-end", "0.01", "--out", out)[0] == 0
+    assert cli("simulate", "--case", "open", "--t-end", "0.01", "--out", out)[0] == 0
     before = (out / "summary.json").read_text()
-    code, _, err = run(capsys, "simulate", "--case", "open", "--t-end", "0.02", "--out", out)
+    code, _, err = cli("simulate", "--case", "open", "--t-end", "0.02", "--out", out)
     assert code == 2 and len(err.splitlines()) == 1 and "--force" in err
     assert (out / "summary.json").read_text() == before
-    code, _, err = run(capsys, "simulate", "--case", "open", "--t-end", "0.02", "--out", out, "--force")
+    code, _, err = cli("simulate", "--case", "open", "--t-end", "0.02", "--out", out, "--force")
     assert code == 0, err
     assert json.loads((out / "summary.json").read_text())["t_end"] == 0.02
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
@@ -126,12 +118,12 @@ BAD_INPUTS = {
 
 
 @pytest.mark.parametrize("what", list(BAD_INPUTS))
-def test_bad_input_exits_2_with_one_line_and_no_output(tmp_path, capsys, what):
+def test_bad_input_exits_2_with_one_line_and_no_output(cli, tmp_path, what):
     make, fragment = BAD_INPUTS[what]
     extra = [str(a) for a in make(tmp_path)]
     case = [] if "--case" in extra else ["--case", "proposed"]
     t_end = [] if "--t-end" in extra else ["--t-end", "0.01"]
-    code, stdout, err = run(capsys, "simulate", *case, *extra, *t_end, "--out", tmp_path / "out")
+    code, stdout, err = cli("simulate", *case, *extra, *t_end, "--out", tmp_path / "out")
     assert code == 2
     lines = err.splitlines()
     assert len(lines) == 1 and lines[0].startswith("vfm: error:"), err
@@ -140,12 +132,12 @@ def test_bad_input_exits_2_with_one_line_and_no_output(tmp_path, capsys, what):
     assert_no_output(tmp_path)
 
 
-def test_funnel_breach_exits_3_and_keeps_the_partial_result(tmp_path, capsys):
+def test_funnel_breach_exits_3_and_keeps_the_partial_result(cli, tmp_path):
     # Without its PD gains the proposed law cannot hold the cart inside lambda2 for long.
     config = tmp_path / "weak.toml"
     config.write_text("[proposed]\nkp1 = 0.0\nkd1 = 0.0\nkp2 = 0.0\nkd2 = 0.0\nkp3 = 0.0\nkd3 = 0.0\n")
     out = tmp_path / "out"
-    code, _, err = run(capsys, "simulate", "--case", "proposed", "--config", config, "--t-end", "1", "--out", out)
+    code, _, err = cli("simulate", "--case", "proposed", "--config", config, "--t-end", "1", "--out", out)
     assert code == 3
     lines = err.splitlines()
     assert len(lines) == 1 and "funnel_breach" in lines[0]
@@ -162,32 +154,32 @@ def test_funnel_breach_exits_3_and_keeps_the_partial_result(tmp_path, capsys):
     assert summary["t_end"] == 1.0  # the configured time, not the stop time
 
 
-def test_params_prints_and_writes_the_defaults(tmp_path, capsys):
-    code, out, err = run(capsys, "params")
+def test_params_prints_and_writes_the_defaults(cli, tmp_path):
+    code, out, err = cli("params")
     assert code == 0 and err == ""
     assert from_toml(out) == paper()
     tomllib.loads(out)
     target = tmp_path / "p.toml"
-    assert run(capsys, "params", "--out", target)[0] == 0
+    assert cli("params", "--out", target)[0] == 0
     assert target.read_text() == to_toml(paper())
-    code, _, err = run(capsys, "params", "--out", target)
+    code, _, err = cli("params", "--out", target)
     assert code == 2 and len(err.splitlines()) == 1
 
 
-def test_plot_adds_the_figures_of_the_case(tmp_path, capsys):
+def test_plot_adds_the_figures_of_the_case(cli, tmp_path):
     out = tmp_path / "out"
-    code, _, err = run(capsys, "simulate", "--case", "proposed", "--t-end", "0.3", "--out", out, "--plot")
+    code, _, err = cli("simulate", "--case", "proposed", "--t-end", "0.3", "--out", out, "--plot")
     assert code == 0, err
     pngs = sorted(p.name for p in out.glob("*.png"))
     assert pngs == [f"fig{n:02d}.png" for n in numbers_for("proposed")]
     assert all((out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for name in pngs)
 
 
-def test_figures_command_draws_figs_3_to_18(tmp_path, capsys):
+def test_figures_command_draws_figs_3_to_18(cli, tmp_path):
     config = tmp_path / "short.toml"
     config.write_text("[numerics]\nt_end = 0.5\n")
     out = tmp_path / "figs"
-    code, _, err = run(capsys, "figures", "--out", out, "--config", config)
+    code, _, err = cli("figures", "--out", out, "--config", config)
     assert code == 0, err
     names = sorted(p.name for p in out.glob("fig*.png"))
     assert names == [f"fig{n:02d}.png" for n in FIGURE_NUMBERS]
@@ -195,11 +187,11 @@ def test_figures_command_draws_figs_3_to_18(tmp_path, capsys):
     assert sorted(manifest["figures"]) == names
     assert {r["status"] for r in manifest["runs"].values()} == {"completed"}
     # Refused without --force, replaced with it.
-    assert run(capsys, "figures", "--out", out, "--config", config)[0] == 2
+    assert cli("figures", "--out", out, "--config", config)[0] == 2
 
 
-def test_report_writes_markdown_whose_links_exist(tmp_path, capsys):
-    code, out, err = run(capsys, "report", "--only", "paper", "--out", tmp_path, "--no-progress")
+def test_report_writes_markdown_whose_links_exist(cli, tmp_path):
+    code, out, err = cli("report", "--only", "paper", "--out", tmp_path, "--no-progress")
     assert code == 0, err
     md = tmp_path / "paper_reproduction.md"
     assert out.strip() == f"paper: {md}"
@@ -216,8 +208,8 @@ def test_report_writes_markdown_whose_links_exist(tmp_path, capsys):
     assert len(funnels) == 6 and all(line.rstrip().endswith("| agrees |") for line in funnels)
 
 
-def test_report_rejects_an_unknown_writer(tmp_path, capsys):
-    code, _, err = run(capsys, "report", "--only", "nonsense", "--out", tmp_path)
+def test_report_rejects_an_unknown_writer(cli, tmp_path):
+    code, _, err = cli("report", "--only", "nonsense", "--out", tmp_path)
     assert code == 2 and len(err.splitlines()) == 1 and "paper" in err
     assert list(tmp_path.iterdir()) == []
 

@@ -32,18 +32,10 @@ import pytest
 from vfm_analysis import paper, simulate
 
 from vfm_analysis.results import files as io
-from vfm_analysis.cli import EXIT_INTERRUPTED, main
+from vfm_analysis.cli import EXIT_INTERRUPTED
 from vfm_analysis.cli import sim as cli_sim
 from vfm_analysis.results.files import RESULT_FILES, load_result
 
-
-def run(capsys, *argv):
-    try:
-        code = main([str(a) for a in argv])
-    except SystemExit as exc:
-        code = exc.code
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 def listing(folder: Path) -> list[str]:
@@ -110,16 +102,16 @@ def test_ctrl_c_in_a_subprocess_saves_the_partial_result(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]  # no temporary sibling left
 
 
-def test_ctrl_c_before_the_time_loop_leaves_nothing(tmp_path, capsys, monkeypatch):
+def test_ctrl_c_before_the_time_loop_leaves_nothing(cli, tmp_path, monkeypatch):
     def interrupted_at_start_up(*args, **kwargs):
         raise KeyboardInterrupt
     monkeypatch.setattr(cli_sim, "simulate", interrupted_at_start_up)
-    code, out, err = run(capsys, "simulate", "--case", "open", "--t-end", "0.01", "--out", tmp_path / "run")
+    code, out, err = cli("simulate", "--case", "open", "--t-end", "0.01", "--out", tmp_path / "run")
     assert code == EXIT_INTERRUPTED and one_error_line(err) == "vfm: interrupted"
     assert listing(tmp_path) == []
 
 
-def test_ctrl_c_while_writing_leaves_nothing_and_keeps_the_old_result(tmp_path, capsys, monkeypatch, stored):
+def test_ctrl_c_while_writing_leaves_nothing_and_keeps_the_old_result(cli, tmp_path, monkeypatch, stored):
     old = tmp_path / "old"
     shutil.copytree(stored, old)
     before = {name: (old / name).read_bytes() for name in RESULT_FILES}
@@ -132,13 +124,13 @@ def test_ctrl_c_while_writing_leaves_nothing_and_keeps_the_old_result(tmp_path, 
 
     monkeypatch.setattr(io, "write_result_files", interrupted_half_way)
     for out, force in ((tmp_path / "new", []), (old, ["--force"])):
-        code, _, err = run(capsys, "simulate", "--case", "open", "--t-end", "0.01", "--out", out, *force)
+        code, _, err = cli("simulate", "--case", "open", "--t-end", "0.01", "--out", out, *force)
         assert code == EXIT_INTERRUPTED and one_error_line(err) == "vfm: interrupted"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["old"]
     assert {name: (old / name).read_bytes() for name in RESULT_FILES} == before
 
 
-def test_ctrl_c_in_figures_stops_the_remaining_cases_and_draws_what_was_computed(tmp_path, capsys, monkeypatch):
+def test_ctrl_c_in_figures_stops_the_remaining_cases_and_draws_what_was_computed(cli, tmp_path, monkeypatch):
     ran = []
 
     def fake(case, params, **kwargs):
@@ -150,7 +142,7 @@ def test_ctrl_c_in_figures_stops_the_remaining_cases_and_draws_what_was_computed
 
     monkeypatch.setattr(cli_sim, "simulate", fake)
     out = tmp_path / "figs"
-    code, _, err = run(capsys, "figures", "--out", out)
+    code, _, err = cli("figures", "--out", out)
     assert code == cli_sim.EXIT_STOPPED and "interrupted" in one_error_line(err) and "not run: proposed" in err
     assert ran == ["open", "pid"]
     manifest = json.loads((out / "figures.json").read_text())
@@ -161,12 +153,12 @@ def test_ctrl_c_in_figures_stops_the_remaining_cases_and_draws_what_was_computed
 # --------------------------------------------------- funnel breach, divergence
 
 
-def test_divergence_exits_3_with_the_finite_part_saved(tmp_path, capsys):
+def test_divergence_exits_3_with_the_finite_part_saved(cli, tmp_path):
     # k1 = 1e9 makes the joint far too stiff for the explicit step: the state overflows.
     config = tmp_path / "stiff.toml"
     config.write_text("[pid]\nk1 = 1e9\nk2 = 0.0\nk3 = 0.0\n")
     out = tmp_path / "run"
-    code, _, err = run(capsys, "simulate", "--case", "pid", "--config", config, "--t-end", "1", "--out", out)
+    code, _, err = cli("simulate", "--case", "pid", "--config", config, "--t-end", "1", "--out", out)
     assert code == cli_sim.EXIT_STOPPED and "status diverged" in one_error_line(err)
     stored = load_result(out)
     assert stored.status == "diverged" and 0 < stored.summary["stop_time"] < 1
@@ -244,7 +236,7 @@ def _read_only(folder: Path, monkeypatch) -> None:
                             else real(p, mode, **k))
 
 
-def test_a_read_only_folder_is_refused_before_the_run(tmp_path, capsys, monkeypatch):
+def test_a_read_only_folder_is_refused_before_the_run(cli, tmp_path, monkeypatch):
     folder = tmp_path / "ro"
     _read_only(folder, monkeypatch)
     monkeypatch.setattr(cli_sim, "simulate", lambda *a, **k: pytest.fail("simulated into a read-only folder"))
@@ -252,14 +244,14 @@ def test_a_read_only_folder_is_refused_before_the_run(tmp_path, capsys, monkeypa
         for argv in (["simulate", "--case", "open", "--t-end", "0.01", "--out", folder / "run"],
                      ["params", "--out", folder / "p.toml"],
                      ["figures", "--out", folder / "figs"]):
-            code, out, err = run(capsys, *argv)
+            code, out, err = cli(*argv)
             assert code == 2 and "is not writable" in one_error_line(err) and str(folder) in err
         assert listing(folder) == []
     finally:
         folder.chmod(0o755)
 
 
-def test_a_folder_refusing_the_write_at_mkdir_leaves_nothing(tmp_path, capsys, monkeypatch):
+def test_a_folder_refusing_the_write_at_mkdir_leaves_nothing(cli, tmp_path, monkeypatch):
     # Permission bits say yes, the file system says no (root-squashed NFS, a read-only mount).
     folder = tmp_path / "nfs"
     folder.mkdir()
@@ -271,7 +263,7 @@ def test_a_folder_refusing_the_write_at_mkdir_leaves_nothing(tmp_path, capsys, m
         return real(self, *args, **kwargs)
 
     monkeypatch.setattr(Path, "mkdir", refuse)
-    code, _, err = run(capsys, "simulate", "--case", "open", "--t-end", "0.01", "--out", folder / "run")
+    code, _, err = cli("simulate", "--case", "open", "--t-end", "0.01", "--out", folder / "run")
     line = one_error_line(err)
     assert code == 2 and f"cannot create a directory in {folder}: Read-only file system" in line
     assert listing(folder) == []
@@ -282,7 +274,7 @@ def _enospc(*args, **kwargs):
 
 
 @pytest.mark.parametrize("failing", ["result.npz", "params.toml", "summary.json"])
-def test_a_full_disk_leaves_nothing_half_written(tmp_path, capsys, monkeypatch, stored, failing):
+def test_a_full_disk_leaves_nothing_half_written(cli, tmp_path, monkeypatch, stored, failing):
     if failing == "result.npz":
         monkeypatch.setattr(np, "savez", _enospc)
     else:
@@ -290,7 +282,7 @@ def test_a_full_disk_leaves_nothing_half_written(tmp_path, capsys, monkeypatch, 
         monkeypatch.setattr(Path, "write_text", lambda self, *a, **k: _enospc() if self.name == failing
                             else real(self, *a, **k))
     for out in (tmp_path / "run", tmp_path / "new" / "folders" / "run"):  # folders made for it go too
-        code, _, err = run(capsys, "simulate", "--case", "open", "--t-end", "0.01", "--out", out)
+        code, _, err = cli("simulate", "--case", "open", "--t-end", "0.01", "--out", out)
         assert code == 2
         assert one_error_line(err) == f"vfm: error: {out / failing}: No space left on device"
         assert listing(tmp_path) == []
@@ -298,13 +290,13 @@ def test_a_full_disk_leaves_nothing_half_written(tmp_path, capsys, monkeypatch, 
     old = tmp_path / "old"
     shutil.copytree(stored, old)
     before = listing(old), [(old / n).read_bytes() for n in RESULT_FILES]
-    code, _, err = run(capsys, "simulate", "--case", "open", "--t-end", "0.01", "--out", old, "--force")
+    code, _, err = cli("simulate", "--case", "open", "--t-end", "0.01", "--out", old, "--force")
     assert code == 2 and "No space left on device" in one_error_line(err)
     assert (listing(old), [(old / n).read_bytes() for n in RESULT_FILES]) == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["old"]
 
 
-def test_a_full_disk_leaves_no_temporary_text_file(tmp_path, capsys, monkeypatch):
+def test_a_full_disk_leaves_no_temporary_text_file(cli, tmp_path, monkeypatch):
     real = Path.write_text
 
     def half_then_full(self, text, *args, **kwargs):
@@ -312,7 +304,7 @@ def test_a_full_disk_leaves_no_temporary_text_file(tmp_path, capsys, monkeypatch
         _enospc()
 
     monkeypatch.setattr(Path, "write_text", half_then_full)
-    code, _, err = run(capsys, "params", "--out", tmp_path / "p.toml")
+    code, _, err = cli("params", "--out", tmp_path / "p.toml")
     assert code == 2 and one_error_line(err) == f"vfm: error: {tmp_path / 'p.toml'}: No space left on device"
     assert listing(tmp_path) == []
 

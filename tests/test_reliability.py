@@ -25,19 +25,11 @@ from vfm_analysis.results import files as io
 from vfm_analysis.linear import models as linear
 
 from vfm_analysis.linear import modal
-from vfm_analysis.cli import main, one_line
+from vfm_analysis.cli import one_line
 from vfm_analysis.cli import sim as cli_sim
 from vfm_analysis.results.files import load_result
 from vfm_analysis.simulation.simulate import stable_dt
 
-
-def run(capsys, *argv):
-    try:
-        code = main([str(a) for a in argv])
-    except SystemExit as exc:  # argparse exits, as the console script would
-        code = exc.code
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 def listing(folder: Path) -> list[str]:
@@ -92,18 +84,18 @@ BY_SIMULATE = ("dt just above the bound", "sample rate above 1/dt")
 
 
 @pytest.mark.parametrize("what", list(SIMULATE_REFUSALS))
-def test_simulate_refuses_before_running(tmp_path, capsys, monkeypatch, what):
+def test_simulate_refuses_before_running(cli, tmp_path, monkeypatch, what):
     if what not in BY_SIMULATE:
         monkeypatch.setattr(cli_sim, "simulate", _forbidden)
     extra, fragment = SIMULATE_REFUSALS[what]
     case = [] if "--case" in extra else ["--case", "proposed"]
     t_end = [] if "--t-end" in extra else ["--t-end", "0.01"]
-    code, out, err = run(capsys, "simulate", *case, *t_end, *extra, "--out", tmp_path / "run")
+    code, out, err = cli("simulate", *case, *t_end, *extra, "--out", tmp_path / "run")
     assert_refused(code, out, err, fragment)
     assert out == "" and listing(tmp_path) == []
 
 
-def test_extreme_plant_constants_are_refused_naming_them(tmp_path, capsys, never_simulate):
+def test_extreme_plant_constants_are_refused_naming_them(cli, tmp_path, never_simulate):
     # Each value is positive and finite, so valid on its own; the grid then has no finite
     # stability bound (dx^2 underflows) or needs more steps than any run can take.
     for text, fragment in (("[plant]\nL = 1e-300\n", "no finite stability bound"),
@@ -111,28 +103,28 @@ def test_extreme_plant_constants_are_refused_naming_them(tmp_path, capsys, never
                            ("[plant]\nrho = 1e-300\n", "time steps, more than")):
         config = tmp_path / "extreme.toml"
         config.write_text(text)
-        code, out, err = run(capsys, "simulate", "--case", "open", "--config", config, "--out", tmp_path / "run")
+        code, out, err = cli("simulate", "--case", "open", "--config", config, "--out", tmp_path / "run")
         assert_refused(code, out, err, fragment)
     assert listing(tmp_path) == ["extreme.toml"]
 
 
-def test_a_file_in_the_way_of_out_is_refused_before_running(tmp_path, capsys, never_simulate):
+def test_a_file_in_the_way_of_out_is_refused_before_running(cli, tmp_path, never_simulate):
     blocker = tmp_path / "file"
     blocker.write_text("not a folder")
     for out, fragment in ((blocker, "is not a directory"), (blocker / "run", "is not a directory")):
-        code, stdout, err = run(capsys, "simulate", "--case", "open", "--t-end", "0.01", "--out", out)
+        code, stdout, err = cli("simulate", "--case", "open", "--t-end", "0.01", "--out", out)
         assert_refused(code, stdout, err, fragment)
-        code, stdout, err = run(capsys, "simulate", "--case", "open", "--t-end", "0.01", "--out", out, "--force")
+        code, stdout, err = cli("simulate", "--case", "open", "--t-end", "0.01", "--out", out, "--force")
         assert_refused(code, stdout, err, fragment)
     assert listing(tmp_path) == ["file"] and blocker.read_text() == "not a folder"
 
 
-def test_the_literal_command_line_is_recorded_and_repeats_the_run(tmp_path, capsys, monkeypatch):
+def test_the_literal_command_line_is_recorded_and_repeats_the_run(cli, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     (tmp_path / "cfg").mkdir()
     (tmp_path / "cfg" / "short.toml").write_text("[numerics]\nt_end = 0.02\n")
     argv = ["simulate", "--case=pid", "--config", "cfg/short.toml", "--sample-rate", "2000.0", "--out", "first"]
-    code, _, err = run(capsys, *argv)
+    code, _, err = cli(*argv)
     assert code == 0, err
     summary = json.loads((tmp_path / "first" / "summary.json").read_text())
     assert summary["argv"] == ["vfm", *argv]  # as typed: "--case=pid", the relative path, "2000.0"
@@ -140,13 +132,13 @@ def test_the_literal_command_line_is_recorded_and_repeats_the_run(tmp_path, caps
     # The recorded command, run again in the recorded folder, repeats the run bit for bit.
     again = [a if a != "first" else "second" for a in summary["argv"][1:]]
     monkeypatch.chdir(summary["cwd"])
-    assert run(capsys, *again)[0] == 0
+    assert cli(*again)[0] == 0
     a, b = load_result(tmp_path / "first"), load_result(tmp_path / "second")
     for name, values in a.arrays().items():
         assert values.tobytes() == b.arrays()[name].tobytes(), name
 
 
-def test_figures_of_non_finite_data_are_not_drawn(tmp_path, capsys, monkeypatch):
+def test_figures_of_non_finite_data_are_not_drawn(cli, tmp_path, monkeypatch):
     import dataclasses
 
     real = simulate("proposed", paper(), t_end=0.02)
@@ -154,14 +146,14 @@ def test_figures_of_non_finite_data_are_not_drawn(tmp_path, capsys, monkeypatch)
     v[-1, 3] = np.nan
     monkeypatch.setattr(cli_sim, "simulate", lambda *a, **k: dataclasses.replace(real, v=v))
     out = tmp_path / "run"
-    code, stdout, err = run(capsys, "simulate", "--case", "proposed", "--t-end", "0.02", "--out", out, "--plot")
+    code, stdout, err = cli("simulate", "--case", "proposed", "--t-end", "0.02", "--out", out, "--plot")
     assert code == cli_sim.EXIT_STOPPED
     assert len(err.splitlines()) == 1 and "non-finite values in v" in err
     assert sorted(p.name for p in out.iterdir()) == ["params.toml", "result.npz", "summary.json"]  # no PNG
 
 
-def test_no_command_is_one_line(capsys):
-    code, out, err = run(capsys)
+def test_no_command_is_one_line(cli):
+    code, out, err = cli()
     assert_refused(code, out, err, "a command is required")
     assert "simulate" in err
 
@@ -177,11 +169,11 @@ def test_debug_shows_the_traceback(tmp_path):
     assert listing(tmp_path) == []
 
 
-def test_an_internal_error_is_one_line_with_exit_1(tmp_path, capsys, monkeypatch):
+def test_an_internal_error_is_one_line_with_exit_1(cli, tmp_path, monkeypatch):
     def broken(*args, **kwargs):
         raise ZeroDivisionError("float division by zero")
     monkeypatch.setattr(cli_sim, "simulate", broken)
-    code, _, err = run(capsys, "simulate", "--case", "open", "--t-end", "0.01", "--out", tmp_path / "run")
+    code, _, err = cli("simulate", "--case", "open", "--t-end", "0.01", "--out", tmp_path / "run")
     assert code == 1 and len(err.splitlines()) == 1
     assert "internal error: ZeroDivisionError: float division by zero" in err and "--debug" in err
     assert listing(tmp_path) == []
@@ -230,17 +222,17 @@ def _other_commands(d: Path):
 
 
 @pytest.mark.parametrize("what", list(_other_commands(Path("/nonexistent"))))
-def test_every_command_refuses_bad_input_in_one_line(tmp_path, capsys, what):
+def test_every_command_refuses_bad_input_in_one_line(cli, tmp_path, what):
     (tmp_path / "spec.toml").write_text("[sweep]\ncase = 'proposed'\nnonsense = 1\n")
     argv, fragment = _other_commands(tmp_path)[what]
     before = listing(tmp_path)
-    code, out, err = run(capsys, *argv)
+    code, out, err = cli(*argv)
     assert_refused(code, out, err, fragment)
     assert listing(tmp_path) == before
 
 
-def test_convergence_refuses_modes_above_the_solver_at_once(tmp_path, capsys):
-    code, out, err = run(capsys, "convergence", "--modal-sizes", f"2,{modal.MAX_MODES + 1}", "--out", tmp_path / "c")
+def test_convergence_refuses_modes_above_the_solver_at_once(cli, tmp_path):
+    code, out, err = cli("convergence", "--modal-sizes", f"2,{modal.MAX_MODES + 1}", "--out", tmp_path / "c")
     assert_refused(code, out, err, str(modal.MAX_MODES))
 
 
@@ -249,9 +241,9 @@ def test_convergence_refuses_modes_above_the_solver_at_once(tmp_path, capsys):
     ["bode", "--case", "plant", "--input", "tau", "--output", "theta", "--out", "{d}/b"],
     ["convergence", "--out", "{d}/c"], ["spillover", "--out", "{d}/s"],
 ])
-def test_a_config_that_is_a_directory_is_refused_by_every_command(tmp_path, capsys, command):
+def test_a_config_that_is_a_directory_is_refused_by_every_command(cli, tmp_path, command):
     argv = [a.format(d=tmp_path) for a in command] + ["--config", tmp_path]
-    code, out, err = run(capsys, *argv)
+    code, out, err = cli(*argv)
     assert_refused(code, out, err, "is a directory, not a TOML file")
     assert listing(tmp_path) == []
 
@@ -332,7 +324,7 @@ def test_one_line_names_the_file_of_an_os_error():
     assert one_line(ValueError("")) == "ValueError"  # never an empty message
 
 
-def test_numerical_warnings_are_summarised_in_one_line_each(tmp_path, capsys, monkeypatch):
+def test_numerical_warnings_are_summarised_in_one_line_each(cli, tmp_path, monkeypatch):
     real = simulate("open", paper(), t_end=0.01)
 
     def noisy(*args, **kwargs):
@@ -341,7 +333,7 @@ def test_numerical_warnings_are_summarised_in_one_line_each(tmp_path, capsys, mo
         return real
 
     monkeypatch.setattr(cli_sim, "simulate", noisy)
-    code, out, err = run(capsys, "simulate", "--case", "open", "--t-end", "0.01", "--out", tmp_path / "run")
+    code, out, err = cli("simulate", "--case", "open", "--t-end", "0.01", "--out", tmp_path / "run")
     assert code == 0 and "saved to" in out
     assert err.splitlines() == [f"vfm: warning: RuntimeWarning: overflow encountered in scalar multiply "
                                 f"({Path(__file__).name}:{noisy.__code__.co_firstlineno + 2})"]
