@@ -1,0 +1,257 @@
+"""Derived quantities against independent computations.
+
+Each quantity the reports conclude from (the piezo voltage, the Lyapunov
+function V term by term, the kinetic energy, the patch averages of the
+spillover study, its observation measure) is checked against a separately
+written computation: the physics it must satisfy, a closed form, or an
+independent quadrature. Tolerances are derived in the comments; each test
+was checked to fail with the bug named in its docstring planted.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from numpy.polynomial import Polynomial
+
+from vfm_analysis.controllers import laws
+from vfm_analysis.model import fd
+from vfm_analysis.model.params import paper
+from vfm_analysis.simulation import observables
+
+P = paper()
+PL = P.plant
+N = 40  # grid of the quadrature tests: dx = L/40 = 0.015 m
+GRID = fd.Grid.make(PL, N)
+L = PL.L
+# The static tip shape phi = (3 L x^2 - x^3) / (2 L^3): phi(0) = phi'(0) = 0 and phi''(L) = 0,
+# so the scheme's boundary stencils (mirror ghost at the clamp, kappa_N = 0) are consistent with it.
+PHI = Polynomial([0.0, 0.0, 3.0 * L, -1.0]) / (2.0 * L**3)
+
+
+def _trapezoid_bound(f: Polynomial, dx: float) -> float:
+    """|error| of the composite trapezoidal rule for int_0^L f: L dx^2 / 12 max|f''| (the classical bound)."""
+    xs = np.linspace(0.0, L, 2001)
+    return L * dx**2 / 12.0 * float(np.max(np.abs(f.deriv(2)(xs))))
+
+
+def _second_difference(v: np.ndarray, dx: float) -> np.ndarray:
+    """(v[j-1] - 2 v[j] + v[j+1]) / dx^2 at the interior points, along the last axis."""
+    return (v[..., :-2] - 2.0 * v[..., 1:-1] + v[..., 2:]) / dx**2
+
+
+# ---------------------------------------------------------------- the voltage
+
+
+@pytest.mark.parametrize("theta", [0.0, 0.2, 1.1])
+def test_voltage_gravity_term_cancels_the_links_weight(theta):
+    """Planted bug caught: the gravity sign of the voltage (26) (+ g rho c1 x^2 c / 2)."""
+    # With w = w_t = 0 the law leaves only its gravity term; in (11) the piezo load
+    # (b h_L/beta_L) v_xx must cancel the link's weight g rho cos(theta) (model.md 4).
+    # v is quadratic in x, so its second difference is exact up to rounding: |v| <= 40 V,
+    # 4 eps |v| / dx^2 ~ 2e-10 V/m^2 against g rho c1 ~ 1e3 V/m^2.
+    zero = np.zeros((1, N + 1))
+    for case in ("proposed", "pid"):
+        v = observables.voltage(case, P, GRID, np.array([theta]), zero, zero)[0]
+        load = PL.piezo_gain * _second_difference(v, GRID.dx)
+        np.testing.assert_allclose(load, -PL.g * PL.rho * np.cos(theta), rtol=1e-9, err_msg=case)
+    # The clamp carries no voltage, and at the tip v = -g rho c1 L^2 cos/2 (closed form).
+    v = observables.voltage("proposed", P, GRID, np.array([theta]), zero, zero)[0]
+    assert v[0] == 0.0
+    assert v[-1] == pytest.approx(-PL.g * PL.rho * PL.c1 * L**2 * np.cos(theta) / 2.0, rel=1e-12)
+
+
+def _piezo_force(case, theta, w, w_t, w0):
+    """Generalised piezo forces on the link nodes from laws.law_inputs: the link force minus the elastic
+    part (EI_eff Khat w) and minus the tip force u_L."""
+    k = laws.pack_constants(P, GRID)
+    kappa = np.zeros(N + 1)
+    f_w = np.zeros(N)
+    _, _, u_L, breach = laws.law_inputs(laws.CASES[case], 0.0, theta, P.setpoint.r_d, w, 0.0, 0.0, w_t,
+                                        np.zeros(3), w0, k, GRID.weights, kappa, f_w)
+    assert breach == 0
+    elastic = -PL.EI_eff * (fd.stiffness_matrix(GRID) @ w)
+    force = f_w - elastic
+    force[-1] -= u_L
+    return force
+
+
+@pytest.mark.parametrize("case", ["proposed", "pid"])
+def test_voltage_agrees_with_the_kernels_piezo_force(case):
+    """Planted bug caught: the gravity sign of the voltage; a gain of (26)/(65) mis-typed in the voltage."""
+    # The voltage acts on the link only through -(b h_L/beta_L) v_xx weighted by the quadrature
+    # weights (laws module docstring). Evaluate v from observables.voltage on a smooth state and
+    # difference it twice; compare with the force the control law applies.
+    theta = P.setpoint.theta_d + 0.01
+    a, b = 2e-3, -1e-3
+    w_x = a * PHI(GRID.x)  # includes the clamp column
+    w_t_x = b * PHI(GRID.x)
+    w0_x = 0.5 * w_x
+    v = observables.voltage(case, P, GRID, np.array([theta, theta]), np.vstack([w0_x, w_x]),
+                            np.vstack([np.zeros(N + 1), w_t_x]))[1]
+    from_voltage = -PL.piezo_gain * GRID.weights[:-1] * _second_difference(v, GRID.dx)
+    force = _piezo_force(case, theta, w_x[1:], w_t_x[1:], w0_x[1:])
+    if case == "proposed":
+        # The curvature part c2 w_xx of (26) with (38) is -(h_L^2/beta_L) Khat w (the softening cancels);
+        # its v_xx = c2 w_xxxx vanishes for the cubic phi, but the scheme's Khat w does not near the clamp.
+        force = force + PL.h_L**2 / PL.beta_L * (fd.stiffness_matrix(GRID) @ w_x[1:])
+    # Interior nodes 1..N-1 (the tip carries the boundary law (38) instead). The double integral is
+    # the trapezoidal rule applied twice: exact for the gravity term (quadratic), and for a cubic w
+    # its second difference differs from w by at most dx^2/12 max|w''| = dx^2/12 * 3/L^2 * |a| (per
+    # unit gain); times the largest gain (20) and c1 (250), times pg and dx: tol below.
+    # For Case 3 node x_1 is left out: the second difference of c2 w_xx there reaches the mirror-ghost
+    # curvature kappa_0 of the clamp, which the weak form (Khat) treats as a half cell instead.
+    gain = 20.0 * PL.c1 * max(abs(a), abs(b))
+    tol = PL.piezo_gain * GRID.dx * gain * GRID.dx**2 / 12.0 * 3.0 / L**2 * 4.0  # 4: II twice, w and w_t
+    first = 1 if case == "proposed" else 0
+    np.testing.assert_allclose(from_voltage[first:], force[first:-1], rtol=0, atol=tol)
+    assert np.max(np.abs(force[:-1])) > 1e3 * tol  # the comparison is not trivially small
+
+
+# ---------------------------------------------------------------- energies and V
+
+
+def _kinetic_reference(w_t_poly: Polynomial, theta_t: float, r_t: float, theta: float, w_poly: Polynomial):
+    """E_k of (5) by exact polynomial integration: P = (r + x c - w s, x s + w c) (model.md 3)."""
+    s, c = np.sin(theta), np.cos(theta)
+    x = Polynomial([0.0, 1.0])
+    # P_t = (r_t - (x s + w c) theta_t - w_t s, (x c - w s) theta_t + w_t c)
+    px = r_t - (x * s + w_poly * c) * theta_t - w_t_poly * s
+    py = (x * c - w_poly * s) * theta_t + w_t_poly * c
+    integrand = px**2 + py**2
+    link = PL.rho * (integrand.integ()(L) - integrand.integ()(0.0))
+    tip = PL.M * integrand(L)
+    return 0.5 * PL.I_h * theta_t**2 + 0.5 * link + 0.5 * tip + 0.5 * PL.m * r_t**2, integrand
+
+
+def test_kinetic_energy_against_the_continuous_integral():
+    """Planted bugs caught: a dropped coupling term of E_k, a wrong tip mass in the grid's masses."""
+    theta, theta_t, r_t = 0.3, 0.7, -0.4
+    w_poly, w_t_poly = 3e-3 * PHI, -0.05 * PHI
+    expected, integrand = _kinetic_reference(w_t_poly, theta_t, r_t, theta, w_poly)
+    got = fd.kinetic_energy(GRID, PL, theta, w_poly(GRID.nodes), theta_t, r_t, w_t_poly(GRID.nodes))
+    # The grid's masses are the trapezoidal rule (rho dx, ..., rho dx/2) plus M at the tip; the
+    # cart's share rho L r_t^2 is exact (m_tot). The remaining error is the trapezoidal rule's.
+    tol = 0.5 * PL.rho * _trapezoid_bound(integrand, GRID.dx)
+    assert abs(got - expected) <= tol
+    assert tol < 1e-3 * abs(expected)
+
+
+def _lyapunov(theta, r, w_poly, w_t_poly, theta_t, r_t, t):
+    w = np.atleast_2d(w_poly(GRID.nodes))
+    w_t = np.atleast_2d(w_t_poly(GRID.nodes))
+    return float(observables.lyapunov(P, GRID, np.array([t]), np.array([theta]), np.array([r]), w,
+                                      np.array([theta_t]), np.array([r_t]), w_t)[0])
+
+
+def _v3_reference(e, bound, t):
+    """One term of V3 (30) with lambda of (16) and eps = 1/2 ln((lambda + e)/(lambda - e)) (21), written out."""
+    lam0, laminf, rate = bound
+    lam = (lam0 - laminf) * np.exp(-rate * t) + laminf
+    eps = 0.5 * np.log((lam + e) / (lam - e))
+    return 0.5 * (lam**2 - e**2) * e * eps + 0.5 * e**2 * lam
+
+
+def test_lyapunov_rigid_terms_exactly():
+    """Planted bugs caught: a dropped term of V3; kp_i e_i^2/2 of V2 with a wrong gain."""
+    # w = 0 and all rates 0: V1 = 0 and V = sum kp_i e_i^2/2 + V3 exactly (no quadrature); rtol 1e-12
+    # is a few hundred ulps of sums of O(1e-3) terms.
+    g = P.proposed
+    t = 0.25
+    e1, e2 = 0.05, -0.12
+    got = _lyapunov(P.setpoint.theta_d + e1, P.setpoint.r_d + e2, Polynomial([0.0]), Polynomial([0.0]),
+                    0.0, 0.0, t)
+    bounds = P.performance.bounds()
+    expected = (0.5 * g.kp1 * e1**2 + 0.5 * g.kp2 * e2**2
+                + _v3_reference(e1, bounds[0], t) + _v3_reference(e2, bounds[1], t))
+    assert got == pytest.approx(expected, rel=1e-12)
+    # Each V3 term is a sizeable share of V, so dropping either of its two parts shows.
+    assert _v3_reference(e2, bounds[1], t) > 0.01 * expected
+
+
+def test_lyapunov_link_terms_against_independent_quadrature():
+    """Planted bugs caught: EI_eff for EI in V1; kp4/2 int w^2 dropped from V2; e3 = w(L) mis-indexed."""
+    g = P.proposed
+    t = 0.0  # e3 = A must lie inside lambda3(t): lambda3(0) = 2e-3 m
+    A, B = 1.5e-3, -0.02
+    w_poly, w_t_poly = A * PHI, B * PHI
+    theta, r = P.setpoint.theta_d, P.setpoint.r_d
+    got = _lyapunov(theta, r, w_poly, w_t_poly, 0.0, 0.0, t)
+    kinetic, k_integrand = _kinetic_reference(w_t_poly, 0.0, 0.0, theta, w_poly)
+    curvature_sq = w_poly.deriv(2) ** 2
+    elastic = 0.5 * PL.EI * (curvature_sq.integ()(L) - curvature_sq.integ()(0.0))  # EI/2 int w_xx^2, (27)
+    w_sq = w_poly**2
+    spring = 0.5 * g.kp4 * (w_sq.integ()(L) - w_sq.integ()(0.0))
+    e3 = A  # phi(L) = 1
+    expected = kinetic + elastic + 0.5 * g.kp3 * e3**2 + spring + _v3_reference(e3, P.performance.bounds()[2], t)
+    # Tolerance: the scheme's int w_xx^2 is the trapezoidal rule on the nodal curvatures with the
+    # mirror ghost at the clamp, where kappa_0 = 2 w_1/dx^2 = (3L - dx)/L^3 A against 3A/L^2: a half
+    # cell of error 2 kappa dkappa dx/2 = 3 A^2 dx^2/L^5; plus the trapezoidal bounds of the three
+    # integrals (link kinetic energy, int w_xx^2, int w^2).
+    tol = (0.5 * PL.EI * (3.0 * A**2 * GRID.dx**2 / L**5 + _trapezoid_bound(curvature_sq, GRID.dx))
+           + 0.5 * PL.rho * _trapezoid_bound(k_integrand, GRID.dx)
+           + 0.5 * g.kp4 * _trapezoid_bound(w_sq, GRID.dx))
+    assert abs(got - expected) <= tol
+    # The EI - EI_eff difference of V1 is far above the tolerance, so EI_eff in V1 would fail.
+    assert (PL.EI - PL.EI_eff) / PL.EI * elastic > 10 * tol
+    assert 0.5 * g.kp4 * (w_sq.integ()(L)) > 10 * tol
+
+
+def test_potential_energy_uses_eieff_and_gravity():
+    """Planted bugs caught: EI for EI_eff in E_p, the gravity potential's sign."""
+    theta = 0.4
+    A = 2e-3
+    got = float(fd.potential_energy(GRID, PL, theta, A * PHI(GRID.nodes)))
+    curvature_sq = (A * PHI).deriv(2) ** 2
+    elastic = 0.5 * PL.EI_eff * (curvature_sq.integ()(L))
+    # Gravity: g (rho int P_y + M P_y(L)) with P_y = x sin + w cos; int x = L^2/2 exactly (trapezoid
+    # is exact for linear), int phi by the trapezoidal rule (bound below).
+    phi_int = PHI.integ()(L)
+    gravity = PL.g * (np.sin(theta) * (PL.rho * L**2 / 2 + PL.M * L) + np.cos(theta) * A * (PL.rho * phi_int + PL.M))
+    tol = (0.5 * PL.EI_eff * (3.0 * A**2 * GRID.dx**2 / L**5 + _trapezoid_bound(curvature_sq, GRID.dx))
+           + PL.g * PL.rho * A * _trapezoid_bound(PHI, GRID.dx))
+    assert abs(got - (elastic + gravity)) <= tol
+
+
+# ---------------------------------------------------------------- the spillover study
+
+
+@pytest.mark.parametrize("patches", [1, 2, 5])
+def test_patch_averages_are_means_over_the_patch(patches):
+    """Planted bug caught: the end weights of _patch_operators (dx for dx/2) or the patch length."""
+    from vfm_analysis.spillover.models import _patch_operators
+
+    grid = fd.Grid.make(PL, 20)
+    average, spread = _patch_operators(grid, patches)
+    # The trapezoidal mean of a linear function is its value at the patch's midpoint, exactly.
+    f = 3.0 - 2.0 * grid.x
+    width = L / patches
+    mids = (np.arange(patches) + 0.5) * width
+    np.testing.assert_allclose(average @ f, 3.0 - 2.0 * mids, rtol=1e-13)
+    # Spreading gives every grid point its patch's value (shared end points the mean of two).
+    np.testing.assert_allclose(spread @ np.ones(patches), np.ones(grid.intervals + 1), rtol=0, atol=1e-15)
+
+
+def test_observation_spillover_counts_rates_with_the_modes_frequency():
+    """Planted bug caught: the rate rows of the observation spillover (omega dropped, or the position rows twice)."""
+    from vfm_analysis.spillover.models import evaluate, modal_pd, plant_model
+
+    design = plant_model("modal", 2)
+    truth = plant_model("fd", 16)
+    controller = modal_pd(design)
+    ev = evaluate(controller, truth)
+    # Independent: a free residual mode q(t) = phi_k cos(omega t) gives the measurement
+    # y(t) = C_pos phi cos(omega t) - omega C_rate phi sin(omega t); over one period
+    # 2 mean|y|^2 = |C_pos phi|^2 + omega^2 |C_rate phi|^2 exactly (sampled uniformly, >= 3 points).
+    C = controller.measurement(truth)
+    nq = truth.nq
+    residual = np.arange(2 + controller.design_modes, nq)
+    for k, omega, measured in zip(residual, ev.residual_frequencies, ev.observation_spillover):
+        phi = truth.shapes[:, k]
+        ts = np.arange(8) / 8 * 2 * np.pi / omega
+        y = np.outer(np.cos(omega * ts), C[:, :nq] @ phi) - omega * np.outer(np.sin(omega * ts), C[:, nq:] @ phi)
+        expected = np.sqrt(2.0 * np.mean(np.sum(y**2, axis=1)))
+        assert measured == pytest.approx(expected, rel=1e-10)
+    # The collocated filters see rates through the same rows, so the rates dominate at high omega.
+    assert np.all(ev.observation_spillover > ev.residual_frequencies * 0.5 * np.linalg.norm(
+        C[:, nq:] @ truth.shapes[:, residual], axis=0))
