@@ -227,7 +227,7 @@ def test_resume_after_a_killed_sweep_runs_only_the_missing_runs(tmp_path):
         f.write("23,proposed,compl")
 
     spec = sweep.load_spec(spec_path)
-    with pytest.raises(ValueError, match="--resume"):
+    with pytest.raises(ValueError, match="resume=True"):
         sweep.run(spec, out, serial=True, progress=False, log=None)
     resumed = sweep.run(spec, out, resume=True, serial=True, progress=False, log=None)
     assert resumed.reused == len(stored)

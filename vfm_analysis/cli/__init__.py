@@ -26,12 +26,14 @@ import argparse
 import importlib
 import os
 import pkgutil
+import re
 import sys
 import warnings
 
 from vfm_analysis._version import __version__
 
-__all__ = ["main", "build_parser", "UsageError", "one_line", "EXIT_USAGE", "EXIT_INTERNAL", "EXIT_INTERRUPTED"]
+__all__ = ["main", "build_parser", "UsageError", "one_line", "with_flags", "EXIT_USAGE", "EXIT_INTERNAL",
+           "EXIT_INTERRUPTED"]
 
 #: Exit code of a bad input or an unavailable resource.
 EXIT_USAGE = 2
@@ -96,6 +98,39 @@ def one_line(exc: BaseException) -> str:
     return lines[0] if lines else type(exc).__name__
 
 
+# The package's messages name parameters (``force=True``, ``numerics.t_end``); the command line
+# adds the option that sets them.
+_FLAG_OF_SETTING = {
+    "force=True": "--force",
+    "resume=True": "--resume",
+    "serial=True": "--serial",
+    "numerics.t_end": "numerics.t_end (--t-end)",
+    "numerics.dt": "numerics.dt (--dt)",
+    "numerics.sample_rate": "numerics.sample_rate (--sample-rate)",
+    "numerics.intervals": "numerics.intervals (--intervals)",
+}
+_FLAG_OF_ARGUMENT = re.compile(r"\b(out|workers|scheduler)=")
+
+
+def with_flags(message: str) -> str:
+    """A message of the package with the command-line option of each setting it names.
+
+    Examples
+    --------
+    >>> with_flags("output directory x already exists; pass force=True to replace it")
+    'output directory x already exists; pass --force to replace it'
+    >>> with_flags("shorten numerics.t_end or raise numerics.dt")
+    'shorten numerics.t_end (--t-end) or raise numerics.dt (--dt)'
+    >>> with_flags("out=runs exists and is not a directory")
+    '--out runs exists and is not a directory'
+    """
+    if "(from --" in message:  # the command already named the option the value came from
+        return message
+    pattern = re.compile("|".join(re.escape(k) + r"(?![\w(])" for k in _FLAG_OF_SETTING))
+    text = pattern.sub(lambda m: _FLAG_OF_SETTING[m.group(0)], message)
+    return _FLAG_OF_ARGUMENT.sub(lambda m: f"--{m.group(1)} ", text)
+
+
 def _report_warnings(caught) -> None:
     seen = []
     for w in caught:
@@ -134,7 +169,7 @@ def main(argv: list[str] | None = None) -> int:
             os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
             return 1
         except (ValueError, OSError) as exc:
-            print(f"vfm: error: {one_line(exc)}", file=sys.stderr)
+            print(f"vfm: error: {with_flags(one_line(exc))}", file=sys.stderr)
             return EXIT_USAGE
         except MemoryError as exc:
             print(f"vfm: error: not enough memory ({one_line(exc)}); ask for fewer intervals, samples or modes",

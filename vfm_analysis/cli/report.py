@@ -58,7 +58,9 @@ def run_report(args) -> int:
         except Exception as exc:  # one broken report must not stop the others
             if getattr(args, "debug", False):
                 raise
-            message = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            from vfm_analysis.cli import with_flags
+
+            message = with_flags(str(exc).splitlines()[0]) if str(exc) else type(exc).__name__
             print(f"vfm: report {name} failed: {message}", file=sys.stderr)
             failed.append(name)
         else:

@@ -445,7 +445,7 @@ _TABLE_NOTES = {
 
 def to_toml(p: Params) -> str:
     """Render parameters as a TOML document (``dt = None`` is left out)."""
-    lines = ["# vfm_analysis parameters (Xing & Liu, JSV 2018). Edit and pass back with --config."]
+    lines = ["# vfm_analysis parameters (Xing & Liu, JSV 2018). Edit and load again with vfm_analysis.load (or as a config file)."]
     for group in _GROUPS:
         obj = getattr(p, group)
         lines += ["", f"# {_TABLE_NOTES[group]}", f"[{group}]"]

@@ -126,10 +126,10 @@ def check_destination(out_dir: str | Path, *, force: bool = False, marker: str =
         if out.is_symlink() or not out.is_dir():
             raise ValueError(f"output path {out} exists and is not a directory; refusing to replace it")
         if not force:
-            raise ValueError(f"output directory {out} already exists; pass --force to replace it")
+            raise ValueError(f"output directory {out} already exists; pass force=True to replace it")
         if any(out.iterdir()) and not (out / marker).is_file():
             raise ValueError(
-                f"output directory {out} is not empty and has no {marker}; refusing to replace it even with --force"
+                f"output directory {out} is not empty and has no {marker}; refusing to replace it even with force=True"
             )
     check_writable_parent(out)
     return out
@@ -285,7 +285,7 @@ def write_text_atomic(path: str | Path, text: str, *, force: bool = True) -> Pat
     if path.is_dir():
         raise ValueError(f"output file {path} is a directory")
     if path.exists() and not force:
-        raise ValueError(f"output file {path} already exists; pass --force to replace it")
+        raise ValueError(f"output file {path} already exists; pass force=True to replace it")
     check_writable_parent(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_file(path) as tmp:

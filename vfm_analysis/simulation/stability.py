@@ -100,7 +100,7 @@ def check_feasible(params: Params, *, numerics=None, require_samples: bool = Tru
     >>> check_feasible(paper().replace(numerics={"dt": 1e-300}))
     Traceback (most recent call last):
     ...
-    ValueError: t_end / dt = 4 / 1e-300 = 4e+300 time steps, more than 1e+12; shorten numerics.t_end (--t-end) or raise numerics.dt (--dt)
+    ValueError: t_end / dt = 4 / 1e-300 = 4e+300 time steps, more than 1e+12; shorten numerics.t_end or raise numerics.dt
     """
     num = params.numerics if numerics is None else numerics
     n = num.intervals
@@ -124,7 +124,7 @@ def check_feasible(params: Params, *, numerics=None, require_samples: bool = Tru
         return  # simulate() refuses it with the bound
     steps = num.t_end / dt
     if steps > MAX_STEPS:
-        fix = ("shorten numerics.t_end (--t-end) or raise numerics.dt (--dt)" if num.dt is not None else
+        fix = ("shorten numerics.t_end or raise numerics.dt" if num.dt is not None else
                f"the step is the stability bound's on {n} intervals: shorten t_end, use fewer intervals "
                f"or less extreme plant constants")
         raise ValueError(f"t_end / dt = {num.t_end:g} / {dt:.3g} = {steps:.3g} time steps, more than "
@@ -140,4 +140,4 @@ def check_feasible(params: Params, *, numerics=None, require_samples: bool = Tru
     need = samples * 8.0 * (2 * n + 10 + 6 * (n + 1) + 20)
     if ram is not None and need > ram / 2:
         raise ValueError(f"{samples:.3g} samples of {n + 1} nodes need about {need / 1e9:.3g} GB, more than half this "
-                         f"machine's {ram / 1e9:.3g} GB; lower numerics.sample_rate (--sample-rate) or t_end")
+                         f"machine's {ram / 1e9:.3g} GB; lower numerics.sample_rate or numerics.t_end")

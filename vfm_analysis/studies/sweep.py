@@ -914,10 +914,10 @@ def _prepare(spec: Spec, out: Path, resume: bool, log) -> dict[int, list[str]] |
     meta = out / META_FILE
     canonical = spec.canonical()
     if out.exists() and not out.is_dir():
-        raise ValueError(f"--out {out} exists and is not a directory")
+        raise ValueError(f"out={out} exists and is not a directory")
     if table.exists() or meta.exists():
         if not resume:
-            raise ValueError(f"{out} already holds a sweep; pass --resume to continue it or choose another --out")
+            raise ValueError(f"{out} already holds a sweep; pass resume=True to continue it or choose another out")
         try:
             stored = json.loads(meta.read_text(encoding="utf-8"))["spec"]
         except (OSError, ValueError, KeyError, TypeError):
@@ -925,7 +925,7 @@ def _prepare(spec: Spec, out: Path, resume: bool, log) -> dict[int, list[str]] |
         if stored != json.loads(json.dumps(canonical)):
             differ = [k for k in canonical if stored.get(k) != json.loads(json.dumps(canonical[k]))]
             raise ValueError(f"{out} holds a sweep of a different spec (differs in: {', '.join(differ) or 'layout'}); "
-                             "resume with the same spec or choose another --out")
+                             "resume with the same spec or choose another out")
         if not table.exists():
             table.write_text(_row_line(spec.columns(), {c: c for c in spec.columns()}), encoding="utf-8")
             return {}
@@ -940,7 +940,7 @@ def _prepare(spec: Spec, out: Path, resume: bool, log) -> dict[int, list[str]] |
             done.setdefault(int(row[0]), row)
         return done
     if out.exists() and any(out.iterdir()):
-        raise ValueError(f"--out {out} is a non-empty directory that holds no sweep; choose a new or empty directory")
+        raise ValueError(f"out={out} is a non-empty directory that holds no sweep; choose a new or empty directory")
     if resume and log:
         log(f"nothing to resume in {out}: starting the sweep")
     return None
@@ -1014,7 +1014,7 @@ def _dask_client(scheduler: str | None, workers: int | None):
             except TimeoutError:
                 have = len(client.scheduler_info().get("workers", {}))
                 client.close()
-                raise ValueError(f"--workers {workers}: the cluster at {scheduler} has only {have} workers after 60 s") from None
+                raise ValueError(f"workers={workers}: the cluster at {scheduler} has only {have} workers after 60 s") from None
         return client, None, f"dask scheduler {scheduler}"
     n = workers if workers is not None else (os.cpu_count() or 1)
     # One thread per worker process: the numba kernels hold the GIL.
@@ -1072,10 +1072,10 @@ def run(spec: Spec, out_dir: str | Path, *, resume: bool = False, scheduler: str
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise ValueError(f"workers must be a positive integer, got {workers!r}")
     if serial and (scheduler is not None or workers is not None):
-        raise ValueError("serial runs use no dask workers; drop --scheduler/--workers or --serial")
+        raise ValueError("serial runs use no dask workers; drop scheduler and workers, or serial=True")
     if not serial and not _have_distributed():
         if scheduler is not None or workers is not None:
-            raise ValueError("--scheduler/--workers need dask.distributed: pip install 'vfm_analysis[sweep]'")
+            raise ValueError("scheduler and workers need dask.distributed: pip install 'vfm_analysis[sweep]'")
         if log:
             log("dask.distributed is not installed: running the sweep serially in this process "
                 "(pip install 'vfm_analysis[sweep]' to run in parallel)")
@@ -1140,7 +1140,7 @@ def run(spec: Spec, out_dir: str | Path, *, resume: bool = False, scheduler: str
         bar.close()
         if log:
             log(f"interrupted: {len(done) + len(ran)} of {spec.runs} runs stored in {table_path}; "
-                "continue with --resume")
+                "continue with resume=True")
         raise
     finally:
         bar.close()
