@@ -61,7 +61,6 @@ def test_missing_keys_keep_the_defaults():
         ("[plant]\nEI = nan", "plant.EI must be finite"),
         ("[performance]\nlambda1_0 = 0.001", "lambda1_0 = 0.001 must exceed lambda1_inf"),
         ("[performance]\nl2 = 0.0", "performance.l2 must be positive"),
-        ("[setpoint]\ntheta_d = 0.5", "outside its performance bound"),
         ("[numerics]\nintervals = 3", "numerics.intervals"),
         ("[numerics]\nintervals = 10.5", "numerics.intervals must be an integer"),
         ("[numerics]\nt_end = 0", "numerics.t_end must be positive"),
@@ -76,10 +75,12 @@ def test_bad_configs_are_refused_naming_the_key(text, match):
 
 
 def test_assumption_2_is_checked_for_every_error():
+    from vfm_analysis.model.params import check_initial_errors
+
     with pytest.raises(ValueError, match="lambda2_0"):
-        paper().replace(initial={"r": -0.3})
+        check_initial_errors(paper().replace(initial={"r": -0.3}))
     with pytest.raises(ValueError, match="lambda3_0"):
-        paper().replace(initial={"w_L": 0.003})
+        check_initial_errors(paper().replace(initial={"w_L": 0.003}))
 
 
 def test_load_names_the_file(tmp_path):
@@ -98,3 +99,26 @@ def test_save_and_load(tmp_path):
     save_params(p, tmp_path / "p.toml")
     assert params.load(tmp_path / "p.toml") == p
     assert math.isclose(params.load(tmp_path / "p.toml").plant.g, 0.0)
+
+
+def test_assumption_2_is_checked_only_where_the_proposed_law_runs(cli, tmp_path):
+    """PID and linear studies may start outside the funnels; the proposed law refuses it in one line."""
+    from vfm_analysis import simulate
+    from vfm_analysis.linear.models import state_space
+    from vfm_analysis.model.params import check_initial_errors, paper
+
+    outside = paper().replace(setpoint={"theta_d": 0.5})  # |e1(0)| = 0.5 > lambda1_0 = 0.4
+    assert simulate("pid", outside, t_end=0.01).status == "completed"
+    assert state_space("pid", "fd", outside).nstates > 0
+    with pytest.raises(ValueError, match="Assumption 2"):
+        check_initial_errors(outside)
+    with pytest.raises(ValueError, match="outside its performance bound"):
+        simulate("proposed", outside, t_end=0.01)
+    config = tmp_path / "outside.toml"
+    config.write_text("[setpoint]\ntheta_d = 0.5\n")
+    code, _, err = cli("simulate", "--case", "proposed", "--config", config, "--t-end", "0.01",
+                       "--out", tmp_path / "out")
+    assert code == 2 and len(err.splitlines()) == 1 and "performance.lambda1_0" in err
+    assert not (tmp_path / "out").exists()
+    code, _, _ = cli("simulate", "--case", "pid", "--config", config, "--t-end", "0.01", "--out", tmp_path / "pid")
+    assert code == 0

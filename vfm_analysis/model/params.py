@@ -34,6 +34,7 @@ __all__ = [
     "Numerics",
     "Choices",
     "Params",
+    "check_initial_errors",
     "paper",
     "load",
     "from_toml",
@@ -343,8 +344,10 @@ def validate(p: Params) -> None:
     ------
     ValueError
         On a wrong type, a non-finite or non-positive physical constant,
-        lambda_i0 <= lambda_iinf, l_i <= 0, an unknown choice, bad numerics,
-        or an initial error outside its performance bound (Assumption 2).
+        lambda_i0 <= lambda_iinf, l_i <= 0, an unknown choice or bad numerics.
+        An initial error outside its performance bound is allowed here (the
+        PID and linear studies may start anywhere); the proposed law refuses
+        it when it is run (:func:`check_initial_errors`).
     """
     for group in _GROUPS:
         obj = getattr(p, group)
@@ -402,7 +405,33 @@ def validate(p: Params) -> None:
     if num.sample_rate <= 0:
         raise ValueError(f"numerics.sample_rate must be positive, got {num.sample_rate!r}")
 
-    # Assumption 2: |e_i(0)| < lambda_i(0).
+
+
+def check_initial_errors(p: Params) -> None:
+    """Refuse initial errors outside the performance bounds: Assumption 2, |e_i(0)| < lambda_i(0).
+
+    The proposed law (23)-(26) is defined only inside its funnels, so every
+    run of it checks this first; the other cases and the linear models do not
+    need it.
+
+    Parameters
+    ----------
+    p : Params
+
+    Raises
+    ------
+    ValueError
+        Naming the initial error, its value and the bound.
+
+    Examples
+    --------
+    >>> from vfm_analysis.model.params import paper
+    >>> check_initial_errors(paper())
+    >>> check_initial_errors(paper().replace(setpoint={"theta_d": 0.5}))
+    Traceback (most recent call last):
+    ...
+    ValueError: initial error initial.theta - setpoint.theta_d = -0.5 is outside its performance bound performance.lambda1_0 = 0.4 (Assumption 2 needs |e_i(0)| < lambda_i(0))
+    """
     errors0 = (
         ("initial.theta - setpoint.theta_d", p.initial.theta - p.setpoint.theta_d, "lambda1_0", p.performance.lambda1_0),
         ("initial.r - setpoint.r_d", p.initial.r - p.setpoint.r_d, "lambda2_0", p.performance.lambda2_0),

@@ -35,7 +35,7 @@ import numpy as np
 
 from vfm_analysis.controllers import laws
 from vfm_analysis.model import fd
-from vfm_analysis.model.params import Numerics, Params, paper
+from vfm_analysis.model.params import Numerics, Params, check_initial_errors, paper
 from vfm_analysis.simulation.kernel import _march
 from vfm_analysis.simulation.result import STATUSES, SimulationResult
 from vfm_analysis.simulation.stability import MAX_STEPS, check_feasible, default_dt, stable_dt
@@ -144,6 +144,8 @@ def simulate(
     params = paper() if params is None else params
     if not isinstance(params, Params):
         raise ValueError(f"params must be a Params, got {type(params).__name__}")
+    if case == "proposed":
+        check_initial_errors(params)  # Assumption 2: the law is defined inside its funnels only
     intervals, dt, t_end, every, n_steps = _resolve_numerics(params, intervals, dt, t_end, sample_rate)
     # The result's parameters say what was run: the resolved grid, step and span, the requested rate.
     requested_rate = params.numerics.sample_rate if sample_rate is None else float(sample_rate)

@@ -556,6 +556,10 @@ def parse_spec(data: dict, *, root: str | Path | None = None) -> Spec:
         base = from_dict(fixed, base)
     except ValueError as exc:
         raise ValueError(f"fixed: {exc}") from None
+    if case == "proposed":
+        from vfm_analysis.model.params import check_initial_errors
+
+        check_initial_errors(base)  # the proposed law starts inside its funnels (Assumption 2)
 
     metrics = head.get("metrics", list(DEFAULT_METRICS))
     if not isinstance(metrics, list) or not metrics or not all(isinstance(m, str) for m in metrics):
