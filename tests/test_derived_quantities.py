@@ -255,3 +255,168 @@ def test_observation_spillover_counts_rates_with_the_modes_frequency():
     # The collocated filters see rates through the same rows, so the rates dominate at high omega.
     assert np.all(ev.observation_spillover > ev.residual_frequencies * 0.5 * np.linalg.norm(
         C[:, nq:] @ truth.shapes[:, residual], axis=0))
+
+
+# ---------------------------------------------------------------- the voltage in closed form
+
+
+def _double_integral_poly(f: Polynomial) -> Polynomial:
+    """int_0^x int_0^chi f exactly (both antiderivatives vanish at 0)."""
+    return f.integ(2)
+
+
+def _double_trapezoid_bound(f: Polynomial, dx: float) -> float:
+    """Bound of the twice-applied cumulative trapezoidal rule on [0, L]: the inner rule's error is at
+    most x dx^2/12 max|f''|, integrated over x it gives L^2/2 of that; the outer rule's own error is at
+    most L dx^2/12 max|F''| with F' = f."""
+    xs = np.linspace(0.0, L, 2001)
+    return (L**2 / 2.0 * dx**2 / 12.0 * float(np.max(np.abs(f.deriv(2)(xs))))
+            + L * dx**2 / 12.0 * float(np.max(np.abs(f.deriv(1)(xs)))))
+
+
+@pytest.mark.parametrize("case, sign_choice", [("proposed", "compensating"), ("pid", "compensating"),
+                                               ("pid", "as_printed")])
+def test_voltage_against_its_closed_form(case, sign_choice):
+    """Planted bugs caught: the sign of c2 w_xx in (26), a gain of (26)/(65), the PID gravity sign choice."""
+    params = P.replace(choices={"pid_gravity_sign": sign_choice})
+    theta = 0.3
+    A = B = 1.5e-3
+    w, w_t = A * PHI, B * PHI
+    # Two samples: the first is the run's start w(x, 0) (the k12 term of (65) integrates w - w(x, 0)).
+    w_rows = np.vstack([0.5 * w(GRID.x), w(GRID.x)])
+    w_t_rows = np.vstack([np.zeros(N + 1), w_t(GRID.x)])
+    v = observables.voltage(case, params, GRID, np.array([theta, theta]), w_rows, w_t_rows)[1]
+    x = GRID.x
+    gravity = PL.g * PL.rho * PL.c1 * x**2 * np.cos(theta) / 2.0
+    if case == "proposed":
+        g = params.proposed
+        # (26): kp4 c1 II[w] + kd4 c1 II[w_t] - g rho c1 x^2 cos/2 + c2 w_xx
+        expected = (g.kp4 * PL.c1 * _double_integral_poly(w)(x) + g.kd4 * PL.c1 * _double_integral_poly(w_t)(x)
+                    - gravity + PL.c2 * w.deriv(2)(x))
+        tol = (g.kp4 * PL.c1 * _double_trapezoid_bound(w, GRID.dx)
+               + g.kd4 * PL.c1 * _double_trapezoid_bound(w_t, GRID.dx))
+    else:
+        k = params.pid
+        sign = 1.0 if sign_choice == "compensating" else -1.0  # "as_printed" is the paper's "+" of (65)
+        # (65): k10 II[w] + k11 II[w_t] + k12 II[w - w(x, 0)] -/+ g rho c1 x^2 cos/2
+        expected = (k.k10 * _double_integral_poly(w)(x) + k.k11 * _double_integral_poly(w_t)(x)
+                    + k.k12 * _double_integral_poly(0.5 * w)(x) - sign * gravity)
+        tol = (k.k10 * _double_trapezoid_bound(w, GRID.dx) + k.k11 * _double_trapezoid_bound(w_t, GRID.dx)
+               + k.k12 * _double_trapezoid_bound(0.5 * w, GRID.dx))
+    # The clamp point is left out: the scheme's curvature there uses the mirror ghost ((3L - dx)/L^3 A,
+    # not 3A/L^2); the nodal curvatures inside are exact for the cubic phi (central difference).
+    np.testing.assert_allclose(v[1:], expected[1:], rtol=0, atol=tol + 1e-12 * np.max(np.abs(expected)))
+    # The terms that a sign error would flip are far larger than the tolerance.
+    assert PL.c2 * np.max(np.abs(w.deriv(2)(x))) > 100 * tol and np.max(gravity) > 100 * tol
+
+
+@pytest.mark.parametrize("sign_choice", ["compensating", "as_printed"])
+@pytest.mark.parametrize("boundary", ["law38", "zero"])
+def test_pid_choices_reach_the_control_law(sign_choice, boundary):
+    """Planted bugs caught: the PID gravity sign or the boundary-voltage switch packed wrongly for the kernel."""
+    params = P.replace(choices={"pid_gravity_sign": sign_choice, "pid_boundary_voltage": boundary})
+    theta = 0.3
+    w = 1.5e-3 * PHI(GRID.nodes)
+    k = laws.pack_constants(params, GRID)
+    f_w = np.zeros(N)
+    zeros = np.zeros(N)
+    _, _, u_L, _ = laws.law_inputs(laws.CASES["pid"], 0.0, theta, params.setpoint.r_d, w, 0.0, 0.0, zeros,
+                                   np.zeros(3), w, k, GRID.weights, np.zeros(N + 1), f_w)
+    elastic = PL.EI_eff * (fd.stiffness_matrix(GRID) @ w)
+    piezo = f_w + elastic
+    piezo[-1] -= u_L
+    # Recovering the piezo part subtracts the elastic force again, computed here by another route
+    # (a dense product, the kernel uses its band): each entry is a 5-point stencil with coefficients of
+    # absolute sum 16/dx^3, so the two differ by rounding of up to a few eps EI_eff 16 max|w| / dx^3.
+    atol = 16 * np.finfo(float).eps * PL.EI_eff * 16 * np.max(np.abs(w)) / GRID.dx**3
+    # Interior nodes: -(b h_L/beta_L) weights v_xx with v_xx = k10 w -/+ g rho c1 cos (w_t = 0, w = w(x, 0)).
+    sign = 1.0 if sign_choice == "compensating" else -1.0
+    v_xx = params.pid.k10 * w - sign * PL.g * PL.rho * PL.c1 * np.cos(theta)
+    np.testing.assert_allclose(piezo[:-1], -PL.piezo_gain * GRID.weights[:-1] * v_xx[:-1], rtol=1e-12, atol=atol)
+    # The tip: the same distributed term plus, under (38), the force (h_L^2/beta_L) w_xxx(L) of v_x(L).
+    tip = -PL.piezo_gain * GRID.weights[-1] * v_xx[-1]
+    if boundary == "law38":
+        tip += PL.h_L**2 / PL.beta_L * fd.tip_shear(w, GRID.dx)
+    assert piezo[-1] == pytest.approx(tip, rel=1e-12, abs=atol)
+    assert abs(PL.h_L**2 / PL.beta_L * fd.tip_shear(w, GRID.dx)) > 1e-3 * abs(tip)
+
+
+# ---------------------------------------------------------------- V along a trajectory
+
+
+def test_lyapunov_is_per_sample_and_undefined_outside_a_funnel():
+    """Planted bugs caught: V summed over all samples; NaN not set where one error leaves its funnel."""
+    t = np.array([0.0, 0.0, 0.0, 0.0])
+    lam1 = float(laws.performance(0.0, *P.performance.bounds()[0])[0])
+    e1 = np.array([0.01, 0.5, 0.01, lam1])  # sample 1 outside lambda1 = 0.4; sample 3 on the bound
+    w = np.zeros((4, N))
+    w[2] = 1.0e-3 * PHI(GRID.nodes)  # sample 2: only the link deflected (e3 inside lambda3(0) = 2e-3)
+    zeros = np.zeros(4)
+    V = observables.lyapunov(P, GRID, t, P.setpoint.theta_d + e1, P.setpoint.r_d + zeros, w, zeros, zeros,
+                             np.zeros((4, N)))
+    assert np.isnan(V[1]) and np.isnan(V[3]), V  # |e| >= lambda: (21) is undefined
+    assert np.isfinite(V[0]) and np.isfinite(V[2])
+    # Each sample is its own V: the first equals the single-sample value.
+    single = observables.lyapunov(P, GRID, t[:1], P.setpoint.theta_d + e1[:1], P.setpoint.r_d + zeros[:1],
+                                  w[:1], zeros[:1], zeros[:1], np.zeros((1, N)))
+    assert V[0] == pytest.approx(single[0], rel=1e-14)
+    assert V[2] > V[0] * 0 and V[2] != pytest.approx(V[0])
+
+
+# ---------------------------------------------------------------- the continuous physics and the grid
+
+
+@pytest.mark.parametrize("k", [1, 2, 3])
+@pytest.mark.parametrize("derivative", [1, 2, 3])
+def test_mode_shape_derivatives_are_derivatives(k, derivative):
+    """Planted bug caught: a sign in the derivative table of mode_shape."""
+    from vfm_analysis.model import physics
+
+    x = np.linspace(0.1, 0.5, 9)
+    h = 1e-5
+    # Central difference of the (derivative - 1)-th derivative: error h^2/6 max|f'''| with
+    # |f'''| <= beta^(derivative + 2) max|phi|; beta_3 L ~ 7.9, so beta^5 h^2 ~ 3e-1 * |phi|max.
+    lower = physics.mode_shape(PL, k, np.concatenate([x - h, x + h]), derivative - 1)
+    numeric = (lower[x.size:] - lower[:x.size]) / (2 * h)
+    exact = physics.mode_shape(PL, k, x, derivative)
+    beta = physics.frequency_roots(PL.M / (PL.rho * L), k)[-1] / L
+    scale = np.max(np.abs(physics.mode_shape(PL, k, np.linspace(0, L, 200))))
+    np.testing.assert_allclose(exact, numeric, rtol=0, atol=h**2 / 6 * beta ** (derivative + 2) * scale * 2
+                               + 1e-9 * beta**derivative * scale)
+
+
+def test_clamped_frequencies_scale_with_the_given_stiffness():
+    """Planted bug caught: the EI argument of clamped_frequencies ignored."""
+    from vfm_analysis.model import physics
+
+    base = physics.clamped_frequencies(PL, 3)
+    stiff = physics.clamped_frequencies(PL, 3, EI=PL.EI)
+    # omega = beta^2 sqrt(EI/rho): the frequencies scale as sqrt(EI), the roots do not change.
+    np.testing.assert_allclose(stiff / base, np.sqrt(PL.EI / PL.EI_eff), rtol=1e-13)
+
+
+def test_potential_energy_per_sample_and_with_a_given_stiffness():
+    """Planted bugs caught: E_p summed over samples; the EI argument ignored."""
+    w = np.vstack([1e-3 * PHI(GRID.nodes), 2e-3 * PHI(GRID.nodes)])
+    theta = np.array([0.0, 0.0])
+    two = fd.potential_energy(GRID, PL, theta, w)
+    each = [float(fd.potential_energy(GRID, PL, 0.0, row)) for row in w]
+    # A matrix product over two rows against one row at a time: BLAS may sum in another order (a
+    # few ulps of the largest term, the gravity part of ~1e-3 J).
+    np.testing.assert_allclose(two, each, rtol=1e-13)
+    no_gravity = PL.__class__(**{**PL.__dict__, "g": 0.0})
+    elastic = fd.potential_energy(GRID, no_gravity, 0.0, w[0])
+    assert fd.potential_energy(GRID, no_gravity, 0.0, w[0], EI=2 * PL.EI_eff) == pytest.approx(2 * elastic, rel=1e-14)
+
+
+def test_grid_limits_and_read_only_arrays():
+    """Planted bugs caught: the smallest grid (4 intervals) refused or 3 allowed; writable quadrature arrays."""
+    grid = fd.Grid.make(PL, 4)
+    assert grid.intervals == 4 and grid.weights.sum() == pytest.approx(L - grid.dx / 2)
+    with pytest.raises(ValueError, match="at least 4"):
+        fd.Grid.make(PL, 3)
+    with pytest.raises(ValueError, match="must be an integer"):
+        fd.Grid.make(PL, True)
+    for name in ("x", "weights", "masses"):
+        with pytest.raises(ValueError, match="read-only"):
+            getattr(grid, name)[0] = 1.0
