@@ -430,36 +430,6 @@ def environment(load_before) -> dict:
 # ------------------------------------------------------------------ output
 
 
-def _fmt(value: float | None, unit: str) -> str:
-    if value is None:
-        return "n/a"
-    if unit == "s":
-        return f"{value * 1e3:.1f} ms" if value < 1 else f"{value:.2f} s"
-    if unit == "x":
-        return f"{value:.0f}x"
-    return f"{value:.0f} {unit}"
-
-
-def table_rows(results: dict) -> list[tuple[str, str, str, str, str]]:
-    """(benchmark, measured, target, vs baseline, met) strings for each row."""
-    out = []
-    for row in results["rows"]:
-        sign = "<=" if row["sense"] == "max" else ">="
-        measured = _fmt(row["measured"], row["unit"])
-        if row["measured"] is None:
-            measured = row["note"] or "n/a"
-        elif "cpu" in row["details"]:
-            measured += f" (CPU {_fmt(row['details']['cpu']['median'], row['unit'])})"
-        if row["key"] == "baseline":
-            d = row["details"]["max_abs_difference"]
-            measured += (f"; max |d theta| = {d['theta']:.1e} rad, |d r| = {d['r']:.1e} m, "
-                         f"|d w_L| = {d['w_L']:.1e} m")
-        ratio = f"{row['ratio_to_baseline']:.0f}x faster" if row["ratio_to_baseline"] else ""
-        met = {True: "yes", False: "NO", None: "-"}[row["ok"]]
-        out.append((row["title"], measured, f"{sign} {_fmt(row['target'], row['unit'])}", ratio, met))
-    return out
-
-
 def format_table(results: dict) -> str:
     header = ("benchmark", "measured (median)", "target", "vs baseline", "met")
     rows = [header, *table_rows(results)]
@@ -483,12 +453,19 @@ def format_table(results: dict) -> str:
 
 
 def write_results(results: dict, path: Path = RESULTS) -> Path:
-    """Write the JSON atomically."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(results, indent=2) + "\n", encoding="utf-8")
-    os.replace(tmp, path)
-    return path
+    """Write the JSON atomically (the format lives in :mod:`vfm_analysis.results.benchmarks`)."""
+    return _results_format().write_results(results, path)
+
+
+def table_rows(results: dict) -> list[tuple[str, str, str, str, str]]:
+    """(benchmark, measured, target, vs baseline, met) strings for each row."""
+    return _results_format().table_rows(results)
+
+
+def _results_format():
+    from vfm_analysis.results import benchmarks
+
+    return benchmarks
 
 
 def build_parser(parser: argparse.ArgumentParser | None = None) -> argparse.ArgumentParser:

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-__all__ = ["register", "run_bench"]
+__all__ = ["register", "run_bench", "load_benchmarks", "results_path_for", "measure_for"]
 
 
 def register(subparsers) -> None:
@@ -25,19 +25,68 @@ def register(subparsers) -> None:
                    help="also regenerate reports/performance.md and reports/figures/performance/")
     p.add_argument("--quick", action="store_true", help="fewer repeats (a smoke run)")
     p.add_argument("--results", type=Path, default=None, metavar="FILE",
-                   help="where to write the JSON (default benchmarks/results.json of the checkout)")
+                   help="where to write the JSON (default benchmarks/results.json of the checkout, or "
+                        "DIR/benchmark_results.json with --reports-dir DIR elsewhere)")
     p.add_argument("--reports-dir", type=Path, default=None, metavar="DIR",
                    help="reports directory for --report (default reports/ of the checkout)")
     p.set_defaults(func=run_bench)
 
 
+def load_benchmarks():
+    """The module ``benchmarks/run.py`` of the source checkout; OSError if there is none."""
+    import importlib.util
+    import sys
+
+    from vfm_analysis.reporting.performance import benchmarks_dir
+
+    path = benchmarks_dir() / "run.py"
+    if not path.is_file():
+        raise OSError(f"{path} not found: the benchmarks need the source checkout (pip install -e .)")
+    name = "vfm_benchmarks_run"
+    if name in sys.modules:
+        return sys.modules[name]
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def results_path_for(reports_dir: Path | None) -> Path:
+    """Where a new measurement goes: ``benchmarks/results.json`` of the checkout when the reports are the
+    checkout's own ``reports/`` (or none is given), else ``benchmark_results.json`` in ``reports_dir``, so
+    that a run into another folder writes nothing into the checkout."""
+    from vfm_analysis.reporting.performance import benchmarks_dir
+    from vfm_analysis.results.benchmarks import RESULTS_NAME
+
+    checkout_reports = benchmarks_dir().parent / "reports"
+    if reports_dir is None or Path(reports_dir).resolve() == checkout_reports.resolve():
+        return benchmarks_dir() / RESULTS_NAME
+    return Path(reports_dir) / "benchmark_results.json"
+
+
+def measure_for(reports_dir: Path):
+    """``measure(progress) -> results`` for :func:`vfm_analysis.reporting.performance.write`: runs the suite
+    and stores its results at :func:`results_path_for` ``(reports_dir)``."""
+    def measure(progress: bool) -> dict:
+        from vfm_analysis.results.benchmarks import write_results
+
+        results = load_benchmarks().run_all(progress=progress)
+        path = results_path_for(reports_dir)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_results(results, path)
+        return results
+
+    return measure
+
+
 def run_bench(args) -> int:
     """Run the suite; exit code 0 (targets missed are reported in the table, not as an error)."""
-    from vfm_analysis.reporting.performance import benchmarks_dir, load_benchmarks
+    from vfm_analysis.reporting.performance import benchmarks_dir
 
     bench = load_benchmarks()
     if args.results is None:
-        args.results = benchmarks_dir() / "results.json"
+        args.results = results_path_for(args.reports_dir)
     if args.reports_dir is None:
         args.reports_dir = benchmarks_dir().parent / "reports"
     return bench.run(args)

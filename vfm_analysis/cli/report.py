@@ -53,7 +53,12 @@ def run_report(args) -> int:
     failed = []
     for name, write in found:
         try:
-            options = {"full": True} if args.full and "full" in inspect.signature(write).parameters else {}
+            accepted = inspect.signature(write).parameters
+            options = {"full": True} if args.full and "full" in accepted else {}
+            if options and "measure" in accepted:  # the benchmark suite lives outside the package
+                from vfm_analysis.cli.bench import measure_for
+
+                options["measure"] = measure_for(args.out)
             path = write(args.out, progress=not args.no_progress, **options)
         except Exception as exc:  # one broken report must not stop the others
             if getattr(args, "debug", False):

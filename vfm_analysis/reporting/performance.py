@@ -1,9 +1,10 @@
 """Report: speed and memory of the simulator, the targets of the performance issue.
 
-``write(reports_dir, full=True)`` runs the benchmark suite of ``benchmarks/run.py``
-(the rows of the issue, the first-call costs and the scaling study in N), stores
-its numbers in ``benchmarks/results.json`` and writes ``performance.md`` and
-``figures/performance/*.png``; without ``full`` it reuses the stored numbers.
+``write(reports_dir)`` renders ``performance.md`` and ``figures/performance/*.png``
+from the numbers stored in ``benchmarks/results.json``
+(:mod:`vfm_analysis.results.benchmarks`); ``write(reports_dir, full=True,
+measure=...)`` from a new run of the suite of ``benchmarks/run.py`` (the rows of
+the issue, the first-call costs and the scaling study in N).
 ``vfm bench --report`` measures again;
 :func:`render_report` writes the report from results already measured.
 
@@ -19,11 +20,12 @@ Examples
 
 from __future__ import annotations
 
-import importlib.util
 import sys
 from pathlib import Path
 
-__all__ = ["write", "render", "render_report", "benchmarks_dir", "load_benchmarks", "example_results",
+from vfm_analysis.results.benchmarks import RESULTS_NAME, read_results, table_rows
+
+__all__ = ["write", "render", "render_report", "benchmarks_dir", "example_results",
            "REPORT_NAME", "FIGURE_DIR", "REGENERATE"]
 
 REPORT_NAME = "performance.md"
@@ -36,42 +38,26 @@ def benchmarks_dir() -> Path:
     return Path(__file__).resolve().parents[2] / "benchmarks"
 
 
-def load_benchmarks():
-    """The module ``benchmarks/run.py``; OSError if the checkout has none."""
-    path = benchmarks_dir() / "run.py"
-    if not path.is_file():
-        raise OSError(f"{path} not found: the benchmarks need the source checkout (pip install -e .)")
-    name = "vfm_benchmarks_run"
-    if name in sys.modules:
-        return sys.modules[name]
-    spec = importlib.util.spec_from_file_location(name, path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    spec.loader.exec_module(module)
-    return module
+def write(reports_dir, *, progress: bool = True, full: bool = False, measure=None) -> Path:
+    """Write the report from ``benchmarks/results.json``, or from a new measurement if ``full``.
 
-
-def write(reports_dir, *, progress: bool = True, full: bool = False) -> Path:
-    """Write the report from ``benchmarks/results.json``; rerun the suite first if ``full`` or none is stored.
-
-    ``vfm report`` reuses the stored measurements (the suite takes about a
-    minute and rewrites the results file); ``vfm report --full`` and
-    ``vfm bench --report`` measure again.
+    ``vfm report`` reuses the stored measurements; ``vfm report --full`` and
+    ``vfm bench --report`` measure again. This module does not run the suite
+    (it lives in ``benchmarks/``, outside the package): with ``full``, the
+    caller passes ``measure``, a function ``measure(progress) -> results``
+    that runs it and stores the results where it decides
+    (:func:`vfm_analysis.cli.bench.measure_for`).
     """
-    import json
-
-    stored = benchmarks_dir() / "results.json"
-    if stored.is_file() and not full:
-        try:
-            results = json.loads(stored.read_text(encoding="utf-8"))
-        except (OSError, json.JSONDecodeError) as exc:
-            raise ValueError(f"cannot read {stored}: {exc}; rerun with vfm bench --report") from None
-        if progress:
-            print(f"performance: reusing {stored} (vfm report --full measures again)", file=sys.stderr)
-        return render_report(results, reports_dir)
-    bench = load_benchmarks()
-    results = bench.run_all(progress=progress)
-    bench.write_results(results)
+    if full:
+        if measure is None:
+            raise ValueError("full=True needs measure, the benchmark suite to run (vfm report --full provides it)")
+        return render_report(measure(progress), reports_dir)
+    stored = benchmarks_dir() / RESULTS_NAME
+    if not stored.is_file():
+        raise ValueError(f"{stored} not found: measure with vfm bench (or vfm report --full)")
+    results = read_results(stored)
+    if progress:
+        print(f"performance: reusing {stored} (vfm report --full measures again)", file=sys.stderr)
     return render_report(results, reports_dir)
 
 
@@ -277,8 +263,7 @@ def render(results: dict) -> str:
 
 
 def _table_rows(results: dict) -> list[tuple[str, ...]]:
-    bench = load_benchmarks()
-    return [tuple(cell.replace("|", "\\|") for cell in row) for row in bench.table_rows(results)]
+    return [tuple(cell.replace("|", "\\|") for cell in row) for row in table_rows(results)]
 
 
 def example_results() -> dict:

@@ -1,0 +1,67 @@
+"""The benchmark results file (``benchmarks/results.json``): its reader, writer and table.
+
+One home for the format shared by the benchmark suite (``benchmarks/run.py``,
+which measures and writes it) and the performance report
+(:mod:`vfm_analysis.reporting.performance`, which reads and renders it), so
+that neither imports the other.
+
+The file holds measurements (wall times, memory) of one machine; it is
+committed as the record behind ``reports/performance.md`` and rewritten only
+by ``vfm bench`` or ``vfm report --full`` into the checkout's reports.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from vfm_analysis.results import files as io
+
+__all__ = ["RESULTS_NAME", "read_results", "write_results", "table_rows"]
+
+#: File name of the results in ``benchmarks/``.
+RESULTS_NAME = "results.json"
+
+
+def read_results(path: str | Path) -> dict:
+    """The results dict of a results file; ValueError naming the file if it cannot be read."""
+    path = Path(path)
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ValueError(f"cannot read {path}: {exc}; rerun the benchmarks (vfm bench)") from None
+
+
+def write_results(results: dict, path: str | Path) -> Path:
+    """Write the results as indented JSON, atomically; returns the path."""
+    return io.write_text_atomic(Path(path), json.dumps(results, indent=2) + "\n")
+
+
+def _fmt(value: float | None, unit: str) -> str:
+    if value is None:
+        return "n/a"
+    if unit == "s":
+        return f"{value * 1e3:.1f} ms" if value < 1 else f"{value:.2f} s"
+    if unit == "x":
+        return f"{value:.0f}x"
+    return f"{value:.0f} {unit}"
+
+
+def table_rows(results: dict) -> list[tuple[str, str, str, str, str]]:
+    """(benchmark, measured, target, vs baseline, met) strings for each row."""
+    out = []
+    for row in results["rows"]:
+        sign = "<=" if row["sense"] == "max" else ">="
+        measured = _fmt(row["measured"], row["unit"])
+        if row["measured"] is None:
+            measured = row["note"] or "n/a"
+        elif "cpu" in row["details"]:
+            measured += f" (CPU {_fmt(row['details']['cpu']['median'], row['unit'])})"
+        if row["key"] == "baseline":
+            d = row["details"]["max_abs_difference"]
+            measured += (f"; max |d theta| = {d['theta']:.1e} rad, |d r| = {d['r']:.1e} m, "
+                         f"|d w_L| = {d['w_L']:.1e} m")
+        ratio = f"{row['ratio_to_baseline']:.0f}x faster" if row["ratio_to_baseline"] else ""
+        met = {True: "yes", False: "NO", None: "-"}[row["ok"]]
+        out.append((row["title"], measured, f"{sign} {_fmt(row['target'], row['unit'])}", ratio, met))
+    return out
