@@ -14,7 +14,8 @@ from vfm_analysis import paper, simulate
 from vfm_analysis.plotting.paper import FIGURE_CASES, FIGURE_NUMBERS, draw, draw_figures, numbers_for  # noqa: E402
 from vfm_analysis.reporting.figures import save_figures  # noqa: E402
 from vfm_analysis.plotting import funnel, surface, tracking  # noqa: E402
-from vfm_analysis.reporting.paper import settling_time, settling_thresholds  # noqa: E402
+from vfm_analysis.simulation.settling import settling_time  # noqa: E402
+from vfm_analysis.studies.paper import settling_thresholds  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -110,7 +111,7 @@ def test_settling_time_of_an_exponential():
     e = np.exp(-t) * np.cos(8 * t)
     s = settling_time(t, e, 0.1)
     assert np.all(np.abs(e[t >= s]) < 0.1) and np.abs(e[t < s][-1]) >= 0.1
-    assert settling_time(t, np.ones_like(t), 0.5) is None
+    assert np.isnan(settling_time(t, np.ones_like(t), 0.5))
     with pytest.raises(ValueError, match="threshold"):
         settling_time(t, e, 0.0)
 

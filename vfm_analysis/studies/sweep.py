@@ -156,7 +156,8 @@ def settling_times(result) -> tuple:
     at or below lambda_i_inf, the final width of its performance funnel (16),
     up to the end of the run. It is NaN when the run did not complete or
     when |e_i| is above lambda_i_inf at the last sample (it has not settled
-    within t_end). It is resolved to the output sampling interval.
+    within t_end). It is resolved to the output sampling interval. The
+    definition is :func:`vfm_analysis.simulation.settling.settling_time`.
 
     Examples
     --------
@@ -165,18 +166,9 @@ def settling_times(result) -> tuple:
     >>> bool(0.5 < ts[0] < 2.0), bool(ts[1] < 4.0)
     (True, True)
     """
-    if result.status != "completed":
-        return (math.nan,) * 3
-    out = []
-    for i, (_, lam_inf, _) in enumerate(result.params.performance.bounds()):
-        above = np.flatnonzero(np.abs(result.e[i]) > lam_inf)
-        if above.size == 0:
-            out.append(float(result.t[0]))
-        elif above[-1] == result.t.size - 1:
-            out.append(math.nan)
-        else:
-            out.append(float(result.t[above[-1] + 1]))
-    return tuple(out)
+    from vfm_analysis.simulation.settling import settling_times as _one_definition
+
+    return _one_definition(result)
 
 
 def _funnel_held(result):
