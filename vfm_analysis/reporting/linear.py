@@ -23,17 +23,16 @@ import csv
 import io as _stringio
 import json
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 
 from vfm_analysis.linear import analysis
-from vfm_analysis.results import files as io
 from vfm_analysis.linear import models as linear
+from vfm_analysis.linear.report import BAND_LIMIT, LinearReport, linear_report, order_label
 from vfm_analysis.model.params import Params, paper
-from vfm_analysis.model.physics import clamped_frequencies
 from vfm_analysis.reporting.figures import save_figure
+from vfm_analysis.results import files as io
 
 __all__ = ["write", "write_convergence_files", "complex_text", "REPORT_NAME", "FIGURE_DIR", "REGENERATE"]
 
@@ -154,18 +153,6 @@ def write_convergence_files(study: analysis.ConvergenceStudy, directory: Path, p
 # ------------------------------------------------------------------ report
 
 
-def _eigen_tables(params: Params, fd_sizes, modal_sizes, count: int):
-    tables = {}
-    for case in linear.CASES:
-        cols = []
-        for n in fd_sizes:
-            cols.append(analysis.eigen_summary(case, "fd", params, intervals=n))
-        for n in modal_sizes:
-            cols.append(analysis.eigen_summary(case, "modal", params, modes=n))
-        tables[case] = cols
-    return tables
-
-
 def _render_eigen_table(case: str, summaries, count: int) -> list[str]:
     heads = [f"FD N={s.intervals}" if s.model == "fd" else f"modal n={s.modes}" for s in summaries]
     columns = []
@@ -201,15 +188,13 @@ def _orders_table(study) -> list[str]:
                 cells.append("")
                 continue
             z = conv.eigenvalues[-1, j]
-            order = conv.orders[j]
-            o = "exact to rounding" if np.isnan(order) and np.nanmax(conv.errors[:, j]) < 1e-11 else (
-                "at rounding" if np.isnan(order) else f"{order:.2f}")
+            o = order_label(conv.orders[j], conv.errors[:, j])
             cells.append(f"{complex_text(z, digits=4)}: {o}")
         out.append(f"| {case} | {model} | {against} | " + " | ".join(cells) + " |")
     return out
 
 
-def _error_table(conv, digits=2) -> list[str]:
+def _error_table(conv, local, digits=2) -> list[str]:
     k = conv.errors.shape[1]
     size = "N" if conv.model == "fd" else "n"
     out = [f"| {size} | " + " | ".join(complex_text(z, digits=4) for z in conv.eigenvalues[-1]) + " |",
@@ -217,44 +202,8 @@ def _error_table(conv, digits=2) -> list[str]:
     for s, row in zip(conv.sizes, conv.errors):
         out.append(f"| {int(s)} | " + " | ".join("" if not np.isfinite(e) else f"{e:.{digits}e}" for e in row) + " |")
     out.append("| local order, last two levels | " + " | ".join(
-        "" if not np.isfinite(p) else f"{p:.2f}" for p in _last_local_orders(conv)) + " |")
+        "" if not np.isfinite(p) else f"{p:.2f}" for p in local) + " |")
     return out
-
-
-def _last_local_orders(conv) -> np.ndarray:
-    """log(e_l / e_(l+1)) / log(size_(l+1) / size_l) for the last two finite errors above rounding."""
-    out = []
-    for j in range(conv.errors.shape[1]):
-        e = conv.errors[:, j]
-        ok = np.flatnonzero(np.isfinite(e) & (e > 1e-12))
-        if ok.size < 2 or ok[-1] != ok[-2] + 1:
-            out.append(np.nan)
-            continue
-        a, b = ok[-2], ok[-1]
-        out.append(np.log(e[a] / e[b]) / np.log(conv.sizes[b] / conv.sizes[a]))
-    return np.array(out)
-
-
-def _needed_size(sizes, errors, order, target) -> float:
-    """Smallest size with error below target, extrapolating error ~ size^-order from the finest level."""
-    finite = np.isfinite(errors) & (errors > 0)
-    if not finite.any() or not np.isfinite(order) or order <= 0:
-        return float("nan")
-    i = np.flatnonzero(finite)[-1]
-    return float(sizes[i] * (errors[i] / target) ** (1.0 / order))
-
-
-def _timings(params: Params) -> dict:
-    """Wall times of the builders the brief cares about (this machine, this run)."""
-    t0 = time.perf_counter()
-    analysis.eigen_summary("proposed", "fd", params, intervals=200)
-    t_eig = time.perf_counter() - t0
-    m = linear.second_order("proposed", "fd", params, intervals=198)  # 400 states
-    t0 = time.perf_counter()
-    m.frequency_response(analysis.default_omega(1000), "tau", "w_L")
-    t_bode = time.perf_counter() - t0
-    return {"eig_proposed_fd_200_s": t_eig, "bode_400_states_1000_freq_s": t_bode,
-            "bode_states": len(m.states)}
 
 
 def write(reports_dir: str | Path = "reports", *, progress: bool = True, params: Params | None = None,
@@ -287,34 +236,15 @@ def write(reports_dir: str | Path = "reports", *, progress: bool = True, params:
 
     params = paper() if params is None else params
     reports_dir = Path(reports_dir)
-    fine_fd, fine_modal = max(fd_sizes), max(modal_sizes)
-    bode_fd, bode_modal = 200, 10
-
-    _say(progress, "eigenvalue tables")
-    table_fd = (params.numerics.intervals, fine_fd)
-    table_modal = (10, fine_modal)
-    tables = _eigen_tables(params, table_fd, table_modal, 8)
-    _say(progress, "convergence study")
-    study = analysis.convergence_study(params, fd_sizes=fd_sizes, modal_sizes=modal_sizes,
-                                       progress=(lambda text: _say(progress, text)))
-    _say(progress, "Bode overlays")
-    bodes = {}
-    for case in ("plant", "proposed"):
-        for inp, out in analysis.BODE_PAIRS:
-            coarse = analysis.bode_data(case, ("fd",), input=inp, output=out, params=params,
-                                        intervals=params.numerics.intervals)
-            fine = analysis.bode_data(case, ("fd", "modal"), input=inp, output=out, params=params,
-                                      intervals=bode_fd, modes=bode_modal)
-            bodes[(case, inp, out)] = fine + coarse
-    _say(progress, "cross-validation (nonlinear simulations)")
-    cross = [analysis.cross_validate(params, intervals=n) for n in cross_intervals]
-    _say(progress, "timings")
-    timings = _timings(params)
+    report = linear_report(params, fd_sizes=fd_sizes, modal_sizes=modal_sizes, cross_intervals=cross_intervals,
+                           progress=lambda text: _say(progress, text))
+    tables, study, bodes, cross = report.tables, report.study, report.bodes, report.cross
+    fine_fd, fine_modal = report.fine_fd, report.fine_modal
 
     figure_dir = reports_dir / FIGURE_DIR
     _say(progress, f"drawing into {figure_dir}")
     with io.atomic_directory(figure_dir, force=True, marker="figures.json") as tmp:
-        conv_summary = write_convergence_files(study, tmp, figure_dir)
+        write_convergence_files(study, tmp, figure_dir)
         names = {}
         for case in ("plant", "proposed"):
             fig, axes = plt.subplots(2, 4, figsize=(19, 7.5), sharex=True)
@@ -334,15 +264,15 @@ def write(reports_dir: str | Path = "reports", *, progress: bool = True, params:
             [p.name for p in tmp.iterdir() if p.suffix == ".png"])}
         (tmp / "figures.json").write_text(json.dumps(manifest, indent=2) + "\n", encoding="utf-8")
 
-    text = _render(params, tables, study, conv_summary, bodes, cross, timings, names,
-                   fine_fd, fine_modal, bode_fd, bode_modal, __version__)
+    text = _render(report, names, __version__)
     report = reports_dir / REPORT_NAME
     io.write_text_atomic(report, text)
     return report
 
 
-def _render(params, tables, study, conv_summary, bodes, cross, timings, names, fine_fd, fine_modal,
-            bode_fd, bode_modal, version) -> str:
+def _render(report: LinearReport, names, version) -> str:
+    params, tables, study, cross = report.params, report.tables, report.study, report.cross
+    fine_fd, fine_modal, bode_fd, bode_modal = report.fine_fd, report.fine_modal, report.bode_fd, report.bode_modal
     fig = FIGURE_DIR.as_posix()
     N0 = params.numerics.intervals
     L = []
@@ -351,7 +281,8 @@ def _render(params, tables, study, conv_summary, bodes, cross, timings, names, f
     add("")
     add(f"Generated by `{REGENERATE}` (vfm_analysis {version}); the single studies are "
         "`vfm eig`, `vfm bode` and `vfm convergence` (see each section). Parameters: the paper's "
-        "(Tables 1-3) unless a config was given. All numbers below were computed while writing this file.")
+        "(Tables 1-3) unless a config was given. All numbers below were computed while writing this file "
+        "(`vfm_analysis.linear.report.linear_report`).")
     add("")
     add("## The models")
     add("")
@@ -395,14 +326,13 @@ def _render(params, tables, study, conv_summary, bodes, cross, timings, names, f
         L.extend(_render_eigen_table(case, tables[case], 8))
         add("")
         if case == "clamped":
-            exact = tables[case][0].exact_frequencies
             add("Natural frequencies [rad/s] against the frequency equation (EI_eff):")
             add("")
             heads = ["frequency equation"] + [
                 (f"FD N={s.intervals}" if s.model == "fd" else f"modal n={s.modes}") for s in tables[case]]
             add("| k | " + " | ".join(heads) + " |")
             add("|---|" + "---|" * len(heads))
-            ref_all = clamped_frequencies(params.plant, 6)
+            ref_all = report.exact_frequencies
             for k in range(6):
                 cells = [f"{ref_all[k]:.6f}"]
                 for s in tables[case]:
@@ -444,7 +374,7 @@ def _render(params, tables, study, conv_summary, bodes, cross, timings, names, f
                 "relative change to the next level"
             add(f"{model.upper() if model == 'fd' else 'Modal'}: {what}; columns are the finest level's eigenvalues.")
             add("")
-            L.extend(_error_table(conv))
+            L.extend(_error_table(conv, report.local[(case, model)]))
             add("")
         add(f"![{case} convergence]({fig}/convergence_{case}.png)")
         add("")
@@ -492,14 +422,10 @@ def _render(params, tables, study, conv_summary, bodes, cross, timings, names, f
         add(f"| input -> output | modal n={bode_modal} vs FD N={bode_fd} | FD N={N0} vs FD N={bode_fd} |")
         add("|---|---|---|")
         for inp, out in analysis.BODE_PAIRS:
-            fine, modal_data, coarse = bodes[(case, inp, out)]
-            band = fine.omega <= 100.0
-            ref = np.linalg.norm(fine.response[band])
-            dm = np.linalg.norm(modal_data.response[band] - fine.response[band]) / ref
-            dc = np.linalg.norm(coarse.response[band] - fine.response[band]) / ref
+            dm, dc = report.band[(case, inp, out)]
             add(f"| {inp} -> {out} | {dm:.1e} | {dc:.1e} |")
         add("")
-        add("Relative 2-norm distances over the frequencies up to 100 rad/s of the figure's grid. "
+        add(f"Relative 2-norm distances over the frequencies up to {BAND_LIMIT:g} rad/s of the figure's grid. "
             + ("The plant is undamped: near a resonance any shift of the natural frequency changes |H| "
                "by orders of magnitude, so these distances measure mostly how well the first two "
                "resonances are placed (see the eigenvalue tables)." if case == "plant" else
@@ -550,27 +476,21 @@ def _render(params, tables, study, conv_summary, bodes, cross, timings, names, f
     add(f"* **FD, paper's grid N = {N0}.** The clamped frequencies are low by "
         + ", ".join(f"{100 * e:.2g} %" for e in err0) + f" (modes 1-{err0.size}); the error falls as 1/N^2 "
         f"(observed orders {', '.join(f'{o:.2f}' for o in cl.orders)}).")
-    needs = [_needed_size(cl.sizes, cl.errors[:, j], cl.orders[j], 1e-3) for j in range(cl.errors.shape[1])]
+    needs = report.needs_clamped
     add(f"  For 0.1 % on the first {len(needs)} frequencies N must be about "
         + ", ".join(f"{int(np.ceil(n))}" for n in needs) + " (extrapolated from the finest level with the "
         "observed order). Case 3's closed-loop eigenvalues converge at the same order (observed "
         + ", ".join(f"{o:.2f}" for o in study.eigen[("proposed", "fd")].orders) + ").")
-    slow = {case: study.eigen[(case, "fd")].errors[0, 0] for case in ("pid", "proposed")}
+    slow = report.slow_pole_change
     add(f"* **The slowest closed-loop poles hardly depend on N.** They are set by the rigid-body loops "
         f"(theta, r and, for PID, the integrators): between N = {study.fd_sizes[0]} and N = {study.fd_sizes[1]} "
         f"the slowest pole moves by {slow['proposed']:.1e} (proposed) and {slow['pid']:.1e} (pid), relative. "
         "The link-dominated poles are what N resolves.")
     pm = study.eigen[("plant", "modal")]
 
-    def modes_for(conv, target):
-        # a level counts only if it has every eigenvalue followed (a coarse modal model may lack some)
-        worst = np.array([np.max(row) if np.all(np.isfinite(row)) else np.inf for row in conv.errors])
-        ok = np.flatnonzero(worst < target)
-        return int(conv.sizes[ok[0]]) if ok.size else None
-
-    handful = {case: modes_for(study.eigen[(case, "modal")], 1e-6) for case in ("plant", "proposed")}
+    handful = report.handful
     pf = study.eigen[("plant", "fd")]
-    fd_need = _needed_size(pf.sizes, pf.errors[:, -1], pf.orders[-1], 1e-4)
+    fd_need = report.fd_need_plant
     add(f"* **Modal.** For the clamped link the modal model is exact by construction (errors at rounding "
         f"for every n). For the free plant and Case 3 it converges fast (observed orders "
         f"{', '.join(f'{o:.1f}' for o in pm.orders if np.isfinite(o))} for the plant, "
@@ -581,7 +501,7 @@ def _render(params, tables, study, conv_summary, bodes, cross, timings, names, f
         "order).")
     pidm = study.eigen[("pid", "modal")]
     pidf = study.eigen[("pid", "fd")]
-    local = _last_local_orders(pidf)
+    local = report.local[("pid", "fd")]
     finest_change = [conv_e[np.isfinite(conv_e)][-1] if np.isfinite(conv_e).any() else np.nan
                      for conv_e in pidf.errors.T]
     marked = ["-" if not np.isfinite(o) else f"{o:.2f}" + ("*" if e < 1e-7 else "")
@@ -597,27 +517,22 @@ def _render(params, tables, study, conv_summary, bodes, cross, timings, names, f
         "rounding may already interfere). "
         "For Case 2 both families need more resolution than for the other configurations, and the "
         "linear PID model at the paper's N carries an O(1/N) error in its link-dominated poles.")
-    reach = []
-    for d in study.distances:
-        floor = d.distance[-1]
-        ok = np.flatnonzero(d.distance <= max(2 * floor, 1e-3))
-        reach.append(f"{d.case} {d.input}->{d.output}: n = {int(d.modes[ok[0]])}" if ok.size else
-                     f"{d.case} {d.input}->{d.output}: not within n <= {int(d.modes[-1])}")
+    reach = [f"{name}: n = {n}" if n is not None else f"{name}: not within n <= {largest}"
+             for name, n, largest in report.reach]
     add(f"* **Frequency responses.** The modal responses come within 0.1 % (or twice their floor against "
         f"FD N = {study.distances[0].intervals}) of FD at: " + "; ".join(reach) + ".")
     cvb = cross[0]
     add(f"* **Small signals.** The linear closed loop predicts the nonlinear simulator to "
         f"{100 * max(cvb.errors_ltv.values()):.2g} % when the linearisation follows lambda(t) (LTV), and to "
-        f"{100 * max(cvb.errors_lti.values()):.2g} % with lambda_inf (LTI): for a 0.01 step the "
-        "time-variation of the funnels matters more than the nonlinearity.")
+        f"{100 * max(cvb.errors_lti.values()):.2g} % with lambda_inf (LTI): for a 0.01 step "
+        f"{report.small_signal_verdict}.")
     add("")
     add("## Cost")
     add("")
-    add(f"Measured while writing this report (wall time on this machine): `vfm eig --case proposed --model fd "
-        f"--intervals 200` eigen-analysis {timings['eig_proposed_fd_200_s']:.2f} s (without start-up); a "
-        f"frequency response of a {timings['bode_states']}-state FD model at 1000 frequencies "
-        f"{timings['bode_400_states_1000_freq_s']:.2f} s (second-order form with a banded solve per frequency; "
-        "python-control's `frequency_response`, without slycot, solves a dense complex system of twice the size at "
-        "every frequency and is far slower at this size).")
+    add("The cost of `vfm eig` and of a frequency response of a 400-state FD model is measured by the benchmark "
+        "suite (`vfm bench`) and reported in `performance.md`; timings are not part of this report, so that it "
+        "is the same on every machine. The frequency response uses the second-order form with a banded solve per "
+        "frequency (python-control's `frequency_response`, without slycot, solves a dense complex system of "
+        "twice the size at every frequency and is far slower at this size).")
     add("")
     return "\n".join(L)
