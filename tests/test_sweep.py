@@ -12,6 +12,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from vfm_analysis.results.formatting import round_significant
 from vfm_analysis import paper, simulate
 
 from vfm_analysis.studies import sweep
@@ -143,8 +144,10 @@ def test_rows_reproduce_direct_simulations_and_record_breaches(tmp_path):
     for i, kp1 in enumerate((10.0, 40.0)):
         direct = simulate("proposed", paper().replace(numerics={"t_end": 1.5}, proposed={"kp1": kp1, "kd1": 20.0}))
         assert table["status"][i] == direct.status and table["message"][i] == direct.message
-        assert table["final_e1"][i] == direct.e[0, -1] and table["final_e3"][i] == direct.e[2, -1]
-        assert table["peak_v"][i] == np.max(np.abs(direct.v))
+        # The table holds 12 significant digits (vfm_analysis.results.formatting).
+        assert table["final_e1"][i] == round_significant(direct.e[0, -1])
+        assert table["final_e3"][i] == round_significant(direct.e[2, -1])
+        assert table["peak_v"][i] == round_significant(np.max(np.abs(direct.v)))
         assert table["funnel_held_e1"][i] == direct.funnel_held[0]
     assert table["status"].tolist() == ["funnel_breach", "completed"]
     assert out.counts == {"completed": 1, "funnel_breach": 1} and out.failed == 1
@@ -167,7 +170,7 @@ def test_spectral_abscissa_is_that_of_the_linearised_closed_loop(tmp_path):
     table = sweep.read_table(sweep.run(spec, tmp_path / "s", serial=True, progress=False, log=None).table)
     for i, k1 in enumerate((20.0, 30.0)):
         model = linear.state_space("pid", "fd", paper().replace(pid={"k1": k1}))
-        assert table["spectral_abscissa"][i] == np.max(np.linalg.eigvals(model.A).real)
+        assert table["spectral_abscissa"][i] == round_significant(np.max(np.linalg.eigvals(model.A).real))
     assert np.all(table["spectral_abscissa"] < 0)  # Case 2 is asymptotically stable about the set point
 
 

@@ -24,11 +24,10 @@ from pathlib import Path
 import numpy as np
 
 from vfm_analysis.studies import sweep
+from vfm_analysis.studies.robustness import CASES, SENSITIVITY, SUMMARY_ROWS, RobustnessReport, robustness_report
+from vfm_analysis.studies.robustness import table_matches  # noqa: F401 (re-exported: the stored-table check)
 
 __all__ = ["write", "CASES", "SPEC_TEMPLATE", "spec_paths", "table_matches"]
-
-#: The two cases compared, in report order.
-CASES = ("pid", "proposed")
 _LABELS = {"pid": "Case 2 (PID)", "proposed": "Case 3 (proposed)"}
 _COLORS = {"pid": "C0", "proposed": "C1"}
 _SERIAL_BELOW = 20
@@ -40,7 +39,9 @@ SPEC_TEMPLATE = """\
 # cases). robustness_pid.toml and robustness_proposed.toml must differ only
 # in sweep.case.
 # Run alone:   vfm sweep reports/configs/robustness_{case}.toml --out DIR
-# (DIR/runs.csv is then identical to reports/data/robustness_{case}.csv).
+# (DIR/runs.csv then holds the table of reports/data/robustness_{case}.csv, every
+# value to 12 significant digits; on another machine a last digit can differ
+# only where a value lies within about 1e-15 of a rounding boundary).
 
 [sweep]
 case = "{case}"
@@ -83,20 +84,6 @@ def _specs(reports_dir) -> dict:
     return specs
 
 
-def table_matches(table: sweep.Table, spec: sweep.Spec) -> bool:
-    """Whether a stored table is the complete result of ``spec`` (same columns, runs and samples)."""
-    if table.columns != spec.columns() or len(table) != spec.runs:
-        return False
-    if not np.array_equal(table["run"], np.arange(spec.runs)) or set(table["case"]) != {spec.case}:
-        return False
-    assignments = spec.assignments()
-    for name in spec.parameters:
-        expected = np.array([a[name] for a in assignments])
-        if not np.array_equal(np.asarray(table[name]), expected):
-            return False
-    return True
-
-
 def _run(spec: sweep.Spec, dest: Path, progress: bool) -> None:
     """Run a sweep in a scratch directory and move its table to ``dest`` (atomically)."""
     dest.parent.mkdir(parents=True, exist_ok=True)
@@ -132,7 +119,7 @@ def _tables(reports_dir: Path, specs: dict, progress: bool, full: bool) -> dict:
     return tables
 
 
-# ----------------------------------------------------------------- numbers
+# ----------------------------------------------------------------- formatting
 
 
 def _fmt(x: float) -> str:
@@ -145,14 +132,12 @@ def _fmt(x: float) -> str:
     return f"{x:.3e}"
 
 
-def _stat(values) -> str:
-    v = np.asarray(values, dtype=float)
-    f = v[np.isfinite(v)]
-    if f.size == 0:
-        return f"undefined in all {v.size} runs"
-    text = f"{_fmt(np.median(f))} [{_fmt(f.min())}, {_fmt(f.max())}]"
-    if f.size < v.size:
-        text += f" ({f.size} of {v.size} runs)"
+def _stat(s) -> str:
+    if s.finite == 0:
+        return f"undefined in all {s.total} runs"
+    text = f"{_fmt(s.median)} [{_fmt(s.low)}, {_fmt(s.high)}]"
+    if s.finite < s.total:
+        text += f" ({s.finite} of {s.total} runs)"
     return text
 
 
@@ -161,29 +146,8 @@ def _cell(text: str) -> str:
     return text.replace("|", "\\|")
 
 
-def _correlation(x, y) -> float:
-    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
-    ok = np.isfinite(x) & np.isfinite(y)
-    if ok.sum() < 3 or np.ptp(x[ok]) == 0 or np.ptp(y[ok]) == 0:
-        return math.nan
-    return float(np.corrcoef(x[ok], y[ok])[0, 1])
-
-
-_SUMMARY_ROWS = (
-    ("settling_e1", "settling time of e1 [s]"),
-    ("settling_e2", "settling time of e2 [s]"),
-    ("settling_e3", "settling time of e3 [s]"),
-    ("peak_tau", "peak abs(tau) [N m]"),
-    ("peak_u_m", "peak abs(u_m) [N]"),
-    ("peak_u_L", "peak abs(u_L) [N]"),
-    ("peak_v", "peak abs(v) [V]"),
-    ("final_e1", "abs(e1) at 4 s [rad]"),
-    ("final_e2", "abs(e2) at 4 s [m]"),
-    ("final_e3", "abs(e3) at 4 s [m]"),
-    ("peak_e3", "peak abs(e3) [m]"),
-    ("spectral_abscissa", "spectral abscissa of the linearised loop [1/s]"),
-)
-_SENSITIVITY = ("peak_u_L", "peak_v", "peak_e3", "settling_e3", "final_e3")
+_SUMMARY_ROWS = SUMMARY_ROWS
+_SENSITIVITY = SENSITIVITY
 
 
 # ----------------------------------------------------------------- figures
@@ -267,7 +231,7 @@ def _figures(fig_dir: Path, tables: dict) -> list[Path]:
 # ----------------------------------------------------------------- report
 
 
-def _markdown(reports_dir: Path, specs: dict, tables: dict, figures: list[Path]) -> str:
+def _markdown(reports_dir: Path, specs: dict, report: RobustnessReport, figures: list[Path]) -> str:
     spec = specs["proposed"]
     base = spec.base
     paths = spec_paths(reports_dir)
@@ -279,7 +243,9 @@ def _markdown(reports_dir: Path, specs: dict, tables: dict, figures: list[Path])
         "`reports/data/robustness_proposed.csv` when they match the specs) or `vfm report --full` "
         f"(reruns the {2 * spec.runs} runs: about a minute on 2 cores with dask). Each half alone: "
         f"`vfm sweep reports/configs/{paths['proposed'].name} --out DIR` "
-        "(and the same with `robustness_pid.toml`) writes `DIR/runs.csv`, byte-for-byte the stored table; "
+        "(and the same with `robustness_pid.toml`) writes `DIR/runs.csv`, the stored table (every value to 12 "
+        "significant digits; another machine can differ in a last digit only where a value lies within about "
+        "1e-15 of a rounding boundary); "
         "`vfm sweep --plot DIR` draws its standard plots.",
         "",
         "## Set-up",
@@ -302,8 +268,8 @@ def _markdown(reports_dir: Path, specs: dict, tables: dict, figures: list[Path])
         "## Results",
         "",
     ]
-    counts = {c: t.status_counts() for c, t in tables.items()}
-    shares = {c: t.funnel_share() for c, t in tables.items()}
+    counts = report.counts
+    shares = report.shares
     lines += [
         f"| quantity | {_LABELS['pid']} | {_LABELS['proposed']} |",
         "|---|---|---|",
@@ -320,16 +286,13 @@ def _markdown(reports_dir: Path, specs: dict, tables: dict, figures: list[Path])
         "|---|---|---|",
     ]
     for col, what in _SUMMARY_ROWS:
-        if not all(col in t.columns for t in tables.values()):
+        if (col, CASES[0]) not in report.summaries:
             continue
-        cells = []
-        for c in CASES:
-            v = np.asarray(tables[c][col], dtype=float)
-            cells.append(_stat(np.abs(v) if col.startswith("final_") else v))
+        cells = [_stat(report.summaries[(col, c)]) for c in CASES]
         lines.append(f"| {what} | " + " | ".join(cells) + " |")
     lines.append("")
 
-    params = tables["proposed"].parameters
+    params = report.parameters
     lines += [
         "Sensitivity: Pearson correlation of a metric with each sampled parameter "
         "(n/a: the metric does not vary or is undefined):",
@@ -339,17 +302,14 @@ def _markdown(reports_dir: Path, specs: dict, tables: dict, figures: list[Path])
     ]
     for col in _SENSITIVITY:
         for c in CASES:
-            t = tables[c]
-            if col not in t.columns:
+            if (col, c, params[0]) not in report.correlations:
                 continue
-            y = np.abs(t[col]) if col.startswith("final_") else t[col]
             lines.append(f"| {_cell(sweep.column_label(col))} | {_LABELS[c]} | "
-                         + " | ".join(_fmt(_correlation(t[p], y)) if math.isfinite(_correlation(t[p], y)) else "n/a"
-                                      for p in params) + " |")
+                         + " | ".join(_fmt(report.correlations[(col, c, p)]) for p in params) + " |")
     lines.append("")
 
     lines += ["## Reading", ""]
-    lines += _reading(tables, shares)
+    lines += [f"- {sentence}" for sentence in report.reading()]
     lines += ["", "## Figures", ""]
     captions = {
         "funnel_share.png": "Share of the plants for which |e_i(t)| < lambda_i(t) held over the whole run.",
@@ -360,26 +320,6 @@ def _markdown(reports_dir: Path, specs: dict, tables: dict, figures: list[Path])
         rel = path.relative_to(reports_dir)
         lines += [f"![{captions.get(path.name, path.stem)}]({rel.as_posix()})", "", captions.get(path.name, ""), ""]
     return "\n".join(lines).rstrip() + "\n"
-
-
-def _reading(tables: dict, shares: dict) -> list[str]:
-    """Plain statements derived from the numbers above (no judgement beyond them)."""
-    out = []
-    pid, prop = tables["pid"], tables["proposed"]
-    n = len(prop)
-    out.append(f"- Case 3 kept all three funnels in {100 * shares['proposed']['all']:.1f} % of the {n} plants, "
-               f"Case 2 in {100 * shares['pid']['all']:.1f} %.")
-    for col in ("settling_e1", "settling_e2", "settling_e3"):
-        settled = {c: int(np.isfinite(np.asarray(t[col], dtype=float)).sum()) for c, t in tables.items()}
-        out.append(f"- {col[-2:]} settled (stayed within lambda_{col[-1]}_inf up to 4 s) in {settled['proposed']} "
-                   f"of {n} plants under Case 3, {settled['pid']} of {n} under Case 2.")
-    for col in ("final_e1", "final_e2"):
-        ratio = np.median(np.abs(pid[col])) / np.median(np.abs(prop[col]))
-        out.append(f"- Median |{col[-2:]}(4 s)|: Case 2 / Case 3 = {_fmt(ratio)}.")
-    spread = {c: float(np.ptp(np.asarray(t["peak_v"], dtype=float))) for c, t in tables.items()}
-    out.append(f"- The peak voltage varies most with the plant (range {_fmt(spread['proposed'])} V under Case 3, "
-               f"{_fmt(spread['pid'])} V under Case 2); see the sensitivity table for which parameter drives it.")
-    return out
 
 
 def write(reports_dir, *, progress: bool = True, full: bool = False) -> Path:
@@ -398,7 +338,7 @@ def write(reports_dir, *, progress: bool = True, full: bool = False) -> Path:
     specs = _specs(reports_dir)
     tables = _tables(reports_dir, specs, progress, full)
     figures = _figures(reports_dir / "figures" / _NAME, tables)
-    text = _markdown(reports_dir, specs, tables, figures)
+    text = _markdown(reports_dir, specs, robustness_report(tables), figures)
     out = reports_dir / f"{_NAME}.md"
     from vfm_analysis.results import files as io
 

@@ -72,8 +72,8 @@ def settling_times(result, thresholds=None) -> tuple[float, float, float]:
     tuple of float
         NaN for each error of a run that did not complete, or that has not settled.
     """
-    if thresholds is None:
-        thresholds = tuple(b[1] for b in result.params.performance.bounds())
     if result.status != "completed":
         return (math.nan,) * 3
+    if thresholds is None:
+        thresholds = tuple(b[1] for b in result.params.performance.bounds())
     return tuple(settling_time(result.t, result.e[i], h) for i, h in enumerate(thresholds))

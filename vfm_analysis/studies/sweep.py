@@ -706,7 +706,10 @@ def _format(value) -> str:
     if isinstance(value, (int, np.integer)):
         return str(int(value))
     if isinstance(value, (float, np.floating)):
-        return repr(float(value))
+        # 12 significant digits: the same on every machine (runs differ at ~1e-15 between machines).
+        from vfm_analysis.results.formatting import format_float
+
+        return format_float(value)
     return str(value)
 
 
