@@ -310,18 +310,26 @@ def test_voltage_against_its_closed_form(case, sign_choice):
     assert PL.c2 * np.max(np.abs(w.deriv(2)(x))) > 100 * tol and np.max(gravity) > 100 * tol
 
 
+@pytest.mark.parametrize("h_L", [2.0, 1.5])  # h_L = 2 makes h_L^2 = 2 h_L: a second value tells them apart
 @pytest.mark.parametrize("sign_choice", ["compensating", "as_printed"])
 @pytest.mark.parametrize("boundary", ["law38", "zero"])
-def test_pid_choices_reach_the_control_law(sign_choice, boundary):
-    """Planted bugs caught: the PID gravity sign or the boundary-voltage switch packed wrongly for the kernel."""
-    params = P.replace(choices={"pid_gravity_sign": sign_choice, "pid_boundary_voltage": boundary})
+def test_pid_choices_reach_the_control_law(sign_choice, boundary, h_L):
+    """Planted bugs caught: the PID gravity sign or the boundary-voltage switch packed wrongly for the kernel;
+    h_L^2/beta_L of (38) mis-typed; the set point theta_d not packed."""
+    params = P.replace(choices={"pid_gravity_sign": sign_choice, "pid_boundary_voltage": boundary},
+                       plant={"h_L": h_L})
+    PL = params.plant  # noqa: N806 (this test's plant)
     theta = 0.3
     w = 1.5e-3 * PHI(GRID.nodes)
     k = laws.pack_constants(params, GRID)
     f_w = np.zeros(N)
     zeros = np.zeros(N)
-    _, _, u_L, _ = laws.law_inputs(laws.CASES["pid"], 0.0, theta, params.setpoint.r_d, w, 0.0, 0.0, zeros,
-                                   np.zeros(3), w, k, GRID.weights, np.zeros(N + 1), f_w)
+    tau, _, u_L, _ = laws.law_inputs(laws.CASES["pid"], 0.0, theta, params.setpoint.r_d, w, 0.0, 0.0, zeros,
+                                     np.zeros(3), w, k, GRID.weights, np.zeros(N + 1), f_w)
+    # (62) at rest with no integral: -k1 e1 + g (S1 cos - sin (M w_L + rho int w)), S1 = rho L^2/2 + M L.
+    gravity = PL.g * ((PL.rho * L**2 / 2 + PL.M * L) * np.cos(theta)
+                      - np.sin(theta) * (PL.M * w[-1] + PL.rho * (GRID.weights @ w)))
+    assert tau == pytest.approx(-params.pid.k1 * (theta - params.setpoint.theta_d) + gravity, rel=1e-12)
     elastic = PL.EI_eff * (fd.stiffness_matrix(GRID) @ w)
     piezo = f_w + elastic
     piezo[-1] -= u_L
@@ -420,3 +428,38 @@ def test_grid_limits_and_read_only_arrays():
     for name in ("x", "weights", "masses"):
         with pytest.raises(ValueError, match="read-only"):
             getattr(grid, name)[0] = 1.0
+
+
+def test_voltage_of_case_1_is_zero_and_unknown_cases_are_named():
+    """Planted bugs caught: Case 1 given a voltage; the message of an unknown case."""
+    w = np.ones((2, N + 1))
+    assert np.array_equal(observables.voltage("open", P, GRID, np.zeros(2), w, w), np.zeros((2, N + 1)))
+    with pytest.raises(ValueError, match="unknown case 'lqr'; allowed: open, pid, proposed"):
+        observables.voltage("lqr", P, GRID, np.zeros(2), w, w)
+
+
+def test_fourth_derivative_of_a_mode_is_beta4_times_the_mode():
+    """Planted bug caught: the derivative table indexed beyond the third derivative."""
+    from vfm_analysis.model import physics
+
+    # The fourth derivative is beta^4 times the mode: the beam equation of each clamped mode.
+    x = np.linspace(0.0, L, 7)
+    for k in (1, 2):
+        beta = physics.frequency_roots(PL.M / (PL.rho * L), k)[-1] / L
+        np.testing.assert_allclose(physics.mode_shape(PL, k, x, 4), beta**4 * physics.mode_shape(PL, k, x),
+                                   rtol=1e-9, atol=1e-9 * beta**4)
+
+
+def test_curvatures_are_vectorised_over_leading_axes():
+    """Planted bug caught: the grid size taken from the wrong axis."""
+    w = np.arange(2 * 3 * 5, dtype=float).reshape(2, 3, 5) ** 2
+    got = fd.curvatures(w, 0.1)
+    assert got.shape == (2, 3, 6)
+    np.testing.assert_allclose(got[1, 2], fd.curvatures(w[1, 2], 0.1), rtol=1e-12)  # BLAS order may differ
+
+
+def test_frequency_roots_refuse_a_count_below_one():
+    from vfm_analysis.model import physics
+
+    with pytest.raises(ValueError, match="count must be at least 1, got 0"):
+        physics.frequency_roots(0.0, 0)
