@@ -33,6 +33,7 @@ from vfm_analysis.linear.report import BAND_LIMIT, LinearReport, linear_report, 
 from vfm_analysis.model.params import Params, paper
 from vfm_analysis.reporting.figures import save_figure
 from vfm_analysis.results import files as io
+from vfm_analysis.results.formatting import dumps as rounded_json
 
 __all__ = ["write", "write_convergence_files", "complex_text", "REPORT_NAME", "FIGURE_DIR", "REGENERATE"]
 
@@ -146,7 +147,8 @@ def write_convergence_files(study: analysis.ConvergenceStudy, directory: Path, p
     fig, ax = plt.subplots(figsize=(7.5, 5))
     plotting.response_distance_plot(study.distances, ax=ax)
     _save(fig, directory / "distance.png", previous)
-    (directory / "convergence.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    # Floats to 12 significant digits: the file is the same on every machine (results.formatting).
+    (directory / "convergence.json").write_text(rounded_json(summary, indent=2) + "\n", encoding="utf-8")
     return summary
 
 
