@@ -129,15 +129,19 @@ class RoundingEncoder(json.JSONEncoder):
         self.digits = _check_digits(digits)
 
     def _prepare(self, o):
+        """``o`` rounded, non-finite floats as None."""
         return _finite_or_none(_round(o, self.digits))
 
     def encode(self, o):
+        """JSON text of ``o`` with rounded floats."""
         return super().encode(self._prepare(o))
 
     def iterencode(self, o, _one_shot=False):
+        """JSON chunks of ``o`` with rounded floats (used by ``json.dump``)."""
         return super().iterencode(self._prepare(o), _one_shot)
 
     def default(self, o):
+        """numpy scalars and arrays as rounded Python numbers and lists."""
         if isinstance(o, (np.generic, np.ndarray)):
             return self._prepare(o.tolist() if isinstance(o, np.ndarray) else o.item())
         return super().default(o)
