@@ -203,3 +203,14 @@ def test_vfm_report_leaves_a_fresh_clone_clean(tmp_path):
     assert run.returncode == 0, run.stderr
     status = _git("status", "--porcelain", "--untracked-files=all", cwd=clone)
     assert status == "", status
+
+
+def test_spectral_abscissa_has_one_meaning():
+    from vfm_analysis.linear.analysis import spectral_abscissa
+    from vfm_analysis.spillover import models
+
+    assert models.spectral_abscissa is spectral_abscissa
+    A = np.array([[0.0, 1.0], [-4.0, -0.2]])
+    assert spectral_abscissa(np.linalg.eigvals(A)) == pytest.approx(-0.1)
+    with pytest.raises(ValueError, match="eigenvalues"):
+        spectral_abscissa(A)  # a matrix is refused, not read as a list of numbers

@@ -130,7 +130,29 @@ def eigenvalues(A) -> np.ndarray:
 
 
 def spectral_abscissa(values) -> float:
-    """max Re(lambda) [1/s]."""
+    """Spectral abscissa max Re(lambda) [1/s] of a set of eigenvalues.
+
+    The one definition of the package: it takes eigenvalues, not a matrix
+    (for a system matrix A, ``spectral_abscissa(np.linalg.eigvals(A))``).
+
+    Parameters
+    ----------
+    values : array_like (K,)
+        Eigenvalues [1/s].
+
+    Returns
+    -------
+    float
+
+    Examples
+    --------
+    >>> spectral_abscissa([-1.0 + 2j, -1.0 - 2j, -0.5])
+    -0.5
+    """
+    values = np.asarray(values)
+    if values.ndim != 1 or values.size == 0:
+        raise ValueError(f"spectral_abscissa takes a non-empty 1-D array of eigenvalues, got shape {values.shape}; "
+                         "for a matrix A pass np.linalg.eigvals(A)")
     return float(np.max(np.real(values)))
 
 

@@ -43,6 +43,7 @@ import scipy.linalg
 from vfm_analysis.model import fd
 from vfm_analysis.linear import models as linear
 from vfm_analysis.linear import modal
+from vfm_analysis.linear.analysis import spectral_abscissa  # noqa: F401 (one definition: of eigenvalues)
 from vfm_analysis.model.params import Params, paper
 
 __all__ = [
@@ -75,11 +76,6 @@ _SENSOR_NOISE = (1e-3, 1e-3, 1e-4)
 _STRAIN_NOISE = 1e-3
 # Rates [rad/s, m/s] of theta and r weighted like the errors.
 _RIGID_RATE = 1.0
-
-
-def spectral_abscissa(A: np.ndarray) -> float:
-    """max Re(eig(A)) [1/s]."""
-    return float(np.max(np.linalg.eigvals(A).real))
 
 
 def damping_ratios(eigenvalues: np.ndarray) -> np.ndarray:
