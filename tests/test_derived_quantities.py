@@ -463,3 +463,27 @@ def test_frequency_roots_refuse_a_count_below_one():
 
     with pytest.raises(ValueError, match="count must be at least 1, got 0"):
         physics.frequency_roots(0.0, 0)
+
+
+def test_total_energy_is_kinetic_plus_potential_against_the_continuous_integrals():
+    """Planted bugs caught: a wrong sign or a dropped part of the conserved energy E_k + E_p of Case 1."""
+    theta, theta_t, r_t = 0.3, 0.7, -0.4
+    A, B = 3e-3, -0.05
+    kinetic, k_integrand = _kinetic_reference(B * PHI, theta_t, r_t, theta, A * PHI)
+    curvature_sq = (A * PHI).deriv(2) ** 2
+    elastic = 0.5 * PL.EI_eff * curvature_sq.integ()(L)
+    gravity = PL.g * (np.sin(theta) * (PL.rho * L**2 / 2 + PL.M * L)
+                      + np.cos(theta) * A * (PL.rho * PHI.integ()(L) + PL.M))
+    got = observables.total_energy(P, GRID, np.array([theta]), np.atleast_2d(A * PHI(GRID.nodes)),
+                                   np.array([theta_t]), np.array([r_t]), np.atleast_2d(B * PHI(GRID.nodes)))
+    # The bounds of the two energy tests above, added.
+    tol = (0.5 * PL.rho * _trapezoid_bound(k_integrand, GRID.dx)
+           + 0.5 * PL.EI_eff * (3.0 * A**2 * GRID.dx**2 / L**5 + _trapezoid_bound(curvature_sq, GRID.dx))
+           + PL.g * PL.rho * A * _trapezoid_bound(PHI, GRID.dx))
+    assert abs(float(got[0]) - (kinetic + elastic + gravity)) <= tol
+
+
+def test_grid_integrate_is_the_trapezoidal_rule():
+    """Planted bug caught: the quadrature weights of the grid."""
+    # f(x) = x on [0, L]: the trapezoidal rule is exact, L^2/2.
+    assert GRID.integrate(GRID.nodes) == pytest.approx(L**2 / 2, rel=1e-14)
