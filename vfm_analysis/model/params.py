@@ -427,13 +427,14 @@ def check_initial_errors(p: Params) -> None:
     --------
     >>> from vfm_analysis.model.params import paper
     >>> check_initial_errors(paper())
-    >>> check_initial_errors(paper().replace(setpoint={"theta_d": 0.5}))
+    >>> check_initial_errors(paper().replace(setpoint={"theta_d": 0.5}))  # doctest: +ELLIPSIS
     Traceback (most recent call last):
     ...
-    ValueError: initial error initial.theta - setpoint.theta_d = -0.5 is outside its performance bound performance.lambda1_0 = 0.4 (Assumption 2 needs |e_i(0)| < lambda_i(0))
+    ValueError: initial error initial.theta - setpoint.theta_d = -0.5 is outside its performance bound ...
     """
     errors0 = (
-        ("initial.theta - setpoint.theta_d", p.initial.theta - p.setpoint.theta_d, "lambda1_0", p.performance.lambda1_0),
+        ("initial.theta - setpoint.theta_d", p.initial.theta - p.setpoint.theta_d, "lambda1_0",
+         p.performance.lambda1_0),
         ("initial.r - setpoint.r_d", p.initial.r - p.setpoint.r_d, "lambda2_0", p.performance.lambda2_0),
         ("initial.w_L", p.initial.w_L, "lambda3_0", p.performance.lambda3_0),
     )
@@ -474,7 +475,8 @@ _TABLE_NOTES = {
 
 def to_toml(p: Params) -> str:
     """Render parameters as a TOML document (``dt = None`` is left out)."""
-    lines = ["# vfm_analysis parameters (Xing & Liu, JSV 2018). Edit and load again with vfm_analysis.load (or as a config file)."]
+    lines = ["# vfm_analysis parameters (Xing & Liu, JSV 2018). Edit and load again with vfm_analysis.load "
+             "(or as a config file)."]
     for group in _GROUPS:
         obj = getattr(p, group)
         lines += ["", f"# {_TABLE_NOTES[group]}", f"[{group}]"]

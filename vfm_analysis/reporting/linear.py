@@ -71,7 +71,10 @@ def complex_text(z: complex, *, pair: bool = False, digits: int = 5) -> str:
 
 
 def _upper(values: np.ndarray, count: int) -> tuple[list, int]:
-    """The first ``count`` eigenvalues with Im >= 0 as (value, is a pair), rigid zeros collapsed into one; and their number."""
+    """The first ``count`` eigenvalues with Im >= 0 as (value, is a pair) and the number of rigid zeros.
+
+    The rigid zeros are collapsed into one entry.
+    """
     out = []
     zeros = int(np.sum(np.abs(values) < analysis.RIGID_TOLERANCE))
     if zeros:

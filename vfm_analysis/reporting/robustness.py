@@ -273,7 +273,8 @@ def _markdown(reports_dir: Path, specs: dict, report: RobustnessReport, figures:
     lines += [
         f"| quantity | {_LABELS['pid']} | {_LABELS['proposed']} |",
         "|---|---|---|",
-        "| runs (status) | " + " | ".join(", ".join(f"{n} {s}" for s, n in sorted(counts[c].items())) for c in CASES) + " |",
+        "| runs (status) | "
+        + " | ".join(", ".join(f"{n} {s}" for s, n in sorted(counts[c].items())) for c in CASES) + " |",
     ]
     for key, what in (("all", "all three funnels held"), ("e1", "funnel of e1 held"), ("e2", "funnel of e2 held"),
                       ("e3", "funnel of e3 held")):
