@@ -234,19 +234,20 @@ def malformed_configs(draw):
         return (_table("performance", **{f"lambda{i}_inf": _num(draw(st.floats(-1.0, 0.0)))}),
                 f"performance.lambda{i}_inf must be positive", True)
     if kind == "assumption2":
-        # |e_i(0)| >= lambda_i(0): the initial state outside its funnel.
+        # |e_i(0)| >= lambda_i(0): the initial state outside its funnel. Loading accepts it (PID and
+        # linear studies may start there); the proposed law refuses it when it runs (simulate).
         perf = paper().performance
         which = draw(st.sampled_from(["theta_d", "r_d", "w_L", "theta", "r"]))
         factor = draw(st.floats(1.0, 100.0)) * draw(st.sampled_from([-1.0, 1.0]))
         if which == "theta_d":
-            return _table("setpoint", theta_d=_num(factor * perf.lambda1_0)), "lambda1_0", True
+            return _table("setpoint", theta_d=_num(factor * perf.lambda1_0)), "lambda1_0", False
         if which == "theta":
-            return _table("initial", theta=_num(0.2 + factor * perf.lambda1_0)), "lambda1_0", True
+            return _table("initial", theta=_num(0.2 + factor * perf.lambda1_0)), "lambda1_0", False
         if which == "r_d":
-            return _table("setpoint", r_d=_num(factor * perf.lambda2_0)), "lambda2_0", True
+            return _table("setpoint", r_d=_num(factor * perf.lambda2_0)), "lambda2_0", False
         if which == "r":
-            return _table("initial", r=_num(1.0 + factor * perf.lambda2_0)), "lambda2_0", True
-        return _table("initial", w_L=_num(factor * perf.lambda3_0)), "lambda3_0", True
+            return _table("initial", r=_num(1.0 + factor * perf.lambda2_0)), "lambda2_0", False
+        return _table("initial", w_L=_num(factor * perf.lambda3_0)), "lambda3_0", False
     if kind == "numerics":
         key = draw(st.sampled_from(["intervals", "t_end", "sample_rate", "dt"]))
         if key == "intervals":

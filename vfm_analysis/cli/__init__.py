@@ -99,17 +99,22 @@ def one_line(exc: BaseException) -> str:
 
 
 # The package's messages name parameters (``force=True``, ``numerics.t_end``); the command line
-# adds the option that sets them.
+# adds the option that sets them. Settings of the numerics are annotated only in the advice of a
+# message (after its first "; "): where a message names the value it refuses, that value may have
+# come from a config file instead.
+_FLAG_OF_ARGUMENT_VALUE = {"force=True": "--force", "resume=True": "--resume", "serial=True": "--serial"}
 _FLAG_OF_SETTING = {
-    "force=True": "--force",
-    "resume=True": "--resume",
-    "serial=True": "--serial",
     "numerics.t_end": "numerics.t_end (--t-end)",
     "numerics.dt": "numerics.dt (--dt)",
     "numerics.sample_rate": "numerics.sample_rate (--sample-rate)",
     "numerics.intervals": "numerics.intervals (--intervals)",
 }
 _FLAG_OF_ARGUMENT = re.compile(r"\b(out|workers|scheduler)=")
+
+
+def _substitute(table: dict, text: str) -> str:
+    pattern = re.compile("|".join(re.escape(k) + r"(?![\w(])" for k in table))
+    return pattern.sub(lambda m: table[m.group(0)], text)
 
 
 def with_flags(message: str) -> str:
@@ -119,15 +124,17 @@ def with_flags(message: str) -> str:
     --------
     >>> with_flags("output directory x already exists; pass force=True to replace it")
     'output directory x already exists; pass --force to replace it'
-    >>> with_flags("shorten numerics.t_end or raise numerics.dt")
-    'shorten numerics.t_end (--t-end) or raise numerics.dt (--dt)'
+    >>> with_flags("t_end / dt = 4e+300 time steps; shorten numerics.t_end or raise numerics.dt")
+    't_end / dt = 4e+300 time steps; shorten numerics.t_end (--t-end) or raise numerics.dt (--dt)'
+    >>> with_flags("numerics.dt must be finite, got nan")
+    'numerics.dt must be finite, got nan'
     >>> with_flags("out=runs exists and is not a directory")
     '--out runs exists and is not a directory'
     """
-    if "(from --" in message:  # the command already named the option the value came from
-        return message
-    pattern = re.compile("|".join(re.escape(k) + r"(?![\w(])" for k in _FLAG_OF_SETTING))
-    text = pattern.sub(lambda m: _FLAG_OF_SETTING[m.group(0)], message)
+    head, sep, advice = message.partition("; ")
+    if sep and "(from --" not in message:
+        advice = _substitute(_FLAG_OF_SETTING, advice)
+    text = _substitute(_FLAG_OF_ARGUMENT_VALUE, head + sep + advice)
     return _FLAG_OF_ARGUMENT.sub(lambda m: f"--{m.group(1)} ", text)
 
 
