@@ -214,3 +214,30 @@ def test_spectral_abscissa_has_one_meaning():
     assert spectral_abscissa(np.linalg.eigvals(A)) == pytest.approx(-0.1)
     with pytest.raises(ValueError, match="eigenvalues"):
         spectral_abscissa(A)  # a matrix is refused, not read as a list of numbers
+
+
+def test_benchmark_results_go_to_the_checkout_only_for_its_own_reports(tmp_path):
+    from vfm_analysis.cli.bench import results_path_for
+    from vfm_analysis.reporting.performance import benchmarks_dir
+
+    assert results_path_for(None) == benchmarks_dir() / "results.json"
+    assert results_path_for(benchmarks_dir().parent / "reports") == benchmarks_dir() / "results.json"
+    assert results_path_for(tmp_path / "reports") == tmp_path / "reports" / "benchmark_results.json"
+
+
+def test_report_into_another_folder_writes_nothing_into_the_checkout(cli, tmp_path):
+    stored = ROOT / "benchmarks" / "results.json"
+    before = stored.stat().st_mtime_ns
+    code, out, err = cli("report", "--only", "performance", "--out", tmp_path / "reports", "--no-progress")
+    assert code == 0, err
+    assert (tmp_path / "reports" / "performance.md").is_file()
+    assert stored.stat().st_mtime_ns == before
+
+
+def test_the_performance_report_does_not_run_the_suite_by_itself():
+    from vfm_analysis.reporting import performance
+
+    with pytest.raises(ValueError, match="measure"):
+        performance.write("unused", full=True, progress=False)
+    source = inspect.getsource(performance)
+    assert "spec_from_file_location" not in source and "run_all" not in source  # no import of benchmarks/
