@@ -150,6 +150,11 @@ class LinearReport:
     slow_pole_change: dict = field(default_factory=dict)
 
     @property
+    def peak_responses(self) -> dict:
+        """``{"theta", "r", "w_L": largest |y| of the first cross-validation's nonlinear run}``."""
+        return {k: float(np.max(np.abs(v))) for k, v in self.cross[0].nonlinear.items()}
+
+    @property
     def small_signal_verdict(self) -> str:
         """Whether the time-varying linearisation predicts the simulator better than the LTI one."""
         cv = self.cross[0]

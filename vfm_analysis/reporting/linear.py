@@ -465,7 +465,7 @@ def _render(report: LinearReport, names, version) -> str:
             add(f"| {cv.intervals} | {kind} | {100 * errs['theta']:.3g} % | {100 * errs['r']:.3g} % | "
                 f"{100 * errs['w_L']:.3g} % | {cv.status}, dt = {cv.dt:.3g} s |")
     add("")
-    peak = {k: float(np.max(np.abs(v))) for k, v in cv0.nonlinear.items()}
+    peak = report.peak_responses
     add(f"Peak responses (N = {cv0.intervals}): theta {peak['theta']:.4g} rad, r {peak['r']:.4g} m, "
         f"w_L {peak['w_L']:.3g} m.")
     add("")
