@@ -38,7 +38,8 @@ def test_performance_function_properties(lam0, ratio, rate, t):
     # lambda_t is the derivative of lambda (central difference, independent of the formula).
     h = 1e-6
     t0 = max(t - h, 0.0)
-    numeric = (laws.performance(t + h, lam0, laminf, rate)[0] - laws.performance(t0, lam0, laminf, rate)[0]) / (t + h - t0)
+    upper, lower = laws.performance(t + h, lam0, laminf, rate)[0], laws.performance(t0, lam0, laminf, rate)[0]
+    numeric = (upper - lower) / (t + h - t0)
     assert lam_t == pytest.approx(numeric, rel=1e-4, abs=1e-9)
 
 
