@@ -23,7 +23,7 @@ from vfm_analysis.plotting.result import PlotResult  # noqa: E402
 from vfm_analysis.reporting.figures import save_figure, same_image  # noqa: E402
 
 _MODULES = (plot_linear, plot_paper, plot_performance, plot_simulation, plot_spillover, plot_sweep)
-# Helpers of the plotting package that return no drawing.
+# Functions of the plotting package that draw nothing themselves.
 _NOT_PLOTS = {"case_label", "numbers_for", "file_name", "draw_figures", "standard_figures"}
 
 

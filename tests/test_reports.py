@@ -137,7 +137,7 @@ def test_correlation_against_numpy_and_undefined_cases():
 # ---------------------------------------------------------------- linear
 
 
-def test_linear_report_helpers():
+def test_linear_report_functions():
     from vfm_analysis.linear import report as lr
 
     sizes = np.array([10.0, 20.0, 40.0])
