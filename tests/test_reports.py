@@ -241,3 +241,26 @@ def test_the_performance_report_does_not_run_the_suite_by_itself():
         performance.write("unused", full=True, progress=False)
     source = inspect.getsource(performance)
     assert "spec_from_file_location" not in source and "run_all" not in source  # no import of benchmarks/
+
+
+def _fake_run(rates, e0=(-0.2, -1.0, 0.0)):
+    """A stand-in result: errors e_i(t) = e0_i exp(-rate_i t) (e3 a decaying 1e-3 sin), constant energy."""
+    from types import SimpleNamespace
+
+    from vfm_analysis import paper
+
+    t = np.linspace(0.0, 4.0, 4001)
+    e = np.vstack([e0[0] * np.exp(-rates[0] * t), e0[1] * np.exp(-rates[1] * t),
+                   1e-3 * np.exp(-rates[2] * t) * np.sin(5 * t)])
+    return SimpleNamespace(t=t, e=e, params=paper(), energy=np.ones_like(t))
+
+
+def test_claim_verdicts_flip_with_the_settling_times():
+    """The paper's claims (Case 1 does not converge; PID settles slower) follow the data both ways."""
+    fast, slow = _fake_run((4.0, 4.0, 4.0)), _fake_run((1.5, 1.5, 1.5))
+    rows = paper_study._claim_rows({"open": slow, "pid": slow, "proposed": fast})
+    assert rows[0].verdict == "differs"  # the "unstable" Case 1 settled here
+    assert [r.verdict for r in rows[1:]] == ["agrees"] * 3
+    swapped = paper_study._claim_rows({"open": _fake_run((0.0, 0.0, 0.0)), "pid": fast, "proposed": slow})
+    assert swapped[0].verdict == "agrees"  # not settled within 4 s
+    assert [r.verdict for r in swapped[1:]] == ["differs"] * 3
