@@ -24,8 +24,8 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 __all__ = ["full_disk", "vfm_process", "signal_when", "strict_json", "listing", "snapshot", "run_cli",
            "ENOSPC_MESSAGE"]

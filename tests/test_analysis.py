@@ -8,9 +8,7 @@ import numpy as np
 import pytest
 
 from vfm_analysis import paper
-
 from vfm_analysis.linear import analysis
-
 from vfm_analysis.linear import models as linear
 from vfm_analysis.model.physics import clamped_frequencies
 

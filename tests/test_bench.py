@@ -13,10 +13,8 @@ import numpy as np
 import pytest
 
 from vfm_analysis import paper, simulate
-
-from vfm_analysis.model import fd
-
 from vfm_analysis.controllers import laws
+from vfm_analysis.model import fd
 from vfm_analysis.simulation.kernel import _derivative
 
 _PATH = Path(__file__).resolve().parents[1] / "benchmarks" / "baseline.py"

@@ -5,9 +5,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vfm_analysis.model import fd
-
-from vfm_analysis.model import physics
+from vfm_analysis.model import fd, physics
 from vfm_analysis.model.params import paper
 
 

@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from helpers_faults import listing, run_cli
+
 from vfm_analysis import paper, simulate
 from vfm_analysis.model import params as params_module
 from vfm_analysis.studies import sweep

@@ -8,8 +8,8 @@ from dataclasses import asdict
 import pytest
 
 from vfm_analysis import paper, simulate
-from vfm_analysis.results import files as io
 from vfm_analysis.model.params import load
+from vfm_analysis.results import files as io
 
 
 def _siblings(parent):

@@ -5,7 +5,6 @@ import numpy as np
 import pytest
 
 from vfm_analysis.linear import modal
-
 from vfm_analysis.model import physics
 from vfm_analysis.model.params import Plant
 

@@ -14,8 +14,8 @@ import math
 
 import numpy as np
 import pytest
-
 from helpers_faults import run_cli, strict_json
+
 from vfm_analysis import paper, simulate
 from vfm_analysis.studies import sweep
 

@@ -13,8 +13,8 @@ import json
 from pathlib import Path
 
 import pytest
-
 from helpers_faults import run_cli, snapshot
+
 from vfm_analysis import paper, simulate
 from vfm_analysis.results import files as io
 from vfm_analysis.studies import sweep
@@ -65,7 +65,8 @@ def nothing_runs(monkeypatch):
     def forbidden(*args, **kwargs):
         raise AssertionError("nothing should be computed for a refused destination")
 
-    from vfm_analysis.cli import linear as cli_linear, sim as cli_sim
+    from vfm_analysis.cli import linear as cli_linear
+    from vfm_analysis.cli import sim as cli_sim
     from vfm_analysis.spillover import study
 
     monkeypatch.setattr(cli_sim, "simulate", forbidden)
@@ -117,7 +118,8 @@ def test_force_replaces_a_result_the_package_wrote(tmp_path, capsys):
     first = (out / "summary.json").read_bytes()
     code, _, err = run_cli(capsys, "simulate", "--case", "open", "--t-end", "0.02", "--out", out, "--force")
     assert code == 0, err
-    assert json.loads((out / "summary.json").read_text())["t_end"] == 0.02 and first != (out / "summary.json").read_bytes()
+    summary = (out / "summary.json").read_bytes()
+    assert json.loads(summary)["t_end"] == 0.02 and first != summary
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]  # no .old or .tmp sibling left
 
 

@@ -17,8 +17,8 @@ import time
 
 import numpy as np
 import pytest
-
 from helpers_faults import listing, run_cli, signal_when, snapshot, strict_json, vfm_process
+
 from vfm_analysis import paper, simulate
 from vfm_analysis.results import files as io
 from vfm_analysis.results.files import load_result

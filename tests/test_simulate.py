@@ -4,7 +4,6 @@ import numpy as np
 import pytest
 
 from vfm_analysis import paper, simulate, stable_dt
-
 from vfm_analysis.model import fd
 
 

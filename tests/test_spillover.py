@@ -8,13 +8,11 @@ import pytest
 import scipy.linalg
 
 from vfm_analysis import paper
-
-from vfm_analysis.model import fd
-
+from vfm_analysis.cli import main
 from vfm_analysis.linear import models as linear
+from vfm_analysis.model import fd
 from vfm_analysis.spillover import models as sp
 from vfm_analysis.spillover import simulation as ss
-from vfm_analysis.cli import main
 
 
 @pytest.fixture(scope="module")
@@ -208,8 +206,9 @@ def test_cli_writes_the_summary(tmp_path, capsys):
     import csv as _csv
 
     rows = list(_csv.DictReader((out / "spillover.csv").read_text().splitlines()))
-    keys = [tuple(r[k] for k in ("kind", "design_modes", "reduction", "observer_scale", "strain", "realisation", "patches",
-                                 "sample_rate_hz", "filter", "truth_model", "truth_size")) for r in rows]
+    columns = ("kind", "design_modes", "reduction", "observer_scale", "strain", "realisation", "patches",
+               "sample_rate_hz", "filter", "truth_model", "truth_size")
+    keys = [tuple(r[k] for k in columns) for r in rows]
     assert len(keys) == len(set(keys)) == len(summary["designs"])
     assert json.loads((out / "spillover.json").read_text()) == summary
     assert (out / "abscissa_vs_modes.png").stat().st_size > 0
@@ -373,7 +372,8 @@ def test_verdicts_flip_with_a_planted_instability(small_study):
     assert w["realisation"].status == "free_end_differs"  # the free-end loop no longer equals the paper's
     assert w["answer"].status == "fails"
     # Truncation designs made stable on the truth: the verdict says there is no spillover.
-    calm = tuple(dataclasses.replace(d, spectral_abscissa_truth=-1.0, eigenvalues_truth=-1.0 - np.abs(d.eigenvalues_truth))
+    calm = tuple(dataclasses.replace(d, spectral_abscissa_truth=-1.0,
+                                     eigenvalues_truth=-1.0 - np.abs(d.eigenvalues_truth))
                  for d in small_study.designs)
     assert verdicts(dataclasses.replace(small_study, designs=calm))["truncation"].status == "no_spillover"
 

@@ -19,8 +19,8 @@ import time
 from pathlib import Path
 
 import pytest
-
 from helpers_faults import ENOSPC_MESSAGE, full_disk, run_cli, strict_json
+
 from vfm_analysis.studies import sweep
 
 SPEC = """

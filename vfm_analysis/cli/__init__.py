@@ -29,6 +29,7 @@ import errno
 import importlib
 import os
 import pkgutil
+import re
 import signal
 import sys
 import traceback
@@ -36,7 +37,8 @@ import warnings
 
 from vfm_analysis._version import __version__
 
-__all__ = ["main", "build_parser", "UsageError", "one_line", "EXIT_USAGE", "EXIT_INTERNAL", "EXIT_INTERRUPTED"]
+__all__ = ["main", "build_parser", "UsageError", "one_line", "with_flags", "EXIT_USAGE", "EXIT_INTERNAL",
+           "EXIT_INTERRUPTED"]
 
 #: Exit code of a bad input or an unavailable resource.
 EXIT_USAGE = 2
@@ -108,6 +110,44 @@ def _explained(exc: BaseException) -> str:
         return (f"a linear solve of the model failed ({text}): the matrices are singular or not finite for these "
                 f"parameters; check the [plant] constants and gains (or the frequencies asked)")
     return text
+# The package's messages name parameters (``force=True``, ``numerics.t_end``); the command line
+# adds the option that sets them. Settings of the numerics are annotated only in the advice of a
+# message (after its first "; "): where a message names the value it refuses, that value may have
+# come from a config file instead.
+_FLAG_OF_ARGUMENT_VALUE = {"force=True": "--force", "resume=True": "--resume", "serial=True": "--serial"}
+_FLAG_OF_SETTING = {
+    "numerics.t_end": "numerics.t_end (--t-end)",
+    "numerics.dt": "numerics.dt (--dt)",
+    "numerics.sample_rate": "numerics.sample_rate (--sample-rate)",
+    "numerics.intervals": "numerics.intervals (--intervals)",
+}
+_FLAG_OF_ARGUMENT = re.compile(r"\b(out|workers|scheduler)=")
+
+
+def _substitute(table: dict, text: str) -> str:
+    pattern = re.compile("|".join(re.escape(k) + r"(?![\w(])" for k in table))
+    return pattern.sub(lambda m: table[m.group(0)], text)
+
+
+def with_flags(message: str) -> str:
+    """A message of the package with the command-line option of each setting it names.
+
+    Examples
+    --------
+    >>> with_flags("output directory x already exists; pass force=True to replace it")
+    'output directory x already exists; pass --force to replace it'
+    >>> with_flags("t_end / dt = 4e+300 time steps; shorten numerics.t_end or raise numerics.dt")
+    't_end / dt = 4e+300 time steps; shorten numerics.t_end (--t-end) or raise numerics.dt (--dt)'
+    >>> with_flags("numerics.dt must be finite, got nan")
+    'numerics.dt must be finite, got nan'
+    >>> with_flags("out=runs exists and is not a directory")
+    '--out runs exists and is not a directory'
+    """
+    head, sep, advice = message.partition("; ")
+    if sep and "(from --" not in message:
+        advice = _substitute(_FLAG_OF_SETTING, advice)
+    text = _substitute(_FLAG_OF_ARGUMENT_VALUE, head + sep + advice)
+    return _FLAG_OF_ARGUMENT.sub(lambda m: f"--{m.group(1)} ", text)
 
 
 def _report_warnings(caught) -> None:
@@ -217,7 +257,7 @@ def _main(argv: list[str] | None) -> int:
             os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
             return 1
         except (ValueError, OSError) as exc:
-            print(f"vfm: error: {_explained(exc)}", file=sys.stderr)
+            print(f"vfm: error: {with_flags(_explained(exc))}", file=sys.stderr)
             return EXIT_USAGE
         except MemoryError as exc:
             print(f"vfm: error: not enough memory ({one_line(exc)}); ask for fewer intervals, samples or modes",

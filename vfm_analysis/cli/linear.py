@@ -73,7 +73,8 @@ def register(subparsers) -> None:
                    help="n of the response distances; the FD reference is the largest N (default: %(default)s)")
     p.add_argument("--cases", default=",".join(CASE_CHOICES), metavar="LIST",
                    help="configurations to study (default: %(default)s)")
-    p.add_argument("--count", type=int, default=4, metavar="K", help="eigenvalues followed per configuration (default: %(default)s)")
+    p.add_argument("--count", type=int, default=4, metavar="K",
+                   help="eigenvalues followed per configuration (default: %(default)s)")
     p.add_argument("--config", type=Path, metavar="FILE", help="parameter file (TOML; default: the paper's)")
     p.add_argument("--out", required=True, type=Path, metavar="DIR", help="directory to create")
     p.add_argument("--force", action="store_true", help="replace an existing DIR written by this command")
@@ -201,7 +202,6 @@ def _safe(name: str) -> str:
 def run_bode(args) -> int:
     """Compute the responses, then write the PNG and the CSV files."""
     from vfm_analysis.linear.analysis import bode_data, default_omega
-
     from vfm_analysis.results.files import check_files, write_files_atomic
 
     models = parse_models(args.model)
@@ -218,8 +218,9 @@ def run_bode(args) -> int:
     from vfm_analysis.plotting import bode
 
     drawn = bode(responses)
-    fig = drawn["axes"][0].figure
-    writers = {names["png"]: lambda p: fig.savefig(p, dpi=120, bbox_inches="tight", format="png")}
+    fig = drawn.figure
+    writers = {names["png"]: lambda p: fig.savefig(p, dpi=120, bbox_inches="tight", format="png",
+                                                  metadata={"Software": None})}
     for data in responses:
         writers[names[data.model]] = lambda p, d=data: p.write_text(d.csv_text(), encoding="utf-8")
     try:
@@ -233,8 +234,8 @@ def run_bode(args) -> int:
 
 def run_convergence(args) -> int:
     """Run the convergence study and write its tables and plots into a new directory."""
-    from vfm_analysis.results import files as io
     from vfm_analysis.linear.analysis import convergence_study
+    from vfm_analysis.results import files as io
 
     fd_sizes = parse_int_list(args.fd_sizes, "--fd-sizes")
     modal_sizes = parse_int_list(args.modal_sizes, "--modal-sizes")
@@ -268,8 +269,10 @@ def run_convergence(args) -> int:
     from tqdm import tqdm
 
     with tqdm(total=total, desc="vfm convergence", unit="step", disable=not show, leave=False) as bar:
-        def step(text, started=[]):
-            if started:
+        started = []
+
+        def step(text):
+            if started:  # the previous step is done
                 bar.update(1)
             started.append(text)
             bar.set_postfix_str(text)

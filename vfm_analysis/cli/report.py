@@ -48,7 +48,6 @@ def register(subparsers) -> None:
 def run_report(args) -> int:
     """Run the selected writers; 0 if all succeeded, 1 if any failed."""
     from vfm_analysis.reporting import writers
-
     from vfm_analysis.results import files as io
 
     # Checked first: the writers run simulations for minutes before they write anything.
@@ -65,12 +64,19 @@ def run_report(args) -> int:
     failed = []
     for name, write in found:
         try:
-            options = {"full": True} if args.full and "full" in inspect.signature(write).parameters else {}
+            accepted = inspect.signature(write).parameters
+            options = {"full": True} if args.full and "full" in accepted else {}
+            if options and "measure" in accepted:  # the benchmark suite lives outside the package
+                from vfm_analysis.cli.bench import measure_for
+
+                options["measure"] = measure_for(args.out)
             path = write(args.out, progress=not args.no_progress, **options)
         except Exception as exc:  # one broken report must not stop the others
             if getattr(args, "debug", False):
                 raise
-            message = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            from vfm_analysis.cli import with_flags
+
+            message = with_flags(str(exc).splitlines()[0]) if str(exc) else type(exc).__name__
             print(f"vfm: report {name} failed: {message}", file=sys.stderr)
             failed.append(name)
         else:

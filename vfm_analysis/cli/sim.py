@@ -26,8 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
-from vfm_analysis.results import files as io
 from vfm_analysis.model.params import Params, load, paper, to_toml
+from vfm_analysis.results import files as io
 from vfm_analysis.simulation.simulate import MAX_STEPS, simulate
 from vfm_analysis.simulation.simulate import check_feasible as check_run
 
@@ -161,9 +161,10 @@ def run_simulate(args) -> int:
         if getattr(args, "format", "npz") == "netcdf":
             result.to_xarray().to_netcdf(tmp / "result.nc")
         if args.plot and not bad:
-            from vfm_analysis.plotting.paper import write_figures
+            from vfm_analysis.plotting.paper import draw_figures
+            from vfm_analysis.reporting.figures import save_figures
 
-            write_figures({result.case: result}, tmp, progress=_show_progress(args))
+            save_figures(draw_figures({result.case: result}, progress=_show_progress(args)), tmp, dpi=100)
     note = f"; figures not drawn: non-finite values in {', '.join(bad)}" if bad else ""
     requested = params.numerics.sample_rate
     if result.sample_rate is not None and abs(result.sample_rate - requested) > 1e-9 * requested:
@@ -286,7 +287,8 @@ def run_params(args) -> int:
 
 def run_figures(args) -> int:
     """``vfm figures``: simulate the three cases and draw Figs. 3-18; 3 if a run stopped early."""
-    from vfm_analysis.plotting.paper import CAPTIONS, write_figures
+    from vfm_analysis.plotting.paper import CAPTIONS, draw_figures
+    from vfm_analysis.reporting.figures import save_figures
 
     params = load(args.config) if args.config is not None else paper()
     out = io.check_destination(args.out, force=args.force, marker="figures.json")
@@ -315,7 +317,7 @@ def run_figures(args) -> int:
     from vfm_analysis._version import __version__
 
     with io.atomic_directory(out, force=args.force, marker="figures.json") as tmp:
-        paths = write_figures(drawn, tmp, progress=show)
+        paths = save_figures(draw_figures(drawn, progress=show), tmp, dpi=100)
         manifest = {
             "version": __version__,
             "argv": _command_line(args, "figures", [("out", "--out"), ("config", "--config"), ("force", "--force")]),

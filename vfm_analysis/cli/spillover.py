@@ -66,9 +66,9 @@ def register(subparsers) -> None:
 
 
 def run_spillover(args) -> int:
-    from vfm_analysis.results import files as io
     from vfm_analysis.model import params
     from vfm_analysis.reporting.spillover import write_outputs
+    from vfm_analysis.results import files as io
     from vfm_analysis.spillover.study import run
 
     p = params.load(args.config) if args.config else params.paper()

@@ -48,8 +48,28 @@ CASES = {"open": 0, "pid": 1, "proposed": 2}
 
 # The packed constants of the compiled kernel: named offsets (see layout.KernelConstants).
 from vfm_analysis.controllers.layout import (  # noqa: E402, F401 (re-exported: the first layout's names)
-    K_C1, K_DX, K_EI, K_EIEFF, K_G, K_IH, K_L, K_M, K_MTOT, K_PERF, K_PG, K_PID, K_PID_BOUNDARY,
-    K_PID_SIGN, K_PROP, K_RD, K_RHO, K_S1, K_SOFT, K_THD, N_CONST, KernelConstants,
+    K_C1,
+    K_DX,
+    K_EI,
+    K_EIEFF,
+    K_G,
+    K_IH,
+    K_L,
+    K_M,
+    K_MTOT,
+    K_PERF,
+    K_PG,
+    K_PID,
+    K_PID_BOUNDARY,
+    K_PID_SIGN,
+    K_PROP,
+    K_RD,
+    K_RHO,
+    K_S1,
+    K_SOFT,
+    K_THD,
+    N_CONST,
+    KernelConstants,
 )
 
 

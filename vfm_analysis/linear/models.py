@@ -81,8 +81,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from vfm_analysis.controllers import paper as paper_laws
-from vfm_analysis.model import fd
 from vfm_analysis.linear import modal
+from vfm_analysis.model import fd
 from vfm_analysis.model.params import Params, paper
 
 __all__ = [

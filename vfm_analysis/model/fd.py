@@ -92,7 +92,7 @@ class Grid:
     tip_mass: float
 
     @classmethod
-    def make(cls, plant, intervals: int) -> "Grid":
+    def make(cls, plant, intervals: int) -> Grid:
         """Grid of ``intervals`` equal cells on a link of ``plant.L``."""
         if isinstance(intervals, bool) or not isinstance(intervals, (int, np.integer)):
             raise ValueError(f"intervals must be an integer, got {intervals!r}")

@@ -1,24 +1,24 @@
 """Plots of simulated trajectories: time histories, funnels, 3-D surfaces.
 
-Each function draws on ``ax`` (a new figure when ``None``) and returns what it
-drew. Times are in s, lengths in m, angles in rad, as in the data given.
+Each function draws on ``ax`` (a new figure when ``None``) and returns a
+:class:`~vfm_analysis.plotting.result.PlotResult`. Times are in s, lengths in m, angles in rad, as in the data given.
 
 Examples
 --------
 >>> import numpy as np
 >>> from vfm_analysis.plotting import tracking, funnel, surface
 >>> t = np.linspace(0.0, 4.0, 81)
->>> lines = tracking(t, 0.2 * (1 - np.exp(-t)), 0.2, label="Angle tracking",
+>>> drawn = tracking(t, 0.2 * (1 - np.exp(-t)), 0.2, label="Angle tracking",
 ...                  desired_label="Desired angle", ylabel="Angle tracking (rad)")
->>> [line.get_label() for line in lines]
-['Angle tracking', 'Desired angle']
+>>> drawn["signal"].get_label(), drawn["desired"].get_label()
+('Angle tracking', 'Desired angle')
 >>> lam = 0.4 * np.exp(-t) + 0.01
 >>> drawn = funnel(t, 0.3 * np.exp(-2 * t), lam, name="e_1", zoom=(3.0, 4.0))
->>> sorted(drawn)
+>>> sorted(drawn.artists)
 ['error', 'inset', 'lower', 'upper']
 >>> x = np.linspace(0.0, 0.6, 11)
->>> mesh = surface(t, x, np.outer(np.sin(t), x), zlabel="Deflection (m)")
->>> mesh.axes.name
+>>> drawn = surface(t, x, np.outer(np.sin(t), x), zlabel="Deflection (m)")
+>>> drawn.axes[0].name
 '3d'
 """
 
@@ -29,6 +29,8 @@ import re
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.ticker import FuncFormatter, MaxNLocator
+
+from vfm_analysis.plotting.result import PlotResult
 
 __all__ = ["tracking", "funnel", "surface", "signal", "case_label", "scaled_unit", "mark_stop"]
 
@@ -102,7 +104,7 @@ def _axes(ax, projection=None):
     return ax
 
 
-def tracking(t, y, desired, *, label: str, desired_label: str, ylabel: str, ax=None):
+def tracking(t, y, desired, *, label: str, desired_label: str, ylabel: str, ax=None) -> PlotResult:
     """A signal and its set point against time (the paper's tracking panels).
 
     Parameters
@@ -119,8 +121,8 @@ def tracking(t, y, desired, *, label: str, desired_label: str, ylabel: str, ax=N
 
     Returns
     -------
-    list of Line2D
-        The signal and the set point.
+    PlotResult
+        Artists ``signal`` and ``desired`` (Line2D).
     """
     ax = _axes(ax)
     t = np.asarray(t)
@@ -133,11 +135,11 @@ def tracking(t, y, desired, *, label: str, desired_label: str, ylabel: str, ax=N
     ax.set_xlim(t[0], t[-1])
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best", fontsize="small")
-    return [line, ref]
+    return PlotResult.of(ax, signal=line, desired=ref)
 
 
-def signal(t, y, *, ylabel: str, label: str | None = None, ax=None):
-    """One signal against time (the paper's control-input panels); returns the Line2D."""
+def signal(t, y, *, ylabel: str, label: str | None = None, ax=None) -> PlotResult:
+    """One signal against time (the paper's control-input panels); artist ``signal`` (Line2D)."""
     ax = _axes(ax)
     t = np.asarray(t)
     factor, ylabel = scaled_unit(ylabel, y)
@@ -148,11 +150,11 @@ def signal(t, y, *, ylabel: str, label: str | None = None, ax=None):
     ax.grid(True, alpha=0.3)
     if label:
         ax.legend(loc="best", fontsize="small")
-    return line
+    return PlotResult.of(ax, signal=line)
 
 
 def funnel(t, e, lam, *, name: str, ylabel: str | None = None, error_label: str | None = None,
-           bound_label: str | None = None, zoom: tuple[float, float] | None = None, ax=None):
+           bound_label: str | None = None, zoom: tuple[float, float] | None = None, ax=None) -> PlotResult:
     """An error with its prescribed-performance funnel +/- lambda(t) (Figs. 12-14).
 
     Parameters
@@ -170,8 +172,8 @@ def funnel(t, e, lam, *, name: str, ylabel: str | None = None, error_label: str 
 
     Returns
     -------
-    dict
-        ``error``, ``upper``, ``lower`` (Line2D) and ``inset`` (Axes or None).
+    PlotResult
+        Artists ``error``, ``upper``, ``lower`` (Line2D) and ``inset`` (Axes or None).
     """
     ax = _axes(ax)
     t = np.asarray(t)
@@ -207,7 +209,7 @@ def funnel(t, e, lam, *, name: str, ylabel: str | None = None, error_label: str 
             inset.yaxis.set_major_formatter(FuncFormatter(_plain))
             inset.xaxis.set_major_locator(MaxNLocator(4))
             drawn["inset"] = inset
-    return drawn
+    return PlotResult.of(ax, **drawn)
 
 
 def _plain(value, _position=None) -> str:
@@ -216,7 +218,7 @@ def _plain(value, _position=None) -> str:
 
 
 def surface(t, x, z, *, zlabel: str, title: str | None = None, rows: int = 400, ax=None,
-            colorbar: bool = True):
+            colorbar: bool = True) -> PlotResult:
     """A field z(x, t) as a 3-D surface over x [m] and time [s] (Figs. 3, 4, 10, 11, 18).
 
     Parameters
@@ -239,8 +241,8 @@ def surface(t, x, z, *, zlabel: str, title: str | None = None, rows: int = 400, 
 
     Returns
     -------
-    Poly3DCollection
-        The surface.
+    PlotResult
+        Artist ``surface`` (Poly3DCollection).
     """
     ax = _axes(ax, projection="3d")
     if getattr(ax, "name", "") != "3d":
@@ -267,9 +269,11 @@ def surface(t, x, z, *, zlabel: str, title: str | None = None, rows: int = 400, 
     ax.view_init(elev=25, azim=-120)  # time receding to the left, x towards the tip on the right
     if title:
         ax.set_title(title, fontsize="medium")
+    artists = {"surface": mesh}
     if colorbar:
         bar = ax.figure.colorbar(mesh, ax=ax, shrink=0.6, pad=0.12, location="right")
         bar.set_label(zlabel)
         bar.formatter = FuncFormatter(_plain)
         bar.update_ticks()
-    return mesh
+        artists["colorbar"] = bar
+    return PlotResult.of(ax, **artists)

@@ -18,8 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from vfm_analysis.results import files as io
 from vfm_analysis.model.params import Params, paper
+from vfm_analysis.results import files as io
 from vfm_analysis.spillover.settings import DEFAULTS
 from vfm_analysis.spillover.study import SpilloverStudy, run
 from vfm_analysis.spillover.verdicts import verdicts
@@ -193,11 +193,9 @@ def write_outputs(study: SpilloverStudy, directory: Path) -> dict[str, Path]:
 
 
 def _save(fig, path: Path) -> Path:
-    import matplotlib.pyplot as plt
+    from vfm_analysis.reporting.figures import save_figure
 
-    fig.savefig(path, dpi=110, metadata={"Software": None})
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=110)  # deterministic PNG, written atomically, figure closed
 
 
 #: Sources of the reference band of structural damping (cited in the report).
@@ -361,8 +359,8 @@ def render(study: SpilloverStudy, figure_dir: str, command: str = REGENERATE) ->
             "*Hankel bound*: the a-priori bound 2 sum of the discarded Hankel singular values of the scaled "
             "flexible part (dimensionless). Same truth, same measures, same critical-damping search.",
             "",
-            f"| n | sensors | modal: abscissa truth [1/s] | modal: critical zeta | balanced: abscissa truth [1/s] "
-            f"| balanced: critical zeta | Hankel bound |",
+            "| n | sensors | modal: abscissa truth [1/s] | modal: critical zeta | balanced: abscissa truth [1/s] "
+            "| balanced: critical zeta | Hankel bound |",
             "|---|---|---|---|---|---|---|",
         ]
         for p in family:

@@ -47,16 +47,15 @@ import shutil
 import tempfile
 import zipfile
 import zlib
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Iterator, Sequence
 
 import numpy as np
 
-from vfm_analysis.model.params import Params
+from vfm_analysis.model.params import Params, to_toml
 from vfm_analysis.model.params import load as load_params
-from vfm_analysis.model.params import to_toml
 
 __all__ = [
     "save_params",
@@ -143,21 +142,21 @@ def check_destination(out_dir: str | Path, *, force: bool = False, marker: str =
         if out.is_symlink() or not out.is_dir():
             raise ValueError(f"output path {out} exists and is not a directory; refusing to replace it")
         if not force:
-            raise ValueError(f"output directory {out} already exists; pass --force to replace it")
+            raise ValueError(f"output directory {out} already exists; pass force=True to replace it")
         here = Path.cwd().resolve()
         target = out.resolve()
         if target == here or target in here.parents:
             raise ValueError(f"output directory {out} is the working directory or one of its parents; "
-                             f"refusing to replace it even with --force (choose a new folder)")
+                             f"refusing to replace it even with force=True (choose a new folder)")
         if any(out.iterdir()):
             if not (out / marker).is_file():
                 raise ValueError(f"output directory {out} is not empty and has no {marker}; refusing to "
-                                 f"replace it even with --force")
+                                 f"replace it even with force=True")
             foreign = foreign_entries(out, marker)
             if foreign:
                 raise ValueError(f"output directory {out} holds {foreign[0]}, which "
                                  f"{COMMANDS.get(marker, 'this command')} does not write; refusing to replace "
-                                 f"it even with --force (move it away or choose another folder)")
+                                 f"it even with force=True (move it away or choose another folder)")
     check_writable_parent(out)
     return out
 
@@ -411,7 +410,7 @@ def write_text_atomic(path: str | Path, text: str, *, force: bool = True) -> Pat
     if path.is_dir():
         raise ValueError(f"output file {path} is a directory")
     if path.exists() and not force:
-        raise ValueError(f"output file {path} already exists; pass --force to replace it")
+        raise ValueError(f"output file {path} already exists; pass force=True to replace it")
     check_writable_parent(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_file(path) as tmp:

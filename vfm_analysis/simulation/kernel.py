@@ -123,8 +123,8 @@ def _march(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
     need arrays stay here. Measured (CPU time against the undivided kernel):
     the RK4 link update as an inlined helper over the views made a step 1.8
     times slower at N = 10 and 15 % slower at N = 100; the law as an inlined
-    scalar helper, 10 % at N = 100; the rigid-body solve as one, nothing. Views indexed from 0 also keep numba from emitting
-    negative-index checks, which would turn vectorised loads into gathers.
+    scalar helper, 10 % at N = 100; the rigid-body solve as one, nothing. Views
+    indexed from 0 also keep numba from emitting negative-index checks, which would turn vectorised loads into gathers.
     The stiffness acts through its five diagonals on views of the state
     itself, and the RK4 update of the link's entries is done in the node loop
     that computes their rates, so no rate array is written and read back.

@@ -48,7 +48,7 @@ from vfm_analysis.controllers.callable import FunctionController
 from vfm_analysis.controllers.layout import KernelConstants
 from vfm_analysis.controllers.statespace import SystemController
 from vfm_analysis.model import fd
-from vfm_analysis.model.params import Numerics, Params, paper
+from vfm_analysis.model.params import Numerics, Params, check_initial_errors, paper
 from vfm_analysis.simulation import generic
 from vfm_analysis.simulation.kernel import _march
 from vfm_analysis.simulation.result import STATUSES, SimulationResult
@@ -260,6 +260,8 @@ def simulate(
     params = paper() if params is None else params
     if not isinstance(params, Params):
         raise ValueError(f"params must be a Params, got {type(params).__name__}")
+    if getattr(law, "name", None) == "proposed" and isinstance(law, (paper_laws.PaperLaw, paper_laws.Unfused)):
+        check_initial_errors(params)  # Assumption 2: the law is defined inside its funnels only
     intervals, dt, t_end, every, n_steps = _resolve_numerics(params, intervals, dt, t_end, sample_rate)
     # The result's parameters say what was run: the resolved grid, step and span, the requested rate.
     requested_rate = params.numerics.sample_rate if sample_rate is None else float(sample_rate)

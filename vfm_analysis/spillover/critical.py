@@ -38,8 +38,8 @@ import numpy as np
 
 from vfm_analysis.spillover import models as sp
 
-__all__ = ["single_threaded_blas", "ETA_MAX", "ZETA_MAX", "ETA_MIN", "ZETA_MIN", "BISECTION_RTOL", "CONVERGENCE_RTOL", "RATE_FLOOR", "LoopSpec",
-           "CriticalDamping", "critical_damping", "Convergence", "convergence"]
+__all__ = ["single_threaded_blas", "ETA_MAX", "ZETA_MAX", "ETA_MIN", "ZETA_MIN", "BISECTION_RTOL", "CONVERGENCE_RTOL",
+           "RATE_FLOOR", "LoopSpec", "CriticalDamping", "critical_damping", "Convergence", "convergence"]
 
 #: Largest Kelvin-Voigt time constant tried [s] (above any metal link: see reports/spillover.md).
 ETA_MAX = 1e-3
@@ -137,22 +137,22 @@ class LoopSpec:
     filter: str | None = None
 
     @classmethod
-    def design(cls, controller) -> "LoopSpec":
+    def design(cls, controller) -> LoopSpec:
         """A truncation design (any reduction of its design model)."""
         return cls(controller.kind, controller)
 
     @classmethod
-    def paper_law(cls) -> "LoopSpec":
+    def paper_law(cls) -> LoopSpec:
         """The paper's closed loop (11), (13), (38) as the simulator has it."""
         return cls("paper", realisation="free_end")
 
     @classmethod
-    def weak_form(cls, realisation: str, patches: int | None = None) -> "LoopSpec":
+    def weak_form(cls, realisation: str, patches: int | None = None) -> LoopSpec:
         """The law through the piezo's weak form (:func:`~vfm_analysis.spillover.models.realisation_matrices`)."""
         return cls("paper_patches", realisation=realisation, patches=patches)
 
     @classmethod
-    def sampled(cls, sample_rate: float, filter: str | None = None) -> "LoopSpec":
+    def sampled(cls, sample_rate: float, filter: str | None = None) -> LoopSpec:
         """The free-end law sampled with zero-order hold."""
         return cls("paper_sampled", realisation="free_end", sample_rate=float(sample_rate), filter=filter)
 

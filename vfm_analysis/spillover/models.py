@@ -51,9 +51,10 @@ import control as ct
 import numpy as np
 import scipy.linalg
 
-from vfm_analysis.model import fd
-from vfm_analysis.linear import models as linear
 from vfm_analysis.linear import modal
+from vfm_analysis.linear import models as linear
+from vfm_analysis.linear.analysis import spectral_abscissa  # noqa: F401 (one definition: of eigenvalues)
+from vfm_analysis.model import fd
 from vfm_analysis.model.params import Params, paper
 
 __all__ = [
@@ -101,11 +102,6 @@ _RIGID_RATE = 1.0
 # Reference sizes of tau [N m], u_m [N], u_L [N] (the scale of the paper's peaks): the LQR's R and the
 # input scale of the dimensionless control spillover.
 _INPUT_SCALE = (10.0, 40.0, 1.0)
-
-
-def spectral_abscissa(A: np.ndarray) -> float:
-    """max Re(eig(A)) [1/s]."""
-    return float(np.max(np.linalg.eigvals(A).real))
 
 
 def damping_ratios(eigenvalues: np.ndarray) -> np.ndarray:
@@ -166,7 +162,7 @@ class PlantModel:
         """Modal damping ratio of the link in this model [-]."""
         return float(self.params.plant.zeta)
 
-    def damped(self, eta: float | None = None, zeta: float | None = None) -> "PlantModel":
+    def damped(self, eta: float | None = None, zeta: float | None = None) -> PlantModel:
         """The same model with the link's structural damping set to ``eta`` [s] and/or ``zeta`` [-]."""
         changes = {k: float(v) for k, v in (("eta", eta), ("zeta", zeta)) if v is not None}
         if not changes:

@@ -40,12 +40,27 @@ from vfm_analysis.model import fd
 from vfm_analysis.model.params import Params, paper
 from vfm_analysis.spillover import critical as cr
 from vfm_analysis.spillover.models import (
-    REALISATIONS, REFERENCE_ENERGY, SAMPLING_FILTERS, STABILITY_RTOL, DesignEvaluation, PaperEvaluation,
+    REALISATIONS,
+    REFERENCE_ENERGY,
+    SAMPLING_FILTERS,
+    STABILITY_RTOL,
+    DesignEvaluation,
+    PaperEvaluation,
+    lqr_observer,
+    lqr_observer_first_order,
+    modal_pd,
+    paper_patches,
+    paper_sampled,
+    plant_model,
     stability_tolerance,
-    lqr_observer, lqr_observer_first_order, modal_pd, paper_patches, paper_sampled, plant_model,
 )
 from vfm_analysis.spillover.settings import DEFAULTS
-from vfm_analysis.spillover.simulation import ResidualEnergy, paper_residual_energy, residual_energy, simulate_controller
+from vfm_analysis.spillover.simulation import (
+    ResidualEnergy,
+    paper_residual_energy,
+    residual_energy,
+    simulate_controller,
+)
 
 __all__ = ["Stability", "SpilloverStudy", "run", "rounded", "JSON_DIGITS"]
 

@@ -215,9 +215,11 @@ def verdicts(study, params=None) -> SpilloverVerdicts:
             f"on the undamped FD truth (N = {study.settings.get('intervals')}).")
     for label, group in (("With strain gauges", strain), ("With theta, r, w_L only", plain)):
         if group:
-            text += (f" {label}, the LQR + Kalman designs grow at {_range([e.spectral_abscissa_truth for e, _ in group], ' 1/s')}"
-                     f" undamped and need eta {_range([_crit(s, 'eta') for _, s in group], ' s')} or zeta "
-                     f"{_range([_crit(s, 'zeta') for _, s in group])} ({_classes_text(_count_classes([_crit(s, 'zeta') for _, s in group], zband))}).")
+            rates = _range([e.spectral_abscissa_truth for e, _ in group], " 1/s")
+            etas = _range([_crit(s, "eta") for _, s in group], " s")
+            zetas = [_crit(s, "zeta") for _, s in group]
+            text += (f" {label}, the LQR + Kalman designs grow at {rates} undamped and need eta {etas} or zeta "
+                     f"{_range(zetas)} ({_classes_text(_count_classes(zetas, zband))}).")
     if pd:
         text += (" The collocated modal PD is " + ("stable undamped on every truth (marginally: the residual modes it "
                  "neither senses nor drives stay undamped)" if pd_ok else "not stable undamped on every truth") + ".")
@@ -237,8 +239,9 @@ def verdicts(study, params=None) -> SpilloverVerdicts:
         stable = [e.patches for e, _ in rows if e.stable]
         zs = [_crit(s, "zeta") for _, s in rows]
         status.append(f"{realisation}:{len(stable)}/{len(rows)}")
+        etas = _range([_crit(s, "eta") for _, s in rows], " s")
         text += (f" {label} (P = {', '.join(str(e.patches) for e, _ in rows)}), {len(stable)} of {len(rows)} layouts "
-                 f"are stable undamped; critical zeta {_range(zs)}, eta {_range([_crit(s, 'eta') for _, s in rows], ' s')} "
+                 f"are stable undamped; critical zeta {_range(zs)}, eta {etas} "
                  f"({_classes_text(_count_classes(zs, zband))}).")
     unstable_patches = [e for e, _ in patch_rows if not e.stable and e.realisation != "collocated_patches"]
     items.append(Verdict("patches", ";".join(status),
@@ -323,7 +326,8 @@ def verdicts(study, params=None) -> SpilloverVerdicts:
 
 def _short(e) -> str:
     if e.variant == "sampled":
-        return f"sampled at {e.sample_rate:g} Hz" + ("" if e.filter is None else f" with the {e.filter.replace('_', ' ')}")
+        where = "" if e.filter is None else f" with the {e.filter.replace('_', ' ')}"
+        return f"sampled at {e.sample_rate:g} Hz{where}"
     what = {"as_printed": "(26) as printed", "free_end": "(26) from the free end",
             "collocated_patches": "the collocated patch law"}[e.realisation]
     return f"{what} on {e.patches} patch{'es' if e.patches != 1 else ''}"

@@ -93,14 +93,14 @@ import math
 import os
 import sys
 import time
+from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
-from typing import Callable, Mapping
 
 import numpy as np
 
 from vfm_analysis.controllers import laws
-from vfm_analysis.model.params import _GROUP_CLASSES, _unknown, Params, from_dict, paper
+from vfm_analysis.model.params import _GROUP_CLASSES, Params, _unknown, from_dict, paper
 from vfm_analysis.model.params import load as load_params
 
 __all__ = [
@@ -184,7 +184,8 @@ def settling_times(result) -> tuple:
     at or below lambda_i_inf, the final width of its performance funnel (16),
     up to the end of the run. It is NaN when the run did not complete or
     when |e_i| is above lambda_i_inf at the last sample (it has not settled
-    within t_end). It is resolved to the output sampling interval.
+    within t_end). It is resolved to the output sampling interval. The
+    definition is :func:`vfm_analysis.simulation.settling.settling_time`.
 
     Examples
     --------
@@ -193,18 +194,9 @@ def settling_times(result) -> tuple:
     >>> bool(0.5 < ts[0] < 2.0), bool(ts[1] < 4.0)
     (True, True)
     """
-    if result.status != "completed":
-        return (math.nan,) * 3
-    out = []
-    for i, (_, lam_inf, _) in enumerate(result.params.performance.bounds()):
-        above = np.flatnonzero(np.abs(result.e[i]) > lam_inf)
-        if above.size == 0:
-            out.append(float(result.t[0]))
-        elif above[-1] == result.t.size - 1:
-            out.append(math.nan)
-        else:
-            out.append(float(result.t[above[-1] + 1]))
-    return tuple(out)
+    from vfm_analysis.simulation.settling import settling_times as _one_definition
+
+    return _one_definition(result)
 
 
 def _all_held(held) -> bool | None:
@@ -383,7 +375,7 @@ class Spec:
             if name == "spectral_abscissa":
                 _linear_module()
 
-    def with_case(self, case: str) -> "Spec":
+    def with_case(self, case: str) -> Spec:
         """The same sweep for another case (same samples: they do not depend on the case)."""
         return replace(self, case=case)
 
@@ -622,6 +614,10 @@ def parse_spec(data: dict, *, root: str | Path | None = None) -> Spec:
         base = from_dict(fixed, base)
     except ValueError as exc:
         raise ValueError(f"fixed: {exc}") from None
+    if case == "proposed":
+        from vfm_analysis.model.params import check_initial_errors
+
+        check_initial_errors(base)  # the proposed law starts inside its funnels (Assumption 2)
 
     metrics = head.get("metrics", list(DEFAULT_METRICS))
     if not isinstance(metrics, list) or not metrics or not all(isinstance(m, str) for m in metrics):
@@ -788,7 +784,10 @@ def _format(value) -> str:
     if isinstance(value, (int, np.integer)):
         return str(int(value))
     if isinstance(value, (float, np.floating)):
-        return repr(float(value))
+        # 12 significant digits: the same on every machine (runs differ at ~1e-15 between machines).
+        from vfm_analysis.results.formatting import format_float
+
+        return format_float(value)
     return str(value)
 
 
@@ -1125,7 +1124,7 @@ class _FolderLock:
         self.created = [p for p in (*reversed(self.out.absolute().parents), self.out.absolute())
                         if not p.exists()]
         if self.out.exists() and not self.out.is_dir():
-            raise ValueError(f"--out {self.out} exists and is not a directory")
+            raise ValueError(f"out={self.out} exists and is not a directory")
         from vfm_analysis.results.files import check_writable_parent
 
         if not self.out.exists():
@@ -1141,7 +1140,7 @@ class _FolderLock:
             os.close(fd)
             who = f" (process {holder})" if holder.isdigit() else ""
             raise ValueError(f"another sweep is writing to {self.out}{who}; wait for it to finish, "
-                             f"or choose another --out") from None
+                             f"or choose another out") from None
         os.ftruncate(fd, 0)
         os.write(fd, f"{os.getpid()}\n".encode())
         self.fd = fd
@@ -1173,12 +1172,12 @@ def _clear(out: Path) -> None:
 
     here = Path.cwd().resolve()
     if out.resolve() == here or out.resolve() in here.parents:
-        raise ValueError(f"--out {out} is the working directory or one of its parents; refusing to replace it "
-                         f"even with --force (choose a new folder)")
+        raise ValueError(f"out={out} is the working directory or one of its parents; refusing to replace it "
+                         f"even with force=True (choose a new folder)")
     foreign = foreign_entries(out, META_FILE)
     if foreign:
-        raise ValueError(f"--out {out} holds {foreign[0]}, which vfm sweep does not write; refusing to replace "
-                         f"it even with --force (move it away or choose another --out)")
+        raise ValueError(f"out={out} holds {foreign[0]}, which vfm sweep does not write; refusing to replace "
+                         f"it even with force=True (move it away or choose another out)")
     patterns = patterns_for(META_FILE)
     for directory, dirs, files in os.walk(out, topdown=False):
         base = Path(directory)
@@ -1201,13 +1200,13 @@ def _prepare(spec: Spec, out: Path, resume: bool, log, force: bool = False) -> d
     meta = out / META_FILE
     canonical = spec.canonical()
     if out.exists() and not out.is_dir():
-        raise ValueError(f"--out {out} exists and is not a directory")
+        raise ValueError(f"out={out} exists and is not a directory")
     if force and out.exists():
         _clear(out)
     if _holds_a_sweep(out):
         if not resume:
-            raise ValueError(f"{out} already holds a sweep; pass --resume to continue it, --force to replace it, "
-                             "or choose another --out")
+            raise ValueError(f"{out} already holds a sweep; pass resume=True to continue it, force=True to replace it, "
+                             "or choose another out")
         try:
             stored = json.loads(meta.read_text(encoding="utf-8"))["spec"]
         except (OSError, ValueError, KeyError, TypeError):
@@ -1216,7 +1215,7 @@ def _prepare(spec: Spec, out: Path, resume: bool, log, force: bool = False) -> d
             stored = stored if isinstance(stored, dict) else {}
             differ = [k for k in canonical if stored.get(k) != json.loads(json.dumps(canonical[k]))]
             raise ValueError(f"{out} holds a sweep of a different spec (differs in: {', '.join(differ) or 'layout'}); "
-                             "resume with the same spec or choose another --out")
+                             "resume with the same spec or choose another out")
         if not table.exists():
             table.write_text(_row_line(spec.columns(), {c: c for c in spec.columns()}), encoding="utf-8")
             return {}
@@ -1232,7 +1231,7 @@ def _prepare(spec: Spec, out: Path, resume: bool, log, force: bool = False) -> d
         return done
     others = sorted(p.name for p in out.iterdir() if p.name != LOCK_FILE) if out.exists() else []
     if others:
-        raise ValueError(f"--out {out} is a non-empty directory that holds no sweep (it holds {others[0]}); "
+        raise ValueError(f"out={out} is a non-empty directory that holds no sweep (it holds {others[0]}); "
                          "choose a new or empty directory")
     if resume and log:
         log(f"nothing to resume in {out}: starting the sweep")
@@ -1403,10 +1402,11 @@ def _dask_client(scheduler: str | None, workers: int | None):
             except TimeoutError:
                 have = len(client.scheduler_info().get("workers", {}))
                 client.close()
-                raise ValueError(f"--workers {workers}: the cluster at {scheduler} has only {have} workers after 60 s") from None
+                raise ValueError(f"workers={workers}: the cluster at {scheduler} has only {have} workers after 60 s") from None
         return client, None, f"dask scheduler {scheduler}"
-    import dask
     import multiprocessing
+
+    import dask
 
     n = workers if workers is not None else (os.cpu_count() or 1)
     # Workers forked from this process start in a fraction of a second with the compiled kernels already
@@ -1541,12 +1541,12 @@ def run(spec: Spec, out_dir: str | Path, *, resume: bool = False, scheduler: str
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise ValueError(f"workers must be a positive integer, got {workers!r}")
     if workers is not None and scheduler is None and workers > max_local_workers():
-        raise ValueError(f"--workers {workers}: a local cluster may have at most {max_local_workers()} workers "
+        raise ValueError(f"workers={workers}: a local cluster may have at most {max_local_workers()} workers "
                          f"({_WORKERS_PER_CORE} per core of this machine)")
     if serial and (scheduler is not None or workers is not None):
-        raise ValueError("serial runs use no dask workers; drop --scheduler/--workers or --serial")
+        raise ValueError("serial runs use no dask workers; drop scheduler and workers, or serial=True")
     if resume and force:
-        raise ValueError("--resume continues the stored sweep and --force replaces it; choose one")
+        raise ValueError("resume=True continues the stored sweep and force=True replaces it; choose one")
     note = ""
     if serial is None:
         if scheduler is not None or workers is not None:
@@ -1559,10 +1559,10 @@ def run(spec: Spec, out_dir: str | Path, *, resume: bool = False, scheduler: str
             serial = cost < 2 * STARTUP_S["local"]
             if serial:
                 note = (f" (estimated {cost:.2g} s of runs: too few for a dask cluster, whose start costs about "
-                        f"{STARTUP_S['local']:.2g} s, to gain; pass --workers K to use one anyway)")
+                        f"{STARTUP_S['local']:.2g} s, to gain; pass workers=K to use one anyway)")
     if not serial and not _have_distributed():
         if scheduler is not None or workers is not None:
-            raise ValueError("--scheduler/--workers need dask.distributed: pip install 'vfm_analysis[sweep]'")
+            raise ValueError("scheduler and workers need dask.distributed: pip install 'vfm_analysis[sweep]'")
         note = " (dask.distributed is not installed; pip install 'vfm_analysis[sweep]' to run in parallel)"
         serial = True
     save_runs = spec.save_runs if save_runs is None else bool(save_runs)
@@ -1654,7 +1654,7 @@ def run(spec: Spec, out_dir: str | Path, *, resume: bool = False, scheduler: str
             bar.close()
             if log:
                 log(f"interrupted: {len(done) + len(ran)} of {spec.runs} runs stored in {table_path}; "
-                    "continue with --resume")
+                    "continue with resume=True")
             raise
         finally:
             bar.close()
@@ -1668,7 +1668,7 @@ def run(spec: Spec, out_dir: str | Path, *, resume: bool = False, scheduler: str
     if lost:
         first_index, first_reason = lost[0]
         raise OSError(f"{len(lost)} of {len(pending)} runs could not be stored (run {first_index}: {first_reason}); "
-                      f"the other rows are in {table_path}; fix the cause and continue with --resume")
+                      f"the other rows are in {table_path}; fix the cause and continue with resume=True")
     return SweepOutcome(out_dir=out, table=table_path, total=spec.runs, ran=tuple(sorted(ran)), reused=len(done),
                         counts=table.status_counts(), executor=executor, wall_s=time.perf_counter() - start,
                         lost=tuple(lost), statistics=statistics, why_serial=note.strip(" ()") if serial else "")
