@@ -233,28 +233,35 @@ def test_patch_averages_are_means_over_the_patch(patches):
 
 
 def test_observation_spillover_counts_rates_with_the_modes_frequency():
-    """Planted bug caught: the rate rows of the observation spillover (omega dropped, or the position rows twice)."""
-    from vfm_analysis.spillover.models import evaluate, modal_pd, plant_model
+    """Planted bug caught: the rate rows of the observation spillover (omega dropped, or the position rows twice).
+
+    The measure is the signal-to-noise ratio of a free residual mode at the reference energy E_ref in
+    the controller's measurements: mode k at energy E_ref is q(t) = a phi_k cos(omega t) with
+    a = sqrt(2 E_ref) / omega (phi_k mass-normalised), seen as y(t) = a (C_pos phi cos - omega C_rate
+    phi sin) / sigma; over one period 2 mean|y|^2 = a^2 (|C_pos phi|^2 + omega^2 |C_rate phi|^2) / sigma^2
+    exactly (sampled uniformly, >= 3 points).
+    """
+    from vfm_analysis.spillover.models import REFERENCE_ENERGY, evaluate, modal_pd, plant_model
 
     design = plant_model("modal", 2)
     truth = plant_model("fd", 16)
     controller = modal_pd(design)
     ev = evaluate(controller, truth)
-    # Independent: a free residual mode q(t) = phi_k cos(omega t) gives the measurement
-    # y(t) = C_pos phi cos(omega t) - omega C_rate phi sin(omega t); over one period
-    # 2 mean|y|^2 = |C_pos phi|^2 + omega^2 |C_rate phi|^2 exactly (sampled uniformly, >= 3 points).
     C = controller.measurement(truth)
+    sigma = np.ones(C.shape[0]) if controller.measurement_noise is None else controller.measurement_noise
+    Cs = C / sigma[:, None]
     nq = truth.nq
     residual = np.arange(2 + controller.design_modes, nq)
     for k, omega, measured in zip(residual, ev.residual_frequencies, ev.observation_spillover):
         phi = truth.shapes[:, k]
+        a = np.sqrt(2.0 * REFERENCE_ENERGY) / omega
         ts = np.arange(8) / 8 * 2 * np.pi / omega
-        y = np.outer(np.cos(omega * ts), C[:, :nq] @ phi) - omega * np.outer(np.sin(omega * ts), C[:, nq:] @ phi)
+        y = a * (np.outer(np.cos(omega * ts), Cs[:, :nq] @ phi) - omega * np.outer(np.sin(omega * ts), Cs[:, nq:] @ phi))
         expected = np.sqrt(2.0 * np.mean(np.sum(y**2, axis=1)))
         assert measured == pytest.approx(expected, rel=1e-10)
-    # The collocated filters see rates through the same rows, so the rates dominate at high omega.
-    assert np.all(ev.observation_spillover > ev.residual_frequencies * 0.5 * np.linalg.norm(
-        C[:, nq:] @ truth.shapes[:, residual], axis=0))
+    # The collocated filters see rates through the same rows: the rate part alone is a lower bound.
+    rate_part = np.sqrt(2.0 * REFERENCE_ENERGY) * np.linalg.norm(Cs[:, nq:] @ truth.shapes[:, residual], axis=0)
+    assert np.all(ev.observation_spillover >= rate_part * (1 - 1e-12))
 
 
 # ---------------------------------------------------------------- the voltage in closed form
