@@ -50,6 +50,7 @@ class FunctionController(Controller):
         self.name = "custom" if not given or given == "<lambda>" else str(given)
 
     def output(self, t, x, measured):
+        """The function's actuators at time ``t`` [s]; a ValueError for a non-dict or an unknown actuator."""
         out = self.function(t, measured)
         if not isinstance(out, dict):
             raise ValueError(f"the controller function must return a dict of actuators, got {type(out).__name__}")

@@ -54,6 +54,7 @@ class PaperLaw(Controller):
         return KernelConstants.from_params(params, grid)
 
     def output(self, t, x, measured):
+        """Raise a ValueError: the law runs in the compiled kernel (:class:`Unfused` runs it on the generic path)."""
         raise ValueError(f"{self.name} runs in the compiled kernel; for the generic path use Unfused({self.name!r})")
 
     def _gravity_voltage(self, params, grid, theta):
@@ -74,6 +75,7 @@ class OpenLoop(PaperLaw):
     kernel_code = 0
 
     def linearisation(self, params, ops):
+        """No feedback: all the law's matrices are zero (no integral states)."""
         return Linearisation(*self._blocks(params, ops))
 
 
@@ -175,9 +177,11 @@ class Unfused(Controller):
         self.states = self.law.states
 
     def prepare(self, params, grid):
+        """The law bound to one run on ``grid`` with ``params``, the controller the simulator calls."""
         return _Unfused(self.law, params, grid)
 
     def output(self, t, x, measured):
+        """Raise a ValueError: call :meth:`prepare` first, the law needs the grid."""
         raise ValueError(f"{self.name}: call prepare(params, grid) first (the law needs the grid)")
 
 

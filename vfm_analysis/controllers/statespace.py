@@ -63,6 +63,7 @@ class SystemController(Controller):
                 raise ValueError("system must be continuous-time (dt = 0)")
 
     def initial_state(self, params):
+        """A copy of the system's initial state ``x0`` (zeros by default)."""
         return self._x0.copy()
 
     def fastest_rate(self) -> float:
@@ -75,6 +76,7 @@ class SystemController(Controller):
         return np.array([measured[name] for name in self.measurements], dtype=float)
 
     def output(self, t, x, measured):
+        """The system's outputs u = C x + D y as actuators (``tau`` [N m], ``u_m``, ``u_L`` [N]) at time ``t`` [s]."""
         y = self._input(measured)
         if self._linear:
             u = self._D @ y
@@ -85,6 +87,7 @@ class SystemController(Controller):
         return dict(zip(self.actuators, u.tolist()))
 
     def dynamics(self, t, x, measured):
+        """The rates x_t = A x + B y of the system's own states (the system's ``dynamics`` if nonlinear)."""
         if not self.states:
             return np.zeros(0)
         y = self._input(measured)

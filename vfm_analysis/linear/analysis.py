@@ -199,6 +199,7 @@ class EigenSummary:
     def to_dict(self) -> dict:
         """The JSON object of ``vfm eig --json``."""
         def num(v):
+            """``v`` as a float, None if it is not finite (JSON has no NaN)."""
             return None if not np.isfinite(v) else float(v)
 
         out = {

@@ -9,9 +9,7 @@ payload M at its free end (hub and cart held fixed). They come from the
 frequency equation (:mod:`vfm_analysis.model.physics`), are computed analytically
 and are independent of any finite-difference grid.
 
-Numerically stable shapes
--------------------------
-The textbook form phi = cosh(bx) - cos(bx) - sigma (sinh(bx) - sin(bx)),
+Numerically stable shapes: the textbook form phi = cosh(bx) - cos(bx) - sigma (sinh(bx) - sin(bx)),
 sigma = (cosh bL + cos bL)/(sinh bL + sin bL), loses every digit for high
 modes: cosh(bx) - sigma sinh(bx) is a difference of two numbers of size
 exp(bL)/2 whose result is O(1). Written with decaying exponentials only,

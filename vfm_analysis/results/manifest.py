@@ -81,6 +81,7 @@ def foreign_entries(folder: str | Path, marker: str, *, limit: int = 1) -> list[
     found: list[str] = []
 
     def walk(directory: Path, prefix: str) -> None:
+        """Collect the foreign entries under ``directory`` (names prefixed by ``prefix``), stopping at ``limit``."""
         for entry in sorted(directory.iterdir(), key=lambda p: p.name):
             relative = f"{prefix}{entry.name}"
             if not _matches(relative, patterns):

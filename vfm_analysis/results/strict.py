@@ -34,6 +34,7 @@ def clean(obj: Any, where: str = "") -> tuple[Any, list[str]]:
     nulls: list[str] = []
 
     def walk(value, path):
+        """``value`` with non-finite floats replaced by None (recorded by ``path``), in plain Python types."""
         if isinstance(value, dict):
             return {k: walk(v, f"{path}.{k}" if path else str(k)) for k, v in value.items()}
         if isinstance(value, (list, tuple, np.ndarray)):

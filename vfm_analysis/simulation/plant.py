@@ -87,12 +87,14 @@ def plant_system(params: Params | None = None, intervals: int = 10, *, name: str
     nx = 2 * n + 4
 
     def update(t, x, u, p):
+        """The state's rates x_t for the actuators ``u`` = (tau [N m], u_m [N], u_L [N]) at time ``t`` [s]."""
         y[:nx] = x
         k[layout.K_U_TAU], k[layout.K_U_M], k[layout.K_U_L] = u[0], u[1], u[2]
         generic.plant_derivative(y, dy, n, k, grid.nodes, grid.weights, grid.masses, forcing, damping)
         return dy[:nx].copy()
 
     def output(t, x, u, p):
+        """The measurements (theta [rad], theta_t [rad/s], r [m], r_t [m/s], w_L [m], w_L_t [m/s]) of the state."""
         return np.array([x[0], x[2 + n], x[1], x[3 + n], x[1 + n], x[3 + 2 * n]])
 
     return ct.nlsys(update, output, inputs=list(ACTUATORS), outputs=list(MEASUREMENTS),

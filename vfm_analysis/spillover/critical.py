@@ -230,6 +230,7 @@ class CriticalDamping:
     evaluations: int
 
     def as_dict(self) -> dict:
+        """The JSON object of the result (``value`` rounded to 3 significant digits, None if not found)."""
         return {"value": _round(self.value), "lower": self.lower, "upper": self.upper, "marginal": self.marginal,
                 "regains_instability": self.regains_instability}
 
@@ -275,6 +276,7 @@ def critical_damping(loop: LoopSpec, truth: sp.PlantModel, which: str, *, lower:
     cache = {}
 
     def stable(value):
+        """Whether the loop is stable with ``which`` = ``value`` (clipped to the range; cached, counted)."""
         nonlocal count
         value = float(min(max(value, lower), upper))
         if value not in cache:
@@ -289,6 +291,7 @@ def critical_damping(loop: LoopSpec, truth: sp.PlantModel, which: str, *, lower:
         return CriticalDamping(which, 0.0, lower, upper, bool(a0 > -RATE_FLOOR), a0, False, count)
 
     def result(value, regains=False):
+        """The :class:`CriticalDamping` of a damped search ending at ``value`` (not marginal)."""
         return CriticalDamping(which, value, lower, upper, False, a0, regains, count)
 
     if guess is not None and lower < guess < upper:
@@ -368,13 +371,16 @@ class Convergence:
 
     @property
     def eta_converged(self) -> bool:
+        """The critical etas [s] of the last two grids agree to :data:`CONVERGENCE_RTOL` (or are both 0 or None)."""
         return self._settled([c.value for c in self.eta])
 
     @property
     def zeta_converged(self) -> bool:
+        """The critical zetas of the last two grids agree to :data:`CONVERGENCE_RTOL` (or are both 0 or None)."""
         return self._settled([c.value for c in self.zeta])
 
     def as_dict(self) -> dict:
+        """The JSON object: per grid the abscissa [1/s], critical eta [s] and zeta (rounded); convergence flags."""
         return {
             "intervals": list(self.intervals),
             "spectral_abscissa": [_round(a, 4) for a in self.abscissa_reported],

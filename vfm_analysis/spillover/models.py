@@ -407,10 +407,12 @@ def lqr_observer(design: PlantModel, params: Params | None = None, *, observer_s
                    states=[f"xhat[{i}]" for i in range(Ac.shape[0])], name=f"lqr_observer_n{design.size}")
 
     def measurement(truth: PlantModel):
+        """Output rows (p, 2 nq) on ``truth``: theta, r, w_L (and strains) from the positions, none from the rates."""
         rows = truth.measurement_rows(strain)[0]
         return np.hstack([rows, np.zeros_like(rows)])
 
     def actuation(truth: PlantModel):
+        """Generalised-force columns (nq, 3) of ``tau``, ``u_m``, ``u_L`` on ``truth``."""
         return truth.input_columns(ACTUATORS)
 
     return Controller(f"lqr_observer n={design.size}", "lqr_observer", design.size, system, measurement,
@@ -519,10 +521,12 @@ def lqr_observer_first_order(design, params: Params | None = None, *, observer_s
                    states=[f"xhat[{i}]" for i in range(Ac.shape[0])], name=f"lqr_observer_{design.name}_n{design.size}")
 
     def measurement(truth: PlantModel):
+        """Output rows (p, 2 nq) on ``truth``: theta, r, w_L (and strains) from the positions, none from the rates."""
         rows = truth.measurement_rows(strain)[0]
         return np.hstack([rows, np.zeros_like(rows)])
 
     def actuation(truth: PlantModel):
+        """Generalised-force columns (nq, 3) of ``tau``, ``u_m``, ``u_L`` on ``truth``."""
         return truth.input_columns(ACTUATORS)
 
     settings = {"observer_scale": observer_scale, "strain": strain}
@@ -562,6 +566,7 @@ def modal_pd(design: PlantModel, params: Params | None = None, *, damping: float
                    inputs=list(names) + [f"{s}_t" for s in names], outputs=list(outputs), name=f"modal_pd_n{n}")
 
     def measurement(truth: PlantModel):
+        """Output rows (2 (2 + n), 2 nq) on ``truth``: theta, r and the modal filters q_k, positions then rates."""
         rows = np.zeros((2 + n, truth.nq))
         rows[0, 0] = rows[1, 1] = 1.0
         c = truth.mode_coordinates(basis)
@@ -569,6 +574,7 @@ def modal_pd(design: PlantModel, params: Params | None = None, *, damping: float
         return scipy.linalg.block_diag(rows, rows)  # positions and rates through the same filters
 
     def actuation(truth: PlantModel):
+        """Generalised-force columns (nq, 2 + n) on ``truth``: tau, u_m and the modal forces' weights."""
         cols = np.zeros((truth.nq, 2 + n))
         cols[0, 0] = cols[1, 1] = 1.0
         c = truth.mode_coordinates(basis)
@@ -818,9 +824,11 @@ class PaperEvaluation:
 
     @property
     def stable(self) -> bool:
+        """The spectral abscissa is at most the eigenvalues' :func:`stability_tolerance` [1/s]."""
         return self.spectral_abscissa <= stability_tolerance(self.eigenvalues)
 
     def as_dict(self) -> dict:
+        """JSON-ready measures, keyed as :meth:`DesignEvaluation.as_dict` where shared (design-only ones None)."""
         kind = "paper" if self.variant == "distributed" else f"paper_{self.variant}"
         return {
             "name": self.name,

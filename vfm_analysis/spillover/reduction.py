@@ -469,6 +469,7 @@ def critical_damping(controller: Controller, truth_at: Callable[[float], PlantMo
         raise ValueError(f"need 0 < eta_min < eta_max finite, got eta_min={eta_min!r}, eta_max={eta_max!r}")
 
     def stable(eta):
+        """Whether every closed-loop eigenvalue on ``truth_at(eta)`` has a negative real part."""
         return np.max(np.linalg.eigvals(_close_loop(controller, truth_at(eta))).real) < 0
 
     if stable(0.0):
@@ -528,14 +529,17 @@ class ReducedDesignEvaluation:
 
     @property
     def strain(self) -> bool:
+        """Whether the design also measures strain (its ``strain`` setting)."""
         return bool(self.evaluation.settings.get("strain"))
 
     @property
     def spectral_abscissa_truth(self) -> float:
+        """The evaluation's spectral abscissa of the closed loop on the truth [1/s]."""
         return self.evaluation.spectral_abscissa_truth
 
     @property
     def spectral_abscissa_design(self) -> float:
+        """The evaluation's spectral abscissa of the closed loop on the design model [1/s]."""
         return self.evaluation.spectral_abscissa_design
 
     def as_dict(self, residual_listed: int = 10) -> dict:

@@ -132,14 +132,17 @@ class SpilloverController(ControllerBase):
         self.act = controller.actuation(truth)
 
     def prepare(self, params, grid):
+        """Keep the run's ``params`` and ``grid`` (for the set point and gravity) and return itself."""
         self.params = params
         self.grid = grid
         return self
 
     def fastest_rate(self) -> float:
+        """max |eigenvalue of the controller's A| [1/s] (0 without states): bounds the time step."""
         return float(np.max(np.abs(np.linalg.eigvals(self.Ak)))) if self.states else 0.0
 
     def initial_state(self, params):
+        """The controller's states at t = 0: zeros, an observer's theta and r errors [rad], [m] from ``params``."""
         x = np.zeros(len(self.states))
         if self.design.kind == "lqr_observer":
             # The observer starts from the measured errors of theta and r (its first two states).
@@ -152,6 +155,7 @@ class SpilloverController(ControllerBase):
         return self.C @ dev
 
     def output(self, t, x, m):
+        """The actuators ``tau`` [N m], ``u_m`` [N], ``f_w`` [N] with gravity feed-forward; NaN once diverged."""
         pl = self.params.plant
         if np.max(np.abs(m["w"])) > 10 * pl.L:
             nan = float("nan")
@@ -164,6 +168,7 @@ class SpilloverController(ControllerBase):
         return {"tau": tau, "u_m": F[1], "f_w": F[2:] + self.grid.masses * pl.g * c}
 
     def dynamics(self, t, x, m):
+        """The rates xc_t = A xc + B y of the controller's states, y the measured deviations."""
         if not self.states:
             return np.zeros(0)
         return self.Ak @ x + self.Bk @ self._measured(m)

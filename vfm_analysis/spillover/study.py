@@ -99,6 +99,7 @@ class Stability:
     convergence: cr.Convergence | None = None
 
     def as_dict(self) -> dict:
+        """The JSON object: critical eta [s] and zeta (rounded) with their ranges, and the convergence in N."""
         return {
             "critical_damping": {"eta": cr._round(self.eta.value), "zeta": cr._round(self.zeta.value),
                                  "eta_max": self.eta.upper, "zeta_max": self.zeta.upper,

@@ -100,6 +100,7 @@ class SpilloverVerdicts:
 
     @property
     def keys(self) -> tuple:
+        """The verdicts' keys, in report order."""
         return tuple(v.key for v in self.items)
 
 
@@ -176,6 +177,7 @@ def verdicts(study, params=None) -> SpilloverVerdicts:
 
     # 2. Realisations of (26) without patches.
     def find(realisation, patches=None, kind="paper_patches"):
+        """The first patches entry and its stability with ``realisation`` and ``patches``; (None, None) if none."""
         for e, s in entries:
             if getattr(e, "variant", None) == "patches" and e.realisation == realisation and e.patches == patches:
                 return e, s
@@ -364,6 +366,7 @@ class FamilyPair:
 
     @property
     def hankel_bound(self) -> float | None:
+        """The balanced design's a-priori error bound (dimensionless), None if it has none."""
         return self.balanced.settings.get("hankel_bound")
 
 

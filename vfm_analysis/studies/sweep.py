@@ -1290,6 +1290,7 @@ def summary_statistics(table: Table) -> dict:
     {'n': 2, 'mean': 2.0, 'std': 1.0, 'min': 1.0, 'median': 2.0, 'max': 3.0}
     """
     def r(x):
+        """``x`` rounded to :data:`_STAT_DIGITS` significant digits, None if it is not finite."""
         return float(f"{x:.{_STAT_DIGITS}g}") if math.isfinite(x) else None
 
     completed = table["status"] == "completed"
