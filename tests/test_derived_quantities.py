@@ -256,7 +256,8 @@ def test_observation_spillover_counts_rates_with_the_modes_frequency():
         phi = truth.shapes[:, k]
         a = np.sqrt(2.0 * REFERENCE_ENERGY) / omega
         ts = np.arange(8) / 8 * 2 * np.pi / omega
-        y = a * (np.outer(np.cos(omega * ts), Cs[:, :nq] @ phi) - omega * np.outer(np.sin(omega * ts), Cs[:, nq:] @ phi))
+        y = a * (np.outer(np.cos(omega * ts), Cs[:, :nq] @ phi)
+                 - omega * np.outer(np.sin(omega * ts), Cs[:, nq:] @ phi))
         expected = np.sqrt(2.0 * np.mean(np.sum(y**2, axis=1)))
         assert measured == pytest.approx(expected, rel=1e-10)
     # The collocated filters see rates through the same rows: the rate part alone is a lower bound.
