@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import matplotlib
@@ -165,6 +166,7 @@ def drawn_texts(fig):
 
 def layout_problems(fig) -> list[str]:
     """Texts that overlap another text of the figure or reach outside the figure."""
+    fig = getattr(fig, "figure", fig)  # a PlotResult or a Figure
     renderer = fig.canvas.get_renderer()
     boxes = [(text, text.get_window_extent(renderer)) for text in drawn_texts(fig)]
     width, height = fig.bbox.width, fig.bbox.height
@@ -219,7 +221,7 @@ def test_no_figure_of_vfm_figures_has_overlapping_or_cut_text(full_runs):
 def _assert_clean_layouts(full_runs, numbers):
     found = {}
     for number in numbers:
-        fig = draw(number, full_runs)
+        fig = draw(number, full_runs).figure
         found[number] = layout_problems(fig)
         plt.close(fig)
     assert not any(found.values()), {n: p for n, p in found.items() if p}
@@ -228,7 +230,7 @@ def _assert_clean_layouts(full_runs, numbers):
 def test_one_case_figures_of_simulate_plot_keep_their_captions_inside(full_runs):
     # vfm simulate --plot draws one panel per figure: the longest caption (Fig. 9) used to be cut at both edges.
     for number in (9, 10, 14, 18):
-        fig = draw(number, {"proposed": full_runs["proposed"]})
+        fig = draw(number, {"proposed": full_runs["proposed"]}).figure
         assert layout_problems(fig) == [], number
         plt.close(fig)
 
@@ -238,7 +240,7 @@ def test_a_stopped_run_is_marked_in_its_figures():
     res = simulate("proposed", paper().replace(plant={"M": 0.1}), t_end=0.5)
     assert res.status == "funnel_breach"
     for number in (7, 14, 18):
-        fig = draw(number, {"proposed": res})
+        fig = draw(number, {"proposed": res}).figure
         titles = [ax.get_title() for ax in fig.axes if ax.get_title()]
         assert any(f"stopped at t = {res.stop_time:.3g} s: funnel breach" in t for t in titles), titles
         if number != 18:  # 2-D panels: a vertical line at the stop time
@@ -249,7 +251,7 @@ def test_a_stopped_run_is_marked_in_its_figures():
 
 
 def test_small_data_are_shown_in_scaled_units_not_with_an_offset(full_runs):
-    fig = draw(14, full_runs)
+    fig = draw(14, full_runs).figure
     assert [ax.get_ylabel() for ax in fig.axes if ax.get_ylabel()][:2] == ["Boundary deflection error (mm)"] * 2
     line = next(line for line in fig.axes[0].get_lines() if line.get_label() == "$w(L,t)$")
     np.testing.assert_allclose(line.get_ydata(), 1e3 * full_runs["pid"].w[:, -1], rtol=1e-15)
@@ -272,7 +274,10 @@ def checked_savefig(monkeypatch):
     original = matplotlib.figure.Figure.savefig
 
     def savefig(fig, fname, *args, **kwargs):
-        found[Path(fname).name] = layout_problems(fig)
+        # The deterministic writer saves to a hidden temporary sibling, ".name.png.XXXX.tmp.png", first.
+        name = Path(fname).name
+        hidden = re.fullmatch(r"\.(.+?\.png)\.[^.]+\.tmp\.png", name)
+        found[hidden.group(1) if hidden else name] = layout_problems(fig)
         return original(fig, fname, *args, **kwargs)
 
     monkeypatch.setattr(matplotlib.figure.Figure, "savefig", savefig)
@@ -333,6 +338,8 @@ def test_sweep_standard_figures_have_clean_layouts(tmp_path, checked_savefig):
         "distributions": {"plant.M": {"distribution": "uniform", "relative": 0.2}},
     })
     out = sweep.run(spec, tmp_path / "s", serial=True, progress=False, log=None)
-    standard_figures(sweep.load(out.out_dir), tmp_path / "figures")
+    from vfm_analysis.reporting.figures import save_figures
+
+    save_figures(standard_figures(sweep.load(out.out_dir)), tmp_path / "figures")
     assert {"funnel_share.png", "histograms.png"} <= set(checked_savefig)
     assert not any(checked_savefig.values()), {k: v for k, v in checked_savefig.items() if v}

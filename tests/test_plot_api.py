@@ -24,7 +24,8 @@ from vfm_analysis.reporting.figures import same_image, save_figure  # noqa: E402
 
 _MODULES = (plot_linear, plot_paper, plot_performance, plot_simulation, plot_spillover, plot_sweep)
 # Functions of the plotting package that draw nothing themselves.
-_NOT_PLOTS = {"case_label", "numbers_for", "file_name", "draw_figures", "standard_figures"}
+_NOT_PLOTS = {"case_label", "numbers_for", "file_name", "draw_figures", "standard_figures",
+              "scaled_unit", "mark_stop"}  # a unit helper, an annotation added to a drawn axes
 
 
 def _plot_functions():

@@ -153,7 +153,8 @@ def test_an_unreachable_scheduler_is_one_line_and_leaves_nothing(tmp_path, capsy
 
 
 def test_two_concurrent_sweeps_on_one_folder_one_refused_the_other_complete(tmp_path):
-    spec = write_spec(tmp_path, runs=200, t_end=1.0)
+    # About 10 s of serial runs: the second command (a few seconds to start) meets the first still writing.
+    spec = write_spec(tmp_path, runs=500, t_end=2.0)
     out = tmp_path / "s"
     argv = [sys.executable, "-m", "vfm_analysis", "sweep", str(spec), "--out", str(out), "--serial", "--no-progress"]
     first = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -161,12 +162,14 @@ def test_two_concurrent_sweeps_on_one_folder_one_refused_the_other_complete(tmp_
     while time.monotonic() < deadline and first.poll() is None and not (
             (out / "runs.csv").exists() and len(rows(out)) >= 1):
         time.sleep(0.01)
+    assert first.poll() is None, "the first sweep ended before the second could start: make it longer"
     second = subprocess.run(argv, capture_output=True, text=True, timeout=300)  # while the first is writing
+    assert first.poll() is None or len(rows(out)) == 500
     _, first_err = first.communicate(timeout=300)
     assert first.returncode == 0, first_err
     assert second.returncode == 2 and len(second.stderr.strip().splitlines()) == 1, second.stderr
     assert "another sweep is writing to" in second.stderr, second.stderr
-    assert {int(r.split(",")[0]) for r in rows(out)} == set(range(200)) and len(rows(out)) == 200
+    assert {int(r.split(",")[0]) for r in rows(out)} == set(range(500)) and len(rows(out)) == 500
 
 
 def test_two_sweeps_started_together_on_a_new_folder_never_mix_their_rows(tmp_path):

@@ -12,7 +12,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from vfm_analysis.cli import UsageError
+from vfm_analysis.cli import UsageError, with_flags
 
 __all__ = ["register"]
 
@@ -56,6 +56,13 @@ def register(subparsers) -> None:
     p.set_defaults(func=_main)
 
 
+def _log(message: str) -> None:
+    """The sweep's messages on stderr, with the command-line option of each setting they name."""
+    import sys
+
+    print(with_flags(message), file=sys.stderr, flush=True)
+
+
 def _main(args) -> int:
     from vfm_analysis.studies import sweep
 
@@ -83,10 +90,10 @@ def _main(args) -> int:
     spec = sweep.load_spec(args.spec)
     outcome = sweep.run(spec, args.out, resume=args.resume, scheduler=args.scheduler, workers=args.workers,
                         serial=True if args.serial else None, save_runs=True if args.save_runs else None,
-                        progress=not args.no_progress, force=args.force)
+                        progress=not args.no_progress, force=args.force, log=_log)
     counts = ", ".join(f"{n} {status}" for status, n in sorted(outcome.counts.items()))
     reused = f", {outcome.reused} taken from the table already there (--resume)" if args.resume else ""
-    why = f" ({outcome.why_serial})" if outcome.why_serial else ""
+    why = f" ({with_flags(outcome.why_serial)})" if outcome.why_serial else ""
     print(f"{outcome.total} runs in {outcome.table} ({counts}): {len(outcome.ran)} run now{reused}; "
           f"{outcome.executor}{why}, {outcome.wall_s:.1f} s")
     for line in sweep.format_statistics(outcome.statistics):
