@@ -225,7 +225,8 @@ def test_a_sweep_too_small_for_dask_runs_serially_and_says_why(tmp_path):
     messages = []
     out = sweep.run(monte_carlo(runs=2), tmp_path / "s", progress=False, log=messages.append)
     assert out.executor == "serial" and "too few for a dask cluster" in out.why_serial
-    assert len(messages) == 1 and "serially" in messages[0] and "workers=K" in messages[0]  # API: workers=; vfm: --workers
+    # The API names its parameter (workers=K); vfm sweep prints the option (--workers K).
+    assert len(messages) == 1 and "serially" in messages[0] and "workers=K" in messages[0]
 
 
 def test_resume_after_a_killed_sweep_runs_only_the_missing_runs(tmp_path):
