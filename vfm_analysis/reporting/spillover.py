@@ -1,4 +1,4 @@
-"""Report: does the paper's PDE-based control avoid spillover? (``reports/spillover.md``)
+"""Report: does the paper's PDE-based control avoid spillover? It writes ``reports/spillover.md``.
 
 :func:`write_outputs` turns a :class:`~vfm_analysis.spillover.study.SpilloverStudy`
 into files (JSON summary, CSV table, figures); ``vfm spillover`` uses it.
