@@ -55,6 +55,8 @@ class SimulationResult:
         Time step [s], N, wall-clock time [s], steps taken.
     params : Params
         The parameters of the run.
+    integrator : str
+        ``rk4`` or ``implicit``: the time integrator that ran.
     """
 
     case: str
@@ -84,6 +86,7 @@ class SimulationResult:
     wall_s: float
     steps: int
     params: Params = field(repr=False)
+    integrator: str = "rk4"
 
     def __post_init__(self) -> None:
         if self.status not in STATUSES:
@@ -135,6 +138,7 @@ class SimulationResult:
             "stop_time": f(self.stop_time),
             "intervals": self.intervals,
             "dt": self.dt,
+            "integrator": self.integrator,
             "t_end": self.params.numerics.t_end,
             "t_last": float(self.t[-1]),
             "steps": self.steps,

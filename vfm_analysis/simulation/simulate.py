@@ -35,10 +35,12 @@ import numpy as np
 
 from vfm_analysis.controllers import laws
 from vfm_analysis.model import fd
-from vfm_analysis.model.params import Numerics, Params, paper
+from vfm_analysis.model.params import PAPER_DT, Numerics, Params, paper
 from vfm_analysis.simulation.kernel import _march
 from vfm_analysis.simulation.result import STATUSES, SimulationResult
-from vfm_analysis.simulation.stability import MAX_STEPS, check_feasible, default_dt, stable_dt
+from vfm_analysis.simulation.stability import (
+    MAX_STEPS, RK4_COST_PER_STEP, check_feasible, default_dt, resolve_integrator, stable_dt,
+)
 
 __all__ = ["simulate", "SimulationResult", "stable_dt", "check_feasible", "STATUSES", "MAX_STEPS"]
 
@@ -61,7 +63,7 @@ def _initial_state(params: Params, grid: fd.Grid) -> np.ndarray:
 
 
 
-def _resolve_numerics(params: Params, intervals, dt, t_end, sample_rate):
+def _resolve_numerics(params: Params, intervals, dt, t_end, sample_rate, integrator="rk4"):
     num = params.numerics
     intervals = num.intervals if intervals is None else intervals
     if isinstance(intervals, bool) or not isinstance(intervals, (int, np.integer)) or intervals < 4:
@@ -78,11 +80,13 @@ def _resolve_numerics(params: Params, intervals, dt, t_end, sample_rate):
         raise ValueError(f"sample_rate must be positive, got {sample_rate!r}")
     # Each value is fine on its own; refuse a run that could never finish or fit in memory.
     # (A run shorter than one sampling interval is allowed here: it returns the t = 0 sample, e.g. a warm-up.)
-    check_feasible(params, numerics=Numerics(intervals, dt, t_end, sample_rate), require_samples=False)
+    check_feasible(params, numerics=Numerics(intervals, dt, t_end, sample_rate), require_samples=False,
+                   integrator=integrator)
     bound = stable_dt(params, intervals)
+    implicit = resolve_integrator(params, intervals, dt, integrator, t_end=t_end) == "implicit"
     if dt is None:
-        dt = default_dt(params, intervals)
-    elif dt > bound:
+        dt = PAPER_DT if implicit else default_dt(params, intervals)  # the implicit step has no bound
+    elif dt > bound and not implicit:
         raise ValueError(f"dt = {dt:g} s is above the stability bound {bound:.4g} s for intervals = {intervals}")
     if sample_rate > 1.0 / dt * (1 + 1e-9):
         raise ValueError(f"sample_rate = {sample_rate:g} Hz is above 1/dt = {1.0 / dt:g} Hz")
@@ -104,6 +108,7 @@ def simulate(
     t_end: float | None = None,
     sample_rate: float | None = None,
     progress: bool | None = None,
+    integrator: str = "rk4",
 ) -> SimulationResult:
     """Simulate the nonlinear FD model under one of the paper's cases.
 
@@ -126,6 +131,13 @@ def simulate(
     progress : bool, optional
         Show a progress bar on stderr; default: only for runs expected to
         take more than about two seconds.
+    integrator : {"rk4", "implicit", "auto"}
+        ``rk4`` (default): the explicit fourth-order kernel, whose step is
+        bounded by :func:`stable_dt` (~dx^2). ``implicit``: the implicit
+        midpoint rule of :mod:`vfm_analysis.simulation.implicit`, second
+        order, no stability bound, default step the paper's 2e-4 s.
+        ``auto``: the cheaper of the two for the requested step and N (see
+        :func:`vfm_analysis.simulation.stability.resolve_integrator`).
 
     Returns
     -------
@@ -144,7 +156,12 @@ def simulate(
     params = paper() if params is None else params
     if not isinstance(params, Params):
         raise ValueError(f"params must be a Params, got {type(params).__name__}")
-    intervals, dt, t_end, every, n_steps = _resolve_numerics(params, intervals, dt, t_end, sample_rate)
+    method = resolve_integrator(params, intervals if intervals is not None else params.numerics.intervals,
+                                dt if dt is not None else params.numerics.dt, integrator,
+                                t_end=t_end) if integrator == "auto" else integrator
+    if method not in ("rk4", "implicit"):
+        raise ValueError(f"integrator must be one of rk4, implicit, auto, got {integrator!r}")
+    intervals, dt, t_end, every, n_steps = _resolve_numerics(params, intervals, dt, t_end, sample_rate, method)
     # The result's parameters say what was run: the resolved grid, step and span, the requested rate.
     requested_rate = params.numerics.sample_rate if sample_rate is None else float(sample_rate)
     params = params.replace(numerics={"intervals": intervals, "dt": dt, "t_end": t_end,
@@ -164,15 +181,23 @@ def simulate(
     # The compiled core is called directly (not through the njit wrappers _derivative and
     # _integrate): each wrapper would compile its own copy of it.
     u0 = np.zeros(3)
-    _, _, _, breach0 = _march(code, y, 0, dt, 0, every, n, w0, k, grid.nodes, grid.weights, grid.masses,
-                              states, inputs, 0, crossed, True, np.zeros(y.size), u0)
+    if method == "implicit":
+        from vfm_analysis.simulation.implicit import COST_PER_STEP, ImplicitStepper
+
+        stepper = ImplicitStepper(code, grid, dt, w0, k, y)
+        u0, breach0 = stepper.evaluate(y, 0.0)
+        cost = COST_PER_STEP
+    else:
+        _, _, _, breach0 = _march(code, y, 0, dt, 0, every, n, w0, k, grid.nodes, grid.weights, grid.masses,
+                                  states, inputs, 0, crossed, True, np.zeros(y.size), u0)
+        cost = RK4_COST_PER_STEP
     states[0] = y
     inputs[0] = u0
     next_sample = 1
 
     # Chunks keep the compiled loop long while letting a progress bar and Ctrl-C through.
     chunk = max(every, min(n_steps, (20000 // every) * every))
-    expected_s = n_steps * (4e-7 + 1.5e-8 * n)  # the kernel's cost per step, measured (benchmarks/)
+    expected_s = n_steps * (cost[0] + cost[1] * n)  # the integrator's cost per step, measured (benchmarks/)
     show = progress if progress is not None else expected_s > 2.0
     bar = None
     if show:
@@ -189,10 +214,14 @@ def simulate(
             status, breach, stop_time = "funnel_breach", int(breach0), 0.0
         while status == "completed" and steps_done < n_steps:
             todo = min(chunk, n_steps - steps_done)
-            code_out, taken, next_sample, breach_i = _march(
-                code, y, steps_done, dt, todo, every, n, w0, k, grid.nodes, grid.weights, grid.masses,
-                states, inputs, next_sample, crossed, False, no_output, no_inputs,
-            )
+            if method == "implicit":
+                code_out, taken, next_sample, breach_i = stepper.march(y, steps_done, todo, every, states, inputs,
+                                                                       next_sample, crossed)
+            else:
+                code_out, taken, next_sample, breach_i = _march(
+                    code, y, steps_done, dt, todo, every, n, w0, k, grid.nodes, grid.weights, grid.masses,
+                    states, inputs, next_sample, crossed, False, no_output, no_inputs,
+                )
             steps_done += taken
             if bar is not None:
                 bar.update(taken * dt)
@@ -216,11 +245,11 @@ def simulate(
     else:
         message = f"completed {t_end:g} s in {steps_done} steps"
     return _assemble(case, status, message, stop_time, params, grid, states[:next_sample],
-                     inputs[:next_sample], every * dt, dt, crossed, wall, steps_done)
+                     inputs[:next_sample], every * dt, dt, crossed, wall, steps_done, method)
 
 
 def _assemble(case, status, message, stop_time, params, grid, states, inputs, sample_dt, dt,
-              crossed, wall, steps) -> SimulationResult:
+              crossed, wall, steps, integrator="rk4") -> SimulationResult:
     from vfm_analysis.simulation import observables
 
     n = grid.intervals
@@ -246,5 +275,5 @@ def _assemble(case, status, message, stop_time, params, grid, states, inputs, sa
         theta=theta, theta_t=theta_t, r=r, r_t=r_t, w=w, w_t=w_t,
         tau=inputs[:, 0].copy(), u_m=inputs[:, 1].copy(), u_L=inputs[:, 2].copy(), v=v,
         e=e, lam=lam, energy=energy, lyapunov=lyap, funnel_held=held, first_crossing=first,
-        dt=dt, intervals=n, wall_s=wall, steps=steps, params=params,
+        dt=dt, intervals=n, wall_s=wall, steps=steps, params=params, integrator=integrator,
     )

@@ -1,9 +1,18 @@
-"""Stability bound of the explicit scheme and the feasibility checks of a run.
+"""Stability bound of the explicit scheme, the choice of integrator and the feasibility checks of a run.
 
 RK4 is stable on the imaginary axis for omega dt <= 2 sqrt(2); the fastest
 discrete mode omega_max of the link comes from the grid's own stiffness and
 mass (largest generalised eigenvalue), with the stiffer of EI and EI_eff,
-since Case 3 restores EI (model.md section 10).
+since Case 3 restores EI (model.md section 10). The mass is diagonal and the
+stiffness 5-diagonal, so omega_max^2 is the top eigenvalue of the symmetric
+banded matrix diag(mu)^-1/2 EI Khat diag(mu)^-1/2: LAPACK's banded
+eigensolver gives it in O(N^2) time and O(N) memory (to rounding the same
+number as the dense solver, which is kept below :data:`DENSE_BELOW`
+intervals so that the steps chosen there, and the stored results made with
+them, stay bit for bit those of earlier versions).
+
+The implicit integrator (:mod:`vfm_analysis.simulation.implicit`) has no
+stability bound; :func:`resolve_integrator` says which one a run uses.
 """
 
 from __future__ import annotations
@@ -17,7 +26,12 @@ import numpy as np
 from vfm_analysis.model import fd
 from vfm_analysis.model.params import PAPER_DT, Params
 
-__all__ = ["stable_dt", "default_dt", "check_feasible", "MAX_STEPS"]
+__all__ = ["stable_dt", "default_dt", "check_feasible", "resolve_integrator", "INTEGRATORS", "MAX_STEPS"]
+
+#: Integrators of :func:`vfm_analysis.simulate` (``auto`` resolves to one of the first two).
+INTEGRATORS = ("rk4", "implicit", "auto")
+#: Below this many intervals the stability bound uses the dense symmetric eigensolver.
+DENSE_BELOW = 320
 
 #: Most time steps a run may take: about 12 days at a million steps per second.
 MAX_STEPS = 10**12
@@ -32,11 +46,30 @@ _AUTO_SAFETY = 0.8
 @lru_cache(maxsize=64)
 def _omega_max(plant, intervals: int) -> float:
     grid = fd.Grid.make(plant, intervals)
-    K = fd.stiffness_matrix(grid)
     scale = 1.0 / np.sqrt(grid.masses)
     stiff = max(plant.EI, plant.EI_eff)
-    top = np.linalg.eigvalsh(stiff * scale[:, None] * K * scale[None, :])[-1]
+    if intervals < DENSE_BELOW:
+        K = fd.stiffness_matrix(grid)
+        top = np.linalg.eigvalsh(stiff * scale[:, None] * K * scale[None, :])[-1]
+    else:
+        top = _top_banded(stiff, scale, grid)
     return float(np.sqrt(top))
+
+
+def _top_banded(stiff: float, scale: np.ndarray, grid) -> float:
+    """Largest eigenvalue of stiff diag(scale) Khat diag(scale) from its 5 diagonals (LAPACK dsbevx)."""
+    from scipy.linalg import eigvals_banded
+
+    from vfm_analysis.simulation.kernel import _stiffness_band
+
+    n = grid.intervals
+    band = _stiffness_band(n, grid.dx)  # band[d, j] = Khat[j, j + d - 2]
+    upper = np.zeros((3, n))  # LAPACK upper storage: upper[2 + i - j, j] = S[i, j], i <= j
+    for d in range(3):  # S[j, j + d] for d = 0, 1, 2
+        cols = np.arange(n - d)
+        upper[2 - d, cols + d] = stiff * scale[cols] * band[d + 2, cols] * scale[cols + d]
+    top = eigvals_banded(upper, lower=False, select="i", select_range=(n - 1, n - 1), check_finite=False)
+    return float(top[-1])
 
 
 def stable_dt(params: Params, intervals: int | None = None) -> float:
@@ -60,6 +93,48 @@ def default_dt(params: Params, intervals: int) -> float:
     return _AUTO_SAFETY * bound
 
 
+#: Rough wall cost of one RK4 step [s] as a + b N (the compiled kernel, measured by benchmarks/run.py).
+RK4_COST_PER_STEP = (4e-7, 1.5e-8)
+
+
+def resolve_integrator(params: Params, intervals: int, dt: float | None, integrator: str, *,
+                       t_end: float | None = None) -> str:
+    """The integrator a run uses: ``rk4`` or ``implicit`` as asked; ``auto`` picks the cheaper.
+
+    The rule of ``auto``: the requested step ``dt`` is the accuracy asked
+    for. Given a step, RK4 runs it when it is within RK4's stability bound
+    (there RK4 is fourth order, more accurate than the second-order implicit
+    midpoint rule at the same step, and cheaper per step), the implicit
+    integrator otherwise (RK4 cannot take it). Without a step, RK4's default
+    (the paper's 2e-4 s, or 80 % of its bound on fine grids) competes with
+    the implicit integrator at the paper's 2e-4 s, and the one whose steps
+    cost less in all (the per-step costs :data:`RK4_COST_PER_STEP` and
+    ``implicit.COST_PER_STEP``, measured) is chosen: RK4 on the paper's
+    grid, the implicit integrator from about N = 30 on.
+
+    Examples
+    --------
+    >>> from vfm_analysis import paper
+    >>> resolve_integrator(paper(), 10, None, "auto"), resolve_integrator(paper(), 200, None, "auto")
+    ('rk4', 'implicit')
+    >>> resolve_integrator(paper(), 200, 1e-6, "auto")
+    'rk4'
+    """
+    if integrator not in INTEGRATORS:
+        raise ValueError(f"integrator must be one of {', '.join(INTEGRATORS)}, got {integrator!r}")
+    if integrator != "auto":
+        return integrator
+    from vfm_analysis.simulation.implicit import COST_PER_STEP
+
+    bound = stable_dt(params, intervals)
+    if dt is not None:
+        return "rk4" if dt <= bound else "implicit"
+    span = params.numerics.t_end if t_end is None else t_end
+    rk4 = math.ceil(span / default_dt(params, intervals)) * (RK4_COST_PER_STEP[0] + RK4_COST_PER_STEP[1] * intervals)
+    implicit = math.ceil(span / PAPER_DT) * (COST_PER_STEP[0] + COST_PER_STEP[1] * intervals)
+    return "rk4" if rk4 <= implicit else "implicit"
+
+
 def _physical_memory() -> float | None:
     try:
         return float(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
@@ -67,15 +142,15 @@ def _physical_memory() -> float | None:
         return None
 
 
-def check_feasible(params: Params, *, numerics=None, require_samples: bool = True) -> None:
+def check_feasible(params: Params, *, numerics=None, require_samples: bool = True,
+                   integrator: str = "rk4") -> None:
     """Refuse, before it starts, a run that could never finish or fit in memory.
 
     Each parameter may be valid on its own and the run still impossible:
     extreme plant constants with no finite stability bound, a step count
     beyond :data:`MAX_STEPS`, a sample rate giving no sample after t = 0
     (unless ``require_samples`` is false), or
-    more samples (or a larger stability eigenproblem) than the machine's
-    memory holds. A time step above the stability bound or a sample rate
+    more samples than the machine's memory holds. A time step above the stability bound or a sample rate
     above 1/dt is left to :func:`simulate`, which refuses them naming the
     bound; :func:`simulate` calls this with the numerics it resolved.
 
@@ -87,6 +162,9 @@ def check_feasible(params: Params, *, numerics=None, require_samples: bool = Tru
     require_samples : bool
         Refuse a run shorter than one sampling interval (the CLI does; the
         Python API allows it, e.g. for a warm-up call).
+    integrator : {"rk4", "implicit", "auto"}
+        The integrator of the run (see :func:`resolve_integrator`); the
+        implicit one has no stability bound and defaults to the paper's step.
 
     Raises
     ------
@@ -105,11 +183,9 @@ def check_feasible(params: Params, *, numerics=None, require_samples: bool = Tru
     num = params.numerics if numerics is None else numerics
     n = num.intervals
     ram = _physical_memory()
-    # The stability bound solves a dense N x N eigenproblem (a few copies of the matrix).
-    need = 4.0 * 8.0 * (n + 1.0) ** 2
-    if ram is not None and need > ram / 2:
-        raise ValueError(f"numerics.intervals = {n} needs about {need / 1e9:.3g} GB for the stability bound, more "
-                         f"than half this machine's {ram / 1e9:.3g} GB; use fewer intervals")
+    if integrator not in INTEGRATORS:
+        raise ValueError(f"integrator must be one of {', '.join(INTEGRATORS)}, got {integrator!r}")
+    # The stability bound needs O(N) memory (dense only below DENSE_BELOW intervals, a few MB).
     with np.errstate(all="ignore"):
         try:
             bound = stable_dt(params, n)
@@ -119,9 +195,13 @@ def check_feasible(params: Params, *, numerics=None, require_samples: bool = Tru
         pl = params.plant
         raise ValueError(f"the plant gives no finite stability bound on {n} intervals (L = {pl.L:g}, "
                          f"rho = {pl.rho:g}, EI = {pl.EI:g}); the values are too extreme for the solver")
-    dt = default_dt(params, n) if num.dt is None else num.dt
-    if dt > bound:
-        return  # simulate() refuses it with the bound
+    integrator = resolve_integrator(params, n, num.dt, integrator, t_end=num.t_end)
+    if integrator == "implicit":
+        dt = PAPER_DT if num.dt is None else num.dt
+    else:
+        dt = default_dt(params, n) if num.dt is None else num.dt
+        if dt > bound:
+            return  # simulate() refuses it with the bound
     steps = num.t_end / dt
     if steps > MAX_STEPS:
         fix = ("shorten numerics.t_end (--t-end) or raise numerics.dt (--dt)" if num.dt is not None else

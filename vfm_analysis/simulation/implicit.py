@@ -1,0 +1,427 @@
+"""Implicit midpoint time stepping of the FD model: a step that does not shrink with dx^2.
+
+The explicit RK4 path (:mod:`vfm_analysis.simulation.kernel`) must resolve the
+fastest discrete bending mode, omega_max ~ 4 sqrt(EI/rho) / dx^2, so its step
+falls as dx^2 and a run's cost as N^3. This module integrates the same
+semi-discrete system y' = f(t, y) (the state of :func:`simulate`, the right-hand
+side of :func:`vfm_analysis.controllers.laws.law_inputs` composed with
+:func:`vfm_analysis.model.fd.accelerations`) by the implicit midpoint rule,
+
+    y_{n+1} = y_n + dt f(t_n + dt/2, (y_n + y_{n+1}) / 2),
+
+second order, A-stable and symmetric: it conserves every quadratic invariant
+of a linear system exactly, and the energy of the undamped nonlinear model to
+O(dt^2) without drift (``tests/test_implicit.py`` measures it). With h = dt/2
+and the midpoint written as q_m = q_n + h v_m, z_m = z_n + h e(q_m), the step
+is one nonlinear equation for the midpoint rates v_m,
+
+    R(v_m) = v_m - v_n - h a(t_m, q_m, v_m, z_m) = 0,
+
+solved by a simplified Newton iteration whose matrix keeps the stiff part
+exactly: R' ~ M^-1 (M + h C + h^2 K), with M(q_m) the mass matrix (diagonal
+link block plus the rank-2 border of theta and r) and K, C the banded
+Jacobians of the link forces in w and w_t, probed once from the law itself.
+The link block W = diag(mu) + h C + h^2 K is constant: its banded LU and the
+two solves W^-1 (mu x), W^-1 mu are done once per run, and every iteration
+costs one banded solve and a 2 x 2 Schur system, O(N) (the same elimination
+as :func:`fd.accelerations`). The iteration stops when the update is below
+:data:`NEWTON_RTOL` of the rates; what K and C are only affects how fast it
+gets there, not the converged step (to NEWTON_RTOL).
+
+The laws are evaluated in one place, :func:`_law`, which calls the reference
+:func:`laws.law_inputs` unchanged, so Cases 1-3 are exactly those of the RK4
+path (``tests/test_implicit.py`` compares the two).
+
+Examples
+--------
+>>> from vfm_analysis import simulate, paper
+>>> res = simulate("proposed", paper(), t_end=0.05, integrator="implicit")
+>>> res.status, res.t.size, res.integrator
+('completed', 51, 'implicit')
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from vfm_analysis.controllers import laws
+from vfm_analysis.model import fd
+
+__all__ = ["ImplicitStepper", "NEWTON_RTOL", "MAX_ITERATIONS", "COST_PER_STEP"]
+
+#: A step is converged when the last Newton update of the midpoint rates is below NEWTON_RTOL
+#: times max_i(|v_i| + |q_i| / h): rounding in the residual (eps |a| h, with |a| ~ omega^2 |q| for the
+#: stiff modes damped by 1/(h omega)^2 in the update) leaves a floor of about eps |q| / h.
+NEWTON_RTOL = 1e-12
+#: Newton iterations after which a step counts as failed (the run is reported ``diverged``).
+MAX_ITERATIONS = 40
+#: Rough wall cost of one step [s] as (a, b): a + b N; measured by benchmarks/run.py, for the progress bar and auto.
+COST_PER_STEP = (1.5e-6, 5.0e-8)
+
+
+# ------------------------------------------------------------------ the one call site of the laws
+
+
+@numba.njit(cache=True)
+def _law(case, t, y, n, w0, k, weights, kappa, f_w):
+    """(tau, u_m, u_L, breach) of the law at (t, y); the link forces into ``f_w``."""
+    return laws.law_inputs(case, t, y[0], y[1], y[2 : 2 + n], y[2 + n], y[3 + n], y[4 + n : 4 + 2 * n],
+                           y[4 + 2 * n : 7 + 2 * n], w0, k, weights, kappa, f_w)
+
+
+# ------------------------------------------------------------------ banded LU (2 sub-, 2 super-diagonals)
+
+
+@numba.njit(cache=True)
+def _band_factor(a):
+    """LU of a 5-diagonal matrix in place, without pivoting: a[d, i] = W[i, i + d - 2].
+
+    W = diag(mu) + h C + h^2 K has a positive definite symmetric part (mu > 0,
+    K and C close to symmetric positive semi-definite), for which elimination
+    without pivoting is stable. Returns False on a zero pivot.
+    """
+    n = a.shape[1]
+    for i in range(n):
+        piv = a[2, i]
+        if piv == 0.0 or not np.isfinite(piv):
+            return False
+        for r in range(i + 1, min(i + 3, n)):
+            lr = a[i - r + 2, r] / piv  # W[r, i]
+            a[i - r + 2, r] = lr
+            for c in range(i + 1, min(i + 3, n)):
+                a[c - r + 2, r] -= lr * a[c - i + 2, i]
+    return True
+
+
+@numba.njit(cache=True)
+def _band_solve(a, b):
+    """Solve W x = b in place with the factors of :func:`_band_factor`."""
+    n = b.size
+    for r in range(n):
+        acc = b[r]
+        for i in range(max(0, r - 2), r):
+            acc -= a[i - r + 2, r] * b[i]
+        b[r] = acc
+    for i in range(n - 1, -1, -1):
+        acc = b[i]
+        for c in range(i + 1, min(i + 3, n)):
+            acc -= a[c - i + 2, i] * b[c]
+        b[i] = acc / a[2, i]
+
+
+# ------------------------------------------------------------------ the time loop
+
+
+@numba.njit(cache=True)
+def _bounds_at(t, k):
+    q = laws.K_PERF
+    lam1, _ = laws.performance(t, k[q], k[q + 1], k[q + 2])
+    lam2, _ = laws.performance(t, k[q + 3], k[q + 4], k[q + 5])
+    lam3, _ = laws.performance(t, k[q + 6], k[q + 7], k[q + 8])
+    return lam1, lam2, lam3
+
+
+@numba.njit(cache=True)
+def _funnel_breach(case, t, y, n, k):
+    """The proposed law's breach index at (t, y) (0 inside its funnels, or for the other cases)."""
+    if case != 2:
+        return 0
+    lam1, lam2, lam3 = _bounds_at(t, k)
+    if abs(y[0] - k[laws.K_THD]) >= lam1:
+        return 1
+    if abs(y[1] - k[laws.K_RD]) >= lam2:
+        return 2
+    if abs(y[1 + n]) >= lam3:
+        return 3
+    return 0
+
+
+@numba.njit(cache=True)
+def _march_implicit(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
+                    states, inputs, sample_index, crossed, lu, x1, x2, border, accel, stats):
+    """Advance ``y`` by up to ``n_steps`` implicit midpoint steps in place.
+
+    The interface mirrors the RK4 core's: a sample (state and the law's
+    inputs there) is stored whenever the global step count is a multiple of
+    ``every``; ``crossed`` receives the first time each |e_i| >= lambda_i.
+    ``lu`` holds the factors of the link block W, ``x1``, ``x2`` the solves
+    W^-1 (mu x) and W^-1 mu, ``border`` = (h c00 + h^2 k00, h c11 + h^2 k11,
+    (mu x).x1, (mu x).x2, mu.x1, mu.x2), ``accel`` the last midpoint
+    accelerations (the next step's first guess), updated in place;
+    ``stats[0]`` counts the Newton iterations.
+    Returns (status, steps_taken, next_sample_index, breach_index): status 0
+    completed, 1 funnel breach, 2 diverged (non-finite state, or no Newton
+    convergence in :data:`MAX_ITERATIONS`).
+    """
+    size = y.size
+    iv = 2 + n  # offset of the rates
+    iz = 4 + 2 * n  # offset of z
+    h = 0.5 * dt
+    ym = y.copy()  # the midpoint state
+    v0 = np.empty(n + 2)
+    vm = np.empty(n + 2)
+    res = np.empty(n + 2)
+    rw = np.empty(n)
+    kappa = np.zeros(n + 1)
+    f_w = np.zeros(n)
+    w_tt = np.zeros(n)
+    I_h = k[laws.K_IH]
+    m_tot = k[laws.K_MTOT]
+    S1 = k[laws.K_S1]
+    g = k[laws.K_G]
+    thd = k[laws.K_THD]
+    rd = k[laws.K_RD]
+    J0 = I_h
+    for j in range(n):
+        J0 += masses[j] * nodes[j] * nodes[j]
+    extra0, extra1, p11, p12, p21, p22 = border[0], border[1], border[2], border[3], border[4], border[5]
+    mass_free = 0.0
+    for j in range(n):
+        mass_free += masses[j]
+
+    for step in range(n_steps):
+        t0 = (step0 + step) * dt
+        tm = t0 + h
+        for i in range(n + 2):
+            v0[i] = y[iv + i]
+            vm[i] = v0[i] + h * accel[i]
+        converged = False
+        for it in range(MAX_ITERATIONS):
+            stats[0] += 1.0
+            # The midpoint state from the midpoint rates.
+            for i in range(n + 2):
+                ym[i] = y[i] + h * vm[i]
+                ym[iv + i] = vm[i]
+            ym[iz] = y[iz] + h * (ym[0] - thd)
+            ym[iz + 1] = y[iz + 1] + h * (ym[1] - rd)
+            ym[iz + 2] = y[iz + 2] + h * ym[1 + n]
+            tau, u_m, u_L, breach = _law(case, tm, ym, n, w0, k, weights, kappa, f_w)
+            if breach != 0:
+                return 1, step, sample_index, breach
+            theta = ym[0]
+            s = np.sin(theta)
+            c = np.cos(theta)
+            wm = ym[2 : 2 + n]
+            th_tt, r_tt = fd.accelerations(s, c, vm[0], wm, ym[iv + 2 : iv + 2 + n], tau, u_m, f_w, masses,
+                                           nodes, I_h, m_tot, S1, g, w_tt)
+            accel[0] = th_tt
+            accel[1] = r_tt
+            for j in range(n):
+                accel[2 + j] = w_tt[j]
+            for i in range(n + 2):
+                res[i] = vm[i] - v0[i] - h * accel[i]
+            # rhs = M(q_m) R: the mass matrix's border and diagonal link block.
+            A = 0.0
+            B = 0.0
+            mxr = 0.0
+            mr = 0.0
+            for j in range(n):
+                mu = masses[j]
+                A += mu * wm[j] * wm[j]
+                B += mu * wm[j]
+                mxr += mu * nodes[j] * res[2 + j]
+                mr += mu * res[2 + j]
+            m00 = J0 + A
+            m01 = -(S1 * s + c * B)
+            rb0 = m00 * res[0] + m01 * res[1] + mxr
+            rb1 = m01 * res[0] + m_tot * res[1] - s * mr
+            for j in range(n):
+                mu = masses[j]
+                rw[j] = mu * (nodes[j] * res[0] - s * res[1] + res[2 + j])
+            # Solve (M + h C + h^2 K) delta = rhs: the link block by its factors, then the 2 x 2 Schur system.
+            _band_solve(lu, rw)
+            mx_y = 0.0
+            m_y = 0.0
+            for j in range(n):
+                mx_y += masses[j] * nodes[j] * rw[j]
+                m_y += masses[j] * rw[j]
+            a11 = m00 + extra0 - p11
+            a12 = m01 + s * p12
+            a21 = m01 + s * p21
+            a22 = m_tot + extra1 - s * s * p22
+            b1 = rb0 - mx_y
+            b2 = rb1 + s * m_y
+            det = a11 * a22 - a12 * a21
+            d_th = (a22 * b1 - a12 * b2) / det
+            d_r = (a11 * b2 - a21 * b1) / det
+            big = 0.0
+            vm[0] -= d_th
+            vm[1] -= d_r
+            upd = max(abs(d_th), abs(d_r))
+            for j in range(n):
+                d = rw[j] - x1[j] * d_th + s * x2[j] * d_r
+                vm[2 + j] -= d
+                if abs(d) > upd:
+                    upd = abs(d)
+            for i in range(n + 2):
+                size_i = abs(vm[i]) + abs(ym[i]) / h
+                if size_i > big:
+                    big = size_i
+            if not np.isfinite(upd):
+                break
+            # The residual's rounding, eps |a| h ~ eps |q| / h for the stiff modes, sets the floor of the update.
+            if upd <= NEWTON_RTOL * big:
+                converged = True
+                break
+        if not converged:
+            return 2, step, sample_index, 0
+        # y_{n+1} = 2 y_m - y_n, with the midpoint of the final rates.
+        total = 0.0
+        for i in range(n + 2):
+            qm = y[i] + h * vm[i]
+            y[i] = 2.0 * qm - y[i]
+            y[iv + i] = 2.0 * vm[i] - v0[i]
+            total += y[i] + y[iv + i]
+        # z_m = z_n + h e(q_m) with the final q_m = (q_n + q_{n+1}) / 2.
+        z_rates = (y[0] - h * vm[0] - thd, y[1] - h * vm[1] - rd, y[1 + n] - h * vm[2 + n - 1])
+        for i in range(3):
+            y[iz + i] += dt * z_rates[i]
+            total += y[iz + i]
+        if not np.isfinite(total):
+            return 2, step + 1, sample_index, 0
+        t1 = (step0 + step + 1) * dt
+        lam1, lam2, lam3 = _bounds_at(t1, k)
+        if abs(y[0] - thd) >= lam1 and np.isnan(crossed[0]):
+            crossed[0] = t1
+        if abs(y[1] - rd) >= lam2 and np.isnan(crossed[1]):
+            crossed[1] = t1
+        if abs(y[1 + n]) >= lam3 and np.isnan(crossed[2]):
+            crossed[2] = t1
+        if sample_index < states.shape[0] and (step0 + step + 1) % every == 0:
+            for i in range(size):
+                states[sample_index, i] = y[i]
+            tau, u_m, u_L, breach = _law(case, t1, y, n, w0, k, weights, kappa, f_w)
+            inputs[sample_index, 0] = tau
+            inputs[sample_index, 1] = u_m
+            inputs[sample_index, 2] = u_L
+            sample_index += 1
+        breach = _funnel_breach(case, t1, y, n, k)
+        if breach != 0:
+            return 1, step + 1, sample_index, breach
+    return 0, n_steps, sample_index, 0
+
+
+# ------------------------------------------------------------------ set-up
+
+
+def _probe_jacobians(code, y, t, n, w0, k, weights):
+    """Banded Jacobians of the link forces: K = -df_w/dw (5 diagonals), C = -df_w/dw_t, and the border's.
+
+    Probed from the law itself (:func:`_law`) by coloured central
+    differences: columns five apart never share a row of a 5-diagonal
+    matrix. The laws are affine in w and w_t apart from the proposed law's
+    Pi(e3, lambda3) at the tip, so the probe is exact up to rounding for the
+    stiff part. Returns (K band, C band, (k00, c00, k11, c11)).
+    """
+    kappa = np.zeros(n + 1)
+    base = y.copy()
+    iv = 4 + n
+
+    def forces(state):
+        f = np.zeros(n)
+        tau, u_m, _, breach = _law(code, t, state, n, w0, k, weights, kappa, f)
+        return f, tau, u_m, breach
+
+    Kb = np.zeros((5, n))
+    Cb = np.zeros((5, n))
+    scale_w = 1e-7 * max(1.0, float(np.max(np.abs(base[2 : 2 + n]), initial=0.0)) / 1e-3)
+    for offset, band in ((2, Kb), (iv, Cb)):
+        eps = scale_w if offset == 2 else 1e-5
+        for color in range(5):
+            cols = np.arange(color, n, 5)
+            plus = base.copy()
+            minus = base.copy()
+            plus[offset + cols] += eps
+            minus[offset + cols] -= eps
+            fp, _, _, bp = forces(plus)
+            fm, _, _, bm = forces(minus)
+            if bp or bm:
+                continue
+            diff = -(fp - fm) / (2 * eps)
+            for col in cols:
+                for row in range(max(0, col - 2), min(n, col + 3)):
+                    band[col - row + 2, row] = diff[row]
+    border = []
+    for index, eps, which in ((0, 1e-7, 1), (2 + n, 1e-5, 1), (1, 1e-7, 2), (3 + n, 1e-5, 2)):
+        plus = base.copy()
+        minus = base.copy()
+        plus[index] += eps
+        minus[index] -= eps
+        _, tp, up, bp = forces(plus)
+        _, tm, um, bm = forces(minus)
+        if bp or bm:
+            border.append(0.0)
+            continue
+        border.append(-((tp - tm) if which == 1 else (up - um)) / (2 * eps))
+    return Kb, Cb, tuple(max(0.0, b) for b in border)
+
+
+class ImplicitStepper:
+    """The implicit midpoint integrator of one run: set-up once, then :meth:`march` in chunks.
+
+    Parameters
+    ----------
+    code : int
+        Case code (:data:`laws.CASES`).
+    grid : fd.Grid
+    dt : float
+        Time step [s].
+    w0 : ndarray (N,)
+        Initial deflection [m] (Case 2's integral term).
+    k : ndarray
+        Packed constants (:func:`laws.pack_constants`).
+    y : ndarray
+        Initial state; the Jacobians are probed there, at t = 0.
+    """
+
+    def __init__(self, code, grid, dt, w0, k, y):
+        n = grid.intervals
+        self.code = int(code)
+        self.grid = grid
+        self.dt = float(dt)
+        self.w0 = w0
+        self.k = k
+        h = 0.5 * self.dt
+        Kb, Cb, (k00, c00, k11, c11) = _probe_jacobians(self.code, y, 0.0, n, w0, k, grid.weights)
+        lu = h * Cb + h * h * Kb
+        lu[2] += grid.masses
+        if not _band_factor(lu):
+            raise ValueError(f"dt = {dt:g} s: the implicit step's link matrix is singular")
+        mx = grid.masses * grid.nodes
+        x1 = mx.copy()
+        _band_solve(lu, x1)
+        x2 = grid.masses.copy()
+        _band_solve(lu, x2)
+        self.lu, self.x1, self.x2 = lu, x1, x2
+        self.border = np.array([h * c00 + h * h * k00, h * c11 + h * h * k11,
+                                mx @ x1, mx @ x2, grid.masses @ x1, grid.masses @ x2])
+        self.accel = np.zeros(n + 2)
+        self.stats = np.zeros(1)  # Newton iterations so far
+        # The first guess of the first step: the accelerations at the initial state.
+        f_w = np.zeros(n)
+        tau, u_m, _, breach = _law(self.code, 0.0, y, n, w0, k, grid.weights, np.zeros(n + 1), f_w)
+        if breach == 0:
+            w_tt = np.zeros(n)
+            pl_k = k
+            th, rr = fd.accelerations(np.sin(y[0]), np.cos(y[0]), y[2 + n], y[2 : 2 + n], y[4 + n : 4 + 2 * n],
+                                      tau, u_m, f_w, grid.masses, grid.nodes, pl_k[laws.K_IH],
+                                      pl_k[laws.K_MTOT], pl_k[laws.K_S1], pl_k[laws.K_G], w_tt)
+            if np.all(np.isfinite(w_tt)) and np.isfinite(th) and np.isfinite(rr):
+                self.accel[:] = np.concatenate([[th, rr], w_tt])
+
+    def evaluate(self, y, t):
+        """The law's inputs (tau, u_m, u_L) at (t, y) and its breach index (0 inside the funnels)."""
+        n = self.grid.intervals
+        tau, u_m, u_L, breach = _law(self.code, float(t), y, n, self.w0, self.k, self.grid.weights,
+                                     np.zeros(n + 1), np.zeros(n))
+        if breach:
+            return np.zeros(3), int(breach)
+        return np.array([tau, u_m, u_L]), 0
+
+    def march(self, y, step0, n_steps, every, states, inputs, sample_index, crossed):
+        """Up to ``n_steps`` steps in place: (status, steps_taken, next_sample_index, breach_index)."""
+        g = self.grid
+        return _march_implicit(self.code, y, step0, self.dt, n_steps, every, g.intervals, self.w0, self.k,
+                               g.nodes, g.weights, g.masses, states, inputs, sample_index, crossed,
+                               self.lu, self.x1, self.x2, self.border, self.accel, self.stats)
