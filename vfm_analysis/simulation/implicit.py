@@ -54,6 +54,8 @@ __all__ = ["ImplicitStepper", "NEWTON_RTOL", "MAX_ITERATIONS", "COST_PER_STEP"]
 #: times max_i(|v_i| + |q_i| / h): rounding in the residual (eps |a| h, with |a| ~ omega^2 |q| for the
 #: stiff modes damped by 1/(h omega)^2 in the update) leaves a floor of about eps |q| / h.
 NEWTON_RTOL = 1e-12
+#: Smallest contraction rate a step's stopping test assumes (the rates measured are 1e-6 and below).
+RATE_FLOOR = 1e-4
 #: Newton iterations after which a step counts as failed (the run is reported ``diverged``).
 MAX_ITERATIONS = 40
 #: Rough wall cost of one step [s] as (a, b): a + b N; measured by benchmarks/run.py, for the progress bar and auto.
@@ -147,14 +149,15 @@ def _march_implicit(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights
     ``every``; ``crossed`` receives the first time each |e_i| >= lambda_i.
     ``lu`` holds the factors of the link block W, ``x1``, ``x2`` the solves
     W^-1 (mu x) and W^-1 mu, ``border`` = (h c00 + h^2 k00, h c11 + h^2 k11,
-    (mu x).x1, (mu x).x2, mu.x1, mu.x2), ``accel`` the last midpoint
-    accelerations (the next step's first guess), updated in place;
-    ``stats[0]`` counts the Newton iterations.
+    (mu x).x1, (mu x).x2, mu.x1, mu.x2), ``accel`` the midpoint
+    accelerations of the last two steps (the next step's first guess), updated in place;
+    ``stats[0]`` counts the Newton iterations, ``stats[1]`` is the last contraction rate.
     Returns (status, steps_taken, next_sample_index, breach_index): status 0
     completed, 1 funnel breach, 2 diverged (non-finite state, or no Newton
     convergence in :data:`MAX_ITERATIONS`).
     """
     size = y.size
+    prev_err = 1.0
     iv = 2 + n  # offset of the rates
     iz = 4 + 2 * n  # offset of z
     h = 0.5 * dt
@@ -185,7 +188,10 @@ def _march_implicit(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights
         tm = t0 + h
         for i in range(n + 2):
             v0[i] = y[iv + i]
-            vm[i] = v0[i] + h * accel[i]
+            # First guess: the midpoint accelerations extrapolated linearly from the last two steps.
+            guess = 2.0 * accel[i] - accel[n + 2 + i]
+            accel[n + 2 + i] = accel[i]
+            vm[i] = v0[i] + h * guess
         converged = False
         for it in range(MAX_ITERATIONS):
             stats[0] += 1.0
@@ -245,25 +251,42 @@ def _march_implicit(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights
             det = a11 * a22 - a12 * a21
             d_th = (a22 * b1 - a12 * b2) / det
             d_r = (a11 * b2 - a21 * b1) / det
-            big = 0.0
             vm[0] -= d_th
             vm[1] -= d_r
-            upd = max(abs(d_th), abs(d_r))
+            # Update against the size of each group (theta, r, the link): |v| + |q| / h.
+            err = max(abs(d_th) / (abs(vm[0]) + abs(ym[0]) / h + 1e-300),
+                      abs(d_r) / (abs(vm[1]) + abs(ym[1]) / h + 1e-300))
+            upd = 0.0
+            big_v = 0.0
+            big_w = 0.0
             for j in range(n):
                 d = rw[j] - x1[j] * d_th + s * x2[j] * d_r
                 vm[2 + j] -= d
-                if abs(d) > upd:
-                    upd = abs(d)
-            for i in range(n + 2):
-                size_i = abs(vm[i]) + abs(ym[i]) / h
-                if size_i > big:
-                    big = size_i
-            if not np.isfinite(upd):
+                upd = max(upd, abs(d))
+                big_v = max(big_v, abs(vm[2 + j]))
+                big_w = max(big_w, abs(wm[j]))
+            err = max(err, upd / (big_v + big_w / h + 1e-300))
+            if not np.isfinite(err):
                 break
-            # The residual's rounding, eps |a| h ~ eps |q| / h for the stiff modes, sets the floor of the update.
-            if upd <= NEWTON_RTOL * big:
+            # Simplified Newton converges linearly: the error left after this update is about
+            # eta err with eta = rate / (1 - rate), the rate measured from successive updates
+            # (Hairer & Wanner, Solving ODEs II, IV.8); the first update uses the last step's rate.
+            if it > 0:
+                rate = err / prev_err
+                if err <= NEWTON_RTOL:  # at the rounding floor, whatever the ratio says
+                    converged = True
+                    break
+                if rate >= 1.0:  # not contracting
+                    if err > 1e-3:
+                        break
+                else:
+                    # Floored: a second update at the rounding floor says nothing of the rate.
+                    stats[1] = min(max(rate, RATE_FLOOR), 0.9)
+            eta = stats[1] / (1.0 - stats[1])
+            if eta * err <= NEWTON_RTOL:
                 converged = True
                 break
+            prev_err = err
         if not converged:
             return 2, step, sample_index, 0
         # y_{n+1} = 2 y_m - y_n, with the midpoint of the final rates.
@@ -396,8 +419,8 @@ class ImplicitStepper:
         self.lu, self.x1, self.x2 = lu, x1, x2
         self.border = np.array([h * c00 + h * h * k00, h * c11 + h * h * k11,
                                 mx @ x1, mx @ x2, grid.masses @ x1, grid.masses @ x2])
-        self.accel = np.zeros(n + 2)
-        self.stats = np.zeros(1)  # Newton iterations so far
+        self.accel = np.zeros(2 * (n + 2))  # the last two steps' midpoint accelerations
+        self.stats = np.array([0.0, 0.5])  # Newton iterations so far, the last measured contraction rate
         # The first guess of the first step: the accelerations at the initial state.
         f_w = np.zeros(n)
         tau, u_m, _, breach = _law(self.code, 0.0, y, n, w0, k, grid.weights, np.zeros(n + 1), f_w)
@@ -408,7 +431,7 @@ class ImplicitStepper:
                                       tau, u_m, f_w, grid.masses, grid.nodes, pl_k[laws.K_IH],
                                       pl_k[laws.K_MTOT], pl_k[laws.K_S1], pl_k[laws.K_G], w_tt)
             if np.all(np.isfinite(w_tt)) and np.isfinite(th) and np.isfinite(rr):
-                self.accel[:] = np.concatenate([[th, rr], w_tt])
+                self.accel[:] = np.tile(np.concatenate([[th, rr], w_tt]), 2)
 
     def evaluate(self, y, t):
         """The law's inputs (tau, u_m, u_L) at (t, y) and its breach index (0 inside the funnels)."""
