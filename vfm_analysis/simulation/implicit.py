@@ -50,8 +50,9 @@ from vfm_analysis.model import fd
 
 __all__ = ["ImplicitStepper", "NEWTON_RTOL", "MAX_ITERATIONS", "COST_PER_STEP"]
 
-#: A step is converged when the last Newton update of the midpoint rates is below NEWTON_RTOL
-#: times max_i(|v_i| + |q_i| / h): rounding in the residual (eps |a| h, with |a| ~ omega^2 |q| for the
+#: A step is converged when the error left after the last Newton update of the midpoint rates is
+#: below NEWTON_RTOL times the largest of |v| + h |a| for theta and r and max|w_t| + max|w| / h for
+#: the link: rounding in the residual (eps |a| h, with |a| ~ omega^2 |q| for the
 #: stiff modes damped by 1/(h omega)^2 in the update) leaves a floor of about eps |q| / h.
 NEWTON_RTOL = 1e-12
 #: Smallest contraction rate a step's stopping test assumes (the rates measured are 1e-6 and below).
@@ -253,10 +254,10 @@ def _march_implicit(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights
             d_r = (a11 * b2 - a21 * b1) / det
             vm[0] -= d_th
             vm[1] -= d_r
-            # Update against the size of each group (theta, r, the link): |v| + |q| / h.
-            err = max(abs(d_th) / (abs(vm[0]) + abs(ym[0]) / h + 1e-300),
-                      abs(d_r) / (abs(vm[1]) + abs(ym[1]) / h + 1e-300))
-            upd = 0.0
+            # The update against the rounding floor of the residual: |v| + h |a| for theta and r,
+            # |v| + |w| / h for the link (its stiff modes, see NEWTON_RTOL), the largest of the three.
+            upd = max(abs(d_th), abs(d_r))
+            floor = max(abs(vm[0]) + h * abs(th_tt), abs(vm[1]) + h * abs(r_tt))
             big_v = 0.0
             big_w = 0.0
             for j in range(n):
@@ -265,7 +266,8 @@ def _march_implicit(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights
                 upd = max(upd, abs(d))
                 big_v = max(big_v, abs(vm[2 + j]))
                 big_w = max(big_w, abs(wm[j]))
-            err = max(err, upd / (big_v + big_w / h + 1e-300))
+            floor = max(floor, big_v + big_w / h)
+            err = upd / floor if floor > 0.0 else (0.0 if upd == 0.0 else np.inf)
             if not np.isfinite(err):
                 break
             # Simplified Newton converges linearly: the error left after this update is about

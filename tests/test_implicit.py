@@ -1,0 +1,142 @@
+"""The implicit midpoint integrator: order, agreement with RK4, energy, statuses.
+
+References are independent of the code under test: RK4 runs at small steps
+(fourth order, so their own time error is negligible next to the implicit
+error measured), conservation of the undamped model's energy, and the
+statuses defined by the physics (a funnel that cannot hold, a state that
+overflows).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from vfm_analysis import paper, simulate
+from vfm_analysis.model import fd
+from vfm_analysis.simulation.stability import resolve_integrator
+
+
+def _error(a, b) -> float:
+    """Largest deviation of theta, r, w_L, each relative to the reference's own range."""
+    out = 0.0
+    for name in ("theta", "r", "w_L"):
+        x, ref = getattr(a, name), getattr(b, name)
+        assert x.shape == ref.shape
+        out = max(out, float(np.max(np.abs(x - ref)) / max(np.ptp(ref), 1e-300)))
+    return out
+
+
+def _errors(a, b) -> dict:
+    return {name: float(np.max(np.abs(getattr(a, name) - getattr(b, name))) / np.ptp(getattr(b, name)))
+            for name in ("theta", "r", "w_L")}
+
+
+@pytest.mark.parametrize("case", ["open", "pid", "proposed"])
+@pytest.mark.parametrize("n", [10, 40])
+def test_second_order_in_time(case, n):
+    # Three steps halving, against RK4 at 2.5e-5 s (its error ~ (omega dt)^4, far below the implicit one;
+    # halving it changes the errors below by < 1e-5 relative).
+    p = paper()
+    ref = simulate(case, p, intervals=n, dt=2.5e-5, t_end=1.0, sample_rate=250.0)
+    runs = [simulate(case, p, intervals=n, dt=dt, t_end=1.0, sample_rate=250.0, integrator="implicit")
+            for dt in (4e-4, 2e-4, 1e-4)]
+    errors = [_errors(a, ref) for a in runs]
+    for name in ("theta", "r", "w_L"):
+        e = np.array([x[name] for x in errors])
+        orders = np.log2(e[:-1] / e[1:])
+        if name == "w_L" and case != "proposed":
+            # The undamped tip of the open link and that of Case 2 (whose boundary voltage (38) is a
+            # tip force ~ w_xxx, stiff like 1/dx^3) carry link modes up to 1700 (N = 10) and 28000
+            # rad/s (N = 40), where h omega is 0.2-6: outside the asymptotic range. Measured orders
+            # 1.5-2.3; the error still falls at least as dt^1.4 (and at most as dt^2.5).
+            assert np.all((orders > 1.4) & (orders < 2.5)), (name, e, orders)
+        else:
+            # Second order: each halving divides the error by 4 (slope 2); 1.8-2.2 leaves room for
+            # the O(dt^4) terms at the largest step; a first- or third-order slip fails.
+            assert np.all((orders > 1.8) & (orders < 2.2)), (name, e, orders)
+
+
+@pytest.mark.parametrize("case", ["open", "pid", "proposed"])
+@pytest.mark.parametrize("n", [10, 40])
+def test_agrees_with_small_step_rk4_over_the_paper_run(case, n):
+    # The 4 s paper run at the paper's step. The tolerance is the second-order error predicted by
+    # Richardson from the implicit runs at dt and dt/2 themselves: e(dt) ~ 4/3 |y(dt) - y(dt/2)|,
+    # with 50 % margin for the higher-order terms.
+    p = paper()
+    ref = simulate(case, p, intervals=n, dt=2.5e-5)
+    a = simulate(case, p, intervals=n, integrator="implicit")
+    half = simulate(case, p, intervals=n, dt=1e-4, integrator="implicit")
+    assert a.status == half.status == ref.status == "completed"
+    assert a.dt == 2e-4 and a.integrator == "implicit" and ref.integrator == "rk4"
+    predicted = 4.0 / 3.0 * _error(a, half)
+    assert _error(a, ref) <= 1.5 * predicted
+    assert np.array_equal(a.t, ref.t)  # the same sample times as RK4
+
+
+@pytest.mark.parametrize("g", [0.0, 9.81])
+def test_undamped_energy_is_conserved_at_n200(g):
+    # No inputs, no damping: E_k + E_p is an invariant of the semi-discrete model. Measured drift over
+    # 4 s at dt = 2e-4 s: 1.5e-11 (g = 0) and 4e-8 (g = 9.81, the rounding floor of E_p's 5-point
+    # form at N = 200, equal at dt/2 and growing ~N^3: 5e-9 at N = 100, for RK4 too) of the largest
+    # kinetic energy. Stated tolerance: 1e-6 of it.
+    p = paper().replace(plant={"g": g}, initial={"theta_t": 0.5, "w_L": 1e-3})
+    r = simulate("open", p, intervals=200, dt=2e-4, integrator="implicit")
+    assert r.status == "completed" and r.t[-1] == pytest.approx(4.0)
+    grid = fd.Grid.make(p.plant, 200)
+    kinetic = fd.kinetic_energy(grid, p.plant, r.theta, r.w[:, 1:], r.theta_t, r.r_t, r.w_t[:, 1:])
+    assert np.ptp(r.energy) <= 1e-6 * np.max(kinetic)
+
+
+def test_a_funnel_breach_stops_the_implicit_run():
+    p = paper().replace(performance={"lambda3_0": 2.1e-5, "lambda3_inf": 2e-5})
+    r = simulate("proposed", p, t_end=1.0, integrator="implicit")
+    rk4 = simulate("proposed", p, t_end=1.0)
+    assert r.status == rk4.status == "funnel_breach"
+    assert "e3" in r.message
+    assert 0 < r.stop_time < 1.0 and r.t[-1] <= r.stop_time
+    # The same physical event: the breach within a few steps of RK4's.
+    assert abs(r.stop_time - rk4.stop_time) <= 5 * r.dt
+    assert np.all(np.isfinite(r.w))
+
+
+def test_an_overflowing_run_is_diverged():
+    p = paper().replace(initial={"theta_t": 1e150})
+    r = simulate("open", p, t_end=0.1, integrator="implicit")
+    assert r.status == "diverged" and "non-finite" in r.message
+
+
+def test_interrupt_keeps_the_partial_result(monkeypatch):
+    from vfm_analysis.simulation import implicit
+
+    calls = []
+    original = implicit.ImplicitStepper.march
+
+    def march(self, *args):
+        calls.append(1)
+        if len(calls) > 1:
+            raise KeyboardInterrupt
+        return original(self, *args)
+
+    monkeypatch.setattr(implicit.ImplicitStepper, "march", march)
+    r = simulate("proposed", paper(), intervals=10, t_end=8.0, integrator="implicit")  # two chunks
+    assert r.status == "interrupted" and r.stop_time == pytest.approx(4.0) and r.t[-1] <= 4.0
+
+
+def test_implicit_step_is_not_bounded_by_the_explicit_bound():
+    # dt = 2e-4 is 20 times RK4's bound at N = 160; RK4 refuses it, the implicit integrator runs it.
+    with pytest.raises(ValueError, match="stability bound"):
+        simulate("proposed", paper(), intervals=160, dt=2e-4, t_end=0.01)
+    r = simulate("proposed", paper(), intervals=160, t_end=0.2, integrator="implicit")
+    assert r.status == "completed" and r.dt == 2e-4
+
+
+def test_auto_rule_and_summary():
+    p = paper()
+    assert resolve_integrator(p, 10, None, "auto") == "rk4"
+    assert resolve_integrator(p, 200, None, "auto") == "implicit"
+    assert resolve_integrator(p, 200, 1e-6, "auto") == "rk4"
+    r = simulate("proposed", p, intervals=80, t_end=0.05, integrator="auto")
+    assert r.integrator == "implicit" and r.summary()["integrator"] == "implicit" and r.summary()["dt"] == 2e-4
+    with pytest.raises(ValueError, match="integrator"):
+        simulate("proposed", p, t_end=0.05, integrator="euler")
