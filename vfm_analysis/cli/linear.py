@@ -32,6 +32,9 @@ def register(subparsers) -> None:
     p.add_argument("--modes", type=int, metavar="n", help="modal model: number of modes (default 10)")
     p.add_argument("--config", type=Path, metavar="FILE", help="parameter file (TOML; see `vfm params`)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
+    p.add_argument("--slowest", type=int, metavar="K",
+                   help="only the K slowest eigenvalues (smallest modulus), by decreasing real part; "
+                        "FD by sparse shift and invert, for large N")
     p.set_defaults(func=run_eig)
 
     p = subparsers.add_parser(
@@ -126,6 +129,8 @@ def run_eig(args) -> int:
 
     _check_sizes(args, (args.model,))
     params = _params(args)
+    if getattr(args, "slowest", None) is not None:
+        return _run_slowest(args, params)
     s = eigen_summary(args.case, args.model, params, intervals=args.intervals, modes=args.modes)
     if args.json:
         print(json.dumps(s.to_dict()))
@@ -140,6 +145,27 @@ def run_eig(args) -> int:
         print("# natural frequencies [rad/s]: model, frequency equation, relative difference")
         for k, (w, ref) in enumerate(zip(s.frequencies, s.exact_frequencies), start=1):
             print(f"# omega_{k}: {w:.10g} {ref:.10g} {w / ref - 1:+.3e}")
+    return 0
+
+
+def _run_slowest(args, params) -> int:
+    """``vfm eig --slowest K``: the K slowest eigenvalues, sparse for FD."""
+    from vfm_analysis.linear.eigen import slowest_eigenvalues, slowest_from_dense
+
+    if args.model == "fd":
+        s = slowest_eigenvalues(args.case, params, intervals=args.intervals, count=args.slowest)
+    else:
+        s = slowest_from_dense(args.case, args.model, params, modes=args.modes, count=args.slowest)
+    out = s.to_dict()
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    size = f"N = {out['intervals']}" if out["model"] == "fd" else f"n = {out['modes']}"
+    print(f"# {out['case']}, {out['model']} model, {size}: the {out['count']} slowest eigenvalues [1/s] "
+          f"({out['order']})")
+    for z in s.eigenvalues:
+        print(f"{z.real: .10e} {z.imag:+.10e}j")
+    print(f"# largest real part: {s.spectral_abscissa:.10e} 1/s")
     return 0
 
 
