@@ -109,14 +109,12 @@ def test_an_overflowing_run_is_diverged():
 def test_interrupt_keeps_the_partial_result(monkeypatch):
     from vfm_analysis.simulation import implicit
 
-    calls = []
     original = implicit.ImplicitStepper.march
 
-    def march(self, *args):
-        calls.append(1)
-        if len(calls) > 1:
+    def march(self, y, step0, *args):
+        if step0 > 0:  # Ctrl-C during the second chunk
             raise KeyboardInterrupt
-        return original(self, *args)
+        return original(self, y, step0, *args)
 
     monkeypatch.setattr(implicit.ImplicitStepper, "march", march)
     r = simulate("proposed", paper(), intervals=10, t_end=8.0, integrator="implicit")  # two chunks

@@ -63,6 +63,9 @@ def register(subparsers) -> None:
     p.add_argument("--dt", type=float, metavar="S", help="time step [s] (overrides [numerics])")
     p.add_argument("--t-end", type=float, metavar="S", help="simulated time [s] (overrides [numerics])")
     p.add_argument("--sample-rate", type=float, metavar="HZ", help="output rate [Hz] (overrides [numerics])")
+    p.add_argument("--integrator", choices=("rk4", "implicit", "auto"), default=None,
+                   help="rk4 (default; step bounded ~dx^2), implicit (implicit midpoint, second order, no "
+                        "step bound, default step 2e-4 s) or auto (the cheaper for the step and N)")
     p.add_argument("--out", required=True, type=Path, metavar="DIR", help="result directory to create")
     p.add_argument("--plot", action="store_true", help="also draw the paper's figures of this case into DIR")
     p.add_argument("--force", action="store_true", help="replace an existing result directory")
@@ -129,10 +132,12 @@ def run_simulate(args) -> int:
     """``vfm simulate``: returns 0, or 3 for a run that stopped early (or whose figures were not drawn)."""
     params = run_params_from(args)
     out = io.check_destination(args.out, force=args.force)
-    check_run(params)
-    result = simulate(args.case, params, progress=getattr(args, "progress", None))
+    integrator = getattr(args, "integrator", None) or "rk4"
+    check_run(params, integrator=integrator)
+    result = simulate(args.case, params, progress=getattr(args, "progress", None), integrator=integrator)
     argv = _command_line(args, "simulate", [("case", "--case"), ("config", "--config"), *_NUMERICS_OPTIONS,
-                                            ("out", "--out"), ("plot", "--plot"), ("force", "--force")])
+                                            ("integrator", "--integrator"), ("out", "--out"), ("plot", "--plot"),
+                                            ("force", "--force")])
     bad = nonfinite_arrays(result) if args.plot else []
     with io.atomic_directory(out, force=args.force) as tmp:
         io.write_result_files(result, tmp, argv=argv)
