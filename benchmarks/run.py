@@ -49,6 +49,15 @@ SCALING_GRIDS = (10, 20, 40, 70, 100, 140, 200)
 EIG_COMMAND = ("eig", "--case", "proposed", "--model", "fd", "--intervals", "200")
 BODE_STATES = 400
 BODE_POINTS = 1000
+#: Grids of the implicit integrator's scaling study (fit over N >= IMPLICIT_FIT_FROM).
+IMPLICIT_GRIDS = (10, 40, 100, 140, 200, 400, 700, 1000)
+IMPLICIT_FIT_FROM = 100
+#: RK4 above the scaling study's grids: short runs (the cost per step is constant in time), span [s].
+RK4_SHORT_SPANS = {400: 0.05, 700: 0.02, 1000: 0.01}
+SLOWEST_COMMAND = ("eig", "--case", "proposed", "--model", "fd", "--intervals", "2000", "--slowest", "20")
+#: The accuracy study: the implicit integrator at the paper's step against small-step RK4.
+ACCURACY_GRIDS = (10, 40, 160)
+ACCURACY_CASES = ("open", "pid", "proposed")
 
 #: Row keys, titles and targets (value, unit, "max" or "min").
 ROWS = {
@@ -58,6 +67,11 @@ ROWS = {
     "memory": ("peak memory, Case 3 at N = 200, 4 s, default sampling", 300.0, "MB", "max"),
     "eig": ("`vfm eig --case proposed --model fd --intervals 200`", 2.0, "s", "max"),
     "bode": ("Bode of a 400-state model at 1000 frequencies", 2.0, "s", "max"),
+    "implicit_200": ("Case 3, 4 s, N = 200, implicit integrator (dt = 2e-4 s)", 0.3, "s", "max"),
+    "implicit_1000": ("Case 3, 4 s, N = 1000, implicit integrator (dt = 2e-4 s)", 2.0, "s", "max"),
+    "implicit_exponent": ("time per simulated second against N = 100..1000, implicit: fitted exponent", 1.2,
+                          "exponent", "max"),
+    "slowest_eig": ("slowest 20 eigenvalues of the Case 3 loop, N = 2000: `vfm eig --slowest 20`", 2.0, "s", "max"),
 }
 
 _ONE_THREAD = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
@@ -94,7 +108,8 @@ def _child_simulate(spec: dict) -> dict:
 
     import_s = time.perf_counter() - start
     p = paper()
-    kwargs = dict(intervals=spec["intervals"], dt=spec.get("dt"), t_end=spec["t_end"], progress=False)
+    kwargs = dict(intervals=spec["intervals"], dt=spec.get("dt"), t_end=spec["t_end"], progress=False,
+                  integrator=spec.get("integrator", "rk4"))
     first = None
     if spec.get("warmup", True):
         # A short run loads the compiled code: what remains is the runtime's own memory.
@@ -179,7 +194,67 @@ def _child_eig(spec: dict) -> dict:
     return {"import_s": import_s, "walls_s": walls}
 
 
-_CHILDREN = {"simulate": _child_simulate, "baseline": _child_baseline, "bode": _child_bode, "eig": _child_eig}
+def _child_slowest(spec: dict) -> dict:
+    """linear.eigen.slowest_eigenvalues in process: its own time, without the CLI's start-up."""
+    from vfm_analysis import paper
+    from vfm_analysis.linear import eigen
+
+    eigen.slowest_eigenvalues("proposed", paper(), intervals=40, count=5)  # warm-up
+    walls = []
+    for _ in range(spec["repeats"]):
+        t0 = time.perf_counter()
+        s = eigen.slowest_eigenvalues("proposed", paper(), intervals=spec["intervals"], count=spec["count"])
+        walls.append(time.perf_counter() - t0)
+    return {"walls_s": walls, "residual": s.residual, "spectral_abscissa": s.spectral_abscissa}
+
+
+def _reference_dt(params, n: int, sample_dt: float, fraction: float, cap: float) -> float:
+    """The largest step sample_dt / m (m integer) at most ``fraction`` of RK4's bound and at most ``cap``.
+
+    Steps dividing the sampling interval put the samples of every run at the same times.
+    """
+    import math
+
+    from vfm_analysis.simulation.stability import stable_dt
+
+    m = max(1, math.ceil(sample_dt / min(cap, fraction * stable_dt(params, n))))
+    return sample_dt / m
+
+
+def _child_accuracy(spec: dict) -> dict:
+    """The implicit integrator at the paper's step against small-step RK4, 4 s, every case.
+
+    The reference: RK4 at a quarter of its bound and at most 2.5e-5 s (1/8 of the paper's step);
+    also RK4 at half its bound and at most the paper's 2e-4 s (the step a user would take) against
+    the same reference, with the walls. The sample times of all runs coincide (steps dividing the
+    1 ms sampling interval).
+    """
+    from vfm_analysis import paper, simulate
+
+    p = paper()
+    n = spec["intervals"]
+    out = []
+    for case in spec["cases"]:
+        ref_dt = _reference_dt(p, n, 1e-3, 0.25, PAPER_DT / 8)
+        rk4_dt = _reference_dt(p, n, 1e-3, 0.5, PAPER_DT)
+        ref = simulate(case, p, intervals=n, dt=ref_dt, progress=False)
+        rk4 = simulate(case, p, intervals=n, dt=rk4_dt, progress=False) if rk4_dt != ref_dt else ref
+        imp = simulate(case, p, intervals=n, integrator="implicit", progress=False)
+        entry = {"case": case, "intervals": n, "reference_dt": ref_dt, "rk4_dt": rk4_dt, "implicit_dt": imp.dt,
+                 "status": [ref.status, rk4.status, imp.status], "rk4_wall_s": rk4.wall_s,
+                 "implicit_wall_s": imp.wall_s, "implicit": {}, "rk4": {}}
+        for name in ("theta", "r", "w_L"):
+            r = getattr(ref, name)
+            scale = float(np.ptp(r))
+            for key, run in (("implicit", imp), ("rk4", rk4)):
+                d = float(np.max(np.abs(getattr(run, name) - r)))
+                entry[key][name] = {"max_abs": d, "relative_to_range": d / scale if scale > 0 else None}
+        out.append(entry)
+    return {"runs": out}
+
+
+_CHILDREN = {"simulate": _child_simulate, "baseline": _child_baseline, "bode": _child_bode, "eig": _child_eig,
+             "slowest": _child_slowest, "accuracy": _child_accuracy}
 
 
 def _run_child(task: str, spec: dict, *, env: dict | None = None, timeout: float = 1800) -> dict:
@@ -263,6 +338,95 @@ def scaling_study(grids=SCALING_GRIDS, *, progress=True, quick=False) -> dict:
         "fit_range": "N >= 40",
         "fit_from": 40,
     }
+
+
+def _fit_exponent(sizes, values) -> float | None:
+    sizes = np.asarray(sizes, dtype=float)
+    values = np.asarray(values, dtype=float)
+    ok = values > 0
+    return float(np.polyfit(np.log(sizes[ok]), np.log(values[ok]), 1)[0]) if ok.sum() >= 2 else None
+
+
+def integrator_study(rk4_runs, *, progress=True, quick=False) -> dict:
+    """Case 3 time per simulated second against N for both integrators, measured in the same suite.
+
+    The implicit integrator runs the whole 4 s on every grid of :data:`IMPLICIT_GRIDS`. RK4 reuses
+    the scaling study's 4 s runs (N <= 200) and adds short runs above (:data:`RK4_SHORT_SPANS`: at
+    N = 1000 the 4 s would take about 20 minutes; its cost per step is constant in time, so the cost
+    per simulated second of a short run is that of the whole). Exponents: least squares on log-log
+    over N >= :data:`IMPLICIT_FIT_FROM`.
+    """
+    implicit = []
+    for n in IMPLICIT_GRIDS:
+        repeats = 1 if quick else (5 if n <= 200 else 3)
+        _log(progress, f"  implicit: N = {n}, {repeats} run(s) of 4 s ...")
+        out = _run_child("simulate", {"case": "proposed", "intervals": n, "t_end": T_END, "repeats": repeats,
+                                      "integrator": "implicit"})
+        out.update(intervals=n, wall=_stats(out["walls_s"]), cpu=_stats(out["cpus_s"]),
+                   kernel=_stats(out["kernel_walls_s"]), span_s=T_END)
+        out["time_per_simulated_second_s"] = out["wall"]["median"] / T_END
+        out["time_per_step_us"] = out["kernel"]["median"] / out["steps"] * 1e6
+        implicit.append(out)
+    rk4 = [dict(r, span_s=T_END) for r in rk4_runs]
+    for n, span in RK4_SHORT_SPANS.items():
+        _log(progress, f"  rk4: N = {n}, one run of {span:g} s ...")
+        out = _run_child("simulate", {"case": "proposed", "intervals": n, "t_end": span, "repeats": 1})
+        out.update(intervals=n, wall=_stats(out["walls_s"]), cpu=_stats(out["cpus_s"]),
+                   kernel=_stats(out["kernel_walls_s"]), span_s=span)
+        out["time_per_simulated_second_s"] = out["wall"]["median"] / span
+        out["time_per_step_us"] = out["kernel"]["median"] / out["steps"] * 1e6
+        rk4.append(out)
+
+    def exponent(runs):
+        fit = [r for r in runs if r["intervals"] >= IMPLICIT_FIT_FROM]
+        return _fit_exponent([r["intervals"] for r in fit], [r["time_per_simulated_second_s"] for r in fit])
+
+    by_rk4 = {r["intervals"]: r for r in rk4}
+    ratios = {str(r["intervals"]): by_rk4[r["intervals"]]["time_per_simulated_second_s"]
+              / r["time_per_simulated_second_s"] for r in implicit if r["intervals"] in by_rk4}
+    for r in implicit + rk4:
+        r.pop("save", None)
+    return {"implicit": implicit, "rk4": rk4, "fit_from": IMPLICIT_FIT_FROM,
+            "exponent_implicit": exponent(implicit), "exponent_rk4": exponent(rk4),
+            "speedup_per_simulated_second": ratios,
+            "newton_note": "implicit midpoint, simplified Newton on the bordered banded system, dt = 2e-4 s"}
+
+
+def accuracy_study(*, progress=True, quick=False) -> dict:
+    """The implicit integrator against small-step RK4 on the three cases at N = 10, 40, 160 (4 s)."""
+    runs = []
+    for n in ACCURACY_GRIDS[:2] if quick else ACCURACY_GRIDS:
+        _log(progress, f"  accuracy: N = {n}, three cases, implicit and RK4 against RK4 at a quarter of its bound ...")
+        runs += _run_child("accuracy", {"intervals": n, "cases": list(ACCURACY_CASES)})["runs"]
+    return {"runs": runs,
+            "reference": "RK4 at the largest step dividing 1 ms below a quarter of its bound and 2.5e-5 s",
+            "rk4_step": "RK4 at the largest step dividing 1 ms below half its bound and 2e-4 s"}
+
+
+def slowest_row(*, progress=True, repeats=3) -> dict:
+    why = _linear_available()
+    if why is not None:
+        return _row("slowest_eig", None, note=f"not available yet ({why})")
+    _log(progress, f"  vfm {' '.join(SLOWEST_COMMAND)} x {repeats} ...")
+    env = dict(os.environ)
+    env.update(_ONE_THREAD)
+    walls = []
+    for _ in range(repeats + 1):  # the first run warms the disk cache
+        t0 = time.perf_counter()
+        proc = subprocess.run([sys.executable, "-m", "vfm_analysis", *SLOWEST_COMMAND], capture_output=True,
+                              text=True, env=env)
+        walls.append(time.perf_counter() - t0)
+        if proc.returncode != 0:
+            tail = (proc.stderr.strip().splitlines() or ["no output"])[-1]
+            return _row("slowest_eig", None, note=f"failed (vfm eig exited {proc.returncode}: {tail})")
+    lines = [ln for ln in proc.stdout.splitlines() if ln and not ln.startswith("#")]
+    inner = _run_child("slowest", {"repeats": repeats, "intervals": 2000, "count": 20})
+    return _row("slowest_eig", _stats(walls[1:])["median"], details={
+        "wall": _stats(walls[1:]), "eigenvalues": len(lines), "command": "vfm " + " ".join(SLOWEST_COMMAND),
+        "includes": "interpreter start-up and imports", "slowest_eigenvalues_s": _stats(inner["walls_s"])["median"],
+        "residual": inner["residual"], "spectral_abscissa": inner["spectral_abscissa"],
+        "dense_reference": "the dense eigenproblem of the 4008-state A (LAPACK, O(N^3)) is what `vfm eig` "
+                           "without --slowest solves"})
 
 
 def first_call_costs(*, progress=True) -> dict:
@@ -396,6 +560,21 @@ def run_all(*, progress: bool = True, quick: bool = False) -> dict:
         eig_row(progress=progress),
         bode_row(progress=progress),
     ]
+    _log(progress, "vfm bench: the implicit integrator against RK4, side by side")
+    integrators = integrator_study(scaling["runs"], progress=progress, quick=quick)
+    imp = {r["intervals"]: r for r in integrators["implicit"]}
+    rk4 = {r["intervals"]: r for r in integrators["rk4"]}
+    for n in (200, 1000):
+        run = imp[n]
+        rk4_4s = rk4[n]["time_per_simulated_second_s"] * T_END
+        rows.append(_row(f"implicit_{n}", run["wall"]["median"], details={
+            "wall": run["wall"], "cpu": run["cpu"], "kernel": run["kernel"], "steps": run["steps"], "dt": run["dt"],
+            "rk4_4s_s": rk4_4s, "rk4_measured_span_s": rk4[n]["span_s"], "rk4_dt": rk4[n]["dt"],
+            "speedup_vs_rk4": rk4_4s / run["wall"]["median"]}))
+    rows.append(_row("implicit_exponent", integrators["exponent_implicit"], details={
+        "rk4_exponent": integrators["exponent_rk4"], "fit_from": integrators["fit_from"]}))
+    rows.append(slowest_row(progress=progress))
+    accuracy = accuracy_study(progress=progress, quick=quick)
     return {
         "generated": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "command": "vfm bench" + (" --quick" if quick else ""),
@@ -403,6 +582,8 @@ def run_all(*, progress: bool = True, quick: bool = False) -> dict:
         "rows": rows,
         "first_call": first,
         "scaling": scaling,
+        "integrators": integrators,
+        "accuracy": accuracy,
         "total_wall_s": time.perf_counter() - started,
     }
 
@@ -437,6 +618,8 @@ def _fmt(value: float | None, unit: str) -> str:
         return f"{value * 1e3:.1f} ms" if value < 1 else f"{value:.2f} s"
     if unit == "x":
         return f"{value:.0f}x"
+    if unit == "exponent":
+        return f"N^{value:.2f}"
     return f"{value:.0f} {unit}"
 
 
@@ -454,6 +637,12 @@ def table_rows(results: dict) -> list[tuple[str, str, str, str, str]]:
             d = row["details"]["max_abs_difference"]
             measured += (f"; max |d theta| = {d['theta']:.1e} rad, |d r| = {d['r']:.1e} m, "
                          f"|d w_L| = {d['w_L']:.1e} m")
+        if "speedup_vs_rk4" in row["details"]:
+            d = row["details"]
+            how = "" if d["rk4_measured_span_s"] == T_END else f", from a {d['rk4_measured_span_s']:g} s run"
+            measured += f"; RK4 {_fmt(d['rk4_4s_s'], 's')}{how}: {d['speedup_vs_rk4']:.0f}x faster"
+        if row["key"] == "implicit_exponent" and row["details"].get("rk4_exponent") is not None:
+            measured += f" (RK4: N^{row['details']['rk4_exponent']:.2f})"
         ratio = f"{row['ratio_to_baseline']:.0f}x faster" if row["ratio_to_baseline"] else ""
         met = {True: "yes", False: "NO", None: "-"}[row["ok"]]
         out.append((row["title"], measured, f"{sign} {_fmt(row['target'], row['unit'])}", ratio, met))
