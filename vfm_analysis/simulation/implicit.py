@@ -188,7 +188,7 @@ def _march_implicit(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights
     ym = y.copy()  # the midpoint state
     v0 = np.empty(n + 2)
     vm = np.empty(n + 2)
-    res = np.empty(n + 2)
+    res = np.empty(2)
     rw = np.empty(n)
     kappa = np.zeros(n + 1)
     f_w = np.zeros(n)
@@ -237,28 +237,27 @@ def _march_implicit(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights
                                            nodes, I_h, m_tot, S1, g, w_tt)
             accel[0] = th_tt
             accel[1] = r_tt
-            for j in range(n):
-                accel[2 + j] = w_tt[j]
-            for i in range(n + 2):
-                res[i] = vm[i] - v0[i] - h * accel[i]
-            # rhs = M(q_m) R: the mass matrix's border and diagonal link block.
+            res[0] = vm[0] - v0[0] - h * th_tt
+            res[1] = vm[1] - v0[1] - h * r_tt
+            # One pass: the residual R of the link, the mass matrix's moments and rhs = M(q_m) R
+            # (border and diagonal link block; the border rows are completed after the pass).
             A = 0.0
             B = 0.0
             mxr = 0.0
             mr = 0.0
             for j in range(n):
                 mu = masses[j]
+                accel[2 + j] = w_tt[j]
+                r_j = vm[2 + j] - v0[2 + j] - h * w_tt[j]
                 A += mu * wm[j] * wm[j]
                 B += mu * wm[j]
-                mxr += mu * nodes[j] * res[2 + j]
-                mr += mu * res[2 + j]
+                mxr += mu * nodes[j] * r_j
+                mr += mu * r_j
+                rw[j] = mu * (nodes[j] * res[0] - s * res[1] + r_j)
             m00 = J0 + A
             m01 = -(S1 * s + c * B)
             rb0 = m00 * res[0] + m01 * res[1] + mxr
             rb1 = m01 * res[0] + m_tot * res[1] - s * mr
-            for j in range(n):
-                mu = masses[j]
-                rw[j] = mu * (nodes[j] * res[0] - s * res[1] + res[2 + j])
             # Solve (M + h C + h^2 K) delta = rhs: the link block by its factors, then the 2 x 2 Schur system.
             _band_solve(lu, rw)
             mx_y = 0.0

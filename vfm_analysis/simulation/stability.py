@@ -110,7 +110,7 @@ def resolve_integrator(params: Params, intervals: int, dt: float | None, integra
     the implicit integrator at the paper's 2e-4 s, and the one whose steps
     cost less in all (the per-step costs :data:`RK4_COST_PER_STEP` and
     ``implicit.COST_PER_STEP``, measured) is chosen: RK4 on the paper's
-    grid, the implicit integrator from about N = 30 on.
+    grid, the implicit integrator from about N = 50 on.
 
     Examples
     --------
