@@ -138,3 +138,21 @@ def test_auto_rule_and_summary():
     assert r.integrator == "implicit" and r.summary()["integrator"] == "implicit" and r.summary()["dt"] == 2e-4
     with pytest.raises(ValueError, match="integrator"):
         simulate("proposed", p, t_end=0.05, integrator="euler")
+
+
+def test_cli_integrator_option_is_recorded(tmp_path):
+    import json
+    import subprocess
+    import sys
+
+    out = tmp_path / "run"
+    proc = subprocess.run([sys.executable, "-m", "vfm_analysis", "simulate", "--case", "proposed", "--intervals", "160",
+                           "--t-end", "0.1", "--integrator", "implicit", "--out", str(out)],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["integrator"] == "implicit" and summary["dt"] == 2e-4 and summary["status"] == "completed"
+    assert "--integrator" in summary["argv"]
+    bad = subprocess.run([sys.executable, "-m", "vfm_analysis", "simulate", "--case", "proposed", "--integrator",
+                          "euler", "--out", str(tmp_path / "x")], capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2

@@ -23,7 +23,8 @@ def _axes(ax):
 
 
 def time_scaling(sizes, seconds, *, label="wall time per simulated second", exponent=None, reference_size=None,
-                 fit_from=None, extra=None, model=None, ylabel="time per simulated second [s]", ax=None):
+                 fit_from=None, extra=None, model=None, ylabel="time per simulated second [s]", color=None,
+                 ax=None):
     """Log-log plot of a cost against N, with a fitted power law N^p through one point.
 
     Parameters
@@ -42,6 +43,8 @@ def time_scaling(sizes, seconds, *, label="wall time per simulated second", expo
         Further measured curves on the same axes (e.g. CPU time), by label.
     model : (str, array_like), optional
         A fitted model evaluated at ``sizes`` (label, values), drawn as a thin line.
+    color : str, optional
+        Colour of the measured curve and of its fit (several curves on one axes).
     ax : matplotlib Axes, optional
 
     Returns
@@ -53,7 +56,7 @@ def time_scaling(sizes, seconds, *, label="wall time per simulated second", expo
     ax = _axes(ax)
     sizes = np.asarray(sizes, dtype=float)
     seconds = np.asarray(seconds, dtype=float)
-    (measured,) = ax.loglog(sizes, seconds, "o-", label=label)
+    (measured,) = ax.loglog(sizes, seconds, "o-", label=label, color=color)
     drawn = {"axes": ax, "measured": measured, "fit": None, "model": None}
     for name, values in (extra or {}).items():
         (drawn[name],) = ax.loglog(sizes, np.asarray(values, dtype=float), "s--", label=name, alpha=0.8)
@@ -65,7 +68,7 @@ def time_scaling(sizes, seconds, *, label="wall time per simulated second", expo
         y_ref = seconds[np.argmin(np.abs(sizes - ref))]
         low = sizes.min() if fit_from is None else float(fit_from)
         grid = np.geomspace(low, sizes.max(), 50)
-        (drawn["fit"],) = ax.loglog(grid, y_ref * (grid / ref) ** exponent, ":", color="k",
+        (drawn["fit"],) = ax.loglog(grid, y_ref * (grid / ref) ** exponent, ":", color=color or "k",
                                     label=f"fit ~ N^{exponent:.2f}")
     ax.set_xlabel("intervals N")
     ax.set_ylabel(ylabel)

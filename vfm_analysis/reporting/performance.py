@@ -121,7 +121,24 @@ def _figures(results: dict, fig_dir: Path) -> list[Path]:
     path = fig_dir / "scaling.png"
     fig.savefig(path, dpi=110)
     plt.close(fig)
-    return [path]
+    paths = [path]
+    integrators = results.get("integrators")
+    if integrators:
+        fig, ax = plt.subplots(figsize=(7.5, 4.8))
+        fit_from = integrators["fit_from"]
+        for key, label, color in (("rk4", "RK4 at its stable step", "C0"),
+                                  ("implicit", "implicit midpoint, dt = 2e-4 s", "C1")):
+            runs = integrators[key]
+            time_scaling([r["intervals"] for r in runs], [r["time_per_simulated_second_s"] for r in runs],
+                         label=label, exponent=integrators[f"exponent_{key}"], fit_from=fit_from,
+                         color=color, ax=ax)
+        ax.set_title(f"Case 3: wall time per simulated second (fits over N >= {fit_from})")
+        fig.tight_layout()
+        path = fig_dir / "integrators.png"
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        paths.append(path)
+    return paths
 
 
 def _exp(value) -> str:
@@ -206,6 +223,7 @@ def render(results: dict) -> str:
         else:
             lines.append(f"- {row['title']}: `{row['details']['api']}` ({row['details']['states']} states), "
                          "model assembly included.")
+    lines += _integrator_section(results)
     lines += [
         "",
         "## First call",
@@ -274,6 +292,100 @@ def render(results: dict) -> str:
         "the observables use matrix products instead of per-sample loops and a three-operand `einsum`.",
     ]
     return "\n".join(lines) + "\n"
+
+
+def _rel(entry: dict) -> str:
+    return "/".join("-" if entry[name]["relative_to_range"] is None else f"{entry[name]['relative_to_range']:.1e}"
+                    for name in ("theta", "r", "w_L"))
+
+
+def _integrator_section(results: dict) -> list[str]:
+    """The implicit integrator against RK4: cost against N, accuracy, the sparse eigenvalues."""
+    integrators = results.get("integrators")
+    if not integrators:
+        return []
+    by_key = {r["key"]: r for r in results["rows"]}
+    rk4 = {r["intervals"]: r for r in integrators["rk4"]}
+    lines = [
+        "",
+        "## The implicit integrator (`--integrator implicit`)",
+        "",
+        "`simulate(..., integrator=\"implicit\")` integrates the same semi-discrete model by the implicit "
+        "midpoint rule (second order, A-stable, symmetric) at the paper's 2e-4 s on every grid: its step does "
+        "not shrink with dx^2. Each step solves for the midpoint rates by a simplified Newton iteration whose "
+        "matrix is the mass matrix plus h^2 times the banded stiffness of the law (probed once from the law "
+        "itself): a constant 5-diagonal link block factored once per run, bordered by theta and r, so one "
+        "iteration is a banded solve and a 2 x 2 Schur system, O(N); about two iterations per step. "
+        "`--integrator auto` takes RK4 when the requested step is within RK4's bound and, without a step, "
+        "the one whose steps cost less in all (RK4 on the paper's grid, the implicit integrator from about "
+        "N = 50 on).",
+        "",
+        "Both integrators measured in this suite, Case 3, 4 s (RK4 above N = 200 from a short run: its cost per "
+        "step does not change in time; wall-clock medians, the machine shared, so read the ratios of the "
+        "same run rather than the absolute times):",
+        "",
+        "| N | RK4 dt [s] | RK4 per simulated second | implicit per simulated second | speed-up | "
+        "implicit per step |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in integrators["implicit"]:
+        n = r["intervals"]
+        other = rk4.get(n)
+        if other is None:
+            cells = ["-", "-"]
+            speed = "-"
+        else:
+            cells = [f"{other['dt']:.3g}", _fmt_s(other["time_per_simulated_second_s"])]
+            speed = f"{other['time_per_simulated_second_s'] / r['time_per_simulated_second_s']:.1f}x"
+        lines.append(f"| {n} | {cells[0]} | {cells[1]} | {_fmt_s(r['time_per_simulated_second_s'])} | {speed} | "
+                     f"{r['time_per_step_us']:.1f} us |")
+    lines += [
+        "",
+        "![integrators](" + (FIGURE_DIR / "integrators.png").as_posix() + ")",
+        "",
+        f"Fitted exponents of the time per simulated second over N >= {integrators['fit_from']}: implicit "
+        f"~ N^{_exp(integrators['exponent_implicit'])}, RK4 ~ N^{_exp(integrators['exponent_rk4'])}.",
+    ]
+    accuracy = results.get("accuracy")
+    if accuracy:
+        lines += [
+            "",
+            "Accuracy, 4 s of each case: the largest deviation of theta / r / w_L over the 4001 samples, "
+            "relative to the range of each in the reference run (" + accuracy["reference"] + "); next to it "
+            "RK4 at the step a user would take (" + accuracy["rk4_step"] + "), and the walls of the two:",
+            "",
+            "| case | N | implicit (dt = 2e-4 s) | RK4 (dt) | implicit wall | RK4 wall |",
+            "|---|---|---|---|---|---|",
+        ]
+        for e in accuracy["runs"]:
+            lines.append(f"| {e['case']} | {e['intervals']} | {_rel(e['implicit'])} | {_rel(e['rk4'])} "
+                         f"({e['rk4_dt']:.3g} s) | {_fmt_s(e['implicit_wall_s'])} | {_fmt_s(e['rk4_wall_s'])} |")
+        worst = max(e["implicit"]["w_L"]["relative_to_range"] or 0.0 for e in accuracy["runs"])
+        worst_angle = max(max(e["implicit"][k]["relative_to_range"] or 0.0 for k in ("theta", "r"))
+                          for e in accuracy["runs"])
+        lines += [
+            "",
+            f"What was traded for what: the implicit integrator's error is second order in dt, at most "
+            f"{worst_angle:.1e} of the range in theta and r and {worst:.1e} in w_L at the paper's step (the tip "
+            f"carries the fast link modes the step does not resolve; tests/test_implicit.py measures the "
+            f"order), against RK4's fourth-order errors of 1e-7 and below; in return its cost grows as N "
+            f"instead of N^3. RK4 stays the default, and the held-out comparisons of the simulator keep it; "
+            f"the implicit integrator is for fine grids (convergence studies, truth models, N = 160-1000).",
+        ]
+    row = by_key.get("slowest_eig")
+    if row is not None and row["measured"] is not None:
+        d = row["details"]
+        lines += [
+            "",
+            f"- {row['title']}: {_fmt_s(row['measured'])} for the whole command (start-up and imports "
+            f"included), of which `linear.eigen.slowest_eigenvalues` takes {_fmt_s(d['slowest_eigenvalues_s'])}: "
+            f"sparse FD matrices and ARPACK shift and invert near 0 (one sparse LU); largest relative residual "
+            f"{d['residual']:.1e}. The slowest eigenvalues are those of smallest modulus, listed by decreasing "
+            f"real part (the link modes share one real part, so the largest real parts of the whole spectrum "
+            f"are set by rounding). The RK4 stability bound uses LAPACK's banded eigensolver above 320 "
+            f"intervals (no dense eigenproblem).",
+        ]
+    return lines
 
 
 def _table_rows(results: dict) -> list[tuple[str, ...]]:

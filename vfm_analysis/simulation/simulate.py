@@ -123,7 +123,8 @@ def simulate(
         Number N of intervals on the link (default ``params.numerics``, 10).
     dt : float, optional
         Time step [s]. Default: the paper's 2e-4 s where stable, else 80 % of
-        the stability bound. A step above the bound is refused.
+        the stability bound. A step above the bound is refused (RK4; the
+        implicit integrator takes any step and defaults to 2e-4 s).
     t_end : float, optional
         Simulated time [s] (default 4).
     sample_rate : float, optional
