@@ -412,7 +412,20 @@ def example_results() -> dict:
     run = {"intervals": 10, "dt": 2e-4, "steps": 20000, "wall": {"median": 0.012}, "cpu": {"median": 0.011},
            "time_per_simulated_second_s": 0.003, "time_per_step_us": 0.5, "maxrss_mb": 190.0,
            "maxrss_before_run_mb": 100.0}
+    imp = [{"intervals": n, "time_per_simulated_second_s": 2e-5 * n, "time_per_step_us": 0.4 * n,
+            "dt": 2e-4} for n in (10, 100, 1000)]
+    rk4 = [{"intervals": n, "time_per_simulated_second_s": 3e-7 * n**3, "dt": 1.6e-1 / n**2} for n in (10, 100, 1000)]
+    errors = {name: {"max_abs": 1e-6, "relative_to_range": 1e-5} for name in ("theta", "r", "w_L")}
+    accuracy = {"reference": "RK4 small step", "rk4_step": "RK4 at half its bound",
+                "runs": [{"case": "proposed", "intervals": 10, "implicit": errors, "rk4": errors, "rk4_dt": 2e-4,
+                          "implicit_wall_s": 0.03, "rk4_wall_s": 0.02}]}
+    rows.append({"key": "slowest_eig", "title": "slowest", "measured": 1.0, "unit": "s", "target": 2.0,
+                 "sense": "max", "ratio_to_baseline": None, "ok": True, "note": "",
+                 "details": {"slowest_eigenvalues_s": 0.2, "residual": 1e-14}})
     return {
+        "integrators": {"implicit": imp, "rk4": rk4, "fit_from": 100, "exponent_implicit": 1.0,
+                        "exponent_rk4": 3.0},
+        "accuracy": accuracy,
         "generated": "2026-01-01T00:00:00+00:00", "command": "vfm bench",
         "environment": {"cores": 2, "cpu": "cpu", "python": "3.11", "numpy": "2", "numba": "0.6",
                         "load_average_before": [0.0], "load_average_after": [0.0]},
