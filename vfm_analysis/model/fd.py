@@ -56,7 +56,14 @@ __all__ = [
     "kinetic_energy",
     "potential_energy",
     "static_tip_shape",
+    "bending_form",
+    "DENSE_BELOW",
 ]
+
+#: Below this many intervals the sampled forms (curvatures, bending energy) use the dense matrices,
+#: bit for bit the numbers of earlier versions; from it on, the O(N) stencils (the dense products
+#: cost O(S N^2) for S samples: seconds at N = 1000).
+DENSE_BELOW = 320
 
 
 @dataclass(frozen=True)
@@ -301,9 +308,8 @@ def potential_energy(grid: Grid, plant, theta, w, EI: float | None = None) -> np
     ``EI`` defaults to EI_eff (the open-circuit stiffness of the plant).
     """
     EI = plant.EI_eff if EI is None else EI
-    K = stiffness_matrix(grid)
     w = np.asarray(w)
-    elastic = 0.5 * EI * np.sum((w @ K) * w, axis=-1)  # a matrix product: BLAS, not einsum's loops
+    elastic = 0.5 * EI * bending_form(grid, w)
     return elastic + plant.g * (grid.first_moment * np.sin(theta) + np.cos(theta) * (w @ grid.masses))
 
 
@@ -319,7 +325,39 @@ def curvatures(w: np.ndarray, dx: float) -> np.ndarray:
     array([[2., 2., 2., 2., 0.]])
     """
     w = np.asarray(w, dtype=float)
-    return w @ curvature_matrix(w.shape[-1], dx).T  # one matrix product for all samples
+    n = w.shape[-1]
+    if n < DENSE_BELOW:
+        return w @ curvature_matrix(n, dx).T  # one matrix product for all samples
+    kappa = np.zeros(w.shape[:-1] + (n + 1,))  # kappa_N = 0 at the free end
+    kappa[..., 0] = 2.0 * w[..., 0]  # mirror ghost at the clamp, w_0 = 0
+    kappa[..., 1] = w[..., 1] - 2.0 * w[..., 0]
+    inner = kappa[..., 2:n]
+    np.multiply(w[..., 1 : n - 1], -2.0, out=inner)  # in place: the samples of a fine grid are large
+    inner += w[..., 2:n]
+    inner += w[..., : n - 2]
+    kappa *= 1.0 / (dx * dx)
+    return kappa
+
+
+def bending_form(grid: Grid, w: np.ndarray) -> np.ndarray:
+    """w^T Khat w = sum_i nuc_i kappa_i^2 [1/m^3 m^2] for each sample of w (leading axes).
+
+    Examples
+    --------
+    >>> from vfm_analysis.model.params import Plant
+    >>> g = Grid.make(Plant(), 10)
+    >>> w = static_tip_shape(g.nodes, g.length)
+    >>> bool(np.isclose(bending_form(g, w), w @ stiffness_matrix(g) @ w))
+    True
+    """
+    w = np.asarray(w, dtype=float)
+    if grid.intervals < DENSE_BELOW:
+        K = stiffness_matrix(grid)
+        return np.sum((w @ K) * w, axis=-1)  # a matrix product: BLAS, not einsum's loops
+    kappa = curvatures(w, grid.dx)
+    nuc = np.full(grid.intervals + 1, grid.dx)
+    nuc[0] = nuc[-1] = grid.dx / 2
+    return (kappa * kappa) @ nuc
 
 
 def static_tip_shape(x: np.ndarray, length: float) -> np.ndarray:

@@ -99,20 +99,24 @@ def _band_factor(a):
 
 @numba.njit(cache=True)
 def _band_split(a):
-    """The factors of :func:`_band_factor` as five contiguous rows: W[r, r-2], W[r, r-1] of L,
-    1 / U[i, i], U[i, i+1], U[i, i+2] (zero where the entry does not exist)."""
+    """The factors of :func:`_band_factor` as five contiguous rows for :func:`_band_solve`.
+
+    Rows: L[r, r-2], L[r, r-1], 1 / U[i, i], U[i, i+1] / U[i, i], U[i, i+2] / U[i, i] (zero where
+    the entry does not exist): the back sweep then has one fused multiply-add on its critical path.
+    """
     n = a.shape[1]
     f = np.zeros((5, n))
     for r in range(n):
+        inv = 1.0 / a[2, r]
         if r >= 2:
             f[0, r] = a[0, r]
         if r >= 1:
             f[1, r] = a[1, r]
-        f[2, r] = 1.0 / a[2, r]
+        f[2, r] = inv
         if r + 1 < n:
-            f[3, r] = a[3, r]
+            f[3, r] = a[3, r] * inv
         if r + 2 < n:
-            f[4, r] = a[4, r]
+            f[4, r] = a[4, r] * inv
     return f
 
 
@@ -128,12 +132,12 @@ def _band_solve(f, b):
     if n > 1:
         b[1] -= l1[1] * b[0]
     for r in range(2, n):
-        b[r] -= l1[r] * b[r - 1] + l2[r] * b[r - 2]
+        b[r] = (b[r] - l2[r] * b[r - 2]) - l1[r] * b[r - 1]
     b[n - 1] *= inv[n - 1]
     if n > 1:
-        b[n - 2] = (b[n - 2] - u1[n - 2] * b[n - 1]) * inv[n - 2]
+        b[n - 2] = b[n - 2] * inv[n - 2] - u1[n - 2] * b[n - 1]
     for i in range(n - 3, -1, -1):
-        b[i] = (b[i] - u1[i] * b[i + 1] - u2[i] * b[i + 2]) * inv[i]
+        b[i] = (b[i] * inv[i] - u2[i] * b[i + 2]) - u1[i] * b[i + 1]
 
 
 # ------------------------------------------------------------------ the time loop

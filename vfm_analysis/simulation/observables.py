@@ -17,9 +17,19 @@ __all__ = ["double_integral", "curvature", "voltage", "total_energy", "lyapunov"
 
 def double_integral(f: np.ndarray, x: np.ndarray) -> np.ndarray:
     """int_0^x int_0^chi f dsigma dchi by the trapezoidal rule, along the last axis."""
-    # The rule is linear: apply it twice to the identity once, then one matrix product for all samples.
-    once = cumulative_trapezoid(np.eye(np.size(x)), x, axis=0, initial=0.0)
-    return np.asarray(f) @ (once @ once).T
+    if np.size(x) <= fd.DENSE_BELOW:
+        # The rule is linear: apply it twice to the identity once, then one matrix product for all samples.
+        once = cumulative_trapezoid(np.eye(np.size(x)), x, axis=0, initial=0.0)
+        return np.asarray(f) @ (once @ once).T
+    # Fine grids: the same rule applied twice along the samples, O(S N) instead of O(S N^2 + N^3).
+    out = np.asarray(f, dtype=float)
+    half = 0.5 * np.diff(np.asarray(x, dtype=float))
+    for _ in range(2):
+        cells = out[..., 1:] + out[..., :-1]
+        cells *= half
+        out = np.zeros(out.shape)
+        np.cumsum(cells, axis=-1, out=out[..., 1:])
+    return out
 
 
 def curvature(grid: fd.Grid, w_nodes: np.ndarray) -> np.ndarray:
@@ -81,11 +91,10 @@ def lyapunov(params, grid: fd.Grid, t, theta, r, w, theta_t, r_t, w_t, *, kineti
     """
     pl = params.plant
     g = params.proposed
-    K = fd.stiffness_matrix(grid)
     w = np.asarray(w)
     if kinetic is None:
         kinetic = fd.kinetic_energy(grid, pl, theta, w, theta_t, r_t, w_t)
-    V1 = kinetic + 0.5 * pl.EI * np.sum((w @ K) * w, axis=-1)
+    V1 = kinetic + 0.5 * pl.EI * fd.bending_form(grid, w)
     errors = (theta - params.setpoint.theta_d, r - params.setpoint.r_d, w[:, -1])
     gains = (g.kp1, g.kp2, g.kp3)
     V2 = sum(0.5 * kp * e**2 for kp, e in zip(gains, errors)) + 0.5 * g.kp4 * (w**2 @ grid.weights)

@@ -31,7 +31,7 @@ __all__ = ["stable_dt", "default_dt", "check_feasible", "resolve_integrator", "I
 #: Integrators of :func:`vfm_analysis.simulate` (``auto`` resolves to one of the first two).
 INTEGRATORS = ("rk4", "implicit", "auto")
 #: Below this many intervals the stability bound uses the dense symmetric eigensolver.
-DENSE_BELOW = 320
+DENSE_BELOW = fd.DENSE_BELOW
 
 #: Most time steps a run may take: about 12 days at a million steps per second.
 MAX_STEPS = 10**12
