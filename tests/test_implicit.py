@@ -156,3 +156,20 @@ def test_cli_integrator_option_is_recorded(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "vfm_analysis", "simulate", "--case", "proposed", "--integrator",
                           "euler", "--out", str(tmp_path / "x")], capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2
+
+
+def test_fine_grid_observables_equal_the_dense_forms(monkeypatch):
+    # From fd.DENSE_BELOW intervals on, curvatures, bending energy and the voltage's double integral
+    # use O(N) stencils; they must give the dense matrices' numbers to rounding (1e-14 relative).
+    from vfm_analysis.simulation import observables
+
+    p = paper()
+    grid = fd.Grid.make(p.plant, 40)
+    w = np.random.default_rng(3).standard_normal((5, 40)) * 1e-3
+    full = np.hstack([np.zeros((5, 1)), w])
+    monkeypatch.setattr(fd, "DENSE_BELOW", 10**9)
+    dense = (fd.curvatures(w, grid.dx), fd.bending_form(grid, w), observables.double_integral(full, grid.x))
+    monkeypatch.setattr(fd, "DENSE_BELOW", 0)
+    fine = (fd.curvatures(w, grid.dx), fd.bending_form(grid, w), observables.double_integral(full, grid.x))
+    for a, b in zip(dense, fine):
+        assert np.allclose(a, b, rtol=1e-13, atol=1e-14 * np.max(np.abs(a)))

@@ -207,9 +207,6 @@ def _march_implicit(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights
     for j in range(n):
         J0 += masses[j] * nodes[j] * nodes[j]
     extra0, extra1, p11, p12, p21, p22 = border[0], border[1], border[2], border[3], border[4], border[5]
-    mass_free = 0.0
-    for j in range(n):
-        mass_free += masses[j]
 
     for step in range(n_steps):
         t0 = (step0 + step) * dt
@@ -455,10 +452,9 @@ class ImplicitStepper:
         tau, u_m, _, breach = _law(self.code, 0.0, y, n, w0, k, grid.weights, np.zeros(n + 1), f_w)
         if breach == 0:
             w_tt = np.zeros(n)
-            pl_k = k
             th, rr = fd.accelerations(np.sin(y[0]), np.cos(y[0]), y[2 + n], y[2 : 2 + n], y[4 + n : 4 + 2 * n],
-                                      tau, u_m, f_w, grid.masses, grid.nodes, pl_k[laws.K_IH],
-                                      pl_k[laws.K_MTOT], pl_k[laws.K_S1], pl_k[laws.K_G], w_tt)
+                                      tau, u_m, f_w, grid.masses, grid.nodes, k[laws.K_IH],
+                                      k[laws.K_MTOT], k[laws.K_S1], k[laws.K_G], w_tt)
             if np.all(np.isfinite(w_tt)) and np.isfinite(th) and np.isfinite(rr):
                 self.accel[:] = np.tile(np.concatenate([[th, rr], w_tt]), 2)
 

@@ -6,6 +6,7 @@ with w, w_t at the free nodes x_1..x_N unless said otherwise.
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 from scipy.integrate import cumulative_trapezoid
 
@@ -21,14 +22,25 @@ def double_integral(f: np.ndarray, x: np.ndarray) -> np.ndarray:
         # The rule is linear: apply it twice to the identity once, then one matrix product for all samples.
         once = cumulative_trapezoid(np.eye(np.size(x)), x, axis=0, initial=0.0)
         return np.asarray(f) @ (once @ once).T
-    # Fine grids: the same rule applied twice along the samples, O(S N) instead of O(S N^2 + N^3).
-    out = np.asarray(f, dtype=float)
-    half = 0.5 * np.diff(np.asarray(x, dtype=float))
-    for _ in range(2):
-        cells = out[..., 1:] + out[..., :-1]
-        cells *= half
-        out = np.zeros(out.shape)
-        np.cumsum(cells, axis=-1, out=out[..., 1:])
+    # Fine grids: the same rule applied twice along each sample, O(S N) instead of O(S N^2 + N^3).
+    f = np.asarray(f, dtype=float)
+    rows = np.ascontiguousarray(f.reshape(-1, f.shape[-1]))
+    return _double_trapezoid(rows, np.asarray(x, dtype=float)).reshape(f.shape)
+
+
+@numba.njit(cache=True)
+def _double_trapezoid(f, x):
+    """Both cumulative trapezoidal integrals of each row of f in one pass."""
+    out = np.zeros(f.shape)
+    for i in range(f.shape[0]):
+        once = 0.0
+        twice = 0.0
+        for j in range(1, f.shape[1]):
+            half = 0.5 * (x[j] - x[j - 1])
+            new = once + half * (f[i, j] + f[i, j - 1])
+            twice += half * (once + new)
+            once = new
+            out[i, j] = twice
     return out
 
 
