@@ -377,9 +377,10 @@ def _integrator_section(results: dict) -> list[str]:
         d = row["details"]
         lines += [
             "",
-            f"- {row['title']}: {_fmt_s(row['measured'])} for the whole command (start-up and imports "
-            f"included), of which `linear.eigen.slowest_eigenvalues` takes {_fmt_s(d['slowest_eigenvalues_s'])}: "
-            f"sparse FD matrices and ARPACK shift and invert near 0 (one sparse LU); largest relative residual "
+            f"- {row['title']}: {_fmt_s(d['slowest_eigenvalues_s'])} in one process"
+            + (f", {_fmt_s(d['command_wall']['median'])} for the whole `{d['command']}` (start-up and imports "
+               f"included)" if "command_wall" in d else "")
+            + ": sparse FD matrices and ARPACK shift and invert near 0 (one sparse LU); largest relative residual "
             f"{d['residual']:.1e}. The slowest eigenvalues are those of smallest modulus, listed by decreasing "
             f"real part (the link modes share one real part, so the largest real parts of the whole spectrum "
             f"are set by rounding). The RK4 stability bound uses LAPACK's banded eigensolver above 320 "
