@@ -360,17 +360,25 @@ def _integrator_section(results: dict) -> list[str]:
         for e in accuracy["runs"]:
             lines.append(f"| {e['case']} | {e['intervals']} | {_rel(e['implicit'])} | {_rel(e['rk4'])} "
                          f"({e['rk4_dt']:.3g} s) | {_fmt_s(e['implicit_wall_s'])} | {_fmt_s(e['rk4_wall_s'])} |")
-        worst = max(e["implicit"]["w_L"]["relative_to_range"] or 0.0 for e in accuracy["runs"])
-        worst_angle = max(max(e["implicit"][k]["relative_to_range"] or 0.0 for k in ("theta", "r"))
-                          for e in accuracy["runs"])
+        def worst(key, names):
+            return max(max(e[key][k]["relative_to_range"] or 0.0 for k in names) for e in accuracy["runs"])
+
+        fine = max(e["intervals"] for e in accuracy["runs"])
+        speedups = [e["rk4_wall_s"] / e["implicit_wall_s"] for e in accuracy["runs"]
+                    if e["intervals"] == fine and e["implicit_wall_s"] > 0]
         lines += [
             "",
             f"What was traded for what: the implicit integrator's error is second order in dt, at most "
-            f"{worst_angle:.1e} of the range in theta and r and {worst:.1e} in w_L at the paper's step (the tip "
-            f"carries the fast link modes the step does not resolve; tests/test_implicit.py measures the "
-            f"order), against RK4's fourth-order errors of 1e-7 and below; in return its cost grows as N "
-            f"instead of N^3. RK4 stays the default, and the held-out comparisons of the simulator keep it; "
-            f"the implicit integrator is for fine grids (convergence studies, truth models, N = 160-1000).",
+            f"{worst('implicit', ('theta', 'r')):.1e} of the range in theta and r and "
+            f"{worst('implicit', ('w_L',)):.1e} in w_L at the paper's step (the tip carries the fast link modes "
+            f"the step does not resolve; tests/test_implicit.py measures the order), against at most "
+            f"{worst('rk4', ('theta', 'r')):.1e} and {worst('rk4', ('w_L',)):.1e} for RK4 (fourth order, at "
+            f"the step of the table); in return its cost grows as N^{_exp(integrators['exponent_implicit'])} instead "
+            f"of N^{_exp(integrators['exponent_rk4'])}"
+            + (f", and at N = {fine} the three cases ran {min(speedups):.0f}-{max(speedups):.0f}x faster than "
+               f"RK4" if speedups else "")
+            + ". RK4 stays the default, and the held-out comparisons of the simulator keep it; the implicit "
+            "integrator is for fine grids (convergence studies, truth models, N = 160-1000).",
         ]
     row = by_key.get("slowest_eig")
     if row is not None and row["measured"] is not None:
