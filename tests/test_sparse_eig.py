@@ -96,3 +96,16 @@ def test_eig_slowest_refuses_a_bad_count():
     out = subprocess.run([sys.executable, "-m", "vfm_analysis", "eig", "--case", "pid", "--slowest", "0"],
                          capture_output=True, text=True, timeout=120)
     assert out.returncode == 2 and "--slowest" in out.stderr and "Traceback" not in out.stderr
+
+
+@pytest.mark.parametrize("n", [400, 2000])
+def test_gershgorin_bound_is_a_tight_upper_bound(n):
+    # Used from stability.GERSHGORIN_FROM intervals on: never below the top eigenvalue (the RK4 step
+    # stays stable), and above it by O(1/N^2): measured 3.1e-5 (N = 400), 1.2e-6 (N = 2000).
+    p = paper()
+    grid = fd.Grid.make(p.plant, n)
+    scale = 1.0 / np.sqrt(grid.masses)
+    stiff = max(p.plant.EI, p.plant.EI_eff)
+    exact = stability._top_banded(stiff, scale, grid)
+    bound = stability._top_gershgorin(stiff, scale, grid)
+    assert exact <= bound <= exact * (1 + 20.0 / n**2)

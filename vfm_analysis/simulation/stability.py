@@ -32,6 +32,11 @@ __all__ = ["stable_dt", "default_dt", "check_feasible", "resolve_integrator", "I
 INTEGRATORS = ("rk4", "implicit", "auto")
 #: Below this many intervals the stability bound uses the dense symmetric eigensolver.
 DENSE_BELOW = fd.DENSE_BELOW
+#: From this many intervals on, Gershgorin's O(N) upper bound replaces the banded eigensolver (whose
+#: reduction costs O(N^2)); it is above the top eigenvalue by less than 1e-7 relative there.
+GERSHGORIN_FROM = 20000
+#: Bytes per interval of a run's grid, operators and time-loop arrays (samples are counted apart).
+_BYTES_PER_INTERVAL = 8.0 * 60
 
 #: Most time steps a run may take: about 12 days at a million steps per second.
 MAX_STEPS = 10**12
@@ -51,9 +56,29 @@ def _omega_max(plant, intervals: int) -> float:
     if intervals < DENSE_BELOW:
         K = fd.stiffness_matrix(grid)
         top = np.linalg.eigvalsh(stiff * scale[:, None] * K * scale[None, :])[-1]
-    else:
+    elif intervals < GERSHGORIN_FROM:
         top = _top_banded(stiff, scale, grid)
+    else:
+        top = _top_gershgorin(stiff, scale, grid)
     return float(np.sqrt(top))
+
+
+def _top_gershgorin(stiff: float, scale: np.ndarray, grid) -> float:
+    """Gershgorin's upper bound on the top eigenvalue of stiff diag(scale) Khat diag(scale), O(N).
+
+    An upper bound, so the RK4 step it gives is stable; for the 5-point stencil it is the interior
+    rows' 16 EI / (rho dx^4), which the top eigenvalue approaches as 1 - O(1/N^2).
+    """
+    from vfm_analysis.simulation.kernel import _stiffness_band
+
+    n = grid.intervals
+    band = _stiffness_band(n, grid.dx)  # band[d, j] = Khat[j, j + d - 2]
+    radius = np.zeros(n)
+    for d in range(5):
+        cols = np.arange(n) + d - 2
+        ok = (cols >= 0) & (cols < n)
+        radius[ok] += np.abs(stiff * scale[ok] * band[d, ok] * scale[cols[ok]])
+    return float(np.max(radius))
 
 
 def _top_banded(stiff: float, scale: np.ndarray, grid) -> float:
@@ -185,7 +210,11 @@ def check_feasible(params: Params, *, numerics=None, require_samples: bool = Tru
     ram = _physical_memory()
     if integrator not in INTEGRATORS:
         raise ValueError(f"integrator must be one of {', '.join(INTEGRATORS)}, got {integrator!r}")
-    # The stability bound needs O(N) memory (dense only below DENSE_BELOW intervals, a few MB).
+    # The stability bound and the run need O(N) memory (dense only below DENSE_BELOW intervals, a few MB).
+    need = _BYTES_PER_INTERVAL * (n + 1.0)
+    if ram is not None and need > ram / 2:
+        raise ValueError(f"numerics.intervals = {n} needs about {need / 1e9:.3g} GB for the grid and its operators, "
+                         f"more than half this machine's {ram / 1e9:.3g} GB; use fewer intervals")
     with np.errstate(all="ignore"):
         try:
             bound = stable_dt(params, n)
