@@ -25,7 +25,7 @@ grid-scale modes in an order set by rounding.
 Examples
 --------
 >>> s = slowest_eigenvalues("proposed", intervals=40, count=3)
->>> [round(z.real, 4) for z in s.eigenvalues]
+>>> [round(float(z.real), 4) for z in s.eigenvalues]
 [-2.1316, -2.4728, -4.4253]
 """
 
