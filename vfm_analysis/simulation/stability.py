@@ -9,7 +9,9 @@ banded matrix diag(mu)^-1/2 EI Khat diag(mu)^-1/2: LAPACK's banded
 eigensolver gives it in O(N^2) time and O(N) memory (to rounding the same
 number as the dense solver, which is kept below :data:`DENSE_BELOW`
 intervals so that the steps chosen there, and the stored results made with
-them, stay bit for bit those of earlier versions).
+them, stay bit for bit those of earlier versions); from
+:data:`GERSHGORIN_FROM` intervals on, Gershgorin's O(N) upper bound (above
+the top eigenvalue by O(1/N^2), so the step stays stable).
 
 The implicit integrator (:mod:`vfm_analysis.simulation.implicit`) has no
 stability bound; :func:`resolve_integrator` says which one a run uses.
