@@ -107,7 +107,23 @@ def _figures(results: dict, fig_dir: Path) -> list[Path]:
     fig.tight_layout()
     path = fig_dir / "scaling.png"
     save_figure(fig, path, dpi=110, previous=path)
-    return [path]
+    paths = [path]
+    integrators = results.get("integrators")
+    if integrators:
+        fig, ax = plt.subplots(figsize=(7.5, 4.8))
+        fit_from = integrators["fit_from"]
+        for key, label, color in (("rk4", "RK4 at its stable step", "C0"),
+                                  ("implicit", "implicit midpoint, dt = 2e-4 s", "C1")):
+            runs = integrators[key]
+            time_scaling([r["intervals"] for r in runs], [r["time_per_simulated_second_s"] for r in runs],
+                         label=label, exponent=integrators[f"exponent_{key}"], fit_from=fit_from,
+                         color=color, ax=ax)
+        ax.set_title(f"Case 3: wall time per simulated second (fits over N >= {fit_from})")
+        fig.tight_layout()
+        path = fig_dir / "integrators.png"
+        save_figure(fig, path, dpi=110, previous=path)
+        paths.append(path)
+    return paths
 
 
 def _exp(value) -> str:
@@ -192,6 +208,7 @@ def render(results: dict) -> str:
         else:
             lines.append(f"- {row['title']}: `{row['details']['api']}` ({row['details']['states']} states), "
                          "model assembly included.")
+    lines += _integrator_section(results)
     lines += [
         "",
         "## First call",
@@ -262,6 +279,109 @@ def render(results: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _rel(entry: dict) -> str:
+    return "/".join("-" if entry[name]["relative_to_range"] is None else f"{entry[name]['relative_to_range']:.1e}"
+                    for name in ("theta", "r", "w_L"))
+
+
+def _integrator_section(results: dict) -> list[str]:
+    """The implicit integrator against RK4: cost against N, accuracy, the sparse eigenvalues."""
+    integrators = results.get("integrators")
+    if not integrators:
+        return []
+    by_key = {r["key"]: r for r in results["rows"]}
+    rk4 = {r["intervals"]: r for r in integrators["rk4"]}
+    lines = [
+        "",
+        "## The implicit integrator (`--integrator implicit`)",
+        "",
+        "`simulate(..., integrator=\"implicit\")` integrates the same semi-discrete model by the implicit "
+        "midpoint rule (second order, A-stable, symmetric) at the paper's 2e-4 s on every grid: its step does "
+        "not shrink with dx^2. Each step solves for the midpoint rates by a simplified Newton iteration whose "
+        "matrix is the mass matrix plus h^2 times the banded stiffness of the law (probed once from the law "
+        "itself): a constant 5-diagonal link block factored once per run, bordered by theta and r, so one "
+        "iteration is a banded solve and a 2 x 2 Schur system, O(N); about two iterations per step. "
+        "`--integrator auto` takes RK4 when the requested step is within RK4's bound and, without a step, "
+        "the one whose steps cost less in all (RK4 on the paper's grid, the implicit integrator from about "
+        "N = 50 on).",
+        "",
+        "Both integrators measured in this suite, Case 3, 4 s (RK4 above N = 200 from a short run: its cost per "
+        "step does not change in time; wall-clock medians, the machine shared, so read the ratios of the "
+        "same run rather than the absolute times):",
+        "",
+        "| N | RK4 dt [s] | RK4 per simulated second | implicit per simulated second | speed-up | "
+        "implicit per step |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in integrators["implicit"]:
+        n = r["intervals"]
+        other = rk4.get(n)
+        if other is None:
+            cells = ["-", "-"]
+            speed = "-"
+        else:
+            cells = [f"{other['dt']:.3g}", _fmt_s(other["time_per_simulated_second_s"])]
+            speed = f"{other['time_per_simulated_second_s'] / r['time_per_simulated_second_s']:.1f}x"
+        lines.append(f"| {n} | {cells[0]} | {cells[1]} | {_fmt_s(r['time_per_simulated_second_s'])} | {speed} | "
+                     f"{r['time_per_step_us']:.1f} us |")
+    lines += [
+        "",
+        "![integrators](" + (FIGURE_DIR / "integrators.png").as_posix() + ")",
+        "",
+        f"Fitted exponents of the time per simulated second over N >= {integrators['fit_from']}: implicit "
+        f"~ N^{_exp(integrators['exponent_implicit'])}, RK4 ~ N^{_exp(integrators['exponent_rk4'])}.",
+    ]
+    accuracy = results.get("accuracy")
+    if accuracy:
+        lines += [
+            "",
+            "Accuracy, 4 s of each case: the largest deviation of theta / r / w_L over the 4001 samples, "
+            "relative to the range of each in the reference run (" + accuracy["reference"] + "); next to it "
+            "RK4 at the step a user would take (" + accuracy["rk4_step"] + "), and the walls of the two:",
+            "",
+            "| case | N | implicit (dt = 2e-4 s) | RK4 (dt) | implicit wall | RK4 wall |",
+            "|---|---|---|---|---|---|",
+        ]
+        for e in accuracy["runs"]:
+            lines.append(f"| {e['case']} | {e['intervals']} | {_rel(e['implicit'])} | {_rel(e['rk4'])} "
+                         f"({e['rk4_dt']:.3g} s) | {_fmt_s(e['implicit_wall_s'])} | {_fmt_s(e['rk4_wall_s'])} |")
+        def worst(key, names):
+            return max(max(e[key][k]["relative_to_range"] or 0.0 for k in names) for e in accuracy["runs"])
+
+        fine = max(e["intervals"] for e in accuracy["runs"])
+        speedups = [e["rk4_wall_s"] / e["implicit_wall_s"] for e in accuracy["runs"]
+                    if e["intervals"] == fine and e["implicit_wall_s"] > 0]
+        lines += [
+            "",
+            f"What was traded for what: the implicit integrator's error is second order in dt, at most "
+            f"{worst('implicit', ('theta', 'r')):.1e} of the range in theta and r and "
+            f"{worst('implicit', ('w_L',)):.1e} in w_L at the paper's step (the tip carries the fast link modes "
+            f"the step does not resolve; tests/test_implicit.py measures the order), against at most "
+            f"{worst('rk4', ('theta', 'r')):.1e} and {worst('rk4', ('w_L',)):.1e} for RK4 (fourth order, at "
+            f"the step of the table); in return its cost grows as N^{_exp(integrators['exponent_implicit'])} instead "
+            f"of N^{_exp(integrators['exponent_rk4'])}"
+            + (f", and at N = {fine} the three cases ran {min(speedups):.0f}-{max(speedups):.0f}x faster than "
+               f"RK4" if speedups else "")
+            + ". RK4 stays the default, and the held-out comparisons of the simulator keep it; the implicit "
+            "integrator is for fine grids (convergence studies, truth models, N = 160-1000).",
+        ]
+    row = by_key.get("slowest_eig")
+    if row is not None and row["measured"] is not None:
+        d = row["details"]
+        lines += [
+            "",
+            f"- {row['title']}: {_fmt_s(d['slowest_eigenvalues_s'])} in one process"
+            + (f", {_fmt_s(d['command_wall']['median'])} for the whole `{d['command']}` (start-up and imports "
+               f"included)" if "command_wall" in d else "")
+            + ": sparse FD matrices and ARPACK shift and invert near 0 (one sparse LU); largest relative residual "
+            f"{d['residual']:.1e}. The slowest eigenvalues are those of smallest modulus, listed by decreasing "
+            f"real part (the link modes share one real part, so the largest real parts of the whole spectrum "
+            f"are set by rounding). The RK4 stability bound uses LAPACK's banded eigensolver above 320 "
+            f"intervals (no dense eigenproblem).",
+        ]
+    return lines
+
+
 def _table_rows(results: dict) -> list[tuple[str, ...]]:
     return [tuple(cell.replace("|", "\\|") for cell in row) for row in table_rows(results)]
 
@@ -285,7 +405,20 @@ def example_results() -> dict:
     run = {"intervals": 10, "dt": 2e-4, "steps": 20000, "wall": {"median": 0.012}, "cpu": {"median": 0.011},
            "time_per_simulated_second_s": 0.003, "time_per_step_us": 0.5, "maxrss_mb": 190.0,
            "maxrss_before_run_mb": 100.0}
+    imp = [{"intervals": n, "time_per_simulated_second_s": 2e-5 * n, "time_per_step_us": 0.4 * n,
+            "dt": 2e-4} for n in (10, 100, 1000)]
+    rk4 = [{"intervals": n, "time_per_simulated_second_s": 3e-7 * n**3, "dt": 1.6e-1 / n**2} for n in (10, 100, 1000)]
+    errors = {name: {"max_abs": 1e-6, "relative_to_range": 1e-5} for name in ("theta", "r", "w_L")}
+    accuracy = {"reference": "RK4 small step", "rk4_step": "RK4 at half its bound",
+                "runs": [{"case": "proposed", "intervals": 10, "implicit": errors, "rk4": errors, "rk4_dt": 2e-4,
+                          "implicit_wall_s": 0.03, "rk4_wall_s": 0.02}]}
+    rows.append({"key": "slowest_eig", "title": "slowest", "measured": 1.0, "unit": "s", "target": 2.0,
+                 "sense": "max", "ratio_to_baseline": None, "ok": True, "note": "",
+                 "details": {"slowest_eigenvalues_s": 0.2, "residual": 1e-14}})
     return {
+        "integrators": {"implicit": imp, "rk4": rk4, "fit_from": 100, "exponent_implicit": 1.0,
+                        "exponent_rk4": 3.0},
+        "accuracy": accuracy,
         "generated": "2026-01-01T00:00:00+00:00", "command": "vfm bench",
         "environment": {"cores": 2, "cpu": "cpu", "python": "3.11", "numpy": "2", "numba": "0.6",
                         "load_average_before": [0.0], "load_average_after": [0.0]},

@@ -37,6 +37,10 @@ def write_results(results: dict, path: str | Path) -> Path:
     return io.write_text_atomic(Path(path), json.dumps(results, indent=2) + "\n")
 
 
+#: The simulated span of the suite's runs [s] (benchmarks/run.py's T_END).
+SUITE_T_END = 4.0
+
+
 def _fmt(value: float | None, unit: str) -> str:
     if value is None:
         return "n/a"
@@ -44,6 +48,8 @@ def _fmt(value: float | None, unit: str) -> str:
         return f"{value * 1e3:.1f} ms" if value < 1 else f"{value:.2f} s"
     if unit == "x":
         return f"{value:.0f}x"
+    if unit == "exponent":
+        return f"N^{value:.2f}"
     return f"{value:.0f} {unit}"
 
 
@@ -61,6 +67,14 @@ def table_rows(results: dict) -> list[tuple[str, str, str, str, str]]:
             d = row["details"]["max_abs_difference"]
             measured += (f"; max |d theta| = {d['theta']:.1e} rad, |d r| = {d['r']:.1e} m, "
                          f"|d w_L| = {d['w_L']:.1e} m")
+        if "speedup_vs_rk4" in row["details"]:
+            d = row["details"]
+            how = "" if d["rk4_measured_span_s"] == SUITE_T_END else f", from a {d['rk4_measured_span_s']:g} s run"
+            measured += f"; RK4 {_fmt(d['rk4_4s_s'], 's')}{how}: {d['speedup_vs_rk4']:.0f}x faster"
+        if row["key"] == "slowest_eig" and "command_wall" in row["details"]:
+            measured += f"; `vfm eig --slowest 20` {_fmt(row['details']['command_wall']['median'], 's')}"
+        if row["key"] == "implicit_exponent" and row["details"].get("rk4_exponent") is not None:
+            measured += f" (RK4: N^{row['details']['rk4_exponent']:.2f})"
         ratio = f"{row['ratio_to_baseline']:.0f}x faster" if row["ratio_to_baseline"] else ""
         met = {True: "yes", False: "NO", None: "-"}[row["ok"]]
         out.append((row["title"], measured, f"{sign} {_fmt(row['target'], row['unit'])}", ratio, met))

@@ -52,11 +52,10 @@ def lyapunov(params, grid: fd.Grid, t, theta, r, w, theta_t, r_t, w_t, *, kineti
     """
     pl = params.plant
     g = params.proposed
-    K = fd.stiffness_matrix(grid)
     w = np.asarray(w)
     if kinetic is None:
         kinetic = fd.kinetic_energy(grid, pl, theta, w, theta_t, r_t, w_t)
-    V1 = kinetic + 0.5 * pl.EI * np.sum((w @ K) * w, axis=-1)
+    V1 = kinetic + 0.5 * pl.EI * fd.bending_form(grid, w)
     errors = (theta - params.setpoint.theta_d, r - params.setpoint.r_d, w[:, -1])
     gains = (g.kp1, g.kp2, g.kp3)
     V2 = sum(0.5 * kp * e**2 for kp, e in zip(gains, errors)) + 0.5 * g.kp4 * (w**2 @ grid.weights)

@@ -88,7 +88,8 @@ class SimulationResult:
         Work done by the link's damping (Kelvin-Voigt eta, modal zeta) since
         t = 0 [J], integrated with the state by the same RK4 stages; zeros
         when undamped. For the open loop, energy + dissipated is conserved.
-        Not (yet) one of the arrays of ``result.npz`` (:meth:`arrays`), whose format is fixed.
+    integrator : str
+        ``rk4`` or ``implicit``: the time integrator that ran.
     """
 
     case: str
@@ -119,6 +120,7 @@ class SimulationResult:
     steps: int
     params: Params = field(repr=False)
     dissipated: np.ndarray | None = field(default=None, repr=False)
+    integrator: str = "rk4"
 
     def __post_init__(self) -> None:
         if self.dissipated is None:
@@ -278,6 +280,7 @@ class SimulationResult:
             "stop_time": f(self.stop_time),
             "intervals": self.intervals,
             "dt": self.dt,
+            "integrator": self.integrator,
             "t_end": self.params.numerics.t_end,
             "t_last": float(self.t[-1]),
             "sample_rate": self.sample_rate,

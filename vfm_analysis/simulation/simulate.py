@@ -48,11 +48,18 @@ from vfm_analysis.controllers.callable import FunctionController
 from vfm_analysis.controllers.layout import KernelConstants
 from vfm_analysis.controllers.statespace import SystemController
 from vfm_analysis.model import fd
-from vfm_analysis.model.params import Numerics, Params, check_initial_errors, paper
+from vfm_analysis.model.params import PAPER_DT, Numerics, Params, check_initial_errors, paper
 from vfm_analysis.simulation import generic
 from vfm_analysis.simulation.kernel import _march
 from vfm_analysis.simulation.result import STATUSES, SimulationResult
-from vfm_analysis.simulation.stability import MAX_STEPS, check_feasible, default_dt, stable_dt
+from vfm_analysis.simulation.stability import (
+    MAX_STEPS,
+    RK4_COST_PER_STEP,
+    check_feasible,
+    default_dt,
+    resolve_integrator,
+    stable_dt,
+)
 
 __all__ = ["simulate", "SimulationResult", "stable_dt", "check_feasible", "STATUSES", "MAX_STEPS", "damping_matrix"]
 
@@ -76,7 +83,7 @@ def _initial_state(params: Params, grid: fd.Grid, work: bool = False) -> np.ndar
 
 
 
-def _resolve_numerics(params: Params, intervals, dt, t_end, sample_rate):
+def _resolve_numerics(params: Params, intervals, dt, t_end, sample_rate, integrator="rk4"):
     num = params.numerics
     intervals = num.intervals if intervals is None else intervals
     if isinstance(intervals, bool) or not isinstance(intervals, (int, np.integer)) or intervals < 4:
@@ -95,11 +102,13 @@ def _resolve_numerics(params: Params, intervals, dt, t_end, sample_rate):
         raise ValueError(f"sample_rate must be positive, got {sample_rate!r}")
     # Each value is fine on its own; refuse a run that could never finish or fit in memory.
     # (A run shorter than one sampling interval is allowed here: it returns the t = 0 sample, e.g. a warm-up.)
-    check_feasible(params, numerics=Numerics(intervals, dt, t_end, sample_rate), require_samples=False)
+    check_feasible(params, numerics=Numerics(intervals, dt, t_end, sample_rate), require_samples=False,
+                   integrator=integrator)
     bound = stable_dt(params, intervals)
+    implicit = resolve_integrator(params, intervals, dt, integrator, t_end=t_end) == "implicit"
     if dt is None:
-        dt = default_dt(params, intervals)
-    elif dt > bound:
+        dt = PAPER_DT if implicit else default_dt(params, intervals)  # the implicit step has no bound
+    elif dt > bound and not implicit:
         raise ValueError(f"dt = {dt:g} s is above the stability bound {bound:.4g} s for intervals = {intervals}")
     if sample_rate > 1.0 / dt * (1 + 1e-9):
         raise ValueError(f"sample_rate = {sample_rate:g} Hz is above 1/dt = {1.0 / dt:g} Hz")
@@ -201,6 +210,7 @@ def simulate(
     t_end: float | None = None,
     sample_rate: float | None = None,
     progress: bool | None = None,
+    integrator: str = "rk4",
 ) -> SimulationResult:
     """Simulate the nonlinear FD model under one of the paper's laws or a controller of your own.
 
@@ -227,9 +237,10 @@ def simulate(
         Number N of intervals on the link (default ``params.numerics``, 10).
     dt : float, optional
         Time step [s]. Default: the paper's 2e-4 s where stable, else 80 % of
-        the stability bound. A step above the bound is refused. A step that
-        does not divide the sampling interval is shortened to the largest
-        one that does (``result.dt`` is the step taken).
+        the stability bound. A step above the bound is refused (RK4; the
+        implicit integrator takes any step and defaults to 2e-4 s). A step
+        that does not divide the sampling interval is shortened to the
+        largest one that does (``result.dt`` is the step taken).
     t_end : float, optional
         Simulated time [s] (default 4).
     sample_rate : float, optional
@@ -241,6 +252,13 @@ def simulate(
     progress : bool, optional
         Show a progress bar on stderr; default: only for runs expected to
         take more than about two seconds.
+    integrator : {"rk4", "implicit", "auto"}
+        ``rk4`` (default): the explicit fourth-order kernel, whose step is
+        bounded by :func:`stable_dt` (~dx^2). ``implicit``: the implicit
+        midpoint rule of :mod:`vfm_analysis.simulation.implicit`, second
+        order, no stability bound, default step the paper's 2e-4 s.
+        ``auto``: the cheaper of the two for the requested step and N (see
+        :func:`vfm_analysis.simulation.stability.resolve_integrator`).
 
     Returns
     -------
@@ -262,7 +280,18 @@ def simulate(
         raise ValueError(f"params must be a Params, got {type(params).__name__}")
     if getattr(law, "name", None) == "proposed" and isinstance(law, (paper_laws.PaperLaw, paper_laws.Unfused)):
         check_initial_errors(params)  # Assumption 2: the law is defined inside its funnels only
-    intervals, dt, t_end, every, n_steps = _resolve_numerics(params, intervals, dt, t_end, sample_rate)
+    method = resolve_integrator(params, intervals if intervals is not None else params.numerics.intervals,
+                                dt if dt is not None else params.numerics.dt, integrator,
+                                t_end=t_end) if integrator == "auto" else integrator
+    if method not in ("rk4", "implicit"):
+        raise ValueError(f"integrator must be one of rk4, implicit, auto, got {integrator!r}")
+    if method == "implicit" and not isinstance(law, paper_laws.PaperLaw):
+        raise ValueError(f"integrator = 'implicit' runs the paper's laws only; {getattr(law, 'name', 'this')} "
+                         f"controller runs with integrator = 'rk4'")
+    if method == "implicit" and (params.plant.eta or params.plant.zeta):
+        raise ValueError("integrator = 'implicit' does not model the link's structural damping (plant.eta, "
+                         "plant.zeta) yet; use integrator = 'rk4'")
+    intervals, dt, t_end, every, n_steps = _resolve_numerics(params, intervals, dt, t_end, sample_rate, method)
     # The result's parameters say what was run: the resolved grid, step and span, the requested rate.
     requested_rate = params.numerics.sample_rate if sample_rate is None else float(sample_rate)
     params = params.replace(numerics={"intervals": intervals, "dt": dt, "t_end": t_end,
@@ -291,15 +320,23 @@ def simulate(
     # The compiled core is called directly (not through the njit wrappers _derivative and
     # _integrate): each wrapper would compile its own copy of it.
     u0 = np.zeros(3)
-    _, _, _, breach0 = _march(code, y, 0, dt, 0, every, n, w0, k, grid.nodes, grid.weights, grid.masses,
-                              states, inputs, 0, crossed, True, np.zeros(y.size), u0, forcing, damping)
+    if method == "implicit":
+        from vfm_analysis.simulation.implicit import COST_PER_STEP, ImplicitStepper
+
+        stepper = ImplicitStepper(code, grid, dt, w0, k, y)
+        u0, breach0 = stepper.evaluate(y, 0.0)
+        cost = COST_PER_STEP
+    else:
+        _, _, _, breach0 = _march(code, y, 0, dt, 0, every, n, w0, k, grid.nodes, grid.weights, grid.masses,
+                                  states, inputs, 0, crossed, True, np.zeros(y.size), u0, forcing, damping)
+        cost = RK4_COST_PER_STEP
     states[0] = y
     inputs[0] = u0
     next_sample = 1
 
     # Chunks keep the compiled loop long while letting a progress bar and Ctrl-C through.
     chunk = max(every, min(n_steps, (20000 // every) * every))
-    expected_s = n_steps * (4e-7 + 1.5e-8 * n)  # the kernel's cost per step, measured (benchmarks/)
+    expected_s = n_steps * (cost[0] + cost[1] * n)  # the integrator's cost per step, measured (benchmarks/)
     bar = _bar(progress, expected_s, t_end, f"{case} N={n}")
 
     status, breach, steps_done, stop_time = "completed", 0, 0, None
@@ -310,10 +347,14 @@ def simulate(
             status, breach, stop_time = "funnel_breach", int(breach0), 0.0
         while status == "completed" and steps_done < n_steps:
             todo = min(chunk, n_steps - steps_done)
-            code_out, taken, next_sample, breach_i = _march(
-                code, y, steps_done, dt, todo, every, n, w0, k, grid.nodes, grid.weights, grid.masses,
-                states, inputs, next_sample, crossed, False, no_output, no_inputs, forcing, damping,
-            )
+            if method == "implicit":
+                code_out, taken, next_sample, breach_i = stepper.march(y, steps_done, todo, every, states, inputs,
+                                                                       next_sample, crossed)
+            else:
+                code_out, taken, next_sample, breach_i = _march(
+                    code, y, steps_done, dt, todo, every, n, w0, k, grid.nodes, grid.weights, grid.masses,
+                    states, inputs, next_sample, crossed, False, no_output, no_inputs, forcing, damping,
+                )
             steps_done += taken
             if bar is not None:
                 bar.update(taken * dt)
@@ -333,7 +374,7 @@ def simulate(
     if status == "funnel_breach":
         crossed[breach - 1] = stop_time if np.isnan(crossed[breach - 1]) else crossed[breach - 1]
     return _assemble(law, status, message, stop_time, params, grid, states[:next_sample],
-                     inputs[:next_sample], every * dt, dt, crossed, wall, steps_done)
+                     inputs[:next_sample], every * dt, dt, crossed, wall, steps_done, method)
 
 
 def _bar(progress, expected_s, t_end, desc):
@@ -401,7 +442,7 @@ def _simulate_generic(controller, params, grid, dt, t_end, every, n_steps, progr
 
 
 def _assemble(controller, status, message, stop_time, params, grid, states, inputs, sample_dt, dt,
-              crossed, wall, steps) -> SimulationResult:
+              crossed, wall, steps, integrator="rk4") -> SimulationResult:
     from vfm_analysis.simulation import observables
 
     n = grid.intervals
@@ -434,5 +475,5 @@ def _assemble(controller, status, message, stop_time, params, grid, states, inpu
         theta=theta, theta_t=theta_t, r=r, r_t=r_t, w=w, w_t=w_t,
         tau=inputs[:, 0].copy(), u_m=inputs[:, 1].copy(), u_L=inputs[:, 2].copy(), v=v,
         e=e, lam=lam, energy=energy, lyapunov=lyap, funnel_held=held, first_crossing=first,
-        dt=dt, intervals=n, wall_s=wall, steps=steps, params=params, dissipated=dissipated,
+        dt=dt, intervals=n, wall_s=wall, steps=steps, params=params, dissipated=dissipated, integrator=integrator,
     )
