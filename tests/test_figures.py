@@ -297,7 +297,8 @@ def test_robustness_and_performance_report_figures_have_clean_layouts(tmp_path, 
     robustness._figures(tmp_path, tables)
     results = json.loads((REPORTS.parent / "benchmarks" / "results.json").read_text())
     performance._figures(results, tmp_path)
-    assert set(checked_savefig) == {"funnel_share.png", "histograms.png", "sensitivity.png", "scaling.png"}
+    assert set(checked_savefig) == {"funnel_share.png", "histograms.png", "sensitivity.png", "scaling.png",
+                                    "integrators.png"}
     assert not any(checked_savefig.values()), {k: v for k, v in checked_savefig.items() if v}
 
 

@@ -173,3 +173,18 @@ def test_fine_grid_observables_equal_the_dense_forms(monkeypatch):
     fine = (fd.curvatures(w, grid.dx), fd.bending_form(grid, w), observables.double_integral(full, grid.x))
     for a, b in zip(dense, fine):
         assert np.allclose(a, b, rtol=1e-13, atol=1e-14 * np.max(np.abs(a)))
+
+
+@pytest.mark.parametrize("plant", [{"eta": 1e-4}, {"zeta": 0.01}])
+def test_the_implicit_integrator_refuses_a_damped_link_instead_of_ignoring_it(plant):
+    from vfm_analysis import paper, simulate
+
+    with pytest.raises(ValueError, match="structural damping"):
+        simulate("proposed", paper().replace(plant=plant), t_end=0.01, integrator="implicit")
+
+
+def test_the_implicit_integrator_refuses_a_user_controller():
+    from vfm_analysis import simulate
+
+    with pytest.raises(ValueError, match="paper's laws only"):
+        simulate(lambda t, m: {"tau": 0.0}, t_end=0.01, integrator="implicit")
