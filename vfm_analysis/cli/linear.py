@@ -184,7 +184,7 @@ def _run_slowest(args, params) -> int:
         s = slowest_from_dense(args.case, args.model, params, modes=args.modes, count=args.slowest)
     out = s.to_dict()
     if args.json:
-        print(json.dumps(out))
+        print(json.dumps(out, allow_nan=False))
         return 0
     size = f"N = {out['intervals']}" if out["model"] == "fd" else f"n = {out['modes']}"
     print(f"# {out['case']}, {out['model']} model, {size}: the {out['count']} slowest eigenvalues [1/s] "

@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import csv
 import io as _stringio
-import json
 import sys
 from pathlib import Path
 
@@ -33,6 +32,7 @@ from vfm_analysis.linear.report import BAND_LIMIT, LinearReport, linear_report, 
 from vfm_analysis.model.params import Params, paper
 from vfm_analysis.reporting.figures import save_figure
 from vfm_analysis.results import files as io
+from vfm_analysis.results import strict
 from vfm_analysis.results.formatting import dumps as rounded_json
 
 __all__ = ["write", "write_convergence_files", "complex_text", "REPORT_NAME", "FIGURE_DIR", "REGENERATE"]
@@ -267,7 +267,7 @@ def write(reports_dir: str | Path = "reports", *, progress: bool = True, params:
             names[f"cross_{cv.intervals}"] = _save(fig, tmp / f"cross_validation_N{cv.intervals}.png", figure_dir)
         manifest = {"version": __version__, "regenerate": REGENERATE, "figures": sorted(
             [p.name for p in tmp.iterdir() if p.suffix == ".png"])}
-        (tmp / "figures.json").write_text(json.dumps(manifest, indent=2) + "\n", encoding="utf-8")
+        (tmp / "figures.json").write_text(strict.dumps(manifest, indent=2) + "\n", encoding="utf-8")
 
     text = _render(report, names, __version__)
     report = reports_dir / REPORT_NAME

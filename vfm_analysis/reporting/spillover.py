@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import csv
 import io as _stringio
-import json
 import sys
 from pathlib import Path
 
@@ -20,6 +19,7 @@ import numpy as np
 
 from vfm_analysis.model.params import Params, paper
 from vfm_analysis.results import files as io
+from vfm_analysis.results import strict
 from vfm_analysis.spillover.settings import DEFAULTS
 from vfm_analysis.spillover.study import SpilloverStudy, run
 from vfm_analysis.spillover.verdicts import verdicts
@@ -119,7 +119,7 @@ def write_outputs(study: SpilloverStudy, directory: Path) -> dict[str, Path]:
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     files = {}
-    (directory / "spillover.json").write_text(json.dumps(study.as_json(), indent=1), encoding="utf-8")
+    (directory / "spillover.json").write_text(strict.dumps(study.as_json(), indent=1), encoding="utf-8")
     files["json"] = directory / "spillover.json"
     (directory / "spillover.csv").write_text(table_csv(study), encoding="utf-8")
     files["csv"] = directory / "spillover.csv"

@@ -16,6 +16,7 @@ import json
 from pathlib import Path
 
 from vfm_analysis.results import files as io
+from vfm_analysis.results import strict
 
 __all__ = ["RESULTS_NAME", "read_results", "write_results", "table_rows"]
 
@@ -34,7 +35,7 @@ def read_results(path: str | Path) -> dict:
 
 def write_results(results: dict, path: str | Path) -> Path:
     """Write the results as indented JSON, atomically; returns the path."""
-    return io.write_text_atomic(Path(path), json.dumps(results, indent=2) + "\n")
+    return io.write_text_atomic(Path(path), strict.dumps(results, indent=2) + "\n")  # non-finite -> null
 
 
 #: The simulated span of the suite's runs [s] (benchmarks/run.py's T_END).
