@@ -73,6 +73,10 @@ ROWS = {
                           "exponent", "max"),
     "slowest_eig": ("slowest 20 eigenvalues of the Case 3 loop, N = 2000 (linear.eigen.slowest_eigenvalues)", 2.0,
                     "s", "max"),
+    "sweep_local": ("sweep of the 200-run robustness study, 2 local workers (LocalCluster) against serial", 1.5,
+                    "x", "min"),
+    "sweep_cli": ("the same sweep on `dask scheduler` + 2 `dask worker` processes (--scheduler) against serial",
+                  1.5, "x", "min"),
 }
 
 _ONE_THREAD = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
@@ -579,6 +583,7 @@ def run_all(*, progress: bool = True, quick: bool = False) -> dict:
         "rk4_exponent": integrators["exponent_rk4"], "fit_from": integrators["fit_from"]}))
     rows.append(slowest_row(progress=progress))
     accuracy = accuracy_study(progress=progress, quick=quick)
+    rows.extend(sweep_rows(progress=progress, quick=quick))
     return {
         "generated": datetime.now(UTC).isoformat(timespec="seconds"),
         "command": "vfm bench" + (" --quick" if quick else ""),
@@ -590,6 +595,28 @@ def run_all(*, progress: bool = True, quick: bool = False) -> dict:
         "accuracy": accuracy,
         "total_wall_s": time.perf_counter() - started,
     }
+
+
+def sweep_rows(*, progress: bool = True, quick: bool = False) -> list[dict]:
+    """The speed-up of the robustness sweep on 2 dask workers, local and command-line, against serial."""
+    import importlib.util
+
+    _log(progress, "vfm bench: the 200-run robustness sweep, serial against 2 dask workers (local, command line)")
+    spec = importlib.util.spec_from_file_location("vfm_bench_sweep_speedup", HERE / "sweep_speedup.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    try:
+        m = module.measure(workers=2, repeats=1 if quick else 3, log=(lambda s: _log(progress, s)))
+    except (ImportError, OSError) as exc:  # no dask here: the rows say so
+        note = f"not measured: {exc}"
+        return [_row("sweep_local", None, note=note), _row("sweep_cli", None, note=note)]
+    rows = []
+    for key, kind in (("sweep_local", "local"), ("sweep_cli", "cli")):
+        rows.append(_row(key, m["speedup"][kind], details={
+            "serial_wall_s": m["wall_s"]["serial"], "dask_wall_s": m["wall_s"][kind],
+            "serial_median_s": m["median_s"]["serial"], "dask_median_s": m["median_s"][kind],
+            "tables_identical": m["tables_identical"][kind], "runs": m["runs"], "workers": m["workers"]}))
+    return rows
 
 
 def environment(load_before) -> dict:

@@ -2,6 +2,12 @@
 
     python benchmarks/sweep_speedup.py [SPEC.toml] [--workers K] [--repeats R]
 
+:func:`measure` is also the sweep rows of ``vfm bench`` (benchmarks/run.py): a
+LocalCluster, and a cluster started from the command line as ``dask scheduler``
+plus K ``dask worker`` processes on the loopback interface (the time of a sweep
+on it counts from the sweep's start: the cluster is already running, as a
+user's would be).
+
 Runs the sweep serially and on a LocalCluster of K workers (default 2), R
 times each, alternating, and prints the wall times (cluster start-up
 included: it is what a user waits for), the speed-up of the medians and
@@ -12,14 +18,103 @@ reports/configs/robustness_proposed.toml (200 runs).
 from __future__ import annotations
 
 import argparse
+import json
+import os
+import shutil
+import signal
 import statistics
+import subprocess
 import tempfile
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 from vfm_analysis.studies import sweep
 
 HERE = Path(__file__).resolve().parent
+
+
+DEFAULT_SPEC = HERE.parent / "reports/configs/robustness_proposed.toml"
+
+
+@contextmanager
+def command_line_cluster(workers: int, scratch: Path):
+    """``dask scheduler`` and ``workers`` ``dask worker`` processes on 127.0.0.1; yields the address."""
+    dask = shutil.which("dask")
+    if dask is None:
+        raise OSError("the dask command is not installed (pip install -e '.[sweep]')")
+    address_file = scratch / "scheduler.json"
+    procs = []
+
+    def start(argv, log):
+        procs.append(subprocess.Popen(argv, stdout=open(scratch / log, "wb"), stderr=subprocess.STDOUT,
+                                      start_new_session=True))
+
+    try:
+        start([dask, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard", "--scheduler-file",
+               str(address_file)], "scheduler.log")
+        deadline = time.monotonic() + 120
+        while not address_file.exists():
+            if time.monotonic() > deadline or procs[0].poll() is not None:
+                raise OSError("the dask scheduler did not start (see its log)")
+            time.sleep(0.1)
+        address = json.loads(address_file.read_text())["address"]
+        for k in range(workers):
+            start([dask, "worker", address, "--nthreads", "1", "--host", "127.0.0.1", "--no-dashboard"],
+                  f"worker{k}.log")
+        from distributed import Client
+
+        with Client(address, timeout=60) as client:
+            client.wait_for_workers(workers, timeout=120)
+        yield address
+    finally:
+        for p in reversed(procs):
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGTERM)
+        for p in procs:
+            try:
+                p.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                os.killpg(p.pid, signal.SIGKILL)
+                p.wait(timeout=30)
+
+
+def measure(spec_path: Path = DEFAULT_SPEC, *, workers: int = 2, repeats: int = 3, cli_cluster: bool = True,
+            log=None) -> dict:
+    """Medians of serial, LocalCluster and (optionally) command-line cluster sweeps, alternating, in one run.
+
+    Returns wall times [s] of every repeat, the speed-ups of the medians (serial / dask) and whether
+    every table is byte-for-byte the serial one.
+    """
+    spec = sweep.load_spec(spec_path)
+    sweep.warm_up()  # the compiled kernel in this process, as the workers' warm-up does in theirs
+    kinds = ["serial", "local"] + (["cli"] if cli_cluster else [])
+    times = {kind: [] for kind in kinds}
+    tables = {}
+    with tempfile.TemporaryDirectory() as scratch:
+        scratch = Path(scratch)
+        cluster = command_line_cluster(workers, scratch) if cli_cluster else None
+        address = cluster.__enter__() if cluster is not None else None
+        try:
+            for r in range(repeats):
+                for kind in kinds:
+                    out = scratch / f"{kind}{r}"
+                    options = {"serial": {"serial": True}, "local": {"workers": workers},
+                               "cli": {"scheduler": address}}[kind]
+                    start = time.perf_counter()
+                    sweep.run(spec, out, progress=False, log=None, **options)
+                    times[kind].append(time.perf_counter() - start)
+                    tables.setdefault(kind, (out / sweep.TABLE_FILE).read_bytes())
+                    if log:
+                        log(f"  sweep {kind:6s} run {r + 1}: {times[kind][-1]:.2f} s")
+        finally:
+            if cluster is not None:
+                cluster.__exit__(None, None, None)
+    medians = {kind: statistics.median(v) for kind, v in times.items()}
+    return {"spec": str(Path(spec_path).name), "runs": spec.runs, "workers": workers, "repeats": repeats,
+            "wall_s": times, "median_s": medians,
+            "speedup": {kind: medians["serial"] / medians[kind] for kind in kinds if kind != "serial"},
+            "tables_identical": {kind: tables[kind] == tables["serial"] for kind in kinds if kind != "serial"}}
 
 
 def main() -> None:

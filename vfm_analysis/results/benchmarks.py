@@ -48,7 +48,7 @@ def _fmt(value: float | None, unit: str) -> str:
     if unit == "s":
         return f"{value * 1e3:.1f} ms" if value < 1 else f"{value:.2f} s"
     if unit == "x":
-        return f"{value:.0f}x"
+        return f"{value:.2f}x" if value < 10 else f"{value:.0f}x"
     if unit == "exponent":
         return f"N^{value:.2f}"
     return f"{value:.0f} {unit}"
@@ -76,6 +76,10 @@ def table_rows(results: dict) -> list[tuple[str, str, str, str, str]]:
             measured += f"; `vfm eig --slowest 20` {_fmt(row['details']['command_wall']['median'], 's')}"
         if row["key"] == "implicit_exponent" and row["details"].get("rk4_exponent") is not None:
             measured += f" (RK4: N^{row['details']['rk4_exponent']:.2f})"
+        if "tables_identical" in row["details"]:
+            d = row["details"]
+            measured += (f" (median serial {d['serial_median_s']:.2f} s, dask {d['dask_median_s']:.2f} s; tables "
+                         f"{'identical' if d['tables_identical'] else 'DIFFER'})")
         ratio = f"{row['ratio_to_baseline']:.0f}x faster" if row["ratio_to_baseline"] else ""
         met = {True: "yes", False: "NO", None: "-"}[row["ok"]]
         out.append((row["title"], measured, f"{sign} {_fmt(row['target'], row['unit'])}", ratio, met))
