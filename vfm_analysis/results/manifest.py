@@ -41,7 +41,7 @@ WRITTEN: dict[str, tuple[str, ...]] = {
     "convergence.json": ("convergence.json", "eigen_*_*.csv", "distance.csv", "convergence_*.png", "distance.png"),
     # vfm spillover; reports/figures/spillover
     "spillover.json": ("spillover.json", "spillover.csv", "abscissa_vs_modes.png", "eigenvalue_maps.png",
-                       "paper_vs_N.png", "residual_energy.png"),
+                       "paper_vs_N.png", "residual_energy.png", "critical_damping.png", "convergence_in_N.png"),
     # vfm sweep (--save-runs adds runs/, --plot adds figures/)
     "sweep.json": ("sweep.json", "runs.csv", ".sweep.lock", "runs", "runs/[0-9]*",
                    *(f"runs/[0-9]*/{name}" for name in _RESULT), "figures", "figures/*.png"),
