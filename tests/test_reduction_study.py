@@ -67,3 +67,14 @@ def test_family_verdict_flips_when_one_balanced_design_is_made_stable(small_stud
 def test_no_balanced_designs_no_family_verdict(small_study):
     empty = dataclasses.replace(small_study, balanced=(), balanced_stability=())
     assert "reduction_family" not in verdicts(empty).keys
+
+
+def test_every_file_of_the_spillover_writer_is_in_its_manifest(small_study, tmp_path):
+    # vfm report replaces reports/figures/spillover only if every entry is one the writer writes.
+    from vfm_analysis.reporting.spillover import write_outputs
+    from vfm_analysis.results.manifest import foreign_entries
+
+    out = tmp_path / "spillover"
+    out.mkdir()
+    write_outputs(small_study, out)
+    assert foreign_entries(out, "spillover.json") == []
