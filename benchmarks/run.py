@@ -118,7 +118,7 @@ def _child_simulate(spec: dict) -> dict:
     first = None
     if spec.get("warmup", True):
         # A short run loads the compiled code: what remains is the runtime's own memory.
-        simulate(spec["case"], p, **{**kwargs, "t_end": 50 * (spec.get("dt") or 1e-6)})
+        simulate(spec["case"], p, **{**kwargs, "t_end": 50 * (spec.get("dt") or PAPER_DT)})
     else:
         t0 = time.perf_counter()
         simulate(spec["case"], p, **kwargs)
