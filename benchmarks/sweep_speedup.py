@@ -44,11 +44,11 @@ def command_line_cluster(workers: int, scratch: Path):
     if dask is None:
         raise OSError("the dask command is not installed (pip install -e '.[sweep]')")
     address_file = scratch / "scheduler.json"
-    procs = []
+    procs, logs = [], []
 
     def start(argv, log):
-        procs.append(subprocess.Popen(argv, stdout=open(scratch / log, "wb"), stderr=subprocess.STDOUT,
-                                      start_new_session=True))
+        logs.append(open(scratch / log, "wb"))  # noqa: SIM115 - closed in the finally below
+        procs.append(subprocess.Popen(argv, stdout=logs[-1], stderr=subprocess.STDOUT, start_new_session=True))
 
     try:
         start([dask, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard", "--scheduler-file",
@@ -77,6 +77,8 @@ def command_line_cluster(workers: int, scratch: Path):
             except subprocess.TimeoutExpired:
                 os.killpg(p.pid, signal.SIGKILL)
                 p.wait(timeout=30)
+        for handle in logs:
+            handle.close()
 
 
 def measure(spec_path: Path = DEFAULT_SPEC, *, workers: int = 2, repeats: int = 3, cli_cluster: bool = True,
