@@ -47,6 +47,7 @@ import numpy as np
 
 from vfm_analysis.controllers import laws
 from vfm_analysis.model import fd
+from vfm_analysis.simulation.kernel import _bounds  # lambda_1..3 at t, as the RK4 kernel has them
 
 __all__ = ["ImplicitStepper", "NEWTON_RTOL", "MAX_ITERATIONS", "COST_PER_STEP"]
 
@@ -144,20 +145,11 @@ def _band_solve(f, b):
 
 
 @numba.njit(cache=True)
-def _bounds_at(t, k):
-    q = laws.K_PERF
-    lam1, _ = laws.performance(t, k[q], k[q + 1], k[q + 2])
-    lam2, _ = laws.performance(t, k[q + 3], k[q + 4], k[q + 5])
-    lam3, _ = laws.performance(t, k[q + 6], k[q + 7], k[q + 8])
-    return lam1, lam2, lam3
-
-
-@numba.njit(cache=True)
 def _funnel_breach(case, t, y, n, k):
     """The proposed law's breach index at (t, y) (0 inside its funnels, or for the other cases)."""
     if case != 2:
         return 0
-    lam1, lam2, lam3 = _bounds_at(t, k)
+    lam1, lam2, lam3 = _bounds(t, k)
     if abs(y[0] - k[laws.K_THD]) >= lam1:
         return 1
     if abs(y[1] - k[laws.K_RD]) >= lam2:
@@ -329,7 +321,7 @@ def _march_implicit(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights
         if not np.isfinite(total):
             return 2, step + 1, sample_index, 0
         t1 = (step0 + step + 1) * dt
-        lam1, lam2, lam3 = _bounds_at(t1, k)
+        lam1, lam2, lam3 = _bounds(t1, k)
         if abs(y[0] - thd) >= lam1 and np.isnan(crossed[0]):
             crossed[0] = t1
         if abs(y[1] - rd) >= lam2 and np.isnan(crossed[1]):
