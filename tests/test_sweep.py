@@ -352,3 +352,30 @@ def test_robustness_report_reuses_matching_tables_and_reruns_stale_ones(tmp_path
     pid.write_text(pid.read_text().replace("runs = 3", "runs = 4"))
     with pytest.raises(ValueError, match="differ only in sweep.case"):
         robustness.write(tmp_path, progress=False)
+
+
+def test_plot_writes_all_figures_or_none(tmp_path, capsys, monkeypatch):
+    # A failure while drawing the second figure leaves no figure, no temporary folder and the old figures.
+    mc = write_spec(tmp_path / "mc.toml", runs=4, t_end=0.2)
+    assert main(["sweep", str(mc), "--out", str(tmp_path / "m"), "--serial", "--no-progress"]) == 0
+    figures = tmp_path / "m" / "figures"
+    figures.mkdir()
+    (figures / "histograms.png").write_bytes(b"old")
+    from vfm_analysis.reporting import figures as saver
+
+    real, calls = saver.save_figure, []
+
+    def failing(*args, **kwargs):
+        calls.append(args[1])
+        if len(calls) == 2:
+            raise OSError(28, "No space left on device")
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(saver, "save_figure", failing)
+    assert main(["sweep", "--plot", str(tmp_path / "m")]) == 2
+    assert [p.name for p in figures.iterdir()] == ["histograms.png"]
+    assert (figures / "histograms.png").read_bytes() == b"old"
+    assert not [p for p in (tmp_path / "m").iterdir() if p.name.startswith(".figures.")]
+    monkeypatch.undo()
+    assert main(["sweep", "--plot", str(tmp_path / "m")]) == 0
+    assert {p.name for p in figures.iterdir()} == {"funnel_share.png", "histograms.png"}

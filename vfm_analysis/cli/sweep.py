@@ -63,6 +63,30 @@ def _log(message: str) -> None:
     print(with_flags(message), file=sys.stderr, flush=True)
 
 
+def _save_all_or_nothing(save, fig_dir: Path) -> list[Path]:
+    """Draw every figure into a hidden sibling of ``fig_dir``, then move them in: a failure or Ctrl-C while
+    drawing leaves ``fig_dir`` as it was (the files are moved only once all are written)."""
+    import os
+    import shutil
+    import tempfile
+
+    from vfm_analysis.results.files import check_writable_parent
+
+    check_writable_parent(fig_dir)
+    fig_dir.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{fig_dir.name}.", suffix=".tmp", dir=fig_dir.parent))
+    try:
+        drawn = save(tmp)
+        fig_dir.mkdir(exist_ok=True)
+        final = []
+        for path in drawn:
+            os.replace(path, fig_dir / path.name)
+            final.append(fig_dir / path.name)
+        return final
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
 def _main(args) -> int:
     from vfm_analysis.studies import sweep
 
@@ -78,7 +102,7 @@ def _main(args) -> int:
 
         data = sweep.load(args.plot)
         fig_dir = args.figures if args.figures is not None else args.plot / "figures"
-        for path in save_figures(standard_figures(data), fig_dir):
+        for path in _save_all_or_nothing(lambda tmp: save_figures(standard_figures(data), tmp), fig_dir):
             print(path)
         return 0
     if args.figures is not None:
