@@ -156,7 +156,8 @@ def write_outputs(study: SpilloverStudy, directory: Path) -> dict[str, Path]:
 
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.6), constrained_layout=True)
     plotting.spillover_abscissa(study.designs, ax=axes[0], truth_model="fd")
-    axes[0].set_title(f"truncation designs on the FD truth (N = {study.settings['intervals']}), undamped")
+    fig.suptitle("Truncation designs: spectral abscissa against the design order n")
+    axes[0].set_title(f"on the FD truth (N = {study.settings['intervals']}), undamped")
     plotting.spillover_abscissa(study.designs, ax=axes[1], truth_model="modal")
     axes[1].set_title(f"on the modal truth (n = {study.settings['modal_truth_modes']}), undamped")
     files["abscissa"] = _save(fig, directory / "abscissa_vs_modes.png")
