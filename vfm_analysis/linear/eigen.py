@@ -13,20 +13,32 @@ ARPACK on (A - sigma E)^-1 E with one sparse LU: the eigenvalues nearest the
 shift sigma (:data:`vfm_analysis.linear.analysis.EIGEN_SHIFT`, just right of
 the origin) converge first, in O(N) memory and about O(N) time per iteration.
 
-What "slowest" means here: the eigenvalues of smallest modulus (the longest
-time scales), listed by decreasing real part. For these models this is the
-slow end of the spectrum that carries the spectral abscissa, while the
-largest real parts of the whole spectrum are not well defined: the link
-modes all share one real part, 0 undamped, about -kd4/(2 rho) in Case 3 and
--pg k11/(2 rho) in Case 2 (where it lies above the slow modes' real parts),
-up to rounding. Ranking the whole spectrum by real part would list
-grid-scale modes in an order set by rounding.
+What "slowest" means here: the eigenvalues of largest real part, the modes
+that decay slowest (the contract of ``vfm eig --slowest K``). For these
+models they lie at the two ends of the spectrum. At the slow end (smallest
+modulus) are the rigid-body and first link modes. At the top of the link
+spectrum are the grid-scale modes, whose real parts tend from below to the
+link damping's -c/2 (-kd4/(2 rho) = -125 1/s in Case 3, -pg k11/(2 rho) =
+-0.5 1/s in Case 2), where they can lie above slow modes (Case 2). So two
+shift-and-invert runs are made: one just right of the origin, and one at
+i omega_top, the top frequency of the link (Gershgorin's bound, within a
+fraction of a percent of it). The two candidate sets are merged and the
+``count`` of largest real part kept. Real parts within 1e-9 of the largest
+modulus count as equal (undamped models: every real part is zero to
+rounding; the grid-scale modes of a fine grid share theirs), and those are
+listed by increasing modulus, so that ties keep the slow end first. Small
+models (fewer than four times ``count + 2`` states) use the dense spectrum
+instead. ``tests/test_sparse_eig.py`` checks the selection against the
+dense spectrum.
 
 Examples
 --------
 >>> s = slowest_eigenvalues("proposed", intervals=40, count=3)
 >>> [round(float(z.real), 4) for z in s.eigenvalues]
 [-2.1316, -2.4728, -4.4253]
+>>> s = slowest_eigenvalues("pid", intervals=40, count=3)  # Case 2: grid-scale link modes come second
+>>> [round(float(z.real), 4) for z in s.eigenvalues]
+[-0.1126, -0.5003, -0.5003]
 """
 
 from __future__ import annotations
@@ -37,12 +49,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from vfm_analysis.linear import models as linear
-from vfm_analysis.linear.analysis import EIGEN_SHIFT, _params, sort_eigenvalues
+from vfm_analysis.linear.analysis import EIGEN_SHIFT, _params
 from vfm_analysis.model import fd
 from vfm_analysis.model.params import Params
 
 __all__ = ["SparseModel", "sparse_second_order", "slowest_eigenvalues", "slowest_from_dense",
-           "SlowestEigenvalues", "by_real_part"]
+           "SlowestEigenvalues", "rightmost", "TIE_TOLERANCE"]
+
+#: Real parts closer than this times the largest modulus among the eigenvalues compared count as equal.
+TIE_TOLERANCE = 1e-9
 
 
 @dataclass(frozen=True)
@@ -103,9 +118,13 @@ def sparse_second_order(case: str, params: Params | None = None, *, intervals: i
     tip[-1] = 1.0
     tip_outer = sp.csr_array(([1.0], ([n - 1], [n - 1])), shape=(n, n))
     overlap = sp.diags_array(grid.weights)
+    if pl.zeta:
+        raise ValueError("the sparse FD model does not hold modal damping (plant.zeta, a dense N x N matrix); "
+                         "use `vfm eig` without --slowest (dense), or Kelvin-Voigt damping (plant.eta)")
+    # Kelvin-Voigt damping of the open-circuit link, under every law (linear.models.structural_damping).
+    link_kv = (pl.eta * pl.EI_eff * khat).tocsr()
     if case == "clamped":
-        zero = sp.csr_array((n, n))
-        return SparseModel(case, n, sp.diags_array(mu).tocsr(), zero, (pl.EI_eff * khat).tocsr())
+        return SparseModel(case, n, sp.diags_array(mu).tocsr(), link_kv, (pl.EI_eff * khat).tocsr())
     if case == "pid" and params.choices.pid_gravity_sign != "compensating":
         raise ValueError(
             "the pid linear model needs choices.pid_gravity_sign = 'compensating' "
@@ -147,7 +166,7 @@ def sparse_second_order(case: str, params: Params | None = None, *, intervals: i
         Kz = sp.csr_array(([k.k3, k.k6, k.k9], ([0, 1, n + 1], [0, 1, 2])), shape=(n + 2, 3))
         Ez = sp.csr_array(([1.0, 1.0, 1.0], ([0, 1, 2], [0, 1, n + 1])), shape=(3, n + 2))
     K = sp.block_array([[sp.csr_array(rigid_k), None], [None, link_k]]).tocsr()
-    D = sp.block_array([[sp.csr_array(rigid_d), None], [None, link_d]]).tocsr()
+    D = sp.block_array([[sp.csr_array(rigid_d), None], [None, link_d + link_kv]]).tocsr()
     return SparseModel(case, n, M, D, K, Kz, Ez)
 
 
@@ -180,11 +199,13 @@ class SlowestEigenvalues:
     intervals : int or None
         N (FD).
     eigenvalues : ndarray, complex
-        The ``count`` eigenvalues of smallest modulus [1/s], by decreasing real part.
+        The ``count`` eigenvalues of largest real part [1/s], by decreasing real part
+        (ties, see :func:`rightmost`, by increasing modulus).
     spectral_abscissa : float
         Their largest real part [1/s].
     residual : float
-        Largest relative residual |(A - lambda E) x| / (|A| |x|) of the eigenpairs.
+        Largest relative residual |(A - lambda E) x| / (|A| |x|) of the eigenpairs
+        (0 for the dense route).
     """
 
     case: str
@@ -203,7 +224,8 @@ class SlowestEigenvalues:
             "intervals": self.intervals,
             "modes": self.modes,
             "count": int(self.eigenvalues.size),
-            "order": "smallest modulus, listed by decreasing real part",
+            "order": "largest real part first (real parts within 1e-9 of the largest modulus count as "
+                     "equal and are listed by increasing modulus)",
             "eigenvalues": [[float(z.real), float(z.imag)] for z in self.eigenvalues],
             "spectral_abscissa": self.spectral_abscissa,
         }
@@ -211,15 +233,67 @@ class SlowestEigenvalues:
         return out
 
 
-def by_real_part(values) -> np.ndarray:
-    """Eigenvalues by decreasing real part, then increasing modulus, then imaginary part."""
-    v = np.asarray(values, dtype=complex)
-    return v[np.lexsort((v.imag, np.abs(v), -np.round(v.real, 9)))]
+def rightmost(values, count: int | None = None) -> np.ndarray:
+    """The ``count`` (default all) of ``values`` of largest real part, by decreasing real part.
+
+    Real parts within :data:`TIE_TOLERANCE` times the largest modulus of
+    ``values`` of the next larger one count as equal (rounding, or the shared
+    real part of grid-scale modes); within such a group the order is by
+    increasing modulus, then imaginary part.
+
+    Examples
+    --------
+    >>> rightmost([-1.0, -3 + 1e-13j, -3 - 1e-13j, 0.5j, -0.5j, 1e-14], 3).tolist()
+    [(1e-14+0j), -0.5j, 0.5j]
+    """
+    v = np.asarray(values, dtype=complex).ravel()
+    if v.size == 0:
+        return v
+    tol = TIE_TOLERANCE * max(1.0, float(np.max(np.abs(v))))
+    v = v[np.lexsort((v.imag, np.abs(v), -v.real))]
+    groups = np.concatenate([[0], np.cumsum(-np.diff(v.real) > tol)])
+    v = v[np.lexsort((v.imag, np.round(np.abs(v), 9), groups))]
+    return v if count is None else v[:count]
+
+
+def _merge(first, second) -> np.ndarray:
+    """``first`` and those of ``second`` not in it (found from both shifts, to 1e-8 relative).
+
+    Repeats within one set are kept: they are multiple eigenvalues (the plant's rigid-body zeros).
+    """
+    first = np.asarray(first, dtype=complex)
+    extra = [z for z in np.asarray(second, dtype=complex)
+             if first.size == 0 or np.min(np.abs(first - z)) > 1e-8 * max(1.0, abs(z))]
+    return np.concatenate([first, np.array(extra, dtype=complex)])
+
+
+def _nearest(A, E, sigma, count: int):
+    """The ``count`` eigenvalues of A x = lambda E x nearest ``sigma`` and their relative residuals."""
+    import scipy.sparse.linalg as spla
+
+    size = A.shape[0]
+    complex_shift = isinstance(sigma, complex) and sigma.imag != 0
+    lu = spla.splu((A - sigma * E).tocsc())
+    op = spla.LinearOperator((size, size), matvec=lambda x: lu.solve(E @ x),
+                             dtype=complex if complex_shift else float)
+    start = np.ones(size) / np.sqrt(size)  # a fixed start: the same numbers in every run
+    nu, vectors = spla.eigs(op, k=count, which="LM", v0=start, ncv=min(size - 1, max(2 * count + 1, 40)), tol=0)
+    values = sigma + 1.0 / nu
+    scale = spla.norm(A, 1) + abs(values) * spla.norm(E, 1)
+    res = np.linalg.norm(A @ vectors - (E @ vectors) * values, axis=0, ord=1)
+    return values, res / (scale * np.linalg.norm(vectors, axis=0, ord=1))
+
+
+def _top_frequency(model: SparseModel) -> float:
+    """Gershgorin's bound [rad/s] of the link's top frequency: max_j sqrt(sum_i |K_ji| / mu_j), link block."""
+    K = abs(model.stiffness[2:, 2:].tocsr())
+    mu = model.mass.diagonal()[2:]
+    return float(np.sqrt(np.max(np.asarray(K.sum(axis=1)).ravel() / mu)))
 
 
 def slowest_eigenvalues(case: str, params: Params | None = None, *, intervals: int | None = None,
                         count: int = 20) -> SlowestEigenvalues:
-    """The ``count`` eigenvalues of smallest modulus of an FD model, by sparse shift and invert.
+    """The ``count`` eigenvalues of largest real part of an FD model, by sparse shift and invert.
 
     Parameters
     ----------
@@ -230,25 +304,23 @@ def slowest_eigenvalues(case: str, params: Params | None = None, *, intervals: i
     count : int
         How many, at least 1 and fewer than the model's order minus 3.
     """
-    import scipy.sparse.linalg as spla
-
     params = _params(params)
     model = sparse_second_order(case, params, intervals=intervals)
     A, E = _pencil(model)
     size = A.shape[0]
     count = _check_count(count, size)
-    lu = spla.splu((A - EIGEN_SHIFT * E).tocsc())
-    op = spla.LinearOperator((size, size), matvec=lambda x: lu.solve(E @ x), dtype=float)
-    ask = min(count + 2, size - 2)  # two more: a conjugate pair is not cut at the end
-    start = np.ones(size) / np.sqrt(size)  # a fixed start: the same numbers in every run
-    nu, vectors = spla.eigs(op, k=ask, which="LM", v0=start, ncv=min(size - 1, max(2 * ask + 1, 40)), tol=0)
-    values = EIGEN_SHIFT + 1.0 / nu
-    scale = spla.norm(A, 1) + abs(values) * spla.norm(E, 1)
-    res = np.linalg.norm(A @ vectors - (E @ vectors) * values, axis=0, ord=1)
-    res = res / (scale * np.linalg.norm(vectors, axis=0, ord=1))
-    chosen = sort_eigenvalues(values)[:count]
-    chosen = by_real_part(chosen)
-    return SlowestEigenvalues(case, model.intervals, chosen, float(np.max(chosen.real)), float(np.max(res)))
+    ask = count + 2  # two more at each end: a conjugate pair is not cut at the end
+    if size < 4 * ask:  # a small model: its whole spectrum, densely
+        import scipy.linalg
+
+        values = scipy.linalg.eigvals(A.toarray(), E.toarray())
+        chosen = rightmost(values[np.isfinite(values)], count)
+        return SlowestEigenvalues(case, model.intervals, chosen, float(np.max(chosen.real)), 0.0)
+    slow, slow_res = _nearest(A, E, EIGEN_SHIFT, ask)
+    top, top_res = _nearest(A, E, complex(0.0, _top_frequency(model)), ask)
+    chosen = rightmost(_merge(slow, np.concatenate([top, np.conj(top)])), count)
+    return SlowestEigenvalues(case, model.intervals, chosen, float(np.max(chosen.real)),
+                              float(max(np.max(slow_res), np.max(top_res))))
 
 
 def _check_count(count, size: int) -> int:
@@ -265,5 +337,5 @@ def slowest_from_dense(case: str, model: str = "modal", params: Params | None = 
 
     s = eigen_summary(case, model, _params(params), intervals=intervals, modes=modes)
     count = _check_count(count, s.eigenvalues.size + 2)
-    chosen = by_real_part(s.eigenvalues[:count])  # eigen_summary sorts by modulus
+    chosen = rightmost(s.eigenvalues, count)
     return SlowestEigenvalues(case, s.intervals, chosen, float(np.max(chosen.real)), 0.0, model, s.modes)
