@@ -9,6 +9,8 @@ overflows).
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -158,6 +160,32 @@ def test_cli_integrator_option_is_recorded(tmp_path):
     assert bad.returncode == 2
 
 
+def test_a_result_reruns_from_its_params_toml_with_its_integrator(tmp_path):
+    # params.toml records the integrator that ran (auto resolved): rerunning it with no option repeats
+    # the run. At N = 160 the implicit default step 2e-4 s is 20 times RK4's bound, so a params.toml
+    # without the integrator would be refused by RK4.
+    import tomllib
+
+    from vfm_analysis.cli import main
+
+    first, again = tmp_path / "first", tmp_path / "again"
+    assert main(["simulate", "--case", "proposed", "--intervals", "160", "--t-end", "0.05", "--integrator", "auto",
+                 "--out", str(first)]) == 0
+    stored = tomllib.loads((first / "params.toml").read_text())["numerics"]
+    assert stored["integrator"] == "implicit" and stored["dt"] == 2e-4
+    assert main(["simulate", "--case", "proposed", "--config", str(first / "params.toml"), "--out", str(again)]) == 0
+    a, b = (np.load(d / "result.npz") for d in (first, again))
+    assert np.array_equal(a["w"], b["w"]) and np.array_equal(a["theta"], b["theta"])
+    assert json.loads((again / "summary.json").read_text())["integrator"] == "implicit"
+    # A bad value in the file is one clear error naming the key.
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[numerics]\nintegrator = "euler"\n')
+    with pytest.raises(ValueError, match=r"numerics.integrator = 'euler' is not allowed; allowed: rk4, implicit"):
+        from vfm_analysis import load
+
+        load(bad)
+
+
 def test_fine_grid_observables_equal_the_dense_forms(monkeypatch):
     # From fd.DENSE_BELOW intervals on, curvatures, bending energy and the voltage's double integral
     # use O(N) stencils; they must give the dense matrices' numbers to rounding (1e-14 relative).
@@ -175,16 +203,50 @@ def test_fine_grid_observables_equal_the_dense_forms(monkeypatch):
         assert np.allclose(a, b, rtol=1e-13, atol=1e-14 * np.max(np.abs(a)))
 
 
-@pytest.mark.parametrize("plant", [{"eta": 1e-4}, {"zeta": 0.01}])
-def test_the_implicit_integrator_refuses_a_damped_link_instead_of_ignoring_it(plant):
-    from vfm_analysis import paper, simulate
+@pytest.mark.parametrize("case", ["open", "pid", "proposed"])
+@pytest.mark.parametrize("n", [10, 40])
+def test_kelvin_voigt_damped_runs_agree_with_small_step_rk4(case, n):
+    # The same Richardson-derived tolerance as the undamped comparison, on a link with eta = 1e-4 s
+    # (every clamped mode's damping ratio eta omega / 2: 0.1 % to 20 % at N = 40); the dissipated work
+    # agrees with RK4's to the same relative order.
+    p = paper().replace(plant={"eta": 1e-4})
+    ref = simulate(case, p, intervals=n, dt=2.5e-5)
+    a = simulate(case, p, intervals=n, integrator="implicit")
+    half = simulate(case, p, intervals=n, dt=1e-4, integrator="implicit")
+    assert a.status == half.status == ref.status == "completed"
+    predicted = 4.0 / 3.0 * _error(a, half)
+    assert 0 < _error(a, ref) <= 1.5 * predicted
+    assert a.dissipated[-1] > 0 and abs(a.dissipated[-1] - ref.dissipated[-1]) <= 1e-4 * ref.dissipated[-1]
 
-    with pytest.raises(ValueError, match="structural damping"):
-        simulate("proposed", paper().replace(plant=plant), t_end=0.01, integrator="implicit")
+
+@pytest.mark.parametrize("g", [0.0, 9.81])
+def test_energy_plus_dissipated_work_is_conserved_with_kelvin_voigt_damping_at_n200(g):
+    # No inputs, eta = 1e-4 s: E_k + E_p + W_dissipated is the invariant. The implicit midpoint rule
+    # integrates W by the same midpoint rates as the link, so the balance keeps the undamped floor
+    # (measured 1.5e-11 and 4e-8 of the largest kinetic energy, as without damping) while the work
+    # dissipated is 6e-7 (g = 0) and 3e-3 (g = 9.81) of it. Stated tolerance: 1e-6, as undamped.
+    p = paper().replace(plant={"g": g, "eta": 1e-4}, initial={"theta_t": 0.5, "w_L": 1e-3})
+    r = simulate("open", p, intervals=200, dt=2e-4, integrator="implicit")
+    assert r.status == "completed"
+    grid = fd.Grid.make(p.plant, 200)
+    kinetic = np.max(fd.kinetic_energy(grid, p.plant, r.theta, r.w[:, 1:], r.theta_t, r.r_t, r.w_t[:, 1:]))
+    assert r.dissipated[-1] >= 5e-7 * kinetic  # damping acted: the balance below is not trivially met
+    assert np.ptp(r.energy + r.dissipated) <= 1e-6 * kinetic
+    assert np.all(np.diff(r.dissipated) >= 0)
+
+
+def test_the_implicit_integrator_refuses_modal_damping_instead_of_ignoring_it():
+    with pytest.raises(ValueError, match="modal damping"):
+        simulate("proposed", paper().replace(plant={"zeta": 0.01}), t_end=0.01, integrator="implicit")
+    # auto takes RK4, which models it, even where it would otherwise pick the implicit integrator.
+    p = paper().replace(plant={"zeta": 0.01})
+    assert resolve_integrator(p, 200, None, "auto") == "rk4"
+    assert simulate("proposed", p, intervals=20, t_end=0.01, integrator="auto").integrator == "rk4"
 
 
 def test_the_implicit_integrator_refuses_a_user_controller():
-    from vfm_analysis import simulate
-
     with pytest.raises(ValueError, match="paper's laws only"):
         simulate(lambda t, m: {"tau": 0.0}, t_end=0.01, integrator="implicit")
+    # auto runs it with RK4, on a grid where it picks the implicit integrator for the paper's laws.
+    r = simulate(lambda t, m: {"tau": 0.0}, intervals=80, t_end=0.002, integrator="auto")
+    assert r.integrator == "rk4" and r.params.numerics.integrator == "rk4"

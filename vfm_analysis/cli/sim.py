@@ -47,7 +47,7 @@ FORMATS = ("npz", "netcdf")
 PLOTTED_ARRAYS = tuple(name for name in io.RESULT_ARRAYS if name not in ("energy", "lyapunov"))
 
 _NUMERICS_OPTIONS = (("intervals", "--intervals"), ("dt", "--dt"), ("t_end", "--t-end"),
-                     ("sample_rate", "--sample-rate"))
+                     ("sample_rate", "--sample-rate"), ("integrator", "--integrator"))
 
 
 def register(subparsers) -> None:
@@ -67,8 +67,9 @@ def register(subparsers) -> None:
     p.add_argument("--t-end", type=float, metavar="S", help="simulated time [s] (overrides [numerics])")
     p.add_argument("--sample-rate", type=float, metavar="HZ", help="output rate [Hz] (overrides [numerics])")
     p.add_argument("--integrator", choices=("rk4", "implicit", "auto"), default=None,
-                   help="rk4 (default; step bounded ~dx^2), implicit (implicit midpoint, second order, no "
-                        "step bound, default step 2e-4 s) or auto (the cheaper for the step and N)")
+                   help="rk4 (the default; step bounded ~dx^2), implicit (implicit midpoint, second order, no "
+                        "step bound, default step 2e-4 s) or auto (the cheaper for the step and N); overrides "
+                        "[numerics] integrator")
     p.add_argument("--out", required=True, type=Path, metavar="DIR", help="result directory to create")
     p.add_argument("--plot", action="store_true", help="also draw the paper's figures of this case into DIR")
     p.add_argument("--format", choices=FORMATS, default="npz",
@@ -151,13 +152,12 @@ def run_simulate(args) -> int:
     """``vfm simulate``: returns 0, or 3 for a run that stopped early (or whose figures were not drawn)."""
     params = run_params_from(args)
     out = io.check_destination(args.out, force=args.force)
-    integrator = getattr(args, "integrator", None) or "rk4"
-    check_run(params, integrator=integrator)
+    check_run(params, integrator=params.numerics.integrator)
     if getattr(args, "format", "npz") == "netcdf":
         _check_netcdf()
-    result = simulate(args.case, params, progress=getattr(args, "progress", None), integrator=integrator)
+    result = simulate(args.case, params, progress=getattr(args, "progress", None))
     argv = _command_line(args, "simulate", [("case", "--case"), ("config", "--config"), *_NUMERICS_OPTIONS,
-                                            ("integrator", "--integrator"), ("out", "--out"), ("plot", "--plot"),
+                                            ("out", "--out"), ("plot", "--plot"),
                                             ("format", "--format"),
                                             ("force", "--force")])
     bad = nonfinite_arrays(result) if args.plot else []
@@ -246,6 +246,7 @@ PARAM_NOTES = {
         "dt": "[s] time step; absent: the paper's 2e-4 s where stable, else 80 % of the stability bound",
         "t_end": "[s] simulated time",
         "sample_rate": "[Hz] output rate (the nearest rate that divides t_end is used)",
+        "integrator": "rk4 | implicit | auto: time integrator (rk4: step bounded ~dx^2; implicit midpoint: none)",
     },
     "choices": {
         "pid_gravity_sign": "compensating | as_printed: sign of the gravity term of (65)",

@@ -229,12 +229,18 @@ class Numerics:
         Simulated time [s].
     sample_rate : float
         Output sampling rate [Hz]; memory grows with samples, not steps.
+    integrator : {"rk4", "implicit", "auto"}
+        Time integrator (default ``"rk4"``, the paper's explicit scheme); see
+        :func:`vfm_analysis.simulation.simulate.simulate`. A result's
+        ``params.toml`` records the one that ran, so that rerunning it
+        repeats the run.
     """
 
     intervals: int = PAPER_INTERVALS
     dt: float | None = None
     t_end: float = 4.0
     sample_rate: float = 1000.0
+    integrator: str = "rk4"
 
 
 @dataclass(frozen=True)
@@ -254,6 +260,9 @@ class Choices:
     pid_gravity_sign: str = "compensating"
     pid_boundary_voltage: str = "law38"
 
+
+#: The time integrators a run may ask for (``numerics.integrator``).
+INTEGRATORS = ("rk4", "implicit", "auto")
 
 CHOICE_VALUES = {
     "pid_gravity_sign": ("compensating", "as_printed"),
@@ -379,6 +388,10 @@ def validate(p: Params) -> None:
                     )
             elif group == "numerics" and f.name == "dt" and value is None:
                 continue
+            elif group == "numerics" and f.name == "integrator":
+                if value not in INTEGRATORS:
+                    raise ValueError(f"numerics.integrator = {value!r} is not allowed; allowed: "
+                                     + ", ".join(INTEGRATORS))
             else:
                 _check_number(group, f.name, value, integer=(group, f.name) == ("numerics", "intervals"))
 

@@ -45,9 +45,12 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from vfm_analysis.controllers import laws
+from vfm_analysis.controllers import laws, layout
 from vfm_analysis.model import fd
-from vfm_analysis.simulation.kernel import _bounds  # lambda_1..3 at t, as the RK4 kernel has them
+from vfm_analysis.simulation.kernel import (
+    _bounds,  # lambda_1..3 at t, as the RK4 kernel has them
+    _stiffness_band,  # Khat's five diagonals, as the RK4 kernel has them
+)
 
 __all__ = ["ImplicitStepper", "NEWTON_RTOL", "MAX_ITERATIONS", "COST_PER_STEP"]
 
@@ -145,6 +148,19 @@ def _band_solve(f, b):
 
 
 @numba.njit(cache=True)
+def _add_khat(out, scale, band, x, offset):
+    """out += scale * Khat x[offset : offset + N], Khat by its five diagonals (band[d, j] = Khat[j, j + d - 2])."""
+    n = out.size
+    for j in range(n):
+        acc = 0.0
+        for d in range(5):
+            col = j + d - 2
+            if 0 <= col < n:
+                acc += band[d, j] * x[offset + col]
+        out[j] += scale * acc
+
+
+@numba.njit(cache=True)
 def _funnel_breach(case, t, y, n, k):
     """The proposed law's breach index at (t, y) (0 inside its funnels, or for the other cases)."""
     if case != 2:
@@ -161,7 +177,7 @@ def _funnel_breach(case, t, y, n, k):
 
 @numba.njit(cache=True)
 def _march_implicit(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
-                    states, inputs, sample_index, crossed, lu, x1, x2, border, accel, stats):
+                    states, inputs, sample_index, crossed, lu, x1, x2, border, accel, stats, kv, kband):
     """Advance ``y`` by up to ``n_steps`` implicit midpoint steps in place.
 
     The interface mirrors the RK4 core's: a sample (state and the law's
@@ -172,6 +188,10 @@ def _march_implicit(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights
     (mu x).x1, (mu x).x2, mu.x1, mu.x2), ``accel`` the midpoint
     accelerations of the last two steps (the next step's first guess), updated in place;
     ``stats[0]`` counts the Newton iterations, ``stats[1]`` is the last contraction rate.
+    ``kv`` = eta EI_eff [N m^2 s] is the Kelvin-Voigt coefficient (0 undamped) and ``kband`` the five
+    diagonals of Khat (:func:`kernel._stiffness_band`): the force -kv Khat w_t acts on the link at the
+    midpoint, and a state of size 2N + 8 integrates its dissipated power into its last entry [J]
+    by the same midpoint rule (so that energy plus dissipated work is conserved as the energy is).
     Returns (status, steps_taken, next_sample_index, breach_index): status 0
     completed, 1 funnel breach, 2 diverged (non-finite state, or no Newton
     convergence in :data:`MAX_ITERATIONS`).
@@ -222,6 +242,8 @@ def _march_implicit(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights
             tau, u_m, u_L, breach = _law(case, tm, ym, n, w0, k, weights, kappa, f_w)
             if breach != 0:
                 return 1, step, sample_index, breach
+            if kv != 0.0:  # Kelvin-Voigt: -kv Khat w_t at the midpoint rates
+                _add_khat(f_w, -kv, kband, vm, 2)
             theta = ym[0]
             s = np.sin(theta)
             c = np.cos(theta)
@@ -318,6 +340,14 @@ def _march_implicit(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights
         for i in range(3):
             y[iz + i] += dt * z_rates[i]
             total += y[iz + i]
+        if kv != 0.0 and size > iz + 3:  # the dissipated work: dt times the power at the midpoint rates
+            rw[:] = 0.0
+            _add_khat(rw, kv, kband, vm, 2)
+            power = 0.0
+            for j in range(n):
+                power += vm[2 + j] * rw[j]
+            y[iz + 3] += dt * power
+            total += y[iz + 3]
         if not np.isfinite(total):
             return 2, step + 1, sample_index, 0
         t1 = (step0 + step + 1) * dt
@@ -424,6 +454,11 @@ class ImplicitStepper:
         self.k = k
         h = 0.5 * self.dt
         Kb, Cb, (k00, c00, k11, c11) = _probe_jacobians(self.code, y, 0.0, n, w0, k, grid.weights)
+        # Kelvin-Voigt damping of the open-circuit link (a plant property, as in the RK4 kernel): its
+        # exact Jacobian joins the law's damping band.
+        self.kv = float(k[layout.K_ETA] * k[layout.K_EIEFF])
+        self.kband = _stiffness_band(n, grid.dx)
+        Cb = Cb + self.kv * self.kband
         lu = h * Cb + h * h * Kb
         lu[2] += grid.masses
         if not _band_factor(lu):
@@ -467,4 +502,5 @@ class ImplicitStepper:
         g = self.grid
         return _march_implicit(self.code, y, step0, self.dt, n_steps, every, g.intervals, self.w0, self.k,
                                g.nodes, g.weights, g.masses, states, inputs, sample_index, crossed,
-                               self.lu, self.x1, self.x2, self.border, self.accel, self.stats)
+                               self.lu, self.x1, self.x2, self.border, self.accel, self.stats,
+                               self.kv, self.kband)

@@ -210,7 +210,7 @@ def simulate(
     t_end: float | None = None,
     sample_rate: float | None = None,
     progress: bool | None = None,
-    integrator: str = "rk4",
+    integrator: str | None = None,
 ) -> SimulationResult:
     """Simulate the nonlinear FD model under one of the paper's laws or a controller of your own.
 
@@ -252,8 +252,8 @@ def simulate(
     progress : bool, optional
         Show a progress bar on stderr; default: only for runs expected to
         take more than about two seconds.
-    integrator : {"rk4", "implicit", "auto"}
-        ``rk4`` (default): the explicit fourth-order kernel, whose step is
+    integrator : {"rk4", "implicit", "auto"}, optional
+        Default ``params.numerics.integrator`` (``rk4``). ``rk4``: the explicit fourth-order kernel, whose step is
         bounded by :func:`stable_dt` (~dx^2). ``implicit``: the implicit
         midpoint rule of :mod:`vfm_analysis.simulation.implicit`, second
         order, no stability bound, default step the paper's 2e-4 s.
@@ -280,22 +280,28 @@ def simulate(
         raise ValueError(f"params must be a Params, got {type(params).__name__}")
     if getattr(law, "name", None) == "proposed" and isinstance(law, (paper_laws.PaperLaw, paper_laws.Unfused)):
         check_initial_errors(params)  # Assumption 2: the law is defined inside its funnels only
-    method = resolve_integrator(params, intervals if intervals is not None else params.numerics.intervals,
-                                dt if dt is not None else params.numerics.dt, integrator,
-                                t_end=t_end) if integrator == "auto" else integrator
+    integrator = params.numerics.integrator if integrator is None else integrator
+    if integrator == "auto" and not isinstance(law, paper_laws.PaperLaw):
+        method = "rk4"  # the implicit integrator runs the fused laws only (see below)
+    elif integrator == "auto":
+        method = resolve_integrator(params, intervals if intervals is not None else params.numerics.intervals,
+                                    dt if dt is not None else params.numerics.dt, integrator, t_end=t_end)
+    else:
+        method = integrator
     if method not in ("rk4", "implicit"):
         raise ValueError(f"integrator must be one of rk4, implicit, auto, got {integrator!r}")
     if method == "implicit" and not isinstance(law, paper_laws.PaperLaw):
         raise ValueError(f"integrator = 'implicit' runs the paper's laws only; {getattr(law, 'name', 'this')} "
-                         f"controller runs with integrator = 'rk4'")
-    if method == "implicit" and (params.plant.eta or params.plant.zeta):
-        raise ValueError("integrator = 'implicit' does not model the link's structural damping (plant.eta, "
-                         "plant.zeta) yet; use integrator = 'rk4'")
+                         f"controller runs with integrator = 'rk4' (or 'auto', which picks it)")
+    if method == "implicit" and params.plant.zeta:
+        raise ValueError("integrator = 'implicit' does not model modal damping (plant.zeta, a dense N x N damping "
+                         "matrix, which would make its O(N) step O(N^2)); use integrator = 'rk4' (or 'auto'), or "
+                         "Kelvin-Voigt damping (plant.eta), which both integrators model")
     intervals, dt, t_end, every, n_steps = _resolve_numerics(params, intervals, dt, t_end, sample_rate, method)
     # The result's parameters say what was run: the resolved grid, step and span, the requested rate.
     requested_rate = params.numerics.sample_rate if sample_rate is None else float(sample_rate)
     params = params.replace(numerics={"intervals": intervals, "dt": dt, "t_end": t_end,
-                                      "sample_rate": requested_rate})
+                                      "sample_rate": requested_rate, "integrator": method})
     grid = fd.Grid.make(params.plant, intervals)
     if not isinstance(law, paper_laws.PaperLaw):
         return _simulate_generic(law, params, grid, dt, t_end, every, n_steps, progress)
@@ -304,7 +310,8 @@ def simulate(
     # Structural damping is the plant's: defined on the open-circuit link (EI_eff) under every law,
     # as in linear.models.structural_damping.
     EI_link = params.plant.EI_eff
-    _check_damping_step(params, grid, params.plant.EI if case == "proposed" else EI_link, dt)
+    if method == "rk4":  # the implicit midpoint rule is A-stable: any damping, any step
+        _check_damping_step(params, grid, params.plant.EI if case == "proposed" else EI_link, dt)
     damping = _damping(params, grid, EI_link)
     y = _initial_state(params, grid, work=damping is not None)
     w0 = y[2 : 2 + n].copy()

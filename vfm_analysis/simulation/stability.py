@@ -26,12 +26,11 @@ from functools import lru_cache
 import numpy as np
 
 from vfm_analysis.model import fd
-from vfm_analysis.model.params import PAPER_DT, Params
+from vfm_analysis.model.params import INTEGRATORS, PAPER_DT, Params
 
 __all__ = ["stable_dt", "default_dt", "check_feasible", "resolve_integrator", "INTEGRATORS", "MAX_STEPS"]
 
-#: Integrators of :func:`vfm_analysis.simulate` (``auto`` resolves to one of the first two).
-INTEGRATORS = ("rk4", "implicit", "auto")
+# INTEGRATORS (from model.params): those of :func:`vfm_analysis.simulate` (``auto`` resolves to one of the first two).
 #: Below this many intervals the stability bound uses the dense symmetric eigensolver.
 DENSE_BELOW = fd.DENSE_BELOW
 #: From this many intervals on, Gershgorin's O(N) upper bound replaces the banded eigensolver (whose
@@ -137,7 +136,9 @@ def resolve_integrator(params: Params, intervals: int, dt: float | None, integra
     the implicit integrator at the paper's 2e-4 s, and the one whose steps
     cost less in all (the per-step costs :data:`RK4_COST_PER_STEP` and
     ``implicit.COST_PER_STEP``, measured) is chosen: RK4 on the paper's
-    grid, the implicit integrator from about N = 50 on.
+    grid, the implicit integrator from about N = 50 on. With modal damping
+    (``plant.zeta``), which only RK4 models, ``auto`` is RK4; :func:`simulate`
+    also runs user controllers with RK4 under ``auto``.
 
     Examples
     --------
@@ -151,6 +152,8 @@ def resolve_integrator(params: Params, intervals: int, dt: float | None, integra
         raise ValueError(f"integrator must be one of {', '.join(INTEGRATORS)}, got {integrator!r}")
     if integrator != "auto":
         return integrator
+    if params.plant.zeta:
+        return "rk4"  # modal damping: the implicit integrator does not model it
     from vfm_analysis.simulation.implicit import COST_PER_STEP
 
     bound = stable_dt(params, intervals)
