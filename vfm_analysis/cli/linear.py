@@ -37,8 +37,8 @@ def register(subparsers) -> None:
     p.add_argument("--config", type=Path, metavar="FILE", help="parameter file (TOML; see `vfm params`)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
     p.add_argument("--slowest", type=int, metavar="K",
-                   help="only the K slowest eigenvalues (smallest modulus), by decreasing real part; "
-                        "FD by sparse shift and invert, for large N")
+                   help="only the K slowest eigenvalues: those of largest real part, by decreasing real part; "
+                        "FD by sparse shift and invert at both ends of the spectrum, for large N")
     p.set_defaults(func=run_eig)
 
     p = subparsers.add_parser(

@@ -373,11 +373,12 @@ def _integrator_section(results: dict) -> list[str]:
             f"- {row['title']}: {_fmt_s(d['slowest_eigenvalues_s'])} in one process"
             + (f", {_fmt_s(d['command_wall']['median'])} for the whole `{d['command']}` (start-up and imports "
                f"included)" if "command_wall" in d else "")
-            + ": sparse FD matrices and ARPACK shift and invert near 0 (one sparse LU); largest relative residual "
-            f"{d['residual']:.1e}. The slowest eigenvalues are those of smallest modulus, listed by decreasing "
-            f"real part (the link modes share one real part, so the largest real parts of the whole spectrum "
-            f"are set by rounding). The RK4 stability bound uses LAPACK's banded eigensolver above 320 "
-            f"intervals (no dense eigenproblem).",
+            + ": sparse FD matrices and ARPACK shift and invert at both ends of the spectrum (one sparse LU "
+            "just right of 0 and one complex LU at the link's top frequency), merged; largest relative residual "
+            f"{d['residual']:.1e}. The slowest eigenvalues are the K of largest real part: the slow end and "
+            "the grid-scale link modes, whose real parts tend to the link damping's -c/(2 rho) from below "
+            "(in Case 2 they come right after the slowest mode). The RK4 stability bound uses LAPACK's banded "
+            "eigensolver above 320 intervals (no dense eigenproblem).",
         ]
     return lines
 
