@@ -31,14 +31,34 @@ SIGNALS = ("theta", "theta_t", "r", "r_t", "w", "w_t", "tau", "u_m", "u_L", "ene
 def test_paper_laws_reproduce_the_stored_trajectories(case, n):
     """Stored from the kernel before the controllers became objects (1 s, 100 Hz samples).
 
-    The arithmetic is unchanged, so the runs are identical bit for bit, by name and as objects.
+    The kernel's arithmetic is unchanged and uses no BLAS, so the states and inputs are identical bit
+    for bit, by name and as objects, on every machine. The energy and the voltage are sums formed by
+    BLAS matrix products (dense below fd.DENSE_BELOW), whose order of summation depends on the CPU's
+    kernels: they agree to rounding, a few eps of the magnitudes summed (measured: 5.6e-17 J and
+    1.4e-16 of max |v| between an Intel and an AMD machine).
     """
     ref = np.load(DATA)
+    eps = np.finfo(float).eps
     for given in (case, law(case)):
         res = simulate(given, PAPER, intervals=n, t_end=1.0, sample_rate=100.0)
         assert res.case == case and res.status == "completed"
         for name in SIGNALS:
-            np.testing.assert_array_equal(getattr(res, name), ref[f"{case}_N{n}_{name}"], err_msg=name)
+            stored = ref[f"{case}_N{n}_{name}"]
+            if name == "energy":
+                # The dot-product rounding bound, n eps |x|^T |y| for each sum: the kinetic energy, the
+                # bending form w^T Khat w (ill-conditioned, ~N^4: its terms cancel), the gravity terms.
+                pl = PAPER.plant
+                grid = fd.Grid.make(pl, n)
+                w = np.abs(res.w[:, 1:])
+                kinetic = fd.kinetic_energy(grid, pl, res.theta, res.w[:, 1:], res.theta_t, res.r_t, res.w_t[:, 1:])
+                bending = 0.5 * pl.EI_eff * np.sum((w @ np.abs(fd.stiffness_matrix(grid))) * w, axis=1)
+                gravity = pl.g * (grid.first_moment + w @ grid.masses)
+                bound = n * eps * (np.abs(kinetic) + bending + gravity)
+                assert np.all(np.abs(res.energy - stored) <= 4 * bound), name
+            elif name == "v":
+                assert np.max(np.abs(res.v - stored)) <= 16 * eps * np.max(np.abs(stored)) * n, name
+            else:
+                np.testing.assert_array_equal(getattr(res, name), stored, err_msg=name)
         assert not res.dissipated.any()
 
 

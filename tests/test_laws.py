@@ -20,7 +20,9 @@ def test_transformation_inverts(lam, frac):
 @settings(max_examples=100, deadline=None)
 @given(lam=st.floats(1e-3, 10.0), a=st.floats(-0.99, 0.99), b=st.floats(-0.99, 0.99))
 def test_transformation_is_odd_and_increasing(lam, a, b):
-    assume(a < b)
+    # Strictly increasing as a real function; in floating point only for arguments that differ by more
+    # than rounding (hypothesis found a = 0, b = 5e-324: b * lam underflows to 0, the same argument).
+    assume(b - a > 1e-9)
     assert laws.transform(-a * lam, lam) == pytest.approx(-laws.transform(a * lam, lam))
     assert laws.transform(a * lam, lam) < laws.transform(b * lam, lam)
 

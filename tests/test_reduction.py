@@ -78,12 +78,21 @@ def test_flexible_error_within_the_a_priori_bound(fd20, strain, zeta):
     # possible response ||G||_inf <= 2 sum(sigma).
     delta = max(_gramian_accuracy(w, z), EPS * np.sqrt(hsv[0] / hsv[-1]))
     slack = 20 * delta * 2 * hsv.sum()
+    # At a lightly damped resonance the response itself is ill-conditioned: eigh gives each w_k^2 to
+    # about eps w_max^2 (backward stable, relative to the largest eigenvalue), and a shift d of w_k^2
+    # moves mode k's term c_k b_k / den_k(omega) by |c_k b_k| d / |den_k|^2, which at omega = w_k
+    # (|den_k| = 2 zeta w_k^2) is eps (w_max / w_k)^2 / (2 zeta) of the term: up to 1e-5 of the peak at
+    # zeta = 1e-4, N = 20. Both routes carry such an error (x2) and the balanced one its own Gramian
+    # errors (slack above); x10 for the constants of the backward-error bounds.
+    den = s[:, None] ** 2 + 2 * z * w[None, :] * s[:, None] + w[None, :] ** 2
+    term = np.linalg.norm(c, axis=0) * np.linalg.norm(b, axis=1)
+    resonance = 10 * 2 * EPS * w[-1] ** 2 * np.sum(term[None, :] / np.abs(den) ** 2, axis=1)
     for bm in models:
         r = 2 * bm.size
         assert bm.hankel_bound == pytest.approx(2 * hsv[r:].sum(), rel=1e-15, abs=0)
         F = bm.flexible_part()
         err = np.array([np.linalg.norm(E, 2) for E in G - _response(F.A, F.B, F.C, s)])
-        assert err.max() <= bm.hankel_bound + slack
+        assert np.all(err <= bm.hankel_bound + slack + resonance)
         if r < hsv.size:  # Glover: no order-r model does better than sigma_{r+1}
             assert err.max() >= hsv[r] * (1 - 1e-6)
 
