@@ -145,3 +145,26 @@ def test_subsystem_has_a_clean_name_for_bode_plot_titles():
     plt.close("all")
     with pytest.raises(ValueError, match="unknown input 'torque'"):
         models.subsystem(sys, "torque", "w_L")
+
+
+def test_commands_that_need_neither_python_control_nor_matplotlib_do_not_load_them():
+    # Start-up: python-control (with scipy.signal) and matplotlib cost seconds to import; a paper-case
+    # run, `vfm params` and the dense `vfm eig` use neither, so neither is loaded (a user's control
+    # system still runs: tests/test_controllers.py). Checked by what is loaded, not by timing.
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "from vfm_analysis import paper, simulate\n"
+        "simulate('proposed', paper(), t_end=0.01)\n"
+        "from vfm_analysis.cli import main\n"
+        "import contextlib, io\n"
+        "with contextlib.redirect_stdout(io.StringIO()):\n"
+        "    assert main(['params']) == 0\n"
+        "    assert main(['eig', '--case', 'proposed', '--model', 'fd', '--intervals', '20']) == 0\n"
+        "print(sorted(m for m in ('control', 'matplotlib', 'scipy.signal') if m in sys.modules))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[]"

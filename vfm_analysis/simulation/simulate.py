@@ -36,6 +36,7 @@ Examples
 
 from __future__ import annotations
 
+import sys
 import time
 
 import numpy as np
@@ -46,7 +47,6 @@ from vfm_analysis.controllers import paper as paper_laws
 from vfm_analysis.controllers.base import Controller
 from vfm_analysis.controllers.callable import FunctionController
 from vfm_analysis.controllers.layout import KernelConstants
-from vfm_analysis.controllers.statespace import SystemController
 from vfm_analysis.model import fd
 from vfm_analysis.model.params import PAPER_DT, Numerics, Params, check_initial_errors, paper
 from vfm_analysis.simulation import generic
@@ -135,13 +135,15 @@ def _resolve_numerics(params: Params, intervals, dt, t_end, sample_rate, integra
 
 def _controller_of(controller):
     """The controller object of what ``simulate`` was given."""
-    import control as ct
-
     if isinstance(controller, str):
         return paper_laws.law(controller)
     if isinstance(controller, Controller):
         return controller
-    if isinstance(controller, ct.InputOutputSystem):
+    # python-control (seconds to import) is loaded only for its systems: an object of it means it is loaded.
+    ct = sys.modules.get("control")
+    if ct is not None and isinstance(controller, ct.InputOutputSystem):
+        from vfm_analysis.controllers.statespace import SystemController
+
         return SystemController(controller)
     if callable(controller):
         return FunctionController(controller)
