@@ -60,10 +60,12 @@ __all__ = [
     "DENSE_BELOW",
 ]
 
-#: Below this many intervals the sampled forms (curvatures, bending energy) use the dense matrices,
-#: bit for bit the numbers of earlier versions; from it on, the O(N) stencils (the dense products
-#: cost O(S N^2) for S samples: seconds at N = 1000).
-DENSE_BELOW = 320
+#: Below this many intervals the sampled forms (curvatures, bending energy, the voltage's double
+#: integral) use the dense matrices, bit for bit the numbers of earlier versions on the grids the
+#: stored references and reports use (N <= 40); from it on, the O(N) stencils, equal to rounding
+#: (1e-14 relative, ``tests/test_implicit.py``). The dense products cost O(S N^2) for S samples:
+#: 0.1 s of a 4 s run at N = 200, seconds at N = 1000.
+DENSE_BELOW = 64
 
 
 @dataclass(frozen=True)

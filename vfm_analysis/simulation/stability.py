@@ -32,7 +32,7 @@ __all__ = ["stable_dt", "default_dt", "check_feasible", "resolve_integrator", "I
 
 # INTEGRATORS (from model.params): those of :func:`vfm_analysis.simulate` (``auto`` resolves to one of the first two).
 #: Below this many intervals the stability bound uses the dense symmetric eigensolver.
-DENSE_BELOW = fd.DENSE_BELOW
+DENSE_BELOW = 320
 #: From this many intervals on, Gershgorin's O(N) upper bound replaces the banded eigensolver (whose
 #: reduction costs O(N^2)); it is above the top eigenvalue by less than 1e-7 relative there.
 GERSHGORIN_FROM = 20000
