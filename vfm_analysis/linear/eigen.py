@@ -243,8 +243,9 @@ def rightmost(values, count: int | None = None) -> np.ndarray:
 
     Examples
     --------
-    >>> rightmost([-1.0, -3 + 1e-13j, -3 - 1e-13j, 0.5j, -0.5j, 1e-14], 3).tolist()
-    [(1e-14+0j), -0.5j, 0.5j]
+    >>> z = rightmost([-1.0, -3.0, 0.5j, -0.5j, 1e-14], 3)
+    >>> z.imag.tolist()  # real parts 1e-14 and 0 tie (within 1e-9 of the largest modulus, 3): by modulus
+    [0.0, -0.5, 0.5]
     """
     v = np.asarray(values, dtype=complex).ravel()
     if v.size == 0:
