@@ -330,15 +330,37 @@ def curvatures(w: np.ndarray, dx: float) -> np.ndarray:
     n = w.shape[-1]
     if n < DENSE_BELOW:
         return w @ curvature_matrix(n, dx).T  # one matrix product for all samples
-    kappa = np.zeros(w.shape[:-1] + (n + 1,))  # kappa_N = 0 at the free end
-    kappa[..., 0] = 2.0 * w[..., 0]  # mirror ghost at the clamp, w_0 = 0
-    kappa[..., 1] = w[..., 1] - 2.0 * w[..., 0]
-    inner = kappa[..., 2:n]
-    np.multiply(w[..., 1 : n - 1], -2.0, out=inner)  # in place: the samples of a fine grid are large
-    inner += w[..., 2:n]
-    inner += w[..., : n - 2]
-    kappa *= 1.0 / (dx * dx)
-    return kappa
+    rows = np.ascontiguousarray(w.reshape(-1, n))
+    kappa = np.empty((rows.shape[0], n + 1))
+    _curvature_rows(rows, 1.0 / (dx * dx), kappa)
+    return kappa.reshape(w.shape[:-1] + (n + 1,))
+
+
+@numba.njit(cache=True)
+def _curvature_rows(w, inv_dx2, kappa):
+    """kappa of each row of w in one pass (the stencil of :func:`curvature`; kappa_N = 0)."""
+    n = w.shape[1]
+    for s in range(w.shape[0]):
+        kappa[s, 0] = 2.0 * w[s, 0] * inv_dx2  # mirror ghost at the clamp, w_0 = 0
+        kappa[s, 1] = (w[s, 1] - 2.0 * w[s, 0]) * inv_dx2
+        for i in range(2, n):
+            kappa[s, i] = (-2.0 * w[s, i - 1] + w[s, i] + w[s, i - 2]) * inv_dx2
+        kappa[s, n] = 0.0
+
+
+@numba.njit(cache=True)
+def _bending_rows(w, dx, out):
+    """sum_i nuc_i kappa_i^2 of each row of w in one pass, kappa as in :func:`_curvature_rows`."""
+    n = w.shape[1]
+    inv_dx2 = 1.0 / (dx * dx)
+    for s in range(w.shape[0]):
+        k0 = 2.0 * w[s, 0] * inv_dx2
+        k1 = (w[s, 1] - 2.0 * w[s, 0]) * inv_dx2
+        acc = 0.5 * dx * k0 * k0 + dx * k1 * k1
+        for i in range(2, n):
+            k = (-2.0 * w[s, i - 1] + w[s, i] + w[s, i - 2]) * inv_dx2
+            acc += dx * k * k
+        out[s] = acc  # kappa_N = 0 adds nothing
 
 
 def bending_form(grid: Grid, w: np.ndarray) -> np.ndarray:
@@ -356,10 +378,10 @@ def bending_form(grid: Grid, w: np.ndarray) -> np.ndarray:
     if grid.intervals < DENSE_BELOW:
         K = stiffness_matrix(grid)
         return np.sum((w @ K) * w, axis=-1)  # a matrix product: BLAS, not einsum's loops
-    kappa = curvatures(w, grid.dx)
-    nuc = np.full(grid.intervals + 1, grid.dx)
-    nuc[0] = nuc[-1] = grid.dx / 2
-    return (kappa * kappa) @ nuc
+    rows = np.ascontiguousarray(w.reshape(-1, w.shape[-1]))
+    out = np.empty(rows.shape[0])
+    _bending_rows(rows, grid.dx, out)
+    return out.reshape(w.shape[:-1]) if w.ndim > 1 else out[0]
 
 
 def static_tip_shape(x: np.ndarray, length: float) -> np.ndarray:

@@ -133,15 +133,27 @@ def _band_solve(f, b):
     inv = f[2]
     u1 = f[3]
     u2 = f[4]
+    # The last two values ride in registers: reading them back from b would put a store-to-load
+    # forwarding delay on each sweep's critical path (the same operations in the same order).
     if n > 1:
         b[1] -= l1[1] * b[0]
+    p2 = b[0]
+    p1 = b[1] if n > 1 else 0.0
     for r in range(2, n):
-        b[r] = (b[r] - l2[r] * b[r - 2]) - l1[r] * b[r - 1]
+        cur = (b[r] - l2[r] * p2) - l1[r] * p1
+        b[r] = cur
+        p2 = p1
+        p1 = cur
     b[n - 1] *= inv[n - 1]
     if n > 1:
         b[n - 2] = b[n - 2] * inv[n - 2] - u1[n - 2] * b[n - 1]
+    q2 = b[n - 1]
+    q1 = b[n - 2] if n > 1 else 0.0
     for i in range(n - 3, -1, -1):
-        b[i] = (b[i] * inv[i] - u2[i] * b[i + 2]) - u1[i] * b[i + 1]
+        cur = (b[i] * inv[i] - u2[i] * q2) - u1[i] * q1
+        b[i] = cur
+        q2 = q1
+        q1 = cur
 
 
 # ------------------------------------------------------------------ the time loop
