@@ -51,7 +51,8 @@ def command_line_cluster(workers: int, scratch: Path):
         procs.append(subprocess.Popen(argv, stdout=logs[-1], stderr=subprocess.STDOUT, start_new_session=True))
 
     try:
-        start([dask, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard", "--scheduler-file",
+        start([dask, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+               "--dashboard-address", "127.0.0.1:0", "--scheduler-file",
                str(address_file)], "scheduler.log")
         deadline = time.monotonic() + 120
         while not address_file.exists():

@@ -304,7 +304,7 @@ def test_cli_uses_an_existing_scheduler(tmp_path, capsys):
     spec_path = write_spec(tmp_path / "mc.toml", runs=4, t_end=0.2)
     assert main(["sweep", str(spec_path), "--out", str(tmp_path / "serial"), "--serial", "--no-progress"]) == 0
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
-                                  dashboard_address=None) as cluster:
+                                  dashboard_address=":0") as cluster:
         code = main(["sweep", str(spec_path), "--out", str(tmp_path / "remote"), "--scheduler",
                      cluster.scheduler_address, "--workers", "1", "--no-progress"])
     assert code == 0

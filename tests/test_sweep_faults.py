@@ -51,7 +51,7 @@ def rows(out: Path) -> list[str]:
 def threaded_cluster():
     """A dask cluster of two worker threads in this process: the test's patches reach the workers."""
     distributed = pytest.importorskip("distributed")
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None) as c:
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=":0") as c:
         yield c.scheduler_address
 
 
@@ -245,7 +245,8 @@ def test_a_command_line_cluster_gives_the_serial_table(tmp_path, capsys):
         pytest.skip("the dask command is not installed")
     spec = write_spec(tmp_path, runs=24, t_end=0.2)
     address_file = tmp_path / "scheduler.json"
-    procs = [_start([dask, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard", "--scheduler-file",
+    procs = [_start([dask, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+                     "--dashboard-address", "127.0.0.1:0", "--scheduler-file",
                      str(address_file)], tmp_path / "scheduler.log")]
     try:
         deadline = time.monotonic() + 120

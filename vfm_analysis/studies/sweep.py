@@ -1425,7 +1425,9 @@ def _dask_client(scheduler: str | None, workers: int | None):
     previous = {signum: signal.signal(signum, how) for signum, how in dispositions.items()}
     try:
         # One thread per worker process: the numba kernels hold the GIL.
-        options = dict(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+        # dashboard_address=":0": distributed serves its HTTP routes even without a dashboard, on 8787 unless
+        # told otherwise, and a second cluster (or a running one) then warns and leaks a socket; any free port.
+        options = dict(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
                        silence_logs=logging.CRITICAL)
         try:
             with dask.config.set({"distributed.worker.multiprocessing-method": "fork" if fork else method}):
