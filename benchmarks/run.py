@@ -612,10 +612,12 @@ def sweep_rows(*, progress: bool = True, quick: bool = False) -> list[dict]:
         return [_row("sweep_local", None, note=note), _row("sweep_cli", None, note=note)]
     rows = []
     for key, kind in (("sweep_local", "local"), ("sweep_cli", "cli")):
+        extra = {"worker_warm_up_s": m["cli_worker_warm_up_s"]} if kind == "cli" else {}
         rows.append(_row(key, m["speedup"][kind], details={
             "serial_wall_s": m["wall_s"]["serial"], "dask_wall_s": m["wall_s"][kind],
             "serial_median_s": m["median_s"]["serial"], "dask_median_s": m["median_s"][kind],
-            "tables_identical": m["tables_identical"][kind], "runs": m["runs"], "workers": m["workers"]}))
+            "tables_identical": m["tables_identical"][kind], "runs": m["runs"], "workers": m["workers"],
+            "repeats": m["repeats"], **extra}))
     return rows
 
 

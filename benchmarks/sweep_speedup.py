@@ -5,8 +5,9 @@
 :func:`measure` is also the sweep rows of ``vfm bench`` (benchmarks/run.py): a
 LocalCluster, and a cluster started from the command line as ``dask scheduler``
 plus K ``dask worker`` processes on the loopback interface (the time of a sweep
-on it counts from the sweep's start: the cluster is already running, as a
-user's would be).
+on it counts from the sweep's start: the cluster is already running and its
+workers have loaded the kernels once, as a user's would be after a first
+sweep; that warm-up is timed apart).
 
 Runs the sweep serially and on a LocalCluster of K workers (default 2), R
 times each, alternating, and prints the wall times (cluster start-up
@@ -90,7 +91,7 @@ def measure(spec_path: Path = DEFAULT_SPEC, *, workers: int = 2, repeats: int = 
     every table is byte-for-byte the serial one.
     """
     spec = sweep.load_spec(spec_path)
-    sweep.warm_up()  # the compiled kernel in this process, as the workers' warm-up does in theirs
+    sweep.warm_up(spec.metrics)  # the compiled kernel (and metrics) here, as the workers' warm-up does in theirs
     kinds = ["serial", "local"] + (["cli"] if cli_cluster else [])
     times = {kind: [] for kind in kinds}
     tables = {}
@@ -98,7 +99,18 @@ def measure(spec_path: Path = DEFAULT_SPEC, *, workers: int = 2, repeats: int = 
         scratch = Path(scratch)
         cluster = command_line_cluster(workers, scratch) if cli_cluster else None
         address = cluster.__enter__() if cluster is not None else None
+        warm_up_s = None
         try:
+            if address is not None:
+                # A running cluster, as a user's would be after its first sweep: its workers load the
+                # kernels and python-control once, untimed, as this process did above (the time is
+                # returned: the first sweep of a freshly started cluster pays it).
+                from distributed import Client
+
+                start = time.perf_counter()
+                with Client(address, timeout=60) as client:
+                    client.run(sweep.warm_up, spec.metrics)
+                warm_up_s = time.perf_counter() - start
             for r in range(repeats):
                 for kind in kinds:
                     out = scratch / f"{kind}{r}"
@@ -115,7 +127,7 @@ def measure(spec_path: Path = DEFAULT_SPEC, *, workers: int = 2, repeats: int = 
                 cluster.__exit__(None, None, None)
     medians = {kind: statistics.median(v) for kind, v in times.items()}
     return {"spec": str(Path(spec_path).name), "runs": spec.runs, "workers": workers, "repeats": repeats,
-            "wall_s": times, "median_s": medians,
+            "wall_s": times, "median_s": medians, "cli_worker_warm_up_s": warm_up_s,
             "speedup": {kind: medians["serial"] / medians[kind] for kind in kinds if kind != "serial"},
             "tables_identical": {kind: tables[kind] == tables["serial"] for kind in kinds if kind != "serial"}}
 
@@ -127,7 +139,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=2)
     args = parser.parse_args()
     spec = sweep.load_spec(args.spec)
-    sweep.warm_up()  # the compiled kernel in this process, as the workers' warm-up does in theirs
+    sweep.warm_up(spec.metrics)  # the compiled kernel (and metrics) here, as the workers' warm-up does in theirs
     times = {"serial": [], "dask": []}
     tables = {}
     with tempfile.TemporaryDirectory() as scratch:

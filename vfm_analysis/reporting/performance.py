@@ -365,6 +365,24 @@ def _integrator_section(results: dict) -> list[str]:
             + ". RK4 stays the default, and the held-out comparisons of the simulator keep it; the implicit "
             "integrator is for fine grids (convergence studies, truth models, N = 160-1000).",
         ]
+    local, cli = by_key.get("sweep_local"), by_key.get("sweep_cli")
+    if local is not None and local["measured"] is not None:
+        d = local["details"]
+        text = (f"- Sweeps: the {d['runs']}-run robustness study (`reports/configs/robustness_proposed.toml`), "
+                f"serial and on {d['workers']} dask workers, alternating, {d.get('repeats', len(d['serial_wall_s']))} "
+                f"times each (medians). Runs go to the workers in a few chunks per worker, so that dask's "
+                f"per-task cost is paid a few times per worker, not per run; serial is chosen by itself when a sweep "
+                f"is too short to gain. A LocalCluster's times include starting it (workers forked from the "
+                f"warmed-up process). The command-line cluster (`dask scheduler` and `dask worker` processes) "
+                f"is started once, as a user's is")
+        if cli is not None and cli["measured"] is not None and cli["details"].get("worker_warm_up_s") is not None:
+            text += (f"; its workers load the kernels and python-control once, untimed "
+                     f"({_fmt_s(cli['details']['worker_warm_up_s'])}, which the first sweep of a fresh cluster "
+                     f"pays), and each sweep counts from its start")
+        measured = [r for r in (local, cli) if r is not None and r["measured"] is not None]
+        same = all(r["details"]["tables_identical"] for r in measured)
+        lines += ["", text + (". Every table is the serial one byte for byte." if same else
+                              ". Not every table is the serial one: see `tables_identical` in the results.")]
     row = by_key.get("slowest_eig")
     if row is not None and row["measured"] is not None:
         d = row["details"]

@@ -1374,15 +1374,15 @@ def warm_up(metrics=()) -> str:
     """Load the compiled kernels and what ``metrics`` need in this process, once, before any run.
 
     A tiny run loads the simulator's compiled kernels from numba's cache;
-    ``spectral_abscissa`` also imports the linear models (python-control,
-    scipy). Each dask worker does this once (:func:`run` calls it on every
+    ``spectral_abscissa`` also builds a tiny linear model (importing
+    python-control and scipy.signal). Each dask worker does this once (:func:`run` calls it on every
     worker, and in this process before forking local workers).
     """
     from vfm_analysis.simulation.simulate import simulate
 
     simulate("proposed", paper(), intervals=4, t_end=1e-3, progress=False)
-    if "spectral_abscissa" in metrics:
-        _linear_module()
+    if "spectral_abscissa" in metrics:  # one linear model: imports python-control (seconds) here, not in a run
+        _linear_module().state_space("proposed", "fd", paper(), intervals=4)
     return "ready"
 
 
