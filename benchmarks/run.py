@@ -606,7 +606,7 @@ def sweep_rows(*, progress: bool = True, quick: bool = False) -> list[dict]:
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     try:
-        m = module.measure(workers=2, repeats=1 if quick else 3, log=(lambda s: _log(progress, s)))
+        m = module.measure(workers=2, repeats=1 if quick else 5, log=(lambda s: _log(progress, s)))
     except (ImportError, OSError) as exc:  # no dask here: the rows say so
         note = f"not measured: {exc}"
         return [_row("sweep_local", None, note=note), _row("sweep_cli", None, note=note)]
