@@ -167,8 +167,12 @@ plant.M = { distribution = "uniform", relative = 0.2 }
 
 @pytest.mark.parametrize("name", ["SIGTERM", "SIGHUP"])
 def test_a_signal_to_a_serial_sweep_keeps_its_rows_and_resume_completes_it(tmp_path, name):
+    # 200 runs of a few ms: once 3 rows are stored about a second of runs is left, so the signal reaches
+    # the sweep while it runs even when this process is descheduled for a while on a loaded machine (with
+    # 40 runs the rest took 0.2 s, and in one CI run the sweep finished first and exited 0).
+    runs = 200
     spec_path = tmp_path / "spec.toml"
-    spec_path.write_text(SWEEP_SPEC)
+    spec_path.write_text(SWEEP_SPEC.replace("runs = 40", f"runs = {runs}"))
     out = tmp_path / "s"
     table = out / sweep.TABLE_FILE
     proc = vfm_process("sweep", spec_path, "--out", out, "--serial", "--no-progress")
@@ -176,10 +180,10 @@ def test_a_signal_to_a_serial_sweep_keeps_its_rows_and_resume_completes_it(tmp_p
     assert code == 128 + SIGNALS[name], proc.err()
     assert f"stopped by {name}" in proc.err() and "Traceback" not in proc.err()
     stored = len(table.read_text().splitlines()) - 1
-    assert 3 <= stored < 40
+    assert 3 <= stored < runs
     spec = sweep.load_spec(spec_path)
     resumed = sweep.run(spec, out, resume=True, serial=True, progress=False, log=None)
-    assert resumed.reused == stored and len(resumed.ran) == 40 - stored
+    assert resumed.reused == stored and len(resumed.ran) == runs - stored
     fresh = sweep.run(spec, tmp_path / "fresh", serial=True, progress=False, log=None)
     assert table.read_bytes() == fresh.table.read_bytes()
 
