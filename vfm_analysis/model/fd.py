@@ -332,35 +332,28 @@ def curvatures(w: np.ndarray, dx: float) -> np.ndarray:
         return w @ curvature_matrix(n, dx).T  # one matrix product for all samples
     rows = np.ascontiguousarray(w.reshape(-1, n))
     kappa = np.empty((rows.shape[0], n + 1))
-    _curvature_rows(rows, 1.0 / (dx * dx), kappa)
+    _curvature_rows(rows, dx, kappa)
     return kappa.reshape(w.shape[:-1] + (n + 1,))
 
 
 @numba.njit(cache=True)
-def _curvature_rows(w, inv_dx2, kappa):
-    """kappa of each row of w in one pass (the stencil of :func:`curvature`; kappa_N = 0)."""
-    n = w.shape[1]
+def _curvature_rows(w, dx, kappa):
+    """:func:`curvature` of each row of w into the rows of kappa (compiled: no temporaries)."""
     for s in range(w.shape[0]):
-        kappa[s, 0] = 2.0 * w[s, 0] * inv_dx2  # mirror ghost at the clamp, w_0 = 0
-        kappa[s, 1] = (w[s, 1] - 2.0 * w[s, 0]) * inv_dx2
-        for i in range(2, n):
-            kappa[s, i] = (-2.0 * w[s, i - 1] + w[s, i] + w[s, i - 2]) * inv_dx2
-        kappa[s, n] = 0.0
+        curvature(w[s], dx, kappa[s])
 
 
 @numba.njit(cache=True)
 def _bending_rows(w, dx, out):
-    """sum_i nuc_i kappa_i^2 of each row of w in one pass, kappa as in :func:`_curvature_rows`."""
+    """sum_i nuc_i kappa_i^2 of each row of w (:func:`curvature`; nuc_0 = nuc_N = dx/2, kappa_N = 0)."""
     n = w.shape[1]
-    inv_dx2 = 1.0 / (dx * dx)
+    kappa = np.empty(n + 1)
     for s in range(w.shape[0]):
-        k0 = 2.0 * w[s, 0] * inv_dx2
-        k1 = (w[s, 1] - 2.0 * w[s, 0]) * inv_dx2
-        acc = 0.5 * dx * k0 * k0 + dx * k1 * k1
-        for i in range(2, n):
-            k = (-2.0 * w[s, i - 1] + w[s, i] + w[s, i - 2]) * inv_dx2
-            acc += dx * k * k
-        out[s] = acc  # kappa_N = 0 adds nothing
+        curvature(w[s], dx, kappa)
+        acc = 0.5 * dx * kappa[0] * kappa[0]
+        for i in range(1, n):
+            acc += dx * kappa[i] * kappa[i]
+        out[s] = acc
 
 
 def bending_form(grid: Grid, w: np.ndarray) -> np.ndarray:

@@ -160,19 +160,6 @@ def _band_solve(f, b):
 
 
 @numba.njit(cache=True)
-def _add_khat(out, scale, band, x, offset):
-    """out += scale * Khat x[offset : offset + N], Khat by its five diagonals (band[d, j] = Khat[j, j + d - 2])."""
-    n = out.size
-    for j in range(n):
-        acc = 0.0
-        for d in range(5):
-            col = j + d - 2
-            if 0 <= col < n:
-                acc += band[d, j] * x[offset + col]
-        out[j] += scale * acc
-
-
-@numba.njit(cache=True)
 def _funnel_breach(case, t, y, n, k):
     """The proposed law's breach index at (t, y) (0 inside its funnels, or for the other cases)."""
     if case != 2:
@@ -189,7 +176,7 @@ def _funnel_breach(case, t, y, n, k):
 
 @numba.njit(cache=True)
 def _march_implicit(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
-                    states, inputs, sample_index, crossed, lu, x1, x2, border, accel, stats, kv, kband):
+                    states, inputs, sample_index, crossed, lu, x1, x2, border, accel, stats, kv):
     """Advance ``y`` by up to ``n_steps`` implicit midpoint steps in place.
 
     The interface mirrors the RK4 core's: a sample (state and the law's
@@ -200,10 +187,10 @@ def _march_implicit(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights
     (mu x).x1, (mu x).x2, mu.x1, mu.x2), ``accel`` the midpoint
     accelerations of the last two steps (the next step's first guess), updated in place;
     ``stats[0]`` counts the Newton iterations, ``stats[1]`` is the last contraction rate.
-    ``kv`` = eta EI_eff [N m^2 s] is the Kelvin-Voigt coefficient (0 undamped) and ``kband`` the five
-    diagonals of Khat (:func:`kernel._stiffness_band`): the force -kv Khat w_t acts on the link at the
-    midpoint, and a state of size 2N + 8 integrates its dissipated power into its last entry [J]
-    by the same midpoint rule (so that energy plus dissipated work is conserved as the energy is).
+    ``kv`` = eta EI_eff [N m^2 s] is the Kelvin-Voigt coefficient (0 undamped): the force
+    -kv Khat w_t (:func:`fd.apply_stiffness`) acts on the link at the midpoint, and a state of
+    size 2N + 8 integrates its dissipated power into its last entry [J] by the same midpoint rule
+    (so that energy plus dissipated work is conserved as the energy is).
     Returns (status, steps_taken, next_sample_index, breach_index): status 0
     completed, 1 funnel breach, 2 diverged (non-finite state, or no Newton
     convergence in :data:`MAX_ITERATIONS`).
@@ -221,6 +208,8 @@ def _march_implicit(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights
     kappa = np.zeros(n + 1)
     f_w = np.zeros(n)
     w_tt = np.zeros(n)
+    khat_v = np.zeros(n)  # Khat w_t of the Kelvin-Voigt force
+    dx = k[laws.K_DX]
     I_h = k[laws.K_IH]
     m_tot = k[laws.K_MTOT]
     S1 = k[laws.K_S1]
@@ -255,7 +244,9 @@ def _march_implicit(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights
             if breach != 0:
                 return 1, step, sample_index, breach
             if kv != 0.0:  # Kelvin-Voigt: -kv Khat w_t at the midpoint rates
-                _add_khat(f_w, -kv, kband, vm, 2)
+                fd.apply_stiffness(vm[2 : 2 + n], dx, kappa, khat_v)
+                for j in range(n):
+                    f_w[j] -= kv * khat_v[j]
             theta = ym[0]
             s = np.sin(theta)
             c = np.cos(theta)
@@ -353,11 +344,10 @@ def _march_implicit(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights
             y[iz + i] += dt * z_rates[i]
             total += y[iz + i]
         if kv != 0.0 and size > iz + 3:  # the dissipated work: dt times the power at the midpoint rates
-            rw[:] = 0.0
-            _add_khat(rw, kv, kband, vm, 2)
+            fd.apply_stiffness(vm[2 : 2 + n], dx, kappa, khat_v)
             power = 0.0
             for j in range(n):
-                power += vm[2 + j] * rw[j]
+                power += kv * vm[2 + j] * khat_v[j]
             y[iz + 3] += dt * power
             total += y[iz + 3]
         if not np.isfinite(total):
@@ -469,8 +459,7 @@ class ImplicitStepper:
         # Kelvin-Voigt damping of the open-circuit link (a plant property, as in the RK4 kernel): its
         # exact Jacobian joins the law's damping band.
         self.kv = float(k[layout.K_ETA] * k[layout.K_EIEFF])
-        self.kband = _stiffness_band(n, grid.dx)
-        Cb = Cb + self.kv * self.kband
+        Cb = Cb + self.kv * _stiffness_band(n, grid.dx)
         lu = h * Cb + h * h * Kb
         lu[2] += grid.masses
         if not _band_factor(lu):
@@ -514,5 +503,4 @@ class ImplicitStepper:
         g = self.grid
         return _march_implicit(self.code, y, step0, self.dt, n_steps, every, g.intervals, self.w0, self.k,
                                g.nodes, g.weights, g.masses, states, inputs, sample_index, crossed,
-                               self.lu, self.x1, self.x2, self.border, self.accel, self.stats,
-                               self.kv, self.kband)
+                               self.lu, self.x1, self.x2, self.border, self.accel, self.stats, self.kv)
