@@ -393,9 +393,10 @@ def _integrator_section(results: dict) -> list[str]:
                f"included)" if "command_wall" in d else "")
             + ": sparse FD matrices and ARPACK shift and invert at both ends of the spectrum (one sparse LU "
             "just right of 0 and one complex LU at the link's top frequency), merged; largest relative residual "
-            f"{d['residual']:.1e}. The slowest eigenvalues are the K of largest real part: the slow end and "
-            "the grid-scale link modes, whose real parts tend to the link damping's -c/(2 rho) from below "
-            "(in Case 2 they come right after the slowest mode). The RK4 stability bound uses LAPACK's banded "
+            f"{d['residual']:.1e}. The slowest eigenvalues are the K of largest real part, taken from both "
+            "ends of the spectrum: the slow end and the top of the link spectrum (without structural damping "
+            "the grid-scale modes' real parts tend to the law's link damping -c/(2 rho) from below; "
+            "`tests/test_sparse_eig.py`). The RK4 stability bound uses LAPACK's banded "
             "eigensolver above 320 intervals (no dense eigenproblem).",
         ]
     return lines
