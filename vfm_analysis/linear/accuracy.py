@@ -77,6 +77,10 @@ __all__ = ["EPS", "SAFETY", "MARGIN", "MODULUS_CAP", "effective_bounds", "spectr
            "relative_error_bound", "round_errors"]
 
 #: Unit roundoff of float64 (numpy's machine epsilon, 2^-52).
+
+#: Relative errors and changes below this are at the rounding of the assembled models: they decide nothing.
+ROUNDING_FLOOR = 1e-12
+
 EPS = float(np.finfo(float).eps)
 
 #: Factor on the first-order bound (see the module docstring: 2 covers every difference measured).

@@ -24,7 +24,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from vfm_analysis.linear import accuracy, analysis
+from vfm_analysis.linear import accuracy, analysis, poles
 from vfm_analysis.linear import models as linear
 from vfm_analysis.model.params import Params, paper
 from vfm_analysis.model.physics import clamped_frequencies
@@ -37,7 +37,7 @@ __all__ = ["BAND_LIMIT", "ROUNDING_FLOOR", "DISTANCE_DIGITS", "local_orders", "n
 BAND_LIMIT = 100.0
 
 #: Relative errors below this are at the rounding of the assembled models (see the report).
-ROUNDING_FLOOR = 1e-12
+ROUNDING_FLOOR = accuracy.ROUNDING_FLOOR
 
 #: Significant digits of the modal-against-FD response distances (see :func:`linear_report`).
 DISTANCE_DIGITS = 3
@@ -241,6 +241,10 @@ class LinearReport:
         of the first six frequencies, the error rounded to its bound (0 when within it).
     agreement_bounds : dict
         ``{case: bounds}`` of ``study.agreement``.
+    pole_groups : dict
+        ``{(case, model): {kind: PoleGroup}}`` (:func:`vfm_analysis.linear.poles.pole_groups`)
+        of the PID loop on FD (all levels but the finest) and modal models,
+        their orders rounded to their bounds.
     """
 
     params: Params
@@ -265,6 +269,7 @@ class LinearReport:
     local_bounds: dict = field(default_factory=dict)
     frequency_errors: tuple = ()
     agreement_bounds: dict = field(default_factory=dict)
+    pole_groups: dict = field(default_factory=dict)
 
     @property
     def peak_responses(self) -> dict:
@@ -339,6 +344,9 @@ def linear_report(params: Params | None = None, *, fd_sizes=(10, 20, 40, 80, 160
     cl = study.eigen[("clamped", "fd")]
     needs = tuple(needed_size(cl.sizes, cl.errors[:, j], cl.orders[j], 1e-3) for j in range(cl.errors.shape[1]))
     pf = study.eigen[("plant", "fd")]
+    say("poles by kind (participation factors)")
+    groups = {("pid", model): _rounded_groups(poles.pole_groups("pid", model, sizes, params))
+              for model, sizes in (("fd", tuple(fd_sizes)[:-1]), ("modal", tuple(modal_sizes)))}
     return LinearReport(
         params=params, tables=tables, study=study, bodes=bodes, cross=cross, fine_fd=fine_fd,
         fine_modal=fine_modal, bode_fd=bode_fd, bode_modal=bode_modal,
@@ -348,8 +356,22 @@ def linear_report(params: Params | None = None, *, fd_sizes=(10, 20, 40, 80, 160
         reach=_reach(study.distances),
         slow_pole_change={case: float(study.eigen[(case, "fd")].errors[0, 0]) for case in ("pid", "proposed")},
         error_bounds=rounding["errors"], order_bounds=rounding["orders"], local_bounds=local_bounds,
-        frequency_errors=rounding["frequencies"], agreement_bounds=rounding["agreement"],
+        frequency_errors=rounding["frequencies"], agreement_bounds=rounding["agreement"], pole_groups=groups,
     )
+
+
+def _rounded_groups(groups: dict) -> dict:
+    """The pole groups with each order rounded to its bound (:func:`order_bound` of the levels it was fitted to)."""
+    out = {}
+    for kind, g in groups.items():
+        orders = []
+        for j, order in enumerate(g.orders):
+            levels = poles.fitted_order(g.sizes, g.changes[:, j], g.resolved[:, j])[1]
+            bound = order_bound(g.sizes, g.changes[:, j], g.change_bounds[:, j], levels) if np.isfinite(order) \
+                else float("nan")
+            orders.append(_round_order(order, bound))
+        out[kind] = replace(g, orders=np.array(orders))
+    return out
 
 
 def eigen_study(params: Params | None = None, *, fd_sizes=(10, 20, 40, 80, 160, 320),

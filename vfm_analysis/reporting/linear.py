@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vfm_analysis.linear import accuracy, analysis
+from vfm_analysis.linear import accuracy, analysis, poles, verdicts
 from vfm_analysis.linear import models as linear
 from vfm_analysis.linear.report import BAND_LIMIT, LinearReport, linear_report, order_label
 from vfm_analysis.model.params import Params, paper
@@ -553,7 +553,7 @@ def _render(report: LinearReport, names, version) -> str:
         "observed order). Case 3's closed-loop eigenvalues converge at the same order (observed "
         + _orders(study.eigen[("proposed", "fd")].orders, report.order_bounds[("proposed", "fd")]) + ").")
     slow = report.slow_pole_change
-    add(f"* **The slowest closed-loop poles hardly depend on N.** They are set by the rigid-body loops "
+    add(f"* **{verdicts.slow_poles_headline(slow)}** They are set by the rigid-body loops "
         f"(theta, r and, for PID, the integrators): between N = {study.fd_sizes[0]} and N = {study.fd_sizes[1]} "
         f"the slowest pole moves by {error_text(slow['proposed'], report.error_bounds[('proposed', 'fd')][0, 0], 2)} "
         f"(proposed) and {error_text(slow['pid'], report.error_bounds[('pid', 'fd')][0, 0], 2)} (pid), relative. "
@@ -572,27 +572,24 @@ def _render(report: LinearReport, names, version) -> str:
         f"{int(np.ceil(fd_need))} for 1e-4 on the {pf.errors.shape[1]}th (plant, extrapolated at the observed "
         "order).")
     pidm = study.eigen[("pid", "modal")]
-    pidf = study.eigen[("pid", "fd")]
-    local = report.local[("pid", "fd")]
-    finest_change = [conv_e[np.isfinite(conv_e)][-1] if np.isfinite(conv_e).any() else np.nan
-                     for conv_e in pidf.errors.T]
-    marked = ["-" if not np.isfinite(o) else f"{o:.{_places(b)}f}" + ("*" if e < 1e-7 else "")
-              for o, e, b in zip(local, finest_change, report.local_bounds[("pid", "fd")])]
-    add(f"* **Except under PID with the boundary law (38).** Case 2 drives the tip with the point force "
-        "(h_L^2/beta_L) w_xxx(L): the first order comes from evaluating w_xxx(L) at the tip, a pointwise "
-        "trace of the third derivative in the tip equation (13). The modal model takes it from the truncated "
-        "series of clamped modes, whose w_xxx(L) converges slowly: its eigenvalues converge at order about 1 "
-        f"in n (observed {_orders(pidm.orders, report.order_bounds[('pid', 'modal')])}). The FD model "
-        "evaluates it with the one-sided stencil of w_xxx(L), first order on its own (inside Khat the same "
-        "stencil is second order only together with the half cell): its local orders fall towards 1 as N "
-        f"grows (last pair: {', '.join(marked)}; * marks changes below 1e-7, where rounding may already "
-        "interfere). Putting the tip equation into the link's weak form removes the pointwise trace: with "
+    fd_groups, modal_groups = report.pole_groups[("pid", "fd")], report.pole_groups[("pid", "modal")]
+    modal_link = modal_groups["link"].orders if "link" in modal_groups else ()
+    add(f"* **{verdicts.pid_modal_headline(modal_link)}** Case 2 drives the tip with the point force "
+        "(h_L^2/beta_L) w_xxx(L), a pointwise trace of the third derivative in the tip equation (13). The modal "
+        "model takes it from the truncated series of clamped modes, whose w_xxx(L) converges slowly: its "
+        f"eigenvalues converge {verdicts.order_words(pidm.orders)} in n "
+        f"(observed {_orders(pidm.orders, report.order_bounds[('pid', 'modal')])}; "
+        f"its link-dominated poles {verdicts.order_words(modal_link)}). The poles are told apart by their "
+        "participation factors (Perez-Arriaga, Verghese and Schweppe, IEEE Trans. PAS 101, 1982; unit-free): a "
+        f"pole is link-dominated with a link share of at least {poles.LINK_DOMINATED:g}, rigid with at most "
+        f"{poles.RIGID_DOMINATED:g}, and an order is fitted only to changes above {poles.RESOLVED_FACTOR:g} times "
+        f"their rounding bound, over levels whose local orders agree to {poles.ORDER_SPREAD:g}. "
+        f"{verdicts.fd_pole_orders_sentence(fd_groups, int(fd_groups[next(iter(fd_groups))].sizes[0]))} "
+        "Putting the tip equation into the link's weak form removes the pointwise trace: with "
         "w_xx(L) = 0, w_xxx(L) delta w(L) = int w_xxxx delta w dx - int w_xx delta w_xx dx, so the tip force "
         "becomes a bending form (h_L^2/beta_L) int w_xx delta w_xx dx and a distributed term "
         "(h_L^2/beta_L) int w_xxxx delta w dx, integrals that both families evaluate at their usual order; "
-        "the package keeps the pointwise form (as the simulator has it) and does not offer the weak one. "
-        "For Case 2 both families need more resolution than for the other configurations, and the "
-        "linear PID model at the paper's N carries an O(1/N) error in its link-dominated poles.")
+        "the package keeps the pointwise form (as the simulator has it) and does not offer the weak one.")
     reach = [f"{name}: n = {n}" if n is not None else f"{name}: not within n <= {largest}"
              for name, n, largest in report.reach]
     add(f"* **Frequency responses.** The modal responses come within 0.1 % (or twice their floor against "
