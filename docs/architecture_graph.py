@@ -30,6 +30,28 @@ STAGES = {
 }
 
 
+#: Where the code departs from the design (the architecture and style guide the project follows), and why.
+#: Each line says whether it is on purpose or work still to do (and where it is tracked).
+DEPARTURES = (
+    ("Tests are one flat folder, `tests/test_<concept>.py`, not one folder per stage",
+     "on purpose: many tests cross stages (a report test runs a study, a simulation and a writer), so a test "
+     "file is named by the concept it proves; `tests/test_architecture.py` keeps the stages apart in the code."),
+    ("The realisations of the voltage (26) that the spillover study compares (weak form, patches, sampled, "
+     "passive piezo) live in `spillover`, not in `controllers`",
+     "on purpose: they exist to be compared against truths and designs, and need the study's truth models; "
+     "the controller of the simulator keeps the one voltage the paper's law applies."),
+    ("The balanced reductor is in `spillover.reduction`, not beside a `SecondOrderModel` in `linear`",
+     "work to do: one second-order assembly with reductors that take and return it is not built yet."),
+    ("The law (23)-(26) is still written out in more than one place, and the three integrators are chosen by "
+     "`if` chains",
+     "work to do: one compiled force function per law and the steppers behind one interface."),
+    ("`studies/sweep.py` and `spillover/models.py` hold several concerns each, and some functions exceed "
+     "80 lines",
+     "work to do, measured: `tests/data/quality_budget.json` lists every function and module over the limits "
+     "(`tests/test_quality_budget.py` lets the list only shrink)."),
+)
+
+
 def module_name(path: Path) -> str:
     parts = ("vfm_analysis",) + path.relative_to(PACKAGE).with_suffix("").parts
     return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
@@ -92,6 +114,10 @@ def render() -> str:
         below = sorted({stage_of(t) for s, ts in edges.items() if stage_of(s) == stage for t in ts}
                        - {stage, "(face)"}, key=order.index)
         lines.append(f"| `{stage}` | {what} | {', '.join(f'`{b}`' for b in below) or '-'} |")
+    lines += ["", f"The order, bottom to top: {' -> '.join(STAGES)} (the order `tests/test_architecture.py` "
+              "checks, read from this table).", ""]
+    lines += ["## Where the code departs from the design", ""]
+    lines += [f"- **{what}**: {why}" for what, why in DEPARTURES]
     lines += ["", "## Import graph (module: the package modules it imports)", "", "```text"]
     for module, targets in edges.items():
         shown = sorted(t for t in targets if t != "vfm_analysis._version")

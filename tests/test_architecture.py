@@ -115,6 +115,21 @@ def test_no_import_cycle():
     assert found == [], "import cycles: " + "; ".join(" -> ".join(c) for c in found)
 
 
+def documented_order(text: str) -> list[str]:
+    """The stages in the order of the stage table of ``docs/architecture.md`` (its rows: | `stage` | ... |)."""
+    rows = [line for line in text.splitlines() if line.startswith("| `")]
+    return [row.split("`")[1] for row in rows]
+
+
+def test_the_stage_order_checked_is_the_one_the_architecture_page_states():
+    page = (PACKAGE.parent / "docs" / "architecture.md").read_text(encoding="utf-8")
+    assert documented_order(page) == list(STAGES)
+    assert f"The order, bottom to top: {' -> '.join(STAGES)}" in page
+    # the reader sees a swapped page
+    swapped = page.replace("| `results` |", "| `tmp` |").replace("| `studies` |", "| `results` |")
+    assert documented_order(swapped) != list(STAGES)
+
+
 def test_the_checks_see_a_planted_upward_import_and_cycle():
     # The two tests above must not pass vacuously.
     lazy = "def f():\n    from vfm_analysis.reporting import paper\n"
