@@ -5,14 +5,25 @@ validation (``[tool.numpydoc_validation]``: GL08 every public object has a docst
 has a summary line, SS03 the summary ends with a period) of every module of the package but the
 command line (documented by ``--help``). Both tools come with the ``lint`` extra; without them
 the checks are skipped, except in CI (``CI`` set), where a missing tool is a failure.
+
+numpydoc's PR01 (every parameter documented) and RT01 (a function that returns has a Returns
+section) are checked, with ``numpydoc.validate.validate``, on every public function (compiled ones
+through their Python function), class and public method or property of the same modules, but the
+modules of :data:`PR01_RT01_PENDING`, whose docstrings are not done yet.
 """
 
 from __future__ import annotations
 
+import functools
+import importlib
 import importlib.util
+import inspect
 import os
+import pkgutil
+import re
 import subprocess
 import sys
+import tomllib
 from pathlib import Path
 
 import pytest
@@ -43,3 +54,135 @@ def test_public_docstrings_pass_numpydoc_validation():
                           text=True, timeout=600)
     problems = (proc.stdout + proc.stderr).strip()
     assert proc.returncode == 0 and not problems, problems[-4000:]
+
+
+#: Modules whose public docstrings do not pass PR01 and RT01 yet. This list only shrinks: a module
+#: is removed when its docstrings are done (the test below fails while a listed module is clean),
+#: and no module is ever added to it (a new module documents its parameters and returns).
+PR01_RT01_PENDING = (
+    "vfm_analysis.controllers.base",
+    "vfm_analysis.controllers.callable",
+    "vfm_analysis.controllers.laws",
+    "vfm_analysis.controllers.layout",
+    "vfm_analysis.controllers.paper",
+    "vfm_analysis.controllers.statespace",
+    "vfm_analysis.linear.accuracy",
+    "vfm_analysis.linear.analysis",
+    "vfm_analysis.linear.eigen",
+    "vfm_analysis.linear.margins",
+    "vfm_analysis.linear.modal",
+    "vfm_analysis.linear.models",
+    "vfm_analysis.linear.report",
+    "vfm_analysis.model.fd",
+    "vfm_analysis.model.params",
+    "vfm_analysis.model.physics",
+    "vfm_analysis.model.smartlink",
+    "vfm_analysis.model.timoshenko",
+    "vfm_analysis.plotting.paper",
+    "vfm_analysis.plotting.performance",
+    "vfm_analysis.plotting.result",
+    "vfm_analysis.plotting.simulation",
+    "vfm_analysis.plotting.spillover",
+    "vfm_analysis.reporting",
+    "vfm_analysis.reporting.linear",
+    "vfm_analysis.reporting.paper",
+    "vfm_analysis.reporting.performance",
+    "vfm_analysis.reporting.robustness",
+    "vfm_analysis.reporting.spillover",
+    "vfm_analysis.results.benchmarks",
+    "vfm_analysis.results.files",
+    "vfm_analysis.results.formatting",
+    "vfm_analysis.results.manifest",
+    "vfm_analysis.results.strict",
+    "vfm_analysis.simulation.actuation",
+    "vfm_analysis.simulation.generic",
+    "vfm_analysis.simulation.implicit",
+    "vfm_analysis.simulation.kernel",
+    "vfm_analysis.simulation.observables",
+    "vfm_analysis.simulation.plant",
+    "vfm_analysis.simulation.result",
+    "vfm_analysis.simulation.simulate",
+    "vfm_analysis.simulation.stability",
+    "vfm_analysis.spillover.angles",
+    "vfm_analysis.spillover.comparators",
+    "vfm_analysis.spillover.critical",
+    "vfm_analysis.spillover.execution",
+    "vfm_analysis.spillover.models",
+    "vfm_analysis.spillover.passive",
+    "vfm_analysis.spillover.reduction",
+    "vfm_analysis.spillover.resolution",
+    "vfm_analysis.spillover.simulation",
+    "vfm_analysis.spillover.study",
+    "vfm_analysis.spillover.verdicts",
+    "vfm_analysis.studies.hardware",
+    "vfm_analysis.studies.paper",
+    "vfm_analysis.studies.robustness",
+    "vfm_analysis.studies.sweep",
+)
+
+
+def _public_objects(module):
+    """``(name, target)`` of the public functions, classes and methods defined in ``module``.
+
+    ``target`` is what ``numpydoc.validate.validate`` is given: the dotted name, or for a compiled
+    (numba) function the doc object of its Python function, which the dotted name would not check.
+    """
+    def target(obj, name):
+        py_func = getattr(obj, "py_func", None)
+        if py_func is not None:
+            from numpydoc.validate import get_doc_object
+
+            return get_doc_object(py_func)
+        return name
+
+    for attr, obj in vars(module).items():
+        if attr.startswith("_") or getattr(obj, "__module__", None) != module.__name__:
+            continue
+        if not (inspect.isfunction(obj) or inspect.isclass(obj) or hasattr(obj, "py_func")):
+            continue
+        name = f"{module.__name__}.{attr}"
+        yield name, target(obj, name)
+        if inspect.isclass(obj):
+            for member, value in vars(obj).items():
+                if not member.startswith("_") and (inspect.isfunction(value) or isinstance(
+                        value, (property, classmethod, staticmethod, functools.cached_property))):
+                    yield f"{name}.{member}", f"{name}.{member}"
+
+
+@functools.cache
+def _pr01_rt01_problems() -> dict[str, tuple[str, ...]]:
+    """``{module: problems}`` for every module of the package but the command line."""
+    from numpydoc.validate import validate
+
+    config = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))
+    excluded = re.compile("|".join(config["tool"]["numpydoc_validation"]["exclude"]))
+    import vfm_analysis
+
+    problems = {}
+    for info in pkgutil.walk_packages(vfm_analysis.__path__, "vfm_analysis."):
+        parts = info.name.split(".")
+        if parts[1] == "cli" or parts[-1] == "__main__":
+            continue
+        found = []
+        for name, target in _public_objects(importlib.import_module(info.name)):
+            if excluded.search(name):
+                continue
+            found += [f"{name}: {code} {message}" for code, message in validate(target)["errors"]
+                      if code in ("PR01", "RT01")]
+        problems[info.name] = tuple(found)
+    return problems
+
+
+def test_public_parameters_and_returns_are_documented():
+    _require("numpydoc")
+    problems = _pr01_rt01_problems()
+    assert len(problems) > 30  # the whole package, not an empty walk
+    found = [p for module, listed in problems.items() if module not in PR01_RT01_PENDING for p in listed]
+    assert not found, "\n".join(found)
+
+
+def test_modules_pending_parameter_and_return_docs_are_still_pending():
+    _require("numpydoc")
+    problems = _pr01_rt01_problems()
+    done = [module for module in PR01_RT01_PENDING if not problems.get(module)]
+    assert not done, f"remove from PR01_RT01_PENDING (done, or no longer a module): {done}"
