@@ -70,9 +70,9 @@ DENSE_BELOW = 64
 
 @dataclass(frozen=True)
 class Grid:
-    """Grid and quadrature of the link.
+    """Grid and quadrature of the link (build it with :meth:`make`).
 
-    Attributes
+    Parameters
     ----------
     intervals : int
         N, the number of equal intervals.
@@ -100,7 +100,26 @@ class Grid:
 
     @classmethod
     def make(cls, plant, intervals: int) -> Grid:
-        """Grid of ``intervals`` equal cells on a link of ``plant.L``."""
+        """Grid of ``intervals`` equal cells on a link of ``plant.L``.
+
+        Parameters
+        ----------
+        plant : Plant
+            The plant: its length L [m], mass per length rho [kg/m] and tip
+            mass M [kg] give the grid and the node masses.
+        intervals : int
+            N, the number of equal intervals (at least 4).
+
+        Returns
+        -------
+        Grid
+            The grid, its arrays read-only.
+
+        Raises
+        ------
+        ValueError
+            When ``intervals`` is not an integer or is below 4.
+        """
         if isinstance(intervals, bool) or not isinstance(intervals, (int, np.integer)):
             raise ValueError(f"intervals must be an integer, got {intervals!r}")
         if intervals < 4:
@@ -122,13 +141,41 @@ class Grid:
         return float(self.masses @ self.nodes)
 
     def integrate(self, f: np.ndarray) -> np.ndarray:
-        """Trapezoidal integral over [0, L] of nodal values f(x_1..x_N) (f(0) = 0)."""
+        """Trapezoidal integral over [0, L] of nodal values f(x_1..x_N) (f(0) = 0).
+
+        Parameters
+        ----------
+        f : ndarray, shape (..., N)
+            Values at the free nodes x_1 .. x_N, in any unit [u]; f(0) is taken
+            as 0 (true of w and w_t at the clamp).
+
+        Returns
+        -------
+        ndarray or float
+            The integral [u m] of each sample (leading axes kept).
+        """
         return np.asarray(f) @ self.weights
 
 
 @numba.njit(cache=True)
 def curvature(w, dx, out):
-    """Nodal curvatures kappa_0..kappa_N [1/m] of w_1..w_N, written to ``out``."""
+    """Nodal curvatures kappa_0..kappa_N [1/m] of w_1..w_N, written to ``out``.
+
+    Parameters
+    ----------
+    w : ndarray, shape (N,)
+        Deflections of the free nodes [m].
+    dx : float
+        Grid step [m].
+    out : ndarray, shape (N+1,)
+        Receives the curvatures.
+
+    Returns
+    -------
+    ndarray, shape (N+1,)
+        ``out``: kappa_0 from the clamp's mirror ghost, kappa_N = 0 at the
+        free end [1/m].
+    """
     n = w.size
     inv = 1.0 / (dx * dx)
     out[0] = 2.0 * w[0] * inv
@@ -146,6 +193,22 @@ def apply_stiffness(w, dx, kappa, out):
 
     Interior rows equal dx times the 5-point w_xxxx; the tip row is minus the
     shear stencil (kappa_N - kappa_{N-1}) / dx.
+
+    Parameters
+    ----------
+    w : ndarray, shape (N,)
+        Deflections of the free nodes [m].
+    dx : float
+        Grid step [m].
+    kappa : ndarray, shape (N+1,)
+        Scratch space, overwritten.
+    out : ndarray, shape (N,)
+        Receives Khat w.
+
+    Returns
+    -------
+    ndarray, shape (N,)
+        ``out``, Khat w [1/m^2]: EI times it are the elastic nodal forces [N].
     """
     n = w.size
     curvature(w, dx, kappa)
@@ -168,7 +231,21 @@ def apply_stiffness(w, dx, kappa, out):
 
 @numba.njit(cache=True)
 def tip_shear(w, dx):
-    """w_xxx(L) [1/m^2] as the scheme sees it: (kappa_N - kappa_{N-1}) / dx, kappa_N = 0."""
+    """w_xxx(L) [1/m^2] as the scheme sees it: (kappa_N - kappa_{N-1}) / dx, kappa_N = 0.
+
+    Parameters
+    ----------
+    w : ndarray, shape (N,)
+        Deflections of the free nodes [m].
+    dx : float
+        Grid step [m].
+
+    Returns
+    -------
+    float
+        The tip's third derivative w_xxx(L) [1/m^2]; EI times it is the
+        shear force at the tip [N].
+    """
     n = w.size
     k_nm1 = (w[n - 1] - 2.0 * w[n - 2] + (w[n - 3] if n >= 3 else 0.0)) / (dx * dx)
     return -k_nm1 / dx
@@ -200,7 +277,10 @@ def accelerations(s, c, theta_t, w, w_t, tau, u_m, f_w, masses, nodes, I_h, m_to
 
     Returns
     -------
-    theta_tt, r_tt : float
+    theta_tt : float
+        Joint acceleration [rad/s^2].
+    r_tt : float
+        Cart acceleration [m/s^2].
     """
     n = w.size
     A = 0.0  # sum mu w^2
@@ -247,6 +327,18 @@ def curvature_matrix(intervals: int, dx: float) -> np.ndarray:
 
     Row 0 is the clamp (mirror ghost w_-1 = w_1: kappa_0 = 2 w_1 / dx^2), row N
     the free end (kappa_N = 0).
+
+    Parameters
+    ----------
+    intervals : int
+        N, the number of intervals.
+    dx : float
+        Grid step [m].
+
+    Returns
+    -------
+    ndarray, shape (N+1, N)
+        D [1/m^2].
     """
     n = intervals
     # Rows index kappa_i; column j is w_{j+1}: kappa_i uses w_{i-1}, w_i, w_{i+1}.
@@ -261,7 +353,20 @@ def curvature_matrix(intervals: int, dx: float) -> np.ndarray:
 
 
 def stiffness_matrix(grid: Grid) -> np.ndarray:
-    """Khat (N x N, symmetric positive definite) [1/m^3 * m]: EI Khat w are the elastic nodal forces."""
+    """Khat (N x N, symmetric positive definite) [1/m^3 * m]: EI Khat w are the elastic nodal forces.
+
+    Parameters
+    ----------
+    grid : Grid
+        The grid.
+
+    Returns
+    -------
+    ndarray, shape (N, N)
+        Khat = D^T diag(nuc) D, with D of :func:`curvature_matrix` and nuc
+        the trapezoidal weights of kappa_0 .. kappa_N (dx/2 at the ends)
+        [1/m^3].
+    """
     n = grid.intervals
     dx = grid.dx
     D = curvature_matrix(n, dx)
@@ -271,7 +376,26 @@ def stiffness_matrix(grid: Grid) -> np.ndarray:
 
 
 def mass_matrix(grid: Grid, plant, theta: float, w: np.ndarray) -> np.ndarray:
-    """The symmetric mass matrix M(q) in q = (theta, r, w_1..w_N) [SI]."""
+    """The symmetric mass matrix M(q) in q = (theta, r, w_1..w_N) [SI].
+
+    Parameters
+    ----------
+    grid : Grid
+        The grid (node masses and positions).
+    plant : Plant
+        The plant (hub inertia I_h [kg m^2], cart mass m, tip mass M [kg],
+        rho [kg/m], L [m]).
+    theta : float
+        Joint angle [rad].
+    w : ndarray, shape (N,)
+        Nodal deflections [m].
+
+    Returns
+    -------
+    ndarray, shape (N+2, N+2)
+        M(q), in kg m^2, kg m and kg by block (the module's docstring shows
+        its blocks).
+    """
     n = grid.intervals
     mu = grid.masses
     s, c = np.sin(theta), np.cos(theta)
@@ -286,7 +410,30 @@ def mass_matrix(grid: Grid, plant, theta: float, w: np.ndarray) -> np.ndarray:
 
 
 def kinetic_energy(grid: Grid, plant, theta, w, theta_t, r_t, w_t) -> np.ndarray:
-    """E_k = 1/2 q_t^T M(q) q_t [J]; vectorised over leading axes of w, w_t."""
+    """E_k = 1/2 q_t^T M(q) q_t [J]; vectorised over leading axes of w, w_t.
+
+    Parameters
+    ----------
+    grid : Grid
+        The grid.
+    plant : Plant
+        The plant.
+    theta : float or ndarray
+        Joint angle [rad] (one per sample).
+    w : ndarray, shape (..., N)
+        Nodal deflections [m].
+    theta_t : float or ndarray
+        Joint rate [rad/s].
+    r_t : float or ndarray
+        Cart speed [m/s].
+    w_t : ndarray, shape (..., N)
+        Nodal deflection rates [m/s].
+
+    Returns
+    -------
+    ndarray or float
+        The kinetic energy [J] of each sample.
+    """
     mu = grid.masses
     x = grid.nodes
     s, c = np.sin(theta), np.cos(theta)
@@ -306,6 +453,25 @@ def potential_energy(grid: Grid, plant, theta, w, EI: float | None = None) -> np
     """E_p = EI/2 w^T Khat w + g (S1 sin(theta) + cos(theta) sum mu w) [J].
 
     ``EI`` defaults to EI_eff (the short-circuit stiffness of the plant, v = 0).
+
+    Parameters
+    ----------
+    grid : Grid
+        The grid.
+    plant : Plant
+        The plant (g [m/s^2] and, by default, EI_eff).
+    theta : float or ndarray
+        Joint angle [rad] (one per sample).
+    w : ndarray, shape (..., N)
+        Nodal deflections [m].
+    EI : float, optional
+        Flexural rigidity of the elastic energy [N m^2] (default
+        ``plant.EI_eff``).
+
+    Returns
+    -------
+    ndarray or float
+        The potential energy, elastic plus gravity [J], of each sample.
     """
     EI = plant.EI_eff if EI is None else EI
     w = np.asarray(w)
@@ -318,6 +484,18 @@ def curvatures(w: np.ndarray, dx: float) -> np.ndarray:
 
     The same stencil as :func:`curvature` (mirror ghost at the clamp,
     kappa_N = 0 at the free end), for whole sampled trajectories at once.
+
+    Parameters
+    ----------
+    w : ndarray, shape (..., N)
+        Deflections of the free nodes [m].
+    dx : float
+        Grid step [m].
+
+    Returns
+    -------
+    ndarray, shape (..., N+1)
+        The curvatures kappa_0 .. kappa_N [1/m] of each sample.
 
     Examples
     --------
@@ -357,6 +535,19 @@ def _bending_rows(w, dx, out):
 def bending_form(grid: Grid, w: np.ndarray) -> np.ndarray:
     """w^T Khat w = sum_i nuc_i kappa_i^2 [1/m^3 m^2] for each sample of w (leading axes).
 
+    Parameters
+    ----------
+    grid : Grid
+        The grid.
+    w : ndarray, shape (..., N)
+        Deflections of the free nodes [m].
+
+    Returns
+    -------
+    ndarray or float
+        w^T Khat w of each sample [1/m]; EI/2 times it is the elastic
+        energy [J].
+
     Examples
     --------
     >>> from vfm_analysis.model.params import Plant
@@ -376,6 +567,20 @@ def bending_form(grid: Grid, w: np.ndarray) -> np.ndarray:
 
 
 def static_tip_shape(x: np.ndarray, length: float) -> np.ndarray:
-    """Static cantilever shape under a tip load, scaled to 1 at the tip."""
+    """Static cantilever shape under a tip load, scaled to 1 at the tip.
+
+    Parameters
+    ----------
+    x : ndarray
+        Positions along the link [m].
+    length : float
+        Link length L [m].
+
+    Returns
+    -------
+    ndarray
+        (3 L x^2 - x^3) / (2 L^3) [-] at ``x``: 0 with zero slope at the
+        clamp, 1 at the tip, zero curvature there.
+    """
     x = np.asarray(x, dtype=float)
     return (3.0 * length * x**2 - x**3) / (2.0 * length**3)

@@ -136,6 +136,21 @@ class Performance:
     ``lambda_i(t) = (lambdai_0 - lambdai_inf) exp(-li t) + lambdai_inf`` for the
     errors e1 = theta - theta_d [rad], e2 = r - r_d [m], e3 = w(L) [m]; the
     decay rates l1, l2, l3 are in 1/s.
+
+    Parameters
+    ----------
+    lambda1_0, lambda1_inf : float
+        Initial and final bound on the joint-angle error e1 [rad].
+    l1 : float
+        Decay rate of the bound on e1 [1/s].
+    lambda2_0, lambda2_inf : float
+        Initial and final bound on the cart-position error e2 [m].
+    l2 : float
+        Decay rate of the bound on e2 [1/s].
+    lambda3_0, lambda3_inf : float
+        Initial and final bound on the tip deflection e3 [m].
+    l3 : float
+        Decay rate of the bound on e3 [1/s].
     """
 
     lambda1_0: float = 0.4
@@ -149,7 +164,14 @@ class Performance:
     l3: float = 2.0
 
     def bounds(self) -> tuple[tuple[float, float, float], ...]:
-        """``((lambda_0, lambda_inf, l), ...)`` for i = 1, 2, 3."""
+        """The three funnels as ``((lambda_0, lambda_inf, l), ...)`` for i = 1, 2, 3.
+
+        Returns
+        -------
+        tuple of tuple of float
+            One ``(lambda_i0, lambda_iinf, l_i)`` triple per error, in the
+            units of that error (rad, m, m) and 1/s.
+        """
         return (
             (self.lambda1_0, self.lambda1_inf, self.l1),
             (self.lambda2_0, self.lambda2_inf, self.l2),
@@ -159,7 +181,15 @@ class Performance:
 
 @dataclass(frozen=True)
 class SetPoint:
-    """Desired joint angle theta_d [rad] and cart position r_d [m]."""
+    """Desired joint angle theta_d [rad] and cart position r_d [m].
+
+    Parameters
+    ----------
+    theta_d : float
+        Desired joint angle [rad].
+    r_d : float
+        Desired cart position [m].
+    """
 
     theta_d: float = 0.2
     r_d: float = 1.0
@@ -190,7 +220,23 @@ class Initial:
 
 @dataclass(frozen=True)
 class ProposedGains:
-    """Gains of the proposed control (23)-(26), Table 3 (SI units)."""
+    """Gains of the proposed control (23)-(26), Table 3 (SI units).
+
+    Parameters
+    ----------
+    kp1, kd1 : float
+        Proportional [N m/rad] and derivative [N m s/rad] gains of the joint
+        torque tau (23) on e1 = theta - theta_d.
+    kp2, kd2 : float
+        Proportional [N/m] and derivative [N s/m] gains of the cart force u_m
+        (24) on e2 = r - r_d.
+    kp3, kd3 : float
+        Proportional [N/m] and derivative [N s/m] gains of the tip force u_L
+        (25) on e3 = w(L).
+    kp4, kd4 : float
+        Distributed spring [N/m^2] and damper [N s/m^2] that the voltage (26)
+        puts on the link: (b h_L / beta_L) v_xx holds kp4 w + kd4 w_t.
+    """
 
     kp1: float = 40.0
     kd1: float = 10.0
@@ -204,7 +250,24 @@ class ProposedGains:
 
 @dataclass(frozen=True)
 class PIDGains:
-    """Gains of the PID control with gravity compensation (62)-(65), Case 2."""
+    """Gains of the PID control with gravity compensation (62)-(65), Case 2.
+
+    Parameters
+    ----------
+    k1, k2, k3 : float
+        Proportional [N m/rad], derivative [N m s/rad] and integral
+        [N m/(rad s)] gains of the joint torque tau (62) on e1.
+    k4, k5, k6 : float
+        Proportional [N/m], derivative [N s/m] and integral [N/(m s)] gains of
+        the cart force u_m (63) on e2.
+    k7, k8, k9 : float
+        Proportional [N/m], derivative [N s/m] and integral [N/(m s)] gains of
+        the tip force u_L (64) on e3 = w(L).
+    k10, k11, k12 : float
+        Gains of the voltage (65) on the double integrals of w, w_t and
+        w - w(x, 0): v_xx = k10 w + k11 w_t + k12 (w - w(x, 0)) (no c1), in
+        [V/m^3], [V s/m^3] and [V/m^3].
+    """
 
     k1: float = 20.0
     k2: float = 10.0
@@ -303,7 +366,19 @@ class Actuators:
                 object.__setattr__(self, f"{a}_max", None)
 
     def limit(self, name: str) -> float:
-        """The limit of actuator ``name`` (tau, u_m, u_L, v) in its unit; inf for none."""
+        """The limit of one actuator in its unit; inf for none.
+
+        Parameters
+        ----------
+        name : {"tau", "u_m", "u_L", "v"}
+            The actuator.
+
+        Returns
+        -------
+        float
+            ``|demand| <= limit``: [N m] for tau, [N] for u_m and u_L, [V] for
+            v; ``math.inf`` when the actuator has no limit.
+        """
         value = getattr(self, f"{name}_max")
         return math.inf if value is None else float(value)
 
@@ -350,11 +425,33 @@ class ControllerModel:
     c2_tip_ratio: float = 1.0
 
     def resolved(self, plant: Plant) -> ControllerModel:
-        """Every value given: the plant's where this one is None."""
+        """Every value given: the plant's where this one is None.
+
+        Parameters
+        ----------
+        plant : Plant
+            The plant whose values fill the ones left None.
+
+        Returns
+        -------
+        ControllerModel
+            A copy with no None left.
+        """
         return replace(self, **{k: getattr(plant, k) for k in _NOMINAL if getattr(self, k) is None})
 
     def is_plant(self, plant: Plant) -> bool:
-        """True when the law's values are the plant's (and c2_tip_ratio = 1): the paper's law."""
+        """True when the law's values are the plant's (and c2_tip_ratio = 1): the paper's law.
+
+        Parameters
+        ----------
+        plant : Plant
+            The plant the law runs on.
+
+        Returns
+        -------
+        bool
+            Whether the law's nominal model is exactly ``plant``.
+        """
         r = self.resolved(plant)
         return r.c2_tip_ratio == 1.0 and all(getattr(r, k) == getattr(plant, k) for k in _NOMINAL)
 
@@ -374,7 +471,31 @@ CHOICE_VALUES = {
 
 @dataclass(frozen=True)
 class Params:
-    """All parameters of a run, grouped as in the TOML file."""
+    """All parameters of a run, grouped as in the TOML file.
+
+    Parameters
+    ----------
+    plant : Plant
+        Physical constants, ``[plant]``.
+    performance : Performance
+        Performance functions of the proposed law, ``[performance]``.
+    setpoint : SetPoint
+        Desired joint angle and cart position, ``[setpoint]``.
+    initial : Initial
+        Initial state, ``[initial]``.
+    proposed : ProposedGains
+        Gains of the proposed law, ``[proposed]``.
+    pid : PIDGains
+        Gains of the PID baseline, ``[pid]``.
+    numerics : Numerics
+        Grid and time settings, ``[numerics]``.
+    choices : Choices
+        The paper's open points, ``[choices]``.
+    actuators : Actuators
+        Actuator limits and delays, ``[actuators]``.
+    controller : ControllerModel
+        The plant values the laws assume, ``[controller]``.
+    """
 
     plant: Plant = field(default_factory=Plant)
     performance: Performance = field(default_factory=Performance)
@@ -391,7 +512,25 @@ class Params:
         validate(self)
 
     def replace(self, **groups: Any) -> Params:
-        """Copy with some values changed: ``p.replace(plant={"M": 0.05})``."""
+        """Copy with some values changed: ``p.replace(plant={"M": 0.05})``.
+
+        Parameters
+        ----------
+        **groups : dict or group dataclass
+            By group name (``plant``, ``numerics``, ...): a dict of the keys to
+            change in that group (numpy scalars taken as Python numbers), or a
+            whole new group object.
+
+        Returns
+        -------
+        Params
+            The changed copy, validated.
+
+        Raises
+        ------
+        ValueError
+            On an unknown group or key, or a value :func:`validate` refuses.
+        """
         changed = {}
         for name, values in groups.items():
             if name not in _GROUPS:
@@ -442,7 +581,13 @@ def _plain(group: str, key: str, value: Any) -> Any:
 
 
 def paper() -> Params:
-    """The paper's parameter set (Tables 1-3, Section 4)."""
+    """The paper's parameter set (Tables 1-3, Section 4).
+
+    Returns
+    -------
+    Params
+        Every group at its default, the paper's values.
+    """
     return Params()
 
 
@@ -460,6 +605,11 @@ def physical() -> Params:
     the link's units (:func:`~vfm_analysis.model.smartlink.rescale_link_gains`).
     Undamped, as the paper's set; the material band is
     :func:`~vfm_analysis.model.smartlink.material_damping_band`.
+
+    Returns
+    -------
+    Params
+        The physical set.
 
     Examples
     --------
@@ -483,7 +633,23 @@ PRESETS = {"paper": paper, "physical": physical}
 
 
 def preset(name: str) -> Params:
-    """The shipped parameter set ``name`` (one of :data:`PRESETS`)."""
+    """The shipped parameter set ``name`` (one of :data:`PRESETS`).
+
+    Parameters
+    ----------
+    name : {"paper", "physical"}
+        The preset's name.
+
+    Returns
+    -------
+    Params
+        The preset.
+
+    Raises
+    ------
+    ValueError
+        On an unknown name.
+    """
     if name not in PRESETS:
         raise ValueError(_unknown("preset", name, PRESETS))
     return PRESETS[name]()
@@ -491,6 +657,18 @@ def preset(name: str) -> Params:
 
 def preset_name(p: Params) -> str | None:
     """The shipped set ``p`` is, up to numerics and structural damping (``"paper"``, ``"physical"``), else None.
+
+    Parameters
+    ----------
+    p : Params
+        The parameters to recognise.
+
+    Returns
+    -------
+    str or None
+        The name in :data:`PRESETS` of the set ``p`` equals once its
+        numerics and its plant's ``eta`` and ``zeta`` are reset; None when
+        it is none of them.
 
     Examples
     --------
@@ -553,6 +731,12 @@ def _check_hardware(group: str, key: str, value: Any) -> None:
 
 def validate(p: Params) -> None:
     """Refuse inconsistent parameters with a message naming the key.
+
+    Parameters
+    ----------
+    p : Params
+        The parameters to check (every :class:`Params` checks itself when
+        built).
 
     Raises
     ------
@@ -637,6 +821,7 @@ def check_initial_errors(p: Params) -> None:
     Parameters
     ----------
     p : Params
+        The parameters whose initial state and set point give e_i(0).
 
     Raises
     ------
@@ -696,7 +881,20 @@ _TABLE_NOTES = {
 
 
 def to_toml(p: Params) -> str:
-    """Render parameters as a TOML document (``dt = None`` is left out)."""
+    """Render parameters as a TOML document (``dt = None`` is left out).
+
+    Parameters
+    ----------
+    p : Params
+        The parameters to write.
+
+    Returns
+    -------
+    str
+        The document, one commented table per group; the ``[actuators]`` and
+        ``[controller]`` tables only when they differ from their defaults,
+        and None values left out. :func:`from_toml` reads it back to ``p``.
+    """
     lines = ["# vfm_analysis parameters (Xing & Liu, JSV 2018). Edit and load again with vfm_analysis.load "
              "(or as a config file)."]
     for group in _GROUPS:
@@ -713,7 +911,27 @@ def to_toml(p: Params) -> str:
 
 
 def from_dict(data: dict, base: Params | None = None) -> Params:
-    """Build parameters from nested tables, starting from ``base`` (the paper's)."""
+    """Build parameters from nested tables, starting from ``base`` (the paper's).
+
+    Parameters
+    ----------
+    data : dict
+        ``{group: {key: value}}`` as read from TOML; integers are accepted
+        where floats are expected.
+    base : Params, optional
+        The values of the keys ``data`` leaves out (default :func:`paper`).
+
+    Returns
+    -------
+    Params
+        ``base`` with the values of ``data``, validated.
+
+    Raises
+    ------
+    ValueError
+        On an unknown table or key, a table that is not a table, or a value
+        :func:`validate` refuses.
+    """
     base = paper() if base is None else base
     if not isinstance(data, dict):
         raise ValueError("the configuration must be a table of tables")
@@ -744,6 +962,21 @@ def parse_toml(text: str) -> dict:
 
     A leading UTF-8 byte order mark (written by some Windows editors) is
     accepted and dropped; TOML itself does not allow it.
+
+    Parameters
+    ----------
+    text : str
+        The TOML document.
+
+    Returns
+    -------
+    dict
+        The document's tables, as ``tomllib`` reads them.
+
+    Raises
+    ------
+    ValueError
+        When ``text`` is not a str or not valid TOML.
     """
     if not isinstance(text, str):
         raise ValueError(f"a TOML document must be text (str), got {type(text).__name__}")
@@ -759,6 +992,24 @@ def parse_toml(text: str) -> dict:
 
 def from_toml(text: str, base: Params | None = None) -> Params:
     """Parse a TOML document into :class:`Params` (missing keys keep defaults).
+
+    Parameters
+    ----------
+    text : str
+        The TOML document, as written by :func:`to_toml` or by hand.
+    base : Params, optional
+        The values of the keys the document leaves out (default
+        :func:`paper`).
+
+    Returns
+    -------
+    Params
+        The parameters, validated.
+
+    Raises
+    ------
+    ValueError
+        On malformed TOML, an unknown table or key, or a refused value.
 
     Examples
     --------
@@ -783,6 +1034,24 @@ def read_toml_text(path: str | Path, what: str = "config") -> str:
     a device (``/dev/zero``) or a huge file is refused at once, before any
     read that could block or exhaust memory. A UTF-8 byte order mark is
     dropped (see :func:`parse_toml`).
+
+    Parameters
+    ----------
+    path : str or Path
+        The file.
+    what : str, optional
+        What the file is, for the error messages (default ``"config"``).
+
+    Returns
+    -------
+    str
+        The file's text, decoded as UTF-8.
+
+    Raises
+    ------
+    ValueError
+        When the file is missing, a directory, not a regular file, over
+        :data:`MAX_TOML_BYTES`, unreadable or not UTF-8.
     """
     import os
     import stat
@@ -815,7 +1084,25 @@ def read_toml_text(path: str | Path, what: str = "config") -> str:
 
 
 def load(path: str | Path, base: Params | None = None) -> Params:
-    """Read a TOML parameter file; errors name the file and the key."""
+    """Read a TOML parameter file; errors name the file and the key.
+
+    Parameters
+    ----------
+    path : str or Path
+        The TOML file (read by :func:`read_toml_text`).
+    base : Params, optional
+        The values of the keys the file leaves out (default :func:`paper`).
+
+    Returns
+    -------
+    Params
+        The parameters, validated.
+
+    Raises
+    ------
+    ValueError
+        Naming the file, on an unreadable file or a refused key or value.
+    """
     path = Path(path)
     text = read_toml_text(path, "config")
     try:

@@ -37,6 +37,12 @@ def frequency_function(beta_L: float, mass_ratio: float) -> float:
         Dimensionless wavenumber beta L.
     mass_ratio : float
         Tip mass over link mass, M / (rho L).
+
+    Returns
+    -------
+    float or ndarray
+        The left side of the frequency equation over cosh(bL) [-] (an array
+        for an array of ``beta_L``); zero at the roots.
     """
     b = beta_L
     return 1.0 / np.cosh(b) + np.cos(b) + mass_ratio * b * (np.cos(b) * np.tanh(b) - np.sin(b))
@@ -48,6 +54,23 @@ def frequency_roots(mass_ratio: float, count: int) -> list[float]:
     Roots are bracketed on a fine grid (each lies within (k - 1/2) pi .. k pi
     + pi/2 for the cantilever family) and refined by Brent's method to
     machine precision.
+
+    Parameters
+    ----------
+    mass_ratio : float
+        Tip mass over link mass, M / (rho L).
+    count : int
+        How many roots (at least 1).
+
+    Returns
+    -------
+    list of float
+        beta_1 L < beta_2 L < ... [-], ``count`` of them.
+
+    Raises
+    ------
+    ValueError
+        When ``count`` is below 1.
     """
     if count < 1:
         raise ValueError(f"count must be at least 1, got {count}")
@@ -76,6 +99,11 @@ def clamped_frequencies(plant, count: int, EI: float | None = None) -> np.ndarra
     EI : float, optional
         Flexural rigidity [N m^2]; default ``plant.EI_eff`` (piezo short-circuited, v = 0).
 
+    Returns
+    -------
+    ndarray, shape (count,)
+        omega_k = beta_k^2 sqrt(EI / rho) [rad/s], increasing.
+
     Examples
     --------
     >>> from vfm_analysis.model.params import Plant
@@ -100,6 +128,14 @@ def damped_clamped_eigenvalues(plant, count: int) -> np.ndarray:
 
     i.e. s = -eta omega^2/2 +/- i omega sqrt(1 - (eta omega/2)^2) for
     Kelvin-Voigt alone; modes with z_k > 1 are overdamped (two real roots).
+
+    Parameters
+    ----------
+    plant : Plant
+        Physical constants (L, rho, M, EI_eff and the damping eta [s] and
+        zeta [-] used).
+    count : int
+        How many modes.
 
     Returns
     -------
@@ -130,6 +166,23 @@ def mode_shape(plant, k: int, x: np.ndarray, derivative: int = 0) -> np.ndarray:
     phi = cosh(bx) - cos(bx) - sigma (sinh(bx) - sin(bx)) with sigma chosen
     so that phi''(L) = 0; phi(0) = phi'(0) = 0 hold by construction and the
     shear condition at L holds because beta_k solves the frequency equation.
+
+    Parameters
+    ----------
+    plant : Plant
+        Physical constants (L [m], rho [kg/m] and M [kg] used).
+    k : int
+        Mode number, 1 for the fundamental.
+    x : ndarray
+        Positions along the link [m].
+    derivative : int, optional
+        Order of the derivative in x (default 0, the shape itself).
+
+    Returns
+    -------
+    ndarray
+        The ``derivative``-th x-derivative of phi_k at ``x`` [1/m^derivative];
+        phi_k itself is dimensionless, of order 1.
     """
     beta = frequency_roots(plant.M / (plant.rho * plant.L), k)[-1] / plant.L
     bL = beta * plant.L
