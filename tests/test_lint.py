@@ -60,12 +60,10 @@ def test_public_docstrings_pass_numpydoc_validation():
 #: is removed when its docstrings are done (the test below fails while a listed module is clean),
 #: and no module is ever added to it (a new module documents its parameters and returns).
 PR01_RT01_PENDING = (
-    "vfm_analysis.controllers.base",
     "vfm_analysis.controllers.callable",
     "vfm_analysis.controllers.laws",
     "vfm_analysis.controllers.layout",
     "vfm_analysis.controllers.paper",
-    "vfm_analysis.controllers.statespace",
     "vfm_analysis.linear.accuracy",
     "vfm_analysis.linear.analysis",
     "vfm_analysis.linear.eigen",

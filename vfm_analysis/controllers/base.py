@@ -63,6 +63,26 @@ EXTRA_ACTUATORS = ("f_w",)
 def check_signals(what: str, names, allowed) -> tuple:
     """The names as a tuple; a one-line ValueError for a name not in ``allowed`` or named twice.
 
+    Parameters
+    ----------
+    what : str
+        What the names are, for the message (``"controller output"``, ...).
+    names : iterable of str
+        The signal names given.
+    allowed : sequence of str
+        The names that may be given.
+
+    Returns
+    -------
+    tuple of str
+        ``names``, in their order.
+
+    Raises
+    ------
+    ValueError
+        Naming the signals not in ``allowed`` (or not strings), or those
+        named more than once.
+
     Examples
     --------
     >>> check_signals("controller output", ["tau", "u_m"], ACTUATORS)
@@ -93,7 +113,7 @@ class Linearisation:
     controller's additions to the plant's (the law's own change of the
     link's stiffness, e.g. EI restored from EI_eff, included).
 
-    Attributes
+    Parameters
     ----------
     stiffness, damping : ndarray (nq, nq)
         Feedback stiffness [N/m, N m/rad, ...] and damping [N s/m, ...].
@@ -132,28 +152,116 @@ class Controller(abc.ABC):
     states: tuple = ()
 
     def prepare(self, params, grid) -> Controller:
-        """The controller for one run on ``grid`` with ``params`` (default: itself)."""
+        """The controller for one run on ``grid`` with ``params`` (default: itself).
+
+        Parameters
+        ----------
+        params : Params
+            The run's parameters.
+        grid : Grid or None
+            The run's FD grid (None where no grid is used).
+
+        Returns
+        -------
+        Controller
+            The object the simulator calls for this run: ``self``, or a copy
+            holding what the run fixes (gains, set points).
+        """
         return self
 
     def initial_state(self, params) -> np.ndarray:
-        """The controller's states at t = 0 (default zeros)."""
+        """The controller's states at t = 0 (default zeros).
+
+        Parameters
+        ----------
+        params : Params
+            The run's parameters.
+
+        Returns
+        -------
+        ndarray, shape (len(states),)
+            The initial states, in the units of :attr:`states`.
+        """
         return np.zeros(len(self.states))
 
     @abc.abstractmethod
     def output(self, t: float, x: np.ndarray, measured: dict) -> dict:
-        """The actuators {name: value} at time t [s], own state x, measurements ``measured``."""
+        """The actuators {name: value} at time t [s], own state x, measurements ``measured``.
+
+        Parameters
+        ----------
+        t : float
+            Time [s].
+        x : ndarray, shape (len(states),)
+            The controller's own states.
+        measured : dict
+            ``{name: value}`` of :attr:`measurements` (units in the module's
+            docstring).
+
+        Returns
+        -------
+        dict
+            ``{name: value}`` of :attr:`actuators`: ``tau`` [N m], ``u_m``,
+            ``u_L`` [N], ``f_w`` (array, [N]).
+        """
 
     def dynamics(self, t: float, x: np.ndarray, measured: dict) -> np.ndarray:
-        """x_t of the controller's own states (default: none)."""
+        """x_t of the controller's own states (default: none).
+
+        Parameters
+        ----------
+        t : float
+            Time [s].
+        x : ndarray, shape (len(states),)
+            The controller's own states.
+        measured : dict
+            ``{name: value}`` of :attr:`measurements`.
+
+        Returns
+        -------
+        ndarray, shape (len(states),)
+            The states' rates, per second.
+        """
         return np.zeros(len(self.states))
 
     def voltage(self, params, grid, theta, w, w_t) -> np.ndarray:
         """Piezo voltage v(x, t) [V] applied, at all grid points (default: none).
 
-        ``theta`` (S,), ``w`` and ``w_t`` (S, N+1) including the clamp.
+        Parameters
+        ----------
+        params : Params
+            The run's parameters.
+        grid : Grid
+            The run's FD grid.
+        theta : ndarray, shape (S,)
+            Joint angle [rad] of each sample.
+        w, w_t : ndarray, shape (S, N+1)
+            Deflections [m] and their rates [m/s] at every grid point,
+            the clamp included.
+
+        Returns
+        -------
+        ndarray, shape (S, N+1)
+            The voltage [V] at every grid point of each sample (zeros by
+            default).
         """
         return np.zeros_like(np.asarray(w, dtype=float))
 
     def linearisation(self, params, ops) -> Linearisation | None:
-        """The law about its set point on the link operators ``ops`` (None: not offered)."""
+        """The law about its set point on the link operators ``ops`` (None: not offered).
+
+        Parameters
+        ----------
+        params : Params
+            The parameters (gains, plant, set point).
+        ops : LinkOperators
+            The link's discretisation (FD or modal), from
+            :mod:`vfm_analysis.linear.models`.
+
+        Returns
+        -------
+        Linearisation or None
+            The feedback matrices, or None when the controller does not
+            offer them (the default).
+        """
         return None

@@ -103,7 +103,21 @@ class SystemController(Controller):
                 raise ValueError("system must be continuous-time (dt = 0)")
 
     def prepare(self, params, grid):
-        """This controller for one run: its inputs ``theta_d``, ``r_d`` held at ``params.setpoint``."""
+        """This controller for one run: its inputs ``theta_d``, ``r_d`` held at ``params.setpoint``.
+
+        Parameters
+        ----------
+        params : Params
+            The run's parameters (``params.setpoint`` read).
+        grid : Grid or None
+            The run's grid (not used).
+
+        Returns
+        -------
+        SystemController
+            ``self`` when the system takes no set point, else a copy holding
+            ``theta_d`` [rad] and ``r_d`` [m].
+        """
         wanted = [name for name in self.measurements if name in SETPOINTS]
         if not wanted:
             return self
@@ -112,11 +126,29 @@ class SystemController(Controller):
         return run
 
     def initial_state(self, params):
-        """A copy of the system's initial state ``x0`` (zeros by default)."""
+        """A copy of the system's initial state ``x0`` (zeros by default).
+
+        Parameters
+        ----------
+        params : Params
+            The run's parameters (not used).
+
+        Returns
+        -------
+        ndarray, shape (len(states),)
+            ``x0``, in the system's state units.
+        """
         return self._x0.copy()
 
     def fastest_rate(self) -> float:
-        """max |eigenvalue of A| [1/s] of a StateSpace (0 without states): bounds the time step."""
+        """max |eigenvalue of A| [1/s] of a StateSpace (0 without states): bounds the time step.
+
+        Returns
+        -------
+        float
+            The largest modulus of A's eigenvalues [1/s]; 0 for a
+            NonlinearIOSystem or a system without states.
+        """
         if not self._linear or self._A.size == 0:
             return 0.0
         return float(np.max(np.abs(np.linalg.eigvals(self._A))))
@@ -127,7 +159,29 @@ class SystemController(Controller):
                         dtype=float)
 
     def output(self, t, x, measured):
-        """The system's outputs u = C x + D y as actuators (``tau`` [N m], ``u_m``, ``u_L`` [N]) at time ``t`` [s]."""
+        """The system's outputs u = C x + D y as actuators (``tau`` [N m], ``u_m``, ``u_L`` [N]) at time ``t`` [s].
+
+        Parameters
+        ----------
+        t : float
+            Time [s].
+        x : ndarray
+            The system's states.
+        measured : dict
+            ``{name: value}`` of the measurements the system takes as inputs
+            (its set-point inputs come from :meth:`prepare`).
+
+        Returns
+        -------
+        dict
+            ``{name: value}`` of the system's outputs.
+
+        Raises
+        ------
+        ValueError
+            When a NonlinearIOSystem's ``output`` returns anything but as many
+            real numbers as it has outputs.
+        """
         y = self._input(measured)
         if self._linear:
             u = self._D @ y
@@ -141,7 +195,28 @@ class SystemController(Controller):
         return dict(zip(self.actuators, u.tolist()))
 
     def dynamics(self, t, x, measured):
-        """The rates x_t = A x + B y of the system's own states (the system's ``dynamics`` if nonlinear)."""
+        """The rates x_t = A x + B y of the system's own states (the system's ``dynamics`` if nonlinear).
+
+        Parameters
+        ----------
+        t : float
+            Time [s].
+        x : ndarray
+            The system's states.
+        measured : dict
+            ``{name: value}`` of the measurements the system takes as inputs.
+
+        Returns
+        -------
+        ndarray
+            The states' rates, per second (empty without states).
+
+        Raises
+        ------
+        ValueError
+            When a NonlinearIOSystem's ``dynamics`` returns anything but real
+            numbers.
+        """
         if not self.states:
             return np.zeros(0)
         y = self._input(measured)
