@@ -64,7 +64,20 @@ TIE_TOLERANCE = 1e-9
 
 @dataclass(frozen=True)
 class SparseModel:
-    """M qdd + D qd + K q + Kz z = 0, zd = Ez q of an FD model, as scipy sparse CSR matrices (SI units)."""
+    """M qdd + D qd + K q + Kz z = 0, zd = Ez q of an FD model, as scipy sparse CSR matrices (SI units).
+
+    Parameters
+    ----------
+    case : str
+        Configuration (:data:`vfm_analysis.linear.models.CASES`).
+    intervals : int
+        N, the FD intervals.
+    mass, damping, stiffness : scipy.sparse.csr_array (nq, nq)
+        M [kg, kg m, kg m^2], D [N s/m ...] and K [N/m ...] in q = (theta, r,
+        w[1]..w[N]) (w[1]..w[N] alone for ``clamped``).
+    integral_force, integral_rate : scipy.sparse.csr_array or None
+        Case 2's Kz (nq, 3) and Ez (3, nq); None otherwise.
+    """
 
     case: str
     intervals: int
@@ -99,6 +112,26 @@ def _sparse_stiffness(grid):
 
 def sparse_second_order(case: str, params: Params | None = None, *, intervals: int | None = None) -> SparseModel:
     """The FD model of one configuration as sparse matrices; see :func:`linear.models.assemble`.
+
+    Parameters
+    ----------
+    case : {"clamped", "plant", "pid", "proposed"}
+        Configuration.
+    params : Params, optional
+        Parameters (the paper's by default).
+    intervals : int, optional
+        N (default ``params.numerics.intervals``).
+
+    Returns
+    -------
+    SparseModel
+        The same matrices as the dense assembly, in CSR form.
+
+    Raises
+    ------
+    ValueError
+        On an unknown case or a bad size, modal damping (``plant.zeta``, a
+        dense matrix), or a PID gravity sign with no equilibrium at w = 0.
 
     Examples
     --------
@@ -196,11 +229,12 @@ def _pencil(model: SparseModel):
 class SlowestEigenvalues:
     """The ``count`` slowest eigenvalues of one FD model (see the module docstring).
 
-    Attributes
+    Parameters
     ----------
     case : str
+        Configuration (:data:`vfm_analysis.linear.models.CASES`).
     intervals : int or None
-        N (FD).
+        N (FD; None for a modal model).
     eigenvalues : ndarray, complex
         The ``count`` eigenvalues of largest real part [1/s], by decreasing real part
         (ties, see :func:`rightmost`, by increasing modulus).
@@ -209,6 +243,10 @@ class SlowestEigenvalues:
     residual : float
         Largest relative residual |(A - lambda E) x| / (|A| |x|) of the eigenpairs
         (0 for the dense route).
+    model : str, optional
+        Family, ``"fd"`` (default) or ``"modal"``.
+    modes : int or None, optional
+        n of a modal model (None for FD).
     """
 
     case: str
@@ -220,7 +258,15 @@ class SlowestEigenvalues:
     modes: int | None = None
 
     def to_dict(self) -> dict:
-        """The JSON object of ``vfm eig --slowest K --json``."""
+        """The JSON object of ``vfm eig --slowest K --json``.
+
+        Returns
+        -------
+        dict
+            Case, model, sizes, ``count``, the ordering rule in words, the
+            eigenvalues as ``[real, imag]`` pairs [1/s] and the spectral
+            abscissa [1/s]; JSON-serialisable.
+        """
         out = {
             "case": self.case,
             "model": self.model,
@@ -243,6 +289,18 @@ def rightmost(values, count: int | None = None) -> np.ndarray:
     ``values`` of the next larger one count as equal (rounding, or the shared
     real part of grid-scale modes); within such a group the order is by
     increasing modulus, then imaginary part.
+
+    Parameters
+    ----------
+    values : array_like, complex
+        Eigenvalues [1/s].
+    count : int, optional
+        How many to keep (default all).
+
+    Returns
+    -------
+    ndarray, complex
+        The chosen values, in that order.
 
     Examples
     --------
@@ -302,11 +360,25 @@ def slowest_eigenvalues(case: str, params: Params | None = None, *, intervals: i
     Parameters
     ----------
     case : {"clamped", "plant", "pid", "proposed"}
+        Configuration.
     params : Params, optional
+        Parameters (the paper's by default).
     intervals : int, optional
-        N (default ``params.numerics.intervals``).
+        N (default ``params.numerics.intervals``), at most
+        :data:`MAX_SPARSE_INTERVALS`.
     count : int
         How many, at least 1 and fewer than the model's order minus 3.
+
+    Returns
+    -------
+    SlowestEigenvalues
+        The eigenvalues [1/s] with the largest residual of their eigenpairs.
+
+    Raises
+    ------
+    ValueError
+        On a bad case, size or count, or when the model cannot be factored
+        or the eigensolver fails (the message suggests the dense route).
     """
     params = _params(params)
     n = params.numerics.intervals if intervals is None else intervals
@@ -360,7 +432,28 @@ def _check_count(count, size: int) -> int:
 def slowest_from_dense(case: str, model: str = "modal", params: Params | None = None, *,
                        intervals: int | None = None, modes: int | None = None,
                        count: int = 20) -> SlowestEigenvalues:
-    """The same selection as :func:`slowest_eigenvalues` from the dense eigenvalues (small models, modal)."""
+    """The same selection as :func:`slowest_eigenvalues` from the dense eigenvalues (small models, modal).
+
+    Parameters
+    ----------
+    case : {"clamped", "plant", "pid", "proposed"}
+        Configuration.
+    model : {"fd", "modal"}
+        Family (default ``"modal"``).
+    params : Params, optional
+        Parameters (the paper's by default).
+    intervals : int, optional
+        FD only: N.
+    modes : int, optional
+        Modal only: n.
+    count : int
+        How many, at least 1 and fewer than the model's order minus 3.
+
+    Returns
+    -------
+    SlowestEigenvalues
+        The eigenvalues [1/s] (residual 0: the dense route).
+    """
     from vfm_analysis.linear.analysis import eigen_summary
 
     s = eigen_summary(case, model, _params(params), intervals=intervals, modes=modes)

@@ -133,7 +133,9 @@ def _gauss_rule(length: float, wavenumber: float) -> tuple[np.ndarray, np.ndarra
 class ModeBasis:
     """The first ``count`` modes of the clamped link with tip mass, normalised.
 
-    Attributes
+    Build it with :func:`mode_basis`.
+
+    Parameters
     ----------
     plant : Plant
         Physical constants (L, rho, M are used; EI only for frequencies).
@@ -159,12 +161,38 @@ class ModeBasis:
         return self.plant.rho * self.plant.L + self.plant.M
 
     def frequencies(self, EI: float | None = None) -> np.ndarray:
-        """Natural frequencies beta_k^2 sqrt(EI/rho) [rad/s]; EI defaults to EI_eff."""
+        """Natural frequencies beta_k^2 sqrt(EI/rho) [rad/s]; EI defaults to EI_eff.
+
+        Parameters
+        ----------
+        EI : float, optional
+            Flexural rigidity [N m^2] (default the plant's EI_eff, the piezo
+            short-circuited).
+
+        Returns
+        -------
+        ndarray, shape (n,)
+            omega_k [rad/s], increasing.
+        """
         EI = self.plant.EI_eff if EI is None else EI
         return self.beta**2 * np.sqrt(EI / self.plant.rho)
 
     def shape(self, x: np.ndarray, derivative: int = 0) -> np.ndarray:
-        """phi_k(x) (or a derivative [1/m^derivative]) of every mode, shape (n, m)."""
+        """phi_k(x) (or a derivative [1/m^derivative]) of every mode, shape (n, m).
+
+        Parameters
+        ----------
+        x : array_like, shape (m,)
+            Positions in [0, L] [m].
+        derivative : int, optional
+            Order of the x-derivative, 0 (default) to 4.
+
+        Returns
+        -------
+        ndarray, shape (n, m)
+            The normalised shapes (dimensionless) or their derivative
+            [1/m^derivative].
+        """
         return self.scale[:, None] * shape_functions(self.beta, self.plant.L, x, derivative)
 
 
@@ -177,6 +205,16 @@ def mode_basis(plant, count: int) -> ModeBasis:
         Physical constants.
     count : int
         Number of modes n, 1 to :data:`MAX_MODES`.
+
+    Returns
+    -------
+    ModeBasis
+        The modes, each scaled to the modal mass rho L + M.
+
+    Raises
+    ------
+    ValueError
+        When ``count`` is not an integer from 1 to :data:`MAX_MODES`.
 
     Examples
     --------
@@ -207,9 +245,10 @@ class GalerkinMatrices:
     With w = sum phi_k q_k (q in metres), each matrix is the corresponding
     integral of the continuous model; indices k, l run over the modes.
 
-    Attributes
+    Parameters
     ----------
     basis : ModeBasis
+        The modes projected on.
     mass : ndarray (n, n)
         int rho phi_k phi_l dx + M phi_k(L) phi_l(L) [kg] (diagonal, rho L + M).
     overlap : ndarray (n, n)
@@ -247,6 +286,19 @@ class GalerkinMatrices:
 
 def galerkin(plant, count: int) -> GalerkinMatrices:
     """Galerkin matrices of the first ``count`` modes (see :class:`GalerkinMatrices`).
+
+    Parameters
+    ----------
+    plant : Plant
+        Physical constants (L, rho, M, I_h, m used).
+    count : int
+        Number of modes n, 1 to :data:`MAX_MODES`.
+
+    Returns
+    -------
+    GalerkinMatrices
+        The matrices, read-only, integrated by composite Gauss-Legendre
+        quadrature.
 
     Examples
     --------

@@ -115,7 +115,7 @@ class LinkOperators:
     a continuous quantity; FD uses the trapezoidal weights of the simulator,
     modal the Galerkin integrals.
 
-    Attributes
+    Parameters
     ----------
     model : str
         ``"fd"`` or ``"modal"``.
@@ -188,6 +188,12 @@ def structural_damping(plant, mass: np.ndarray, bending: np.ndarray) -> np.ndarr
     mass, bending : ndarray (n, n)
         The link's mass [kg] and bending form int w_xx^2 [1/m^3] in its coordinates.
 
+    Returns
+    -------
+    ndarray (n, n)
+        The symmetric damping matrix: the generalised forces are -D c_t;
+        zeros when eta and zeta are 0.
+
     Examples
     --------
     >>> from vfm_analysis.model.params import Plant
@@ -213,6 +219,20 @@ def structural_damping(plant, mass: np.ndarray, bending: np.ndarray) -> np.ndarr
 
 def fd_operators(plant, intervals: int) -> LinkOperators:
     """The simulator's FD operators on ``intervals`` equal cells.
+
+    Parameters
+    ----------
+    plant : Plant
+        Physical constants (L, rho, M, I_h, m, and eta, zeta, EI_eff for the
+        damping).
+    intervals : int
+        N, the number of intervals (at least 4).
+
+    Returns
+    -------
+    LinkOperators
+        The operators in the nodal coordinates w[1]..w[N], with the
+        trapezoidal weights of :class:`vfm_analysis.model.fd.Grid`.
 
     Examples
     --------
@@ -250,6 +270,20 @@ def fd_operators(plant, intervals: int) -> LinkOperators:
 def modal_operators(plant, modes: int) -> LinkOperators:
     """The Galerkin operators of the first ``modes`` clamped-link modes.
 
+    Parameters
+    ----------
+    plant : Plant
+        Physical constants (L, rho, M, I_h, m, and eta, zeta, EI_eff for the
+        damping).
+    modes : int
+        n, the number of modes (1 to :data:`vfm_analysis.linear.modal.MAX_MODES`).
+
+    Returns
+    -------
+    LinkOperators
+        The operators in the modal coordinates q[1]..q[n] [m] (each mode's
+        modal mass rho L + M), from :func:`vfm_analysis.linear.modal.galerkin`.
+
     Examples
     --------
     >>> from vfm_analysis.model.params import Plant
@@ -280,7 +314,18 @@ def modal_operators(plant, modes: int) -> LinkOperators:
 
 
 def rate_name(name: str) -> str:
-    """Name of the rate of a coordinate: ``theta`` -> ``theta_t``, ``w[3]`` -> ``w_t[3]``."""
+    """Name of the rate of a coordinate: ``theta`` -> ``theta_t``, ``w[3]`` -> ``w_t[3]``.
+
+    Parameters
+    ----------
+    name : str
+        A coordinate's name, with or without an index in brackets.
+
+    Returns
+    -------
+    str
+        ``_t`` inserted before the index (appended when there is none).
+    """
     head, bracket, tail = name.partition("[")
     return f"{head}_t{bracket}{tail}"
 
@@ -289,7 +334,7 @@ def rate_name(name: str) -> str:
 class SecondOrderModel:
     """M qdd + D qd + K q + Kz z = B u, zd = Ez q + Fz u, y = C q (SI units).
 
-    Attributes
+    Parameters
     ----------
     case, model : str
         Configuration (see :data:`CASES`) and family (``fd`` or ``modal``).
@@ -302,9 +347,11 @@ class SecondOrderModel:
     input_matrix : ndarray (nq, m)
         B: generalised forces per unit input.
     inputs : tuple of str
+        Names of u, one per column of B.
     output_matrix : ndarray (p, nq)
         C: outputs are positions.
     outputs : tuple of str
+        Names of y, one per row of C.
     integrals : tuple of str
         Names of z (empty unless Case 2).
     integral_force, integral_rate, integral_input : ndarray
@@ -333,7 +380,19 @@ class SecondOrderModel:
         return self.coordinates + tuple(rate_name(c) for c in self.coordinates) + self.integrals
 
     def state_matrices(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(A, B, C, D) of the first-order form in the states :attr:`states`."""
+        """(A, B, C, D) of the first-order form in the states :attr:`states`.
+
+        Returns
+        -------
+        A : ndarray (n, n)
+            State matrix, n = 2 nq + nz, with M^-1 solved once.
+        B : ndarray (n, m)
+            Input matrix.
+        C : ndarray (p, n)
+            Output matrix (positions only).
+        D : ndarray (p, m)
+            Zero feedthrough.
+        """
         nq = len(self.coordinates)
         nz = len(self.integrals)
         m = len(self.inputs)
@@ -361,7 +420,14 @@ class SecondOrderModel:
         return A, B, C, D
 
     def state_space(self):
-        """The model as a ``control.StateSpace`` with named states, inputs and outputs."""
+        """The model as a ``control.StateSpace`` with named states, inputs and outputs.
+
+        Returns
+        -------
+        control.StateSpace
+            The matrices of :meth:`state_matrices`, states named by
+            :attr:`states`, the system named ``<case>_<model>_<size>``.
+        """
         import control as ct  # imported here: eigen-analysis alone does not need it (0.5-1.5 s)
 
         A, B, C, D = self.state_matrices()
@@ -369,11 +435,33 @@ class SecondOrderModel:
                      outputs=list(self.outputs), name=f"{self.case}_{self.model}_{self.size}")
 
     def input_index(self, name: str) -> int:
-        """Column of the input ``name``; a ValueError lists the allowed names."""
+        """Column of the input ``name``; a ValueError lists the allowed names.
+
+        Parameters
+        ----------
+        name : str
+            One of :attr:`inputs`.
+
+        Returns
+        -------
+        int
+            Its column in :attr:`input_matrix`.
+        """
         return _index("input", name, self.inputs)
 
     def output_index(self, name: str) -> int:
-        """Row of the output ``name``; a ValueError lists the allowed names."""
+        """Row of the output ``name``; a ValueError lists the allowed names.
+
+        Parameters
+        ----------
+        name : str
+            One of :attr:`outputs`.
+
+        Returns
+        -------
+        int
+            Its row in :attr:`output_matrix`.
+        """
         return _index("output", name, self.outputs)
 
     def frequency_response(self, omega, input: str, output: str) -> np.ndarray:
@@ -391,6 +479,17 @@ class SecondOrderModel:
             Angular frequencies [rad/s], positive.
         input, output : str
             Signal names (see :attr:`inputs`, :attr:`outputs`).
+
+        Returns
+        -------
+        ndarray, complex, shape (K,)
+            H(j omega) at each frequency, in the output's unit per input unit
+            (e.g. [m/N] from ``u_L`` to ``w_L``).
+
+        Raises
+        ------
+        ValueError
+            On frequencies not positive and finite, or an unknown signal.
         """
         omega = np.asarray(omega, dtype=float)
         if omega.ndim != 1 or omega.size == 0 or not np.all(np.isfinite(omega)) or np.any(omega <= 0):
@@ -497,6 +596,7 @@ def assemble(case: str, ops: LinkOperators, params: Params, *, lambdas=None) -> 
     Parameters
     ----------
     case : {"clamped", "plant", "pid", "proposed"}
+        Configuration (see the module docstring).
     ops : LinkOperators
         From :func:`fd_operators` or :func:`modal_operators`.
     params : Params
@@ -504,6 +604,19 @@ def assemble(case: str, ops: LinkOperators, params: Params, *, lambdas=None) -> 
     lambdas : sequence of 3 floats, optional
         Case 3 only: the lambda_i of the linearised Pi terms (default the
         lambda_i_inf of ``params.performance``, i.e. t -> infinity).
+
+    Returns
+    -------
+    SecondOrderModel
+        The configuration's model in the coordinates (theta, r) + ``ops.names``
+        (``ops.names`` alone for ``clamped``).
+
+    Raises
+    ------
+    ValueError
+        On an unknown case, ``lambdas`` outside the proposed case or not three
+        finite non-negative numbers, or a PID gravity sign with no
+        equilibrium at w = 0.
 
     Examples
     --------
@@ -638,6 +751,11 @@ def subsystem(system, input: str, output: str):
     input, output : str
         Signal names; a ValueError lists the allowed ones.
 
+    Returns
+    -------
+    control.StateSpace
+        The channel, named ``<name> <input>-><output>``.
+
     Examples
     --------
     >>> sys = state_space("clamped", "modal", modes=2)
@@ -653,7 +771,34 @@ def subsystem(system, input: str, output: str):
 
 def second_order(case: str, model: str = "fd", params: Params | None = None, *,
                  intervals: int | None = None, modes: int | None = None, lambdas=None) -> SecondOrderModel:
-    """Second-order linear model of a configuration; see :func:`state_space`."""
+    """Second-order linear model of a configuration; see :func:`state_space`.
+
+    Parameters
+    ----------
+    case : {"clamped", "plant", "pid", "proposed"}
+        Configuration (see the module docstring).
+    model : {"fd", "modal"}
+        Family: FD Jacobian or truncated modal model.
+    params : Params, optional
+        Parameters (the paper's by default).
+    intervals : int, optional
+        FD only: N (default ``params.numerics.intervals``).
+    modes : int, optional
+        Modal only: n (default :data:`DEFAULT_MODES`).
+    lambdas : sequence of 3 floats, optional
+        Proposed only: lambda_i of the linearised Pi terms (default lambda_i_inf).
+
+    Returns
+    -------
+    SecondOrderModel
+        The model :func:`state_space` turns into a ``control.StateSpace``.
+
+    Raises
+    ------
+    ValueError
+        On an unknown case or model, a size outside its range or given to
+        the other family, or ``params`` not a :class:`Params`.
+    """
     _check_case(case)
     params = paper() if params is None else params
     if not isinstance(params, Params):
