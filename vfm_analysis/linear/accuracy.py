@@ -128,7 +128,23 @@ def spectrum_bounds(A, shift: float | None = None) -> tuple[np.ndarray, np.ndarr
 
 
 def match_bounds(values, spectrum, bounds) -> np.ndarray:
-    """The bound of each of ``values``: that of the nearest eigenvalue of ``spectrum`` (same matrix)."""
+    """The bound of each of ``values``: that of the nearest eigenvalue of ``spectrum`` (same matrix).
+
+    Parameters
+    ----------
+    values : array_like (k,), complex
+        Eigenvalues [1/s] whose bounds are wanted.
+    spectrum : array_like (n,), complex
+        Every eigenvalue of the matrix [1/s], as :func:`spectrum_bounds`
+        returns them.
+    bounds : array_like (n,)
+        Their bounds [1/s].
+
+    Returns
+    -------
+    ndarray (k,)
+        The bound [1/s] of each of ``values`` (empty for no values).
+    """
     values = np.asarray(values, dtype=complex).ravel()
     spectrum = np.asarray(spectrum, dtype=complex).ravel()
     if values.size == 0:
@@ -160,7 +176,20 @@ def eigenvalue_bounds(A, values, shift: float | None = None) -> np.ndarray:
 
 
 def eigenvalues_with_bounds(A) -> tuple[np.ndarray, np.ndarray]:
-    """The eigenvalues of ``A`` (:func:`vfm_analysis.linear.analysis.eigenvalues`) and their bounds."""
+    """The eigenvalues of ``A`` (:func:`vfm_analysis.linear.analysis.eigenvalues`) and their bounds.
+
+    Parameters
+    ----------
+    A : array (n, n)
+        The state matrix [1/s].
+
+    Returns
+    -------
+    values : ndarray (n,), complex
+        The eigenvalues [1/s].
+    bounds : ndarray (n,)
+        The absolute error bound [1/s] of each (:func:`eigenvalue_bounds`).
+    """
     from vfm_analysis.linear.analysis import eigenvalues
 
     values = eigenvalues(A)
@@ -174,12 +203,33 @@ def _exponent(bound: float) -> int:
 
 
 def floor_of(bound: float) -> float:
-    """The rounding quantum of a number with this bound: the smallest power of ten at least MARGIN ``bound``."""
+    """The rounding quantum of a number with this bound: the smallest power of ten at least MARGIN ``bound``.
+
+    Parameters
+    ----------
+    bound : float
+        Absolute error bound, positive and finite.
+
+    Returns
+    -------
+    float
+        The power of ten, in the bound's unit.
+    """
     return float(f"1e{_exponent(MARGIN * float(bound))}")
 
 
 def decimals(bound: float) -> int:
     """Decimal places a number with this bound carries (0 for a bound of 1 or more).
+
+    Parameters
+    ----------
+    bound : float
+        Absolute error bound, positive and finite.
+
+    Returns
+    -------
+    int
+        The decimal places of :func:`floor_of` (``bound``), at least 0.
 
     Examples
     --------
@@ -191,6 +241,22 @@ def decimals(bound: float) -> int:
 
 def significant_digits(value: float, bound: float, most: int = 17) -> int:
     """Significant digits of ``value`` above the decimal place of its ``bound`` (1 to ``most``).
+
+    Parameters
+    ----------
+    value : float
+        The number.
+    bound : float
+        Its absolute error bound (0, negative or not finite: ``most``
+        digits).
+    most : int, optional
+        The most digits returned (default 17, all a double holds).
+
+    Returns
+    -------
+    int
+        The digits from the leading one down to the decimal place of
+        :func:`floor_of` (``bound``); 1 for a zero or non-finite value.
 
     Examples
     --------
@@ -211,6 +277,19 @@ def round_to_bound(value: float, bound: float) -> float:
     Non-finite values are returned unchanged; a value with an infinite or
     NaN bound is 0 (nothing of it is determined). The rounding is decimal
     (Python's ``round``), so the result prints with exactly its digits.
+
+    Parameters
+    ----------
+    value : float
+        The number.
+    bound : float
+        Its absolute error bound, in the unit of ``value`` (0 or less: no
+        rounding).
+
+    Returns
+    -------
+    float
+        The rounded number.
     """
     value = float(value)
     bound = float(bound)
@@ -236,6 +315,18 @@ def effective_bounds(values, bounds) -> np.ndarray:
     three digits (the decimal place at MARGIN times the cap), a thousand
     times above what was measured; their real parts, far below that place,
     are still 0 when the mode is undamped.
+
+    Parameters
+    ----------
+    values : array_like, complex
+        Eigenvalues [1/s].
+    bounds : array_like
+        Their bounds [1/s] (one, or one per value).
+
+    Returns
+    -------
+    ndarray
+        The capped bounds [1/s], one per value.
     """
     values = np.asarray(values, dtype=complex).ravel()
     bounds = np.broadcast_to(np.asarray(bounds, dtype=float), values.shape)
@@ -247,6 +338,18 @@ def round_eigenvalues(values, bounds) -> np.ndarray:
     """Real and imaginary parts of each eigenvalue rounded to its bound (:func:`round_to_bound`).
 
     The bounds are capped first (:func:`effective_bounds`).
+
+    Parameters
+    ----------
+    values : array_like, complex
+        Eigenvalues [1/s].
+    bounds : array_like
+        Their bounds [1/s] (one, or one per value).
+
+    Returns
+    -------
+    ndarray, complex
+        The rounded eigenvalues [1/s], flat, in the order of ``values``.
     """
     values = np.asarray(values, dtype=complex).ravel()
     bounds = effective_bounds(values, bounds)
@@ -258,6 +361,20 @@ def relative_error_bound(value_bound, reference, reference_bound=0.0):
     """Bound of |value - reference| / |reference| from the bounds of both: (b_v + b_r) / |reference|.
 
     Arrays broadcast; NaN where the reference is not finite or 0.
+
+    Parameters
+    ----------
+    value_bound : float or array_like
+        Absolute bound of the value, in the reference's unit.
+    reference : float, complex or array_like
+        The reference value.
+    reference_bound : float or array_like, optional
+        Absolute bound of the reference (default 0, an exact reference).
+
+    Returns
+    -------
+    ndarray
+        The bound of the relative error [-].
     """
     reference = np.abs(np.asarray(reference, dtype=complex))
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -266,7 +383,21 @@ def relative_error_bound(value_bound, reference, reference_bound=0.0):
 
 
 def round_errors(errors, bounds) -> np.ndarray:
-    """Nonnegative errors rounded to their bounds (:func:`round_to_bound`); NaN stays NaN."""
+    """Nonnegative errors rounded to their bounds (:func:`round_to_bound`); NaN stays NaN.
+
+    Parameters
+    ----------
+    errors : array_like
+        The errors (relative [-] or absolute).
+    bounds : array_like
+        Their bounds, in the same unit, broadcast against ``errors``.
+
+    Returns
+    -------
+    ndarray
+        The rounded errors, in the shape of ``errors``; non-finite ones
+        unchanged.
+    """
     errors = np.asarray(errors, dtype=float)
     bounds = np.broadcast_to(np.asarray(bounds, dtype=float), errors.shape)
     flat = [e if not math.isfinite(e) else round_to_bound(e, b) for e, b in zip(errors.ravel(), bounds.ravel())]
@@ -282,6 +413,19 @@ def round_spectrum(values, rtol: float) -> np.ndarray:
     first-order forms, and ``rtol`` bounds eps kappa (the study's own
     stability tolerance, :data:`vfm_analysis.spillover.models.STABILITY_RTOL`).
     NaN and infinite values are kept.
+
+    Parameters
+    ----------
+    values : array_like, complex
+        Eigenvalues [1/s].
+    rtol : float
+        Relative bound [-]: every value's bound is rtol times the largest
+        finite modulus (at least 1 1/s).
+
+    Returns
+    -------
+    ndarray, complex
+        The rounded eigenvalues [1/s], in the shape of ``values``.
 
     Examples
     --------
