@@ -102,7 +102,6 @@ PR01_RT01_PENDING = (
     "vfm_analysis.spillover.passive",
     "vfm_analysis.spillover.reduction",
     "vfm_analysis.spillover.resolution",
-    "vfm_analysis.spillover.simulation",
     "vfm_analysis.spillover.study",
     "vfm_analysis.spillover.verdicts",
     "vfm_analysis.studies.hardware",

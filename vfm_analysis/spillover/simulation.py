@@ -32,7 +32,22 @@ __all__ = ["ResidualEnergy", "clamped_modes", "residual_energy", "SpilloverContr
 
 
 def clamped_modes(grid: fd.Grid, plant) -> tuple[np.ndarray, np.ndarray]:
-    """(omega [rad/s], shapes (N, N)) of the clamped FD link, mass-normalised."""
+    """(omega [rad/s], shapes (N, N)) of the clamped FD link, mass-normalised.
+
+    Parameters
+    ----------
+    grid : Grid
+        The FD grid (node masses and Khat).
+    plant : Plant
+        Physical constants (EI_eff [N m^2] used).
+
+    Returns
+    -------
+    omega : ndarray (N,)
+        Natural frequencies of the clamped FD link [rad/s], increasing.
+    shapes : ndarray (N, N)
+        The modes as columns, shapes^T diag(masses) shapes = I [1/sqrt(kg)].
+    """
     K = plant.EI_eff * fd.stiffness_matrix(grid)
     omega2, shapes = scipy.linalg.eigh(K, np.diag(grid.masses))
     return np.sqrt(np.clip(omega2, 0, None)), shapes
@@ -42,18 +57,21 @@ def clamped_modes(grid: fd.Grid, plant) -> tuple[np.ndarray, np.ndarray]:
 class ResidualEnergy:
     """Modal split of the link's energy along a run.
 
-    Attributes
+    Parameters
     ----------
     name : str
+        Label of the run (the design's name, or the paper's law).
     t : ndarray (S,)
         Sample times [s].
     residual, total : ndarray (S,)
         Energy [J] of the modes beyond ``design_modes`` and of all modes
         (elastic with EI_eff plus kinetic relative to the rigid motion).
     design_modes : int
+        n, the modes the design kept: the residual is the modes beyond it.
     status : str
         The run's status (``completed``, ``diverged``).
     stop_time : float or None
+        Time the run stopped [s] (None when it completed).
     """
 
     name: str
@@ -98,7 +116,32 @@ class ResidualEnergy:
 
 
 def residual_energy(name, t, w, w_t, grid, plant, design_modes, status="completed", stop_time=None):
-    """Split sampled nodal w, w_t (S, N) over the clamped modes; residual = modes beyond ``design_modes``."""
+    """Split sampled nodal w, w_t (S, N) over the clamped modes; residual = modes beyond ``design_modes``.
+
+    Parameters
+    ----------
+    name : str
+        Label of the run.
+    t : ndarray (S,)
+        Sample times [s].
+    w, w_t : ndarray (S, N)
+        Deflections [m] and rates [m/s] at the free nodes.
+    grid : Grid
+        The run's FD grid.
+    plant : Plant
+        Physical constants (EI_eff used for the modes).
+    design_modes : int
+        n: the modes 1..n are the design's, the others residual.
+    status : str, optional
+        The run's status (default ``"completed"``).
+    stop_time : float, optional
+        Time the run stopped [s] (None when it completed).
+
+    Returns
+    -------
+    ResidualEnergy
+        Residual and total modal energy [J] at each sample.
+    """
     omega, shapes = clamped_modes(grid, plant)
     eta = (w * grid.masses) @ shapes
     eta_t = (w_t * grid.masses) @ shapes
@@ -115,6 +158,14 @@ class SpilloverController(ControllerBase):
     r - r_d, w, rates) and adds the gravity feed-forward of (23)-(26), which
     cancels gravity exactly on every coordinate. A run whose deflection
     exceeds 10 L is stopped as diverged (the output turns NaN).
+
+    Parameters
+    ----------
+    controller : vfm_analysis.spillover.models.Controller
+        The design.
+    truth : PlantModel
+        The FD truth model of the simulator's grid, whose measurement rows
+        and actuation columns the design uses.
     """
 
     measurements = ("theta", "r", "w", "theta_t", "r_t", "w_t")
@@ -132,17 +183,47 @@ class SpilloverController(ControllerBase):
         self.act = controller.actuation(truth)
 
     def prepare(self, params, grid):
-        """Keep the run's ``params`` and ``grid`` (for the set point and gravity) and return itself."""
+        """Keep the run's ``params`` and ``grid`` (for the set point and gravity) and return itself.
+
+        Parameters
+        ----------
+        params : Params
+            The run's parameters.
+        grid : Grid
+            The run's FD grid.
+
+        Returns
+        -------
+        SpilloverController
+            ``self``, holding both.
+        """
         self.params = params
         self.grid = grid
         return self
 
     def fastest_rate(self) -> float:
-        """max |eigenvalue of the controller's A| [1/s] (0 without states): bounds the time step."""
+        """max |eigenvalue of the controller's A| [1/s] (0 without states): bounds the time step.
+
+        Returns
+        -------
+        float
+            The largest modulus of the design's state-matrix eigenvalues [1/s].
+        """
         return float(np.max(np.abs(np.linalg.eigvals(self.Ak)))) if self.states else 0.0
 
     def initial_state(self, params):
-        """The controller's states at t = 0: zeros, an observer's theta and r errors [rad], [m] from ``params``."""
+        """The controller's states at t = 0: zeros, an observer's theta and r errors [rad], [m] from ``params``.
+
+        Parameters
+        ----------
+        params : Params
+            The run's parameters (initial state and set point).
+
+        Returns
+        -------
+        ndarray
+            The design's states at t = 0.
+        """
         x = np.zeros(len(self.states))
         if self.design.kind == "lqr_observer":
             # The observer starts from the measured errors of theta and r (its first two states).
@@ -155,7 +236,24 @@ class SpilloverController(ControllerBase):
         return self.C @ dev
 
     def output(self, t, x, m):
-        """The actuators ``tau`` [N m], ``u_m`` [N], ``f_w`` [N] with gravity feed-forward; NaN once diverged."""
+        """The actuators ``tau`` [N m], ``u_m`` [N], ``f_w`` [N] with gravity feed-forward; NaN once diverged.
+
+        Parameters
+        ----------
+        t : float
+            Time [s].
+        x : ndarray
+            The design's states.
+        m : dict
+            The measurements of :attr:`measurements` (``w``, ``w_t`` at the
+            free nodes).
+
+        Returns
+        -------
+        dict
+            ``tau``, ``u_m`` and ``f_w``; ``tau`` and ``u_m`` NaN once a
+            deflection exceeds 10 L.
+        """
         pl = self.params.plant
         if np.max(np.abs(m["w"])) > 10 * pl.L:
             nan = float("nan")
@@ -168,7 +266,22 @@ class SpilloverController(ControllerBase):
         return {"tau": tau, "u_m": F[1], "f_w": F[2:] + self.grid.masses * pl.g * c}
 
     def dynamics(self, t, x, m):
-        """The rates xc_t = A xc + B y of the controller's states, y the measured deviations."""
+        """The rates xc_t = A xc + B y of the controller's states, y the measured deviations.
+
+        Parameters
+        ----------
+        t : float
+            Time [s].
+        x : ndarray
+            The design's states.
+        m : dict
+            The measurements of :attr:`measurements`.
+
+        Returns
+        -------
+        ndarray
+            The states' rates, per second (empty without states).
+        """
         if not self.states:
             return np.zeros(0)
         return self.Ak @ x + self.Bk @ self._measured(m)
@@ -181,6 +294,21 @@ def simulate_controller(controller: Controller, params: Params | None = None, *,
     The run is the simulator's generic path (:func:`vfm_analysis.simulate` with a
     :class:`SpilloverController`), with the step inside RK4's stability region
     for the controller's fastest mode too.
+
+    Parameters
+    ----------
+    controller : vfm_analysis.spillover.models.Controller
+        The design.
+    params : Params, optional
+        Parameters (the paper's by default).
+    intervals : int, optional
+        N of the simulator's grid (default 20).
+    t_end : float, optional
+        Simulated time [s] (default 4).
+    sample_rate : float, optional
+        Output sampling rate [Hz] (default 200).
+    truth : PlantModel, optional
+        The FD truth of that grid (default built from ``params``).
 
     Returns
     -------
@@ -201,7 +329,24 @@ def simulate_controller(controller: Controller, params: Params | None = None, *,
 
 def paper_residual_energy(params: Params | None = None, *, intervals: int = 20, design_modes=(1, 2, 3, 4, 6),
                           t_end: float = 4.0) -> list[ResidualEnergy]:
-    """Residual-mode energy share of the paper's Case 3 run, for each n of ``design_modes``."""
+    """Residual-mode energy share of the paper's Case 3 run, for each n of ``design_modes``.
+
+    Parameters
+    ----------
+    params : Params, optional
+        Parameters (the paper's by default).
+    intervals : int, optional
+        N of the simulator's grid (default 20).
+    design_modes : sequence of int, optional
+        The n to split at (default 1, 2, 3, 4, 6).
+    t_end : float, optional
+        Simulated time [s] (default 4).
+
+    Returns
+    -------
+    list of ResidualEnergy
+        One split of the same run per n, named ``paper (modes > n)``.
+    """
     params = paper() if params is None else params
     res = simulate("proposed", params, intervals=intervals, t_end=t_end, sample_rate=200.0)
     grid = fd.Grid.make(params.plant, intervals)
