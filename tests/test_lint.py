@@ -100,7 +100,6 @@ PR01_RT01_PENDING = (
     "vfm_analysis.spillover.execution",
     "vfm_analysis.spillover.models",
     "vfm_analysis.spillover.passive",
-    "vfm_analysis.spillover.reduction",
     "vfm_analysis.spillover.resolution",
     "vfm_analysis.spillover.study",
     "vfm_analysis.spillover.verdicts",

@@ -113,6 +113,18 @@ def gramian_factor(A: np.ndarray, B: np.ndarray) -> np.ndarray:
     W = Q diag(l) Q^T, with the eigenvalues that rounding makes negative set to 0.
     The observability Gramian's factor is ``gramian_factor(A.T, C.T)``.
 
+    Parameters
+    ----------
+    A : ndarray (n, n)
+        A stable state matrix [1/s].
+    B : ndarray (n, m)
+        The input matrix.
+
+    Returns
+    -------
+    ndarray (n, n)
+        R, with R^T R the controllability Gramian.
+
     Examples
     --------
     >>> A = np.array([[-1.0, 0.0], [0.0, -2.0]]); B = np.array([[1.0], [1.0]])
@@ -135,7 +147,7 @@ class ProjectedDesign:
     The design state z stands for the source's state x = (q, q_t) as
     x = V z; its dynamics are z_t = W^T (A x + B u) with W^T V = I.
 
-    Attributes
+    Parameters
     ----------
     source : PlantModel
         The plant whose coordinates define the physical signals (outputs
@@ -171,24 +183,77 @@ class ProjectedDesign:
 
         ``damping`` replaces the source's damping matrix D (nq, nq) before
         the projection (the reference-damped model of a balanced one).
+
+        Parameters
+        ----------
+        damping : ndarray (nq, nq), optional
+            Damping matrix [N s/m ...] to use instead of the source's.
+        strain : bool, optional
+            Whether the strain gauges are among the measured outputs (default
+            True).
+
+        Returns
+        -------
+        A : ndarray (nz, nz)
+            W^T A_source V [1/s].
+        B : ndarray (nz, 3)
+            W^T B_source, the actuators tau, u_m, u_L.
+        C : ndarray (p, nz)
+            C_source V, the measured positions (:meth:`outputs`).
         """
         Cp, _ = self.source.measurement_rows(strain)
         full = self.source.state_space(ACTUATORS, Cp, np.zeros_like(Cp), self.outputs(strain), damping=damping)
         return self.left.T @ full.A @ self.right, self.left.T @ full.B, full.C @ self.right
 
     def outputs(self, strain: bool = True) -> tuple[str, ...]:
-        """Names of the measured signals."""
+        """Names of the measured signals.
+
+        Parameters
+        ----------
+        strain : bool, optional
+            Whether the strain gauges are included (default True).
+
+        Returns
+        -------
+        tuple of str
+            ``theta``, ``r``, ``w_L`` and, with strain, the gauges' names.
+        """
         return self.source.measurement_rows(strain)[1]
 
     def system(self, *, strain: bool = True, damping: np.ndarray | None = None) -> ct.StateSpace:
-        """The design model as a ``control.StateSpace`` (inputs tau, u_m, u_L; measured outputs)."""
+        """The design model as a ``control.StateSpace`` (inputs tau, u_m, u_L; measured outputs).
+
+        Parameters
+        ----------
+        strain : bool, optional
+            Whether the strain gauges are among the outputs (default True).
+        damping : ndarray (nq, nq), optional
+            Damping matrix to use instead of the source's (see :meth:`matrices`).
+
+        Returns
+        -------
+        control.StateSpace
+            States ``z[0]..``, named ``<name><size>``.
+        """
         A, B, C = self.matrices(damping=damping, strain=strain)
         return ct.ss(A, B, C, np.zeros((C.shape[0], B.shape[1])), inputs=list(ACTUATORS),
                      outputs=list(self.outputs(strain)), states=[f"z[{i}]" for i in range(A.shape[0])],
                      name=f"{self.name}{self.size}")
 
     def closed_loop(self, controller: Controller) -> np.ndarray:
-        """Closed-loop A of ``controller`` around this design model (as ``_close_loop`` on a plant)."""
+        """Closed-loop A of ``controller`` around this design model (as ``_close_loop`` on a plant).
+
+        Parameters
+        ----------
+        controller : vfm_analysis.spillover.models.Controller
+            A design whose measurements are this model's outputs (its
+            ``strain`` setting chooses them).
+
+        Returns
+        -------
+        ndarray (nz + nk, nz + nk)
+            The closed loop's state matrix [1/s] in (z, controller states).
+        """
         strain = bool(controller.settings.get("strain", True))
         A, B, C = self.matrices(strain=strain)
         sysc = controller.system
@@ -206,6 +271,16 @@ class ProjectedDesign:
 def projected(plant: PlantModel) -> ProjectedDesign:
     """A plant model as a first-order design model of itself (V = W = I).
 
+    Parameters
+    ----------
+    plant : PlantModel
+        The plant.
+
+    Returns
+    -------
+    ProjectedDesign
+        The plant with identity projections, named after its family.
+
     Examples
     --------
     >>> d = projected(plant_model("modal", 2))
@@ -222,6 +297,23 @@ def evaluate_design(controller: Controller, truth: PlantModel) -> DesignEvaluati
     ``evaluate`` itself computes every measure; for a design on a
     :class:`ProjectedDesign` it takes the design-model eigenvalues from
     :meth:`ProjectedDesign.closed_loop`. This wrapper only checks the design model's type.
+
+    Parameters
+    ----------
+    controller : vfm_analysis.spillover.models.Controller
+        The design; its ``design`` is a PlantModel or a ProjectedDesign.
+    truth : PlantModel
+        The plant it is closed around.
+
+    Returns
+    -------
+    DesignEvaluation
+        Every measure of :func:`~vfm_analysis.spillover.models.evaluate`.
+
+    Raises
+    ------
+    ValueError
+        When the controller's design model is of another type.
     """
     design = controller.design
     if not isinstance(design, (PlantModel, ProjectedDesign)):
@@ -236,8 +328,16 @@ def evaluate_design(controller: Controller, truth: PlantModel) -> DesignEvaluati
 class BalancedModel(ProjectedDesign):
     """A balanced truncation of a plant: exact rigid part, 2 n balanced flexible states.
 
-    Attributes
+    Parameters
     ----------
+    source : PlantModel
+        The plant reduced (as in :class:`ProjectedDesign`).
+    right, left : ndarray (2 nq, nz)
+        V and W, the rigid part's modal rows beside the balanced ones.
+    size : int
+        The order n (pairs of balanced flexible states).
+    name : str
+        ``"balanced"``.
     hankel_singular_values : ndarray (2 N,)
         All HSVs of the reference-damped, scaled flexible part (dimensionless), descending.
     hankel_bound : float
@@ -264,7 +364,14 @@ class BalancedModel(ProjectedDesign):
         return float(np.max(np.linalg.eigvals(self.matrices(strain=self.strain)[0]).real))
 
     def reference_damping_matrix(self) -> np.ndarray:
-        """D (nq, nq) of the source plus ``reference_damping`` on each flexible mode [N s/m ...]."""
+        """D (nq, nq) of the source plus ``reference_damping`` on each flexible mode [N s/m ...].
+
+        Returns
+        -------
+        ndarray (nq, nq)
+            D + M Phi_f diag(2 zeta_ref omega_k) Phi_f^T M, Phi_f the source's
+            mass-normalised flexible modes.
+        """
         src = self.source
         so = src.second_order
         M = so.mass
@@ -273,7 +380,20 @@ class BalancedModel(ProjectedDesign):
         return so.damping + M @ phi @ np.diag(2 * self.reference_damping * omega) @ phi.T @ M
 
     def scaled_system(self, *, reference: bool = True) -> ct.StateSpace:
-        """The reduced model with inputs and outputs scaled as balanced (reference-damped by default)."""
+        """The reduced model with inputs and outputs scaled as balanced (reference-damped by default).
+
+        Parameters
+        ----------
+        reference : bool, optional
+            Project the reference-damped source (default True) or the
+            source's own damping.
+
+        Returns
+        -------
+        control.StateSpace
+            Inputs times :attr:`input_scale`, outputs over
+            :attr:`output_scale` (dimensionless signals).
+        """
         A, B, C = self.matrices(strain=self.strain, damping=self.reference_damping_matrix() if reference else None)
         B = B * self.input_scale[None, :]
         C = C / self.output_scale[:, None]
@@ -281,13 +401,30 @@ class BalancedModel(ProjectedDesign):
                      outputs=list(self.outputs(self.strain)), name=f"balanced{self.size}_scaled")
 
     def flexible_part(self, *, reference: bool = True) -> ct.StateSpace:
-        """The scaled flexible states only (the balanced block, without the rigid part)."""
+        """The scaled flexible states only (the balanced block, without the rigid part).
+
+        Parameters
+        ----------
+        reference : bool, optional
+            Reference-damped (default True) or the source's own damping.
+
+        Returns
+        -------
+        control.StateSpace
+            The 2 n balanced states of :meth:`scaled_system`.
+        """
         sys = self.scaled_system(reference=reference)
         f = slice(4, sys.nstates)
         return ct.ss(sys.A[f, f], sys.B[f], sys.C[:, f], sys.D)
 
     def rigid_part(self) -> ct.StateSpace:
-        """The scaled rigid states only: modal eta_1, eta_2 of theta, r and their rates."""
+        """The scaled rigid states only: modal eta_1, eta_2 of theta, r and their rates.
+
+        Returns
+        -------
+        control.StateSpace
+            The four rigid states of :meth:`scaled_system` (own damping).
+        """
         sys = self.scaled_system(reference=False)
         return ct.ss(sys.A[:4, :4], sys.B[:4], sys.C[:, :4], sys.D)
 
@@ -340,6 +477,24 @@ def modal_truncation(source: PlantModel, n: int) -> ProjectedDesign:
     reduces (for the FD truth: its own modes, not the analytic ones of
     ``plant_model("modal", n)``); at n = N a similarity transform of it.
 
+    Parameters
+    ----------
+    source : PlantModel
+        The plant to truncate.
+    n : int
+        Flexible modes kept, 1 to the source's size.
+
+    Returns
+    -------
+    ProjectedDesign
+        Of order 2 (n + 2), named ``"modal"``.
+
+    Raises
+    ------
+    ValueError
+        When ``source`` is not a PlantModel, n is out of range, or the
+        source has not exactly two rigid-body modes.
+
     Examples
     --------
     >>> d = modal_truncation(plant_model("fd", 10), 3)
@@ -374,6 +529,7 @@ def balanced_models(source: PlantModel, orders, *, strain: bool = True,
     Returns
     -------
     tuple of BalancedModel
+        One per order, in the order of ``orders``, from the same Gramians.
 
     Raises
     ------
@@ -428,7 +584,25 @@ def balanced_models(source: PlantModel, orders, *, strain: bool = True,
 
 def balanced_model(source: PlantModel, n: int, *, strain: bool = True,
                    reference_damping: float = BALANCING_DAMPING) -> BalancedModel:
-    """The balanced truncation of order n of a plant (see :func:`balanced_models`)."""
+    """The balanced truncation of order n of a plant (see :func:`balanced_models`).
+
+    Parameters
+    ----------
+    source : PlantModel
+        The plant to reduce.
+    n : int
+        Order: the model keeps the rigid part and 2 n balanced flexible states.
+    strain : bool, optional
+        Balance towards the strain gauges too (default True).
+    reference_damping : float, optional
+        Modal damping ratio added for the Gramians (default
+        :data:`BALANCING_DAMPING`).
+
+    Returns
+    -------
+    BalancedModel
+        The truncation.
+    """
     return balanced_models(source, [n], strain=strain, reference_damping=reference_damping)[0]
 
 
@@ -441,6 +615,18 @@ def kelvin_voigt(truth: PlantModel, eta: float) -> PlantModel:
     Stiffness-proportional: each clamped-link mode decays at eta omega_k^2 / 2
     (model.md 8b). Stands in for the plant's own damping model until the
     study's truth carries it.
+
+    Parameters
+    ----------
+    truth : PlantModel
+        The plant.
+    eta : float
+        Kelvin-Voigt time constant [s], finite and >= 0.
+
+    Returns
+    -------
+    PlantModel
+        A copy with the link's damping increased by eta times its stiffness.
     """
     if not np.isfinite(eta) or eta < 0:
         raise ValueError(f"eta must be finite and >= 0, got {eta!r}")
@@ -461,6 +647,23 @@ def critical_damping(controller: Controller, truth_at: Callable[[float], PlantMo
 
     This is a stand-in to be replaced by the study's bisection (with its
     eta and zeta) when that lands; its callable interface is the same.
+
+    Parameters
+    ----------
+    controller : vfm_analysis.spillover.models.Controller
+        The design.
+    truth_at : callable
+        ``truth_at(eta)``, the truth with Kelvin-Voigt damping eta [s].
+    eta_max, eta_min : float, optional
+        The range searched [s] (default 1e-3 and 1e-12).
+    rtol : float, optional
+        Relative width of the final bracket (default 1e-2).
+
+    Returns
+    -------
+    float or None
+        The critical eta [s]: 0.0, ``eta_min``, or a value within ``rtol`` of
+        the threshold; None when unstable at ``eta_max``.
     """
     if not 0 < eta_min < eta_max or not np.isfinite(eta_max):
         raise ValueError(f"need 0 < eta_min < eta_max finite, got eta_min={eta_min!r}, eta_max={eta_max!r}")
@@ -498,9 +701,10 @@ def critical_damping(controller: Controller, truth_at: Callable[[float], PlantMo
 class ReducedDesignEvaluation:
     """A design's :class:`DesignEvaluation` with the family of its design model.
 
-    Attributes
+    Parameters
     ----------
     evaluation : DesignEvaluation
+        The design's measures on the truth.
     reduction : str
         ``"modal"`` or ``"balanced"``.
     design_modes : int
@@ -540,7 +744,20 @@ class ReducedDesignEvaluation:
         return self.evaluation.spectral_abscissa_design
 
     def as_dict(self, residual_listed: int = 10) -> dict:
-        """The evaluation's JSON entry plus ``reduction``, ``design_modes`` and (balanced) ``hankel_bound``."""
+        """The evaluation's JSON entry plus ``reduction``, ``design_modes`` and (balanced) ``hankel_bound``.
+
+        Parameters
+        ----------
+        residual_listed : int, optional
+            How many residual modes the entry lists (default 10; see
+            :meth:`DesignEvaluation.as_dict`).
+
+        Returns
+        -------
+        dict
+            The entry, with ``critical_damping`` (``eta``, ``eta_max``) when it
+            was computed.
+        """
         out = self.evaluation.as_dict(residual_listed)
         out["reduction"] = self.reduction
         out["design_modes"] = self.design_modes
@@ -622,7 +839,29 @@ def modal_designs(params: Params | None = None, *, truth: PlantModel | None = No
 
     The design is :func:`lqr_observer_first_order` on the modal model (the
     design of :func:`lqr_observer` with an accurate Riccati solution), the
-    measures those of :func:`evaluate_design`. Parameters as :func:`balanced_designs`.
+    measures those of :func:`evaluate_design`.
+
+    Parameters
+    ----------
+    params : Params, optional
+        The paper's by default.
+    truth : PlantModel, optional
+        Default: the FD plant with the study's N (``DEFAULTS["intervals"]``).
+    orders : sequence of int
+        Modes n of the design models (default the study's).
+    strain : bool or sequence of bool
+        With strain gauges, without, or both (default).
+    observer_scale : float
+        As in :func:`~vfm_analysis.spillover.models.lqr_observer`.
+    critical : callable, optional
+        As in :func:`balanced_designs`; None: not computed.
+    eta_max : float
+        Top of the eta range [s].
+
+    Returns
+    -------
+    list of ReducedDesignEvaluation
+        Per strain setting, per order.
     """
     params = paper() if params is None else params
     truth = _default_truth(params, truth)
