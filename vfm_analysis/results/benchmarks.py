@@ -25,7 +25,23 @@ RESULTS_NAME = "results.json"
 
 
 def read_results(path: str | Path) -> dict:
-    """The results dict of a results file; ValueError naming the file if it cannot be read."""
+    """The results dict of a results file; ValueError naming the file if it cannot be read.
+
+    Parameters
+    ----------
+    path : str or Path
+        The results file (``benchmarks/results.json``).
+
+    Returns
+    -------
+    dict
+        The parsed results (``rows``, ``environment``, ``scaling``, ...
+
+    Raises
+    ------
+    ValueError
+        When the file cannot be read or is not JSON.
+    """
     path = Path(path)
     try:
         return json.loads(path.read_text(encoding="utf-8"))
@@ -34,7 +50,20 @@ def read_results(path: str | Path) -> dict:
 
 
 def write_results(results: dict, path: str | Path) -> Path:
-    """Write the results as indented JSON, atomically; returns the path."""
+    """Write the results as indented JSON, atomically; returns the path.
+
+    Parameters
+    ----------
+    results : dict
+        The results (non-finite floats are written as ``null``).
+    path : str or Path
+        The file to write.
+
+    Returns
+    -------
+    Path
+        The path written.
+    """
     return io.write_text_atomic(Path(path), strict.dumps(results, indent=2) + "\n")  # non-finite -> null
 
 
@@ -55,7 +84,20 @@ def _fmt(value: float | None, unit: str) -> str:
 
 
 def table_rows(results: dict) -> list[tuple[str, str, str, str, str]]:
-    """(benchmark, measured, target, vs baseline, met) strings for each row."""
+    """(benchmark, measured, target, vs baseline, met) strings for each row.
+
+    Parameters
+    ----------
+    results : dict
+        The results, as :func:`read_results` returns them.
+
+    Returns
+    -------
+    list of tuple of str
+        One row per benchmark: its title, the measured value with its
+        details, the target, the ratio to the baseline and ``yes``, ``NO``
+        or ``-``.
+    """
     out = []
     for row in results["rows"]:
         sign = "<=" if row["sense"] == "max" else ">="

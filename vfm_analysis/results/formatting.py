@@ -87,6 +87,7 @@ def format_float(value, digits: int = SIGNIFICANT_DIGITS) -> str:
     Parameters
     ----------
     value : float
+        The number (anything ``float()`` accepts).
     digits : int, optional
         Significant digits (1 to 17), default :data:`SIGNIFICANT_DIGITS`.
 
@@ -117,10 +118,14 @@ class RoundingEncoder(json.JSONEncoder):
 
     Parameters
     ----------
+    *args
+        Passed to :class:`json.JSONEncoder`.
     digits : int, optional
         Significant digits, default :data:`SIGNIFICANT_DIGITS`.
     **kwargs
-        Passed to :class:`json.JSONEncoder` (``indent``, ``sort_keys``, ...).
+        Passed to :class:`json.JSONEncoder` (``indent``, ``sort_keys``, ...);
+        ``allow_nan`` is always False (non-finite floats are written as
+        ``null`` before encoding).
     """
 
     def __init__(self, *args, digits: int = SIGNIFICANT_DIGITS, **kwargs):
@@ -133,15 +138,56 @@ class RoundingEncoder(json.JSONEncoder):
         return _finite_or_none(_round(o, self.digits))
 
     def encode(self, o):
-        """JSON text of ``o`` with rounded floats."""
+        """JSON text of ``o`` with rounded floats.
+
+        Parameters
+        ----------
+        o : object
+            JSON-ready data (numpy scalars and arrays allowed).
+
+        Returns
+        -------
+        str
+            The JSON text, NaN and inf as ``null``.
+        """
         return super().encode(self._prepare(o))
 
     def iterencode(self, o, _one_shot=False):
-        """JSON chunks of ``o`` with rounded floats (used by ``json.dump``)."""
+        """JSON chunks of ``o`` with rounded floats (used by ``json.dump``).
+
+        Parameters
+        ----------
+        o : object
+            JSON-ready data (numpy scalars and arrays allowed).
+        _one_shot : bool, optional
+            As in :meth:`json.JSONEncoder.iterencode`.
+
+        Returns
+        -------
+        iterator of str
+            The JSON text in chunks.
+        """
         return super().iterencode(self._prepare(o), _one_shot)
 
     def default(self, o):
-        """numpy scalars and arrays as rounded Python numbers and lists."""
+        """numpy scalars and arrays as rounded Python numbers and lists.
+
+        Parameters
+        ----------
+        o : object
+            A value the base encoder cannot write.
+
+        Returns
+        -------
+        object
+            Its rounded plain-Python form (non-finite floats None).
+
+        Raises
+        ------
+        TypeError
+            For anything but a numpy scalar or array (as
+            :meth:`json.JSONEncoder.default`).
+        """
         if isinstance(o, (np.generic, np.ndarray)):
             return self._prepare(o.tolist() if isinstance(o, np.ndarray) else o.item())
         return super().default(o)
@@ -152,7 +198,8 @@ def dumps(obj, *, digits: int = SIGNIFICANT_DIGITS, **kwargs) -> str:
 
     Parameters
     ----------
-    obj : JSON-ready data (numpy scalars and arrays allowed)
+    obj : object
+        JSON-ready data (numpy scalars and arrays allowed).
     digits : int, optional
         Significant digits, default :data:`SIGNIFICANT_DIGITS`.
     **kwargs
@@ -161,5 +208,6 @@ def dumps(obj, *, digits: int = SIGNIFICANT_DIGITS, **kwargs) -> str:
     Returns
     -------
     str
+        The JSON text, floats rounded, NaN and inf as ``null``.
     """
     return json.dumps(obj, cls=RoundingEncoder, digits=digits, **kwargs)

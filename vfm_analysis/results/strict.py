@@ -30,6 +30,20 @@ def clean(obj: Any, where: str = "") -> tuple[Any, list[str]]:
     """A copy of ``obj`` with non-finite floats replaced by None, and the paths replaced.
 
     Numpy scalars become Python numbers, tuples and arrays become lists.
+
+    Parameters
+    ----------
+    obj : object
+        Data of dicts, lists, tuples, arrays and scalars.
+    where : str, optional
+        Path of ``obj`` itself, prefixed to the paths listed (default none).
+
+    Returns
+    -------
+    cleaned : object
+        The copy, in plain Python types.
+    nulls : list of str
+        Paths (``a.b[0]``) of the values replaced, in the order met.
     """
     nulls: list[str] = []
 
@@ -55,6 +69,19 @@ def clean(obj: Any, where: str = "") -> tuple[Any, list[str]]:
 
 
 def dumps(obj: Any, **kwargs) -> str:
-    """:func:`json.dumps` of :func:`clean` (``obj``) with ``allow_nan=False``."""
+    """:func:`json.dumps` of :func:`clean` (``obj``) with ``allow_nan=False``.
+
+    Parameters
+    ----------
+    obj : object
+        Data of dicts, lists, tuples, arrays and scalars.
+    **kwargs
+        Passed to :func:`json.dumps` (``indent``, ``sort_keys``).
+
+    Returns
+    -------
+    str
+        Strict JSON text, non-finite floats as ``null``.
+    """
     cleaned, _ = clean(obj)
     return json.dumps(cleaned, allow_nan=False, **kwargs)
