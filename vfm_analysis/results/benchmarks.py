@@ -35,7 +35,7 @@ def read_results(path: str | Path) -> dict:
     Returns
     -------
     dict
-        The parsed results (``rows``, ``environment``, ``scaling``, ...
+        The parsed results (``rows``, ``environment``, ``scaling``, ...).
 
     Raises
     ------
