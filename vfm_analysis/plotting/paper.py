@@ -80,7 +80,23 @@ _TWO_ROWS = ("joint", "vehicle", "tip")
 
 
 def numbers_for(case: str) -> tuple[int, ...]:
-    """The figure numbers that show ``case`` (``open``: 3-6, ``pid``/``proposed``: 7-18)."""
+    """The figure numbers that show ``case`` (``open``: 3-6, ``pid``/``proposed``: 7-18).
+
+    Parameters
+    ----------
+    case : {"open", "pid", "proposed"}
+        The run's case.
+
+    Returns
+    -------
+    tuple of int
+        The paper's figure numbers, increasing.
+
+    Raises
+    ------
+    ValueError
+        On an unknown case.
+    """
     numbers = tuple(n for n in FIGURE_NUMBERS if case in FIGURE_CASES[n])
     if not numbers:
         raise ValueError(f"unknown case {case!r}; allowed: open, pid, proposed")
@@ -88,7 +104,18 @@ def numbers_for(case: str) -> tuple[int, ...]:
 
 
 def file_name(number: int) -> str:
-    """``fig03.png`` ... ``fig18.png``."""
+    """``fig03.png`` ... ``fig18.png``.
+
+    Parameters
+    ----------
+    number : int
+        The paper's figure number.
+
+    Returns
+    -------
+    str
+        The file name of that figure.
+    """
     return f"fig{number:02d}.png"
 
 

@@ -41,13 +41,21 @@ def time_scaling(sizes, seconds, *, label="wall time per simulated second", expo
         Fitted exponent p; drawn as a dotted line through the measured
         point at ``reference_size`` (default: the largest N), over the fit
         range N >= ``fit_from`` (default: all N).
+    reference_size : float, optional
+        The N whose measured point the fit passes through (default the
+        largest; the nearest measured N is used).
+    fit_from : float, optional
+        Smallest N of the fit's line (default the smallest N).
     extra : dict of str -> array_like, optional
         Further measured curves on the same axes (e.g. CPU time), by label.
     model : (str, array_like), optional
         A fitted model evaluated at ``sizes`` (label, values), drawn as a thin line.
+    ylabel : str, optional
+        Label of the y axis.
     color : str, optional
         Colour of the measured curve and of its fit (several curves on one axes).
     ax : matplotlib Axes, optional
+        Axes to draw on (default a new figure).
 
     Returns
     -------
@@ -81,6 +89,19 @@ def time_scaling(sizes, seconds, *, label="wall time per simulated second", expo
 
 def memory_scaling(sizes, peak_mb, *, runtime_mb=None, limit_mb=None, ax=None) -> PlotResult:
     """Peak resident memory of a run [MB] against N, with the runtime's own share and a limit.
+
+    Parameters
+    ----------
+    sizes : array_like
+        Grid sizes N (intervals).
+    peak_mb : array_like
+        Peak resident memory of each run [MB].
+    runtime_mb : array_like, optional
+        Resident memory before each run (interpreter and libraries) [MB].
+    limit_mb : float, optional
+        The target, drawn as a horizontal line [MB].
+    ax : matplotlib Axes, optional
+        Axes to draw on (default a new figure).
 
     Returns
     -------

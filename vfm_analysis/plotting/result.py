@@ -27,7 +27,7 @@ __all__ = ["PlotResult"]
 class PlotResult:
     """What a plot function drew.
 
-    Attributes
+    Parameters
     ----------
     figure : matplotlib.figure.Figure
         The figure drawn into.
@@ -47,6 +47,19 @@ class PlotResult:
 
     @classmethod
     def of(cls, axes, **artists) -> PlotResult:
-        """A result for one axes or a sequence of axes (the figure is that of the first)."""
+        """A result for one axes or a sequence of axes (the figure is that of the first).
+
+        Parameters
+        ----------
+        axes : matplotlib.axes.Axes or sequence of Axes
+            The axes drawn on.
+        **artists
+            The artists by name.
+
+        Returns
+        -------
+        PlotResult
+            The figure of the first axes, the axes as a tuple and the artists.
+        """
         axes = tuple(axes) if isinstance(axes, (list, tuple)) else (axes,)
         return cls(axes[0].figure, axes, dict(artists))

@@ -44,7 +44,23 @@ _CASE_LABELS = {
 
 
 def case_label(case: str) -> str:
-    """Panel title for a case name (``open``, ``pid``, ``proposed``)."""
+    """Panel title for a case name (``open``, ``pid``, ``proposed``).
+
+    Parameters
+    ----------
+    case : {"open", "pid", "proposed"}
+        The run's case.
+
+    Returns
+    -------
+    str
+        The title the paper's figures give that case.
+
+    Raises
+    ------
+    ValueError
+        On an unknown case.
+    """
     if case not in _CASE_LABELS:
         raise ValueError(f"unknown case {case!r}; allowed: {', '.join(_CASE_LABELS)}")
     return _CASE_LABELS[case]
@@ -61,6 +77,20 @@ def scaled_unit(label: str, *values) -> tuple[float, str]:
     0.01 of it are shown in milli- (below 1e-5: micro-) units, data above
     1e4 in kilo-units. Returns ``(factor, label)``; multiply the data by
     ``factor``.
+
+    Parameters
+    ----------
+    label : str
+        Axis label ending with its unit in parentheses, e.g. ``"w_L (m)"``.
+    *values : array_like
+        The data to be drawn in that unit (non-finite values ignored).
+
+    Returns
+    -------
+    factor : float
+        1, 1e3, 1e6 or 1e-3.
+    label : str
+        The label with the prefixed unit (unchanged when the factor is 1).
 
     Examples
     --------
@@ -86,6 +116,17 @@ def mark_stop(ax, stop_time: float, status: str, *, title: bool = True) -> None:
     """Mark where a run stopped early: a vertical line at ``stop_time`` [s] and (``title``) the reason in the title.
 
     For a 3-D axes only the title says it.
+
+    Parameters
+    ----------
+    ax : matplotlib Axes
+        The panel.
+    stop_time : float
+        Time the run stopped [s].
+    status : str
+        Why it stopped (the run's status, e.g. ``diverged``).
+    title : bool, optional
+        Add the reason to the panel's title (default True).
     """
     reason = status.replace("_", " ")
     if getattr(ax, "name", "") != "3d":
@@ -118,6 +159,7 @@ def tracking(t, y, desired, *, label: str, desired_label: str, ylabel: str, ax=N
     label, desired_label, ylabel : str
         Legend entries and the y-axis label (with units).
     ax : matplotlib Axes, optional
+        Axes to draw on (default a new figure).
 
     Returns
     -------
@@ -139,7 +181,26 @@ def tracking(t, y, desired, *, label: str, desired_label: str, ylabel: str, ax=N
 
 
 def signal(t, y, *, ylabel: str, label: str | None = None, ax=None) -> PlotResult:
-    """One signal against time (the paper's control-input panels); artist ``signal`` (Line2D)."""
+    """One signal against time (the paper's control-input panels); artist ``signal`` (Line2D).
+
+    Parameters
+    ----------
+    t : array (S,)
+        Time [s].
+    y : array (S,)
+        The signal, in the units of ``ylabel``.
+    ylabel : str
+        The y-axis label, with units (rescaled by :func:`scaled_unit`).
+    label : str, optional
+        Legend entry (no legend without it).
+    ax : matplotlib Axes, optional
+        Axes to draw on (default a new figure).
+
+    Returns
+    -------
+    PlotResult
+        Artist ``signal`` (Line2D).
+    """
     ax = _axes(ax)
     t = np.asarray(t)
     factor, ylabel = scaled_unit(ylabel, y)
@@ -169,6 +230,7 @@ def funnel(t, e, lam, *, name: str, ylabel: str | None = None, error_label: str 
         Add an inset magnifying the window t0 <= t <= t1 (as the paper's
         Figs. 12(b)-14(b)).
     ax : matplotlib Axes, optional
+        Axes to draw on (default a new figure).
 
     Returns
     -------
@@ -232,6 +294,7 @@ def surface(t, x, z, *, zlabel: str, title: str | None = None, rows: int = 400, 
     zlabel : str
         Label of the vertical axis, with units.
     title : str, optional
+        Title of the panel.
     rows : int
         Largest number of time rows drawn (matplotlib samples the rows evenly).
     ax : Axes3D, optional

@@ -28,7 +28,19 @@ def spillover_eigenvalue_map(evaluation, ax=None) -> PlotResult:
     Real parts on a symmetric-log axis (instability shows on the right),
     imaginary parts [rad/s] on a symmetric-log axis too, so that real
     eigenvalues sit at Im = 0 (a log axis would have to move them).
-    Returns a PlotResult with artists ``truth`` and ``design`` (PathCollection).
+
+    Parameters
+    ----------
+    evaluation : DesignEvaluation
+        The design's evaluation (its closed-loop eigenvalues [1/s] on the
+        truth and on the design model).
+    ax : matplotlib Axes, optional
+        Axes to draw on (default a new figure).
+
+    Returns
+    -------
+    PlotResult
+        Artists ``truth`` and ``design`` (PathCollection).
     """
     ax = _axes(ax)
     drawn = []
@@ -73,7 +85,19 @@ def _padded(axis, lo: float, hi: float, margin: float = 0.05) -> tuple[float, fl
 def spillover_abscissa(designs, ax=None, *, truth_model="fd") -> PlotResult:
     """Spectral abscissa against the design order n, for each design family, on design and truth.
 
-    Returns a PlotResult with artists ``truth`` and ``design`` (lists of Line2D, one per family).
+    Parameters
+    ----------
+    designs : sequence of DesignEvaluation
+        The evaluations; those of one kind and settings form a family.
+    ax : matplotlib Axes, optional
+        Axes to draw on (default a new figure).
+    truth_model : {"fd", "modal"}, optional
+        Only the evaluations on this truth are drawn (default ``"fd"``).
+
+    Returns
+    -------
+    PlotResult
+        Artists ``truth`` and ``design`` (lists of Line2D, one per family).
     """
     ax = _axes(ax)
     groups = {}
@@ -102,7 +126,21 @@ def spillover_abscissa(designs, ax=None, *, truth_model="fd") -> PlotResult:
 
 
 def spillover_residual_energy(energies, ax=None) -> PlotResult:
-    """Share of the link's energy in the residual modes against time; artist ``lines`` (one per run)."""
+    """Share of the link's energy in the residual modes against time; artist ``lines`` (one per run).
+
+    Parameters
+    ----------
+    energies : sequence of ResidualEnergy
+        The runs; each is drawn where the link holds at least 1 % of its
+        peak energy.
+    ax : matplotlib Axes, optional
+        Axes to draw on (default a new figure).
+
+    Returns
+    -------
+    PlotResult
+        Artist ``lines`` (list of Line2D).
+    """
     ax = _axes(ax)
     lines = []
     for r in energies:
@@ -119,7 +157,19 @@ def spillover_residual_energy(energies, ax=None) -> PlotResult:
 def spillover_paper(papers, ax=None) -> PlotResult:
     """The paper's control on the FD truth: spectral abscissa and smallest damping against N.
 
-    Returns a PlotResult with axes ``(ax, twin)`` and artists ``abscissa`` and ``damping`` (Line2D).
+    Parameters
+    ----------
+    papers : sequence of PaperEvaluation
+        The paper's control evaluated on FD truths (its spectral abscissa
+        [1/s] and smallest damping ratio [-] at each N); only the
+        ``distributed`` variant is drawn.
+    ax : matplotlib Axes, optional
+        Axes to draw on (default a new figure).
+
+    Returns
+    -------
+    PlotResult
+        Axes ``(ax, twin)`` and artists ``abscissa`` and ``damping`` (Line2D).
     """
     ax = _axes(ax)
     items = sorted((p for p in papers if p.variant == "distributed"), key=lambda p: p.intervals)
@@ -149,6 +199,15 @@ def spillover_critical_damping(rows, ax=None, *, band=None, upper=None, xlabel="
         Damping of real links, shaded.
     upper : float, optional
         Largest value tried.
+    ax : matplotlib Axes, optional
+        Axes to draw on (default a new figure).
+    xlabel : str, optional
+        Label of the x axis, with units.
+
+    Returns
+    -------
+    PlotResult
+        The axes, without named artists.
     """
     rows = list(rows)
     ax = _axes(ax, figsize=(7.5, 0.28 * len(rows) + 1.4))
@@ -182,6 +241,17 @@ def spillover_convergence(series, ax=None, *, ylabel="", logy=True) -> PlotResul
     ----------
     series : sequence of (label, intervals, values)
         ``values`` may hold None (not plotted) and 0 (drawn on a linear axis only).
+    ax : matplotlib Axes, optional
+        Axes to draw on (default a new figure).
+    ylabel : str, optional
+        Label of the y axis, with units.
+    logy : bool, optional
+        Log y axis (default True).
+
+    Returns
+    -------
+    PlotResult
+        The axes, without named artists.
     """
     ax = _axes(ax)
     grids = set()
