@@ -71,8 +71,6 @@ PR01_RT01_PENDING = (
     "vfm_analysis.model.timoshenko",
     "vfm_analysis.reporting",
     "vfm_analysis.reporting.linear",
-    "vfm_analysis.reporting.paper",
-    "vfm_analysis.reporting.performance",
     "vfm_analysis.reporting.robustness",
     "vfm_analysis.reporting.spillover",
     "vfm_analysis.results.files",

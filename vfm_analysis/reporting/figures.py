@@ -90,6 +90,7 @@ def save_figure(drawn, path: str | Path, *, dpi: int = 110, previous: str | Path
     Returns
     -------
     Path
+        The file written.
     """
     import matplotlib
     import matplotlib.pyplot as plt
@@ -118,11 +119,13 @@ def save_figures(drawn: Mapping | Iterable, directory: str | Path, *, dpi: int =
         :func:`vfm_analysis.plotting.paper.draw_figures` or
         :func:`vfm_analysis.plotting.sweep.standard_figures`.
     directory : path
+        The folder written to (created if missing).
     dpi : int
         Resolution [dots per inch].
     previous : path, optional
         Folder of the earlier versions (see :func:`save_figure`).
     bbox_inches : str, optional
+        Passed to ``savefig`` (``"tight"`` to crop).
 
     Returns
     -------

@@ -85,7 +85,23 @@ def _grid_table(report: PaperReport) -> list[str]:
 
 
 def render(report: PaperReport, figure_paths, reports_dir) -> str:
-    """The Markdown text of the report (figure paths relative to ``reports_dir``)."""
+    """The Markdown text of the report (figure paths relative to ``reports_dir``).
+
+    Parameters
+    ----------
+    report : PaperReport
+        The computed comparison (:func:`vfm_analysis.studies.paper.paper_report`).
+    figure_paths : iterable of path-like
+        The figures written, ``figNN.png`` under ``reports_dir``, in the order
+        shown.
+    reports_dir : str or Path
+        The directory the report is written to.
+
+    Returns
+    -------
+    str
+        The report's Markdown, ending with one newline.
+    """
     from vfm_analysis._version import __version__
 
     reports_dir = Path(reports_dir)

@@ -34,7 +34,13 @@ REGENERATE = "vfm bench --report"
 
 
 def benchmarks_dir() -> Path:
-    """``benchmarks/`` of the source checkout this package runs from."""
+    """``benchmarks/`` of the source checkout this package runs from.
+
+    Returns
+    -------
+    Path
+        The directory (it exists only in a source checkout).
+    """
     return Path(__file__).resolve().parents[2] / "benchmarks"
 
 
@@ -47,6 +53,28 @@ def write(reports_dir, *, progress: bool = True, full: bool = False, measure=Non
     caller passes ``measure``, a function ``measure(progress) -> results``
     that runs it and stores the results where it decides
     (:func:`vfm_analysis.cli.bench.measure_for`).
+
+    Parameters
+    ----------
+    reports_dir : str or Path
+        Where ``performance.md`` and its figures are written.
+    progress : bool, optional
+        Say on stderr what is done (default True).
+    full : bool, optional
+        Measure again with ``measure`` (default False: the stored results).
+    measure : callable, optional
+        ``measure(progress) -> results``, needed with ``full``.
+
+    Returns
+    -------
+    Path
+        The report written.
+
+    Raises
+    ------
+    ValueError
+        With ``full`` and no ``measure``, or without ``full`` when the stored
+        results are missing or unreadable.
     """
     if full:
         if measure is None:
@@ -69,7 +97,20 @@ def _baseline_runs(base: dict) -> str:
 
 
 def render_report(results: dict, reports_dir) -> Path:
-    """Draw the figures and write ``performance.md`` from measured ``results``."""
+    """Draw the figures and write ``performance.md`` from measured ``results``.
+
+    Parameters
+    ----------
+    results : dict
+        The benchmark results (:func:`vfm_analysis.results.benchmarks.read_results`).
+    reports_dir : str or Path
+        Where the report and ``figures/performance/`` are written.
+
+    Returns
+    -------
+    Path
+        The report written.
+    """
     from vfm_analysis.results import files as io
 
     reports_dir = Path(reports_dir)
@@ -139,7 +180,18 @@ def _fmt_s(value: float) -> str:
 
 
 def render(results: dict) -> str:
-    """The Markdown text of the report."""
+    """The Markdown text of the report.
+
+    Parameters
+    ----------
+    results : dict
+        The benchmark results.
+
+    Returns
+    -------
+    str
+        The report's Markdown.
+    """
     bench_rows = _table_rows(results)
     env = results["environment"]
     first = results["first_call"]
@@ -407,7 +459,13 @@ def _table_rows(results: dict) -> list[tuple[str, ...]]:
 
 
 def example_results() -> dict:
-    """A small, made-up results dict of the right shape (for the doctest and for tests)."""
+    """A small, made-up results dict of the right shape (for the doctest and for tests).
+
+    Returns
+    -------
+    dict
+        Results with a few rows and made-up numbers, never measured.
+    """
     rows = []
     for key, measured in (("paper_grid", 0.012), ("fine_grid", 0.6), ("baseline", 80.0), ("memory", 250.0),
                           ("eig", None), ("bode", 0.3)):
