@@ -94,7 +94,6 @@ PR01_RT01_PENDING = (
     "vfm_analysis.spillover.study",
     "vfm_analysis.spillover.verdicts",
     "vfm_analysis.studies.hardware",
-    "vfm_analysis.studies.paper",
     "vfm_analysis.studies.robustness",
     "vfm_analysis.studies.sweep",
 )

@@ -38,7 +38,20 @@ SETTLING_FRACTION = 0.02
 
 
 def settling_thresholds(params: Params, e0) -> tuple[float, float, float]:
-    """Thresholds of the report's settling times: 2 % of |e_i(0)|, or lambda_i_inf where e_i(0) = 0."""
+    """Thresholds of the report's settling times: 2 % of |e_i(0)|, or lambda_i_inf where e_i(0) = 0.
+
+    Parameters
+    ----------
+    params : Params
+        The run's parameters (the lambda_i_inf of ``params.performance``).
+    e0 : sequence of 3 floats
+        The initial errors e1 [rad], e2 [m], e3 [m].
+
+    Returns
+    -------
+    tuple of 3 floats
+        The thresholds, in the units of the errors.
+    """
     infs = (params.performance.lambda1_inf, params.performance.lambda2_inf, params.performance.lambda3_inf)
     return tuple(SETTLING_FRACTION * abs(float(e)) if e != 0 else lam for e, lam in zip(e0, infs))
 
@@ -50,7 +63,7 @@ def settling_thresholds(params: Params, e0) -> tuple[float, float, float]:
 class Reading:
     """What the paper shows for one quantity of one panel.
 
-    Attributes
+    Parameters
     ----------
     figure : int
         Figure number (3-18).
@@ -142,9 +155,10 @@ SAME_SCALE = 0.3
 class Row:
     """One line of the figure-by-figure table.
 
-    Attributes
+    Parameters
     ----------
     figure : int
+        Figure number (3-18).
     panel : str
         ``(a)``, ``(b)`` or empty (Figs. 3-6).
     quantity : str
@@ -183,6 +197,21 @@ def range_verdict(lo: float, hi: float, axis, scale_check: bool = True) -> str:
     if it does not even overlap it), ``smaller`` if its peak is under
     :data:`SAME_SCALE` of the axis' (when the axis measures the signal),
     else ``agrees``.
+
+    Parameters
+    ----------
+    lo, hi : float
+        The computed range, in the quantity's SI unit.
+    axis : (float, float)
+        The paper's axis range (a, b), same unit.
+    scale_check : bool, optional
+        Whether ``smaller`` may be returned (default True; False where the
+        axis is set by something else than the signal).
+
+    Returns
+    -------
+    str
+        ``"agrees"``, ``"smaller"``, ``"larger"`` or ``"differs"``.
     """
     a, b = axis
     tol = 0.02 * (b - a)
@@ -211,7 +240,18 @@ def _funnel_row(reading, res, data, label, unit):
 
 
 def panel_label(reading) -> str:
-    """The panel of a reading as the paper labels it: ``(a)`` PID, ``(b)`` proposed, empty for Case 1."""
+    """The panel of a reading as the paper labels it: ``(a)`` PID, ``(b)`` proposed, empty for Case 1.
+
+    Parameters
+    ----------
+    reading : Reading
+        The paper's reading.
+
+    Returns
+    -------
+    str
+        ``"(a)"``, ``"(b)"`` or ``""``.
+    """
     return _panel(reading)
 
 
@@ -227,10 +267,13 @@ def compare(results, readings=PAPER_READINGS) -> list[Row]:
     results : mapping
         Case name -> :class:`SimulationResult`.
     readings : sequence of Reading
+        The paper's readings compared (default :data:`PAPER_READINGS`).
 
     Returns
     -------
     list of Row
+        One row per reading plus the rows of the paper's qualitative claims,
+        sorted by figure and panel.
     """
     rows = []
     for reading in readings:
@@ -361,14 +404,18 @@ def _claim_rows(results) -> list[Row]:
 class RunSummary:
     """One run of the report's table.
 
-    Attributes
+    Parameters
     ----------
     case : str
+        ``open``, ``pid`` or ``proposed``.
     status : str
+        How the run ended (``completed``, ...).
     final_errors : (float, float, float)
         e1 [rad], e2 [m], e3 [m] at the last sample.
     max_abs_errors : (float, float, float)
+        max |e1| [rad], |e2| [m], |e3| [m] over the run.
     funnel_held : (bool, bool, bool)
+        Whether each |e_i| stayed below lambda_i(t) throughout.
     first_crossing : (float or None, ...)
         First time [s] each |e_i| reached lambda_i.
     settling : (float, float, float)
@@ -388,9 +435,12 @@ class RunSummary:
 class InputPeak:
     """Range and peak time of one input under Cases 2 and 3.
 
-    Attributes
+    Parameters
     ----------
-    name, unit : str
+    name : str
+        The input, ``tau``, ``u_m`` or ``u_L``.
+    unit : str
+        Its unit (``N m``, ``N``).
     ranges : ((float, float), (float, float))
         (min, max) under PID and under the proposed control.
     peak_times : (float, float)
@@ -405,7 +455,17 @@ class InputPeak:
 
 @dataclass(frozen=True)
 class GridValue:
-    """One quantity of the grid check on the paper's grid and on the finer one."""
+    """One quantity of the grid check on the paper's grid and on the finer one.
+
+    Parameters
+    ----------
+    label : str
+        The quantity, with its unit.
+    coarse : float
+        Its value on the paper's grid.
+    fine : float
+        Its value on the finer grid.
+    """
 
     label: str
     coarse: float
@@ -416,7 +476,7 @@ class GridValue:
 class PaperReport:
     """Every number and verdict of the reproduction report.
 
-    Attributes
+    Parameters
     ----------
     intervals : int
         N of the runs.
@@ -429,12 +489,15 @@ class PaperReport:
     runs : tuple of RunSummary
         In :data:`CASES` order.
     peaks : tuple of InputPeak
+        Ranges and peak times of tau, u_m, u_L.
     rows : tuple of Row
         The figure-by-figure comparison, by figure and panel.
     grid : tuple of GridValue or None
         The grid check (None when not run).
     fine_intervals : int or None
+        N of the finer grid (None when not run).
     fine_dt : float or None
+        Its time step [s] (None when not run).
     """
 
     intervals: int
@@ -513,10 +576,13 @@ def paper_report(results, fine=None, readings=PAPER_READINGS) -> PaperReport:
     fine : mapping, optional
         The same runs on a finer grid (the grid check).
     readings : sequence of Reading
+        The paper's readings compared (default :data:`PAPER_READINGS`).
 
     Returns
     -------
     PaperReport
+        Settings, run summaries, input peaks, the figure-by-figure rows and
+        (with ``fine``) the grid check.
     """
     num = results["proposed"]
     p = num.params
