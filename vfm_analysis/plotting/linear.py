@@ -95,7 +95,9 @@ def eigenvalue_map(summaries, ax=None) -> PlotResult:
     Parameters
     ----------
     summaries : sequence of EigenSummary
+        The models' eigenvalues [1/s], one scatter each.
     ax : Axes, optional
+        Axes to draw on (default a new figure).
 
     Returns
     -------
@@ -132,6 +134,7 @@ def eigen_convergence_plot(conv, ax=None) -> PlotResult:
     conv : EigenConvergence
         From :func:`vfm_analysis.linear.analysis.eigen_convergence`.
     ax : Axes, optional
+        Axes to draw on (default a new figure).
 
     Returns
     -------
@@ -176,6 +179,7 @@ def response_distance_plot(distances, ax=None) -> PlotResult:
     distances : sequence of ResponseDistance
         From :func:`vfm_analysis.linear.analysis.response_distance`.
     ax : Axes, optional
+        Axes to draw on (default a new figure).
 
     Returns
     -------
@@ -204,7 +208,9 @@ def cross_validation(cv, axes=None) -> PlotResult:
     Parameters
     ----------
     cv : CrossValidation
+        The nonlinear, LTI and LTV step responses to draw.
     axes : sequence of three Axes, optional
+        The panels of theta, r and w_L (default a new three-row figure).
 
     Returns
     -------

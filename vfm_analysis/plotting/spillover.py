@@ -195,12 +195,12 @@ def spillover_critical_damping(rows, ax=None, *, band=None, upper=None, xlabel="
         ``value`` 0 (stable undamped: drawn at the left edge, open marker),
         positive, or None (unstable over the range: drawn at ``upper`` with
         an arrow).
+    ax : matplotlib Axes, optional
+        Axes to draw on (default a new figure).
     band : (float, float), optional
         Damping of real links, shaded.
     upper : float, optional
         Largest value tried.
-    ax : matplotlib Axes, optional
-        Axes to draw on (default a new figure).
     xlabel : str, optional
         Label of the x axis, with units.
 

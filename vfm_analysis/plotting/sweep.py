@@ -62,6 +62,7 @@ def metric_line(x, y, *, xlabel: str, ylabel: str, label: str | None = None, ban
         A range drawn shaded around the line (e.g. min and max over the
         other parameters of a grid).
     ax : matplotlib Axes, optional
+        Axes to draw on (default a new figure).
 
     Returns
     -------
@@ -95,6 +96,7 @@ def metric_heatmap(x, y, z, *, xlabel: str, ylabel: str, zlabel: str, ax=None) -
     xlabel, ylabel, zlabel : str
         Labels with units (``zlabel`` on the colour bar).
     ax : matplotlib Axes, optional
+        Axes to draw on (default a new figure).
 
     Returns
     -------
@@ -132,6 +134,7 @@ def metric_histogram(values, *, xlabel: str, label: str | None = None, bins=20, 
     color : matplotlib colour, optional
         Fill colour (keep one colour per study across panels).
     ax : matplotlib Axes, optional
+        Axes to draw on (default a new figure).
 
     Returns
     -------
@@ -200,6 +203,7 @@ def funnel_share(shares: dict, *, ax=None) -> PlotResult:
         ``{label: {"e1": f, "e2": f, "e3": f, "all": f}}`` with f in [0, 1]
         (see :meth:`vfm_analysis.studies.sweep.Table.funnel_share`).
     ax : matplotlib Axes, optional
+        Axes to draw on (default a new figure).
 
     Returns
     -------
