@@ -333,7 +333,7 @@ class BalancedModel(ProjectedDesign):
     source : PlantModel
         The plant reduced (as in :class:`ProjectedDesign`).
     right, left : ndarray (2 nq, nz)
-        V and W, the rigid part's modal rows beside the balanced ones.
+        V and W: the rigid part's modal columns, then the balanced ones.
     size : int
         The order n (pairs of balanced flexible states).
     name : str
@@ -662,8 +662,10 @@ def critical_damping(controller: Controller, truth_at: Callable[[float], PlantMo
     Returns
     -------
     float or None
-        The critical eta [s]: 0.0, ``eta_min``, or a value within ``rtol`` of
-        the threshold; None when unstable at ``eta_max``.
+        The critical eta [s]: 0.0 when stable undamped, None when unstable at
+        ``eta_max``, else the smallest eta found stable (within ``rtol`` of
+        the threshold, or ``eta_min`` when stable there, or the last stable
+        decade when the threshold lies within a decade above ``eta_min``).
     """
     if not 0 < eta_min < eta_max or not np.isfinite(eta_max):
         raise ValueError(f"need 0 < eta_min < eta_max finite, got eta_min={eta_min!r}, eta_max={eta_max!r}")

@@ -251,8 +251,8 @@ class SpilloverController(ControllerBase):
         Returns
         -------
         dict
-            ``tau``, ``u_m`` and ``f_w``; ``tau`` and ``u_m`` NaN once a
-            deflection exceeds 10 L.
+            ``tau``, ``u_m`` and ``f_w``; once a deflection exceeds 10 L,
+            ``tau`` and ``u_m`` NaN (and no ``f_w``).
         """
         pl = self.params.plant
         if np.max(np.abs(m["w"])) > 10 * pl.L:
