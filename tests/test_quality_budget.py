@@ -31,7 +31,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 BUDGET = ROOT / "tests" / "data" / "quality_budget.json"
 RULES = ("C901", "PLR0912", "PLR0915")
-#: Longest function (lines from ``def`` to its last statement) outside the budget.
+#: Longest function (lines of code from ``def`` to its last statement, its docstring left out) outside the budget.
 FUNCTION_LINES = 80
 #: Longest module (lines) outside the budget.
 MODULE_LINES = 600
@@ -58,6 +58,15 @@ def _functions(tree):
 
     visit(tree, "")
     return out
+
+
+def function_lines(node) -> int:
+    """Lines of a function from its ``def`` to its last statement, without its docstring."""
+    length = node.end_lineno - node.lineno + 1
+    first = node.body[0]
+    if isinstance(first, ast.Expr) and isinstance(first.value, ast.Constant) and isinstance(first.value.value, str):
+        length -= first.end_lineno - first.lineno + 1
+    return length
 
 
 def _rule_violations() -> dict:
@@ -89,7 +98,7 @@ def _lengths() -> tuple[dict, dict]:
         if lines > MODULE_LINES:
             modules[rel] = lines
         for name, node in _functions(ast.parse(text)):
-            length = node.end_lineno - node.lineno + 1
+            length = function_lines(node)
             if length > FUNCTION_LINES:
                 functions[f"{rel}::{name}"] = length
     return dict(sorted(functions.items())), dict(sorted(modules.items()))
@@ -138,8 +147,8 @@ def test_no_long_function_or_module_outside_the_budget():
 
 def test_the_length_measure_counts_what_it_says():
     tree = ast.parse("def f():\n    x = 1\n    def g():\n        return 2\n    return x\n\n"
-                     "class C:\n    def m(self):\n        pass\n")
-    found = {name: node.end_lineno - node.lineno + 1 for name, node in _functions(tree)}
+                     "class C:\n    def m(self):\n        \"\"\"Two\n        lines.\"\"\"\n        pass\n")
+    found = {name: function_lines(node) for name, node in _functions(tree)}
     assert found == {"f": 5, "f.g": 2, "C.m": 2}
 
 

@@ -88,7 +88,17 @@ def link_shares(A, labels) -> tuple[np.ndarray, np.ndarray]:
 
 
 def kind_of(share: float) -> str:
-    """``"link"``, ``"mixed"`` or ``"rigid"`` for a pole's link share (:data:`LINK_DOMINATED`, :data:`RIGID_DOMINATED`).
+    """The kind of a pole from its link share (:data:`LINK_DOMINATED`, :data:`RIGID_DOMINATED`).
+
+    Parameters
+    ----------
+    share : float
+        The pole's participation share in the link's states (:func:`link_shares`), 0 to 1.
+
+    Returns
+    -------
+    str
+        ``"link"``, ``"mixed"`` or ``"rigid"``.
 
     Examples
     --------
@@ -147,6 +157,20 @@ def fitted_order(sizes, changes, resolved) -> tuple[float, list[int]]:
     levels (two local orders that agree). The order is the least-squares
     slope of log(change) on log(size) over it; NaN without such a range.
 
+    Parameters
+    ----------
+    sizes : array_like (L,)
+        The refinement levels (N or n), increasing.
+    changes : array_like (L,)
+        Relative change of the pole from each level to the next (:func:`resolved_changes`).
+    resolved : array_like (L,) of bool
+        Whether each change is resolved.
+
+    Returns
+    -------
+    (float, list of int)
+        The order (NaN without an asymptotic range) and the levels fitted.
+
     Examples
     --------
     >>> round(fitted_order([10, 20, 40], [4e-2, 1e-2, 2.5e-3], [True, True, True])[0], 6)
@@ -180,10 +204,14 @@ def fitted_order(sizes, changes, resolved) -> tuple[float, list[int]]:
 class PoleGroup:
     """The slowest poles of one kind of one loop, followed over refinement levels.
 
-    Attributes
+    Parameters
     ----------
-    case, model : str
+    case : str
+        The linear configuration (``"pid"``, ``"proposed"``, ...).
+    model : {"fd", "modal"}
+        The model family.
     kind : {"link", "mixed", "rigid"}
+        The kind of the poles (:func:`kind_of`).
     sizes : ndarray (L,)
         N (fd) or n (modal).
     poles : ndarray (k,) complex

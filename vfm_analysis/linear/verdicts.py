@@ -29,7 +29,18 @@ SECOND_ORDER_FROM = 1.5
 
 
 def slow_poles_headline(changes: dict) -> str:
-    """Whether the slowest pole of every loop moves by less than :data:`SLOW_POLE_RTOL` (relative)."""
+    """The headline on the slowest poles: whether each loop's moves by less than :data:`SLOW_POLE_RTOL`.
+
+    Parameters
+    ----------
+    changes : dict
+        ``{case: relative move of its slowest pole between the first two FD levels}``.
+
+    Returns
+    -------
+    str
+        "The slowest closed-loop poles hardly depend on N." or "... move with N."
+    """
     if all(math.isfinite(c) and c < SLOW_POLE_RTOL for c in changes.values()):
         return "The slowest closed-loop poles hardly depend on N."
     return "The slowest closed-loop poles move with N."
@@ -40,7 +51,18 @@ def _finite(orders) -> list[float]:
 
 
 def order_words(orders) -> str:
-    """``"at second order"``, ``"at first order"`` or ``"at order p to q"`` for observed orders.
+    """Observed orders in words.
+
+    Parameters
+    ----------
+    orders : array_like
+        Observed orders (NaN: not resolved, left out).
+
+    Returns
+    -------
+    str
+        ``"at second order"`` (all within 1.75 to 2.25), ``"at first order"``
+        (0.75 to 1.25), ``"at order p to q"`` otherwise, or ``"at no resolved order"``.
 
     Examples
     --------
@@ -58,7 +80,19 @@ def order_words(orders) -> str:
 
 
 def pid_modal_headline(modal_link_orders) -> str:
-    """The headline of the PID paragraph: whether the modal family's link-dominated poles converge at first order."""
+    """The headline of the PID paragraph: whether the modal family's link-dominated poles converge at first order.
+
+    Parameters
+    ----------
+    modal_link_orders : array_like
+        Observed orders in n of the modal model's link-dominated PID poles.
+
+    Returns
+    -------
+    str
+        "Except under PID ..." when every resolved order is below :data:`SECOND_ORDER_FROM`,
+        else "Under PID ... as well."
+    """
     values = _finite(modal_link_orders)
     if values and max(values) < SECOND_ORDER_FROM:
         return "Except under PID with the boundary law (38)."
