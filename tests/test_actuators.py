@@ -196,3 +196,38 @@ def test_the_kernel_and_the_generic_path_delay_and_clip_alike():
     np.testing.assert_allclose(fused.w, generic.w, rtol=0, atol=1e-10 * np.max(np.abs(fused.w)))
     np.testing.assert_allclose(fused.theta, generic.theta, rtol=0, atol=1e-11)
     np.testing.assert_allclose(fused.actuation.applied, generic.actuation.applied, rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("actuators", [{"u_m_max": 5.0, "tau_delay": 4e-4},  # point inputs only
+                                       {"u_L_max": 0.1, "v_max": 3.0}],  # and the voltage
+                         ids=["point", "voltage"])
+def test_the_actuation_record_round_trips_through_result_npz(tmp_path, actuators):
+    from vfm_analysis.results.files import RESULT_ARRAYS, load_result, save_result
+
+    res = simulate("proposed", paper().replace(actuators=actuators), t_end=0.05)
+    rec = res.actuation
+    assert np.any(rec.applied != rec.demanded)  # the record is not trivial: something was clipped or delayed
+    stored = load_result(save_result(res, tmp_path / "run"))
+    names = tuple(stored.arrays())
+    assert names[: len(RESULT_ARRAYS)] == RESULT_ARRAYS
+    assert ("v_demanded" in names) == ("v_max" in actuators)
+    back = stored.to_result().actuation
+    assert back is not None
+    for name in ("demanded", "applied", "v_demanded", "v_applied"):
+        a, b = getattr(rec, name), getattr(back, name)
+        assert (a is None and b is None) or a.tobytes() == b.tobytes(), name
+    assert back.saturated_time == rec.saturated_time
+    assert back.limits == rec.limits and back.delays == rec.delays
+    # An ideal run stores no record and reads back none.
+    ideal = load_result(save_result(simulate("proposed", paper(), t_end=0.01), tmp_path / "ideal"))
+    assert tuple(ideal.arrays()) == RESULT_ARRAYS and ideal.to_result().actuation is None
+
+
+def test_a_stored_record_without_actuators_in_its_parameters_is_refused(tmp_path):
+    from vfm_analysis.results.files import load_result, save_result
+    from vfm_analysis.simulation.result import SimulationResult
+
+    res = simulate("pid", paper().replace(actuators={"u_m_max": 5.0}), t_end=0.01)
+    stored = load_result(save_result(res, tmp_path / "run"))
+    with pytest.raises(ValueError, match="actuation record but the parameters have no"):
+        SimulationResult.from_arrays(stored.arrays(), stored.summary, paper())

@@ -56,6 +56,7 @@ import numpy as np
 
 from vfm_analysis.model.params import Params, to_toml
 from vfm_analysis.model.params import load as load_params
+from vfm_analysis.simulation.actuation import RECORD_ARRAYS, VOLTAGE_RECORD_ARRAYS
 
 __all__ = [
     "save_params",
@@ -89,6 +90,10 @@ RESULT_ARRAYS = (
 #: is 0) and, before that, before ``w_L`` (= ``w[:, -1]``) was stored.
 _RESULT_ARRAYS_V2 = tuple(name for name in RESULT_ARRAYS if name != "dissipated")
 _RESULT_ARRAYS_V1 = tuple(name for name in _RESULT_ARRAYS_V2 if name != "w_L")
+
+#: The arrays that may follow :data:`RESULT_ARRAYS`: a run's actuation record (``[actuators]`` limits or
+#: delays), its point inputs alone or with the voltage (:meth:`ActuatorRecord.arrays`).
+ACTUATION_LAYOUTS = (RECORD_ARRAYS, RECORD_ARRAYS + VOLTAGE_RECORD_ARRAYS)
 
 #: Files of a result directory; ``summary.json`` is written last and marks it complete.
 RESULT_FILES = ("result.npz", "params.toml", "summary.json")
@@ -595,7 +600,9 @@ def write_result_files(result, directory: str | Path, *, argv: Sequence[str] | N
     directory = Path(directory)
     params = run_params(result, sample_rate)
     arrays = result.arrays()
-    if tuple(arrays) != RESULT_ARRAYS:
+    names = tuple(arrays)
+    if names[: len(RESULT_ARRAYS)] != RESULT_ARRAYS or (names[len(RESULT_ARRAYS):] and names[len(RESULT_ARRAYS):]
+                                                           not in ACTUATION_LAYOUTS):
         raise ValueError(f"result arrays {tuple(arrays)} differ from the file format {RESULT_ARRAYS}")
     from vfm_analysis._version import __version__  # here, not at import time: the package may still be initialising
 
@@ -775,7 +782,7 @@ def load_result(path: str | Path) -> StoredResult:
     return StoredResult(path=path, data=data, summary=summary, params=params)
 
 
-_FIELDS = ("w", "w_t", "v")  # arrays of shape (len(t), len(x)); the others are (len(t),) but x
+_FIELDS = ("w", "w_t", "v", *VOLTAGE_RECORD_ARRAYS)  # arrays of shape (len(t), len(x)); the others (len(t),) but x
 
 
 def _read_arrays(npz_path: Path) -> dict:
@@ -797,8 +804,10 @@ def _read_arrays(npz_path: Path) -> dict:
     if names == _RESULT_ARRAYS_V2 and data["t"].ndim == 1:  # written before damping: nothing dissipated
         data["dissipated"] = np.zeros(data["t"].shape)
         data = {name: data[name] for name in RESULT_ARRAYS}
-    elif names != RESULT_ARRAYS:
-        raise ValueError(f"{npz_path} holds {sorted(names)}, expected {list(RESULT_ARRAYS)}")
+    elif names[: len(RESULT_ARRAYS)] != RESULT_ARRAYS or (names[len(RESULT_ARRAYS):]
+                                                          and names[len(RESULT_ARRAYS):] not in ACTUATION_LAYOUTS):
+        raise ValueError(f"{npz_path} holds {sorted(names)}, expected {list(RESULT_ARRAYS)} (and, after them, "
+                         f"an actuation record: {', '.join(RECORD_ARRAYS + VOLTAGE_RECORD_ARRAYS)})")
     t, x = data["t"], data["x"]
     if t.ndim != 1 or t.size < 1 or x.ndim != 1 or x.size < 2:
         raise ValueError(f"{npz_path}: t and x must be non-empty 1-D arrays, got shapes {t.shape} and {x.shape}")

@@ -47,10 +47,15 @@ import numpy as np
 
 from vfm_analysis.model.params import ACTUATOR_NAMES, Params
 
-__all__ = ["ActuatorRecord", "ActuatorSettings", "POINT_ACTUATORS", "settings"]
+__all__ = ["ActuatorRecord", "ActuatorSettings", "POINT_ACTUATORS", "RECORD_ARRAYS", "VOLTAGE_RECORD_ARRAYS",
+           "settings"]
 
 #: The point actuators, in the kernel's order.
 POINT_ACTUATORS = ("tau", "u_m", "u_L")
+#: Names of a record's point-input arrays in ``result.npz`` (each of shape (S,)), in this order.
+RECORD_ARRAYS = tuple(f"{a}_demanded" for a in POINT_ACTUATORS) + tuple(f"{a}_applied" for a in POINT_ACTUATORS)
+#: Names of a record's voltage arrays in ``result.npz`` (each (S, N+1)), present when the voltage was formed.
+VOLTAGE_RECORD_ARRAYS = ("v_demanded", "v_applied")
 
 
 @dataclass(frozen=True)
@@ -162,6 +167,58 @@ class ActuatorRecord:
             v_demanded=np.array(vrec[:rows, 0]) if volt else None,
             v_applied=np.array(vrec[:rows, 1]) if volt else None,
             saturated_time={name: float(saturated[i]) for i, name in enumerate(ACTUATOR_NAMES)},
+            limits=dict(zip(ACTUATOR_NAMES, s.limits)), delays=dict(zip(ACTUATOR_NAMES, s.delays)),
+        )
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The record under its ``result.npz`` names: :data:`RECORD_ARRAYS`, then :data:`VOLTAGE_RECORD_ARRAYS`.
+
+        The voltage arrays are there only when the voltage was formed (limited or delayed).
+        """
+        out = {}
+        for i, name in enumerate(RECORD_ARRAYS):
+            out[name] = (self.demanded if i < 3 else self.applied)[:, i % 3]
+        if self.v_demanded is not None:
+            out["v_demanded"] = self.v_demanded
+            out["v_applied"] = self.v_applied
+        return out
+
+    @classmethod
+    def from_arrays(cls, arrays: dict, s: ActuatorSettings, saturated_time: dict) -> ActuatorRecord:
+        """The record read back: the inverse of :meth:`arrays`, with the run's settings and saturated times.
+
+        Parameters
+        ----------
+        arrays : dict of str to ndarray
+            Holds every name of :data:`RECORD_ARRAYS` (and both or neither of
+            :data:`VOLTAGE_RECORD_ARRAYS`); other names are ignored.
+        s : ActuatorSettings
+            The run's actuators (:func:`settings` of its parameters and step).
+        saturated_time : dict
+            {actuator: time at its limit [s]}, as ``summary.json`` holds it (absent names: 0).
+
+        Returns
+        -------
+        ActuatorRecord
+            The record, its arrays float copies of the stored ones.
+
+        Examples
+        --------
+        >>> from vfm_analysis import simulate, paper
+        >>> res = simulate("pid", paper().replace(actuators={"u_m_max": 5.0}), t_end=0.01)
+        >>> rec = res.actuation
+        >>> back = ActuatorRecord.from_arrays(rec.arrays(), settings(res.params, res.dt), rec.saturated_time)
+        >>> bool((back.applied == rec.applied).all()), back.saturated_time == rec.saturated_time
+        (True, True)
+        """
+        demanded = np.column_stack([np.asarray(arrays[name], dtype=float) for name in RECORD_ARRAYS[:3]])
+        applied = np.column_stack([np.asarray(arrays[name], dtype=float) for name in RECORD_ARRAYS[3:]])
+        volt = "v_demanded" in arrays
+        return cls(
+            demanded=demanded, applied=applied,
+            v_demanded=np.array(arrays["v_demanded"], dtype=float) if volt else None,
+            v_applied=np.array(arrays["v_applied"], dtype=float) if volt else None,
+            saturated_time={name: float(saturated_time.get(name) or 0.0) for name in ACTUATOR_NAMES},
             limits=dict(zip(ACTUATOR_NAMES, s.limits)), delays=dict(zip(ACTUATOR_NAMES, s.delays)),
         )
 

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from vfm_analysis.model.params import ACTUATOR_NAMES, Params
-from vfm_analysis.simulation.actuation import ActuatorRecord
+from vfm_analysis.simulation.actuation import RECORD_ARRAYS, ActuatorRecord, settings
 
 __all__ = ["SimulationResult", "STATUSES", "VARIABLES"]
 
@@ -38,6 +38,15 @@ VARIABLES = {
     "energy": ("J", "total energy E_k + E_p", "E(t)"),
     "lyapunov": ("J", "Lyapunov function V1 + V2 + V3 of (27)-(30), J-like units (NaN outside a funnel)", "V(t)"),
     "dissipated": ("J", "work dissipated by the link's structural damping since t = 0 (0 undamped)", "W_d(t)"),
+    # The actuation record (runs with [actuators] limits or delays only): demanded and applied inputs.
+    "tau_demanded": ("N m", "joint torque the law demanded", "τ_d(t)"),
+    "u_m_demanded": ("N", "vehicle force the law demanded", "u_m,d(t)"),
+    "u_L_demanded": ("N", "tip force the law demanded", "u_L,d(t)"),
+    "tau_applied": ("N m", "joint torque the actuator applied (delayed, then clipped)", "τ_a(t)"),
+    "u_m_applied": ("N", "vehicle force the actuator applied (delayed, then clipped)", "u_m,a(t)"),
+    "u_L_applied": ("N", "tip force the actuator applied (delayed, then clipped)", "u_L,a(t)"),
+    "v_demanded": ("V", "piezo voltage the law demanded (double integrals from the free end)", "v_d(x, t)"),
+    "v_applied": ("V", "piezo voltage applied (delayed, then clipped pointwise)", "v_a(x, t)"),
 }
 
 
@@ -199,7 +208,19 @@ class SimulationResult:
             wall_s=number(summary.get("wall_s"), 0.0), steps=int(summary["steps"]), params=params,
             dissipated=stored("dissipated") if "dissipated" in arrays else None,
             integrator=str(summary.get("integrator") or "rk4"),
+            actuation=cls._stored_actuation(arrays, summary, params),
         )
+
+    @staticmethod
+    def _stored_actuation(arrays: dict, summary: dict, params: Params) -> ActuatorRecord | None:
+        """The actuation record of stored arrays (None when they hold none: ideal actuators)."""
+        if RECORD_ARRAYS[0] not in arrays:
+            return None
+        s = settings(params, float(summary["dt"]))
+        if s is None:
+            raise ValueError("the arrays hold an actuation record but the parameters have no [actuators] limits "
+                             "or delays (files from different runs?)")
+        return ActuatorRecord.from_arrays(arrays, s, summary.get("saturated_time") or {})
 
     @property
     def w_L(self) -> np.ndarray:
@@ -236,7 +257,12 @@ class SimulationResult:
         return self.steps / self.wall_s if self.wall_s > 0 else float("inf")
 
     def arrays(self) -> dict[str, np.ndarray]:
-        """The arrays under the names used in ``result.npz``."""
+        """The arrays under the names used in ``result.npz``.
+
+        With an actuation record (a run with ``[actuators]`` limits or delays), its
+        arrays follow (:meth:`ActuatorRecord.arrays`: ``tau_demanded`` ... ``u_L_applied``
+        and, when the voltage was formed, ``v_demanded``, ``v_applied``).
+        """
         out = {
             "t": self.t, "x": self.x, "theta": self.theta, "theta_t": self.theta_t,
             "r": self.r, "r_t": self.r_t, "w": self.w, "w_t": self.w_t, "w_L": self.w_L,
@@ -249,6 +275,8 @@ class SimulationResult:
         out["energy"] = self.energy
         out["lyapunov"] = self.lyapunov
         out["dissipated"] = self.dissipated
+        if self.actuation is not None:  # demanded and applied inputs, after the trajectory's arrays
+            out.update(self.actuation.arrays())
         return out
 
     def to_xarray(self):
