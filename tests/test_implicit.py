@@ -10,6 +10,7 @@ overflows).
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -282,3 +283,22 @@ def test_the_implicit_integrator_refuses_a_user_controller():
     # auto runs it with RK4, on a grid where it picks the implicit integrator for the paper's laws.
     r = simulate(lambda t, m: {"tau": 0.0}, intervals=80, t_end=0.002, integrator="auto")
     assert r.integrator == "rk4" and r.params.numerics.integrator == "rk4"
+
+
+def test_a_step_double_precision_cannot_solve_is_refused_before_the_run():
+    # N = 1e6 at the paper's step: eps (dt/2 omega_max)^2 ~ 700, and the first step's Newton iteration did
+    # not converge (the run was called "diverged" at t < dt). Refused now before anything is allocated,
+    # naming the step and the grid that fit; the grids measured to converge stay allowed.
+    from vfm_analysis.simulation.stability import IMPLICIT_ROUNDING_MAX, check_feasible, check_implicit_conditioning
+
+    p = paper()
+    with pytest.raises(ValueError, match=r"intervals = 1000000 with dt = 0.0002 s: .* use dt <= ([0-9.e-]+) s or at "
+                                         r"most about (\d+) intervals") as info:
+        simulate("proposed", p, intervals=10**6, t_end=1e-3, integrator="implicit")
+    dt_max, n_max = re.search(r"use dt <= ([0-9.e-]+) s or at most about (\d+) intervals", str(info.value)).groups()
+    check_implicit_conditioning(p, 10**6, 0.99 * float(dt_max))  # what the message allows is allowed
+    check_implicit_conditioning(p, int(n_max), 2e-4)
+    with pytest.raises(ValueError):
+        check_implicit_conditioning(p, int(1.05 * int(n_max)), 2e-4)
+    check_feasible(p.replace(numerics={"intervals": 10**5, "t_end": 1e-3}), integrator="implicit")
+    assert IMPLICIT_ROUNDING_MAX < 679.0  # below the measure at which N = 1e6 failed

@@ -29,7 +29,7 @@ from vfm_analysis.model import fd
 from vfm_analysis.model.params import INTEGRATORS, PAPER_DT, Params
 
 __all__ = ["stable_dt", "default_dt", "check_feasible", "check_grid_size", "resolve_integrator", "INTEGRATORS",
-           "MAX_STEPS", "MAX_DENSE_DAMPING"]
+           "MAX_STEPS", "MAX_DENSE_DAMPING", "IMPLICIT_ROUNDING_MAX", "check_implicit_conditioning"]
 
 # INTEGRATORS (from model.params): those of :func:`vfm_analysis.simulate` (``auto`` resolves to one of the first two).
 #: Below this many intervals the stability bound uses the dense symmetric eigensolver.
@@ -50,6 +50,13 @@ MAX_DENSE_DAMPING = 2000
 
 #: Most time steps a run may take: about 12 days at a million steps per second.
 MAX_STEPS = 10**12
+
+#: Largest eps (h omega_max)^2 (h = dt/2, eps the double's machine epsilon) the implicit integrator takes:
+#: its link matrix diag(mu) + h C + h^2 K has a condition number of about (h omega_max)^2, and its simplified
+#: Newton iteration contracts at a rate that grows with eps times it. Measured on Case 3 at dt = 2e-4 s
+#: (first two steps): N = 1e5 (eps (h omega)^2 = 0.07) converges in 4 iterations, N = 2e5 (1.1) in 8, N = 1e6
+#: (680) not in its 40 (the run was called "diverged" in its first step).
+IMPLICIT_ROUNDING_MAX = 2.0
 
 
 # RK4's stability interval on the imaginary axis.
@@ -225,6 +232,45 @@ def check_grid_size(params: Params, intervals: int, *, integrator: str = "rk4", 
                              f"Kelvin-Voigt damping (plant.eta) alone with the implicit integrator")
 
 
+def check_implicit_conditioning(params: Params, intervals: int, dt: float) -> None:
+    """Refuse an implicit step that double precision cannot solve on ``intervals`` (see :data:`IMPLICIT_ROUNDING_MAX`).
+
+    Parameters
+    ----------
+    params : Params
+        The plant and law of the run.
+    intervals : int
+        N.
+    dt : float
+        The implicit step [s].
+
+    Raises
+    ------
+    ValueError
+        One line naming N, dt, the rounding measure and the largest step and grid allowed.
+
+    Examples
+    --------
+    >>> from vfm_analysis import paper
+    >>> check_implicit_conditioning(paper(), 10**5, 2e-4)
+    >>> check_implicit_conditioning(paper(), 10**6, 2e-4)
+    Traceback (most recent call last):
+    ...
+    ValueError: intervals = 1000000 with dt = 0.0002 s: the implicit step's link matrix ...
+    """
+    omega = _RK4_IMAG / stable_dt(params, intervals)
+    h = 0.5 * dt
+    measure = float(np.finfo(float).eps) * (h * omega) ** 2
+    if measure <= IMPLICIT_ROUNDING_MAX:
+        return
+    dt_max = 2.0 * math.sqrt(IMPLICIT_ROUNDING_MAX / np.finfo(float).eps) / omega
+    n_max = int(intervals * (IMPLICIT_ROUNDING_MAX / measure) ** 0.25)  # omega_max grows as N^2
+    raise ValueError(f"intervals = {intervals} with dt = {dt:g} s: the implicit step's link matrix has a condition "
+                     f"number of about {(h * omega) ** 2:.2g} ((dt/2 omega_max)^2), beyond what double precision "
+                     f"solves (eps times it {measure:.3g}, allowed up to {IMPLICIT_ROUNDING_MAX:g}); use dt <= "
+                     f"{dt_max:.3g} s or at most about {n_max} intervals")
+
+
 def check_feasible(params: Params, *, numerics=None, require_samples: bool = True,
                    integrator: str = "rk4") -> None:
     """Refuse, before it starts, a run that could never finish or fit in memory.
@@ -281,6 +327,7 @@ def check_feasible(params: Params, *, numerics=None, require_samples: bool = Tru
     integrator = resolve_integrator(params, n, num.dt, integrator, t_end=num.t_end)
     if integrator == "implicit":
         dt = PAPER_DT if num.dt is None else num.dt
+        check_implicit_conditioning(params, n, dt)
     else:
         dt = default_dt(params, n) if num.dt is None else num.dt
         if dt > bound:
