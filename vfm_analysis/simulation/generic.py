@@ -27,15 +27,22 @@ from vfm_analysis.controllers.base import (
     MEASUREMENTS,
     check_signals,
 )
-from vfm_analysis.simulation.kernel import plant_derivative
+from vfm_analysis.simulation.kernel import (
+    COMPLETED,
+    CONTROLLER_ERROR,
+    INTERRUPTED,
+    NON_FINITE,
+    Stepper,
+    monitor_funnels,
+    plant_derivative,
+)
 
-__all__ = ["ControllerError", "Measurements", "UnknownMeasurement", "check_actuators", "integrate",
+__all__ = ["ControllerError", "GenericStepper", "Measurements", "UnknownMeasurement", "check_actuators",
            "measurements", "plant_derivative"]
 
 _OFFERED = MEASUREMENTS + EXTRA_MEASUREMENTS
 _ALLOWED_ACTUATORS = ACTUATORS + EXTRA_ACTUATORS
-#: The status code of a run stopped by an exception of its controller (see :func:`integrate`).
-CONTROLLER_ERROR = 4
+# CONTROLLER_ERROR (the kernel's status table): the code of a run stopped by an exception of its controller.
 
 
 class UnknownMeasurement(KeyError):
@@ -223,72 +230,128 @@ class _Closed:
         return rates
 
 
-def integrate(controller, y0, x0, n, k, grid, damping, dt, n_steps, every, thd, rd, bounds, bar=None, line=None,
-              record=None):
-    """Classical RK4 of plant and controller with a fixed step; samples every ``every`` steps.
+class GenericStepper(Stepper):
+    """Classical RK4 of plant and controller with a fixed step: the generic path behind :class:`Stepper`.
 
-    Returns (status code, steps taken, states (S, size), inputs (S, 3), crossed, error), the codes as the
-    kernel's (0 completed, 2 diverged, 3 interrupted) and 4 (:data:`CONTROLLER_ERROR`): the controller
-    raised, or returned something unusable, after the first sample; ``error`` is then the
-    :class:`ControllerError` (else None) and the samples before it are kept. ``bounds(t)`` gives
-    (lambda_1, lambda_2, lambda_3). ``line`` (an :class:`~vfm_analysis.simulation.actuation.DelayLine`)
-    delays and limits tau, u_m, u_L as the kernel does; ``record`` (S, 6) then receives each sample's
-    demanded and applied inputs.
+    The same interface as the fused laws' steppers (:data:`vfm_analysis.simulation.steppers.METHODS`):
+    :meth:`evaluate` calls the controller at t = 0, :meth:`march` advances in chunks and stores a sample
+    (the state and the applied inputs of the step's first stage) whenever the global step count is a
+    multiple of ``every``. Each step's first stage is evaluated once, also across chunks (a controller
+    is called four times per step and once more at the end, as an unchunked loop would call it).
+    ``march`` returns the codes of :data:`~vfm_analysis.simulation.kernel.STATUS_OF`: NON_FINITE
+    (counting the step that overflowed), INTERRUPTED (Ctrl-C between two controller calls) and
+    CONTROLLER_ERROR, the controller raised, or returned something unusable, after its first call;
+    :attr:`error` is then the :class:`ControllerError`.
+
+    Parameters
+    ----------
+    controller : Controller
+        The prepared controller.
+    y0 : ndarray
+        The plant's initial state (with the dissipated work entry).
+    x0 : array_like
+        The controller's initial states.
+    n : int
+        Intervals.
+    k : ndarray
+        Packed constants (the plant's inputs are written into a copy).
+    grid : fd.Grid
+        The grid.
+    damping : None or ndarray
+        The kernel's damping argument.
+    plan_ : RunPlan
+        The run's plan (its step and number of steps).
+    thd, rd : float
+        The set point (theta_d [rad], r_d [m]) of the funnel monitor.
+    bounds : callable
+        ``bounds(t)`` gives (lambda_1, lambda_2, lambda_3).
+    line : actuation.DelayLine, optional
+        Delays and limits tau, u_m, u_L as the kernel does.
+    record : ndarray (S, 6), optional
+        Receives each sample's demanded and applied inputs (with ``line``).
 
     Raises
     ------
     ValueError
-        The controller failed at t = 0, before any sample (nothing to keep), or its initial state
-        ``x0`` does not have one entry per state.
+        The controller's initial state ``x0`` does not have one entry per state.
     """
-    size = y0.size
-    f = _Closed(controller, n, k, grid, damping, size, line)
-    x0 = np.asarray(x0)
-    if x0.dtype.kind not in "iuf" or x0.shape != (f.nx,):
-        raise ValueError(f"controller {f.name!r}: initial_state() must return {f.nx} real numbers (one per state "
-                         f"of {tuple(controller.states)}), got {x0.dtype} of shape {x0.shape}")
-    Y = np.concatenate([y0, x0.astype(float)])
-    n_samples = n_steps // every + 1
-    states = np.zeros((n_samples, size))
-    inputs = np.zeros((n_samples, 3))
-    crossed = np.full(3, np.nan)
-    sample = 0
-    status, steps = 0, 0
-    half = 0.5 * dt
-    error = None
-    try:
-        for step in range(n_steps + 1):
-            t = step * dt
-            ev = 4 * step
-            live = step < n_steps  # the last pass only reads the delay lines (as the kernel's)
-            k1, u = f(t, Y, ev, 0, live)
-            if step % every == 0 and sample < n_samples:
-                states[sample] = Y[:size]
-                inputs[sample] = u
-                if record is not None:
-                    record[sample] = (*f.demand, *u)
-                sample += 1
-            if step == n_steps:
-                break
-            k2, _ = f(t + half, Y + half * k1, ev + 1, 1, True)
-            k3, _ = f(t + half, Y + half * k2, ev + 2, 2, True)
-            k4, _ = f(t + dt, Y + dt * k3, ev + 3, 3, True)
-            Y = Y + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-            steps = step + 1
-            if not np.all(np.isfinite(Y)):
-                status = 2
-                break
-            lam = bounds(steps * dt)
-            for i, e in enumerate((Y[0] - thd, Y[1] - rd, Y[1 + n])):
-                if abs(e) >= lam[i] and np.isnan(crossed[i]):
-                    crossed[i] = steps * dt
-            if bar is not None and steps % 1000 == 0:
-                bar.update(1000 * dt)
-    except KeyboardInterrupt:
-        status = 3
-    except ControllerError as exc:
-        if sample == 0:  # nothing computed yet: a controller that cannot run at all is bad input
+
+    cost_per_step = (3e-5, 0.0)  # a one-line Python function at N = 10 (see the module's description)
+
+    def __init__(self, controller, y0, x0, n, k, grid, damping, plan_, thd, rd, bounds, line=None, record=None):
+        size = y0.size
+        self.f = _Closed(controller, n, k, grid, damping, size, line)
+        x0 = np.asarray(x0)
+        if x0.dtype.kind not in "iuf" or x0.shape != (self.f.nx,):
+            raise ValueError(f"controller {self.f.name!r}: initial_state() must return {self.f.nx} real numbers (one "
+                             f"per state of {tuple(controller.states)}), got {x0.dtype} of shape {x0.shape}")
+        self.Y = np.concatenate([y0, x0.astype(float)])
+        self.size, self.n, self.dt, self.total = size, n, plan_.dt, plan_.n_steps
+        self.thd, self.rd, self.bounds, self.record = thd, rd, bounds, record
+        self.first = None  # (k1, applied inputs, demand) of the step the state is at, once evaluated
+        self.stored = -1  # the step whose sample was stored last
+        self.error = None
+
+    def _first_stage(self, step):
+        """k1 and the inputs at ``step``, evaluated once (the run's last pass only reads the delay lines)."""
+        if self.first is None:
+            k1, u = self.f(step * self.dt, self.Y, 4 * step, 0, step < self.total)
+            self.first = (k1, u, self.f.demand)
+        return self.first
+
+    def _sample(self, step, every, states, inputs, index):
+        """Store the sample of ``step`` (if it is one, and not stored yet) at row ``index``: the next free row."""
+        if step % every != 0 or step == self.stored or index >= states.shape[0]:
+            return index
+        _, u, demand = self._first_stage(step)
+        states[index] = self.Y[: self.size]
+        inputs[index] = u
+        if self.record is not None:
+            self.record[index] = (*demand, *u)
+        self.stored = step
+        return index + 1
+
+    def evaluate(self, y):
+        """The controller's inputs at t = 0 (a ValueError if it cannot run at all: nothing to keep) and 0."""
+        try:
+            _, u, demand = self._first_stage(0)
+        except ControllerError as exc:
             raise ValueError(f"controller {exc.name!r} cannot run: its first call (t = 0, before any step) "
                              f"failed: {exc.reason}") from exc.__cause__
-        status, error = CONTROLLER_ERROR, exc
-    return status, steps, states[:sample], inputs[:sample], crossed, error
+        if self.record is not None:
+            self.record[0] = (*demand, *u)
+        self.stored = 0
+        return np.array(u, dtype=float), 0
+
+    def march(self, y, step0, n_steps, every, states, inputs, sample_index, crossed):
+        """Up to ``n_steps`` steps (see :meth:`Stepper.march`); ``y`` receives the plant's part of the state."""
+        f, dt, size = self.f, self.dt, self.size
+        half = 0.5 * dt
+        status, taken = COMPLETED, 0
+        try:
+            for step in range(step0, step0 + n_steps):
+                sample_index = self._sample(step, every, states, inputs, sample_index)
+                k1, _, _ = self._first_stage(step)
+                t = step * dt
+                ev = 4 * step
+                Y = self.Y
+                k2, _ = f(t + half, Y + half * k1, ev + 1, 1, True)
+                k3, _ = f(t + half, Y + half * k2, ev + 2, 2, True)
+                k4, _ = f(t + dt, Y + dt * k3, ev + 3, 3, True)
+                self.Y = Y + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+                self.first = None
+                taken += 1
+                if not np.all(np.isfinite(self.Y)):
+                    status = NON_FINITE
+                    break
+                lam = self.bounds((step + 1) * dt)
+                monitor_funnels((step + 1) * dt, self.Y[0] - self.thd, self.Y[1] - self.rd, self.Y[1 + self.n],
+                                lam[0], lam[1], lam[2], crossed)
+            else:  # the next step's first stage: the sample there (the run's last, at its end)
+                sample_index = self._sample(step0 + n_steps, every, states, inputs, sample_index)
+        except KeyboardInterrupt:
+            status = INTERRUPTED
+        except ControllerError as exc:
+            status, self.error = CONTROLLER_ERROR, exc
+        y[:] = self.Y[:size]
+        return status, taken, sample_index, 0

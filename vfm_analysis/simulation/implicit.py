@@ -49,8 +49,14 @@ import numpy as np
 from vfm_analysis.controllers import laws, layout
 from vfm_analysis.model import fd
 from vfm_analysis.simulation.kernel import (
+    COMPLETED,
+    FUNNEL_BREACH,
+    NEWTON_FAILED,
+    NON_FINITE,
+    Stepper,
     _bounds,  # lambda_1..3 at t, as the RK4 kernel has them
     _stiffness_band,  # Khat's five diagonals, as the RK4 kernel has them
+    monitor_funnels,
 )
 
 __all__ = ["ImplicitStepper", "NEWTON_RTOL", "Q_ABS", "MAX_ITERATIONS", "COST_PER_STEP", "NEWTON_FAILED"]
@@ -67,8 +73,8 @@ Q_ABS = 1e-3
 RATE_FLOOR = 1e-4
 #: Newton iterations after which a step counts as failed (the run is reported ``diverged``).
 MAX_ITERATIONS = 40
-#: Status code of :meth:`ImplicitStepper.march` when a step's Newton iteration fails (the state is finite).
-NEWTON_FAILED = 3
+# NEWTON_FAILED (from the kernel's status table): the code of :meth:`ImplicitStepper.march` when a step's
+# Newton iteration fails (the state is finite).
 #: Rough wall cost of one step [s] as (a, b): a + b N; measured by benchmarks/run.py, for the progress bar and auto.
 COST_PER_STEP = (1.5e-6, 5.0e-8)
 
@@ -249,7 +255,7 @@ def _march_implicit(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights
             ym[iz + 2] = y[iz + 2] + h * ym[1 + n]
             tau, u_m, u_L, breach = _law(case, tm, ym, n, w0, k, weights, kappa, f_w)
             if breach != 0:
-                return 1, step, sample_index, breach
+                return FUNNEL_BREACH, step, sample_index, breach
             if kv != 0.0:  # Kelvin-Voigt: -kv Khat w_t at the midpoint rates
                 fd.apply_stiffness(vm[2 : 2 + n], dx, kappa, khat_v)
                 for j in range(n):
@@ -321,7 +327,7 @@ def _march_implicit(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights
             floor = max(floor, Q_ABS * (1.0 + max(abs(ym[0]), abs(ym[1]))) / h)
             err = upd / floor
             if not np.isfinite(err):  # the midpoint state became non-finite: the run diverged
-                return 2, step, sample_index, 0
+                return NON_FINITE, step, sample_index, 0
             # Simplified Newton converges linearly: the error left after this update is about
             # eta err with eta = rate / (1 - rate), the rate measured from successive updates
             # (Hairer & Wanner, Solving ODEs II, IV.8); the first update uses the last step's rate.
@@ -342,7 +348,7 @@ def _march_implicit(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights
                 break
             prev_err = err
         if not converged:  # the iteration failed; the state is still the finite one of the last step
-            return 3, step, sample_index, 0
+            return NEWTON_FAILED, step, sample_index, 0
         # y_{n+1} = 2 y_m - y_n, with the midpoint of the final rates.
         total = 0.0
         for i in range(n + 2):
@@ -363,15 +369,10 @@ def _march_implicit(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights
             y[iz + 3] += dt * power
             total += y[iz + 3]
         if not np.isfinite(total):
-            return 2, step + 1, sample_index, 0
+            return NON_FINITE, step + 1, sample_index, 0
         t1 = (step0 + step + 1) * dt
         lam1, lam2, lam3 = _bounds(t1, k)
-        if abs(y[0] - thd) >= lam1 and np.isnan(crossed[0]):
-            crossed[0] = t1
-        if abs(y[1] - rd) >= lam2 and np.isnan(crossed[1]):
-            crossed[1] = t1
-        if abs(y[1 + n]) >= lam3 and np.isnan(crossed[2]):
-            crossed[2] = t1
+        monitor_funnels(t1, y[0] - thd, y[1] - rd, y[1 + n], lam1, lam2, lam3, crossed)
         if sample_index < states.shape[0] and (step0 + step + 1) % every == 0:
             for i in range(size):
                 states[sample_index, i] = y[i]
@@ -382,8 +383,8 @@ def _march_implicit(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights
             sample_index += 1
         breach = _funnel_breach(case, t1, y, n, k)
         if breach != 0:
-            return 1, step + 1, sample_index, breach
-    return 0, n_steps, sample_index, 0
+            return FUNNEL_BREACH, step + 1, sample_index, breach
+    return COMPLETED, n_steps, sample_index, 0
 
 
 # ------------------------------------------------------------------ set-up
@@ -441,8 +442,10 @@ def _probe_jacobians(code, y, t, n, w0, k, weights):
     return Kb, Cb, tuple(max(0.0, b) for b in border)
 
 
-class ImplicitStepper:
+class ImplicitStepper(Stepper):
     """The implicit midpoint integrator of one run: set-up once, then :meth:`march` in chunks.
+
+    The ``implicit`` entry of :data:`vfm_analysis.simulation.steppers.METHODS` (its interface, :class:`Stepper`).
 
     Parameters
     ----------
@@ -501,7 +504,9 @@ class ImplicitStepper:
         # Load (or compile) the time loop now, outside the run's timing: a call of no steps.
         self.march(y.copy(), 0, 0, 1, np.zeros((0, y.size)), np.zeros((0, 3)), 0, np.full(3, np.nan))
 
-    def evaluate(self, y, t):
+    cost_per_step = COST_PER_STEP
+
+    def evaluate(self, y, t=0.0):
         """The law's inputs (tau, u_m, u_L) at (t, y) and its breach index (0 inside the funnels)."""
         n = self.grid.intervals
         tau, u_m, u_L, breach = _law(self.code, float(t), y, n, self.w0, self.k, self.grid.weights,

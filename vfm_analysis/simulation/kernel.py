@@ -84,6 +84,66 @@ def _rk4_entry(stage, y_i, acc_i, d, half, dt, sixth):
     return y_i, acc_i + 2.0 * d, y_i + (half if stage == 1 else dt) * d
 
 
+# ------------------------------------------------------------------ what every stepper shares
+
+#: Status codes of every stepper's march (the RK4 kernel, the implicit step, the generic path): the
+#: step ended the run because ... (0: it did not). :data:`STATUS_OF` names the result's status of each.
+COMPLETED = 0
+FUNNEL_BREACH = 1  # |e_i| reached lambda_i under the proposed law, where (21) is undefined
+NON_FINITE = 2  # the state became non-finite
+NEWTON_FAILED = 3  # the implicit step's iteration did not converge (the state still finite)
+INTERRUPTED = 4  # Ctrl-C (a stepper that runs Python code between steps returns it)
+CONTROLLER_ERROR = 5  # a user's controller raised or returned something unusable
+#: The one status table: the result's ``status`` of each code.
+STATUS_OF = {COMPLETED: "completed", FUNNEL_BREACH: "funnel_breach", NON_FINITE: "diverged",
+             NEWTON_FAILED: "diverged", INTERRUPTED: "interrupted", CONTROLLER_ERROR: "controller_error"}
+
+
+@numba.njit(cache=True, inline="always")
+def monitor_funnels(t, e1, e2, e3, lam1, lam2, lam3, crossed):
+    """The funnel monitor of every stepper: ``crossed[i]`` = t [s] the first time |e_i| >= lambda_i (NaN before).
+
+    Every law is watched (the funnels are the params' performance bounds); only the proposed law stops at
+    a crossing, which its stepper reports as :data:`FUNNEL_BREACH`.
+    """
+    if abs(e1) >= lam1 and np.isnan(crossed[0]):
+        crossed[0] = t
+    if abs(e2) >= lam2 and np.isnan(crossed[1]):
+        crossed[1] = t
+    if abs(e3) >= lam3 and np.isnan(crossed[2]):
+        crossed[2] = t
+
+
+class Stepper:
+    """The interface of every stepper: the fused laws' and the generic path's.
+
+    The fused laws' steppers are the entries of :data:`vfm_analysis.simulation.steppers.METHODS`; one is
+    built once per run, ``METHODS[plan.method](law, grid, plan, y, w0, k, damping, act)``, with ``y``
+    the initial state (advanced in place by :meth:`march`), ``w0`` the initial deflection [m], ``k``
+    the packed constants, ``damping`` the kernel's damping argument and ``act`` its actuator
+    argument (None for ideal actuators; only RK4 takes one).
+    """
+
+    #: Rough wall cost of one step [s] as (a, b): a + b N (the progress bar; measured by benchmarks/run.py).
+    cost_per_step: tuple = (0.0, 0.0)
+    #: The exception that stopped a run with CONTROLLER_ERROR (a user's controller; None otherwise).
+    error = None
+
+    def evaluate(self, y):
+        """The law's inputs (tau, u_m, u_L) at t = 0 and state ``y``, and its breach index (0 inside the funnels)."""
+        raise NotImplementedError
+
+    def march(self, y, step0, n_steps, every, states, inputs, sample_index, crossed):
+        """Up to ``n_steps`` steps from step ``step0`` in place: (status code, steps taken, next sample, breach).
+
+        A sample (state and the law's inputs there) is stored in ``states``, ``inputs`` at row
+        ``sample_index`` whenever the global step count is a multiple of ``every``; ``crossed`` receives the
+        first time of each funnel crossing (:func:`monitor_funnels`). The
+        status codes are those of :data:`STATUS_OF`.
+        """
+        raise NotImplementedError
+
+
 #: Kernel code of the plant alone: inputs (tau, u_m, u_L) from the constants
 #: K_U_TAU, K_U_M, K_U_L and nodal forces from the ``forcing`` array; no law, no voltage.
 PLANT = 3
@@ -532,11 +592,11 @@ def _march(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
                             dy_out[i] = acc[i]
                     return 0, 0, 0, breach
                 if step == last:
-                    return 0, n_steps, sample_index, 0
+                    return COMPLETED, n_steps, sample_index, 0
             if breach != 0:
-                return 1, step, sample_index, breach
+                return FUNNEL_BREACH, step, sample_index, breach
             if stage == 3 and not np.isfinite(total):  # a NaN or an infinity anywhere: the sum is not finite
-                return 2, step, sample_index, 0
+                return NON_FINITE, step, sample_index, 0
             if act is not None and stage == 3:
                 for i in range(4):
                     a_sat[i] += step_sat[i]
@@ -544,12 +604,7 @@ def _march(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
 
         t = t_next
         lam1, lam2, lam3 = n1, n2, n3
-        if abs(y[0] - thd) >= lam1 and np.isnan(crossed[0]):
-            crossed[0] = t
-        if abs(y[1] - rd) >= lam2 and np.isnan(crossed[1]):
-            crossed[1] = t
-        if abs(y[1 + n]) >= lam3 and np.isnan(crossed[2]):
-            crossed[2] = t
+        monitor_funnels(t, y[0] - thd, y[1] - rd, y[1 + n], lam1, lam2, lam3, crossed)
         if sample_index < states.shape[0] and (step0 + step + 1) % every == 0:
             for i in range(size):
                 states[sample_index, i] = y[i]

@@ -55,22 +55,15 @@ from vfm_analysis.controllers.base import Controller
 from vfm_analysis.controllers.callable import FunctionController
 from vfm_analysis.controllers.layout import KernelConstants
 from vfm_analysis.model import fd
-from vfm_analysis.model.params import PAPER_DT, Numerics, Params, check_initial_errors, paper
+from vfm_analysis.model.params import Params, check_initial_errors, paper
 from vfm_analysis.simulation import actuation, generic
-from vfm_analysis.simulation.kernel import _march
+from vfm_analysis.simulation.kernel import COMPLETED, NEWTON_FAILED, STATUS_OF
 from vfm_analysis.simulation.result import STATUSES, SimulationResult
-from vfm_analysis.simulation.stability import (
-    MAX_STEPS,
-    RK4_COST_PER_STEP,
-    check_feasible,
-    default_dt,
-    resolve_integrator,
-    stable_dt,
-)
+from vfm_analysis.simulation.stability import MAX_STEPS, check_feasible, default_dt, stable_dt  # noqa: F401 (default_dt re-exported)
+from vfm_analysis.simulation.steppers import METHODS, plan
 
 __all__ = ["simulate", "SimulationResult", "stable_dt", "check_feasible", "STATUSES", "MAX_STEPS", "damping_matrix"]
 
-_STATUS_CODES = {0: "completed", 1: "funnel_breach", 2: "diverged", 3: "diverged"}  # 3: implicit Newton failed
 
 
 # ------------------------------------------------------------------ driver
@@ -88,56 +81,6 @@ def _initial_state(params: Params, grid: fd.Grid, work: bool = False) -> np.ndar
     y[3 + n] = init.r_t
     return y
 
-
-
-def _resolve_numerics(params: Params, intervals, dt, t_end, sample_rate, integrator="rk4"):
-    num = params.numerics
-    intervals = num.intervals if intervals is None else intervals
-    if isinstance(intervals, bool) or not isinstance(intervals, (int, np.integer)) or intervals < 4:
-        raise ValueError(f"intervals must be an integer of at least 4, got {intervals!r}")
-    intervals = int(intervals)
-    if isinstance(t_end, (bool, np.bool_)) or (t_end is not None and not isinstance(t_end, (int, float, np.number))):
-        raise ValueError(f"t_end must be a number of seconds, got {t_end!r}")
-    t_end = num.t_end if t_end is None else float(t_end)
-    if not np.isfinite(t_end) or t_end <= 0:
-        raise ValueError(f"t_end must be positive, got {t_end!r}")
-    dt = num.dt if dt is None else float(dt)
-    if dt is not None and (not np.isfinite(dt) or dt <= 0):
-        raise ValueError(f"dt must be positive, got {dt!r}")
-    sample_rate = num.sample_rate if sample_rate is None else float(sample_rate)
-    if not np.isfinite(sample_rate) or sample_rate <= 0:
-        raise ValueError(f"sample_rate must be positive, got {sample_rate!r}")
-    # Each value is fine on its own; refuse a run that could never finish or fit in memory.
-    # (A run shorter than one sampling interval is allowed here: it returns the t = 0 sample, e.g. a warm-up.)
-    check_feasible(params, numerics=Numerics(intervals, dt, t_end, sample_rate), require_samples=False,
-                   integrator=integrator)
-    bound = stable_dt(params, intervals)
-    implicit = resolve_integrator(params, intervals, dt, integrator, t_end=t_end) == "implicit"
-    if dt is None:
-        dt = PAPER_DT if implicit else default_dt(params, intervals)  # the implicit step has no bound
-    elif dt > bound and not implicit:
-        raise ValueError(f"dt = {dt:g} s is above the stability bound {bound:.4g} s for intervals = {intervals}")
-    if sample_rate > 1.0 / dt * (1 + 1e-9):
-        raise ValueError(f"sample_rate = {sample_rate:g} Hz is above 1/dt = {1.0 / dt:g} Hz")
-    if t_end < dt * (1 - 1e-9):
-        raise ValueError(f"t_end = {t_end:g} s is shorter than one time step (dt = {dt:g} s); "
-                         f"ask for at least dt")
-    # Exact sampling: the run is cut into a whole number of sampling intervals (the requested rate
-    # when it divides t_end, else the nearest rate that does, n_samples / t_end), each a whole number
-    # `every` of steps, so that the last sample is at t_end and every sample is at k * t_end / n_samples.
-    n_samples = int(round(t_end * sample_rate))
-    if n_samples < 1:
-        # A run shorter than one sampling interval (a warm-up): only the t = 0 sample.
-        n_steps = max(1, int(np.ceil(t_end / dt * (1 - 1e-12))))
-        return intervals, t_end / n_steps, t_end, n_steps + 1, n_steps
-    interval = t_end / n_samples
-    # The largest step not above the given (or automatic) one that divides the sampling interval;
-    # a step within 1e-9 relative of dividing it is kept as given (2e-4 s at 1000 Hz).
-    every = max(1, int(np.ceil(interval / dt * (1 - 1e-9))))
-    if abs(every * dt - interval) > 1e-9 * interval:
-        dt = interval / every
-    n_steps = every * n_samples
-    return intervals, dt, t_end, every, n_steps
 
 
 def _controller_of(controller):
@@ -295,36 +238,15 @@ def simulate(
         raise ValueError(f"params must be a Params, got {type(params).__name__}")
     if getattr(law, "name", None) == "proposed" and isinstance(law, (paper_laws.PaperLaw, paper_laws.Unfused)):
         check_initial_errors(params)  # Assumption 2: the law is defined inside its funnels only
-    integrator = params.numerics.integrator if integrator is None else integrator
-    if integrator == "auto" and (not isinstance(law, paper_laws.PaperLaw) or params.actuators.active):
-        method = "rk4"  # the implicit integrator runs the fused laws with ideal actuators only (see below)
-    elif integrator == "auto":
-        method = resolve_integrator(params, intervals if intervals is not None else params.numerics.intervals,
-                                    dt if dt is not None else params.numerics.dt, integrator, t_end=t_end)
-    else:
-        method = integrator
-    if method not in ("rk4", "implicit"):
-        raise ValueError(f"integrator must be one of rk4, implicit, auto, got {integrator!r}")
-    if method == "implicit" and not isinstance(law, paper_laws.PaperLaw):
-        raise ValueError(f"integrator = 'implicit' runs the paper's laws only; {getattr(law, 'name', 'this')} "
-                         f"controller runs with integrator = 'rk4' (or 'auto', which picks it)")
-    if method == "implicit" and params.actuators.active:
-        raise ValueError("integrator = 'implicit' does not model actuator limits or delays ([actuators]); use "
-                         "integrator = 'rk4' (or 'auto', which picks it)")
-    if method == "implicit" and params.plant.zeta:
-        raise ValueError("integrator = 'implicit' does not model modal damping (plant.zeta, a dense N x N damping "
-                         "matrix, which would make its O(N) step O(N^2)); use integrator = 'rk4' (or 'auto'), or "
-                         "Kelvin-Voigt damping (plant.eta), which both integrators model")
-    intervals, dt, t_end, every, n_steps = _resolve_numerics(params, intervals, dt, t_end, sample_rate, method)
+    run = plan(law, params, intervals=intervals, dt=dt, t_end=t_end, sample_rate=sample_rate, integrator=integrator)
     # The result's parameters say what was run: the resolved grid, step and span, the requested rate.
-    requested_rate = params.numerics.sample_rate if sample_rate is None else float(sample_rate)
-    params = params.replace(numerics={"intervals": intervals, "dt": dt, "t_end": t_end,
-                                      "sample_rate": requested_rate, "integrator": method})
-    grid = fd.Grid.make(params.plant, intervals)
+    params = run.params(params)
+    grid = fd.Grid.make(params.plant, run.intervals)
     if not isinstance(law, paper_laws.PaperLaw):
-        return _simulate_generic(law, params, grid, dt, t_end, every, n_steps, progress)
+        return _simulate_generic(law, params, grid, run, progress)
     case = law.name
     n = grid.intervals
+    dt, method = run.dt, run.method
     # Structural damping is the plant's: defined on the short-circuit link (EI_eff) under every law,
     # as in linear.models.structural_damping.
     EI_link = params.plant.EI_eff
@@ -334,62 +256,58 @@ def simulate(
     y = _initial_state(params, grid, work=damping is not None)
     w0 = y[2 : 2 + n].copy()
     k = law.constants(params, grid).pack()
-    n_samples = n_steps // every + 1
-    states = np.zeros((n_samples, y.size))
-    inputs = np.zeros((n_samples, 3))
+    states = np.zeros((run.n_samples, y.size))
+    inputs = np.zeros((run.n_samples, 3))
     crossed = np.full(3, np.nan)
-    code = law.kernel_code
-    forcing = None
     act_settings = actuation.settings(params, dt)
     act = (None if act_settings is None
-           else actuation.kernel_arguments(act_settings, n, n_samples, _tip_slope(params, case)))
+           else actuation.kernel_arguments(act_settings, n, run.n_samples, _tip_slope(params, case)))
 
+    stepper = METHODS[method](law, grid, run, y, w0, k, damping, act)
+    status, message, stop_time, steps_done, next_sample, wall = _drive(stepper, y, states, inputs, crossed, run,
+                                                                       params, progress, f"{case} N={n}")
+    record = None
+    if act is not None:
+        record = actuation.ActuatorRecord.build(act_settings, act[3][:next_sample], act[4], act[5])
+    return _assemble(law, status, message, stop_time, params, grid, states[:next_sample],
+                     inputs[:next_sample], run.every * run.dt, run.dt, crossed, wall, steps_done, method, record)
+
+
+def _drive(stepper, y, states, inputs, crossed, run, params, progress, label):
+    """Run ``stepper`` over ``run``: sample 0, then chunks; (status, message, stop time, steps, samples, wall [s]).
+
+    The one time loop of every stepper (:class:`~vfm_analysis.simulation.steppers.Stepper`): the
+    codes it returns are named by the one status table (:data:`~vfm_analysis.simulation.kernel.STATUS_OF`);
+    ``crossed`` receives the funnel crossings; a funnel breach at t = 0 stops the run before any step.
+    """
+    dt, t_end, every, n_steps = run.dt, run.t_end, run.every, run.n_steps
     # Sample 0: the initial state and the inputs there.
-    # The compiled core is called directly (not through the njit wrappers _derivative and
-    # _integrate): each wrapper would compile its own copy of it.
-    u0 = np.zeros(3)
-    if method == "implicit":
-        from vfm_analysis.simulation.implicit import COST_PER_STEP, ImplicitStepper
-
-        stepper = ImplicitStepper(code, grid, dt, w0, k, y)
-        u0, breach0 = stepper.evaluate(y, 0.0)
-        cost = COST_PER_STEP
-    else:
-        _, _, _, breach0 = _march(code, y, 0, dt, 0, every, n, w0, k, grid.nodes, grid.weights, grid.masses,
-                                  states, inputs, 0, crossed, True, np.zeros(y.size), u0, forcing, damping, act)
-        cost = RK4_COST_PER_STEP
+    u0, breach0 = stepper.evaluate(y)
     states[0] = y
     inputs[0] = u0
     next_sample = 1
 
     # Chunks keep the compiled loop long while letting a progress bar and Ctrl-C through.
     chunk = max(every, min(n_steps, (20000 // every) * every))
-    expected_s = n_steps * (cost[0] + cost[1] * n)  # the integrator's cost per step, measured (benchmarks/)
-    bar = _bar(progress, expected_s, t_end, f"{case} N={n}")
+    cost = stepper.cost_per_step
+    expected_s = n_steps * (cost[0] + cost[1] * run.intervals)  # the stepper's cost per step, measured
+    bar = _bar(progress, expected_s, t_end, label)
 
     status, breach, steps_done, stop_time = "completed", 0, 0, None
-    newton_failed = False  # the implicit step's iteration failed with the state still finite
-    no_output, no_inputs = np.zeros(0), np.zeros(3)  # written only when evaluating
+    code_out = COMPLETED
     start = time.perf_counter()  # the compiled code is loaded by now: wall_s is the time stepping alone
     try:
         if breach0:
             status, breach, stop_time = "funnel_breach", int(breach0), 0.0
         while status == "completed" and steps_done < n_steps:
             todo = min(chunk, n_steps - steps_done)
-            if method == "implicit":
-                code_out, taken, next_sample, breach_i = stepper.march(y, steps_done, todo, every, states, inputs,
-                                                                       next_sample, crossed)
-            else:
-                code_out, taken, next_sample, breach_i = _march(
-                    code, y, steps_done, dt, todo, every, n, w0, k, grid.nodes, grid.weights, grid.masses,
-                    states, inputs, next_sample, crossed, False, no_output, no_inputs, forcing, damping, act,
-                )
+            code_out, taken, next_sample, breach_i = stepper.march(y, steps_done, todo, every, states, inputs,
+                                                                   next_sample, crossed)
             steps_done += taken
             if bar is not None:
                 bar.update(taken * dt)
-            if code_out != 0:
-                status, breach, stop_time = _STATUS_CODES[code_out], int(breach_i), steps_done * dt
-                newton_failed = code_out == 3
+            if code_out != COMPLETED:
+                status, breach, stop_time = STATUS_OF[code_out], int(breach_i), steps_done * dt
     except KeyboardInterrupt:
         status, stop_time = "interrupted", steps_done * dt
     finally:
@@ -401,17 +319,15 @@ def simulate(
     when = (f"within the first step (t < dt = {dt:.6g} s)" if status != "completed" and steps_done == 0
             and not breach0 else None)
     message = _message(status, breach, stop_time, t_end, steps_done, params.performance, when)
-    if newton_failed:
+    if code_out == NEWTON_FAILED:  # the implicit step's iteration failed with the state still finite
         message = (f"diverged: the implicit step's Newton iteration did not converge "
                    f"{when or f'at t = {stop_time:.6g} s'} (the state was still finite); partial result saved; "
                    f"a smaller dt may get through")
+    if stepper.error is not None:  # a user's controller that raised (the generic path)
+        message = f"{stepper.error}; partial result saved"
     if status == "funnel_breach":
         crossed[breach - 1] = stop_time if np.isnan(crossed[breach - 1]) else crossed[breach - 1]
-    record = None
-    if act is not None:
-        record = actuation.ActuatorRecord.build(act_settings, act[3][:next_sample], act[4], act[5])
-    return _assemble(law, status, message, stop_time, params, grid, states[:next_sample],
-                     inputs[:next_sample], every * dt, dt, crossed, wall, steps_done, method, record)
+    return status, message, stop_time, steps_done, next_sample, wall
 
 
 def _tip_slope(params: Params, case: str) -> float:
@@ -472,8 +388,9 @@ def _message(status, breach, stop_time, t_end, steps_done, performance=None, whe
     return f"completed {t_end:g} s in {steps_done} steps"
 
 
-def _simulate_generic(controller, params, grid, dt, t_end, every, n_steps, progress):
-    """A controller object on the generic path (:mod:`vfm_analysis.simulation.generic`)."""
+def _simulate_generic(controller, params, grid, plan_, progress):
+    """A controller object on the generic path (:mod:`vfm_analysis.simulation.generic`), RK4 on ``plan_``."""
+    dt, every = plan_.dt, plan_.every
     run = controller.prepare(params, grid)
     fastest = run.fastest_rate() if hasattr(run, "fastest_rate") else 0.0
     if fastest * dt > 2.5:  # RK4's stability interval on the real axis is 2.78
@@ -497,20 +414,15 @@ def _simulate_generic(controller, params, grid, dt, t_end, every, n_steps, progr
             raise ValueError(f"actuators.v_max and v_delay act on the voltage field of the paper's fused laws; the "
                              f"{run.name} controller gives nodal forces f_w, not a voltage: leave them out (inf, 0)")
         line = actuation.DelayLine(act_settings)
-        record = np.zeros((n_steps // every + 1, 6))
-    bar = _bar(progress, n_steps * 3e-5, t_end, f"{run.name} N={n}")
-    start = time.perf_counter()
-    try:
-        code, steps, states, inputs, crossed, error = generic.integrate(
-            run, y0, x0, n, k, grid, damping, dt, n_steps, every, params.setpoint.theta_d,
-            params.setpoint.r_d, bounds, bar, line, record)
-    finally:
-        if bar is not None:
-            bar.close()
-    wall = time.perf_counter() - start
-    status = {0: "completed", 2: "diverged", 3: "interrupted", 4: "controller_error"}[code]
-    stop_time = None if status == "completed" else steps * dt
-    message = _message(status, 0, stop_time, t_end, steps) if error is None else f"{error}; partial result saved"
+        record = np.zeros((plan_.n_samples, 6))
+    stepper = generic.GenericStepper(run, y0, x0, n, k, grid, damping, plan_, params.setpoint.theta_d,
+                                     params.setpoint.r_d, bounds, line, record)
+    states = np.zeros((plan_.n_samples, y0.size))
+    inputs = np.zeros((plan_.n_samples, 3))
+    crossed = np.full(3, np.nan)
+    status, message, stop_time, steps, next_sample, wall = _drive(stepper, y0, states, inputs, crossed, plan_,
+                                                                  params, progress, f"{run.name} N={n}")
+    states, inputs = states[:next_sample], inputs[:next_sample]
     rec = None
     if line is not None:
         rec = actuation.ActuatorRecord.build(act_settings, record[: states.shape[0]], None, line.saturated)
@@ -523,7 +435,7 @@ def _assemble(controller, status, message, stop_time, params, grid, states, inpu
     from vfm_analysis.simulation import observables
 
     n = grid.intervals
-    # Samples at k * t_end / n_samples (_resolve_numerics makes the run a whole number of sampling
+    # Samples at k * t_end / n_samples (steppers.plan makes the run a whole number of sampling
     # intervals); linspace puts the last one at t_end exactly, not a few ulps off.
     span = params.numerics.t_end
     count = max(1, int(round(span / sample_dt)))
