@@ -325,28 +325,35 @@ class GenericStepper(Stepper):
 
     def march(self, y, step0, n_steps, every, states, inputs, sample_index, crossed):
         """Up to ``n_steps`` steps (see :meth:`Stepper.march`); ``y`` receives the plant's part of the state."""
-        f, dt, size = self.f, self.dt, self.size
+        f, dt, size, n = self.f, self.dt, self.size, self.n
         half = 0.5 * dt
+        thd, rd, bounds = self.thd, self.rd, self.bounds
+        # The monitor's own code, run by Python: a call of the compiled one from Python costs more (a few
+        # us per step, some 10 % of a one-line controller's step).
+        monitor = monitor_funnels.py_func
         status, taken = COMPLETED, 0
         try:
             for step in range(step0, step0 + n_steps):
-                sample_index = self._sample(step, every, states, inputs, sample_index)
-                k1, _, _ = self._first_stage(step)
+                if step % every == 0:
+                    sample_index = self._sample(step, every, states, inputs, sample_index)
+                first = self.first
+                k1 = (first if first is not None else self._first_stage(step))[0]
                 t = step * dt
                 ev = 4 * step
                 Y = self.Y
                 k2, _ = f(t + half, Y + half * k1, ev + 1, 1, True)
                 k3, _ = f(t + half, Y + half * k2, ev + 2, 2, True)
                 k4, _ = f(t + dt, Y + dt * k3, ev + 3, 3, True)
-                self.Y = Y + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+                Y = Y + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+                self.Y = Y
                 self.first = None
                 taken += 1
-                if not np.all(np.isfinite(self.Y)):
+                if not np.all(np.isfinite(Y)):
                     status = NON_FINITE
                     break
-                lam = self.bounds((step + 1) * dt)
-                monitor_funnels((step + 1) * dt, self.Y[0] - self.thd, self.Y[1] - self.rd, self.Y[1 + self.n],
-                                lam[0], lam[1], lam[2], crossed)
+                t1 = (step + 1) * dt
+                lam = bounds(t1)
+                monitor(t1, Y[0] - thd, Y[1] - rd, Y[1 + n], lam[0], lam[1], lam[2], crossed)
             else:  # the next step's first stage: the sample there (the run's last, at its end)
                 sample_index = self._sample(step0 + n_steps, every, states, inputs, sample_index)
         except KeyboardInterrupt:
