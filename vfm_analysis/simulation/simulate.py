@@ -27,6 +27,13 @@ the force -eta EI_eff Khat w_t, the short-circuit link's, under every law) and
 ``plant.zeta`` (modal, -C w_t with :func:`damping_matrix`); the result's
 ``dissipated`` is their work, integrated with the state.
 
+The run's settings are resolved once into a frozen plan
+(:func:`vfm_analysis.simulation.steppers.plan`), and one time loop drives every
+integrator through the same interface (:class:`~vfm_analysis.simulation.kernel.Stepper`,
+the fused laws' from the registry :data:`~vfm_analysis.simulation.steppers.METHODS`,
+the generic path's :class:`~vfm_analysis.simulation.generic.GenericStepper`), with one
+status table and one funnel monitor.
+
 Cost: one step is O(N). The compiled core (``_march``) fuses the control law
 and the 2 x 2 Schur solve of :func:`fd.accelerations` into one pass over the
 nodes per stage, evaluates the performance bounds once per stage time and
