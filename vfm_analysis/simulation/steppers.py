@@ -53,7 +53,7 @@ __all__ = ["METHODS", "RK4Stepper", "RunPlan", "plan"]
 class RunPlan:
     """The settings of one run, resolved once.
 
-    Attributes
+    Parameters
     ----------
     method : str
         ``rk4`` or ``implicit``: the integrator that runs (``auto`` resolved).
@@ -85,7 +85,18 @@ class RunPlan:
         return self.n_steps // self.every + 1
 
     def params(self, params: Params) -> Params:
-        """``params`` with the numerics that run: the grid, step, span, integrator and the requested rate."""
+        """``params`` with the numerics that run: the grid, step, span, integrator and the requested rate.
+
+        Parameters
+        ----------
+        params : Params
+            The run's parameters as given.
+
+        Returns
+        -------
+        Params
+            The same with ``[numerics]`` replaced by the plan's.
+        """
         return params.replace(numerics={"intervals": self.intervals, "dt": self.dt, "t_end": self.t_end,
                                         "sample_rate": self.sample_rate, "integrator": self.method})
 
@@ -188,7 +199,27 @@ def plan(law, params: Params, *, intervals=None, dt=None, t_end=None, sample_rat
 
 
 class RK4Stepper(Stepper):
-    """The classical RK4 of the compiled fused kernel (:func:`~vfm_analysis.simulation.kernel._march`)."""
+    """The classical RK4 of the compiled fused kernel (:func:`~vfm_analysis.simulation.kernel._march`).
+
+    Parameters
+    ----------
+    law : object
+        The fused law (its ``kernel_code`` picks the law inside the kernel).
+    grid : Grid
+        The FD grid of the run.
+    plan_ : RunPlan
+        The run's plan (its step ``dt`` [s]).
+    y : ndarray
+        The initial state (advanced in place by :meth:`march`; not kept).
+    w0 : ndarray
+        The initial deflection [m] at the nodes.
+    k : ndarray
+        The law's packed constants.
+    damping : object
+        The kernel's damping argument.
+    act : object or None
+        The kernel's actuator argument (None: ideal actuators).
+    """
 
     cost_per_step = RK4_COST_PER_STEP
 
@@ -203,7 +234,18 @@ class RK4Stepper(Stepper):
         self.no_output, self.no_inputs = np.zeros(0), np.zeros(3)  # written only when evaluating
 
     def evaluate(self, y):
-        """The law's inputs (tau, u_m, u_L) at t = 0 and ``y``, and its breach index (an actuation record's row 0)."""
+        """The law's inputs at t = 0 and ``y``, and its breach index (an actuation record's row 0).
+
+        Parameters
+        ----------
+        y : ndarray
+            A state of the run's layout.
+
+        Returns
+        -------
+        (ndarray (3,), int)
+            tau [N m], u_m [N], u_L [N], and the breach index (0 inside the funnels).
+        """
         g = self.grid
         u0 = np.zeros(3)
         # The compiled core is called directly (not through the njit wrappers of kernel.py): each wrapper
@@ -214,7 +256,31 @@ class RK4Stepper(Stepper):
         return u0, int(breach)
 
     def march(self, y, step0, n_steps, every, states, inputs, sample_index, crossed):
-        """Up to ``n_steps`` RK4 steps in place (see :meth:`Stepper.march`)."""
+        """Up to ``n_steps`` RK4 steps in place (see :meth:`Stepper.march`).
+
+        Parameters
+        ----------
+        y : ndarray
+            The state, advanced in place.
+        step0 : int
+            The global index of the first step.
+        n_steps : int
+            Steps to take at most.
+        every : int
+            Steps per sample.
+        states, inputs : ndarray
+            The sample arrays, written at row ``sample_index`` on.
+        sample_index : int
+            The next sample's row.
+        crossed : ndarray (3,)
+            First time [s] of each funnel crossing (NaN: none yet), updated.
+
+        Returns
+        -------
+        tuple
+            (status code of :data:`~vfm_analysis.simulation.kernel.STATUS_OF`, steps taken, next sample row,
+            breach index).
+        """
         g = self.grid
         return _march(self.code, y, step0, self.dt, n_steps, every, g.intervals, self.w0, self.k, g.nodes,
                       g.weights, g.masses, states, inputs, sample_index, crossed, False, self.no_output,
