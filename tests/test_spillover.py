@@ -207,7 +207,7 @@ def test_cli_writes_the_summary(tmp_path, capsys):
 
     rows = list(_csv.DictReader((out / "spillover.csv").read_text().splitlines()))
     columns = ("kind", "design_modes", "reduction", "observer_scale", "strain", "realisation", "patches",
-               "sample_rate_hz", "filter", "truth_model", "truth_size")
+               "sample_rate_hz", "passive_piezo", "filter", "filter_cutoff_hz", "truth_model", "truth_size")
     keys = [tuple(r[k] for k in columns) for r in rows]
     assert len(keys) == len(set(keys)) == len(summary["designs"])
     assert json.loads((out / "spillover.json").read_text()) == summary
@@ -492,19 +492,117 @@ def test_json_entries_have_unique_names_and_explicit_statuses(tiny_study):
     assert {e["status"] for e in entries} == set(STATUSES)  # the tiny study has all three
 
 
+def _planted_resolution(resolved=True, within=True, rate=5.0, frequency=30.0):
+    from vfm_analysis.spillover import resolution as rs
+
+    e = rs.TrackedEigenvalue(rates=(rate, rate), frequencies_rad_s=(frequency, frequency), agrees=resolved,
+                             below_fraction=True, within_validity=within, intervals=(20, 40))
+    return rs.Resolution((20, 40), (1e5, 4e5), rs.RESOLUTION_FRACTION, rs.AGREEMENT_RTOL, (e,))
+
+
 def test_json_real_link_comparison_follows_the_critical_damping(tiny_study):
-    """Planted critical dampings move each entry's real_links class across the bands of the settings."""
+    """Planted critical dampings and unstable modes move each entry's real_links class: the ratio at the
+    mode against the band where the mode is resolved and inside the validity band, else nothing decided."""
     import dataclasses
 
     from vfm_analysis.spillover.verdicts import ZETA_BAND
 
     ev, st = tiny_study.entries()[0]
-    out = {}
-    for zeta in (None, 0.0, ZETA_BAND[0] / 2, ZETA_BAND[1] / 2, ZETA_BAND[1] * 2):
-        planted = dataclasses.replace(st, zeta=dataclasses.replace(st.zeta, value=zeta))
+    assert ev.kind == "lqr_observer" and not ev.stable_truth  # on the short-circuit link: the ratio is zeta
+
+    def entry(zeta, resolution):
+        planted = dataclasses.replace(st, zeta=dataclasses.replace(st.zeta, value=zeta), resolution=resolution)
         study = dataclasses.replace(tiny_study, designs=(ev,), design_stability=(planted,), paper=(),
                                     paper_stability=(), balanced=(), balanced_stability=())
-        entry = study.as_json()["designs"][0]
-        out[zeta] = entry["real_links"]["zeta"]
-        assert study.as_json()["settings"]["zeta_band"] == list(ZETA_BAND)
-    assert list(out.values()) == ["unstable", "none needed", "below", "within", "above"]
+        out = study.as_json()
+        assert out["settings"]["damping_band_at_mode"] == list(ZETA_BAND)
+        return out["designs"][0]
+
+    out = {z: entry(z, _planted_resolution())["real_links"]["zeta"]
+           for z in (None, ZETA_BAND[0] / 2, ZETA_BAND[1] / 2, ZETA_BAND[1] * 2)}
+    assert list(out.values()) == ["unstable", "below", "within", "above"]
+    e = entry(ZETA_BAND[1] / 2, _planted_resolution())
+    assert e["critical_damping"]["zeta_at_unstable_mode"]["zeta"] == pytest.approx(ZETA_BAND[1] / 2, rel=1e-3)
+    assert e["unstable_mode"] == {"rate": 5.0, "frequency_rad_s": 30.0, "resolved": True, "within_validity": True}
+    assert e["resolved_unstable"] == [[5.0, 30.0]]
+    # An unresolved or out-of-band instability decides nothing, whatever its damping.
+    assert entry(ZETA_BAND[1] * 2, _planted_resolution(resolved=False))["real_links"]["zeta"] == "unresolved"
+    assert entry(ZETA_BAND[1] * 2, _planted_resolution(within=False))["real_links"]["zeta"] == "beyond validity"
+    # Without a resolution (one grid) the entry's own unstable eigenvalue is unresolved.
+    assert entry(ZETA_BAND[1] * 2, None)["unstable_mode"]["resolved"] is False
+
+
+# ------------------------------------------------------------------ issue 20: the JSON contract, resolution
+
+CONTRACT_KEYS = ("passive_piezo", "filter", "unstable_mode", "resolved_unstable")
+
+
+def test_every_entry_carries_the_contract_fields(small_study):
+    summary = small_study.as_json()
+    settings = summary["settings"]
+    assert settings["parameter_set"] == "paper"
+    assert settings["validity_cutoff_rad_s"] == pytest.approx(51.72, rel=1e-3)  # test_timoshenko derives it
+    for d in summary["designs"]:
+        for key in CONTRACT_KEYS:
+            assert key in d, (d["name"], key)
+        mode = d["unstable_mode"]
+        assert (mode is None) == (d["stable_truth"] and (d["convergence"] is None or
+                                                         d["convergence"]["spectral_abscissa"][-1] <= 0)), d["name"]
+        if mode is not None:
+            assert set(mode) == {"rate", "frequency_rad_s", "resolved", "within_validity"}
+        if d["critical_damping"] is not None:
+            assert "zeta_at_unstable_mode" in d["critical_damping"]
+        if d["kind"] == "paper_sampled":
+            assert d["passive_piezo"] in (True, False)
+            assert d["filter"] is None or set(d["filter"]) == {"kind", "cutoff_hz"}
+        else:
+            assert d["passive_piezo"] is None
+    forms = {(d["passive_piezo"], (d["filter"] or {}).get("kind")) for d in summary["designs"]
+             if d["kind"] == "paper_sampled"}
+    assert forms == {(False, None), (True, None), (False, "modal_lowpass"), (True, "modal_lowpass")}
+
+
+def test_the_passive_form_in_the_study_is_the_passive_loop(small_study):
+    """The study's passive entry carries the eigenvalues of passive.sampled_loop on its truth."""
+    from vfm_analysis.spillover.passive import sampled_loop_eigenvalues
+
+    ev = next(p for p in small_study.paper if p.variant == "sampled" and p.passive_piezo and p.filter is None)
+    s, _ = sampled_loop_eigenvalues(sp.plant_model("fd", ev.intervals, paper()), ev.sample_rate, passive_piezo=True)
+    assert np.max(np.abs(np.sort_complex(s) - np.sort_complex(ev.eigenvalues))) == 0.0
+
+
+def test_a_planted_unresolved_eigenvalue_is_not_converged_and_leaves_the_counts(small_study):
+    """A rate that grows with N (and a frequency that doubles) vetoes every converged flag of a loop whose
+    grids otherwise agree, and moves the loop from the counted verdicts to the unresolved ones."""
+    from vfm_analysis.model.timoshenko import validity_band
+    from vfm_analysis.spillover import resolution as rs
+
+    band = validity_band(paper().plant)
+    i = next(i for i, p in enumerate(small_study.paper)
+             if p.variant == "patches" and p.realisation == "free_end" and p.patches is None)
+    st = small_study.paper_stability[i]
+    name = small_study.as_json()["designs"][len(small_study.designs) + i]["name"]
+
+    def entry(resolution):
+        stab = list(small_study.paper_stability)
+        stab[i] = dataclasses.replace(st, resolution=resolution)
+        summary = dataclasses.replace(small_study, paper_stability=tuple(stab)).as_json()
+        return next(d for d in summary["designs"] if d["name"] == name)
+
+    before = small_study.as_json()["designs"][len(small_study.designs) + i]
+    assert before["convergence"]["converged"] == {"spectral_abscissa": True, "eta": True, "zeta": True}
+    background = [-5.0 + 10j, -5.0 - 10j, -3.0]
+    grown = rs.resolve({20: np.array(background + [180 + 2e4j, 180 - 2e4j]),
+                        40: np.array(background + [216 + 4e4j, 216 - 4e4j])}, {20: 1e7, 40: 4e7}, validity=band)
+    after = entry(grown)
+    assert after["convergence"]["converged"] == {"spectral_abscissa": False, "eta": False, "zeta": False}
+    assert after["unstable_mode"]["resolved"] is False and after["resolved_unstable"] == []
+    assert after["real_links"] == {"eta": "unresolved", "zeta": "unresolved"}
+    assert rs.verdict_counts([after]).unresolved == 1 and rs.verdict_counts([after]).counted == 0
+    agreed = rs.resolve({20: np.array(background + [215 + 4.0e4j, 215 - 4.0e4j]),
+                         40: np.array(background + [216 + 4.01e4j, 216 - 4.01e4j])}, {20: 1e7, 40: 4e7},
+                        validity=band)
+    kept = entry(agreed)
+    assert kept["convergence"]["converged"]["spectral_abscissa"] is True
+    assert kept["resolved_unstable"] == [[216.0, 40100.0]]
+    assert rs.verdict_counts([kept]) == rs.VerdictCounts(stable=0, unstable_within=0, unstable_beyond=1, unresolved=0)

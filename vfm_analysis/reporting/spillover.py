@@ -68,12 +68,15 @@ def table_csv(study: SpilloverStudy) -> str:
     """One CSV row per design and truth, and per realisation of the paper's control.
 
     Rows are told apart by kind, design_modes, reduction, observer_scale, strain, realisation, patches,
-    sample_rate, filter, truth_model and truth_size; floats as in the JSON (4 significant digits).
+    sample_rate, passive_piezo, filter (and its cutoff), truth_model and truth_size; floats as in the
+    JSON (4 significant digits).
     """
     buf = _stringio.StringIO()
     fields = ["name", "kind", "design_modes", "reduction", "observer_scale", "strain", "realisation", "patches",
-              "sample_rate_hz", "filter", "truth_model", "truth_size", "truth_eta_s", "truth_zeta",
-              "spectral_abscissa_design", "spectral_abscissa_truth", "critical_eta_s", "critical_zeta",
+              "sample_rate_hz", "passive_piezo", "filter", "filter_cutoff_hz", "truth_model", "truth_size",
+              "truth_eta_s", "truth_zeta", "spectral_abscissa_design", "spectral_abscissa_truth",
+              "unstable_rate", "unstable_frequency_rad_s", "unstable_resolved", "unstable_within_validity",
+              "critical_eta_s", "critical_zeta",
               "eta_max_s", "zeta_max", "residual_min_damping", "residual_shift",
               "control_spillover_max", "observation_spillover_max", "h2_residual", "min_damping"]
     writer = csv.DictWriter(buf, fieldnames=fields, lineterminator="\n")
@@ -84,6 +87,11 @@ def table_csv(study: SpilloverStudy) -> str:
         row["observer_scale"] = settings.get("observer_scale")
         row["strain"] = settings.get("strain")
         row["sample_rate_hz"] = entry.get("sample_rate")
+        filt = entry.get("filter") or {}
+        row["filter"], row["filter_cutoff_hz"] = filt.get("kind"), filt.get("cutoff_hz")
+        mode = entry.get("unstable_mode") or {}
+        row["unstable_rate"], row["unstable_frequency_rad_s"] = mode.get("rate"), mode.get("frequency_rad_s")
+        row["unstable_resolved"], row["unstable_within_validity"] = mode.get("resolved"), mode.get("within_validity")
         row["truth_model"] = entry["truth"]["model"]
         row["truth_size"] = entry["truth"]["intervals"] or entry["truth"]["modes"]
         row["truth_eta_s"] = entry["truth"]["eta"]

@@ -54,6 +54,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from vfm_analysis.model.params import Params
+from vfm_analysis.spillover.critical import LoopSpec
 from vfm_analysis.spillover.models import (
     SAMPLING_FILTERS,
     PaperEvaluation,
@@ -64,7 +65,7 @@ from vfm_analysis.spillover.models import (
 )
 
 __all__ = ["SampledLoop", "sampled_loop", "sampled_loop_eigenvalues", "lowpass_cutoff_hz", "hold_lag_cutoff_hz",
-           "PassiveSampledEvaluation", "paper_sampled_passive"]
+           "PassiveSampledEvaluation", "paper_sampled_passive", "SampledLoopSpec"]
 
 
 def lowpass_cutoff_hz(sample_rate: float, cutoff_hz: float | None = None) -> float:
@@ -264,3 +265,52 @@ def paper_sampled_passive(intervals: int | None = None, sample_rate: float = 1e4
         float(sample_rate), s, float(np.max(s.real)), _flexible_min_damping(s), radius, realisation="free_end",
         filter=filter, truth_eta=truth.eta, truth_zeta=truth.zeta, passive_piezo=bool(passive_piezo),
         cutoff_hz=loop.cutoff_hz, kept_modes=loop.kept_modes)
+
+
+@dataclass(frozen=True)
+class SampledLoopSpec(LoopSpec):
+    """The sampled free-end law as a loop of the study, in either piezo form and with any filter cutoff.
+
+    A :class:`~vfm_analysis.spillover.critical.LoopSpec` (kind ``"paper_sampled"``) whose eigenvalues and
+    evaluation come from :func:`sampled_loop`: the critical-damping search and the convergence in N
+    treat it as any other loop. ``passive_piezo=False`` with the default cutoff is the loop of
+    ``LoopSpec.sampled`` (the same matrices).
+
+    Parameters
+    ----------
+    passive_piezo : bool
+        c2 w_xx supplied by the layer (True) or sampled and held with the rest (False).
+    cutoff_hz : float or None
+        The spatial filter's cutoff [Hz] (None: the rule f_s / 10 of :func:`lowpass_cutoff_hz`); only
+        with a filter.
+
+    Examples
+    --------
+    >>> from vfm_analysis import paper
+    >>> from vfm_analysis.spillover.models import plant_model
+    >>> loop = SampledLoopSpec.make(1e4, passive_piezo=True)
+    >>> bool(loop.eigenvalues(plant_model("fd", 16, paper())).real.max() < 0)
+    True
+    """
+
+    passive_piezo: bool = False
+    cutoff_hz: float | None = None
+
+    @classmethod
+    def make(cls, sample_rate: float, filter: str | None = None, *, passive_piezo: bool = False,
+             cutoff_hz: float | None = None) -> SampledLoopSpec:
+        """The loop sampled at ``sample_rate`` [Hz] (arguments as :func:`sampled_loop`)."""
+        if filter is None and cutoff_hz is not None:
+            raise ValueError(f"cutoff_hz = {cutoff_hz!r} needs a filter (filter='modal_lowpass')")
+        return cls("paper_sampled", realisation="free_end", sample_rate=float(sample_rate), filter=filter,
+                   passive_piezo=bool(passive_piezo), cutoff_hz=None if cutoff_hz is None else float(cutoff_hz))
+
+    def eigenvalues(self, truth: PlantModel) -> np.ndarray:
+        """s = log(z) / T [1/s] of the one-period map on ``truth``."""
+        return sampled_loop_eigenvalues(truth, self.sample_rate, passive_piezo=self.passive_piezo,
+                                        filter=self.filter, cutoff_hz=self.cutoff_hz)[0]
+
+    def evaluate(self, truth: PlantModel) -> PassiveSampledEvaluation:
+        """:func:`paper_sampled_passive` on ``truth``."""
+        return paper_sampled_passive(sample_rate=self.sample_rate, passive_piezo=self.passive_piezo,
+                                     filter=self.filter, cutoff_hz=self.cutoff_hz, truth=truth)

@@ -53,7 +53,7 @@ Examples
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import scipy.linalg
@@ -71,6 +71,9 @@ __all__ = [
     "TrackedEigenvalue",
     "Resolution",
     "resolve",
+    "with_modal",
+    "resolve_against",
+    "unresolvable",
     "VerdictCounts",
     "verdict_counts",
     "DampingAtMode",
@@ -151,7 +154,9 @@ def top_frequency(plant, intervals: int, EI: float | None = None) -> float:
     if not EI > 0:
         raise ValueError(f"EI must be positive, got {EI!r}")
     K = EI * fd.stiffness_matrix(grid)
-    lam = scipy.linalg.eigh(K, np.diag(grid.masses), eigvals_only=True)
+    scale = 1.0 / np.sqrt(np.asarray(grid.masses, dtype=float))
+    n = K.shape[0]   # the largest eigenvalue only, of the symmetric M^-1/2 K M^-1/2 (M diagonal)
+    lam = scipy.linalg.eigh(scale[:, None] * K * scale[None, :], eigvals_only=True, subset_by_index=[n - 1, n - 1])
     return float(np.sqrt(lam[-1]))
 
 
@@ -397,6 +402,88 @@ def resolve(eigenvalues: dict, top_rad_s: dict, *, validity=None, modal_eigenval
             intervals=tuple(grids)))
     return Resolution(tuple(grids), tuple(float(top_rad_s[n]) for n in grids), float(fraction), float(rtol),
                       tuple(tracked))
+
+
+def with_modal(resolution: Resolution, modal_eigenvalues, modal_top_rad_s: float) -> Resolution:
+    """``resolution`` with each eigenvalue checked against a second truth (modal, Galerkin), as :func:`resolve` does.
+
+    For the loops whose second truth is solved apart (the study's truncation designs on the modal
+    truth): an eigenvalue with |s| below the resolution fraction of ``modal_top_rad_s`` must agree
+    with the nearest eigenvalue of ``modal_eigenvalues`` within the resolution's tolerance, else it is
+    unresolved; above that fraction the second truth does not resolve it and says nothing.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> grids = {160: np.array([2.0 + 100j, 2.0 - 100j]), 320: np.array([2.01 + 100.2j, 2.01 - 100.2j])}
+    >>> r = resolve(grids, {160: 1e5, 320: 4e5})
+    >>> with_modal(r, np.array([2.0 + 100.1j]), 1e4).converged, with_modal(r, np.array([5.0 + 100j]), 1e4).converged
+    (True, False)
+    """
+    modal = _finite(modal_eigenvalues)
+    tracked = []
+    for e in resolution.unstable:
+        s = complex(e.rate, e.frequency_rad_s)
+        agrees = None
+        if modal.size and e.modulus_rad_s < resolution.fraction * float(modal_top_rad_s):
+            agrees = _agree(s, _nearest(s, modal), resolution.rtol)
+        tracked.append(replace(e, modal_agrees=agrees))
+    return replace(resolution, unstable=tuple(tracked))
+
+
+def resolve_against(eigenvalues, top_rad_s: float, reference, *, validity=None, fraction: float = RESOLUTION_FRACTION,
+                    rtol: float = AGREEMENT_RTOL) -> Resolution:
+    """The unstable eigenvalues of a loop on one truth (a modal truth), resolved against another truth's spectrum.
+
+    An unstable eigenvalue (Im >= 0) of ``eigenvalues`` is resolved when |s| lies below ``fraction``
+    of this truth's ``top_rad_s`` and the nearest eigenvalue of ``reference`` (the same loop on the
+    finest FD grid) agrees within ``rtol``: one truth alone cannot show that a value does not belong to
+    it. Without a reference nothing is resolved.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> s = np.array([3.0 + 200j, 3.0 - 200j, -1.0])
+    >>> resolve_against(s, 1e4, np.array([3.05 + 200.5j])).converged
+    True
+    >>> resolve_against(s, 1e4, np.array([9.0 + 200j])).converged, resolve_against(s, 1e4, None).converged
+    (False, False)
+    """
+    spectrum = _finite(eigenvalues)
+    tol = stability_tolerance(spectrum)
+    ref = None if reference is None else _finite(reference)
+    tracked = []
+    for z in sorted(spectrum[(spectrum.real > tol) & (spectrum.imag >= 0)], key=lambda z: -z.real):
+        z = complex(z)
+        modulus = abs(z)
+        match = _nearest(z, ref) if ref is not None and ref.size else None
+        tracked.append(TrackedEigenvalue(
+            rates=(float(z.real),), frequencies_rad_s=(abs(z.imag),),
+            agrees=bool(match is not None and _agree(z, match, rtol)),
+            below_fraction=bool(modulus < fraction * float(top_rad_s)),
+            within_validity=None if validity is None else validity.within(modulus)))
+    return Resolution((), (float(top_rad_s),), float(fraction), float(rtol), tuple(tracked))
+
+
+def unresolvable(eigenvalues, *, validity=None, intervals: int | None = None) -> Resolution:
+    """The unstable eigenvalues of a loop known on one grid only: none can be shown resolved.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> r = unresolvable(np.array([4.0 + 9e3j, 4.0 - 9e3j]))
+    >>> r.unstable_mode()["resolved"], r.unresolved_unstable
+    (False, ((4.0, 9000.0),))
+    """
+    spectrum = _finite(eigenvalues)
+    tol = stability_tolerance(spectrum)
+    grids = () if intervals is None else (int(intervals),)
+    tracked = [TrackedEigenvalue(rates=(float(z.real),), frequencies_rad_s=(abs(float(z.imag)),), agrees=False,
+                                 below_fraction=False,
+                                 within_validity=None if validity is None else validity.within(abs(z)),
+                                 intervals=grids)
+               for z in sorted(spectrum[(spectrum.real > tol) & (spectrum.imag >= 0)], key=lambda z: -z.real)]
+    return Resolution(grids, (), RESOLUTION_FRACTION, AGREEMENT_RTOL, tuple(tracked))
 
 
 @dataclass(frozen=True)

@@ -9,6 +9,8 @@ DEFAULTS = dict(
     observer_scales=(1e-2, 1.0, 1e2),
     sample_rates=(1e3, 1e4, 1e5),
     sampling_filters=(None, "modal_lowpass"),
+    # The sampled law in both forms: the whole voltage held (False), c2 w_xx the layer's own (True).
+    piezo_forms=(False, True),
     convergence_intervals=(80, 160, 320),
     modal_truth_modes=20,
     sim_intervals=20,

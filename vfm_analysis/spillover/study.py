@@ -36,10 +36,13 @@ import json
 import math
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from vfm_analysis.model import fd
 from vfm_analysis.model.params import Params, paper
 from vfm_analysis.spillover import critical as cr
 from vfm_analysis.spillover import execution as ex
+from vfm_analysis.spillover import resolution as rs
 from vfm_analysis.spillover.models import (
     REALISATIONS,
     REFERENCE_ENERGY,
@@ -98,6 +101,16 @@ class Stability:
     eta: cr.CriticalDamping
     zeta: cr.CriticalDamping
     convergence: cr.Convergence | None = None
+    #: Which unstable eigenvalues are the link's and which the grid's (:mod:`~vfm_analysis.spillover.resolution`):
+    #: on the grids of ``convergence`` (FD), against the finest FD grid (a modal truth), or on one grid only.
+    resolution: object = None
+    #: The loop's undamped eigenvalues [1/s] on its finest grid (to check a modal truth against).
+    finest: object = field(default=None, repr=False, compare=False)
+
+    @property
+    def converged_resolved(self) -> bool:
+        """No unresolved eigenvalue decides the loop's values (True without a resolution to veto them)."""
+        return self.resolution is None or self.resolution.converged
 
     def as_dict(self) -> dict:
         """The JSON object: critical eta [s] and zeta (rounded) with their ranges, and the convergence in N."""
@@ -107,8 +120,17 @@ class Stability:
                                  "eta_min": self.eta.lower, "zeta_min": self.zeta.lower,
                                  "marginal": self.eta.marginal,
                                  "regains_instability": self.eta.regains_instability or self.zeta.regains_instability},
-            "convergence": None if self.convergence is None else self.convergence.as_dict(),
+            "convergence": None if self.convergence is None else _convergence_dict(self.convergence,
+                                                                                    self.converged_resolved),
         }
+
+
+def _convergence_dict(convergence: cr.Convergence, resolved: bool) -> dict:
+    """:meth:`Convergence.as_dict` with every ``converged`` flag false where an unresolved eigenvalue decides it."""
+    d = convergence.as_dict()
+    d["converged"] = {k: bool(v and resolved) for k, v in d["converged"].items()}
+    d["resolved"] = bool(resolved)
+    return d
 
 
 @dataclass(frozen=True)
@@ -152,9 +174,11 @@ class SpilloverStudy:
         written as 0.
         """
         from vfm_analysis.model.params import paper
-        from vfm_analysis.spillover.verdicts import ZETA_BAND, band_class, eta_band
+        from vfm_analysis.spillover.verdicts import ZETA_BAND, eta_band
 
-        eband = eta_band((self.params or paper()).plant)
+        pl = (self.params or paper()).plant
+        eband = eta_band(pl)
+        band = damping_band(self.params or paper())
         entries = []
         for ev, st in self.entries() + list(zip(self.balanced, self.balanced_stability)):
             d = ev.as_dict()
@@ -169,10 +193,20 @@ class SpilloverStudy:
                     d[key] = 0.0  # an undamped mode: its ratio is rounding noise
             if d.get("reduction") == "balanced":
                 d["hankel_bound"] = ev.settings.get("hankel_bound")
+            d.setdefault("passive_piezo", None)
+            if not isinstance(d.get("filter"), dict):
+                d["filter"] = None if d.get("filter") is None else {"kind": d["filter"], "cutoff_hz": None}
+            cutoff = self.settings.get("validity_cutoff_rad_s" if _link(ev) == "EI"
+                                       else "validity_cutoff_short_circuit_rad_s")
+            mode = unstable_mode(ev, st, cutoff)
+            d["unstable_mode"] = mode
+            d["resolved_unstable"] = [] if st is None or st.resolution is None else \
+                [list(p) for p in st.resolution.resolved_unstable]
             if st is not None:
                 d.update(st.as_dict())
-                d["real_links"] = {"eta": band_class(st.eta.value, eband),
-                                   "zeta": band_class(st.zeta.value, ZETA_BAND)}
+                at_mode = zeta_at_unstable_mode(ev, st, pl)
+                d["critical_damping"]["zeta_at_unstable_mode"] = at_mode
+                d["real_links"] = real_links(mode, at_mode, band)
             else:
                 d.update({"critical_damping": None, "convergence": None, "real_links": None})
             d["status"] = entry_status(d["stable_truth"], st)
@@ -187,11 +221,117 @@ class SpilloverStudy:
             for r in self.residual_energy
         ]
         diagnostics = [dict(p.as_dict(), name=p.name) for p in self.diagnostics]
-        settings = dict(self.settings, zeta_band=list(ZETA_BAND), eta_band=list(eband), statuses=list(STATUSES))
+        settings = dict(self.settings, zeta_band=list(ZETA_BAND), eta_band=list(eband), statuses=list(STATUSES),
+                        damping_band_at_mode=list(band), real_links_classes=list(REAL_LINK_CLASSES))
+        settings.setdefault("parameter_set", None)
+        settings.setdefault("validity_cutoff_rad_s", None)
         out = rounded({"designs": entries, "residual_energy": energy, "diagnostics": diagnostics,
                        "settings": settings})
         json.dumps(out)  # fail here rather than in a half-written file
         return out
+
+
+def damping_band(params: Params) -> tuple:
+    """The band of damping ratios [-] a mode of this link has: its materials' for the physical set,
+    else :data:`~vfm_analysis.spillover.verdicts.ZETA_BAND` (light metal links; the paper's link has no
+    stated material, so the band is a reference there, not that link's own)."""
+    from vfm_analysis.model.params import preset_name
+    from vfm_analysis.spillover.verdicts import ZETA_BAND
+
+    if preset_name(params) == "physical":
+        from vfm_analysis.model.smartlink import material_damping_band
+
+        return tuple(float(v) for v in material_damping_band())
+    return tuple(ZETA_BAND)
+
+
+def unstable_mode(ev, st: Stability | None, cutoff_rad_s: float | None = None) -> dict | None:
+    """The contract's ``"unstable_mode"`` of an entry: the eigenvalue that decides its spectral abscissa.
+
+    From the entry's resolution (the finest grid's deciding eigenvalue, marked resolved or not). A loop
+    unstable on its own truth without an unstable eigenvalue in its resolution (the finest grid finds
+    it stable: the grids disagree; or no resolution) is given its own deciding eigenvalue, unresolved,
+    inside the validity band when |s| <= ``cutoff_rad_s`` (None without a cutoff). None for a loop
+    stable on its truth and on every grid it was solved on.
+    """
+    res = None if st is None else st.resolution
+    mode = None if res is None else res.unstable_mode()
+    if mode is None and not _stable_entry(ev):
+        mode = rs.unresolvable(_eigenvalues(ev)).unstable_mode()
+        if mode is not None:
+            modulus = float(np.hypot(mode["rate"], mode["frequency_rad_s"]))
+            mode["within_validity"] = None if cutoff_rad_s is None else bool(modulus <= cutoff_rad_s)
+    return mode
+
+
+def _stable_entry(ev) -> bool:
+    return bool(ev.stable_truth if hasattr(ev, "stable_truth") else ev.stable)
+
+
+def _link(ev) -> str:
+    """``"EI"`` for a realisation of the paper's law (it restores EI), ``"EI_eff"`` for a truncation design."""
+    return "EI" if getattr(ev, "variant", None) is not None else "EI_eff"
+
+
+def zeta_at_unstable_mode(ev, st: Stability, plant) -> dict | None:
+    """Each critical damping as the damping ratio it gives the unstable mode (``damping_at_mode``).
+
+    The critical values are the finest grid's (the convergence's last, else the truth's); omega_u is
+    |s| of the deciding eigenvalue. ``eta`` and ``zeta`` are the ratios the mode sees: on the Case 3
+    link (EI, restored by the paper's laws) for their realisations, on the short-circuit link (EI_eff)
+    for the truncation designs; ``*_short_circuit`` are eta omega_u / 2 and zeta themselves. None for a
+    loop without an unstable mode.
+    """
+    res = st.resolution
+    e = None if res is None else res.deciding
+    if e is None:
+        return None
+    conv = st.convergence
+    values = {w: (getattr(conv, w)[-1].value if conv is not None else getattr(st, w).value) for w in ("eta", "zeta")}
+    link = _link(ev)
+    out = {"omega_rad_s": e.modulus_rad_s, "link": link}
+    for which, value in values.items():
+        if value is None:
+            out[which] = out[f"{which}_short_circuit"] = None
+            continue
+        d = rs.damping_at_mode(which, value, e.modulus_rad_s, plant.EI, plant.EI_eff)
+        out[which] = d.zeta_case3 if link == "EI" else d.zeta_short_circuit
+        out[f"{which}_short_circuit"] = d.zeta_short_circuit
+    return out
+
+
+#: Classes of ``real_links`` (:func:`real_links`).
+REAL_LINK_CLASSES = ("none needed", "unresolved", "beyond validity", "below", "within", "above", "unstable")
+
+
+def real_links(mode: dict | None, at_mode: dict | None, band) -> dict:
+    """The critical damping against a band of real links, where the instability can decide it.
+
+    ``"none needed"`` (no unstable mode), ``"unresolved"`` (the deciding eigenvalue belongs to the grid),
+    ``"beyond validity"`` (it lies where the Euler-Bernoulli link errs by more than the band's
+    tolerance), else the ratio the mode sees (:func:`zeta_at_unstable_mode`) ``"below"``, ``"within"``
+    or ``"above"`` ``band``, or ``"unstable"`` (not stabilised over the range searched).
+
+    Examples
+    --------
+    >>> real_links(None, None, (0.001, 0.02))
+    {'eta': 'none needed', 'zeta': 'none needed'}
+    >>> real_links({"resolved": True, "within_validity": True}, {"eta": 0.05, "zeta": None}, (0.001, 0.02))
+    {'eta': 'above', 'zeta': 'unstable'}
+    >>> real_links({"resolved": True, "within_validity": False}, {"eta": 0.05, "zeta": 0.1}, (0.001, 0.02))
+    {'eta': 'beyond validity', 'zeta': 'beyond validity'}
+    """
+    if mode is None:
+        return {"eta": "none needed", "zeta": "none needed"}
+    if not mode["resolved"]:
+        return {"eta": "unresolved", "zeta": "unresolved"}
+    if not mode.get("within_validity"):
+        return {"eta": "beyond validity", "zeta": "beyond validity"}
+    out = {}
+    for which in ("eta", "zeta"):
+        value = None if at_mode is None else at_mode.get(which)
+        out[which] = "unstable" if value is None else rs.band_position(value, band)
+    return out
 
 
 #: The explicit statuses of a loop in the JSON summary (:func:`entry_status`).
@@ -238,25 +378,90 @@ def entry_name(entry: dict) -> str:
     return ", ".join(parts)
 
 
-def _stability(loop: cr.LoopSpec, truth, params, convergence_intervals, evaluation) -> Stability:
+@dataclass(frozen=True)
+class _Grids:
+    """What the resolution of a loop needs: the grids' top frequencies and the validity bands.
+
+    ``top`` and ``band`` are keyed by the link's rigidity: ``"EI"`` (the paper's laws restore it) and
+    ``"EI_eff"`` (the short-circuit link the truncation designs act on).
+    """
+
+    top: dict
+    band: dict
+    modal_top: float
+
+    def link(self, loop_or_entry) -> str:
+        """``"EI"`` for a realisation of the paper's law, ``"EI_eff"`` for a truncation design."""
+        return "EI" if str(getattr(loop_or_entry, "kind", "")).startswith("paper") \
+            or getattr(loop_or_entry, "variant", None) is not None else "EI_eff"
+
+
+class _Recording:
+    """A loop that keeps the eigenvalues it solves on an undamped FD truth of a new grid (the convergence's).
+
+    :func:`~vfm_analysis.spillover.critical.convergence` solves every grid once undamped before its
+    searches; those spectra are what the resolution compares, so it costs no eigenvalue problem more.
+    """
+
+    def __init__(self, loop, skip: int, damping: tuple):
+        self.loop, self.skip, self.damping, self.spectra = loop, int(skip), damping, {}
+
+    def __getattr__(self, name):
+        return getattr(self.loop, name)
+
+    def eigenvalues(self, truth):
+        s = self.loop.eigenvalues(truth)
+        if truth.size != self.skip and truth.size not in self.spectra and (truth.eta, truth.zeta) == self.damping:
+            self.spectra[truth.size] = np.asarray(s)
+        return s
+
+
+def _aliased(resolution):
+    """A sampled loop's resolution with no eigenvalue placed inside the validity band on its principal value.
+
+    s = log(z) / T gives |Im s| <= pi / T: the mode's physical frequency is |Im s + 2 pi j / T| for an
+    unknown integer j, so |s| is a lower bound of it (``rs.resolve``). Beyond the band on that bound is
+    certain; inside it is not, and such an eigenvalue is marked unplaced (``within_validity`` None) and
+    unresolved (``below_fraction`` False): it decides nothing.
+    """
+    unstable = tuple(dataclasses.replace(e, within_validity=None, below_fraction=False) if e.within_validity else e
+                     for e in resolution.unstable)
+    return dataclasses.replace(resolution, unstable=unstable)
+
+
+def _stability(loop: cr.LoopSpec, truth, params, convergence_intervals, evaluation, grids: _Grids | None = None
+               ) -> Stability:
     # The evaluation solved the loop's eigenproblem on the truth: both searches start from its eigenvalues.
     eig = evaluation.eigenvalues_truth if hasattr(evaluation, "eigenvalues_truth") else evaluation.eigenvalues
     undamped = cr.abscissa_of(eig)
     eta = cr.critical_damping(loop, truth, "eta", undamped=undamped)
     zeta = cr.critical_damping(loop, truth, "zeta", undamped=undamped)
     conv = None
+    resolution = None
+    finest = np.asarray(eig)
     if truth.model == "fd" and convergence_intervals:
         a = evaluation.spectral_abscissa_truth if hasattr(evaluation, "spectral_abscissa_truth") \
             else evaluation.spectral_abscissa
-        conv = cr.convergence(loop, params, convergence_intervals,
+        recording = _Recording(loop, truth.size, (truth.eta, truth.zeta))
+        conv = cr.convergence(recording, params, convergence_intervals,
                               known={truth.size: (a, eta, zeta, stability_tolerance(eig))})
-    return Stability(eta, zeta, conv)
+        spectra = dict(recording.spectra)
+        spectra[truth.size] = np.asarray(eig)
+        spectra = {n: v for n, v in spectra.items() if n in set(convergence_intervals) | {truth.size}}
+        finest = spectra[max(spectra)]
+        if grids is not None and len(spectra) >= 2:
+            link = grids.link(loop)
+            resolution = rs.resolve(spectra, {n: grids.top[link][n] for n in spectra}, validity=grids.band[link])
+            if loop.kind == "paper_sampled":
+                resolution = _aliased(resolution)
+    return Stability(eta, zeta, conv, resolution, finest)
 
 
 def run(params: Params | None = None, *, intervals: int = DEFAULTS["intervals"], modes=DEFAULTS["modes"],
         patches=DEFAULTS["patches"], paper_intervals=DEFAULTS["paper_intervals"],
         observer_scales=DEFAULTS["observer_scales"], sample_rates=DEFAULTS["sample_rates"],
-        sampling_filters=DEFAULTS["sampling_filters"], convergence_intervals=DEFAULTS["convergence_intervals"],
+        sampling_filters=DEFAULTS["sampling_filters"], piezo_forms=DEFAULTS["piezo_forms"],
+        convergence_intervals=DEFAULTS["convergence_intervals"],
         modal_truth_modes: int = DEFAULTS["modal_truth_modes"], sim_intervals: int = DEFAULTS["sim_intervals"],
         simulate: bool = True, balanced: bool = True, progress: bool | str = True,
         workers: int | None = None) -> SpilloverStudy:
@@ -281,6 +486,10 @@ def run(params: Params | None = None, *, intervals: int = DEFAULTS["intervals"],
         Sampling rates [Hz] of the sampled law.
     sampling_filters : sequence
         Filters of the sampled law's sensed field (see ``SAMPLING_FILTERS``).
+    piezo_forms : sequence of bool
+        Forms of the sampled law: False, the whole voltage (26) sampled and held; True, its c2 w_xx
+        part supplied by the layer itself (open electrodes or a charge drive), only the kp4, kd4 parts
+        sampled (:mod:`~vfm_analysis.spillover.passive`).
     convergence_intervals : sequence of int
         FD grids of the convergence study of every rate and critical damping
         (empty: none).
@@ -334,12 +543,16 @@ def run(params: Params | None = None, *, intervals: int = DEFAULTS["intervals"],
     bad_filters = [f for f in sampling_filters if f not in SAMPLING_FILTERS]
     if bad_filters:
         raise ValueError(f"unknown sampling filter(s) {bad_filters}; allowed: {', '.join(map(str, SAMPLING_FILTERS))}")
+    piezo_forms = tuple(piezo_forms)
+    if not piezo_forms or any(not isinstance(f, bool) for f in piezo_forms) or len(set(piezo_forms)) != len(piezo_forms):
+        raise ValueError(f"piezo_forms must be distinct booleans (False: all sampled, True: c2 w_xx passive), "
+                         f"got {list(piezo_forms)!r}")
     if workers is not None and (isinstance(workers, bool) or int(workers) != workers or workers < 1):
         raise ValueError(f"workers must be a positive integer, got {workers!r}")
     with cr.single_threaded_blas():
         plan = _plan(params, intervals, modes, patches, paper_intervals, observer_scales, sample_rates,
-                     tuple(sampling_filters), convergence_intervals, modal_truth_modes, sim_intervals, simulate,
-                     balanced)
+                     tuple(sampling_filters), piezo_forms, convergence_intervals, modal_truth_modes,
+                     sim_intervals, simulate, balanced)
         if workers is None:  # a small study is done before worker processes would have started
             workers = ex.default_workers() if sum(plan.costs) >= _PARALLEL_FROM else 1
         with ex.Progress(progress, len(plan.tasks), "spillover") as bar:
@@ -356,11 +569,11 @@ class _Plan:
     assemble: object
 
 
-def _loop_task(loop, truth, params, convergence_intervals):
+def _loop_task(loop, truth, params, convergence_intervals, grids=None):
     """``() -> (evaluation, Stability)`` of one loop on one truth."""
     def task():
         ev = loop.evaluate(truth)
-        return ev, _stability(loop, truth, params, convergence_intervals, ev)
+        return ev, _stability(loop, truth, params, convergence_intervals, ev, grids)
 
     return task
 
@@ -377,11 +590,26 @@ def _cost(states: int, convergence_intervals, *, sampled: bool = False, critical
     return per_grid * sum(float(m) ** 3 for m in grids) * (3.0 if sampled else 1.0)
 
 
+def _grids(params, truths, grid_sizes) -> _Grids:
+    """Top frequencies of every FD grid and the validity bands, for both rigidities (:class:`_Grids`)."""
+    from vfm_analysis.model.timoshenko import validity_band
+
+    pl = params.plant
+    rigidity = {"EI": pl.EI, "EI_eff": pl.EI_eff}
+    top = {k: {int(n): rs.top_frequency(pl, int(n), EI=v) for n in sorted(set(grid_sizes))}
+           for k, v in rigidity.items()}
+    band = {k: validity_band(pl, EI=v) for k, v in rigidity.items()}
+    return _Grids(top, band, float(truths[1].frequencies[-1]))
+
+
 def _plan(params, intervals, modes, patches, paper_intervals, observer_scales, sample_rates, sampling_filters,
-          convergence_intervals, modal_truth_modes, sim_intervals, simulate, balanced) -> _Plan:
+          piezo_forms, convergence_intervals, modal_truth_modes, sim_intervals, simulate, balanced) -> _Plan:
     """Build the truths, designs and loops; list every evaluation as a task (the order of the study)."""
+    from vfm_analysis.spillover.passive import SampledLoopSpec
+
     truths = (plant_model("fd", intervals, params), plant_model("modal", modal_truth_modes, params))
     fd_truth = truths[0]
+    grids = _grids(params, truths, (intervals, *convergence_intervals, *paper_intervals))
     controllers = []
     for n in modes:
         design = plant_model("modal", n, params)
@@ -391,7 +619,8 @@ def _plan(params, intervals, modes, patches, paper_intervals, observer_scales, s
         controllers.append(modal_pd(design, params))
     loops = ([cr.LoopSpec.weak_form(r, p) for r in ("as_printed", "free_end") for p in (None, *patches)]
              + [cr.LoopSpec.weak_form("collocated_patches", p) for p in patches]
-             + [cr.LoopSpec.sampled(rate, f) for f in sampling_filters for rate in sample_rates])
+             + [SampledLoopSpec.make(rate, f, passive_piezo=form) for form in piezo_forms for f in sampling_filters
+                for rate in sample_rates])
     sims = [c for c in controllers if c.kind == "modal_pd" or
             (c.settings.get("observer_scale") == 1.0)] if simulate else []
     balanced_controllers = []
@@ -416,14 +645,14 @@ def _plan(params, intervals, modes, patches, paper_intervals, observer_scales, s
         for truth in truths:
             conv = convergence_intervals if truth.model == "fd" else ()
             states = 2 * truth.nq + c.system.nstates
-            design_ids.append(add(_loop_task(loop, truth, params, conv), _cost(states, conv)))
+            design_ids.append(add(_loop_task(loop, truth, params, conv, grids), _cost(states, conv)))
     paper_ids = []
     for n in paper_intervals:
         truth = plant_model("fd", int(n), params)
         paper_ids.append(add(_loop_task(cr.LoopSpec.paper_law(), truth, params, ()), _cost(2 * int(n) + 8, ())))
     for loop in loops:
         sampled = loop.kind == "paper_sampled"
-        paper_ids.append(add(_loop_task(loop, fd_truth, params, convergence_intervals),
+        paper_ids.append(add(_loop_task(loop, fd_truth, params, convergence_intervals, grids),
                              _cost(fd_states + (intervals if sampled else 0), convergence_intervals,
                                    sampled=sampled)))
 
@@ -454,13 +683,14 @@ def _plan(params, intervals, modes, patches, paper_intervals, observer_scales, s
 
     # The nonlinear runs may compile the kernels (a cold cache: about ten seconds): among the first to start.
     simulations_id = add(simulations, max(costs)) if simulate else None
-    balanced_ids = [add(_loop_task(cr.LoopSpec.design(c), fd_truth, params, convergence_intervals),
+    balanced_ids = [add(_loop_task(cr.LoopSpec.design(c), fd_truth, params, convergence_intervals, grids),
                         _cost(fd_states + c.system.nstates, convergence_intervals))
                     for c in balanced_controllers]
 
     settings = dict(intervals=intervals, modes=list(modes), patches=list(patches),
                     paper_intervals=[int(n) for n in paper_intervals], observer_scales=list(observer_scales),
                     sample_rates=[float(r) for r in sample_rates], sampling_filters=list(sampling_filters),
+                    piezo_forms=list(piezo_forms),
                     realisations=list(REALISATIONS), convergence_intervals=list(convergence_intervals),
                     modal_truth_modes=modal_truth_modes, sim_intervals=sim_intervals, simulate=simulate,
                     eta=params.plant.eta, zeta=params.plant.zeta,
@@ -473,10 +703,19 @@ def _plan(params, intervals, modes, patches, paper_intervals, observer_scales, s
 
         settings.update(balanced=True, balancing_damping=reduction.BALANCING_DAMPING)
 
+    from vfm_analysis.model.params import preset_name
+
+    band = grids.band["EI"]
+    settings.update(parameter_set=preset_name(params), validity_cutoff_rad_s=band.cutoff_rad_s,
+                    validity_cutoff_short_circuit_rad_s=grids.band["EI_eff"].cutoff_rad_s,
+                    validity_tolerance=band.tolerance, validity_shear_coefficient=band.kappa,
+                    validity_poisson=band.nu, slenderness=band.slenderness,
+                    resolution_fraction=rs.RESOLUTION_FRACTION, resolution_rtol=rs.AGREEMENT_RTOL)
+
     def assemble(results) -> SpilloverStudy:
-        designs = [results[i] for i in design_ids]
-        papers = [results[i] for i in paper_ids]
-        bal = [results[i] for i in balanced_ids]
+        designs = _resolve_designs([results[i] for i in design_ids], grids)
+        papers = _resolve_papers([results[i] for i in paper_ids], len(paper_intervals), grids)
+        bal = [_resolve_alone(ev, st, grids) for ev, st in (results[i] for i in balanced_ids)]
         return SpilloverStudy(designs=tuple(ev for ev, _ in designs), paper=tuple(ev for ev, _ in papers),
                               residual_energy=tuple(results[simulations_id]) if simulate else (),
                               settings=settings, diagnostics=tuple(results[diagnostics_id]),
@@ -486,6 +725,48 @@ def _plan(params, intervals, modes, patches, paper_intervals, observer_scales, s
                               params=params)
 
     return _Plan(tasks, costs, assemble)
+
+
+def _eigenvalues(ev):
+    return ev.eigenvalues_truth if hasattr(ev, "eigenvalues_truth") else ev.eigenvalues
+
+
+def _resolve_alone(ev, st, grids: _Grids):
+    """(ev, st) with a resolution on its own grid where none was made (one grid: nothing resolved)."""
+    if st is None or st.resolution is not None:
+        return ev, st
+    return ev, dataclasses.replace(st, resolution=rs.unresolvable(_eigenvalues(ev), validity=grids.band[grids.link(ev)],
+                                                                  intervals=getattr(ev, "truth_size", None)))
+
+
+def _resolve_designs(pairs, grids: _Grids):
+    """The designs, each on the FD truth then the modal truth: each truth checks the other (``rs.with_modal``)."""
+    out = list(pairs)
+    for i in range(0, len(out) - 1, 2):   # the plan adds each controller on the FD truth, then on the modal one
+        j = i + 1
+        (fd_ev, fd_st), (m_ev, m_st) = out[i], out[j]
+        if (fd_ev.truth_model, m_ev.truth_model) != ("fd", "modal") or fd_st is None or m_st is None:
+            continue
+        if fd_st.resolution is not None:
+            out[i] = (fd_ev, dataclasses.replace(fd_st, resolution=rs.with_modal(
+                fd_st.resolution, m_ev.eigenvalues_truth, grids.modal_top)))
+        reference = fd_st.finest if fd_st.convergence is not None else None  # one FD grid resolves nothing
+        out[j] = (m_ev, dataclasses.replace(m_st, resolution=rs.resolve_against(
+            m_ev.eigenvalues_truth, grids.modal_top, reference, validity=grids.band["EI_eff"])))
+    return [_resolve_alone(ev, st, grids) for ev, st in out]
+
+
+def _resolve_papers(pairs, count: int, grids: _Grids):
+    """The paper's law on its ``count`` grids, each resolved on the grids up to its own; then the realisations."""
+    out = list(pairs)
+    spectra = {}
+    for i in range(count):
+        ev, st = out[i]
+        spectra[ev.intervals] = np.asarray(ev.eigenvalues)
+        if len(spectra) >= 2:
+            out[i] = (ev, dataclasses.replace(st, resolution=rs.resolve(
+                dict(spectra), {n: grids.top["EI"][n] for n in spectra}, validity=grids.band["EI"])))
+    return [_resolve_alone(ev, st, grids) for ev, st in out]
 
 
 def summary_rows(study: SpilloverStudy) -> dict[str, list]:
