@@ -390,8 +390,8 @@ def test_convergence_verdict_flips_when_a_value_moves(small_study):
     stab[i] = dataclasses.replace(stab[i], convergence=moved)
     before = verdicts(small_study)["convergence"].text
     after = verdicts(dataclasses.replace(small_study, paper_stability=tuple(stab)))["convergence"]
-    assert "from the free end, distributed (rate)" in after.text
-    assert "from the free end, distributed (rate)" not in before
+    assert "from the free end, distributed (rate, grids disagree)" in after.text
+    assert "from the free end, distributed (rate" not in before
     assert cr.Convergence((1, 2), (-1.0, -1.05), (), ()).abscissa_converged
 
 

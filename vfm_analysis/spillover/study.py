@@ -153,6 +153,9 @@ class SpilloverStudy:
     #: stability; empty where ``balanced=False``.
     balanced: tuple[DesignEvaluation, ...] = ()
     balanced_stability: tuple[Stability, ...] = ()
+    #: Principal angles between the balanced and modal design subspaces, per order and sensor set
+    #: (:func:`~vfm_analysis.spillover.angles.design_subspace_angles`); empty where ``balanced=False``.
+    subspace_angles: tuple = ()
     #: The parameters of the run (not serialised; the verdicts read kd4, rho and the clamped frequencies).
     params: Params | None = field(default=None, repr=False, compare=False)
 
@@ -225,8 +228,9 @@ class SpilloverStudy:
                         damping_band_at_mode=list(band), real_links_classes=list(REAL_LINK_CLASSES))
         settings.setdefault("parameter_set", None)
         settings.setdefault("validity_cutoff_rad_s", None)
+        angles = [a.as_dict() for a in self.subspace_angles]
         out = rounded({"designs": entries, "residual_energy": energy, "diagnostics": diagnostics,
-                       "settings": settings})
+                       "subspace_angles": angles, "settings": settings})
         json.dumps(out)  # fail here rather than in a half-written file
         return out
 
@@ -624,12 +628,17 @@ def _plan(params, intervals, modes, patches, paper_intervals, observer_scales, s
     sims = [c for c in controllers if c.kind == "modal_pd" or
             (c.settings.get("observer_scale") == 1.0)] if simulate else []
     balanced_controllers = []
+    angles = []
     if balanced:
         from vfm_analysis.spillover import reduction
+        from vfm_analysis.spillover.angles import design_subspace_angles
 
-        balanced_controllers = [lqr_observer_first_order(bm, params, observer_scale=1.0, strain=strain)
-                                for strain in (True, False)
-                                for bm in reduction.balanced_models(fd_truth, modes, strain=strain)]
+        for strain in (True, False):
+            models = reduction.balanced_models(fd_truth, modes, strain=strain)
+            balanced_controllers += [lqr_observer_first_order(bm, params, observer_scale=1.0, strain=strain)
+                                     for bm in models]
+            # The subspaces the two families design on: the comparison separates them only if they differ.
+            angles += design_subspace_angles(fd_truth, modes, strain=strain, balanced=models)
 
     tasks, costs = [], []
 
@@ -722,7 +731,7 @@ def _plan(params, intervals, modes, patches, paper_intervals, observer_scales, s
                               design_stability=tuple(st for _, st in designs),
                               paper_stability=tuple(st for _, st in papers),
                               balanced=tuple(ev for ev, _ in bal), balanced_stability=tuple(st for _, st in bal),
-                              params=params)
+                              params=params, subspace_angles=tuple(angles))
 
     return _Plan(tasks, costs, assemble)
 

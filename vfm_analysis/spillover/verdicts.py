@@ -28,7 +28,7 @@ from vfm_analysis.spillover import critical as cr
 from vfm_analysis.spillover.models import _first_order
 
 __all__ = ["ZETA_BAND", "eta_band", "band_class", "Verdict", "SpilloverVerdicts", "verdicts", "link_block_rates",
-           "FamilyPair", "family_pairs"]
+           "FamilyPair", "family_pairs", "COINCIDE_DEG", "GROUPS", "EntryRecord", "entry_records"]
 
 #: Modal damping ratios [-] of real light metal links in their first modes (reports/spillover.md cites them).
 ZETA_BAND = (0.001, 0.02)
@@ -144,6 +144,102 @@ def _classes_text(counts: dict) -> str:
     return "; ".join(f"{counts[c]} {words[c]}" for c in order if counts.get(c))
 
 
+#: Below this largest principal angle [degrees] the balanced and modal design subspaces count as the same
+#: subspace: a unit vector of one has at most sin(1 deg) = 1.7 % of its length outside the other, less than
+#: the 5 % tolerances of the study, so no difference between the two families' designs can be attributed to
+#: the choice of states.
+COINCIDE_DEG = 1.0
+
+#: The loop groups of the counts (:func:`entry_records`), in report order.
+GROUPS = ("truncation", "paper", "distributed realisation", "patches", "collocated patches", "sampled, all held",
+          "sampled, c2 w_xx passive")
+
+
+@dataclass(frozen=True)
+class EntryRecord:
+    """One loop of a study with what its verdicts read: its group, unstable mode, damping at the mode, classes.
+
+    Attributes
+    ----------
+    evaluation, stability
+        The study's entry.
+    group : str
+        One of :data:`GROUPS`.
+    mode : dict or None
+        The contract's ``unstable_mode`` (:func:`~vfm_analysis.spillover.study.unstable_mode`).
+    at_mode : dict or None
+        :func:`~vfm_analysis.spillover.study.zeta_at_unstable_mode`.
+    classes : dict or None
+        ``real_links`` (:func:`~vfm_analysis.spillover.study.real_links`).
+    """
+
+    evaluation: object
+    stability: object
+    group: str
+    mode: dict | None
+    at_mode: dict | None
+    classes: dict | None
+
+
+def _group(ev) -> str:
+    variant = getattr(ev, "variant", None)
+    if variant is None:
+        return "truncation"
+    if variant == "distributed":
+        return "paper"
+    if variant == "sampled":
+        return "sampled, c2 w_xx passive" if getattr(ev, "passive_piezo", False) else "sampled, all held"
+    if ev.patches is None:
+        return "distributed realisation"
+    return "collocated patches" if ev.realisation == "collocated_patches" else "patches"
+
+
+def entry_records(study) -> list[EntryRecord]:
+    """An :class:`EntryRecord` per loop of ``study`` (designs, the paper's law, balanced designs)."""
+    from vfm_analysis.model.params import paper
+    from vfm_analysis.spillover import study as st_mod
+
+    params = getattr(study, "params", None) or paper()
+    band = st_mod.damping_band(params)
+    out = []
+    pairs = study.entries() + list(zip(study.balanced, study.balanced_stability or (None,) * len(study.balanced)))
+    for ev, st in pairs:
+        key = "validity_cutoff_rad_s" if st_mod._link(ev) == "EI" else "validity_cutoff_short_circuit_rad_s"
+        mode = st_mod.unstable_mode(ev, st, study.settings.get(key))
+        at_mode = None if st is None else st_mod.zeta_at_unstable_mode(ev, st, params.plant)
+        classes = None if st is None else st_mod.real_links(mode, at_mode, band)
+        out.append(EntryRecord(ev, st, _group(ev), mode, at_mode, classes))
+    return out
+
+
+def _counts_text(records) -> str:
+    """"n loops: s stable undamped, w with a resolved instability inside the validity band, ..." (computed)."""
+    from vfm_analysis.spillover.resolution import verdict_counts
+
+    c = verdict_counts([{"unstable_mode": r.mode} for r in records])
+    parts = [f"{c.stable} stable undamped" if c.stable else None,
+             f"{c.unstable_within} unstable with a resolved instability inside the validity band"
+             if c.unstable_within else None,
+             f"{c.unstable_beyond} unstable with a resolved instability beyond it" if c.unstable_beyond else None,
+             f"{c.unresolved} decided by an unresolved eigenvalue (left out of the verdicts)" if c.unresolved else None]
+    return f"{len(records)} loop{'s' if len(records) != 1 else ''}: " + (", ".join(p for p in parts if p) or "none")
+
+
+_LINK_WORDS = {"none needed": "stable undamped", "unresolved": "decided by an unresolved eigenvalue",
+               "beyond validity": "unstable beyond the validity band", "below": "stabilised by a ratio at the "
+               "unstable mode below the band", "within": "needing a ratio at the unstable mode within the band",
+               "above": "needing a ratio at the unstable mode above the band",
+               "unstable": "not stabilised over the range tried"}
+
+
+def _link_classes_text(records, which: str = "zeta") -> str:
+    counts = {}
+    for r in records:
+        if r.classes is not None:
+            counts[r.classes[which]] = counts.get(r.classes[which], 0) + 1
+    return "; ".join(f"{counts[c]} {_LINK_WORDS[c]}" for c in _LINK_WORDS if counts.get(c))
+
+
 def verdicts(study, params=None) -> SpilloverVerdicts:
     """Compute the verdicts of ``study`` (its ``params``, the paper's by default, give the band and kd4)."""
     from vfm_analysis.model.params import paper
@@ -152,6 +248,9 @@ def verdicts(study, params=None) -> SpilloverVerdicts:
     zband = ZETA_BAND
     eband = eta_band(params.plant)
     entries = study.entries()
+    records = entry_records(study)
+    record = {id(r.evaluation): r for r in records}
+    band = tuple(study.settings.get("damping_band_at_mode") or ()) or _study_band(params)
     items = []
 
     # 1. The paper's loop as modelled, on every N.
@@ -221,7 +320,8 @@ def verdicts(study, params=None) -> SpilloverVerdicts:
             etas = _range([_crit(s, "eta") for _, s in group], " s")
             zetas = [_crit(s, "zeta") for _, s in group]
             text += (f" {label}, the LQR + Kalman designs grow at {rates} undamped and need eta {etas} or zeta "
-                     f"{_range(zetas)} ({_classes_text(_count_classes(zetas, zband))}).")
+                     f"{_range(zetas)} (judged at the unstable mode: "
+                     f"{_link_classes_text([record[id(e)] for e, _ in group])}).")
     if pd:
         text += (" The collocated modal PD is " + ("stable undamped on every truth (marginally: the residual modes it "
                  "neither senses nor drives stay undamped)" if pd_ok else "not stable undamped on every truth") + ".")
@@ -243,8 +343,8 @@ def verdicts(study, params=None) -> SpilloverVerdicts:
         status.append(f"{realisation}:{len(stable)}/{len(rows)}")
         etas = _range([_crit(s, "eta") for _, s in rows], " s")
         text += (f" {label} (P = {', '.join(str(e.patches) for e, _ in rows)}), {len(stable)} of {len(rows)} layouts "
-                 f"are stable undamped; critical zeta {_range(zs)}, eta {etas} "
-                 f"({_classes_text(_count_classes(zs, zband))}).")
+                 f"are stable undamped; critical zeta {_range(zs)}, eta {etas} (judged at the unstable mode: "
+                 f"{_link_classes_text([record[id(e)] for e, _ in rows])}).")
     unstable_patches = [e for e, _ in patch_rows if not e.stable and e.realisation != "collocated_patches"]
     items.append(Verdict("patches", ";".join(status),
                          "Patch averages of the paper's law are unstable" if unstable_patches
@@ -254,29 +354,38 @@ def verdicts(study, params=None) -> SpilloverVerdicts:
     sampled = [(e, s) for e, s in entries if getattr(e, "variant", None) == "sampled"]
     if sampled:
         parts = []
-        for e, s in sorted(sampled, key=lambda r: (str(r[0].filter), r[0].sample_rate)):
-            filt = "" if e.filter is None else f", {e.filter}"
+        for e, s in sorted(sampled, key=lambda r: (bool(getattr(r[0], "passive_piezo", False)), str(r[0].filter),
+                                                   r[0].sample_rate)):
+            form = ", c2 w_xx passive" if getattr(e, "passive_piezo", False) else ", all held"
+            cutoff = getattr(e, "cutoff_hz", None)
+            filt = "" if e.filter is None else f", {e.filter}" + (f" {cutoff:g} Hz" if cutoff else "")
             if e.stable:
-                parts.append(f"{e.sample_rate:g} Hz{filt}: stable undamped")
+                parts.append(f"{e.sample_rate:g} Hz{form}{filt}: stable undamped")
                 continue
-            parts.append(f"{e.sample_rate:g} Hz{filt}: growth {e.spectral_abscissa:.3g} 1/s undamped, stable from "
-                         f"eta {_g(_crit(s, 'eta'))} s ({_BAND_WORDS[band_class(_crit(s, 'eta'), eband)]}) or from "
-                         f"zeta {_g(_crit(s, 'zeta'))} ({_BAND_WORDS[band_class(_crit(s, 'zeta'), zband)]})")
+            r = record[id(e)]
+            parts.append(f"{e.sample_rate:g} Hz{form}{filt}: growth {e.spectral_abscissa:.3g} 1/s undamped, stable "
+                         f"from eta {_g(_crit(s, 'eta'))} s or zeta {_g(_crit(s, 'zeta'))} "
+                         f"({_mode_text(r, band)})")
         n_ok = sum(1 for e, _ in sampled if e.stable)
         items.append(Verdict(
             "sampled", f"{n_ok}/{len(sampled)}",
             "The sampled law is unstable undamped" if n_ok < len(sampled) else "The sampled law is stable",
             f"The free-end law with w sampled, w_t by backward differences and the voltage held (zero-order hold), "
+            f"either all of it or (c2 w_xx passive) only its kp4, kd4 parts, the layer supplying c2 w_xx itself, "
             f"on the N = {study.settings.get('intervals')} truth; critical damping: " + "; ".join(parts) + "."))
 
     # 6. Convergence in N.
     conv = [(e, s) for e, s in entries if s is not None and s.convergence is not None]
     not_conv = []
+    vetoed = 0
     for e, s in conv:
         c = s.convergence
+        resolved = getattr(s, "converged_resolved", True)
         for name, ok in (("rate", c.abscissa_converged), ("eta", c.eta_converged), ("zeta", c.zeta_converged)):
-            if not ok:
-                not_conv.append(f"{re.sub(r',? N=[0-9]+$', '', e.name)} ({name})")
+            if not (ok and resolved):
+                vetoed += bool(ok)
+                not_conv.append(f"{re.sub(r',? N=[0-9]+$', '', e.name)} ({name}"
+                                f"{'' if ok else ', grids disagree'}{'' if resolved else ', unresolved'})")
     grids = study.settings.get("convergence_intervals", [])
     total = 3 * len(conv)
     items.append(Verdict(
@@ -285,51 +394,141 @@ def verdicts(study, params=None) -> SpilloverVerdicts:
         else "Not every rate and critical damping is converged in N",
         f"Each of {len(conv)} loops on the FD truth was recomputed on N = {', '.join(map(str, grids))}; a value is "
         f"converged when the last two grids agree to {cr.CONVERGENCE_RTOL:.0%} (rates below {cr.RATE_FLOOR:g} 1/s "
-        f"count as marginal). {total - len(not_conv)} of {total} values are converged"
+        f"count as marginal) and the eigenvalue that decides it is resolved: its rate and frequency agree on the "
+        f"last two grids and it lies below the fraction of the grid's top frequency where the scheme errs by 5 %, "
+        f"and, for a truncation design, the modal truth agrees where it resolves it. {vetoed} values whose grids "
+        f"agree are decided by an unresolved eigenvalue. {total - len(not_conv)} of {total} values are converged"
         + (": all." if not not_conv else "; not converged: " + ", ".join(not_conv) + ".")))
+
+    # 7. Counts: resolved instabilities only, inside and beyond the validity band.
+    cutoff = study.settings.get("validity_cutoff_rad_s")
+    cutoff_sc = study.settings.get("validity_cutoff_short_circuit_rad_s")
+    by_group = {g: [r for r in records if r.group == g] for g in GROUPS}
+    by_group = {g: rs for g, rs in by_group.items() if rs}
+    from vfm_analysis.spillover.resolution import verdict_counts
+
+    total = verdict_counts([{"unstable_mode": r.mode} for r in records])
+    resolved_lists = []
+    for r in records:
+        if r.mode is not None and r.mode["resolved"]:
+            resolved_lists.append(f"{_record_name(r)}: {r.mode['rate']:.4g} 1/s at {r.mode['frequency_rad_s']:.4g} "
+                                  f"rad/s ({'inside' if r.mode['within_validity'] else 'beyond'} the band)")
+    st_ = study.settings
+    band_text = (f"the Euler-Bernoulli link errs by at most {st_.get('validity_tolerance', 0.05):.0%} "
+                 f"against a Timoshenko link (shear coefficient {st_.get('validity_shear_coefficient', 0):.4g}, "
+                 f"Poisson's ratio {st_.get('validity_poisson', 0):g}, L/a = "
+                 f"{st_.get('slenderness', 0):g}) up to {_g(cutoff, 4)} rad/s with EI (the paper's laws) "
+                 f"and {_g(cutoff_sc, 4)} rad/s with EI_eff (the truncation designs' link)") if cutoff else \
+        "no validity band was computed"
+    items.append(Verdict(
+        "counts", f"{total.unstable_within}/{total.unstable_beyond}/{total.unresolved}",
+        ("Resolved instabilities inside the validity band: " + str(total.unstable_within)) if total.unstable_within
+        else "No resolved instability lies inside the validity band",
+        f"Each loop's deciding eigenvalue on its finest grid, counted only when resolved, apart inside and beyond "
+        f"the validity band ({band_text}). " + "; ".join(f"{g}: {_counts_text(rs)}" for g, rs in by_group.items())
+        + "." + (" Resolved: " + "; ".join(resolved_lists) + "." if resolved_lists else "")))
 
     family = family_pairs(study)
     if family:
-        items.append(_family_verdict(family, zband))
+        items.append(_family_verdict(family, zband, getattr(study, "subspace_angles", ())))
 
     # Margin of the stability tolerance: the smallest ratio, over the unstable loops, of growth rate to tolerance.
     ratios = [_abscissa(e) / _tolerance(e) for e, _ in entries if not _stable_truth(e)]
     margin = min(ratios) if ratios else float("inf")
 
-    # 7. The answer to the paper's claim.
-    realisable = [(e, s) for e, s in entries if getattr(e, "variant", None) in ("patches", "sampled")
-                  and not (e.variant == "patches" and e.patches is None)]
-    counts = _count_classes([_crit(s, "zeta") for _, s in realisable], zband)
-    stable_names = [_short(e) for e, s in realisable if _crit(s, "zeta") == 0]
-    hard = counts.get("unstable", 0) + counts.get("above", 0)
+    # 8. The answer to the paper's claim: what the tables show, no further.
+    realisable = [r for r in records if r.group in ("patches", "collocated patches", "sampled, all held",
+                                                    "sampled, c2 w_xx passive")]
+    c = verdict_counts([{"unstable_mode": r.mode} for r in realisable])
+    hard = [r for r in realisable if r.mode is not None and r.mode["resolved"] and r.mode["within_validity"]
+            and r.classes is not None and r.classes["zeta"] in ("above", "unstable")]
     if not paper_ok:
         answer_status = "fails"
-    elif hard or counts.get("within", 0):
+    elif hard:
         answer_status = "holds_ideal_only"
+    elif c.unstable_within:
+        answer_status = "holds_with_damping"
+    elif c.unstable_beyond or c.unresolved:
+        answer_status = "undecided"
     else:
         answer_status = "holds"
+    stable_names = [_short(r.evaluation) for r in realisable if r.mode is None]
+    sampled_pairs = _passive_flips(records)
     answer_text = (
-        f"The paper's loop as modelled has no spillover: {'stable' if paper_ok else 'not stable'} undamped on every "
-        f"grid, with every wavelength damped alike by distributed, collocated, undelayed sensing and actuation. Of "
-        f"the {len(realisable)} realisable versions tried here (patch voltages, collocated patches, sampling), "
-        f"{_classes_text(counts)}, judged by the modal damping ratio zeta against the {ZETA_BAND[0]:.1%} to "
-        f"{ZETA_BAND[1]:.0%} of real metal links; judged by Kelvin-Voigt damping (eta {eband[0]:.2g} to "
-        f"{eband[1]:.2g} s, whose damping ratio grows with frequency), "
-        f"{_classes_text(_count_classes([_crit(s, 'eta') for _, s in realisable], eband))}.")
+        f"The paper's loop as modelled is {'stable' if paper_ok else 'not stable'} undamped on every grid "
+        f"(N = {', '.join(map(str, Ns))}). Of the {len(realisable)} realisable versions tried (patch voltages, "
+        f"collocated patches, sampling in both piezo forms), {_counts_text(realisable).split(': ', 1)[1]}. "
+        + (f"{len(hard)} of them need more damping at their unstable mode than the band "
+           f"{band[0]:.2%} to {band[1]:.2%} gives, or are not stabilised. " if hard else "")
+        + ("An instability beyond the validity band or decided by the grid says nothing about a real link: there "
+           "the model, not the law, is in question. " if (c.unstable_beyond or c.unresolved) else "")
+        + (f"Supplying c2 w_xx by the layer itself makes {sampled_pairs[0]} of {sampled_pairs[1]} sampled loops "
+           f"that are unstable with all of it held stable undamped. " if sampled_pairs[1] else "")
+        + "These tables are one parameter set, one observer recipe and one choice per realisation; they do not "
+          "generalise beyond them.")
     if stable_names:
         answer_text += " Stable without damping: " + ", ".join(stable_names) + "."
+    if paper_ok:
+        answer_text += (" That distributed, collocated feedback of rate and curvature leaves every mode of a flexible "
+                        "structure damped, and truncation-based observers spill over, is classical (M. J. Balas, "
+                        "\"Feedback control of flexible systems\", IEEE Trans. Automat. Control 23 (1978) 673-679).")
+    if any(r.mode is not None for r in realisable if r.group.startswith("sampled")) and paper_ok:
+        answer_text += (" That an undamped PDE loop stable without delay can be destabilised by arbitrarily small "
+                        "delays in its feedback is known (R. Datko, J. Lagnese, M. P. Polis, \"An example on the "
+                        "effect of time delays in boundary feedback stabilization of wave equations\", SIAM J. "
+                        "Control Optim. 24 (1986) 152-156).")
     items.append(Verdict(
         "answer", answer_status,
-        {"holds_ideal_only": "The claim holds for the idealised law, not for every realisable version of it",
-         "holds": "The claim holds, with the damping of real links, for every realisable version tried",
+        {"holds_ideal_only": "The claim holds for the idealised law, not for every realisable version of it "
+                             "inside the model's validity",
+         "holds_with_damping": "The claim holds for the idealised law; realisable versions need some damping "
+                               "inside the model's validity",
+         "undecided": "The claim holds for the idealised law; the realisable versions' instabilities lie beyond "
+                      "the model's validity or belong to the grid, so this model cannot decide them",
+         "holds": "The claim holds for every realisable version tried",
          "fails": "The claim fails"}[answer_status], answer_text))
     return SpilloverVerdicts(tuple(items), zband, eband, float(margin))
+
+
+def _study_band(params) -> tuple:
+    from vfm_analysis.spillover.study import damping_band
+
+    return damping_band(params)
+
+
+def _record_name(r) -> str:
+    from vfm_analysis.spillover.study import entry_name
+
+    return entry_name(r.evaluation.as_dict())
+
+
+def _mode_text(r, band) -> str:
+    """Where a loop's unstable mode lies and what its critical damping means there (computed)."""
+    if r.mode is None:
+        return "no unstable mode"
+    where = (f"unstable mode {r.mode['rate']:.3g} 1/s at {r.mode['frequency_rad_s']:.3g} rad/s on the finest grid, "
+             + ("unresolved" if not r.mode["resolved"] else
+                ("inside" if r.mode["within_validity"] else "beyond") + " the validity band"))
+    at = r.at_mode or {}
+    if r.mode["resolved"] and r.mode["within_validity"] and at.get("zeta") is not None:
+        where += f", ratio {at['zeta']:.3g} at the mode: {r.classes['zeta']} the band {band[0]:.2%} to {band[1]:.2%}"
+    return where
+
+
+def _passive_flips(records) -> tuple[int, int]:
+    """(sampled loops unstable all held whose passive twin is stable, sampled loops unstable all held with a twin)."""
+    key = lambda e: (e.sample_rate, e.filter, getattr(e, "cutoff_hz", None), e.intervals)  # noqa: E731
+    passive = {key(r.evaluation): r for r in records if r.group == "sampled, c2 w_xx passive"}
+    held = [r for r in records if r.group == "sampled, all held" and r.mode is not None
+            and key(r.evaluation) in passive]
+    return sum(passive[key(r.evaluation)].mode is None for r in held), len(held)
 
 
 def _short(e) -> str:
     if e.variant == "sampled":
         where = "" if e.filter is None else f" with the {e.filter.replace('_', ' ')}"
-        return f"sampled at {e.sample_rate:g} Hz{where}"
+        form = " (c2 w_xx passive)" if getattr(e, "passive_piezo", False) else ""
+        return f"sampled at {e.sample_rate:g} Hz{where}{form}"
     what = {"as_printed": "(26) as printed", "free_end": "(26) from the free end",
             "collocated_patches": "the collocated patch law"}[e.realisation]
     return f"{what} on {e.patches} patch{'es' if e.patches != 1 else ''}"
@@ -386,8 +585,12 @@ def family_pairs(study) -> list[FamilyPair]:
     return sorted(pairs, key=lambda p: (not p.strain, p.design_modes))
 
 
-def _family_verdict(pairs, zband) -> Verdict:
-    """Is the spillover of the truncation designs a property of modal truncation or of finite-order design?"""
+def _family_verdict(pairs, zband, angles=()) -> Verdict:
+    """Is the spillover of the truncation designs a property of modal truncation or of finite-order design?
+
+    Only if the two families design on different subspaces: where the largest principal angle between
+    them is below :data:`COINCIDE_DEG`, the comparison cannot separate them and no conclusion is drawn.
+    """
     differ = []
     for p in pairs:
         m_stable, b_stable = _stable_truth(p.modal), _stable_truth(p.balanced)
@@ -405,6 +608,19 @@ def _family_verdict(pairs, zband) -> Verdict:
             f"modal against balanced: " + "; ".join(
                 f"n = {p.design_modes}{' strain' if p.strain else ''}: {_g(_abscissa(p.modal))} / "
                 f"{_g(_abscissa(p.balanced))} 1/s" for p in pairs) + ".")
+    largest = max((a.largest_deg for a in angles), default=None)
+    if largest is not None:
+        text += (f" The largest principal angle between the balanced and modal design subspaces (orders "
+                 f"{', '.join(map(str, sorted({a.order for a in angles})))}, with and without strain) is "
+                 f"{largest:.2g} degrees.")
+    if largest is not None and largest < COINCIDE_DEG:
+        return Verdict("reduction_family", "indistinguishable",
+                       f"Balanced and modal truncation design on the same subspace (largest principal angle "
+                       f"{largest:.2g} degrees): the comparison cannot separate the two families",
+                       text + f" Below {COINCIDE_DEG:g} degree the two are the same design model up to the study's "
+                              f"tolerances, so their agreement ({len(pairs) - len(differ)} of {len(pairs)} pairs "
+                              "with the same verdict) says nothing about the choice of modal states; no conclusion "
+                              "is drawn from it.")
     if not differ:
         return Verdict("reduction_family", "same",
                        "Balanced truncation spills over exactly as modal truncation does: the spillover belongs to "

@@ -1,0 +1,122 @@
+"""The verdicts of issue 20 read resolved instabilities only, inside and beyond the validity band.
+
+Planted data (resolutions, critical dampings, subspace angles) on a small study: each sentence flips with
+the data it is computed from.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from vfm_analysis.spillover import resolution as rs
+from vfm_analysis.spillover.angles import SubspaceAngle
+from vfm_analysis.spillover.verdicts import entry_records, verdicts
+
+REALISABLE = ("patches", "collocated patches", "sampled, all held", "sampled, c2 w_xx passive")
+
+
+@pytest.fixture(scope="module")
+def study():
+    from vfm_analysis.spillover.study import run
+
+    return run(intervals=20, modes=(1,), patches=(2,), paper_intervals=(10, 20), observer_scales=(1.0,),
+               sample_rates=(1e4,), modal_truth_modes=8, convergence_intervals=(20, 40), simulate=False,
+               progress=False)
+
+
+def _mode(resolved=True, within=True, rate=5.0, frequency=30.0):
+    e = rs.TrackedEigenvalue(rates=(rate, rate), frequencies_rad_s=(frequency, frequency), agrees=resolved,
+                             below_fraction=True, within_validity=within, intervals=(20, 40))
+    return rs.Resolution((20, 40), (1e5, 4e5), rs.RESOLUTION_FRACTION, rs.AGREEMENT_RTOL, (e,))
+
+
+def _calm(ev):
+    s = -1.0 - np.abs(ev.eigenvalues.real) + 1j * ev.eigenvalues.imag
+    return dataclasses.replace(ev, eigenvalues=s, spectral_abscissa=float(np.max(s.real)))
+
+
+def _plant(study, resolution, zeta=None, *, calm=False):
+    """Every realisable loop given ``resolution`` and critical zeta ``zeta`` (no convergence: the values are
+    the truth's); with ``calm`` its eigenvalues made stable as well."""
+    groups = {id(r.evaluation): r.group for r in entry_records(study)}
+    papers, stab = [], []
+    for ev, st in zip(study.paper, study.paper_stability):
+        if groups[id(ev)] in REALISABLE:
+            ev = _calm(ev) if calm else ev
+            st = dataclasses.replace(st, resolution=resolution, convergence=None,
+                                     zeta=dataclasses.replace(st.zeta, value=zeta))
+        papers.append(ev)
+        stab.append(st)
+    return dataclasses.replace(study, paper=tuple(papers), paper_stability=tuple(stab))
+
+
+def test_the_answer_follows_where_the_instabilities_lie(study):
+    # Resolved, inside the band, needing a ratio of 0.5 at the mode (far above any band): the realisable laws fail.
+    hard = verdicts(_plant(study, _mode(), zeta=0.5))
+    assert hard["answer"].status == "holds_ideal_only"
+    assert "need more damping at their unstable mode" in hard["answer"].text
+    # The same instabilities beyond the validity band decide nothing.
+    beyond = verdicts(_plant(study, _mode(within=False), zeta=0.5))
+    assert beyond["answer"].status == "undecided"
+    assert "beyond the validity band" in beyond["answer"].text
+    assert "need more damping" not in beyond["answer"].text
+    # Unresolved ones neither.
+    assert verdicts(_plant(study, _mode(resolved=False), zeta=0.5))["answer"].status == "undecided"
+    # Inside the band with a ratio within the band: some damping is needed, as real links have.
+    mild = verdicts(_plant(study, _mode(), zeta=0.005))
+    assert mild["answer"].status == "holds_with_damping"
+    # No unstable mode anywhere.
+    calm = verdicts(_plant(study, _mode().__class__((20, 40), (1e5, 4e5), 0.1, 0.05, ()), calm=True))
+    assert calm["answer"].status == "holds"
+    headings = {v["answer"].heading for v in (hard, beyond, mild, calm)}
+    assert len(headings) == 4
+
+
+def test_the_counts_are_resolved_only_and_split_by_the_band(study):
+    n_real = sum(r.group in REALISABLE for r in entry_records(study))
+    inside = verdicts(_plant(study, _mode(), zeta=0.5))["counts"]
+    beyond = verdicts(_plant(study, _mode(within=False), zeta=0.5))["counts"]
+    unresolved = verdicts(_plant(study, _mode(resolved=False), zeta=0.5))["counts"]
+    w_in, b_in, u_in = map(int, inside.status.split("/"))
+    w_out, b_out, u_out = map(int, beyond.status.split("/"))
+    w_un, b_un, u_un = map(int, unresolved.status.split("/"))
+    assert w_in - w_out == n_real and b_out - b_in == n_real
+    assert u_un - u_in == n_real and w_un == w_in - n_real
+    assert inside.heading.startswith("Resolved instabilities inside the validity band")
+    assert "patches: 1 loop: 1 unstable with a resolved instability inside the validity band" in inside.text
+    assert "patches: 1 loop: 1 decided by an unresolved eigenvalue" in unresolved.text
+    assert "5 1/s at 30 rad/s (inside the band)" in inside.text
+    assert "at 30 rad/s" not in unresolved.text
+
+
+def test_the_sampled_verdict_names_both_forms_and_the_damping_at_the_mode(study):
+    v = verdicts(_plant(study, _mode(), zeta=0.5))["sampled"]
+    assert "c2 w_xx passive" in v.text and "all held" in v.text
+    assert "inside the validity band, ratio" in v.text and "above the band" in v.text
+
+
+def test_coinciding_design_subspaces_draw_no_conclusion(study):
+    def angled(deg):
+        angles = tuple(SubspaceAngle(order=1, strain=s, metric="energy", angles_deg=(deg, 0.0)) for s in (True, False))
+        return verdicts(dataclasses.replace(study, subspace_angles=angles))["reduction_family"]
+
+    same = angled(0.04)
+    assert same.status == "indistinguishable" and "cannot separate" in same.heading
+    assert "no conclusion" in same.text and "not the choice of modal states" not in same.heading
+    apart = angled(20.0)
+    assert apart.status in ("same", "differs") and "cannot separate" not in apart.heading
+    assert "20 degrees" in apart.text
+
+
+def test_an_unresolved_veto_reaches_the_convergence_verdict(study):
+    i = next(i for i, p in enumerate(study.paper)
+             if p.variant == "patches" and p.realisation == "free_end" and p.patches is None)
+    before = verdicts(study)["convergence"]
+    stab = list(study.paper_stability)
+    stab[i] = dataclasses.replace(stab[i], resolution=_mode(resolved=False))
+    after = verdicts(dataclasses.replace(study, paper_stability=tuple(stab)))["convergence"]
+    assert "from the free end, distributed (rate, unresolved)" in after.text
+    assert "from the free end, distributed (rate" not in before.text
