@@ -22,7 +22,7 @@ from vfm_analysis.results import files as io
 from vfm_analysis.results import strict
 from vfm_analysis.spillover.settings import DEFAULTS
 from vfm_analysis.spillover.study import SpilloverStudy, run
-from vfm_analysis.spillover.verdicts import verdicts
+from vfm_analysis.spillover.verdicts import entry_records, verdicts
 
 __all__ = ["write", "write_outputs", "render", "REPORT_NAME", "FIGURE_DIR", "REGENERATE"]
 
@@ -57,8 +57,10 @@ def _label(d) -> str:
     if d.variant == "distributed":
         return "paper, as modelled ((11), (13), (38))"
     if d.variant == "sampled":
-        filt = "" if d.filter is None else f", {d.filter.replace('_', ' ')}"
-        return f"sampled free-end law, {d.sample_rate:g} Hz{filt}"
+        cutoff = getattr(d, "cutoff_hz", None)
+        filt = "" if d.filter is None else f", {d.filter.replace('_', ' ')}" + (f" {cutoff:g} Hz" if cutoff else "")
+        form = ", c2 w_xx passive" if getattr(d, "passive_piezo", False) else ""
+        return f"sampled free-end law, {d.sample_rate:g} Hz{form}{filt}"
     where = "distributed" if d.patches is None else f"P = {d.patches}"
     return {"as_printed": f"(26) as printed, {where}", "free_end": f"(26) from the free end, {where}",
             "collocated_patches": f"collocated patch law, {where}"}[d.realisation]
@@ -263,11 +265,40 @@ def _conv_cells(st) -> list[str]:
             " / ".join(_crit_text(x) for x in c.zeta) + mark(c.zeta_converged)]
 
 
+def _mode_cell(mode) -> str:
+    if mode is None:
+        return "none"
+    where = ("unresolved" if not mode["resolved"] else
+             "inside the band" if mode["within_validity"] else "beyond the band")
+    return f"{_fmt(mode['rate'])} 1/s at {_fmt(mode['frequency_rad_s'])} rad/s, {where}"
+
+
+def _converged_cell(st, which: str, ev) -> str:
+    """The finest grid's value where converged (and resolved), else what is known of it; never a coarse grid's."""
+    if st is None or st.convergence is None:
+        if which == "abscissa":
+            stable = ev.stable_truth if hasattr(ev, "stable_truth") else ev.stable
+            return "stable" if stable else "one grid only"
+        return "one grid only" if getattr(st, which, None) is not None and getattr(st, which).value != 0 else \
+            _crit_text(getattr(st, which, None))
+    c = st.convergence
+    ok = {"abscissa": c.abscissa_converged, "eta": c.eta_converged, "zeta": c.zeta_converged}[which]
+    if not ok:
+        return "not converged"
+    if not st.converged_resolved:
+        return "unresolved"
+    if which == "abscissa":
+        a = c.abscissa_reported[-1]
+        return "stable" if a <= 0 else _fmt(a)
+    return _crit_text(getattr(c, which)[-1])
+
+
 def render(study: SpilloverStudy, figure_dir: str, command: str = REGENERATE) -> str:
     """The Markdown report (numbers and verdicts from ``study``; this function only formats)."""
     s = study.settings
     N = s["intervals"]
     v = verdicts(study)
+    band = tuple(s.get("damping_band_at_mode") or v.zeta_band)
     grids = s.get("convergence_intervals", [])
     lines = [
         "# Spillover: the paper's PDE-based control against designs on an ODE truncation",
@@ -302,26 +333,36 @@ def render(study: SpilloverStudy, figure_dir: str, command: str = REGENERATE) ->
         f"about +/-1e-9 1/s), the rigid-body modes are controlled in every loop, and every unstable loop grows at "
         f"least {v.tolerance_margin:.3g} times faster than its own tolerance.",
         "",
-        f"*Real links* (shaded in the figure): modal damping ratios of light metal structures are about "
+        f"*Real links* (shaded in the figure, on the main grid N = {N}): modal damping ratios of light metal "
+        f"structures are about "
         f"{v.zeta_band[0]:.1%} to {v.zeta_band[1]:.0%} in their first modes (sources below). Kelvin-Voigt damping "
         f"gives mode k the ratio eta omega_k / 2, so a ratio zeta on mode k is eta = 2 zeta / omega_k; over the "
         f"first two clamped modes of this link that is eta = {v.eta_band[0]:.2g} to {v.eta_band[1]:.2g} s. "
         "Kelvin-Voigt damping grows with frequency (the ratio of mode k is proportional to omega_k), which real "
         "metals do not show; the modal-zeta column is the conservative one for instabilities in high modes.",
         "",
-        f"| loop (FD truth N = {N}) | undamped abscissa [1/s] | critical eta [s] | vs real links | "
-        "critical zeta [-] | vs real links |",
-        "|---|---|---|---|---|---|",
+        f"The table quotes each value on the finest grid (N = {grids[-1] if grids else N}) only where it is "
+        "converged (section 2); a value decided by an unresolved eigenvalue or not agreeing on the last two grids "
+        "is marked so and quoted nowhere. *Unstable mode*: the eigenvalue that decides the undamped abscissa, its "
+        "frequency |Im s| and whether it is resolved and inside the validity band. *Ratio at the mode*: the "
+        "damping ratio the critical eta (eta omega_u / 2, scaled to the link the mode sees) and the critical zeta "
+        f"give that mode; *vs band*: that ratio against {band[0]:.2%} to {band[1]:.2%} "
+        f"({'the materials of this link' if s.get('parameter_set') == 'physical' else 'light metal links: a reference, not the paper link, whose material is not stated'}), "
+        "only where the mode is resolved and inside the validity band (an instability outside it decides nothing).",
+        "",
+        "| loop | undamped abscissa [1/s] | unstable mode | critical eta [s] | critical zeta [-] | "
+        "ratio at the mode (eta / zeta) | vs band (eta / zeta) |",
+        "|---|---|---|---|---|---|---|",
     ]
-    from vfm_analysis.spillover.verdicts import band_class
-
+    records = {id(r.evaluation): r for r in entry_records(study)}
     entries = _fd_entries(study)
     for ev, st in entries:
-        a = ev.spectral_abscissa_truth if hasattr(ev, "spectral_abscissa_truth") else ev.spectral_abscissa
-        stable = ev.stable_truth if hasattr(ev, "stable_truth") else ev.stable
-        lines.append(f"| {_label(ev)} | {'stable' if stable else _fmt(a)} | {_crit_text(st.eta if st else None)} | "
-                     f"{band_class(st.eta.value, v.eta_band) if st else '-'} | {_crit_text(st.zeta if st else None)} | "
-                     f"{band_class(st.zeta.value, v.zeta_band) if st else '-'} |")
+        r = records[id(ev)]
+        at = r.at_mode or {}
+        ratio = "-" if r.mode is None else f"{_fmt(at.get('eta'), 2)} / {_fmt(at.get('zeta'), 2)}"
+        classes = "-" if r.classes is None else f"{r.classes['eta']} / {r.classes['zeta']}"
+        lines.append(f"| {_label(ev)} | {_converged_cell(st, 'abscissa', ev)} | {_mode_cell(r.mode)} | "
+                     f"{_converged_cell(st, 'eta', ev)} | {_converged_cell(st, 'zeta', ev)} | {ratio} | {classes} |")
     lines += ["", f"![critical damping]({figure_dir}/critical_damping.png)", "",
               "Sources of the band: " + " ".join(f"[{i + 1}] {src}" for i, src in enumerate(DAMPING_SOURCES)), ""]
 
@@ -330,9 +371,11 @@ def render(study: SpilloverStudy, figure_dir: str, command: str = REGENERATE) ->
         "",
         f"Each value on N = {' / '.join(map(str, grids))}; converged when the last two agree to "
         f"{s['convergence_rtol']:.0%} (spectral abscissae below 1e-3 1/s count as marginal and agree). "
-        "Instabilities that live in the highest modes of the grid grow with N; those values are not properties "
-        "of the link (an Euler-Bernoulli model is not valid at those wavelengths) but of the grid, and are "
-        "marked *not converged*.",
+        "A value is also *not converged* when the eigenvalue that decides it is not resolved: its rate or "
+        f"frequency differs by more than {s.get('resolution_rtol', 0.05):.0%} between the last two grids, or it "
+        f"lies above {s.get('resolution_fraction', 0.145):.3g} of the coarser grid's top frequency (where the "
+        "scheme's bending stencil errs by more than 5 %), or, for a truncation design, the modal truth disagrees "
+        "where it resolves it. Such instabilities belong to the grid, not to the link.",
         "",
         "| loop | undamped abscissa [1/s] | critical eta [s] | critical zeta [-] |",
         "|---|---|---|---|",
@@ -340,6 +383,34 @@ def render(study: SpilloverStudy, figure_dir: str, command: str = REGENERATE) ->
     for ev, st in entries:
         lines.append(f"| {_label(ev)} | " + " | ".join(_conv_cells(st)) + " |")
     lines += ["", f"![convergence]({figure_dir}/convergence_in_N.png)", ""]
+    lines += [
+        "### Unstable eigenvalues: the link's and the grid's",
+        "",
+        f"Every unstable eigenvalue of each loop on its finest grid (N = {grids[-1] if grids else N}), undamped, "
+        "resolved (the link's: the rate and frequency of its nearest eigenvalue on the next coarser grid agree and "
+        "it lies low in the grid) apart from the unresolved ones (the grid's). The validity band ends at "
+        f"{_fmt(s.get('validity_cutoff_rad_s'), 4)} rad/s for the paper's laws (EI) and "
+        f"{_fmt(s.get('validity_cutoff_short_circuit_rad_s'), 4)} rad/s for the truncation designs (EI_eff): the "
+        f"Euler-Bernoulli link errs by more than {s.get('validity_tolerance', 0.05):.0%} against a Timoshenko link "
+        f"(shear coefficient {_fmt(s.get('validity_shear_coefficient'), 4)}, Poisson's ratio "
+        f"{_fmt(s.get('validity_poisson'))}, L/a = {_fmt(s.get('slenderness'))}) above it. Sampled loops: "
+        "s = log(z)/T gives the frequency modulo 2 pi/T, a lower bound of the physical one, so none is placed "
+        "inside the band on it.",
+        "",
+        "| loop | resolved: rate [1/s] at frequency [rad/s] | unresolved: count, fastest rate [1/s] at frequency "
+        "[rad/s] |",
+        "|---|---|---|",
+    ]
+    for ev, st in entries:
+        res = None if st is None else st.resolution
+        if res is None:
+            lines.append(f"| {_label(ev)} | - | - |")
+            continue
+        good = "; ".join(f"{_fmt(a, 4)} at {_fmt(w, 4)}" for a, w in res.resolved_unstable) or "none"
+        bad = res.unresolved_unstable
+        lines.append(f"| {_label(ev)} | {good} | "
+                     + (f"{len(bad)}, {_fmt(bad[0][0], 4)} at {_fmt(bad[0][1], 4)}" if bad else "none") + " |")
+    lines += [""]
 
     lines += [
         "## 3. Truncation designs on the truth",
@@ -402,6 +473,13 @@ def render(study: SpilloverStudy, figure_dir: str, command: str = REGENERATE) ->
                 f"{'stable' if p.balanced.stable_truth else _fmt(p.balanced.spectral_abscissa_truth)} | "
                 f"{_crit_text(p.balanced_stability.zeta if p.balanced_stability else None)} | "
                 f"{_fmt(p.hankel_bound)} |")
+        if study.subspace_angles:
+            lines += ["", "Largest principal angle between the balanced and the modal design subspaces (energy "
+                      "inner product; `vfm_analysis.spillover.angles`):", "",
+                      "| n | sensors balanced towards | largest angle [degrees] |", "|---|---|---|"]
+            for a in study.subspace_angles:
+                lines.append(f"| {a.order} | {'theta, r, w_L, strain' if a.strain else 'theta, r, w_L'} | "
+                             f"{_fmt(a.largest_deg, 2)} |")
         lines += ["", v["reduction_family"].heading + ". " + v["reduction_family"].text, ""]
 
     lines += ["## 4. The paper's control as modelled, on the FD truth", "",
@@ -427,8 +505,10 @@ def render(study: SpilloverStudy, figure_dir: str, command: str = REGENERATE) ->
               "voltage from its own mean curvature and curvature rate, v_p = c2 (kbar_p + T_d kbar_p_t), T_d "
               "matching kd4 on the first mode; *sampled*: theta, r, w_L and their rates measured continuously "
               "(Remark 1), the free-end voltage computed every T from sampled w with w_t = (w_k - w_k-1)/T and "
-              "held (exact discrete-time loop); *modal lowpass*: the sensed field first projected on the "
-              "clamped-link modes below 2 pi f_s / 10.", "",
+              "held (exact discrete-time loop); *c2 w_xx passive*: the same with the term c2 w_xx of (26), the "
+              "layer's own open-circuit voltage by (12), supplied continuously by open electrodes or a charge "
+              "drive, and only the kp4, kd4 parts sampled and held; *modal lowpass F Hz*: the sensed field first "
+              "projected on the clamped-link modes below F (the study's rule F = f_s / 10 unless stated).", "",
               "| realisation | spectral abscissa [1/s] | smallest damping | spectral radius |", "|---|---|---|---|"]
     for p in study.paper:
         if p.variant == "distributed":

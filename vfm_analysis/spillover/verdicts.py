@@ -469,8 +469,8 @@ def verdicts(study, params=None) -> SpilloverVerdicts:
     if stable_names:
         answer_text += " Stable without damping: " + ", ".join(stable_names) + "."
     if paper_ok:
-        answer_text += (" That distributed, collocated feedback of rate and curvature leaves every mode of a flexible "
-                        "structure damped, and truncation-based observers spill over, is classical (M. J. Balas, "
+        answer_text += (" That controllers and observers designed on a truncated model of a flexible structure can be "
+                        "destabilised by their spillover into the residual modes is classical (M. J. Balas, "
                         "\"Feedback control of flexible systems\", IEEE Trans. Automat. Control 23 (1978) 673-679).")
     if any(r.mode is not None for r in realisable if r.group.startswith("sampled")) and paper_ok:
         answer_text += (" That an undamped PDE loop stable without delay can be destabilised by arbitrarily small "
