@@ -177,7 +177,8 @@ def test_cli_writes_the_summary(tmp_path, capsys):
     assert code == 0
     summary = json.loads(capsys.readouterr().out)
     kinds = {d["kind"] for d in summary["designs"]}
-    assert kinds == {"lqr_observer", "modal_pd", "paper", "paper_patches", "paper_sampled"}
+    assert kinds == {"lqr_observer", "modal_pd", "lqg_rolloff", "collocated_rate", "paper", "paper_patches",
+                     "paper_sampled"}
     for d in summary["designs"]:
         for key in ("name", "kind", "design_modes", "patches", "truth", "spectral_abscissa_design",
                     "spectral_abscissa_truth", "realisation", "sample_rate", "reduction", "critical_damping",

@@ -120,3 +120,70 @@ def test_an_unresolved_veto_reaches_the_convergence_verdict(study):
     after = verdicts(dataclasses.replace(study, paper_stability=tuple(stab)))["convergence"]
     assert "from the free end, distributed (rate, unresolved)" in after.text
     assert "from the free end, distributed (rate" not in before.text
+
+
+@pytest.fixture(scope="module")
+def mapped():
+    from vfm_analysis.spillover.study import run
+
+    return run(intervals=16, modes=(1,), patches=(1,), paper_intervals=(8,), observer_scales=(1.0,),
+               sample_rates=(1e3,), sampling_filters=(None,), modal_truth_modes=6, convergence_intervals=(),
+               simulate=False, balanced=False, comparator_modes=(1,), progress=False)
+
+
+def test_the_map_has_the_fixed_cutoffs_the_rule_and_nyquist_and_its_zeta_brackets_stability(mapped):
+    from vfm_analysis.spillover import critical as cr
+    from vfm_analysis.spillover.models import plant_model
+    from vfm_analysis.spillover.passive import SampledLoopSpec, hold_lag_cutoff_hz
+
+    points = mapped.cutoff_map
+    assert {p.passive_piezo for p in points} == {False, True}
+    for form in (False, True):
+        row = sorted((p for p in points if p.passive_piezo == form), key=lambda p: p.cutoff_hz)
+        assert [p.origin for p in row].count("rule") == 1 and row[-1].origin == "nyquist"
+        assert row[-1].cutoff_hz == 500.0 and {100.0, 300.0} <= {p.cutoff_hz for p in row}
+        rule = next(p for p in row if p.origin == "rule")
+        assert rule.cutoff_hz == pytest.approx(hold_lag_cutoff_hz(mapped.params, 1e3, passive_piezo=form))
+    truth = plant_model("fd", 16, mapped.params)
+    for p in points:
+        if p.stable or p.critical_zeta is None:
+            continue
+        loop = SampledLoopSpec.make(p.sample_rate, "modal_lowpass", passive_piezo=p.passive_piezo,
+                                    cutoff_hz=p.cutoff_hz)
+        above, tol_a = cr.abscissa_of(loop.eigenvalues(truth.damped(zeta=p.critical_zeta * 1.001)))
+        below, tol_b = cr.abscissa_of(loop.eigenvalues(truth.damped(zeta=p.critical_zeta / 1.1)))
+        assert above <= tol_a and below > tol_b
+    summary = mapped.as_json()
+    assert len(summary["cutoff_map"]) == len(points)
+    assert summary["settings"]["map_rule"] == "hold_lag_cutoff_hz"
+
+
+def test_the_map_verdict_flips_when_the_rule_cutoff_is_unstable(mapped):
+    planted = tuple(dataclasses.replace(p, stable=False, spectral_abscissa=3.0, critical_zeta=0.2)
+                    if p.origin == "rule" else p for p in mapped.cutoff_map)
+    w = verdicts(dataclasses.replace(mapped, cutoff_map=planted))["cutoff_map"]
+    calm = tuple(dataclasses.replace(p, stable=True, spectral_abscissa=-1.0, critical_zeta=0.0)
+                 for p in mapped.cutoff_map)
+    x = verdicts(dataclasses.replace(mapped, cutoff_map=calm))["cutoff_map"]
+    assert w.status == "rule_fails:2/2" and "unstable at 2 of 2 rates" in w.heading
+    assert x.status == "rule_stable" and "stable undamped up to 500 Hz" in x.text
+
+
+def test_the_comparators_are_in_the_study_and_their_verdict_follows_the_data(mapped):
+    kinds = {d.kind for d in mapped.designs}
+    assert {"lqg_rolloff", "collocated_rate"} <= kinds
+    v = verdicts(mapped)["comparators"]
+    rate = [d for d in mapped.designs if d.kind == "collocated_rate" and d.truth_model == "fd"]
+    assert all(d.stable_truth for d in rate)   # passive by duality (test_comparators proves it)
+    assert "Collocated tip rate feedback (n = 1): 1 of 1 stable" in v.text
+
+    def calm(d):
+        s = -1.0 - np.abs(d.eigenvalues_truth.real) + 1j * d.eigenvalues_truth.imag
+        return dataclasses.replace(d, eigenvalues_truth=s, spectral_abscissa_truth=float(np.max(s.real)))
+
+    quiet = verdicts(dataclasses.replace(mapped, designs=tuple(calm(d) for d in mapped.designs)))["comparators"]
+    assert quiet.status == "stable" and quiet.heading == "The comparators are stable on the undamped truth"
+    loud = tuple(dataclasses.replace(d, spectral_abscissa_truth=5.0,
+                                     eigenvalues_truth=np.append(d.eigenvalues_truth, [5 + 40j, 5 - 40j]))
+                 if d.kind == "collocated_rate" else d for d in mapped.designs)
+    assert verdicts(dataclasses.replace(mapped, designs=loud))["comparators"].status.endswith("unstable")

@@ -53,6 +53,9 @@ def register(subparsers) -> None:
     p.add_argument("--sample-rates", default=",".join(f"{r:g}" for r in DEFAULTS["sample_rates"]),
                    metavar="LIST", help="sampling rates [Hz] of the backward-difference implementation "
                                        "(default %(default)s)")
+    p.add_argument("--comparator-modes", default=",".join(map(str, DEFAULTS["comparator_modes"])), metavar="LIST",
+                   help="orders of the comparators (LQG with roll-off, collocated tip rate feedback), each below "
+                        "--modal-truth (default %(default)s; 'none' for none)")
     p.add_argument("--modal-truth", type=int, default=DEFAULTS["modal_truth_modes"], metavar="n",
                    help="modes of the modal truth (default 20)")
     p.add_argument("--sim-intervals", type=int, default=DEFAULTS["sim_intervals"], metavar="N",
@@ -86,6 +89,8 @@ def run_spillover(args) -> int:
                 paper_intervals=_int_list(args.paper_intervals), sample_rates=_float_list(args.sample_rates),
                 convergence_intervals=(() if args.convergence_intervals.strip().lower() == "none"
                                        else _int_list(args.convergence_intervals)),
+                comparator_modes=(() if args.comparator_modes.strip().lower() == "none"
+                                  else _int_list(args.comparator_modes)),
                 modal_truth_modes=args.modal_truth, sim_intervals=args.sim_intervals,
                 simulate=not args.no_simulate, progress=True if args.progress is None else args.progress,
                 workers=args.workers)

@@ -54,6 +54,12 @@ def _label(d) -> str:
         return f"LQR + Kalman ({strain}), observer x{d.settings.get('observer_scale'):g}, n = {d.design_modes}"
     if kind == "modal_pd":
         return f"modal PD, collocated (zeta {d.settings.get('damping'):g}), n = {d.design_modes}"
+    if kind == "lqg_rolloff":
+        return f"LQG with roll-off (theta, r, w_L + strain, low-pass), n = {d.design_modes}"
+    if kind == "collocated_rate":
+        return f"collocated tip rate feedback, n = {d.design_modes}"
+    if hasattr(d, "eigenvalues_design"):
+        return d.name
     if d.variant == "distributed":
         return "paper, as modelled ((11), (13), (38))"
     if d.variant == "sampled":
@@ -445,6 +451,11 @@ def render(study: SpilloverStudy, figure_dir: str, command: str = REGENERATE) ->
             f"{_crit_text(st.eta if st else None)} | {_crit_text(st.zeta if st else None)} |")
     lines += ["", f"![abscissa against n]({figure_dir}/abscissa_vs_modes.png)", "",
               f"![eigenvalue maps]({figure_dir}/eigenvalue_maps.png)", ""]
+    if "comparators" in v.keys:
+        lines += ["*Comparators* (LQG with a second-order Butterworth low-pass on every measurement, cutoff "
+                  "5 times the highest design mode; collocated tip rate feedback u_L = -k w_L_t with the rigid-body "
+                  "loops closed by the paper's PD gains; `vfm_analysis.spillover.comparators`): "
+                  + v["comparators"].heading + ". " + v["comparators"].text, ""]
 
     from vfm_analysis.spillover.verdicts import family_pairs
 
@@ -515,6 +526,14 @@ def render(study: SpilloverStudy, figure_dir: str, command: str = REGENERATE) ->
             continue
         lines.append(f"| {_label(p)} | {_fmt(p.spectral_abscissa)} | {_fmt(_noise_free(p.min_damping))} | "
                      f"{_fmt(p.spectral_radius, 6) if p.spectral_radius else '-'} |")
+    if study.cutoff_map:
+        lines += ["", "### Sample rate x filter cutoff", "", v["cutoff_map"].heading + ". " + v["cutoff_map"].text,
+                  "", "| f_s [Hz] | c2 w_xx | cutoff [Hz] | origin | modes kept | undamped abscissa [1/s] | "
+                  "critical zeta |", "|---|---|---|---|---|---|---|"]
+        for p in sorted(study.cutoff_map, key=lambda p: (p.passive_piezo, p.sample_rate, p.cutoff_hz)):
+            lines.append(f"| {p.sample_rate:g} | {'passive' if p.passive_piezo else 'held'} | {p.cutoff_hz:.4g} | "
+                         f"{p.origin} | {p.kept_modes} | {'stable' if p.stable else _fmt(p.spectral_abscissa)} | "
+                         f"{_fmt(p.critical_zeta, 2) if p.critical_zeta is not None else '> max'} |")
     if study.diagnostics:
         lines += ["", "The same with terms of (26) switched off (as printed, distributed; and sampled at the "
                   "highest rate):", "",

@@ -48,6 +48,7 @@ Examples
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -65,7 +66,8 @@ from vfm_analysis.spillover.models import (
 )
 
 __all__ = ["SampledLoop", "sampled_loop", "sampled_loop_eigenvalues", "lowpass_cutoff_hz", "hold_lag_cutoff_hz",
-           "PassiveSampledEvaluation", "paper_sampled_passive", "SampledLoopSpec"]
+           "PassiveSampledEvaluation", "paper_sampled_passive", "SampledLoopSpec", "MAP_CUTOFFS_HZ", "map_cutoffs",
+           "MapPoint", "cutoff_map_row"]
 
 
 def lowpass_cutoff_hz(sample_rate: float, cutoff_hz: float | None = None) -> float:
@@ -314,3 +316,101 @@ class SampledLoopSpec(LoopSpec):
         """:func:`paper_sampled_passive` on ``truth``."""
         return paper_sampled_passive(sample_rate=self.sample_rate, passive_piezo=self.passive_piezo,
                                      filter=self.filter, cutoff_hz=self.cutoff_hz, truth=truth)
+
+
+#: Fixed cutoffs [Hz] of the sample rate x cutoff map (each one kept where it is at most f_s / 2).
+MAP_CUTOFFS_HZ = (100.0, 300.0, 1000.0, 3000.0, 10000.0, 30000.0)
+
+
+def map_cutoffs(sample_rate: float, params: Params, *, passive_piezo: bool,
+                fixed=MAP_CUTOFFS_HZ) -> tuple[tuple[float, str], ...]:
+    """The cutoffs [Hz] of one row of the map, each with its origin: ``"fixed"``, ``"rule"``
+    (:func:`hold_lag_cutoff_hz`) or ``"nyquist"`` (f_s / 2), ascending, without repeats.
+
+    Examples
+    --------
+    >>> from vfm_analysis import paper
+    >>> [(round(c), k) for c, k in map_cutoffs(1e3, paper(), passive_piezo=False)]
+    [(100, 'fixed'), (111, 'rule'), (300, 'fixed'), (500, 'nyquist')]
+    """
+    nyquist = 0.5 * float(sample_rate)
+    rows = {float(c): "fixed" for c in fixed if c < nyquist}
+    rows[nyquist] = "nyquist"
+    rule = hold_lag_cutoff_hz(params, sample_rate, passive_piezo=passive_piezo)
+    if rule <= nyquist:
+        rows[float(rule)] = "rule"
+    return tuple(sorted(rows.items()))
+
+
+@dataclass(frozen=True)
+class MapPoint:
+    """One point of the sample rate x cutoff map: the filtered sampled law on one FD grid.
+
+    Parameters
+    ----------
+    sample_rate : float
+        f_s [Hz].
+    passive_piezo : bool
+        The piezo form.
+    cutoff_hz : float
+        The spatial filter's cutoff [Hz].
+    origin : str
+        ``"fixed"``, ``"rule"`` or ``"nyquist"`` (:func:`map_cutoffs`).
+    kept_modes : int
+        Clamped-link modes the filter keeps.
+    intervals : int
+        N of the FD grid.
+    spectral_abscissa : float
+        Undamped [1/s].
+    stable : bool
+        Within the stability tolerance undamped.
+    critical_zeta : float or None
+        The smallest modal damping ratio making it stable (0 when stable undamped; None: not found up
+        to the search's maximum); searched only where it is unstable.
+    frequency_rad_s : float or None
+        |s| of the deciding eigenvalue (a lower bound of the physical frequency: s = log(z) / T).
+    """
+
+    sample_rate: float
+    passive_piezo: bool
+    cutoff_hz: float
+    origin: str
+    kept_modes: int
+    intervals: int
+    spectral_abscissa: float
+    stable: bool
+    critical_zeta: float | None
+    frequency_rad_s: float | None
+
+    def as_dict(self) -> dict:
+        """JSON-ready fields."""
+        return dataclasses.asdict(self)
+
+
+def cutoff_map_row(truth: PlantModel, sample_rate: float, *, passive_piezo: bool,
+                   fixed=MAP_CUTOFFS_HZ) -> tuple[MapPoint, ...]:
+    """One row of the sample rate x cutoff map on ``truth``: stability at every cutoff of :func:`map_cutoffs`,
+    and the critical modal zeta where it is unstable (:func:`~vfm_analysis.spillover.critical.critical_damping`).
+
+    Examples
+    --------
+    >>> from vfm_analysis import paper
+    >>> from vfm_analysis.spillover.models import plant_model
+    >>> row = cutoff_map_row(plant_model("fd", 16, paper()), 1e3, passive_piezo=True)
+    >>> [(round(p.cutoff_hz), p.stable) for p in row][:2]
+    [(100, True), (194, True)]
+    """
+    from vfm_analysis.spillover import critical as cr
+
+    out = []
+    for cutoff, origin in map_cutoffs(sample_rate, truth.params, passive_piezo=passive_piezo, fixed=fixed):
+        loop = SampledLoopSpec.make(sample_rate, "modal_lowpass", passive_piezo=passive_piezo, cutoff_hz=cutoff)
+        ev = loop.evaluate(truth)
+        a, tol = cr.abscissa_of(ev.eigenvalues)
+        stable = bool(a <= tol)
+        crit = 0.0 if stable else cr.critical_damping(loop, truth, "zeta", undamped=(a, tol)).value
+        s = ev.eigenvalues[np.isfinite(ev.eigenvalues)]
+        top = s[int(np.argmax(s.real))]
+        out.append(MapPoint(float(sample_rate), bool(passive_piezo), float(cutoff), origin, int(ev.kept_modes),
+                            truth.size, float(a), stable, crit, None if stable else float(abs(top))))
+    return tuple(out)

@@ -11,6 +11,10 @@ DEFAULTS = dict(
     sampling_filters=(None, "modal_lowpass"),
     # The sampled law in both forms: the whole voltage held (False), c2 w_xx the layer's own (True).
     piezo_forms=(False, True),
+    # The sample rate x cutoff map of the filtered sampled law (on the main grid, critical zeta where unstable).
+    cutoff_map=True,
+    # Orders of the comparators (LQG with roll-off, collocated tip rate feedback); () for none.
+    comparator_modes=(2, 4),
     convergence_intervals=(80, 160, 320),
     modal_truth_modes=20,
     sim_intervals=20,

@@ -25,8 +25,9 @@ Examples
 >>> study = run(intervals=20, modes=(2,), patches=(2,), paper_intervals=(10,),
 ...             observer_scales=(1.0,), sample_rates=(1e4,), modal_truth_modes=8,
 ...             convergence_intervals=(20, 40), simulate=False, progress=False)
->>> sorted({d["kind"] for d in study.as_json()["designs"]})
-['lqr_observer', 'modal_pd', 'paper', 'paper_patches', 'paper_sampled']
+>>> sorted({d["kind"] for d in study.as_json()["designs"]})   # doctest: +NORMALIZE_WHITESPACE
+['collocated_rate', 'lqg_rolloff', 'lqr_observer', 'modal_pd', 'paper', 'paper_patches',
+ 'paper_sampled']
 """
 
 from __future__ import annotations
@@ -156,6 +157,8 @@ class SpilloverStudy:
     #: Principal angles between the balanced and modal design subspaces, per order and sensor set
     #: (:func:`~vfm_analysis.spillover.angles.design_subspace_angles`); empty where ``balanced=False``.
     subspace_angles: tuple = ()
+    #: The sample rate x cutoff map (:func:`~vfm_analysis.spillover.passive.cutoff_map_row`); empty if not run.
+    cutoff_map: tuple = ()
     #: The parameters of the run (not serialised; the verdicts read kd4, rho and the clamped frequencies).
     params: Params | None = field(default=None, repr=False, compare=False)
 
@@ -230,7 +233,8 @@ class SpilloverStudy:
         settings.setdefault("validity_cutoff_rad_s", None)
         angles = [a.as_dict() for a in self.subspace_angles]
         out = rounded({"designs": entries, "residual_energy": energy, "diagnostics": diagnostics,
-                       "subspace_angles": angles, "settings": settings})
+                       "subspace_angles": angles, "cutoff_map": [p.as_dict() for p in self.cutoff_map],
+                       "settings": settings})
         json.dumps(out)  # fail here rather than in a half-written file
         return out
 
@@ -465,6 +469,7 @@ def run(params: Params | None = None, *, intervals: int = DEFAULTS["intervals"],
         patches=DEFAULTS["patches"], paper_intervals=DEFAULTS["paper_intervals"],
         observer_scales=DEFAULTS["observer_scales"], sample_rates=DEFAULTS["sample_rates"],
         sampling_filters=DEFAULTS["sampling_filters"], piezo_forms=DEFAULTS["piezo_forms"],
+        cutoff_map: bool = DEFAULTS["cutoff_map"], comparator_modes=DEFAULTS["comparator_modes"],
         convergence_intervals=DEFAULTS["convergence_intervals"],
         modal_truth_modes: int = DEFAULTS["modal_truth_modes"], sim_intervals: int = DEFAULTS["sim_intervals"],
         simulate: bool = True, balanced: bool = True, progress: bool | str = True,
@@ -494,6 +499,13 @@ def run(params: Params | None = None, *, intervals: int = DEFAULTS["intervals"],
         Forms of the sampled law: False, the whole voltage (26) sampled and held; True, its c2 w_xx
         part supplied by the layer itself (open electrodes or a charge drive), only the kp4, kd4 parts
         sampled (:mod:`~vfm_analysis.spillover.passive`).
+    cutoff_map : bool
+        Map the filtered sampled law over ``sample_rates`` x cutoffs (100 Hz .. f_s / 2 and the rule's,
+        :func:`~vfm_analysis.spillover.passive.map_cutoffs`) in every piezo form, on the N = ``intervals``
+        grid, with the critical modal zeta where it is unstable.
+    comparator_modes : sequence of int
+        Orders of the comparators (:mod:`~vfm_analysis.spillover.comparators`: LQG with roll-off, collocated
+        tip rate feedback), evaluated as the truncation designs are; empty for none.
     convergence_intervals : sequence of int
         FD grids of the convergence study of every rate and critical damping
         (empty: none).
@@ -527,6 +539,13 @@ def run(params: Params | None = None, *, intervals: int = DEFAULTS["intervals"],
             raise ValueError(f"{name} must be positive integers, got {list(values)!r}")
     if any(n < 4 for n in convergence_intervals):
         raise ValueError(f"convergence_intervals must be integers of at least 4, got {list(convergence_intervals)!r}")
+    comparator_modes = tuple(comparator_modes)
+    if any(isinstance(v, bool) or int(v) != v or v < 1 for v in comparator_modes):
+        raise ValueError(f"comparator_modes must be positive integers, got {list(comparator_modes)!r}")
+    comparator_modes = tuple(int(v) for v in comparator_modes)
+    if comparator_modes and modal_truth_modes <= max(comparator_modes):
+        raise ValueError(f"modal_truth_modes = {modal_truth_modes} must exceed the largest comparator order "
+                         f"{max(comparator_modes)}")
     if modal_truth_modes <= max(modes):
         raise ValueError(f"modal_truth_modes = {modal_truth_modes} must exceed the largest design order {max(modes)}")
     for n in (intervals, *convergence_intervals):
@@ -556,7 +575,7 @@ def run(params: Params | None = None, *, intervals: int = DEFAULTS["intervals"],
     with cr.single_threaded_blas():
         plan = _plan(params, intervals, modes, patches, paper_intervals, observer_scales, sample_rates,
                      tuple(sampling_filters), piezo_forms, convergence_intervals, modal_truth_modes,
-                     sim_intervals, simulate, balanced)
+                     sim_intervals, simulate, balanced, bool(cutoff_map), comparator_modes)
         if workers is None:  # a small study is done before worker processes would have started
             workers = ex.default_workers() if sum(plan.costs) >= _PARALLEL_FROM else 1
         with ex.Progress(progress, len(plan.tasks), "spillover") as bar:
@@ -607,7 +626,8 @@ def _grids(params, truths, grid_sizes) -> _Grids:
 
 
 def _plan(params, intervals, modes, patches, paper_intervals, observer_scales, sample_rates, sampling_filters,
-          piezo_forms, convergence_intervals, modal_truth_modes, sim_intervals, simulate, balanced) -> _Plan:
+          piezo_forms, convergence_intervals, modal_truth_modes, sim_intervals, simulate, balanced,
+          cutoff_map=False, comparator_modes=()) -> _Plan:
     """Build the truths, designs and loops; list every evaluation as a task (the order of the study)."""
     from vfm_analysis.spillover.passive import SampledLoopSpec
 
@@ -627,6 +647,10 @@ def _plan(params, intervals, modes, patches, paper_intervals, observer_scales, s
                 for rate in sample_rates])
     sims = [c for c in controllers if c.kind == "modal_pd" or
             (c.settings.get("observer_scale") == 1.0)] if simulate else []
+    if comparator_modes:
+        from vfm_analysis.spillover.comparators import comparator_designs
+
+        controllers += comparator_designs(params, comparator_modes)
     balanced_controllers = []
     angles = []
     if balanced:
@@ -695,11 +719,23 @@ def _plan(params, intervals, modes, patches, paper_intervals, observer_scales, s
     balanced_ids = [add(_loop_task(cr.LoopSpec.design(c), fd_truth, params, convergence_intervals, grids),
                         _cost(fd_states + c.system.nstates, convergence_intervals))
                     for c in balanced_controllers]
+    map_ids = []
+    if cutoff_map:
+        from vfm_analysis.spillover.passive import cutoff_map_row
+
+        def map_task(rate, form):
+            return lambda: cutoff_map_row(fd_truth, rate, passive_piezo=form)
+
+        map_ids = [add(map_task(rate, form), 8 * _cost(fd_states + intervals, (), sampled=True, critical=False))
+                   for form in piezo_forms for rate in sample_rates]
 
     settings = dict(intervals=intervals, modes=list(modes), patches=list(patches),
                     paper_intervals=[int(n) for n in paper_intervals], observer_scales=list(observer_scales),
                     sample_rates=[float(r) for r in sample_rates], sampling_filters=list(sampling_filters),
-                    piezo_forms=list(piezo_forms),
+                    piezo_forms=list(piezo_forms), comparator_modes=list(comparator_modes),
+                    cutoff_map=bool(cutoff_map), map_intervals=intervals if cutoff_map else None,
+                    map_cutoffs_hz=[100.0, 300.0, 1000.0, 3000.0, 10000.0, 30000.0] if cutoff_map else None,
+                    map_rule="hold_lag_cutoff_hz" if cutoff_map else None,
                     realisations=list(REALISATIONS), convergence_intervals=list(convergence_intervals),
                     modal_truth_modes=modal_truth_modes, sim_intervals=sim_intervals, simulate=simulate,
                     eta=params.plant.eta, zeta=params.plant.zeta,
@@ -731,7 +767,8 @@ def _plan(params, intervals, modes, patches, paper_intervals, observer_scales, s
                               design_stability=tuple(st for _, st in designs),
                               paper_stability=tuple(st for _, st in papers),
                               balanced=tuple(ev for ev, _ in bal), balanced_stability=tuple(st for _, st in bal),
-                              params=params, subspace_angles=tuple(angles))
+                              params=params, subspace_angles=tuple(angles),
+                              cutoff_map=tuple(p for i in map_ids for p in results[i]))
 
     return _Plan(tasks, costs, assemble)
 

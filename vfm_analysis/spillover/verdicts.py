@@ -28,7 +28,7 @@ from vfm_analysis.spillover import critical as cr
 from vfm_analysis.spillover.models import _first_order
 
 __all__ = ["ZETA_BAND", "eta_band", "band_class", "Verdict", "SpilloverVerdicts", "verdicts", "link_block_rates",
-           "FamilyPair", "family_pairs", "COINCIDE_DEG", "GROUPS", "EntryRecord", "entry_records"]
+           "FamilyPair", "family_pairs", "COINCIDE_DEG", "GROUPS", "COMPARATOR_KINDS", "EntryRecord", "entry_records"]
 
 #: Modal damping ratios [-] of real light metal links in their first modes (reports/spillover.md cites them).
 ZETA_BAND = (0.001, 0.02)
@@ -150,9 +150,12 @@ def _classes_text(counts: dict) -> str:
 #: the choice of states.
 COINCIDE_DEG = 1.0
 
+#: Design kinds of :mod:`~vfm_analysis.spillover.comparators`.
+COMPARATOR_KINDS = ("lqg_rolloff", "collocated_rate")
+
 #: The loop groups of the counts (:func:`entry_records`), in report order.
-GROUPS = ("truncation", "paper", "distributed realisation", "patches", "collocated patches", "sampled, all held",
-          "sampled, c2 w_xx passive")
+GROUPS = ("truncation", "comparators", "paper", "distributed realisation", "patches", "collocated patches",
+          "sampled, all held", "sampled, c2 w_xx passive")
 
 
 @dataclass(frozen=True)
@@ -184,7 +187,7 @@ class EntryRecord:
 def _group(ev) -> str:
     variant = getattr(ev, "variant", None)
     if variant is None:
-        return "truncation"
+        return "comparators" if ev.kind in COMPARATOR_KINDS else "truncation"
     if variant == "distributed":
         return "paper"
     if variant == "sampled":
@@ -305,7 +308,8 @@ def verdicts(study, params=None) -> SpilloverVerdicts:
             f" (tests/test_spillover.py: equal matrices to rounding)." + ap_text))
 
     # 3. Truncation designs on the FD truth.
-    fd_designs = [(e, s) for e, s in entries if hasattr(e, "eigenvalues_design") and e.truth_model == "fd"]
+    fd_designs = [(e, s) for e, s in entries if hasattr(e, "eigenvalues_design") and e.truth_model == "fd"
+                  and e.kind not in COMPARATOR_KINDS]
     spill = [(e, s) for e, s in fd_designs if e.stable_design and not _stable_truth(e)]
     lqr = [(e, s) for e, s in fd_designs if e.kind == "lqr_observer"]
     pd = [(e, s) for e, s in fd_designs if e.kind == "modal_pd"]
@@ -373,6 +377,15 @@ def verdicts(study, params=None) -> SpilloverVerdicts:
             f"The free-end law with w sampled, w_t by backward differences and the voltage held (zero-order hold), "
             f"either all of it or (c2 w_xx passive) only its kp4, kd4 parts, the layer supplying c2 w_xx itself, "
             f"on the N = {study.settings.get('intervals')} truth; critical damping: " + "; ".join(parts) + "."))
+
+    # 5b. The sample rate x cutoff map and the rule that picks the cutoff.
+    if getattr(study, "cutoff_map", ()):
+        items.append(_map_verdict(study.cutoff_map))
+
+    # 5c. The comparators a practitioner would use against spillover.
+    comparators = [r for r in records if r.group == "comparators" and r.evaluation.truth_model == "fd"]
+    if comparators:
+        items.append(_comparator_verdict(comparators, band))
 
     # 6. Convergence in N.
     conv = [(e, s) for e, s in entries if s is not None and s.convergence is not None]
@@ -522,6 +535,67 @@ def _passive_flips(records) -> tuple[int, int]:
     held = [r for r in records if r.group == "sampled, all held" and r.mode is not None
             and key(r.evaluation) in passive]
     return sum(passive[key(r.evaluation)].mode is None for r in held), len(held)
+
+
+def _map_verdict(points) -> Verdict:
+    """Stability of the filtered sampled law over sample rate x cutoff, and whether the rule's cutoff is stable."""
+    rows = {}
+    for p in points:
+        rows.setdefault((p.passive_piezo, p.sample_rate), []).append(p)
+    parts, rule_bad, rule_n = [], 0, 0
+    for (passive, rate), row in sorted(rows.items()):
+        row = sorted(row, key=lambda p: p.cutoff_hz)
+        stable = [p for p in row if p.stable]
+        first_bad = next((p for p in row if not p.stable), None)
+        rule = next((p for p in row if p.origin == "rule"), None)
+        text = (f"{rate:g} Hz{', c2 w_xx passive' if passive else ', all held'}: "
+                + (f"stable undamped up to {max(p.cutoff_hz for p in stable):.4g} Hz" if stable
+                   else "unstable at every cutoff"))
+        if first_bad is not None:
+            text += (f", unstable from {first_bad.cutoff_hz:.4g} Hz ({first_bad.kept_modes} modes kept, critical "
+                     f"zeta {_g(first_bad.critical_zeta)})")
+        if rule is not None:
+            rule_n += 1
+            rule_bad += not rule.stable
+            text += f"; the rule's {rule.cutoff_hz:.4g} Hz is {'stable' if rule.stable else 'unstable'}"
+        parts.append(text)
+    status = "rule_stable" if rule_bad == 0 else f"rule_fails:{rule_bad}/{rule_n}"
+    heading = ("The hold-lag rule picks a cutoff at which the filtered sampled law is stable undamped at every rate"
+               if rule_bad == 0 else f"The hold-lag rule's cutoff is unstable at {rule_bad} of {rule_n} rates")
+    n = points[0].intervals
+    return Verdict("cutoff_map", status, heading,
+                   f"The free-end law sampled with the modal low-pass at fixed cutoffs (100, 300, 1000, 3000, "
+                   f"10000, 30000 Hz below f_s / 2, and f_s / 2), on the N = {n} grid only (one grid: these "
+                   f"points are not checked for convergence), the critical zeta searched where unstable. The rule "
+                   f"(vfm_analysis.spillover.passive.hold_lag_cutoff_hz) keeps the modes whose hold lag the law's "
+                   f"damper outweighs: to first order in the gains the held curvature gives a mode of frequency "
+                   f"omega the growth kappa omega sin(omega T / 2) / 2 and the held damper the decay "
+                   f"(kd4 / (2 rho)) cos(omega T), so the cutoff is where they balance (c2 w_xx held), or "
+                   f"omega T = pi / 2 where the damper's decay changes sign (c2 w_xx passive). "
+                   + "; ".join(parts) + ".")
+
+
+def _comparator_verdict(records, band) -> Verdict:
+    """The LQG with roll-off and the collocated tip rate feedback on the FD truth (computed)."""
+    parts = []
+    unstable = 0
+    for kind, label in (("lqg_rolloff", "LQG with a low-pass roll-off on the measurements"),
+                        ("collocated_rate", "Collocated tip rate feedback")):
+        rows = sorted((r for r in records if r.evaluation.kind == kind), key=lambda r: r.evaluation.design_modes)
+        if not rows:
+            continue
+        bad = [r for r in rows if not _stable_truth(r.evaluation)]
+        unstable += len(bad)
+        text = (f"{label} (n = {', '.join(str(r.evaluation.design_modes) for r in rows)}): {len(rows) - len(bad)} of "
+                f"{len(rows)} stable on the undamped FD truth")
+        if bad:
+            text += "; " + "; ".join(f"n = {r.evaluation.design_modes}: {_mode_text(r, band)}" for r in bad)
+        parts.append(text)
+    return Verdict("comparators", "stable" if not unstable else f"{unstable}/{len(records)} unstable",
+                   "The comparators are stable on the undamped truth" if not unstable
+                   else "Not every comparator is stable on the undamped truth",
+                   "Two truncation designs used against spillover, on the same design models, truths and measures "
+                   "(vfm_analysis.spillover.comparators): " + ". ".join(parts) + ".")
 
 
 def _short(e) -> str:
