@@ -57,12 +57,12 @@ def test_the_answer_follows_where_the_instabilities_lie(study):
     # Resolved, inside the band, needing a ratio of 0.5 at the mode (far above any band): the realisable laws fail.
     hard = verdicts(_plant(study, _mode(), zeta=0.5))
     assert hard["answer"].status == "holds_ideal_only"
-    assert "need more damping at their unstable mode" in hard["answer"].text
+    assert "more damping at the unstable mode than the band" in hard["answer"].text
     # The same instabilities beyond the validity band decide nothing.
     beyond = verdicts(_plant(study, _mode(within=False), zeta=0.5))
     assert beyond["answer"].status == "undecided"
     assert "beyond the validity band" in beyond["answer"].text
-    assert "need more damping" not in beyond["answer"].text
+    assert "more damping at the unstable mode" not in beyond["answer"].text
     # Unresolved ones neither.
     assert verdicts(_plant(study, _mode(resolved=False), zeta=0.5))["answer"].status == "undecided"
     # Inside the band with a ratio within the band: some damping is needed, as real links have.
@@ -187,3 +187,27 @@ def test_the_comparators_are_in_the_study_and_their_verdict_follows_the_data(map
                                      eigenvalues_truth=np.append(d.eigenvalues_truth, [5 + 40j, 5 - 40j]))
                  if d.kind == "collocated_rate" else d for d in mapped.designs)
     assert verdicts(dataclasses.replace(mapped, designs=loud))["comparators"].status.endswith("unstable")
+
+
+def test_the_physical_link_is_rendered_beside_the_paper_s(study):
+    """Section 7 formats both studies' verdicts side by side; a planted change in the physical one shows."""
+    from vfm_analysis.model.params import physical
+    from vfm_analysis.reporting.spillover import render
+    from vfm_analysis.spillover.settings import PHYSICAL_REDUCED
+    from vfm_analysis.spillover.study import run
+
+    options = dict(PHYSICAL_REDUCED, intervals=16, paper_intervals=(8, 16), convergence_intervals=(16, 32),
+                   patches=(2,), modal_truth_modes=8)
+    phys = run(physical(), progress=False, **options)
+    assert phys.as_json()["settings"]["parameter_set"] == "physical"
+    text = render(study, "figs", physical=phys)
+    section = text[text.index("## 7. A physical link beside the paper's"):]
+    mine, theirs = verdicts(study), verdicts(phys)
+    for key in mine.keys:
+        row = next(line for line in section.splitlines() if line.startswith(f"| {key} |"))
+        assert mine[key].heading in row
+        if key in theirs.keys:
+            assert theirs[key].heading in row
+    lo, hi = phys.as_json()["settings"]["damping_band_at_mode"]
+    assert f"{lo:.2%} to {hi:.2%}" in section
+    assert "## 7." not in render(study, "figs")

@@ -299,8 +299,58 @@ def _converged_cell(st, which: str, ev) -> str:
     return _crit_text(getattr(c, which)[-1])
 
 
-def render(study: SpilloverStudy, figure_dir: str, command: str = REGENERATE) -> str:
-    """The Markdown report (numbers and verdicts from ``study``; this function only formats)."""
+def _physical_section(study: SpilloverStudy, physical: SpilloverStudy) -> list[str]:
+    """Section 7: the verdicts of the study on the physical link beside the paper's (formatted, not decided)."""
+    from vfm_analysis.model.smartlink import ALUMINIUM, GEOMETRY, PZT5A
+
+    v, w = verdicts(study), verdicts(physical)
+    s, q = study.settings, physical.settings
+    band = q.get("damping_band_at_mode") or w.zeta_band
+    lines = [
+        "## 7. A physical link beside the paper's",
+        "",
+        f"The same study on `physical()` (`vfm params --preset physical`): an aluminium link "
+        f"{GEOMETRY['L'] * 1e3:g} x {GEOMETRY['b'] * 1e3:g} x {GEOMETRY['t_s'] * 1e3:g} mm (the beam geometry of "
+        "Behrens, Moheimani & Fleming, J. Sound Vib. 266 (2003) 929-942, clamped here and carrying the paper's "
+        f"payload) covered on both faces by {GEOMETRY['t_p'] * 1e3:g} mm PZT-5A layers (data sheet values of "
+        "Erturk & Inman, Piezoelectric Energy Harvesting, Wiley 2011, Table E.1), h_L and beta_L by the paper's "
+        "definitions, the paper's link gains kept dimensionless in the link's units "
+        "(`vfm_analysis.model.smartlink`). L/a = "
+        f"{_fmt(q.get('slenderness'))} against {_fmt(s.get('slenderness'))}: the validity band ends at "
+        f"{_fmt(q.get('validity_cutoff_rad_s'), 4)} rad/s against {_fmt(s.get('validity_cutoff_rad_s'), 4)} rad/s. "
+        f"Its damping band is the materials' own: a modal damping ratio of {band[0]:.2%} to {band[1]:.2%} by the "
+        f"modal strain energy rule (Ungar & Kerwin, J. Acoust. Soc. Am. 34 (1962) 954-957) from aluminium's loss "
+        f"factor {ALUMINIUM['loss'][0]:g} to {ALUMINIUM['loss'][1]:g} (Cremer, Heckl & Petersson 2005, Table 3.1; "
+        f"Lazan 1968) and PZT-5A's mechanical quality factor {PZT5A['Qm'][0]:g} to {PZT5A['Qm'][1]:g}.",
+        "",
+        f"Reduced configuration (also in the settings of its JSON, `spillover_physical.json` beside the figures): "
+        f"FD truth N = {q['intervals']}, convergence on N = {', '.join(map(str, q['convergence_intervals']))}, "
+        f"the paper's law on N = {', '.join(map(str, q['paper_intervals']))}, design order n = "
+        f"{', '.join(map(str, q['modes']))} (observer scale {', '.join(f'{x:g}' for x in q['observer_scales'])}), "
+        f"patches P = {', '.join(map(str, q['patches']))}, sampled at "
+        f"{', '.join(f'{r:g}' for r in q['sample_rates'])} Hz in both piezo forms with and without the filter, "
+        f"comparators n = {', '.join(map(str, q.get('comparator_modes') or [])) or 'none'}, modal truth n = "
+        f"{q['modal_truth_modes']}; no nonlinear runs, no balanced designs, no cutoff map. The paper's column is "
+        "the full study above.",
+        "",
+        "| verdict | the paper's link | the physical link |",
+        "|---|---|---|",
+    ]
+    for key in v.keys:
+        mine = v[key]
+        theirs = w[key] if key in w.keys else None
+        lines.append(f"| {key} | {mine.heading} ({mine.status}) | "
+                     + ("-" if theirs is None else f"{theirs.heading} ({theirs.status})") + " |")
+    for key in ("counts", "answer"):
+        if key in w.keys:
+            lines += ["", f"Physical link, {key}: {w[key].text}"]
+    return lines + [""]
+
+
+def render(study: SpilloverStudy, figure_dir: str, command: str = REGENERATE,
+           physical: SpilloverStudy | None = None) -> str:
+    """The Markdown report (numbers and verdicts from ``study``, and from ``physical`` beside it when given;
+    this function only formats)."""
     s = study.settings
     N = s["intervals"]
     v = verdicts(study)
@@ -554,6 +604,8 @@ def render(study: SpilloverStudy, figure_dir: str, command: str = REGENERATE) ->
             lines.append(f"| {r.name} | {r.design_modes} | {status} | {_fmt(r.weighted_share)} | "
                          f"{_fmt(r.peak_share)} | {_fmt(r.final_share)} |")
         lines += ["", f"![residual energy]({figure_dir}/residual_energy.png)"]
+    if physical is not None:
+        lines += [""] + _physical_section(study, physical)
     return "\n".join(lines) + "\n"
 
 
@@ -563,15 +615,31 @@ def _noise_free(x):
 
 
 def write(reports_dir: str | Path = "reports", *, progress: bool = True, params: Params | None = None,
-          **study_options) -> Path:
-    """Run the default spillover study and write ``spillover.md`` with its figures."""
+          with_physical: bool = True, **study_options) -> Path:
+    """Run the default spillover study and write ``spillover.md`` with its figures.
+
+    On the paper's parameters (and ``with_physical``) the reduced study on the physical link
+    (:data:`~vfm_analysis.spillover.settings.PHYSICAL_REDUCED`) runs too, its verdicts beside the paper's
+    in section 7 and its JSON in ``spillover_physical.json`` beside the figures.
+    """
+    from vfm_analysis.model.params import physical as physical_params
+    from vfm_analysis.model.params import preset_name
+    from vfm_analysis.spillover.settings import PHYSICAL_REDUCED
+
     params = paper() if params is None else params
     reports_dir = Path(reports_dir)
     options = dict(DEFAULTS)
     options.update(study_options)
     _say(progress, "running the study (designs, truths, patches, sampling, nonlinear runs)")
     study = run(params, progress=progress, **options)
+    physical = None
+    if preset_name(params) == "paper" and with_physical:
+        _say(progress, "running the reduced study on the physical link")
+        physical = run(physical_params(), progress=progress, **PHYSICAL_REDUCED)
     figure_dir = reports_dir / FIGURE_DIR
     with io.atomic_directory(figure_dir, force=True, marker="spillover.json") as tmp:
         write_outputs(study, tmp)
-    return io.write_text_atomic(reports_dir / REPORT_NAME, render(study, FIGURE_DIR.as_posix()))
+        if physical is not None:
+            (tmp / "spillover_physical.json").write_text(strict.dumps(physical.as_json(), indent=1),
+                                                         encoding="utf-8")
+    return io.write_text_atomic(reports_dir / REPORT_NAME, render(study, FIGURE_DIR.as_posix(), physical=physical))

@@ -19,3 +19,23 @@ DEFAULTS = dict(
     modal_truth_modes=20,
     sim_intervals=20,
 )
+
+#: The reduced configuration of the study on the physical link (``vfm report`` runs it beside the paper's):
+#: one design order, the patch layouts 2 and 4, the sampled law at 10 kHz in both piezo forms with and
+#: without the filter, two grids, no nonlinear runs, no balanced designs, no map, one comparator order.
+PHYSICAL_REDUCED = dict(
+    intervals=40,
+    modes=(2,),
+    patches=(2, 4),
+    paper_intervals=(40, 80),
+    observer_scales=(1.0,),
+    sample_rates=(1e4,),
+    sampling_filters=(None, "modal_lowpass"),
+    piezo_forms=(False, True),
+    convergence_intervals=(40, 80),
+    modal_truth_modes=12,
+    simulate=False,
+    balanced=False,
+    cutoff_map=False,
+    comparator_modes=(2,),
+)

@@ -755,7 +755,8 @@ def _plan(params, intervals, modes, patches, paper_intervals, observer_scales, s
                     validity_cutoff_short_circuit_rad_s=grids.band["EI_eff"].cutoff_rad_s,
                     validity_tolerance=band.tolerance, validity_shear_coefficient=band.kappa,
                     validity_poisson=band.nu, slenderness=band.slenderness,
-                    resolution_fraction=rs.RESOLUTION_FRACTION, resolution_rtol=rs.AGREEMENT_RTOL)
+                    resolution_fraction=rs.RESOLUTION_FRACTION, resolution_rtol=rs.AGREEMENT_RTOL,
+                    damping_band_at_mode=list(damping_band(params)))
 
     def assemble(results) -> SpilloverStudy:
         designs = _resolve_designs([results[i] for i in design_ids], grids)

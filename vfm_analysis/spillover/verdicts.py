@@ -471,8 +471,9 @@ def verdicts(study, params=None) -> SpilloverVerdicts:
         f"The paper's loop as modelled is {'stable' if paper_ok else 'not stable'} undamped on every grid "
         f"(N = {', '.join(map(str, Ns))}). Of the {len(realisable)} realisable versions tried (patch voltages, "
         f"collocated patches, sampling in both piezo forms), {_counts_text(realisable).split(': ', 1)[1]}. "
-        + (f"{len(hard)} of them need more damping at their unstable mode than the band "
-           f"{band[0]:.2%} to {band[1]:.2%} gives, or are not stabilised. " if hard else "")
+        + (f"{len(hard)} of them {'needs' if len(hard) == 1 else 'need'} more damping at the unstable mode than "
+           f"the band {band[0]:.2%} to {band[1]:.2%} gives, or {'is' if len(hard) == 1 else 'are'} not "
+           f"stabilised. " if hard else "")
         + ("An instability beyond the validity band or decided by the grid says nothing about a real link: there "
            "the model, not the law, is in question. " if (c.unstable_beyond or c.unresolved) else "")
         + (f"Supplying c2 w_xx by the layer itself makes {sampled_pairs[0]} of {sampled_pairs[1]} sampled loops "
