@@ -1,5 +1,8 @@
 """Default settings of the spillover study (kept free of heavy imports for the CLI)."""
 
+#: Modal damping ratios [-] of real light metal links in their first modes (reports/spillover.md cites them).
+ZETA_BAND = (0.001, 0.02)
+
 #: Defaults of :func:`vfm_analysis.spillover.study.run` and of ``vfm spillover``.
 DEFAULTS = dict(
     intervals=80,

@@ -26,12 +26,13 @@ from vfm_analysis.linear import models as linear
 from vfm_analysis.model.physics import clamped_frequencies
 from vfm_analysis.spillover import critical as cr
 from vfm_analysis.spillover.models import _first_order
+from vfm_analysis.spillover.settings import ZETA_BAND as _ZETA_BAND
 
 __all__ = ["ZETA_BAND", "eta_band", "band_class", "Verdict", "SpilloverVerdicts", "verdicts", "link_block_rates",
            "FamilyPair", "family_pairs", "COINCIDE_DEG", "GROUPS", "COMPARATOR_KINDS", "EntryRecord", "entry_records"]
 
 #: Modal damping ratios [-] of real light metal links in their first modes (reports/spillover.md cites them).
-ZETA_BAND = (0.001, 0.02)
+ZETA_BAND = _ZETA_BAND
 
 
 def eta_band(plant) -> tuple[float, float]:
@@ -169,11 +170,11 @@ class EntryRecord:
     group : str
         One of :data:`GROUPS`.
     mode : dict or None
-        The contract's ``unstable_mode`` (:func:`~vfm_analysis.spillover.study.unstable_mode`).
+        The contract's ``unstable_mode`` (:func:`~vfm_analysis.spillover.entries.unstable_mode`).
     at_mode : dict or None
-        :func:`~vfm_analysis.spillover.study.zeta_at_unstable_mode`.
+        :func:`~vfm_analysis.spillover.entries.zeta_at_unstable_mode`.
     classes : dict or None
-        ``real_links`` (:func:`~vfm_analysis.spillover.study.real_links`).
+        ``real_links`` (:func:`~vfm_analysis.spillover.entries.real_links`).
     """
 
     evaluation: object
@@ -200,7 +201,7 @@ def _group(ev) -> str:
 def entry_records(study) -> list[EntryRecord]:
     """An :class:`EntryRecord` per loop of ``study`` (designs, the paper's law, balanced designs)."""
     from vfm_analysis.model.params import paper
-    from vfm_analysis.spillover import study as st_mod
+    from vfm_analysis.spillover import entries as st_mod
 
     params = getattr(study, "params", None) or paper()
     band = st_mod.damping_band(params)
@@ -505,13 +506,13 @@ def verdicts(study, params=None) -> SpilloverVerdicts:
 
 
 def _study_band(params) -> tuple:
-    from vfm_analysis.spillover.study import damping_band
+    from vfm_analysis.spillover.entries import damping_band
 
     return damping_band(params)
 
 
 def _record_name(r) -> str:
-    from vfm_analysis.spillover.study import entry_name
+    from vfm_analysis.spillover.entries import entry_name
 
     return entry_name(r.evaluation.as_dict())
 
