@@ -211,3 +211,14 @@ def test_the_physical_link_is_rendered_beside_the_paper_s(study):
     lo, hi = phys.as_json()["settings"]["damping_band_at_mode"]
     assert f"{lo:.2%} to {hi:.2%}" in section
     assert "## 7." not in render(study, "figs")
+
+
+def test_a_sampled_eigenvalue_is_never_placed_inside_the_band_on_its_principal_value():
+    """s = log(z) / T folds the frequency into |Im s| <= pi / T: inside the band is not certain, beyond it is."""
+    from vfm_analysis.spillover.study import _aliased
+
+    inside = _aliased(_mode(within=True))
+    assert inside.unstable[0].within_validity is None and not inside.converged
+    assert inside.unstable_mode()["resolved"] is False
+    beyond = _aliased(_mode(within=False))
+    assert beyond == _mode(within=False) and beyond.converged
