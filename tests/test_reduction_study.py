@@ -47,6 +47,15 @@ def test_pairs_are_formed_by_order_and_sensors(small_study):
 
 
 def test_family_verdict_flips_when_one_balanced_design_is_made_stable(small_study):
+    # The two families design on the same subspaces here (angles of hundredths of a degree): no conclusion.
+    assert verdicts(small_study)["reduction_family"].status == "indistinguishable"
+    # With subspaces planted apart, the comparison of the verdicts decides.
+    from vfm_analysis.spillover.angles import SubspaceAngle
+
+    apart = tuple(dataclasses.replace(a, angles_deg=(30.0,) + tuple(a.angles_deg[1:]))
+                  for a in small_study.subspace_angles)
+    assert isinstance(apart[0], SubspaceAngle)
+    small_study = dataclasses.replace(small_study, subspace_angles=apart)
     base = verdicts(small_study)["reduction_family"]
     assert base.status == "same"  # on this small study every pair agrees (both unstable undamped)
     # Plant: the first balanced design stable on the truth where its modal twin is unstable (or vice versa).

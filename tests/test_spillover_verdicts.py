@@ -88,7 +88,8 @@ def test_the_counts_are_resolved_only_and_split_by_the_band(study):
     assert inside.heading.startswith("Resolved instabilities inside the validity band")
     assert "patches: 1 loop: 1 unstable with a resolved instability inside the validity band" in inside.text
     assert "patches: 1 loop: 1 decided by an unresolved eigenvalue" in unresolved.text
-    assert "5 1/s at 30 rad/s (inside the band)" in inside.text
+    assert "Resolved inside the band:" in inside.text and "5 1/s at 30 rad/s (inside the band)" in inside.text
+    assert "Resolved inside the band" not in beyond.text
     assert "at 30 rad/s" not in unresolved.text
 
 

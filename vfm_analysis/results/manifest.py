@@ -63,7 +63,8 @@ WRITTEN: dict[str, tuple[str, ...]] = {
                          "convergence_proposed.png", "distance.png"),
     # vfm spillover; reports/figures/spillover
     "spillover.json": ("spillover.json", "spillover.csv", "abscissa_vs_modes.png", "eigenvalue_maps.png",
-                       "paper_vs_N.png", "residual_energy.png", "critical_damping.png", "convergence_in_N.png"),
+                       "paper_vs_N.png", "residual_energy.png", "critical_damping.png", "convergence_in_N.png",
+                       "spillover_physical.json"),
     # vfm hardware
     "hardware.json": ("hardware.json",),
     # vfm sweep (--save-runs adds runs/, --plot adds figures/)

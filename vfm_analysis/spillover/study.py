@@ -182,12 +182,17 @@ class SpilloverStudy:
         """The JSON summary ``{"designs": [...], "residual_energy": [...], "settings": {...}}``.
 
         Every entry has a unique ``name`` (the design with its observer, strain
-        gauges and truth), an explicit ``status`` (:func:`entry_status`) and,
-        where its critical damping was searched, ``real_links``: that damping
-        against the band of real links (:func:`~vfm_analysis.spillover.verdicts.band_class`,
-        for eta and zeta). Floats are rounded to :data:`JSON_DIGITS` significant
-        digits; a spectral abscissa within the rounding tolerance of 0 is
-        written as 0.
+        gauges and truth), an explicit ``status`` (:func:`entry_status`), the
+        contract of issue 20 (``passive_piezo``, ``filter``, ``unstable_mode``,
+        ``resolved_unstable``, ``critical_damping.zeta_at_unstable_mode``;
+        ``convergence.converged.*`` false where an unresolved eigenvalue decides
+        the value) and, where its critical damping was searched, ``real_links``:
+        the damping ratio at the unstable mode against the link's band, decided
+        only by a resolved instability inside the validity band
+        (:func:`~vfm_analysis.spillover.entries.real_links`). The settings carry
+        ``validity_cutoff_rad_s`` and ``parameter_set``. Floats are rounded to
+        :data:`JSON_DIGITS` significant digits; a spectral abscissa within the
+        rounding tolerance of 0 is written as 0.
         """
         from vfm_analysis.model.params import paper
         from vfm_analysis.spillover.verdicts import ZETA_BAND, eta_band

@@ -105,11 +105,6 @@ class SpilloverVerdicts:
         return tuple(v.key for v in self.items)
 
 
-_BAND_WORDS = {"none needed": "no damping needed", "below": "below the band of real links",
-               "within": "within the band of real links", "above": "above the band of real links",
-               "unstable": "not reached over the range"}
-
-
 def _g(x, digits=3) -> str:
     if x is None:
         return "none up to the maximum"
@@ -126,23 +121,6 @@ def _range(values, unit="") -> str:
         return "unstable up to the maximum" if values else "-"
     lo, hi = min(vals), max(vals)
     return f"{_g(lo)}{unit}" if _g(lo) == _g(hi) else f"{_g(lo)} to {_g(hi)}{unit}"
-
-
-def _count_classes(values, band) -> dict:
-    out = {}
-    for v in values:
-        c = band_class(v, band)
-        out[c] = out.get(c, 0) + 1
-    return out
-
-
-def _classes_text(counts: dict) -> str:
-    order = ("none needed", "below", "within", "above", "unstable")
-    words = {"none needed": "stable undamped", "below": "stabilised by less damping than any real link has",
-             "within": "needing damping within the band of real links",
-             "above": "needing more damping than real links have",
-             "unstable": "unstable over the whole range tried"}
-    return "; ".join(f"{counts[c]} {words[c]}" for c in order if counts.get(c))
 
 
 #: Below this largest principal angle [degrees] the balanced and modal design subspaces count as the same
@@ -423,15 +401,15 @@ def verdicts(study, params=None) -> SpilloverVerdicts:
 
     total = verdict_counts([{"unstable_mode": r.mode} for r in records])
     resolved_lists = []
-    for r in records:
-        if r.mode is not None and r.mode["resolved"]:
+    for r in records:   # the ones that can decide a verdict: resolved and inside the band
+        if r.mode is not None and r.mode["resolved"] and r.mode["within_validity"]:
             resolved_lists.append(f"{_record_name(r)}: {r.mode['rate']:.4g} 1/s at {r.mode['frequency_rad_s']:.4g} "
                                   f"rad/s ({'inside' if r.mode['within_validity'] else 'beyond'} the band)")
     st_ = study.settings
     band_text = (f"the Euler-Bernoulli link errs by at most {st_.get('validity_tolerance', 0.05):.0%} "
                  f"against a Timoshenko link (shear coefficient {st_.get('validity_shear_coefficient', 0):.4g}, "
                  f"Poisson's ratio {st_.get('validity_poisson', 0):g}, L/a = "
-                 f"{st_.get('slenderness', 0):g}) up to {_g(cutoff, 4)} rad/s with EI (the paper's laws) "
+                 f"{st_.get('slenderness', 0):.3g}) up to {_g(cutoff, 4)} rad/s with EI (the paper's laws) "
                  f"and {_g(cutoff_sc, 4)} rad/s with EI_eff (the truncation designs' link)") if cutoff else \
         "no validity band was computed"
     items.append(Verdict(
@@ -440,7 +418,7 @@ def verdicts(study, params=None) -> SpilloverVerdicts:
         else "No resolved instability lies inside the validity band",
         f"Each loop's deciding eigenvalue on its finest grid, counted only when resolved, apart inside and beyond "
         f"the validity band ({band_text}). " + "; ".join(f"{g}: {_counts_text(rs)}" for g, rs in by_group.items())
-        + "." + (" Resolved: " + "; ".join(resolved_lists) + "." if resolved_lists else "")))
+        + "." + (" Resolved inside the band: " + "; ".join(resolved_lists) + "." if resolved_lists else "")))
 
     family = family_pairs(study)
     if family:
