@@ -22,7 +22,7 @@ from vfm_analysis.results import files as io
 from vfm_analysis.results import strict
 from vfm_analysis.spillover.settings import DEFAULTS
 from vfm_analysis.spillover.study import SpilloverStudy, run
-from vfm_analysis.spillover.verdicts import verdicts
+from vfm_analysis.spillover.verdicts import entry_records, verdicts
 
 __all__ = ["write", "write_outputs", "render", "REPORT_NAME", "FIGURE_DIR", "REGENERATE"]
 
@@ -54,11 +54,19 @@ def _label(d) -> str:
         return f"LQR + Kalman ({strain}), observer x{d.settings.get('observer_scale'):g}, n = {d.design_modes}"
     if kind == "modal_pd":
         return f"modal PD, collocated (zeta {d.settings.get('damping'):g}), n = {d.design_modes}"
+    if kind == "lqg_rolloff":
+        return f"LQG with roll-off (theta, r, w_L + strain, low-pass), n = {d.design_modes}"
+    if kind == "collocated_rate":
+        return f"collocated tip rate feedback, n = {d.design_modes}"
+    if hasattr(d, "eigenvalues_design"):
+        return d.name
     if d.variant == "distributed":
         return "paper, as modelled ((11), (13), (38))"
     if d.variant == "sampled":
-        filt = "" if d.filter is None else f", {d.filter.replace('_', ' ')}"
-        return f"sampled free-end law, {d.sample_rate:g} Hz{filt}"
+        cutoff = getattr(d, "cutoff_hz", None)
+        filt = "" if d.filter is None else f", {d.filter.replace('_', ' ')}" + (f" {cutoff:g} Hz" if cutoff else "")
+        form = ", c2 w_xx passive" if getattr(d, "passive_piezo", False) else ""
+        return f"sampled free-end law, {d.sample_rate:g} Hz{form}{filt}"
     where = "distributed" if d.patches is None else f"P = {d.patches}"
     return {"as_printed": f"(26) as printed, {where}", "free_end": f"(26) from the free end, {where}",
             "collocated_patches": f"collocated patch law, {where}"}[d.realisation]
@@ -68,12 +76,15 @@ def table_csv(study: SpilloverStudy) -> str:
     """One CSV row per design and truth, and per realisation of the paper's control.
 
     Rows are told apart by kind, design_modes, reduction, observer_scale, strain, realisation, patches,
-    sample_rate, filter, truth_model and truth_size; floats as in the JSON (4 significant digits).
+    sample_rate, passive_piezo, filter (and its cutoff), truth_model and truth_size; floats as in the
+    JSON (4 significant digits).
     """
     buf = _stringio.StringIO()
     fields = ["name", "kind", "design_modes", "reduction", "observer_scale", "strain", "realisation", "patches",
-              "sample_rate_hz", "filter", "truth_model", "truth_size", "truth_eta_s", "truth_zeta",
-              "spectral_abscissa_design", "spectral_abscissa_truth", "critical_eta_s", "critical_zeta",
+              "sample_rate_hz", "passive_piezo", "filter", "filter_cutoff_hz", "truth_model", "truth_size",
+              "truth_eta_s", "truth_zeta", "spectral_abscissa_design", "spectral_abscissa_truth",
+              "unstable_rate", "unstable_frequency_rad_s", "unstable_resolved", "unstable_within_validity",
+              "critical_eta_s", "critical_zeta",
               "eta_max_s", "zeta_max", "residual_min_damping", "residual_shift",
               "control_spillover_max", "observation_spillover_max", "h2_residual", "min_damping"]
     writer = csv.DictWriter(buf, fieldnames=fields, lineterminator="\n")
@@ -84,6 +95,11 @@ def table_csv(study: SpilloverStudy) -> str:
         row["observer_scale"] = settings.get("observer_scale")
         row["strain"] = settings.get("strain")
         row["sample_rate_hz"] = entry.get("sample_rate")
+        filt = entry.get("filter") or {}
+        row["filter"], row["filter_cutoff_hz"] = filt.get("kind"), filt.get("cutoff_hz")
+        mode = entry.get("unstable_mode") or {}
+        row["unstable_rate"], row["unstable_frequency_rad_s"] = mode.get("rate"), mode.get("frequency_rad_s")
+        row["unstable_resolved"], row["unstable_within_validity"] = mode.get("resolved"), mode.get("within_validity")
         row["truth_model"] = entry["truth"]["model"]
         row["truth_size"] = entry["truth"]["intervals"] or entry["truth"]["modes"]
         row["truth_eta_s"] = entry["truth"]["eta"]
@@ -255,11 +271,90 @@ def _conv_cells(st) -> list[str]:
             " / ".join(_crit_text(x) for x in c.zeta) + mark(c.zeta_converged)]
 
 
-def render(study: SpilloverStudy, figure_dir: str, command: str = REGENERATE) -> str:
-    """The Markdown report (numbers and verdicts from ``study``; this function only formats)."""
+def _mode_cell(mode) -> str:
+    if mode is None:
+        return "none"
+    where = ("unresolved" if not mode["resolved"] else
+             "inside the band" if mode["within_validity"] else "beyond the band")
+    return f"{_fmt(mode['rate'])} 1/s at {_fmt(mode['frequency_rad_s'])} rad/s, {where}"
+
+
+def _converged_cell(st, which: str, ev) -> str:
+    """The finest grid's value where converged (and resolved), else what is known of it; never a coarse grid's."""
+    if st is None or st.convergence is None:
+        if which == "abscissa":
+            stable = ev.stable_truth if hasattr(ev, "stable_truth") else ev.stable
+            return "stable" if stable else "one grid only"
+        return "one grid only" if getattr(st, which, None) is not None and getattr(st, which).value != 0 else \
+            _crit_text(getattr(st, which, None))
+    c = st.convergence
+    ok = {"abscissa": c.abscissa_converged, "eta": c.eta_converged, "zeta": c.zeta_converged}[which]
+    if not ok:
+        return "not converged"
+    if not st.converged_resolved:
+        return "unresolved"
+    if which == "abscissa":
+        a = c.abscissa_reported[-1]
+        return "stable" if a <= 0 else _fmt(a)
+    return _crit_text(getattr(c, which)[-1])
+
+
+def _physical_section(study: SpilloverStudy, physical: SpilloverStudy) -> list[str]:
+    """Section 7: the verdicts of the study on the physical link beside the paper's (formatted, not decided)."""
+    from vfm_analysis.model.smartlink import ALUMINIUM, GEOMETRY, PZT5A
+
+    v, w = verdicts(study), verdicts(physical)
+    s, q = study.settings, physical.settings
+    band = q.get("damping_band_at_mode") or w.zeta_band
+    lines = [
+        "## 7. A physical link beside the paper's",
+        "",
+        f"The same study on `physical()` (`vfm params --preset physical`): an aluminium link "
+        f"{GEOMETRY['L'] * 1e3:g} x {GEOMETRY['b'] * 1e3:g} x {GEOMETRY['t_s'] * 1e3:g} mm (the beam geometry of "
+        "Behrens, Moheimani & Fleming, J. Sound Vib. 266 (2003) 929-942, clamped here and carrying the paper's "
+        f"payload) covered on both faces by {GEOMETRY['t_p'] * 1e3:g} mm PZT-5A layers (data sheet values of "
+        "Erturk & Inman, Piezoelectric Energy Harvesting, Wiley 2011, Table E.1), h_L and beta_L by the paper's "
+        "definitions, the paper's link gains kept dimensionless in the link's units "
+        "(`vfm_analysis.model.smartlink`). L/a = "
+        f"{_fmt(q.get('slenderness'))} against {_fmt(s.get('slenderness'))}: the validity band ends at "
+        f"{_fmt(q.get('validity_cutoff_rad_s'), 4)} rad/s against {_fmt(s.get('validity_cutoff_rad_s'), 4)} rad/s. "
+        f"Its damping band is the materials' own: a modal damping ratio of {band[0]:.2%} to {band[1]:.2%} by the "
+        f"modal strain energy rule (Ungar & Kerwin, J. Acoust. Soc. Am. 34 (1962) 954-957) from aluminium's loss "
+        f"factor {ALUMINIUM['loss'][0]:g} to {ALUMINIUM['loss'][1]:g} (Cremer, Heckl & Petersson 2005, Table 3.1; "
+        f"Lazan 1968) and PZT-5A's mechanical quality factor {PZT5A['Qm'][0]:g} to {PZT5A['Qm'][1]:g}.",
+        "",
+        f"Reduced configuration (also in the settings of its JSON, `spillover_physical.json` beside the figures): "
+        f"FD truth N = {q['intervals']}, convergence on N = {', '.join(map(str, q['convergence_intervals']))}, "
+        f"the paper's law on N = {', '.join(map(str, q['paper_intervals']))}, design order n = "
+        f"{', '.join(map(str, q['modes']))} (observer scale {', '.join(f'{x:g}' for x in q['observer_scales'])}), "
+        f"patches P = {', '.join(map(str, q['patches']))}, sampled at "
+        f"{', '.join(f'{r:g}' for r in q['sample_rates'])} Hz in both piezo forms with and without the filter, "
+        f"comparators n = {', '.join(map(str, q.get('comparator_modes') or [])) or 'none'}, modal truth n = "
+        f"{q['modal_truth_modes']}; no nonlinear runs, no balanced designs, no cutoff map. The paper's column is "
+        "the full study above.",
+        "",
+        "| verdict | the paper's link | the physical link |",
+        "|---|---|---|",
+    ]
+    for key in v.keys:
+        mine = v[key]
+        theirs = w[key] if key in w.keys else None
+        lines.append(f"| {key} | {mine.heading} ({mine.status}) | "
+                     + ("-" if theirs is None else f"{theirs.heading} ({theirs.status})") + " |")
+    for key in ("counts", "answer"):
+        if key in w.keys:
+            lines += ["", f"Physical link, {key}: {w[key].text}"]
+    return lines + [""]
+
+
+def render(study: SpilloverStudy, figure_dir: str, command: str = REGENERATE,
+           physical: SpilloverStudy | None = None) -> str:
+    """The Markdown report (numbers and verdicts from ``study``, and from ``physical`` beside it when given;
+    this function only formats)."""
     s = study.settings
     N = s["intervals"]
     v = verdicts(study)
+    band = tuple(s.get("damping_band_at_mode") or v.zeta_band)
     grids = s.get("convergence_intervals", [])
     lines = [
         "# Spillover: the paper's PDE-based control against designs on an ODE truncation",
@@ -294,26 +389,36 @@ def render(study: SpilloverStudy, figure_dir: str, command: str = REGENERATE) ->
         f"about +/-1e-9 1/s), the rigid-body modes are controlled in every loop, and every unstable loop grows at "
         f"least {v.tolerance_margin:.3g} times faster than its own tolerance.",
         "",
-        f"*Real links* (shaded in the figure): modal damping ratios of light metal structures are about "
+        f"*Real links* (shaded in the figure, on the main grid N = {N}): modal damping ratios of light metal "
+        f"structures are about "
         f"{v.zeta_band[0]:.1%} to {v.zeta_band[1]:.0%} in their first modes (sources below). Kelvin-Voigt damping "
         f"gives mode k the ratio eta omega_k / 2, so a ratio zeta on mode k is eta = 2 zeta / omega_k; over the "
         f"first two clamped modes of this link that is eta = {v.eta_band[0]:.2g} to {v.eta_band[1]:.2g} s. "
         "Kelvin-Voigt damping grows with frequency (the ratio of mode k is proportional to omega_k), which real "
         "metals do not show; the modal-zeta column is the conservative one for instabilities in high modes.",
         "",
-        f"| loop (FD truth N = {N}) | undamped abscissa [1/s] | critical eta [s] | vs real links | "
-        "critical zeta [-] | vs real links |",
-        "|---|---|---|---|---|---|",
+        f"The table quotes each value on the finest grid (N = {grids[-1] if grids else N}) only where it is "
+        "converged (section 2); a value decided by an unresolved eigenvalue or not agreeing on the last two grids "
+        "is marked so and quoted nowhere. *Unstable mode*: the eigenvalue that decides the undamped abscissa, its "
+        "frequency |Im s| and whether it is resolved and inside the validity band. *Ratio at the mode*: the "
+        "damping ratio the critical eta (eta omega_u / 2, scaled to the link the mode sees) and the critical zeta "
+        f"give that mode; *vs band*: that ratio against {band[0]:.2%} to {band[1]:.2%} "
+        f"({'the materials of this link' if s.get('parameter_set') == 'physical' else 'light metal links: a reference, not the paper link, whose material is not stated'}), "
+        "only where the mode is resolved and inside the validity band (an instability outside it decides nothing).",
+        "",
+        "| loop | undamped abscissa [1/s] | unstable mode | critical eta [s] | critical zeta [-] | "
+        "ratio at the mode (eta / zeta) | vs band (eta / zeta) |",
+        "|---|---|---|---|---|---|---|",
     ]
-    from vfm_analysis.spillover.verdicts import band_class
-
+    records = {id(r.evaluation): r for r in entry_records(study)}
     entries = _fd_entries(study)
     for ev, st in entries:
-        a = ev.spectral_abscissa_truth if hasattr(ev, "spectral_abscissa_truth") else ev.spectral_abscissa
-        stable = ev.stable_truth if hasattr(ev, "stable_truth") else ev.stable
-        lines.append(f"| {_label(ev)} | {'stable' if stable else _fmt(a)} | {_crit_text(st.eta if st else None)} | "
-                     f"{band_class(st.eta.value, v.eta_band) if st else '-'} | {_crit_text(st.zeta if st else None)} | "
-                     f"{band_class(st.zeta.value, v.zeta_band) if st else '-'} |")
+        r = records[id(ev)]
+        at = r.at_mode or {}
+        ratio = "-" if r.mode is None else f"{_fmt(at.get('eta'), 2)} / {_fmt(at.get('zeta'), 2)}"
+        classes = "-" if r.classes is None else f"{r.classes['eta']} / {r.classes['zeta']}"
+        lines.append(f"| {_label(ev)} | {_converged_cell(st, 'abscissa', ev)} | {_mode_cell(r.mode)} | "
+                     f"{_converged_cell(st, 'eta', ev)} | {_converged_cell(st, 'zeta', ev)} | {ratio} | {classes} |")
     lines += ["", f"![critical damping]({figure_dir}/critical_damping.png)", "",
               "Sources of the band: " + " ".join(f"[{i + 1}] {src}" for i, src in enumerate(DAMPING_SOURCES)), ""]
 
@@ -322,9 +427,11 @@ def render(study: SpilloverStudy, figure_dir: str, command: str = REGENERATE) ->
         "",
         f"Each value on N = {' / '.join(map(str, grids))}; converged when the last two agree to "
         f"{s['convergence_rtol']:.0%} (spectral abscissae below 1e-3 1/s count as marginal and agree). "
-        "Instabilities that live in the highest modes of the grid grow with N; those values are not properties "
-        "of the link (an Euler-Bernoulli model is not valid at those wavelengths) but of the grid, and are "
-        "marked *not converged*.",
+        "A value is also *not converged* when the eigenvalue that decides it is not resolved: its rate or "
+        f"frequency differs by more than {s.get('resolution_rtol', 0.05):.0%} between the last two grids, or it "
+        f"lies above {s.get('resolution_fraction', 0.145):.3g} of the coarser grid's top frequency (where the "
+        "scheme's bending stencil errs by more than 5 %), or, for a truncation design, the modal truth disagrees "
+        "where it resolves it. Such instabilities belong to the grid, not to the link.",
         "",
         "| loop | undamped abscissa [1/s] | critical eta [s] | critical zeta [-] |",
         "|---|---|---|---|",
@@ -332,6 +439,34 @@ def render(study: SpilloverStudy, figure_dir: str, command: str = REGENERATE) ->
     for ev, st in entries:
         lines.append(f"| {_label(ev)} | " + " | ".join(_conv_cells(st)) + " |")
     lines += ["", f"![convergence]({figure_dir}/convergence_in_N.png)", ""]
+    lines += [
+        "### Unstable eigenvalues: the link's and the grid's",
+        "",
+        f"Every unstable eigenvalue of each loop on its finest grid (N = {grids[-1] if grids else N}), undamped, "
+        "resolved (the link's: the rate and frequency of its nearest eigenvalue on the next coarser grid agree and "
+        "it lies low in the grid) apart from the unresolved ones (the grid's). The validity band ends at "
+        f"{_fmt(s.get('validity_cutoff_rad_s'), 4)} rad/s for the paper's laws (EI) and "
+        f"{_fmt(s.get('validity_cutoff_short_circuit_rad_s'), 4)} rad/s for the truncation designs (EI_eff): the "
+        f"Euler-Bernoulli link errs by more than {s.get('validity_tolerance', 0.05):.0%} against a Timoshenko link "
+        f"(shear coefficient {_fmt(s.get('validity_shear_coefficient'), 4)}, Poisson's ratio "
+        f"{_fmt(s.get('validity_poisson'))}, L/a = {_fmt(s.get('slenderness'))}) above it. Sampled loops: "
+        "s = log(z)/T gives the frequency modulo 2 pi/T, a lower bound of the physical one, so none is placed "
+        "inside the band on it.",
+        "",
+        "| loop | resolved: rate [1/s] at frequency [rad/s] | unresolved: count, fastest rate [1/s] at frequency "
+        "[rad/s] |",
+        "|---|---|---|",
+    ]
+    for ev, st in entries:
+        res = None if st is None else st.resolution
+        if res is None:
+            lines.append(f"| {_label(ev)} | - | - |")
+            continue
+        good = "; ".join(f"{_fmt(a, 4)} at {_fmt(w, 4)}" for a, w in res.resolved_unstable) or "none"
+        bad = res.unresolved_unstable
+        lines.append(f"| {_label(ev)} | {good} | "
+                     + (f"{len(bad)}, {_fmt(bad[0][0], 4)} at {_fmt(bad[0][1], 4)}" if bad else "none") + " |")
+    lines += [""]
 
     lines += [
         "## 3. Truncation designs on the truth",
@@ -366,6 +501,11 @@ def render(study: SpilloverStudy, figure_dir: str, command: str = REGENERATE) ->
             f"{_crit_text(st.eta if st else None)} | {_crit_text(st.zeta if st else None)} |")
     lines += ["", f"![abscissa against n]({figure_dir}/abscissa_vs_modes.png)", "",
               f"![eigenvalue maps]({figure_dir}/eigenvalue_maps.png)", ""]
+    if "comparators" in v.keys:
+        lines += ["*Comparators* (LQG with a second-order Butterworth low-pass on every measurement, cutoff "
+                  "5 times the highest design mode; collocated tip rate feedback u_L = -k w_L_t with the rigid-body "
+                  "loops closed by the paper's PD gains; `vfm_analysis.spillover.comparators`): "
+                  + v["comparators"].heading + ". " + v["comparators"].text, ""]
 
     from vfm_analysis.spillover.verdicts import family_pairs
 
@@ -394,6 +534,13 @@ def render(study: SpilloverStudy, figure_dir: str, command: str = REGENERATE) ->
                 f"{'stable' if p.balanced.stable_truth else _fmt(p.balanced.spectral_abscissa_truth)} | "
                 f"{_crit_text(p.balanced_stability.zeta if p.balanced_stability else None)} | "
                 f"{_fmt(p.hankel_bound)} |")
+        if study.subspace_angles:
+            lines += ["", "Largest principal angle between the balanced and the modal design subspaces (energy "
+                      "inner product; `vfm_analysis.spillover.angles`):", "",
+                      "| n | sensors balanced towards | largest angle [degrees] |", "|---|---|---|"]
+            for a in study.subspace_angles:
+                lines.append(f"| {a.order} | {'theta, r, w_L, strain' if a.strain else 'theta, r, w_L'} | "
+                             f"{_fmt(a.largest_deg, 2)} |")
         lines += ["", v["reduction_family"].heading + ". " + v["reduction_family"].text, ""]
 
     lines += ["## 4. The paper's control as modelled, on the FD truth", "",
@@ -419,14 +566,24 @@ def render(study: SpilloverStudy, figure_dir: str, command: str = REGENERATE) ->
               "voltage from its own mean curvature and curvature rate, v_p = c2 (kbar_p + T_d kbar_p_t), T_d "
               "matching kd4 on the first mode; *sampled*: theta, r, w_L and their rates measured continuously "
               "(Remark 1), the free-end voltage computed every T from sampled w with w_t = (w_k - w_k-1)/T and "
-              "held (exact discrete-time loop); *modal lowpass*: the sensed field first projected on the "
-              "clamped-link modes below 2 pi f_s / 10.", "",
+              "held (exact discrete-time loop); *c2 w_xx passive*: the same with the term c2 w_xx of (26), the "
+              "layer's own open-circuit voltage by (12), supplied continuously by open electrodes or a charge "
+              "drive, and only the kp4, kd4 parts sampled and held; *modal lowpass F Hz*: the sensed field first "
+              "projected on the clamped-link modes below F (the study's rule F = f_s / 10 unless stated).", "",
               "| realisation | spectral abscissa [1/s] | smallest damping | spectral radius |", "|---|---|---|---|"]
     for p in study.paper:
         if p.variant == "distributed":
             continue
         lines.append(f"| {_label(p)} | {_fmt(p.spectral_abscissa)} | {_fmt(_noise_free(p.min_damping))} | "
                      f"{_fmt(p.spectral_radius, 6) if p.spectral_radius else '-'} |")
+    if study.cutoff_map:
+        lines += ["", "### Sample rate x filter cutoff", "", v["cutoff_map"].heading + ". " + v["cutoff_map"].text,
+                  "", "| f_s [Hz] | c2 w_xx | cutoff [Hz] | origin | modes kept | undamped abscissa [1/s] | "
+                  "critical zeta |", "|---|---|---|---|---|---|---|"]
+        for p in sorted(study.cutoff_map, key=lambda p: (p.passive_piezo, p.sample_rate, p.cutoff_hz)):
+            lines.append(f"| {p.sample_rate:g} | {'passive' if p.passive_piezo else 'held'} | {p.cutoff_hz:.4g} | "
+                         f"{p.origin} | {p.kept_modes} | {'stable' if p.stable else _fmt(p.spectral_abscissa)} | "
+                         f"{_fmt(p.critical_zeta, 2) if p.critical_zeta is not None else '> max'} |")
     if study.diagnostics:
         lines += ["", "The same with terms of (26) switched off (as printed, distributed; and sampled at the "
                   "highest rate):", "",
@@ -447,6 +604,8 @@ def render(study: SpilloverStudy, figure_dir: str, command: str = REGENERATE) ->
             lines.append(f"| {r.name} | {r.design_modes} | {status} | {_fmt(r.weighted_share)} | "
                          f"{_fmt(r.peak_share)} | {_fmt(r.final_share)} |")
         lines += ["", f"![residual energy]({figure_dir}/residual_energy.png)"]
+    if physical is not None:
+        lines += [""] + _physical_section(study, physical)
     return "\n".join(lines) + "\n"
 
 
@@ -456,15 +615,31 @@ def _noise_free(x):
 
 
 def write(reports_dir: str | Path = "reports", *, progress: bool = True, params: Params | None = None,
-          **study_options) -> Path:
-    """Run the default spillover study and write ``spillover.md`` with its figures."""
+          with_physical: bool = True, **study_options) -> Path:
+    """Run the default spillover study and write ``spillover.md`` with its figures.
+
+    On the paper's parameters (and ``with_physical``) the reduced study on the physical link
+    (:data:`~vfm_analysis.spillover.settings.PHYSICAL_REDUCED`) runs too, its verdicts beside the paper's
+    in section 7 and its JSON in ``spillover_physical.json`` beside the figures.
+    """
+    from vfm_analysis.model.params import physical as physical_params
+    from vfm_analysis.model.params import preset_name
+    from vfm_analysis.spillover.settings import PHYSICAL_REDUCED
+
     params = paper() if params is None else params
     reports_dir = Path(reports_dir)
     options = dict(DEFAULTS)
     options.update(study_options)
     _say(progress, "running the study (designs, truths, patches, sampling, nonlinear runs)")
     study = run(params, progress=progress, **options)
+    physical = None
+    if preset_name(params) == "paper" and with_physical:
+        _say(progress, "running the reduced study on the physical link")
+        physical = run(physical_params(), progress=progress, **PHYSICAL_REDUCED)
     figure_dir = reports_dir / FIGURE_DIR
     with io.atomic_directory(figure_dir, force=True, marker="spillover.json") as tmp:
         write_outputs(study, tmp)
-    return io.write_text_atomic(reports_dir / REPORT_NAME, render(study, FIGURE_DIR.as_posix()))
+        if physical is not None:
+            (tmp / "spillover_physical.json").write_text(strict.dumps(physical.as_json(), indent=1),
+                                                         encoding="utf-8")
+    return io.write_text_atomic(reports_dir / REPORT_NAME, render(study, FIGURE_DIR.as_posix(), physical=physical))

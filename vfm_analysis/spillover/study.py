@@ -25,8 +25,9 @@ Examples
 >>> study = run(intervals=20, modes=(2,), patches=(2,), paper_intervals=(10,),
 ...             observer_scales=(1.0,), sample_rates=(1e4,), modal_truth_modes=8,
 ...             convergence_intervals=(20, 40), simulate=False, progress=False)
->>> sorted({d["kind"] for d in study.as_json()["designs"]})
-['lqr_observer', 'modal_pd', 'paper', 'paper_patches', 'paper_sampled']
+>>> sorted({d["kind"] for d in study.as_json()["designs"]})   # doctest: +NORMALIZE_WHITESPACE
+['collocated_rate', 'lqg_rolloff', 'lqr_observer', 'modal_pd', 'paper', 'paper_patches',
+ 'paper_sampled']
 """
 
 from __future__ import annotations
@@ -36,10 +37,23 @@ import json
 import math
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from vfm_analysis.model import fd
 from vfm_analysis.model.params import Params, paper
 from vfm_analysis.spillover import critical as cr
 from vfm_analysis.spillover import execution as ex
+from vfm_analysis.spillover import resolution as rs
+from vfm_analysis.spillover.entries import (  # noqa: F401  (re-exported: the study's names)
+    REAL_LINK_CLASSES,
+    _eigenvalues,
+    _link,
+    damping_band,
+    entry_name,
+    real_links,
+    unstable_mode,
+    zeta_at_unstable_mode,
+)
 from vfm_analysis.spillover.models import (
     REALISATIONS,
     REFERENCE_ENERGY,
@@ -98,6 +112,16 @@ class Stability:
     eta: cr.CriticalDamping
     zeta: cr.CriticalDamping
     convergence: cr.Convergence | None = None
+    #: Which unstable eigenvalues are the link's and which the grid's (:mod:`~vfm_analysis.spillover.resolution`):
+    #: on the grids of ``convergence`` (FD), against the finest FD grid (a modal truth), or on one grid only.
+    resolution: object = None
+    #: The loop's undamped eigenvalues [1/s] on its finest grid (to check a modal truth against).
+    finest: object = field(default=None, repr=False, compare=False)
+
+    @property
+    def converged_resolved(self) -> bool:
+        """No unresolved eigenvalue decides the loop's values (True without a resolution to veto them)."""
+        return self.resolution is None or self.resolution.converged
 
     def as_dict(self) -> dict:
         """The JSON object: critical eta [s] and zeta (rounded) with their ranges, and the convergence in N."""
@@ -107,8 +131,17 @@ class Stability:
                                  "eta_min": self.eta.lower, "zeta_min": self.zeta.lower,
                                  "marginal": self.eta.marginal,
                                  "regains_instability": self.eta.regains_instability or self.zeta.regains_instability},
-            "convergence": None if self.convergence is None else self.convergence.as_dict(),
+            "convergence": None if self.convergence is None else _convergence_dict(self.convergence,
+                                                                                    self.converged_resolved),
         }
+
+
+def _convergence_dict(convergence: cr.Convergence, resolved: bool) -> dict:
+    """:meth:`Convergence.as_dict` with every ``converged`` flag false where an unresolved eigenvalue decides it."""
+    d = convergence.as_dict()
+    d["converged"] = {k: bool(v and resolved) for k, v in d["converged"].items()}
+    d["resolved"] = bool(resolved)
+    return d
 
 
 @dataclass(frozen=True)
@@ -131,6 +164,11 @@ class SpilloverStudy:
     #: stability; empty where ``balanced=False``.
     balanced: tuple[DesignEvaluation, ...] = ()
     balanced_stability: tuple[Stability, ...] = ()
+    #: Principal angles between the balanced and modal design subspaces, per order and sensor set
+    #: (:func:`~vfm_analysis.spillover.angles.design_subspace_angles`); empty where ``balanced=False``.
+    subspace_angles: tuple = ()
+    #: The sample rate x cutoff map (:func:`~vfm_analysis.spillover.passive.cutoff_map_row`); empty if not run.
+    cutoff_map: tuple = ()
     #: The parameters of the run (not serialised; the verdicts read kd4, rho and the clamped frequencies).
     params: Params | None = field(default=None, repr=False, compare=False)
 
@@ -144,17 +182,24 @@ class SpilloverStudy:
         """The JSON summary ``{"designs": [...], "residual_energy": [...], "settings": {...}}``.
 
         Every entry has a unique ``name`` (the design with its observer, strain
-        gauges and truth), an explicit ``status`` (:func:`entry_status`) and,
-        where its critical damping was searched, ``real_links``: that damping
-        against the band of real links (:func:`~vfm_analysis.spillover.verdicts.band_class`,
-        for eta and zeta). Floats are rounded to :data:`JSON_DIGITS` significant
-        digits; a spectral abscissa within the rounding tolerance of 0 is
-        written as 0.
+        gauges and truth), an explicit ``status`` (:func:`entry_status`), the
+        contract of issue 20 (``passive_piezo``, ``filter``, ``unstable_mode``,
+        ``resolved_unstable``, ``critical_damping.zeta_at_unstable_mode``;
+        ``convergence.converged.*`` false where an unresolved eigenvalue decides
+        the value) and, where its critical damping was searched, ``real_links``:
+        the damping ratio at the unstable mode against the link's band, decided
+        only by a resolved instability inside the validity band
+        (:func:`~vfm_analysis.spillover.entries.real_links`). The settings carry
+        ``validity_cutoff_rad_s`` and ``parameter_set``. Floats are rounded to
+        :data:`JSON_DIGITS` significant digits; a spectral abscissa within the
+        rounding tolerance of 0 is written as 0.
         """
         from vfm_analysis.model.params import paper
-        from vfm_analysis.spillover.verdicts import ZETA_BAND, band_class, eta_band
+        from vfm_analysis.spillover.verdicts import ZETA_BAND, eta_band
 
-        eband = eta_band((self.params or paper()).plant)
+        pl = (self.params or paper()).plant
+        eband = eta_band(pl)
+        band = damping_band(self.params or paper())
         entries = []
         for ev, st in self.entries() + list(zip(self.balanced, self.balanced_stability)):
             d = ev.as_dict()
@@ -169,10 +214,20 @@ class SpilloverStudy:
                     d[key] = 0.0  # an undamped mode: its ratio is rounding noise
             if d.get("reduction") == "balanced":
                 d["hankel_bound"] = ev.settings.get("hankel_bound")
+            d.setdefault("passive_piezo", None)
+            if not isinstance(d.get("filter"), dict):
+                d["filter"] = None if d.get("filter") is None else {"kind": d["filter"], "cutoff_hz": None}
+            cutoff = self.settings.get("validity_cutoff_rad_s" if _link(ev) == "EI"
+                                       else "validity_cutoff_short_circuit_rad_s")
+            mode = unstable_mode(ev, st, cutoff)
+            d["unstable_mode"] = mode
+            d["resolved_unstable"] = [] if st is None or st.resolution is None else \
+                [list(p) for p in st.resolution.resolved_unstable]
             if st is not None:
                 d.update(st.as_dict())
-                d["real_links"] = {"eta": band_class(st.eta.value, eband),
-                                   "zeta": band_class(st.zeta.value, ZETA_BAND)}
+                at_mode = zeta_at_unstable_mode(ev, st, pl)
+                d["critical_damping"]["zeta_at_unstable_mode"] = at_mode
+                d["real_links"] = real_links(mode, at_mode, band)
             else:
                 d.update({"critical_damping": None, "convergence": None, "real_links": None})
             d["status"] = entry_status(d["stable_truth"], st)
@@ -187,8 +242,13 @@ class SpilloverStudy:
             for r in self.residual_energy
         ]
         diagnostics = [dict(p.as_dict(), name=p.name) for p in self.diagnostics]
-        settings = dict(self.settings, zeta_band=list(ZETA_BAND), eta_band=list(eband), statuses=list(STATUSES))
+        settings = dict(self.settings, zeta_band=list(ZETA_BAND), eta_band=list(eband), statuses=list(STATUSES),
+                        damping_band_at_mode=list(band), real_links_classes=list(REAL_LINK_CLASSES))
+        settings.setdefault("parameter_set", None)
+        settings.setdefault("validity_cutoff_rad_s", None)
+        angles = [a.as_dict() for a in self.subspace_angles]
         out = rounded({"designs": entries, "residual_energy": energy, "diagnostics": diagnostics,
+                       "subspace_angles": angles, "cutoff_map": [p.as_dict() for p in self.cutoff_map],
                        "settings": settings})
         json.dumps(out)  # fail here rather than in a half-written file
         return out
@@ -216,47 +276,91 @@ def entry_status(stable_truth: bool, stability: Stability | None) -> str:
     return "not stabilised"
 
 
-def entry_name(entry: dict) -> str:
-    """The unique name of a JSON entry: its design or law, then what tells it apart from its siblings
-    (observer bandwidth, strain gauges, the truth it is closed around).
+@dataclass(frozen=True)
+class _Grids:
+    """What the resolution of a loop needs: the grids' top frequencies and the validity bands.
 
-    Examples
-    --------
-    >>> entry_name({"name": "lqr_observer n=1", "kind": "lqr_observer", "settings": {"strain": True,
-    ...             "observer_scale": 0.01}, "truth": {"model": "fd", "intervals": 80, "modes": None}})
-    'lqr_observer n=1, strain gauges, observer x0.01, on FD N = 80'
+    ``top`` and ``band`` are keyed by the link's rigidity: ``"EI"`` (the paper's laws restore it) and
+    ``"EI_eff"`` (the short-circuit link the truncation designs act on).
     """
-    parts = [entry["name"]]
-    settings = entry.get("settings") or {}
-    if entry.get("kind") == "lqr_observer":
-        parts.append("strain gauges" if settings.get("strain") else "no strain gauges")
-        if settings.get("observer_scale") is not None:
-            parts.append(f"observer x{settings['observer_scale']:g}")
-    truth = entry["truth"]
-    if not str(entry.get("kind", "")).startswith("paper"):  # the paper's laws carry their N in their name
-        parts.append(f"on FD N = {truth['intervals']}" if truth["model"] == "fd" else f"on modal n = {truth['modes']}")
-    return ", ".join(parts)
+
+    top: dict
+    band: dict
+    modal_top: float
+
+    def link(self, loop_or_entry) -> str:
+        """``"EI"`` for a realisation of the paper's law, ``"EI_eff"`` for a truncation design."""
+        return "EI" if str(getattr(loop_or_entry, "kind", "")).startswith("paper") \
+            or getattr(loop_or_entry, "variant", None) is not None else "EI_eff"
 
 
-def _stability(loop: cr.LoopSpec, truth, params, convergence_intervals, evaluation) -> Stability:
+class _Recording:
+    """A loop that keeps the eigenvalues it solves on an undamped FD truth of a new grid (the convergence's).
+
+    :func:`~vfm_analysis.spillover.critical.convergence` solves every grid once undamped before its
+    searches; those spectra are what the resolution compares, so it costs no eigenvalue problem more.
+    """
+
+    def __init__(self, loop, skip: int, damping: tuple):
+        self.loop, self.skip, self.damping, self.spectra = loop, int(skip), damping, {}
+
+    def __getattr__(self, name):
+        return getattr(self.loop, name)
+
+    def eigenvalues(self, truth):
+        s = self.loop.eigenvalues(truth)
+        if truth.size != self.skip and truth.size not in self.spectra and (truth.eta, truth.zeta) == self.damping:
+            self.spectra[truth.size] = np.asarray(s)
+        return s
+
+
+def _aliased(resolution):
+    """A sampled loop's resolution with no eigenvalue placed inside the validity band on its principal value.
+
+    s = log(z) / T gives |Im s| <= pi / T: the mode's physical frequency is |Im s + 2 pi j / T| for an
+    unknown integer j, so |s| is a lower bound of it (``rs.resolve``). Beyond the band on that bound is
+    certain; inside it is not, and such an eigenvalue is marked unplaced (``within_validity`` None) and
+    unresolved (``below_fraction`` False): it decides nothing.
+    """
+    unstable = tuple(dataclasses.replace(e, within_validity=None, below_fraction=False) if e.within_validity else e
+                     for e in resolution.unstable)
+    return dataclasses.replace(resolution, unstable=unstable)
+
+
+def _stability(loop: cr.LoopSpec, truth, params, convergence_intervals, evaluation, grids: _Grids | None = None
+               ) -> Stability:
     # The evaluation solved the loop's eigenproblem on the truth: both searches start from its eigenvalues.
     eig = evaluation.eigenvalues_truth if hasattr(evaluation, "eigenvalues_truth") else evaluation.eigenvalues
     undamped = cr.abscissa_of(eig)
     eta = cr.critical_damping(loop, truth, "eta", undamped=undamped)
     zeta = cr.critical_damping(loop, truth, "zeta", undamped=undamped)
     conv = None
+    resolution = None
+    finest = np.asarray(eig)
     if truth.model == "fd" and convergence_intervals:
         a = evaluation.spectral_abscissa_truth if hasattr(evaluation, "spectral_abscissa_truth") \
             else evaluation.spectral_abscissa
-        conv = cr.convergence(loop, params, convergence_intervals,
+        recording = _Recording(loop, truth.size, (truth.eta, truth.zeta))
+        conv = cr.convergence(recording, params, convergence_intervals,
                               known={truth.size: (a, eta, zeta, stability_tolerance(eig))})
-    return Stability(eta, zeta, conv)
+        spectra = dict(recording.spectra)
+        spectra[truth.size] = np.asarray(eig)
+        spectra = {n: v for n, v in spectra.items() if n in set(convergence_intervals) | {truth.size}}
+        finest = spectra[max(spectra)]
+        if grids is not None and len(spectra) >= 2:
+            link = grids.link(loop)
+            resolution = rs.resolve(spectra, {n: grids.top[link][n] for n in spectra}, validity=grids.band[link])
+            if loop.kind == "paper_sampled":
+                resolution = _aliased(resolution)
+    return Stability(eta, zeta, conv, resolution, finest)
 
 
 def run(params: Params | None = None, *, intervals: int = DEFAULTS["intervals"], modes=DEFAULTS["modes"],
         patches=DEFAULTS["patches"], paper_intervals=DEFAULTS["paper_intervals"],
         observer_scales=DEFAULTS["observer_scales"], sample_rates=DEFAULTS["sample_rates"],
-        sampling_filters=DEFAULTS["sampling_filters"], convergence_intervals=DEFAULTS["convergence_intervals"],
+        sampling_filters=DEFAULTS["sampling_filters"], piezo_forms=DEFAULTS["piezo_forms"],
+        cutoff_map: bool = DEFAULTS["cutoff_map"], comparator_modes=DEFAULTS["comparator_modes"],
+        convergence_intervals=DEFAULTS["convergence_intervals"],
         modal_truth_modes: int = DEFAULTS["modal_truth_modes"], sim_intervals: int = DEFAULTS["sim_intervals"],
         simulate: bool = True, balanced: bool = True, progress: bool | str = True,
         workers: int | None = None) -> SpilloverStudy:
@@ -281,6 +385,17 @@ def run(params: Params | None = None, *, intervals: int = DEFAULTS["intervals"],
         Sampling rates [Hz] of the sampled law.
     sampling_filters : sequence
         Filters of the sampled law's sensed field (see ``SAMPLING_FILTERS``).
+    piezo_forms : sequence of bool
+        Forms of the sampled law: False, the whole voltage (26) sampled and held; True, its c2 w_xx
+        part supplied by the layer itself (open electrodes or a charge drive), only the kp4, kd4 parts
+        sampled (:mod:`~vfm_analysis.spillover.passive`).
+    cutoff_map : bool
+        Map the filtered sampled law over ``sample_rates`` x cutoffs (100 Hz .. f_s / 2 and the rule's,
+        :func:`~vfm_analysis.spillover.passive.map_cutoffs`) in every piezo form, on the N = ``intervals``
+        grid, with the critical modal zeta where it is unstable.
+    comparator_modes : sequence of int
+        Orders of the comparators (:mod:`~vfm_analysis.spillover.comparators`: LQG with roll-off, collocated
+        tip rate feedback), evaluated as the truncation designs are; empty for none.
     convergence_intervals : sequence of int
         FD grids of the convergence study of every rate and critical damping
         (empty: none).
@@ -314,6 +429,13 @@ def run(params: Params | None = None, *, intervals: int = DEFAULTS["intervals"],
             raise ValueError(f"{name} must be positive integers, got {list(values)!r}")
     if any(n < 4 for n in convergence_intervals):
         raise ValueError(f"convergence_intervals must be integers of at least 4, got {list(convergence_intervals)!r}")
+    comparator_modes = tuple(comparator_modes)
+    if any(isinstance(v, bool) or int(v) != v or v < 1 for v in comparator_modes):
+        raise ValueError(f"comparator_modes must be positive integers, got {list(comparator_modes)!r}")
+    comparator_modes = tuple(int(v) for v in comparator_modes)
+    if comparator_modes and modal_truth_modes <= max(comparator_modes):
+        raise ValueError(f"modal_truth_modes = {modal_truth_modes} must exceed the largest comparator order "
+                         f"{max(comparator_modes)}")
     if modal_truth_modes <= max(modes):
         raise ValueError(f"modal_truth_modes = {modal_truth_modes} must exceed the largest design order {max(modes)}")
     for n in (intervals, *convergence_intervals):
@@ -334,12 +456,16 @@ def run(params: Params | None = None, *, intervals: int = DEFAULTS["intervals"],
     bad_filters = [f for f in sampling_filters if f not in SAMPLING_FILTERS]
     if bad_filters:
         raise ValueError(f"unknown sampling filter(s) {bad_filters}; allowed: {', '.join(map(str, SAMPLING_FILTERS))}")
+    piezo_forms = tuple(piezo_forms)
+    if not piezo_forms or any(not isinstance(f, bool) for f in piezo_forms) or len(set(piezo_forms)) != len(piezo_forms):
+        raise ValueError(f"piezo_forms must be distinct booleans (False: all sampled, True: c2 w_xx passive), "
+                         f"got {list(piezo_forms)!r}")
     if workers is not None and (isinstance(workers, bool) or int(workers) != workers or workers < 1):
         raise ValueError(f"workers must be a positive integer, got {workers!r}")
     with cr.single_threaded_blas():
         plan = _plan(params, intervals, modes, patches, paper_intervals, observer_scales, sample_rates,
-                     tuple(sampling_filters), convergence_intervals, modal_truth_modes, sim_intervals, simulate,
-                     balanced)
+                     tuple(sampling_filters), piezo_forms, convergence_intervals, modal_truth_modes,
+                     sim_intervals, simulate, balanced, bool(cutoff_map), comparator_modes)
         if workers is None:  # a small study is done before worker processes would have started
             workers = ex.default_workers() if sum(plan.costs) >= _PARALLEL_FROM else 1
         with ex.Progress(progress, len(plan.tasks), "spillover") as bar:
@@ -356,11 +482,11 @@ class _Plan:
     assemble: object
 
 
-def _loop_task(loop, truth, params, convergence_intervals):
+def _loop_task(loop, truth, params, convergence_intervals, grids=None):
     """``() -> (evaluation, Stability)`` of one loop on one truth."""
     def task():
         ev = loop.evaluate(truth)
-        return ev, _stability(loop, truth, params, convergence_intervals, ev)
+        return ev, _stability(loop, truth, params, convergence_intervals, ev, grids)
 
     return task
 
@@ -377,11 +503,27 @@ def _cost(states: int, convergence_intervals, *, sampled: bool = False, critical
     return per_grid * sum(float(m) ** 3 for m in grids) * (3.0 if sampled else 1.0)
 
 
+def _grids(params, truths, grid_sizes) -> _Grids:
+    """Top frequencies of every FD grid and the validity bands, for both rigidities (:class:`_Grids`)."""
+    from vfm_analysis.model.timoshenko import validity_band
+
+    pl = params.plant
+    rigidity = {"EI": pl.EI, "EI_eff": pl.EI_eff}
+    top = {k: {int(n): rs.top_frequency(pl, int(n), EI=v) for n in sorted(set(grid_sizes))}
+           for k, v in rigidity.items()}
+    band = {k: validity_band(pl, EI=v) for k, v in rigidity.items()}
+    return _Grids(top, band, float(truths[1].frequencies[-1]))
+
+
 def _plan(params, intervals, modes, patches, paper_intervals, observer_scales, sample_rates, sampling_filters,
-          convergence_intervals, modal_truth_modes, sim_intervals, simulate, balanced) -> _Plan:
+          piezo_forms, convergence_intervals, modal_truth_modes, sim_intervals, simulate, balanced,
+          cutoff_map=False, comparator_modes=()) -> _Plan:
     """Build the truths, designs and loops; list every evaluation as a task (the order of the study)."""
+    from vfm_analysis.spillover.passive import SampledLoopSpec
+
     truths = (plant_model("fd", intervals, params), plant_model("modal", modal_truth_modes, params))
     fd_truth = truths[0]
+    grids = _grids(params, truths, (intervals, *convergence_intervals, *paper_intervals))
     controllers = []
     for n in modes:
         design = plant_model("modal", n, params)
@@ -391,16 +533,26 @@ def _plan(params, intervals, modes, patches, paper_intervals, observer_scales, s
         controllers.append(modal_pd(design, params))
     loops = ([cr.LoopSpec.weak_form(r, p) for r in ("as_printed", "free_end") for p in (None, *patches)]
              + [cr.LoopSpec.weak_form("collocated_patches", p) for p in patches]
-             + [cr.LoopSpec.sampled(rate, f) for f in sampling_filters for rate in sample_rates])
+             + [SampledLoopSpec.make(rate, f, passive_piezo=form) for form in piezo_forms for f in sampling_filters
+                for rate in sample_rates])
     sims = [c for c in controllers if c.kind == "modal_pd" or
             (c.settings.get("observer_scale") == 1.0)] if simulate else []
+    if comparator_modes:
+        from vfm_analysis.spillover.comparators import comparator_designs
+
+        controllers += comparator_designs(params, comparator_modes)
     balanced_controllers = []
+    angles = []
     if balanced:
         from vfm_analysis.spillover import reduction
+        from vfm_analysis.spillover.angles import design_subspace_angles
 
-        balanced_controllers = [lqr_observer_first_order(bm, params, observer_scale=1.0, strain=strain)
-                                for strain in (True, False)
-                                for bm in reduction.balanced_models(fd_truth, modes, strain=strain)]
+        for strain in (True, False):
+            models = reduction.balanced_models(fd_truth, modes, strain=strain)
+            balanced_controllers += [lqr_observer_first_order(bm, params, observer_scale=1.0, strain=strain)
+                                     for bm in models]
+            # The subspaces the two families design on: the comparison separates them only if they differ.
+            angles += design_subspace_angles(fd_truth, modes, strain=strain, balanced=models)
 
     tasks, costs = [], []
 
@@ -416,14 +568,14 @@ def _plan(params, intervals, modes, patches, paper_intervals, observer_scales, s
         for truth in truths:
             conv = convergence_intervals if truth.model == "fd" else ()
             states = 2 * truth.nq + c.system.nstates
-            design_ids.append(add(_loop_task(loop, truth, params, conv), _cost(states, conv)))
+            design_ids.append(add(_loop_task(loop, truth, params, conv, grids), _cost(states, conv)))
     paper_ids = []
     for n in paper_intervals:
         truth = plant_model("fd", int(n), params)
         paper_ids.append(add(_loop_task(cr.LoopSpec.paper_law(), truth, params, ()), _cost(2 * int(n) + 8, ())))
     for loop in loops:
         sampled = loop.kind == "paper_sampled"
-        paper_ids.append(add(_loop_task(loop, fd_truth, params, convergence_intervals),
+        paper_ids.append(add(_loop_task(loop, fd_truth, params, convergence_intervals, grids),
                              _cost(fd_states + (intervals if sampled else 0), convergence_intervals,
                                    sampled=sampled)))
 
@@ -454,13 +606,26 @@ def _plan(params, intervals, modes, patches, paper_intervals, observer_scales, s
 
     # The nonlinear runs may compile the kernels (a cold cache: about ten seconds): among the first to start.
     simulations_id = add(simulations, max(costs)) if simulate else None
-    balanced_ids = [add(_loop_task(cr.LoopSpec.design(c), fd_truth, params, convergence_intervals),
+    balanced_ids = [add(_loop_task(cr.LoopSpec.design(c), fd_truth, params, convergence_intervals, grids),
                         _cost(fd_states + c.system.nstates, convergence_intervals))
                     for c in balanced_controllers]
+    map_ids = []
+    if cutoff_map:
+        from vfm_analysis.spillover.passive import cutoff_map_row
+
+        def map_task(rate, form):
+            return lambda: cutoff_map_row(fd_truth, rate, passive_piezo=form)
+
+        map_ids = [add(map_task(rate, form), 8 * _cost(fd_states + intervals, (), sampled=True, critical=False))
+                   for form in piezo_forms for rate in sample_rates]
 
     settings = dict(intervals=intervals, modes=list(modes), patches=list(patches),
                     paper_intervals=[int(n) for n in paper_intervals], observer_scales=list(observer_scales),
                     sample_rates=[float(r) for r in sample_rates], sampling_filters=list(sampling_filters),
+                    piezo_forms=list(piezo_forms), comparator_modes=list(comparator_modes),
+                    cutoff_map=bool(cutoff_map), map_intervals=intervals if cutoff_map else None,
+                    map_cutoffs_hz=[100.0, 300.0, 1000.0, 3000.0, 10000.0, 30000.0] if cutoff_map else None,
+                    map_rule="hold_lag_cutoff_hz" if cutoff_map else None,
                     realisations=list(REALISATIONS), convergence_intervals=list(convergence_intervals),
                     modal_truth_modes=modal_truth_modes, sim_intervals=sim_intervals, simulate=simulate,
                     eta=params.plant.eta, zeta=params.plant.zeta,
@@ -473,19 +638,68 @@ def _plan(params, intervals, modes, patches, paper_intervals, observer_scales, s
 
         settings.update(balanced=True, balancing_damping=reduction.BALANCING_DAMPING)
 
+    from vfm_analysis.model.params import preset_name
+
+    band = grids.band["EI"]
+    settings.update(parameter_set=preset_name(params), validity_cutoff_rad_s=band.cutoff_rad_s,
+                    validity_cutoff_short_circuit_rad_s=grids.band["EI_eff"].cutoff_rad_s,
+                    validity_tolerance=band.tolerance, validity_shear_coefficient=band.kappa,
+                    validity_poisson=band.nu, slenderness=band.slenderness,
+                    resolution_fraction=rs.RESOLUTION_FRACTION, resolution_rtol=rs.AGREEMENT_RTOL,
+                    damping_band_at_mode=list(damping_band(params)))
+
     def assemble(results) -> SpilloverStudy:
-        designs = [results[i] for i in design_ids]
-        papers = [results[i] for i in paper_ids]
-        bal = [results[i] for i in balanced_ids]
+        designs = _resolve_designs([results[i] for i in design_ids], grids)
+        papers = _resolve_papers([results[i] for i in paper_ids], len(paper_intervals), grids)
+        bal = [_resolve_alone(ev, st, grids) for ev, st in (results[i] for i in balanced_ids)]
         return SpilloverStudy(designs=tuple(ev for ev, _ in designs), paper=tuple(ev for ev, _ in papers),
                               residual_energy=tuple(results[simulations_id]) if simulate else (),
                               settings=settings, diagnostics=tuple(results[diagnostics_id]),
                               design_stability=tuple(st for _, st in designs),
                               paper_stability=tuple(st for _, st in papers),
                               balanced=tuple(ev for ev, _ in bal), balanced_stability=tuple(st for _, st in bal),
-                              params=params)
+                              params=params, subspace_angles=tuple(angles),
+                              cutoff_map=tuple(p for i in map_ids for p in results[i]))
 
     return _Plan(tasks, costs, assemble)
+
+
+def _resolve_alone(ev, st, grids: _Grids):
+    """(ev, st) with a resolution on its own grid where none was made (one grid: nothing resolved)."""
+    if st is None or st.resolution is not None:
+        return ev, st
+    return ev, dataclasses.replace(st, resolution=rs.unresolvable(_eigenvalues(ev), validity=grids.band[grids.link(ev)],
+                                                                  intervals=getattr(ev, "truth_size", None)))
+
+
+def _resolve_designs(pairs, grids: _Grids):
+    """The designs, each on the FD truth then the modal truth: each truth checks the other (``rs.with_modal``)."""
+    out = list(pairs)
+    for i in range(0, len(out) - 1, 2):   # the plan adds each controller on the FD truth, then on the modal one
+        j = i + 1
+        (fd_ev, fd_st), (m_ev, m_st) = out[i], out[j]
+        if (fd_ev.truth_model, m_ev.truth_model) != ("fd", "modal") or fd_st is None or m_st is None:
+            continue
+        if fd_st.resolution is not None:
+            out[i] = (fd_ev, dataclasses.replace(fd_st, resolution=rs.with_modal(
+                fd_st.resolution, m_ev.eigenvalues_truth, grids.modal_top)))
+        reference = fd_st.finest if fd_st.convergence is not None else None  # one FD grid resolves nothing
+        out[j] = (m_ev, dataclasses.replace(m_st, resolution=rs.resolve_against(
+            m_ev.eigenvalues_truth, grids.modal_top, reference, validity=grids.band["EI_eff"])))
+    return [_resolve_alone(ev, st, grids) for ev, st in out]
+
+
+def _resolve_papers(pairs, count: int, grids: _Grids):
+    """The paper's law on its ``count`` grids, each resolved on the grids up to its own; then the realisations."""
+    out = list(pairs)
+    spectra = {}
+    for i in range(count):
+        ev, st = out[i]
+        spectra[ev.intervals] = np.asarray(ev.eigenvalues)
+        if len(spectra) >= 2:
+            out[i] = (ev, dataclasses.replace(st, resolution=rs.resolve(
+                dict(spectra), {n: grids.top["EI"][n] for n in spectra}, validity=grids.band["EI"])))
+    return [_resolve_alone(ev, st, grids) for ev, st in out]
 
 
 def summary_rows(study: SpilloverStudy) -> dict[str, list]:
