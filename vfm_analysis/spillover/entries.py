@@ -26,7 +26,18 @@ __all__ = ["damping_band", "unstable_mode", "zeta_at_unstable_mode", "REAL_LINK_
 def damping_band(params: Params) -> tuple:
     """The band of damping ratios [-] a mode of this link has: its materials' for the physical set,
     else :data:`~vfm_analysis.spillover.settings.ZETA_BAND` (light metal links; the paper's link has no
-    stated material, so the band is a reference there, not that link's own)."""
+    stated material, so the band is a reference there, not that link's own).
+
+    Parameters
+    ----------
+    params : Params
+        The study's parameters (their preset decides the band).
+
+    Returns
+    -------
+    tuple of float
+        (lowest, highest) damping ratio [-].
+    """
     from vfm_analysis.model.params import preset_name
 
     if preset_name(params) == "physical":
@@ -44,6 +55,20 @@ def unstable_mode(ev, st, cutoff_rad_s: float | None = None) -> dict | None:
     it stable: the grids disagree; or no resolution) is given its own deciding eigenvalue, unresolved,
     inside the validity band when |s| <= ``cutoff_rad_s`` (None without a cutoff). None for a loop
     stable on its truth and on every grid it was solved on.
+
+    Parameters
+    ----------
+    ev : evaluation
+        The entry's evaluation on its truth.
+    st : Stability or None
+        Its critical damping and convergence (with the resolution), if searched.
+    cutoff_rad_s : float, optional
+        The validity band's upper end [rad/s].
+
+    Returns
+    -------
+    dict or None
+        ``{"rate", "frequency_rad_s", "resolved", "within_validity"}`` (rate [1/s], frequency [rad/s]).
     """
     res = None if st is None else st.resolution
     mode = None if res is None else res.unstable_mode()
@@ -72,6 +97,21 @@ def zeta_at_unstable_mode(ev, st, plant) -> dict | None:
     link (EI, restored by the paper's laws) for their realisations, on the short-circuit link (EI_eff)
     for the truncation designs; ``*_short_circuit`` are eta omega_u / 2 and zeta themselves. None for a
     loop without an unstable mode.
+
+    Parameters
+    ----------
+    ev : evaluation
+        The entry's evaluation on its truth.
+    st : Stability or None
+        Its critical damping and convergence.
+    plant : Plant
+        The link's parameters (EI, EI_eff and the clamped frequencies).
+
+    Returns
+    -------
+    dict or None
+        ``{"omega_rad_s", "link", "eta", "zeta", "eta_short_circuit", "zeta_short_circuit"}``: omega_u
+        [rad/s], the link the ratios refer to (``"EI"`` or ``"EI_eff"``) and the ratios [-].
     """
     res = st.resolution
     e = None if res is None else res.deciding
@@ -103,6 +143,20 @@ def real_links(mode: dict | None, at_mode: dict | None, band) -> dict:
     tolerance), else the ratio the mode sees (:func:`zeta_at_unstable_mode`) ``"below"``, ``"within"``
     or ``"above"`` ``band``, or ``"unstable"`` (not stabilised over the range searched).
 
+    Parameters
+    ----------
+    mode : dict or None
+        The entry's ``unstable_mode`` (:func:`unstable_mode`).
+    at_mode : dict or None
+        Its ``zeta_at_unstable_mode`` (:func:`zeta_at_unstable_mode`).
+    band : tuple of float
+        (lowest, highest) damping ratio of real links of this kind [-].
+
+    Returns
+    -------
+    dict
+        ``{"eta": class, "zeta": class}`` with the classes above.
+
     Examples
     --------
     >>> real_links(None, None, (0.001, 0.02))
@@ -132,6 +186,16 @@ def _eigenvalues(ev):
 def entry_name(entry: dict) -> str:
     """The unique name of a JSON entry: its design or law, then what tells it apart from its siblings
     (observer bandwidth, strain gauges, the truth it is closed around).
+
+    Parameters
+    ----------
+    entry : dict
+        A JSON entry (its ``name``, ``kind``, ``settings`` and ``truth``).
+
+    Returns
+    -------
+    str
+        The name, unique within a study.
 
     Examples
     --------
