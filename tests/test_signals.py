@@ -13,7 +13,9 @@ from __future__ import annotations
 import os
 import re
 import signal
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -226,3 +228,36 @@ def test_bode_interrupted_leaves_no_folder_it_made(tmp_path, capsys, monkeypatch
                            "--modes", "3", "--points", "20", "--out", tmp_path / "new" / "b")
     assert code == 128 + SIGNALS[name], err
     assert listing(tmp_path) == []
+
+
+def native_process(gate, kind, where, *argv):
+    """``vfm ARGV`` supervised, entering native code at WHERE (see ``tests/native_gate.py``)."""
+    script = Path(__file__).with_name("native_gate.py")
+    one_thread = {name: "1" for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")}
+    return vfm_process(gate, kind, where, *argv, launcher=[sys.executable, str(script)], env=one_thread)
+
+
+_NATIVE = [(name, kind, where) for name in ("SIGINT", "SIGTERM") for kind in ("lapack", "numba")
+           for where in ("compute", "write")]
+_NATIVE_QUICK = {("SIGINT", "numba", "compute"), ("SIGTERM", "lapack", "write")}
+
+
+@pytest.mark.parametrize(("name", "kind", "where"), [
+    case if case in _NATIVE_QUICK else pytest.param(*case, marks=pytest.mark.slow) for case in _NATIVE])
+def test_a_signal_inside_native_code_ends_the_command_and_leaves_nothing(tmp_path, name, kind, where):
+    # The command holds the interpreter lock inside a native call that never returns (numba) or takes
+    # minutes (LAPACK): the supervisor ends it (the gate file is the event; the ".returned" marker proves
+    # the native call was cut short, not waited for).
+    gate = tmp_path / "gate"
+    work = tmp_path / "work"
+    work.mkdir()
+    (work / "keep.txt").write_text("a user's file")
+    before = snapshot(work)
+    proc = native_process(gate, kind, where, "simulate", "--case", "open", "--t-end", "0.01",
+                          "--out", work / "new" / "run")
+    code = signal_when(proc, gate.exists, SIGNALS[name], group=True, wait=120)
+    err = proc.err()
+    assert code == 128 + SIGNALS[name], err
+    assert err.strip().splitlines() == [f"vfm: {'interrupted' if name == 'SIGINT' else 'stopped by ' + name}"], err
+    assert not Path(f"{gate}.returned").exists()
+    assert snapshot(work) == before  # no new/, no .run.*.tmp/: what the child made is removed

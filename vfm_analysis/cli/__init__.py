@@ -36,6 +36,26 @@ import traceback
 import warnings
 
 from vfm_analysis._version import __version__
+from vfm_analysis.cli import _supervisor
+
+
+def _quiet_exit(signum, frame):
+    """Ctrl-C while the command's modules load, before :func:`main`: one line and exit 130, no traceback."""
+    print("vfm: interrupted", file=sys.stderr)
+    raise SystemExit(128 + signum)
+
+
+def _is_console() -> bool:
+    """True when this module is imported to run the ``vfm`` command (the console script or ``-m``)."""
+    first = sys.argv[0] if sys.argv and sys.argv[0] else ""
+    return os.path.basename(first) == "vfm" or first.endswith(os.path.join("vfm_analysis", "__main__.py"))
+
+
+# For the command only (never for a program importing the package): from here on, and until main()
+# installs its own handlers, a Ctrl-C at start-up is one quiet line.
+_EARLY = {}
+if _is_console() and signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+    _EARLY[signal.SIGINT] = signal.signal(signal.SIGINT, _quiet_exit)
 
 __all__ = ["main", "build_parser", "UsageError", "one_line", "with_flags", "EXIT_USAGE", "EXIT_INTERNAL",
            "EXIT_INTERRUPTED"]
@@ -176,9 +196,37 @@ class _Stopped(KeyboardInterrupt):
 _received: list[int] = []
 
 
-def _raise_stopped(signum, frame):
+def _in_finalizer(frame) -> bool:
+    """True if ``frame`` runs inside a ``__del__`` (an exception raised there is printed and dropped)."""
+    while frame is not None:
+        if frame.f_code.co_name == "__del__":
+            return True
+        frame = frame.f_back
+    return False
+
+
+def _stop(signum, frame, exception):
+    """Answer the supervisor, then raise ``exception`` where the signal landed, unless that is a finalizer.
+
+    An exception raised inside ``__del__`` is dropped by Python ("Exception ignored in ..."): a Ctrl-C
+    landing there (llvmlite's objects while numba loads its kernels, a dask ``Future`` collected) was
+    lost and the command ran on. There the signal is raised again, so that the handler runs once more
+    after the finalizer returns.
+    """
+    _supervisor.answer(signum)
+    if _in_finalizer(frame):
+        signal.raise_signal(signum)
+        return
     _received.append(signum)
-    raise _Stopped(signum)
+    raise exception
+
+
+def _raise_stopped(signum, frame):
+    _stop(signum, frame, _Stopped(signum))
+
+
+def _raise_interrupt(signum, frame):
+    _stop(signum, frame, KeyboardInterrupt())
 
 
 #: Signals handled like Ctrl-C (those that exist on this platform).
@@ -188,19 +236,24 @@ STOP_SIGNALS = tuple(getattr(signal, name) for name in ("SIGTERM", "SIGHUP") if 
 def _install_stop_handlers() -> dict:
     """Handle SIGTERM and SIGHUP like Ctrl-C; returns the previous handlers (restored after the command)."""
     previous = {}
-    for signum in STOP_SIGNALS:
-        if signal.getsignal(signum) is signal.SIG_DFL:  # leave nohup's SIG_IGN, and a caller's own handler
-            try:
+    try:
+        if signal.getsignal(signal.SIGINT) in (signal.default_int_handler, _quiet_exit):  # not if Ctrl-C is ignored
+            previous[signal.SIGINT] = signal.signal(signal.SIGINT, _raise_interrupt)
+        for signum in STOP_SIGNALS:
+            if signal.getsignal(signum) is signal.SIG_DFL:  # leave nohup's SIG_IGN, and a caller's own handler
                 previous[signum] = signal.signal(signum, _raise_stopped)
-            except ValueError:  # not the main thread: signals cannot be handled here
-                break
+    except ValueError:  # not the main thread: signals cannot be handled here
+        pass
     return previous
+
+
+def _signal_words(signum: int) -> str:
+    return "interrupted" if signum == signal.SIGINT else f"stopped by {signal.Signals(signum).name}"
 
 
 def _interrupted_code(exc: KeyboardInterrupt) -> int:
     signum = getattr(exc, "signum", None) or (_received[-1] if _received else signal.SIGINT)
-    name = "interrupted" if signum == signal.SIGINT else f"stopped by {signal.Signals(signum).name}"
-    print(f"vfm: {name}", file=sys.stderr)
+    print(f"vfm: {_signal_words(signum)}", file=sys.stderr)
     return 128 + int(signum)
 
 
@@ -214,17 +267,44 @@ class _ClosedStream:
         pass
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``vfm`` console script; returns the exit code."""
+def main(argv: list[str] | None = None, *, supervised: bool | None = None) -> int:
+    """Entry point of the ``vfm`` console script; returns the exit code.
+
+    ``supervised`` (by default: when the command line is ``sys.argv``, as for the console script)
+    runs the command in a child process that a stop signal ends even inside native code
+    (:mod:`vfm_analysis.cli._supervisor`); ``main(argv)`` from Python runs it in this process.
+    """
+    if supervised is None:
+        supervised = argv is None
+    if supervised and _supervisor.available():
+        return _supervisor.supervise(lambda: _in_process(argv))
+    return _in_process(argv)
+
+
+def _in_process(argv: list[str] | None) -> int:
     _received.clear()
     previous = _install_stop_handlers()
     try:
-        return _main(argv)
+        code = _main(argv)
+        if _received and code == 0:  # a stop signal was caught by code the command called: the run went on
+            signum = _received[-1]
+            print(f"vfm: {_signal_words(signum)}, but the signal was caught by code the command called and the "
+                  f"command finished: its output is complete", file=sys.stderr)
+            return 128 + int(signum)
+        return code
     except KeyboardInterrupt as exc:  # at start-up or while reporting: quiet, nothing was written
         return _interrupted_code(exc)
+    except Exception:
+        if _received:  # a Ctrl-C turned into another error by the code it interrupted (numpy's import, say)
+            return _interrupted_code(KeyboardInterrupt())
+        raise
     finally:
         for signum, handler in previous.items():
             signal.signal(signum, handler)
+        for signum, handler in _EARLY.items():  # the early handler is the command's alone
+            if signal.getsignal(signum) is _quiet_exit:
+                signal.signal(signum, handler)
+        _EARLY.clear()
 
 
 def _main(argv: list[str] | None) -> int:
@@ -259,20 +339,28 @@ def _main(argv: list[str] | None) -> int:
             # The reader went away (``vfm eig ... | head``): not an error of ours, so say nothing.
             os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
             return 1
-        except (ValueError, OSError) as exc:
-            print(f"vfm: error: {with_flags(_explained(exc))}", file=sys.stderr)
-            return EXIT_USAGE
-        except MemoryError as exc:
-            print(f"vfm: error: not enough memory ({one_line(exc)}); ask for fewer intervals, samples or modes",
-                  file=sys.stderr)
-            return EXIT_USAGE
         except KeyboardInterrupt as exc:
             return _interrupted_code(exc)
-        except Exception as exc:  # an internal error: still one line; --debug shows the traceback
-            print(f"vfm: internal error: {one_line(exc)} (rerun with --debug for the traceback)", file=sys.stderr)
-            return EXIT_INTERNAL
+        except Exception as exc:
+            if _received:  # a stop signal turned into another error by the code it interrupted
+                return _interrupted_code(KeyboardInterrupt())
+            return _failure_code(exc)
     _report_warnings(caught)
     return code
+
+
+def _failure_code(exc: Exception) -> int:
+    """Report an exception of the command in one line and return its exit code."""
+    if isinstance(exc, (ValueError, OSError)):
+        print(f"vfm: error: {with_flags(_explained(exc))}", file=sys.stderr)
+        return EXIT_USAGE
+    if isinstance(exc, MemoryError):
+        print(f"vfm: error: not enough memory ({one_line(exc)}); ask for fewer intervals, samples or modes",
+              file=sys.stderr)
+        return EXIT_USAGE
+    # an internal error: still one line; --debug shows the traceback
+    print(f"vfm: internal error: {one_line(exc)} (rerun with --debug for the traceback)", file=sys.stderr)
+    return EXIT_INTERNAL
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -96,6 +96,31 @@ RESULT_FILES = ("result.npz", "params.toml", "summary.json")
 
 # ----------------------------------------------------------- atomic writes
 
+#: Environment variable through which the ``vfm`` command learns of the temporary files and folders
+#: its writes create (``"PID:FD"``: the process that reports and the pipe it writes to), so that the
+#: command's supervisor removes them if it has to end the process (see ``vfm_analysis.cli._supervisor``).
+TEMPORARY_FD_ENV = "VFM_TEMPORARY_FD"
+
+
+def _report_temporary(kind: str, path) -> None:
+    """Tell the supervising ``vfm`` process of a temporary ``path`` made (``+``; ``?``: a folder made for a
+    write, removed only if empty) or gone (``-``). Nothing happens outside a supervised command, and
+    only the process the supervisor started reports (a forked worker does not hold its pipe)."""
+    target = os.environ.get(TEMPORARY_FD_ENV)
+    if not target:
+        return
+    pid, _, fd = target.partition(":")
+    if pid != str(os.getpid()):
+        return
+    line = os.fsencode(f"{kind}{os.fspath(path)}") + b"\n"
+    if b"\n" in line[:-1] or len(line) > 4096:  # one atomic pipe write per line; such a name is not tracked
+        return
+    try:
+        os.write(int(fd), line)
+    except OSError:  # the supervisor is gone: nothing to tell
+        pass
+
+
 
 def resolve_output(path: str | Path) -> Path:
     """The absolute path an output named ``path`` is written at: its folder resolved, its own name kept.
@@ -310,6 +335,8 @@ def atomic_directory(out_dir: str | Path, *, force: bool = False, marker: str = 
     """
     out = check_destination(out_dir, force=force, marker=marker)  # resolved once: the path checked is the one written
     created = [p for p in reversed(out.parents) if not p.exists()]  # outermost first
+    for folder in created:
+        _report_temporary("?", folder)
     out.parent.mkdir(parents=True, exist_ok=True)
     try:
         tmp = _fresh_sibling(out, "tmp")
@@ -342,6 +369,10 @@ def atomic_directory(out_dir: str | Path, *, force: bool = False, marker: str = 
         shutil.rmtree(tmp, ignore_errors=True)
         _remove_empty(created)
         raise
+    finally:
+        _report_temporary("-", tmp)
+        for folder in created:
+            _report_temporary("-", folder)
 
 
 def _remove_written(old: Path, name: str, marker: str) -> None:
@@ -394,6 +425,8 @@ def _fresh_sibling(out: Path, kind: str) -> Path:
             continue
         except OSError as exc:  # a read-only or full folder: name the folder, not the hidden name
             raise OSError(exc.errno, f"cannot create a directory in {out.parent}: {exc.strerror}") from exc
+        if kind == "tmp":  # an "old" sibling holds the replaced result: never removed by the supervisor
+            _report_temporary("+", candidate)
         return candidate
     raise OSError(f"cannot create a temporary directory next to {out}")
 
@@ -410,6 +443,7 @@ def atomic_file(path: str | Path) -> Iterator[Path]:
     path = Path(path)
     fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp" + path.suffix, dir=path.parent)
     os.close(fd)
+    _report_temporary("+", name)
     umask = os.umask(0)
     os.umask(umask)
     try:
@@ -424,6 +458,8 @@ def atomic_file(path: str | Path) -> Iterator[Path]:
     except BaseException:
         Path(name).unlink(missing_ok=True)
         raise
+    finally:
+        _report_temporary("-", name)
 
 
 def check_files(paths, *, force: bool = False) -> list[Path]:
@@ -481,9 +517,13 @@ def write_files_atomic(writers: dict, *, force: bool = False) -> list[Path]:
     os.umask(umask)
     created = []  # folders made for the files, outermost first: removed again (if empty) when the write fails
     for path in paths:
-        created += [p for p in (*reversed(path.parents),) if not p.exists() and p not in created]
+        new = [p for p in (*reversed(path.parents),) if not p.exists() and p not in created]
+        for folder in new:
+            _report_temporary("?", folder)
+        created += new
         path.parent.mkdir(parents=True, exist_ok=True)
     temporary: dict[Path, str] = {}
+    made: list[str] = []  # every temporary name, reported gone at the end
     current = None
     try:
         for path, write in zip(paths, writers.values()):
@@ -491,6 +531,8 @@ def write_files_atomic(writers: dict, *, force: bool = False) -> list[Path]:
             fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp" + path.suffix, dir=path.parent)
             os.close(fd)
             temporary[path] = name
+            made.append(name)
+            _report_temporary("+", name)
             write(Path(name))
             os.chmod(name, 0o666 & ~umask)
         check_files(paths, force=force)  # again: a file may have appeared while we were computing
@@ -509,6 +551,9 @@ def write_files_atomic(writers: dict, *, force: bool = False) -> list[Path]:
             Path(name).unlink(missing_ok=True)
         _remove_empty(created)
         raise
+    finally:
+        for name in (*made, *created):
+            _report_temporary("-", name)
     return given
 
 
