@@ -13,6 +13,7 @@ from __future__ import annotations
 import os
 import re
 import signal
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -261,3 +262,95 @@ def test_a_signal_inside_native_code_ends_the_command_and_leaves_nothing(tmp_pat
     assert err.strip().splitlines() == [f"vfm: {'interrupted' if name == 'SIGINT' else 'stopped by ' + name}"], err
     assert not Path(f"{gate}.returned").exists()
     assert snapshot(work) == before  # no new/, no .run.*.tmp/: what the child made is removed
+
+
+def test_a_child_killed_from_outside_is_one_line_and_leaves_no_temporary_folder(tmp_path):
+    # SIGKILL to the child alone (as the kernel's out-of-memory killer sends it) while result.npz is written.
+    gate = tmp_path / "gate"
+    work = tmp_path / "work"
+    work.mkdir()
+    proc = native_process(gate, "numba", "write", "simulate", "--case", "open", "--t-end", "0.01",
+                          "--out", work / "run")
+    try:
+        deadline = time.monotonic() + 240
+        while not gate.exists() and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert gate.exists(), proc.err()
+        assert [p.name for p in work.iterdir() if p.name.endswith(".tmp")]  # the temporary folder exists now
+        child = int(Path(f"/proc/{proc.pid}/task/{proc.pid}/children").read_text().split()[0])
+        os.kill(child, signal.SIGKILL)
+        code = proc.wait(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        for t in proc.readers:
+            t.join(timeout=10)
+    assert code == 128 + signal.SIGKILL
+    assert proc.err().strip().splitlines() == ["vfm: the command was killed by SIGKILL (out of memory?)"]
+    assert listing(work) == []
+
+
+def _interrupt_self():
+    os.kill(os.getpid(), signal.SIGINT)
+    time.sleep(1)  # the handler raises before this returns
+
+
+class _SignalsWhenCollected:
+    def __del__(self):
+        os.kill(os.getpid(), signal.SIGINT)  # the handler runs inside this finalizer
+        for _ in range(1000):
+            pass
+
+
+def test_a_ctrl_c_landing_in_a_finalizer_is_not_lost(tmp_path, capsys, monkeypatch):
+    from vfm_analysis.cli import sim as cli_sim
+
+    def collects(*args, **kwargs):
+        _SignalsWhenCollected()  # collected at once: its __del__ runs here
+        time.sleep(30)  # the signal, sent again once outside the finalizer, ends this wait
+        raise AssertionError("the Ctrl-C was lost")
+
+    monkeypatch.setattr(cli_sim, "check_run", collects)
+    code, _, err = run_cli(capsys, "simulate", "--case", "open", "--t-end", "0.01", "--out", tmp_path / "run")
+    assert (code, err) == (130, "vfm: interrupted\n")
+    assert listing(tmp_path) == []
+
+
+def test_a_ctrl_c_turned_into_another_error_is_still_an_interruption(tmp_path, capsys, monkeypatch):
+    from vfm_analysis import cli
+
+    def import_interrupted():
+        try:
+            _interrupt_self()
+        except KeyboardInterrupt:  # as numpy does when Ctrl-C lands in its import
+            raise ImportError("numpy failed to import") from None
+
+    monkeypatch.setattr(cli, "build_parser", import_interrupted)
+    code, _, err = run_cli(capsys, "simulate", "--case", "open", "--out", tmp_path / "run")
+    assert (code, err) == (130, "vfm: interrupted\n")
+
+
+def test_a_ctrl_c_caught_by_the_code_it_interrupted_never_gives_exit_0(tmp_path, capsys, monkeypatch):
+    from vfm_analysis.cli import sim as cli_sim
+
+    real = cli_sim.check_run
+
+    def swallows(*args, **kwargs):
+        try:
+            _interrupt_self()
+        except KeyboardInterrupt:
+            pass
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(cli_sim, "check_run", swallows)
+    code, _, err = run_cli(capsys, "simulate", "--case", "open", "--t-end", "0.01", "--out", tmp_path / "run")
+    assert code == 130, err
+    assert err.strip().splitlines()[-1].startswith("vfm: interrupted, but the signal was caught")
+
+
+def test_a_ctrl_c_while_the_command_loads_is_one_line(tmp_path):
+    # The command's first module installs the quiet handler; the signal comes right after its import.
+    script = ("import os, signal, sys, time; sys.argv[0] = 'vfm'; import vfm_analysis.cli; "
+              "os.kill(os.getpid(), signal.SIGINT); time.sleep(30)")
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    assert (done.returncode, done.stderr) == (130, "vfm: interrupted\n")

@@ -210,15 +210,27 @@ def _stop(signum, frame, exception):
 
     An exception raised inside ``__del__`` is dropped by Python ("Exception ignored in ..."): a Ctrl-C
     landing there (llvmlite's objects while numba loads its kernels, a dask ``Future`` collected) was
-    lost and the command ran on. There the signal is raised again, so that the handler runs once more
-    after the finalizer returns.
+    lost and the command ran on. There the signal is sent again a moment later, from another thread
+    (sent from this one, the handler would run again at once, still inside the finalizer), until it
+    lands outside.
     """
-    _supervisor.answer(signum)
+    if not _deferred:
+        _supervisor.answer(signum)
     if _in_finalizer(frame):
-        signal.raise_signal(signum)
+        _deferred.add(signum)
+        import threading
+
+        again = threading.Timer(0.01, os.kill, (os.getpid(), signum))
+        again.daemon = True
+        again.start()
         return
+    _deferred.discard(signum)
     _received.append(signum)
     raise exception
+
+
+#: Signals sent again because they landed in a finalizer (answered to the supervisor once).
+_deferred: set[int] = set()
 
 
 def _raise_stopped(signum, frame):
@@ -283,6 +295,7 @@ def main(argv: list[str] | None = None, *, supervised: bool | None = None) -> in
 
 def _in_process(argv: list[str] | None) -> int:
     _received.clear()
+    _deferred.clear()
     previous = _install_stop_handlers()
     try:
         code = _main(argv)
