@@ -538,3 +538,34 @@ def test_a_leftover_holding_a_users_file_is_kept(tmp_path, capsys):
     code, _, err = run_cli(capsys, "sweep", spec, "--serial", "--no-progress", "--force", "--out", out)
     assert code == 2 and "notes.txt" in err, err
     assert (leftover / "notes.txt").read_bytes() == b"mine"
+
+
+def test_a_failed_force_leaves_the_stored_sweep_whole(tmp_path, capsys, monkeypatch):
+    # The second step that removes (or moves aside) an entry of the stored sweep fails, as an I/O error
+    # would: the folder must hold the whole previous sweep afterwards, never a part of it.
+    import errno
+    import os
+
+    spec = _spec(tmp_path)
+    out = tmp_path / "s"
+    code, _, err = run_cli(capsys, "sweep", spec, "--serial", "--no-progress", "--save-runs", "--out", out)
+    assert code == 0, err
+    before = {k: v for k, v in snapshot(out).items() if k != ".sweep.lock"}
+    calls = []
+
+    def failing_once(real):
+        def step(*args, **kwargs):
+            calls.append(args[0])
+            if len(calls) == 2:
+                raise OSError(errno.EIO, "Input/output error", os.fspath(args[0]))
+            return real(*args, **kwargs)
+        return step
+
+    monkeypatch.setattr(os, "rename", failing_once(os.rename))
+    monkeypatch.setattr(os, "unlink", failing_once(os.unlink))
+    monkeypatch.setattr(Path, "unlink", lambda self, missing_ok=False: os.unlink(self))
+    code, _, err = run_cli(capsys, "sweep", spec, "--serial", "--no-progress", "--save-runs", "--force", "--out", out)
+    monkeypatch.undo()
+    assert code == 2 and "Input/output error" in err, err
+    assert len(err.strip().splitlines()) == 1
+    assert {k: v for k, v in snapshot(out).items() if k != ".sweep.lock"} == before

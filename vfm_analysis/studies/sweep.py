@@ -92,6 +92,8 @@ import itertools
 import json
 import math
 import os
+import secrets
+import shutil
 import sys
 import time
 from collections.abc import Callable, Mapping
@@ -1303,7 +1305,7 @@ def _holds_a_sweep(out: Path) -> bool:
 
 def _clear(out: Path) -> None:
     """Remove a previous sweep from ``out`` (``force``): only the entries ``vfm sweep`` writes, refusing others."""
-    from vfm_analysis.results.manifest import _matches, foreign_entries, marker_problem, patterns_for
+    from vfm_analysis.results.manifest import foreign_entries, marker_problem
 
     here = Path.cwd().resolve()
     if out.resolve() == here or out.resolve() in here.parents:
@@ -1318,16 +1320,31 @@ def _clear(out: Path) -> None:
         if problem:  # a user's runs.csv, a hand-made sweep.json: nothing here is known to be ours
             raise ValueError(f"out={out} holds no sweep written by vfm sweep ({problem}); refusing to replace it "
                              f"even with force=True (move it away or choose another out)")
-    patterns = patterns_for(META_FILE)
-    for directory, dirs, files in os.walk(out, topdown=False):
-        base = Path(directory)
-        for name in files:
-            path = base / name
-            relative = path.relative_to(out).as_posix()
-            if relative != LOCK_FILE and _matches(relative, patterns):
-                path.unlink()
-        for name in dirs:
-            (base / name).rmdir()
+    # Every entry was checked above to be one vfm sweep writes.
+    entries = [p for p in sorted(out.iterdir()) if p.name != LOCK_FILE]
+    # Moved aside first, one rename per entry, and moved back if one fails: the folder then holds the
+    # whole previous sweep or none of it, never a part. Only then is what was moved aside deleted.
+    aside = out / f".replaced.{secrets.token_hex(4)}"
+    aside.mkdir()
+    moved = []
+    try:
+        for entry in entries:
+            os.rename(entry, aside / entry.name)
+            moved.append(entry)
+    except OSError as exc:
+        for entry in reversed(moved):
+            os.rename(aside / entry.name, entry)
+        aside.rmdir()
+        raise OSError(exc.errno, f"cannot clear the previous sweep ({exc.strerror}); it is left as it was",
+                      os.fspath(exc.filename) if exc.filename is not None else os.fspath(out)) from exc
+    problems = []
+    shutil.rmtree(aside, onerror=lambda function, path, info: problems.append((path, info[1])))
+    if problems:
+        import warnings
+
+        path, error = problems[0]
+        warnings.warn(f"the previous sweep was moved out of the way into {aside}, which could not be removed "
+                      f"({path}: {error}); remove it by hand", stacklevel=3)
 
 
 def _remove_run_leftovers(out: Path) -> None:
