@@ -471,3 +471,18 @@ def test_a_huge_damping_is_not_allowed_dt_at_most_0(tmp_path, capsys):
     assert_one_line(code, err, "plant.eta = 1e+300")
     assert "dt <= 0 s" not in err and "lower plant.eta" in err
     assert listing(tmp_path) == ["eta.toml"]
+
+
+def test_spillover_refuses_an_absurd_gain_before_computing(tmp_path, capsys, monkeypatch):
+    from vfm_analysis.spillover import study
+
+    def forbidden(*args, **kwargs):
+        raise AssertionError("the study ran before the refusal")
+
+    monkeypatch.setattr(study, "run", forbidden)
+    config = tmp_path / "c.toml"
+    config.write_text("[proposed]\nkd3 = 1e300\n")
+    code, _, err = run_cli(capsys, "spillover", "--config", config, "--out", tmp_path / "sp")
+    assert code == 2, err
+    assert len(err.strip().splitlines()) == 1 and "cannot be computed" in err and "1000 Hz" in err, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["c.toml"]

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-__all__ = ["register", "run_spillover"]
+__all__ = ["register", "run_spillover", "check_computable"]
 
 
 def _int_list(text: str) -> tuple[int, ...]:
@@ -26,6 +26,26 @@ def _float_list(text: str) -> tuple[float, ...]:
     if not values or any(not v > 0 for v in values):
         raise ValueError(f"expected positive numbers, got {text!r}")
     return values
+
+
+def check_computable(p, paper_intervals, sample_rates) -> None:
+    """Refuse, before the study, parameters for which its sampled loops cannot be computed.
+
+    The sampled closed loops (the one-period map of the held voltage) overflow for an absurd gain
+    or constant; the study found that only after minutes of the other evaluations. Each requested
+    sample rate is tried once on the smallest requested grid (milliseconds).
+    """
+    from vfm_analysis.spillover.models import paper_sampled
+
+    n = min(paper_intervals)
+    for rate in sample_rates:
+        try:
+            paper_sampled(intervals=n, sample_rate=rate, params=p)
+        except (ArithmeticError, ValueError) as exc:  # LinAlgError is a ValueError
+            raise ValueError(f"the paper's control sampled at {rate:g} Hz cannot be computed for these parameters "
+                             f"(N = {n}: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}); check the "
+                             f"[proposed] gains and the [plant] constants of the config; nothing was computed"
+                             ) from None
 
 
 def register(subparsers) -> None:
@@ -82,8 +102,10 @@ def run_spillover(args) -> int:
     if args.workers is not None and args.workers < 1:
         raise ValueError(f"--workers must be at least 1, got {args.workers}")
     out = io.check_destination(args.out, force=args.force, marker="spillover.json")  # resolved: checked = written
+    paper_intervals, sample_rates = _int_list(args.paper_intervals), _float_list(args.sample_rates)
+    check_computable(p, paper_intervals, sample_rates)
     study = run(p, intervals=args.intervals, modes=_int_list(args.modes), patches=_int_list(args.patches),
-                paper_intervals=_int_list(args.paper_intervals), sample_rates=_float_list(args.sample_rates),
+                paper_intervals=paper_intervals, sample_rates=sample_rates,
                 convergence_intervals=(() if args.convergence_intervals.strip().lower() == "none"
                                        else _int_list(args.convergence_intervals)),
                 modal_truth_modes=args.modal_truth, sim_intervals=args.sim_intervals,
