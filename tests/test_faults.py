@@ -84,7 +84,7 @@ def test_ctrl_c_in_a_subprocess_saves_the_partial_result(tmp_path):
     err = b"".join(chunks).decode()
     assert code == cli_sim.EXIT_STOPPED, err
     last = err.replace("\r", "\n").strip().splitlines()[-1]
-    assert last.startswith("vfm: run stopped, status interrupted at t = "), err
+    assert last.startswith("vfm: run stopped (interrupted): interrupted at t = "), err
 
     stored = load_result(out)  # complete and consistent, though the run was not
     summary = stored.summary
@@ -354,3 +354,13 @@ def test_netcdf_on_a_full_disk_is_one_line_and_leaves_nothing(cli, tmp_path, mon
     assert hit, "result.nc was not written through Python's open (the HDF5 library wrote it by itself)"
     assert code == 2 and one_error_line(err) == f"vfm: error: {out / 'result.nc'}: No space left on device"
     assert listing(tmp_path) == []
+
+
+@pytest.mark.parametrize("command", ["simulate", pytest.param("figures", marks=pytest.mark.slow)])  # figures: 40 s
+def test_a_stop_in_the_first_step_is_never_said_at_t_0(cli, tmp_path, command):
+    config = tmp_path / "c.toml"
+    config.write_text("[pid]\nk1 = 1e300\n[numerics]\nt_end = 0.05\n")
+    argv = ["--case", "pid"] if command == "simulate" else []
+    code, _, err = cli(command, *argv, "--config", config, "--out", tmp_path / "out")
+    assert code == 3, err
+    assert "within the first step" in err and "t = 0 s" not in err, err

@@ -19,7 +19,7 @@ import time
 from pathlib import Path
 
 import pytest
-from helpers_faults import ENOSPC_MESSAGE, full_disk, run_cli, strict_json
+from helpers_faults import ENOSPC_MESSAGE, full_disk, gated_sweep_process, run_cli, signal_when, strict_json
 
 from vfm_analysis.studies import sweep
 
@@ -153,23 +153,30 @@ def test_an_unreachable_scheduler_is_one_line_and_leaves_nothing(tmp_path, capsy
 
 
 def test_two_concurrent_sweeps_on_one_folder_one_refused_the_other_complete(tmp_path):
-    # About 10 s of serial runs: the second command (a few seconds to start) meets the first still writing.
-    spec = write_spec(tmp_path, runs=500, t_end=2.0)
+    # The first sweep stores run 0, then waits at run 1 (tests/gated_sweep.py): the second command always
+    # meets it writing, however long either takes to start (an event, not a race). The first is then stopped
+    # and resumed to completion.
+    spec = write_spec(tmp_path, runs=20, t_end=0.6)
     out = tmp_path / "s"
+    gate = tmp_path / "gate"
+    first = gated_sweep_process(gate, 1, "sweep", spec, "--out", out, "--serial", "--no-progress")
     argv = [sys.executable, "-m", "vfm_analysis", "sweep", str(spec), "--out", str(out), "--serial", "--no-progress"]
-    first = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and first.poll() is None and not (
-            (out / "runs.csv").exists() and len(rows(out)) >= 1):
-        time.sleep(0.01)
-    assert first.poll() is None, "the first sweep ended before the second could start: make it longer"
-    second = subprocess.run(argv, capture_output=True, text=True, timeout=300)  # while the first is writing
-    assert first.poll() is None or len(rows(out)) == 500
-    _, first_err = first.communicate(timeout=300)
-    assert first.returncode == 0, first_err
+    seconds = []
+
+    def second_refused():
+        if gate.exists() and not seconds:
+            seconds.append(subprocess.run(argv, capture_output=True, text=True, timeout=300))
+        return bool(seconds)
+
+    code = signal_when(first, second_refused, signal.SIGTERM)
+    second = seconds[0]
     assert second.returncode == 2 and len(second.stderr.strip().splitlines()) == 1, second.stderr
     assert "another sweep is writing to" in second.stderr, second.stderr
-    assert {int(r.split(",")[0]) for r in rows(out)} == set(range(500)) and len(rows(out)) == 500
+    assert code == 128 + signal.SIGTERM, first.err()
+    assert len(rows(out)) == 1  # the second sweep wrote nothing
+    resumed = sweep.run(sweep.load_spec(spec), out, resume=True, serial=True, progress=False, log=None)
+    assert resumed.reused == 1
+    assert {int(r.split(",")[0]) for r in rows(out)} == set(range(20)) and len(rows(out)) == 20
 
 
 def test_two_sweeps_started_together_on_a_new_folder_never_mix_their_rows(tmp_path):
@@ -201,6 +208,13 @@ def test_a_held_lock_refuses_a_resume_and_touches_nothing(tmp_path):
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
 
 
+def _state(pid: str) -> str:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return "Z"
+
+
 def test_a_killed_sweep_leaves_no_stale_lock(tmp_path):
     spec = write_spec(tmp_path, runs=30, t_end=0.6)
     out = tmp_path / "s"
@@ -209,8 +223,14 @@ def test_a_killed_sweep_leaves_no_stale_lock(tmp_path):
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and not ((out / "runs.csv").exists() and len(rows(out)) >= 2):
         time.sleep(0.02)
+    # The command runs in a child of the process started (vfm's supervisor), which dies with it: wait
+    # for the child's end too (an event: its /proc entry gone) before resuming.
+    children = Path(f"/proc/{proc.pid}/task/{proc.pid}/children").read_text().split()
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait(timeout=30)
+    deadline = time.monotonic() + 30
+    while any(Path(f"/proc/{c}").exists() and "Z" not in _state(c) for c in children) and time.monotonic() < deadline:
+        time.sleep(0.01)
     resumed = sweep.run(sweep.load_spec(spec), out, resume=True, serial=True, progress=False, log=None)
     assert resumed.total == 30 and len(rows(out)) == 30
 

@@ -181,8 +181,8 @@ def run_simulate(args) -> int:
               f"sampled at {result.sample_rate:.10g} Hz instead (the nearest rate that does; see summary.json)",
               file=sys.stderr)
     if result.status != "completed":
-        print(f"vfm: run stopped, status {result.status} at t = {result.stop_time:.6g} s: {result.message}; "
-              f"result in {out}{note}", file=sys.stderr)
+        # The message says when (a stop inside the first step is not "at t = 0 s"): no time prefixed here.
+        print(f"vfm: run stopped ({result.status}): {result.message}; result in {out}{note}", file=sys.stderr)
         return EXIT_STOPPED
     if bad:
         print(f"vfm: {result.case}: {result.message}, saved to {out}{note}", file=sys.stderr)
@@ -360,7 +360,7 @@ def run_figures(args) -> int:
         undrawn = "".join(f"; {case} not drawn ({why})" for case, why in not_drawn.items())
         if stopped:
             first = stopped[0]
-            head = f"{first.case} run {first.status} at t = {first.stop_time:.6g} s; figures show the partial result"
+            head = f"{first.case} run stopped ({first.message}); figures show the partial result"
         else:
             head = "interrupted between runs; figures show the finished runs"
         print(f"vfm: {head}{skipped}{undrawn}, in {out}", file=sys.stderr)
