@@ -138,8 +138,9 @@ def supervise(run) -> int:
     """
     blocked = signal.pthread_sigmask(signal.SIG_BLOCK, {*_STOP, signal.SIGCHLD, signal.SIGTSTP, signal.SIGCONT})
     answer_r, answer_w = os.pipe()
-    sys.stdout.flush()
-    sys.stderr.flush()
+    for stream in (sys.stdout, sys.stderr):  # None when closed at start (``vfm params >&-``)
+        if stream is not None:
+            stream.flush()
     pid = os.fork()
     if pid == 0:  # the child: the command, with the signal dispositions it had
         os.close(answer_r)
