@@ -24,6 +24,9 @@ The literal command line is handed to the subcommand as
 
 from __future__ import annotations
 
+# isort: off
+from vfm_analysis.cli._early import EARLY as _EARLY, quiet_exit as _quiet_exit  # first: see its docstring
+# isort: on
 import argparse
 import errno
 import importlib
@@ -37,25 +40,6 @@ import warnings
 
 from vfm_analysis._version import __version__
 from vfm_analysis.cli import _supervisor
-
-
-def _quiet_exit(signum, frame):
-    """Ctrl-C while the command's modules load, before :func:`main`: one line and exit 130, no traceback."""
-    print("vfm: interrupted", file=sys.stderr)
-    raise SystemExit(128 + signum)
-
-
-def _is_console() -> bool:
-    """True when this module is imported to run the ``vfm`` command (the console script or ``-m``)."""
-    first = sys.argv[0] if sys.argv and sys.argv[0] else ""
-    return os.path.basename(first) == "vfm" or first.endswith(os.path.join("vfm_analysis", "__main__.py"))
-
-
-# For the command only (never for a program importing the package): from here on, and until main()
-# installs its own handlers, a Ctrl-C at start-up is one quiet line.
-_EARLY = {}
-if _is_console() and signal.getsignal(signal.SIGINT) is signal.default_int_handler:
-    _EARLY[signal.SIGINT] = signal.signal(signal.SIGINT, _quiet_exit)
 
 __all__ = ["main", "build_parser", "UsageError", "one_line", "with_flags", "EXIT_USAGE", "EXIT_INTERNAL",
            "EXIT_INTERRUPTED"]
@@ -252,7 +236,7 @@ def _install_stop_handlers() -> dict:
         if signal.getsignal(signal.SIGINT) in (signal.default_int_handler, _quiet_exit):  # not if Ctrl-C is ignored
             previous[signal.SIGINT] = signal.signal(signal.SIGINT, _raise_interrupt)
         for signum in STOP_SIGNALS:
-            if signal.getsignal(signum) is signal.SIG_DFL:  # leave nohup's SIG_IGN, and a caller's own handler
+            if signal.getsignal(signum) in (signal.SIG_DFL, _quiet_exit):  # leave nohup's SIG_IGN, a caller's handler
                 previous[signum] = signal.signal(signum, _raise_stopped)
     except ValueError:  # not the main thread: signals cannot be handled here
         pass

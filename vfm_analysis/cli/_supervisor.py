@@ -119,7 +119,7 @@ def _read_reports(fd: int, buffer: bytearray, temporary: dict, answered: list) -
     return True
 
 
-def _child_setup(answer_w: int) -> None:
+def _child_setup(answer_w: int, parent: int) -> None:
     os.setpgid(0, 0)
     try:  # die with the parent, whatever kills it
         import ctypes
@@ -127,6 +127,8 @@ def _child_setup(answer_w: int) -> None:
         ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
     except (OSError, AttributeError):
         pass
+    if os.getppid() != parent:  # the parent died before the request above
+        os._exit(128 + signal.SIGKILL)
     os.environ[ANSWER_FD_ENV] = os.environ[TEMPORARY_FD_ENV] = f"{os.getpid()}:{answer_w}"
 
 
@@ -141,10 +143,11 @@ def supervise(run) -> int:
     for stream in (sys.stdout, sys.stderr):  # None when closed at start (``vfm params >&-``)
         if stream is not None:
             stream.flush()
+    parent = os.getpid()
     pid = os.fork()
     if pid == 0:  # the child: the command, with the signal dispositions it had
         os.close(answer_r)
-        _child_setup(answer_w)
+        _child_setup(answer_w, parent)
         signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
         return run()
     os.close(answer_w)
@@ -181,6 +184,7 @@ def _parent(pid: int, answer_r: int, blocked) -> int:
     signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
     temporary: dict[str, str] = {}
     answered: list[int] = []
+    forwarded: set[int] = set()
     buffer = bytearray()
     pending = None  # (signum, cpu at the signal, wall at the signal) of a signal not answered yet
     pipe_open = True
@@ -191,7 +195,7 @@ def _parent(pid: int, answer_r: int, blocked) -> int:
                 while pipe_open and _read_reports(answer_r, buffer, temporary, answered):
                     pass
                 _remove(temporary)
-                return _exit_code(status, received)
+                return _exit_code(status, forwarded)
             while received:
                 signum = received.pop(0)
                 answered.clear()
@@ -199,6 +203,7 @@ def _parent(pid: int, answer_r: int, blocked) -> int:
                     os.kill(pid, signum)
                 except ProcessLookupError:
                     break
+                forwarded.add(signum)
                 pending = (signum, _cpu_seconds(pid), time.monotonic())
             if pending is not None and answered:
                 pending = None
@@ -256,11 +261,14 @@ def _hard_stop(pid: int, signum: int, answer_r: int, buffer: bytearray, temporar
     return 128 + int(signum)
 
 
-def _exit_code(status: int, received: list) -> int:
+def _exit_code(status: int, forwarded: set) -> int:
     """The exit code of the command from the child's wait status."""
     if os.WIFEXITED(status):
         return os.WEXITSTATUS(status)
     signum = os.WTERMSIG(status)
+    if signum in forwarded:  # passed on before the child had its handlers (at its very start)
+        print(f"vfm: {_signal_name(signum)}", file=sys.stderr, flush=True)
+        return 128 + signum
     name = signal.Signals(signum).name if signum in signal.Signals._value2member_map_ else str(signum)
     why = " (out of memory?)" if signum == signal.SIGKILL else ""
     print(f"vfm: the command was killed by {name}{why}", file=sys.stderr, flush=True)
