@@ -84,7 +84,7 @@ def test_ctrl_c_in_a_subprocess_saves_the_partial_result(tmp_path):
     err = b"".join(chunks).decode()
     assert code == cli_sim.EXIT_STOPPED, err
     last = err.replace("\r", "\n").strip().splitlines()[-1]
-    assert last.startswith("vfm: run stopped (interrupted): interrupted at t = "), err
+    assert last.startswith("vfm: run stopped (status interrupted): interrupted at t = "), err
 
     stored = load_result(out)  # complete and consistent, though the run was not
     summary = stored.summary

@@ -182,7 +182,7 @@ def run_simulate(args) -> int:
               file=sys.stderr)
     if result.status != "completed":
         # The message says when (a stop inside the first step is not "at t = 0 s"): no time prefixed here.
-        print(f"vfm: run stopped ({result.status}): {result.message}; result in {out}{note}", file=sys.stderr)
+        print(f"vfm: run stopped (status {result.status}): {result.message}; result in {out}{note}", file=sys.stderr)
         return EXIT_STOPPED
     if bad:
         print(f"vfm: {result.case}: {result.message}, saved to {out}{note}", file=sys.stderr)
