@@ -354,3 +354,9 @@ def test_a_ctrl_c_while_the_command_loads_is_one_line(tmp_path):
               "os.kill(os.getpid(), signal.SIGINT); time.sleep(30)")
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
     assert (done.returncode, done.stderr) == (130, "vfm: interrupted\n")
+
+
+def test_the_supervisor_and_the_writers_name_the_same_pipe():
+    from vfm_analysis.cli import _supervisor
+
+    assert _supervisor.TEMPORARY_FD_ENV == io.TEMPORARY_FD_ENV  # the parent reads what results.files reports
