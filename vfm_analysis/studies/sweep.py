@@ -1232,6 +1232,32 @@ if hasattr(os, "register_at_fork"):
     os.register_at_fork(after_in_child=_drop_inherited_locks)
 
 
+def _dying(pid: int) -> bool:
+    """True while process ``pid`` is being killed: SIGKILL pending, or exiting (Linux ``/proc``; else False)."""
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+        flags = int(Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[6])
+    except (OSError, ValueError, IndexError):
+        return False
+    fields = dict(line.split(":", 1) for line in status.splitlines() if ":" in line)
+    pending = int(fields.get("SigPnd", "0").strip(), 16) | int(fields.get("ShdPnd", "0").strip(), 16)
+    return bool(pending & (1 << (9 - 1))) or bool(flags & 0x4) or fields.get("State", "").strip()[:1] in ("Z", "X")
+
+
+def _wait_while_dying(pid: int, bound: float = 30.0) -> bool:
+    """Wait (at most ``bound`` s) while the lock's holder is being killed; True if it was (then retry the lock).
+
+    A sweep killed with SIGKILL releases its lock only once the kernel has closed its files: the
+    command's supervised child, say, dies a moment after the ``vfm`` process it belongs to.
+    """
+    if not _dying(pid):
+        return False
+    deadline = time.monotonic() + bound
+    while _dying(pid) and time.monotonic() < deadline:
+        time.sleep(0.01)
+    return True
+
+
 class _FolderLock:
     """An exclusive ``fcntl.flock`` on ``DIR/.sweep.lock``: one sweep per folder at a time.
 
@@ -1270,14 +1296,23 @@ class _FolderLock:
             if path.is_symlink():
                 raise ValueError(f"{path} is a symbolic link; refusing to write through it (remove the link)") from None
             raise OSError(exc.errno, exc.strerror, os.fspath(path)) from None
+        locked = True
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
+            locked = False
             holder = os.read(fd, 64).decode("ascii", "replace").strip()
-            os.close(fd)
-            who = f" (process {holder})" if holder.isdigit() else ""
-            raise ValueError(f"another sweep is writing to {self.out}{who}; wait for it to finish, "
-                             f"or choose another out") from None
+            if holder.isdigit() and _wait_while_dying(int(holder)):  # a killed sweep still releasing its files
+                try:
+                    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                    locked = True
+                except OSError:
+                    pass
+            if not locked:
+                os.close(fd)
+                who = f" (process {holder})" if holder.isdigit() else ""
+                raise ValueError(f"another sweep is writing to {self.out}{who}; wait for it to finish, "
+                                 f"or choose another out") from None
         os.ftruncate(fd, 0)
         os.write(fd, f"{os.getpid()}\n".encode())
         self.fd = fd
