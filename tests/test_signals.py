@@ -13,7 +13,10 @@ from __future__ import annotations
 import os
 import re
 import signal
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -226,3 +229,134 @@ def test_bode_interrupted_leaves_no_folder_it_made(tmp_path, capsys, monkeypatch
                            "--modes", "3", "--points", "20", "--out", tmp_path / "new" / "b")
     assert code == 128 + SIGNALS[name], err
     assert listing(tmp_path) == []
+
+
+def native_process(gate, kind, where, *argv):
+    """``vfm ARGV`` supervised, entering native code at WHERE (see ``tests/native_gate.py``)."""
+    script = Path(__file__).with_name("native_gate.py")
+    one_thread = {name: "1" for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")}
+    return vfm_process(gate, kind, where, *argv, launcher=[sys.executable, str(script)], env=one_thread)
+
+
+_NATIVE = [(name, kind, where) for name in ("SIGINT", "SIGTERM") for kind in ("lapack", "numba")
+           for where in ("compute", "write")]
+_NATIVE_QUICK = {("SIGINT", "numba", "compute"), ("SIGTERM", "lapack", "write")}
+
+
+@pytest.mark.parametrize(("name", "kind", "where"), [
+    case if case in _NATIVE_QUICK else pytest.param(*case, marks=pytest.mark.slow) for case in _NATIVE])
+def test_a_signal_inside_native_code_ends_the_command_and_leaves_nothing(tmp_path, name, kind, where):
+    # The command holds the interpreter lock inside a native call that never returns (numba) or takes
+    # minutes (LAPACK): the supervisor ends it (the gate file is the event; the ".returned" marker proves
+    # the native call was cut short, not waited for).
+    gate = tmp_path / "gate"
+    work = tmp_path / "work"
+    work.mkdir()
+    (work / "keep.txt").write_text("a user's file")
+    before = snapshot(work)
+    proc = native_process(gate, kind, where, "simulate", "--case", "open", "--t-end", "0.01",
+                          "--out", work / "new" / "run")
+    code = signal_when(proc, gate.exists, SIGNALS[name], group=True, wait=120)
+    err = proc.err()
+    assert code == 128 + SIGNALS[name], err
+    assert err.strip().splitlines() == [f"vfm: {'interrupted' if name == 'SIGINT' else 'stopped by ' + name}"], err
+    assert not Path(f"{gate}.returned").exists()
+    assert snapshot(work) == before  # no new/, no .run.*.tmp/: what the child made is removed
+
+
+def test_a_child_killed_from_outside_is_one_line_and_leaves_no_temporary_folder(tmp_path):
+    # SIGKILL to the child alone (as the kernel's out-of-memory killer sends it) while result.npz is written.
+    gate = tmp_path / "gate"
+    work = tmp_path / "work"
+    work.mkdir()
+    proc = native_process(gate, "numba", "write", "simulate", "--case", "open", "--t-end", "0.01",
+                          "--out", work / "run")
+    try:
+        deadline = time.monotonic() + 240
+        while not gate.exists() and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert gate.exists(), proc.err()
+        assert [p.name for p in work.iterdir() if p.name.endswith(".tmp")]  # the temporary folder exists now
+        child = int(Path(f"/proc/{proc.pid}/task/{proc.pid}/children").read_text().split()[0])
+        os.kill(child, signal.SIGKILL)
+        code = proc.wait(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        for t in proc.readers:
+            t.join(timeout=10)
+    assert code == 128 + signal.SIGKILL
+    assert proc.err().strip().splitlines() == ["vfm: the command was killed by SIGKILL (out of memory?)"]
+    assert listing(work) == []
+
+
+def _interrupt_self():
+    os.kill(os.getpid(), signal.SIGINT)
+    time.sleep(1)  # the handler raises before this returns
+
+
+class _SignalsWhenCollected:
+    def __del__(self):
+        os.kill(os.getpid(), signal.SIGINT)  # the handler runs inside this finalizer
+        for _ in range(1000):
+            pass
+
+
+def test_a_ctrl_c_landing_in_a_finalizer_is_not_lost(tmp_path, capsys, monkeypatch):
+    from vfm_analysis.cli import sim as cli_sim
+
+    def collects(*args, **kwargs):
+        _SignalsWhenCollected()  # collected at once: its __del__ runs here
+        time.sleep(30)  # the signal, sent again once outside the finalizer, ends this wait
+        raise AssertionError("the Ctrl-C was lost")
+
+    monkeypatch.setattr(cli_sim, "check_run", collects)
+    code, _, err = run_cli(capsys, "simulate", "--case", "open", "--t-end", "0.01", "--out", tmp_path / "run")
+    assert (code, err) == (130, "vfm: interrupted\n")
+    assert listing(tmp_path) == []
+
+
+def test_a_ctrl_c_turned_into_another_error_is_still_an_interruption(tmp_path, capsys, monkeypatch):
+    from vfm_analysis import cli
+
+    def import_interrupted():
+        try:
+            _interrupt_self()
+        except KeyboardInterrupt:  # as numpy does when Ctrl-C lands in its import
+            raise ImportError("numpy failed to import") from None
+
+    monkeypatch.setattr(cli, "build_parser", import_interrupted)
+    code, _, err = run_cli(capsys, "simulate", "--case", "open", "--out", tmp_path / "run")
+    assert (code, err) == (130, "vfm: interrupted\n")
+
+
+def test_a_ctrl_c_caught_by_the_code_it_interrupted_never_gives_exit_0(tmp_path, capsys, monkeypatch):
+    from vfm_analysis.cli import sim as cli_sim
+
+    real = cli_sim.check_run
+
+    def swallows(*args, **kwargs):
+        try:
+            _interrupt_self()
+        except KeyboardInterrupt:
+            pass
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(cli_sim, "check_run", swallows)
+    code, _, err = run_cli(capsys, "simulate", "--case", "open", "--t-end", "0.01", "--out", tmp_path / "run")
+    assert code == 130, err
+    assert err.strip().splitlines()[-1].startswith("vfm: interrupted, but the signal was caught")
+
+
+def test_a_ctrl_c_while_the_command_loads_is_one_line(tmp_path):
+    # The command's first module installs the quiet handler; the signal comes right after its import.
+    script = ("import os, signal, sys, time; sys.argv[0] = 'vfm'; import vfm_analysis.cli; "
+              "os.kill(os.getpid(), signal.SIGINT); time.sleep(30)")
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    assert (done.returncode, done.stderr) == (130, "vfm: interrupted\n")
+
+
+def test_the_supervisor_and_the_writers_name_the_same_pipe():
+    from vfm_analysis.cli import _supervisor
+
+    assert _supervisor.TEMPORARY_FD_ENV == io.TEMPORARY_FD_ENV  # the parent reads what results.files reports

@@ -92,6 +92,8 @@ import itertools
 import json
 import math
 import os
+import secrets
+import shutil
 import sys
 import time
 from collections.abc import Callable, Mapping
@@ -1230,6 +1232,32 @@ if hasattr(os, "register_at_fork"):
     os.register_at_fork(after_in_child=_drop_inherited_locks)
 
 
+def _dying(pid: int) -> bool:
+    """True while process ``pid`` is being killed: SIGKILL pending, or exiting (Linux ``/proc``; else False)."""
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+        flags = int(Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[6])
+    except (OSError, ValueError, IndexError):
+        return False
+    fields = dict(line.split(":", 1) for line in status.splitlines() if ":" in line)
+    pending = int(fields.get("SigPnd", "0").strip(), 16) | int(fields.get("ShdPnd", "0").strip(), 16)
+    return bool(pending & (1 << (9 - 1))) or bool(flags & 0x4) or fields.get("State", "").strip()[:1] in ("Z", "X")
+
+
+def _wait_while_dying(pid: int, bound: float = 30.0) -> bool:
+    """Wait (at most ``bound`` s) while the lock's holder is being killed; True if it was (then retry the lock).
+
+    A sweep killed with SIGKILL releases its lock only once the kernel has closed its files: the
+    command's supervised child, say, dies a moment after the ``vfm`` process it belongs to.
+    """
+    if not _dying(pid):
+        return False
+    deadline = time.monotonic() + bound
+    while _dying(pid) and time.monotonic() < deadline:
+        time.sleep(0.01)
+    return True
+
+
 class _FolderLock:
     """An exclusive ``fcntl.flock`` on ``DIR/.sweep.lock``: one sweep per folder at a time.
 
@@ -1268,14 +1296,23 @@ class _FolderLock:
             if path.is_symlink():
                 raise ValueError(f"{path} is a symbolic link; refusing to write through it (remove the link)") from None
             raise OSError(exc.errno, exc.strerror, os.fspath(path)) from None
+        locked = True
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
+            locked = False
             holder = os.read(fd, 64).decode("ascii", "replace").strip()
-            os.close(fd)
-            who = f" (process {holder})" if holder.isdigit() else ""
-            raise ValueError(f"another sweep is writing to {self.out}{who}; wait for it to finish, "
-                             f"or choose another out") from None
+            if holder.isdigit() and _wait_while_dying(int(holder)):  # a killed sweep still releasing its files
+                try:
+                    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                    locked = True
+                except OSError:
+                    pass
+            if not locked:
+                os.close(fd)
+                who = f" (process {holder})" if holder.isdigit() else ""
+                raise ValueError(f"another sweep is writing to {self.out}{who}; wait for it to finish, "
+                                 f"or choose another out") from None
         os.ftruncate(fd, 0)
         os.write(fd, f"{os.getpid()}\n".encode())
         self.fd = fd
@@ -1303,7 +1340,7 @@ def _holds_a_sweep(out: Path) -> bool:
 
 def _clear(out: Path) -> None:
     """Remove a previous sweep from ``out`` (``force``): only the entries ``vfm sweep`` writes, refusing others."""
-    from vfm_analysis.results.manifest import _matches, foreign_entries, marker_problem, patterns_for
+    from vfm_analysis.results.manifest import foreign_entries, marker_problem
 
     here = Path.cwd().resolve()
     if out.resolve() == here or out.resolve() in here.parents:
@@ -1318,16 +1355,31 @@ def _clear(out: Path) -> None:
         if problem:  # a user's runs.csv, a hand-made sweep.json: nothing here is known to be ours
             raise ValueError(f"out={out} holds no sweep written by vfm sweep ({problem}); refusing to replace it "
                              f"even with force=True (move it away or choose another out)")
-    patterns = patterns_for(META_FILE)
-    for directory, dirs, files in os.walk(out, topdown=False):
-        base = Path(directory)
-        for name in files:
-            path = base / name
-            relative = path.relative_to(out).as_posix()
-            if relative != LOCK_FILE and _matches(relative, patterns):
-                path.unlink()
-        for name in dirs:
-            (base / name).rmdir()
+    # Every entry was checked above to be one vfm sweep writes.
+    entries = [p for p in sorted(out.iterdir()) if p.name != LOCK_FILE]
+    # Moved aside first, one rename per entry, and moved back if one fails: the folder then holds the
+    # whole previous sweep or none of it, never a part. Only then is what was moved aside deleted.
+    aside = out / f".replaced.{secrets.token_hex(4)}"
+    aside.mkdir()
+    moved = []
+    try:
+        for entry in entries:
+            os.rename(entry, aside / entry.name)
+            moved.append(entry)
+    except OSError as exc:
+        for entry in reversed(moved):
+            os.rename(aside / entry.name, entry)
+        aside.rmdir()
+        raise OSError(exc.errno, f"cannot clear the previous sweep ({exc.strerror}); it is left as it was",
+                      os.fspath(exc.filename) if exc.filename is not None else os.fspath(out)) from exc
+    problems = []
+    shutil.rmtree(aside, onerror=lambda function, path, info: problems.append((path, info[1])))
+    if problems:
+        import warnings
+
+        path, error = problems[0]
+        warnings.warn(f"the previous sweep was moved out of the way into {aside}, which could not be removed "
+                      f"({path}: {error}); remove it by hand", stacklevel=3)
 
 
 def _remove_run_leftovers(out: Path) -> None:
