@@ -98,3 +98,17 @@ def test_a_generic_run_that_is_interrupted_keeps_its_samples(monkeypatch):
     res = simulate_module.simulate(hold, paper(), t_end=0.2)
     assert res.status == "interrupted" and res.stop_time == pytest.approx(0.0504, abs=1e-12)
     assert res.t[-1] == pytest.approx(0.05) and np.all(np.isfinite(res.theta))
+
+
+@pytest.mark.parametrize("integrator", ["rk4", "implicit"])
+def test_chunks_of_any_length_give_the_same_run(monkeypatch, integrator):
+    # The time loop runs in chunks bounded by a wall-time target (a stop signal is answered within it);
+    # chunks of one step, which cut every sampling interval, must give the run of the usual chunks bit for bit.
+    p = paper()
+    kw = dict(intervals=10, t_end=0.05, integrator=integrator)
+    usual = simulate("proposed", p, **kw)
+    monkeypatch.setattr(simulate_module, "CHUNK_SECONDS", 1e-12)
+    one_step = simulate("proposed", p, **kw)
+    assert np.array_equal(usual.t, one_step.t)
+    assert np.array_equal(usual.w, one_step.w) and np.array_equal(usual.theta, one_step.theta)
+    assert np.array_equal(usual.tau, one_step.tau)

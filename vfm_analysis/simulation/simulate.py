@@ -280,6 +280,14 @@ def simulate(
                      inputs[:next_sample], run.every * run.dt, run.dt, crossed, wall, steps_done, method, record)
 
 
+#: Most steps of one compiled chunk of the time loop.
+CHUNK_STEPS = 20000
+#: Target wall time [s] of one chunk from the stepper's measured cost per step (a stop signal waits at most this
+#: long on the machine the cost was measured on; ``vfm``'s supervisor ends a command that does not answer within
+#: one second of CPU).
+CHUNK_SECONDS = 0.1
+
+
 def _drive(stepper, y, states, inputs, crossed, run, params, progress, label):
     """Run ``stepper`` over ``run``: sample 0, then chunks; (status, message, stop time, steps, samples, wall [s]).
 
@@ -294,10 +302,14 @@ def _drive(stepper, y, states, inputs, crossed, run, params, progress, label):
     inputs[0] = u0
     next_sample = 1
 
-    # Chunks keep the compiled loop long while letting a progress bar and Ctrl-C through.
-    chunk = max(every, min(n_steps, (20000 // every) * every))
+    # Chunks keep the compiled loop long while letting a progress bar and Ctrl-C through: at most
+    # CHUNK_STEPS steps and about CHUNK_SECONDS of the stepper's measured cost, so that a stop signal is
+    # handled (and the partial result saved) well within the supervisor's grace on any grid. The march
+    # samples by the global step count, so a chunk need not be a whole number of sampling intervals.
     cost = stepper.cost_per_step
-    expected_s = n_steps * (cost[0] + cost[1] * run.intervals)  # the stepper's cost per step, measured
+    per_step = cost[0] + cost[1] * run.intervals
+    chunk = max(1, min(n_steps, CHUNK_STEPS, int(CHUNK_SECONDS / per_step) if per_step > 0 else CHUNK_STEPS))
+    expected_s = n_steps * per_step  # the stepper's cost per step, measured
     bar = _bar(progress, expected_s, t_end, label)
 
     status, breach, steps_done, stop_time = "completed", 0, 0, None
