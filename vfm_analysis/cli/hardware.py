@@ -26,25 +26,15 @@ def register(subparsers) -> None:
 
 def run_hardware(args) -> int:
     """Compute the least authorities and write hardware.json."""
+    from vfm_analysis.cli.margins import checked_intervals
     from vfm_analysis.model.params import load, paper
     from vfm_analysis.results import files as io
-    from vfm_analysis.studies.hardware import TARGETS, least_authority, peak_demands
+    from vfm_analysis.studies.hardware import least_authority_table
 
-    n = args.intervals
-    if isinstance(n, bool) or not isinstance(n, int) or n < 4:
-        raise ValueError(f"--intervals must be an integer of at least 4, got {n!r}")
+    n = checked_intervals(args.intervals)
     out = io.check_destination(args.out, force=args.force, marker="hardware.json")  # resolved: checked = written
     params = paper() if args.config is None else load(args.config)
-    data = {"least_authority": {}, "least_authority_check": {}, "peak_demand": {}, "bracketed": {},
-            "intervals": n, "check_intervals": 2 * n}
-    for case in ("proposed", "pid"):
-        for key, grid in (("least_authority", n), ("least_authority_check", 2 * n)):
-            peaks = peak_demands(case, params, intervals=grid)
-            found = {t: least_authority(case, t, params, intervals=grid, peaks=peaks) for t in TARGETS}
-            data[key][case] = {t: a.limit for t, a in found.items()}
-            if grid == n:
-                data["peak_demand"][case] = dict(peaks["peaks"])
-                data["bracketed"][case] = {t: a.bracket for t, a in found.items()}
+    data = least_authority_table(params, intervals=n)  # the table of the report's study (studies.hardware)
     text = json.dumps(data, indent=2, allow_nan=False) + "\n"
     with io.atomic_directory(out, force=args.force, marker="hardware.json") as tmp:
         (tmp / "hardware.json").write_text(text, encoding="utf-8")

@@ -5,7 +5,14 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-__all__ = ["register", "run_margins"]
+__all__ = ["register", "run_margins", "checked_intervals"]
+
+
+def checked_intervals(n) -> int:
+    """``--intervals`` as given, or a ValueError naming it (an integer of at least 4; vfm margins, vfm hardware)."""
+    if isinstance(n, bool) or not isinstance(n, int) or n < 4:
+        raise ValueError(f"--intervals must be an integer of at least 4, got {n!r}")
+    return n
 
 
 def register(subparsers) -> None:
@@ -28,9 +35,7 @@ def run_margins(args) -> int:
     from vfm_analysis.model.params import load, paper
     from vfm_analysis.spillover.critical import single_threaded_blas
 
-    n = args.intervals
-    if isinstance(n, bool) or not isinstance(n, int) or n < 4:
-        raise ValueError(f"--intervals must be an integer of at least 4, got {n!r}")
+    n = checked_intervals(args.intervals)
     params = paper() if args.config is None else load(args.config)
     with single_threaded_blas():  # many small dense eigenproblems: threads only contend (see there)
         m = margins(args.case, params, n)
