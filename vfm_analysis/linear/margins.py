@@ -340,8 +340,12 @@ class Margins:
                 "multiloop_disk_margin": clean(self.multiloop_disk_margin)}
 
 
-def margins(case: str, params: Params | None = None, intervals: int = 20, *, points: int = 4000) -> Margins:
+def margins(case: str, params: Params | None = None, intervals: int = 20, *, points: int = 4000,
+            voltage: bool = True) -> Margins:
     """Gain, phase, disk and delay margins of the linearised ``case`` loop on the FD model with N = ``intervals``.
+
+    ``voltage=False`` leaves out the voltage's delay margin (its ``delay_margin_s`` is then None): it is the
+    costly one on fine grids (an N x N eigenproblem at every frequency of its scan).
 
     Examples
     --------
@@ -370,7 +374,7 @@ def margins(case: str, params: Params | None = None, intervals: int = 20, *, poi
         dm, _, _ = ct.disk_margins(loop_system(loop, (name,)), omega)
         inputs[name] = {"gain_margin": float(gm), "phase_margin_deg": float(pm), "disk_margin": float(dm),
                         "delay_margin_s": delay_margin(loop, name, points=points)}
-    inputs["v"] = {"delay_margin_s": delay_margin(loop, "v", points=points)}
+    inputs["v"] = {"delay_margin_s": delay_margin(loop, "v", points=points) if voltage else None}
     omega = _frequency_grid(np.linalg.eigvals(loop.open_at(POINT_CHANNELS)), points)
     mdm, _, _ = ct.disk_margins(loop_system(loop), omega)
     return Margins(case, int(intervals), inputs, float(mdm))

@@ -27,15 +27,20 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vfm_analysis.linear.margins import delay_generator, loop_parts
+from vfm_analysis.linear.margins import delay_generator, loop_parts, margins
 from vfm_analysis.model.params import ACTUATOR_NAMES, Params, paper
 from vfm_analysis.simulation.simulate import simulate
 from vfm_analysis.spillover import models as sp
-from vfm_analysis.spillover.critical import CONVERGENCE_RTOL, LoopSpec, _round, critical_damping
+from vfm_analysis.spillover.critical import CONVERGENCE_RTOL, LoopSpec, _round, abscissa_of, critical_damping
 
 __all__ = ["Authority", "least_authority", "peak_demands", "TARGETS", "DELAYS", "CURVE_GRIDS", "CHEBYSHEV_ORDER",
            "DelayedVoltageLoop", "sampled_delay_eigenvalues", "DampingDelayCurve", "damping_delay_curve",
-           "chebyshev_check", "sampled_check"]
+           "chebyshev_check", "sampled_check", "MARGIN_GRIDS", "MARGIN_VOLTAGE_GRIDS", "MARGIN_POINTS",
+           "margins_convergence", "relative_change", "power_law", "MODEL_ERRORS", "FACTOR_SPAN", "FACTOR_RTOL",
+           "controller_values", "LINEARISABLE", "linear_stable", "funnels_held", "factor_range", "ModelErrorRange",
+           "model_error_range", "STUDY_SETTINGS", "AUTHORITY_RTOL", "MARGIN_RTOL", "least_authority_table",
+           "critical_limit_run", "hardware_study", "authority_sentences", "delay_sentences", "margin_sentences",
+           "model_error_sentences"]
 
 #: What a least authority is asked for: each actuator alone, and all four scaled together.
 TARGETS = ACTUATOR_NAMES + ("all_scaled",)
@@ -287,7 +292,8 @@ def damping_delay_curve(case: str, params: Params | None = None, *, intervals=CU
     eta, zeta, prev = {}, {}, None
     for n in intervals:
         truth = sp.plant_model("fd", int(n), params)
-        eta[n] = _critical_row(case, truth, delays, "eta", order, None if prev is None else [c.value for c in eta[prev]])
+        eta[n] = _critical_row(case, truth, delays, "eta", order,
+                               None if prev is None else [c.value for c in eta[prev]])
         zeta[n] = _critical_row(case, truth, delays, "zeta", order,
                                 None if prev is None else [c.value for c in zeta[prev]])
         prev = n
@@ -326,3 +332,405 @@ def sampled_check(case: str, params: Params | None = None, *, intervals: int = 1
                                                             guesses, steps=int(k))) for k in steps}
     return {"delays_s": tuple(float(d) for d in delays), "steps": tuple(int(k) for k in steps), "sampled": sampled,
             "chebyshev": tuple(guesses)}
+
+
+# ------------------------------------------------------------------ margins converged in N
+
+#: The grids of the margins; the voltage's delay margin (an N x N eigenproblem at each frequency) on the first three.
+MARGIN_GRIDS = (20, 40, 80, 160, 320)
+MARGIN_VOLTAGE_GRIDS = (20, 40, 80)
+#: Frequencies of the margins' log grid (the eigenfrequency clusters are added).
+MARGIN_POINTS = 1000
+
+
+def margins_convergence(case: str, params: Params | None = None, *, intervals=MARGIN_GRIDS,
+                        voltage_intervals=MARGIN_VOLTAGE_GRIDS, points: int = MARGIN_POINTS) -> dict:
+    """{N: :meth:`vfm_analysis.linear.margins.Margins.to_json`} of ``case`` on each grid.
+
+    The voltage's delay margin is computed on ``voltage_intervals`` only (None elsewhere).
+    """
+    params = paper() if params is None else params
+    return {int(n): margins(case, params, int(n), points=points, voltage=int(n) in voltage_intervals).to_json()
+            for n in intervals}
+
+
+def relative_change(values) -> float | None:
+    """|last - previous| / |last| of a sequence of values (None: fewer than two finite ones, or a 0 last)."""
+    finite = [float(v) for v in values if v is not None and np.isfinite(v)]
+    if len(finite) < 2 or finite[-1] == 0:
+        return None
+    return abs(finite[-1] - finite[-2]) / abs(finite[-1])
+
+
+def power_law(intervals, values) -> float | None:
+    """The exponent p of value ~ N^p fitted (least squares in log-log) to the positive values given."""
+    pairs = [(n, v) for n, v in zip(intervals, values) if v is not None and v > 0]
+    if len(pairs) < 2:
+        return None
+    n, v = np.log([p[0] for p in pairs]), np.log([p[1] for p in pairs])
+    return float(np.polyfit(n, v, 1)[0])
+
+
+# ------------------------------------------------------------------ model error in the controller
+
+#: The model errors: name -> (what it is, the [controller] values at factor f of the plant's).
+MODEL_ERRORS = {
+    "c2_tip_ratio": "c2 of the tip term (38) times f (c2_tip_ratio = f)",
+    "c1_c2": "c1 and c2 both times f (the law's h_L times f, its beta_L times f^2)",
+    "rho_M": "rho and M of the feed-forward both times f",
+}
+#: The factors searched: from 1 down to FACTOR_SPAN[0] and up to FACTOR_SPAN[1].
+FACTOR_SPAN = (1e-2, 1e2)
+#: Relative width of the bracket of each end (bisection in log f).
+FACTOR_RTOL = 1e-3
+
+
+def controller_values(error: str, factor: float, params: Params) -> dict:
+    """The ``[controller]`` table of model error ``error`` at ``factor`` (see :data:`MODEL_ERRORS`)."""
+    pl = params.plant
+    if error == "c2_tip_ratio":
+        return {"c2_tip_ratio": float(factor)}
+    if error == "c1_c2":
+        return {"h_L": float(factor * pl.h_L), "beta_L": float(factor**2 * pl.beta_L)}
+    if error == "rho_M":
+        return {"rho": float(factor * pl.rho), "M": float(factor * pl.M)}
+    raise ValueError(f"unknown model error {error!r}; allowed: {', '.join(MODEL_ERRORS)}")
+
+
+def linear_stable(case: str, params: Params, intervals: int) -> bool:
+    """The linearised loop on the FD model is stable (spectral abscissa within the spillover study's tolerance)."""
+    a, tol = abscissa_of(np.linalg.eigvals(loop_parts(case, params, intervals).A))
+    return bool(a <= tol)
+
+
+def funnels_held(case: str, params: Params, intervals: int, t_end: float = 4.0) -> bool:
+    """The nonlinear run completes with every funnel held."""
+    return _held(simulate(case, params, intervals=intervals, t_end=t_end))
+
+
+def factor_range(holds, span=FACTOR_SPAN, rtol: float = FACTOR_RTOL) -> tuple:
+    """(low, high): the factors f around 1 for which ``holds(f)`` stays True, each end by bisection in log f.
+
+    ``holds(1)`` must be True. An end is the last factor that holds (within ``rtol``), scanning from 1 by
+    factors of 2 to the span's end and bisecting the first failing step; the span's end itself when it
+    holds there (the range reaches it: unbounded as far as searched). (None, None) when ``holds(1)`` fails.
+
+    Examples
+    --------
+    >>> lo, hi = factor_range(lambda f: 0.25 < f < 3.0)
+    >>> round(lo, 2), round(hi, 2)
+    (0.25, 2.99)
+    """
+    if not holds(1.0):
+        return None, None
+    ends = []
+    for limit in (span[0], span[1]):
+        step = 2.0 if limit > 1 else 0.5
+        good = 1.0
+        while True:
+            trial = good * step
+            trial = min(trial, limit) if limit > 1 else max(trial, limit)
+            if not holds(trial):
+                bad = trial
+                break
+            good = trial
+            if good == limit:
+                bad = None
+                break
+        if bad is not None:
+            while abs(np.log(bad / good)) > np.log(1.0 + rtol):
+                mid = float(np.sqrt(good * bad))
+                good, bad = (mid, bad) if holds(mid) else (good, mid)
+        ends.append(float(good))
+    return ends[0], ends[1]
+
+
+#: The model errors whose linear loop is defined: the linear models linearise about the set point, an
+#: equilibrium only when the law's feed-forward and voltage gains are the plant's (c2_tip_ratio alone may differ).
+LINEARISABLE = ("c2_tip_ratio",)
+
+
+@dataclass(frozen=True)
+class ModelErrorRange:
+    """The range of one model error that keeps a case stable (linear) and its funnels (nonlinear).
+
+    Attributes
+    ----------
+    case, error : str
+    linear : (float, float), (None, None) or None
+        The factors (low, high) for which the linearised loop on N = ``linear_intervals`` stays stable
+        (an end equal to :data:`FACTOR_SPAN`'s: stable as far as searched); (None, None): unstable at
+        f = 1; None: no linear loop (the set point is then no equilibrium, :data:`LINEARISABLE`).
+    funnels, funnels_fine : (float, float) or (None, None)
+        The factors for which the nonlinear run on N = ``funnel_intervals`` (on 2 ``funnel_intervals``)
+        keeps every funnel over the run.
+    linear_intervals, funnel_intervals : int
+    """
+
+    case: str
+    error: str
+    linear: tuple | None
+    funnels: tuple
+    funnels_fine: tuple
+    linear_intervals: int
+    funnel_intervals: int
+
+    def as_dict(self) -> dict:
+        """The JSON object (factors to 3 significant digits)."""
+        return {"case": self.case, "error": self.error,
+                "linear": None if self.linear is None else [_round(v) for v in self.linear],
+                "funnels": [_round(v) for v in self.funnels], "funnels_2N": [_round(v) for v in self.funnels_fine],
+                "linear_intervals": self.linear_intervals, "funnel_intervals": self.funnel_intervals}
+
+
+def model_error_range(case: str, error: str, params: Params | None = None, *, linear_intervals: int = 20,
+                      funnel_intervals: int = 10, t_end: float = 4.0, rtol: float = FACTOR_RTOL) -> ModelErrorRange:
+    """The linear and the nonlinear range of ``error`` (:data:`MODEL_ERRORS`) for ``case``, by bisection."""
+    params = paper() if params is None else params
+
+    def at(f):
+        """The parameters with the law's values at factor f."""
+        return params.replace(controller=controller_values(error, f, params))
+
+    lin = None
+    if error in LINEARISABLE:
+        lin = factor_range(lambda f: linear_stable(case, at(f), linear_intervals), rtol=rtol)
+    fun = factor_range(lambda f: funnels_held(case, at(f), funnel_intervals, t_end), rtol=rtol)
+    fine = factor_range(lambda f: funnels_held(case, at(f), 2 * funnel_intervals, t_end), rtol=rtol)
+    return ModelErrorRange(case, error, lin, fun, fine, int(linear_intervals), int(funnel_intervals))
+
+
+# ------------------------------------------------------------------ the hardware study (vfm hardware, vfm report)
+
+#: What the report's study computes, and on which grids (its cost: a few tens of seconds on one core).
+STUDY_SETTINGS = {"intervals": 10, "authority_rtol": 0.01, "t_end": 4.0, "curve_grids": CURVE_GRIDS,
+                  "delays_s": DELAYS, "chebyshev_order": CHEBYSHEV_ORDER, "margin_grids": (20, 40),
+                  "margin_points": MARGIN_POINTS, "error_linear_intervals": 20, "error_funnel_intervals": 10,
+                  "factor_span": FACTOR_SPAN, "factor_rtol": FACTOR_RTOL}
+#: Two grids agree on a least authority when they differ by at most this fraction.
+AUTHORITY_RTOL = 0.05
+#: Two grids agree on a margin when they differ by at most this fraction.
+MARGIN_RTOL = 1e-3
+
+
+def least_authority_table(params: Params | None = None, *, intervals: int = 10, rtol: float = 1e-3,
+                          t_end: float = 4.0) -> dict:
+    """The least authorities of both cases on N = ``intervals`` and on 2N, with the peak demands and brackets.
+
+    The JSON of ``vfm hardware``: ``least_authority`` (N), ``least_authority_check`` (2N), ``peak_demand``,
+    ``bracketed`` (N), ``intervals``, ``check_intervals``.
+    """
+    params = paper() if params is None else params
+    n = int(intervals)
+    data = {"least_authority": {}, "least_authority_check": {}, "peak_demand": {}, "bracketed": {},
+            "intervals": n, "check_intervals": 2 * n}
+    for case in ("proposed", "pid"):
+        for key, grid in (("least_authority", n), ("least_authority_check", 2 * n)):
+            peaks = peak_demands(case, params, intervals=grid, t_end=t_end)
+            found = {t: least_authority(case, t, params, intervals=grid, t_end=t_end, rtol=rtol, peaks=peaks)
+                     for t in TARGETS}
+            data[key][case] = {t: a.limit for t, a in found.items()}
+            if grid == n:
+                data["peak_demand"][case] = dict(peaks["peaks"])
+                data["bracketed"][case] = {t: a.bracket for t, a in found.items()}
+    return data
+
+
+def critical_limit_run(case: str, table: dict, params: Params | None = None, *, intervals: int = 10,
+                       t_end: float = 4.0):
+    """The nonlinear run of ``case`` with all four actuators at their least authority scaled together.
+
+    ``table`` is :func:`least_authority_table`'s; None when no limit holds for ``case``.
+    """
+    params = paper() if params is None else params
+    factor = table["least_authority"][case]["all_scaled"]
+    if factor is None:
+        return None
+    peaks = table["peak_demand"][case]
+    limits = {f"{a}_max": factor * peaks[a] for a in ACTUATOR_NAMES if peaks[a] > 0}
+    return simulate(case, params.replace(actuators=limits), intervals=intervals, t_end=t_end)
+
+
+def _rounded(x, digits: int = 4):
+    """A float to ``digits`` significant digits (None stays None)."""
+    return None if x is None or not np.isfinite(x) else float(f"{x:.{digits}g}")
+
+
+def hardware_study(params: Params | None = None, *, settings: dict | None = None) -> dict:
+    """Everything ``reports/hardware.md`` says, as one JSON-ready dict (values rounded: identical on every machine).
+
+    Keys: ``settings``, the least authorities (:func:`least_authority_table`), ``damping_delay``
+    {case: :meth:`DampingDelayCurve.as_dict`}, ``chebyshev_check`` and ``sampled_check`` (Case 3),
+    ``margins`` {case: {N: margins}}, ``model_error`` {case: {error: :meth:`ModelErrorRange.as_dict`}}.
+    """
+    params = paper() if params is None else params
+    s = dict(STUDY_SETTINGS, **(settings or {}))
+    data = {"settings": {k: list(v) if isinstance(v, tuple) else v for k, v in s.items()}}
+    table = least_authority_table(params, intervals=s["intervals"], rtol=s["authority_rtol"], t_end=s["t_end"])
+    for key in ("least_authority", "least_authority_check", "peak_demand"):
+        data[key] = {c: {t: _rounded(v) for t, v in d.items()} for c, d in table[key].items()}
+    data["bracketed"], data["intervals"], data["check_intervals"] = (table["bracketed"], table["intervals"],
+                                                                     table["check_intervals"])
+    data["damping_delay"] = {case: damping_delay_curve(case, params, intervals=s["curve_grids"],
+                                                       delays=s["delays_s"], order=s["chebyshev_order"]).as_dict()
+                             for case in ("proposed", "pid")}
+    cheb = chebyshev_check("proposed", params, intervals=s["curve_grids"][1], order=s["chebyshev_order"])
+    data["chebyshev_check"] = {"order": list(cheb["order"]), "delays_s": list(cheb["delays_s"]),
+                               "intervals": s["curve_grids"][1],
+                               **{w: [[_round(v) for v in row] for row in cheb[w]] for w in ("eta", "zeta")}}
+    samp = sampled_check("proposed", params, intervals=s["curve_grids"][0])
+    data["sampled_check"] = {"delays_s": list(samp["delays_s"]), "steps": list(samp["steps"]),
+                             "intervals": s["curve_grids"][0], "chebyshev": [_round(v) for v in samp["chebyshev"]],
+                             "sampled": {str(k): [_round(v) for v in row] for k, row in samp["sampled"].items()}}
+    data["margins"] = {}
+    for case in ("proposed", "pid"):
+        conv = margins_convergence(case, params, intervals=s["margin_grids"], voltage_intervals=s["margin_grids"],
+                                   points=s["margin_points"])
+        data["margins"][case] = {str(n): {"inputs": {ch: {k: _rounded(v) for k, v in d.items()}
+                                                     for ch, d in m["inputs"].items()},
+                                          "multiloop_disk_margin": _rounded(m["multiloop_disk_margin"])}
+                                 for n, m in conv.items()}
+    data["model_error"] = {case: {e: model_error_range(case, e, params, linear_intervals=s["error_linear_intervals"],
+                                                       funnel_intervals=s["error_funnel_intervals"], t_end=s["t_end"],
+                                                       rtol=s["factor_rtol"]).as_dict()
+                                  for e in MODEL_ERRORS} for case in ("proposed", "pid")}
+    return data
+
+
+# ------------------------------------------------------------------ the sentences of the report
+
+_CASE = {"proposed": "Case 3 (proposed)", "pid": "Case 2 (PID)"}
+_UNITS = {"tau": "N m", "u_m": "N", "u_L": "N", "v": "V", "all_scaled": "of each peak demand"}
+
+
+def _g(x) -> str:
+    """A number to 3 significant digits."""
+    return f"{x:.3g}"
+
+
+def authority_sentences(data: dict) -> list:
+    """One sentence per case on its least authorities and whether the finer grid confirms them."""
+    out = []
+    n, n2 = data["intervals"], data["check_intervals"]
+    for case in ("proposed", "pid"):
+        found, check = data["least_authority"][case], data["least_authority_check"][case]
+        if all(v is None for v in found.values()):
+            out.append(f"{_CASE[case]}: no actuator limit keeps every funnel, since the run without limits "
+                       f"does not keep them (N = {n}).")
+            continue
+        worst = []
+        for t, v in found.items():
+            c = check.get(t)
+            if v is None or c is None:
+                worst.append(np.inf if (v is None) != (c is None) else 0.0)
+            else:
+                worst.append(abs(c - v) / max(abs(c), abs(v)))
+        spread = max(worst)
+        share = found["all_scaled"]
+        scaled = (f"all four together need {_g(100 * share)} % of their peak demands" if share is not None
+                  else "no common fraction of the peak demands suffices")
+        agree = (f"N = {n2} confirms every value within {_g(100 * AUTHORITY_RTOL)} % (largest difference "
+                 f"{_g(100 * spread)} %)" if spread <= AUTHORITY_RTOL else
+                 f"N = {n2} differs by up to {_g(100 * spread) if np.isfinite(spread) else 'a missing value'}"
+                 f"{' %' if np.isfinite(spread) else ''}: these least authorities are not converged in N")
+        out.append(f"{_CASE[case]}: {scaled}; {agree}.")
+    return out
+
+
+def delay_sentences(data: dict) -> list:
+    """Per case: how the voltage's delay margin falls with N, and where the critical damping has converged."""
+    out = []
+    for case in ("proposed", "pid"):
+        m = data["margins"][case]
+        grids = [int(n) for n in m]
+        dv = [m[str(n)]["inputs"]["v"]["delay_margin_s"] for n in grids]
+        p = power_law(grids, dv)
+        if p is not None and len(grids) >= 2:
+            trend = ("falls" if dv[-1] < dv[0] else "does not fall")
+            datko = (": a margin that vanishes as the grid refines, as Datko's result for the undamped PDE "
+                     "loop predicts" if dv[-1] < dv[0] else "")
+            out.append(f"{_CASE[case]}: the voltage's delay margin {trend} with N, from {_g(dv[0])} s on "
+                       f"N = {grids[0]} to {_g(dv[-1])} s on N = {grids[-1]} (about N^{p:.1f}){datko}.")
+        curve = data["damping_delay"][case]
+        for which, name in (("eta", "Kelvin-Voigt eta"), ("zeta", "modal zeta")):
+            conv = curve["converged"][which]
+            delays = [d for d, c in zip(curve["delays_s"], conv) if c]
+            fine = curve[f"critical_{which}"][str(curve["intervals"][-1])]
+            grow = [d for d, c, v in zip(curve["delays_s"], conv, fine) if not c and v is not None and v > 0]
+            none = [d for d, v in zip(curve["delays_s"], fine) if v is None]
+            parts = []
+            if delays:
+                parts.append(f"the critical {name} is converged in N (the two finest grids within "
+                             f"{_g(100 * CONVERGENCE_RTOL)} %) at {len(delays)} of {len(conv)} delays "
+                             f"({_g(min(delays))} s to {_g(max(delays))} s)")
+            else:
+                parts.append(f"the critical {name} is converged in N at none of the delays")
+            if grow:
+                parts.append(f"at {', '.join(_g(d) for d in grow)} s it still changes with N")
+            if none:
+                parts.append(f"at {', '.join(_g(d) for d in none)} s no damping up to the study's upper end "
+                             "stabilises the loop")
+            out.append(f"{_CASE[case]}: " + "; ".join(parts) + ".")
+    return out
+
+
+def margin_sentences(data: dict) -> list:
+    """Per case: whether each point channel's margins agree on the two finest grids."""
+    out = []
+    for case in ("proposed", "pid"):
+        m = data["margins"][case]
+        grids = list(m)
+        if len(grids) < 2:
+            continue
+        a, b = m[grids[-2]], m[grids[-1]]
+        moved = []
+        for ch in ("tau", "u_m", "u_L"):
+            for key in ("gain_margin", "phase_margin_deg", "disk_margin", "delay_margin_s"):
+                x, y = a["inputs"][ch][key], b["inputs"][ch][key]
+                if (x is None) != (y is None) or (x is not None and abs(y - x) > MARGIN_RTOL * abs(y)):
+                    moved.append(f"{key} at {ch}")
+        x, y = a["multiloop_disk_margin"], b["multiloop_disk_margin"]
+        if (x is None) != (y is None) or (x is not None and abs(y - x) > MARGIN_RTOL * abs(y)):
+            moved.append("the multiloop disk margin")
+        if moved:
+            out.append(f"{_CASE[case]}: between N = {grids[-2]} and N = {grids[-1]} these margins move by more than "
+                       f"{_g(100 * MARGIN_RTOL)} %: {', '.join(moved)}.")
+        else:
+            out.append(f"{_CASE[case]}: every gain, phase, disk and delay margin at tau, u_m, u_L and the multiloop "
+                       f"disk margin agree within {_g(100 * MARGIN_RTOL)} % on N = {grids[-2]} and N = {grids[-1]}.")
+    return out
+
+
+def model_error_sentences(data: dict) -> list:
+    """Per case and model error: the range that stays stable (linear) and keeps the funnels (nonlinear)."""
+    span = data["settings"]["factor_span"]
+    out = []
+
+    def interval(r):
+        """The range as text, its ends marked where they reach the span searched."""
+        lo, hi = r
+        left = f"below {_g(span[0])}" if lo is not None and lo <= span[0] else None
+        right = f"above {_g(span[1])}" if hi is not None and hi >= span[1] else None
+        text = f"[{_g(lo)}, {_g(hi)}]"
+        reach = [x for x in (left, right) if x]
+        return text + (f" (searched no further: it may extend {' and '.join(reach)})" if reach else "")
+
+    for case in ("proposed", "pid"):
+        for error, r in data["model_error"][case].items():
+            parts = []
+            if r["linear"] is None:
+                parts.append("no linear loop (the set point is then no equilibrium)")
+            elif r["linear"][0] is None:
+                parts.append(f"the linear loop (N = {r['linear_intervals']}) is unstable already without error")
+            else:
+                parts.append(f"the linear loop (N = {r['linear_intervals']}) stays stable for f in "
+                             f"{interval(r['linear'])}")
+            if r["funnels"][0] is None:
+                parts.append("the funnels are lost already without error")
+            else:
+                fine = r["funnels_2N"]
+                parts.append(f"the funnels hold for f in {interval(r['funnels'])} on N = {r['funnel_intervals']}"
+                             + (f" and in {interval(fine)} on N = {2 * r['funnel_intervals']}" if fine[0] is not None
+                                else f", on N = {2 * r['funnel_intervals']} not even at f = 1"))
+            out.append(f"{_CASE[case]}, {MODEL_ERRORS[error]}: " + "; ".join(parts) + ".")
+    return out

@@ -1,0 +1,143 @@
+"""The hardware study's numbers and sentences (studies.hardware): model-error ranges, margins in N, and every
+sentence of reports/hardware.md flipping with planted data."""
+
+import copy
+
+import numpy as np
+import pytest
+
+from vfm_analysis import paper, simulate
+from vfm_analysis.linear import margins as mg
+from vfm_analysis.spillover.critical import single_threaded_blas
+from vfm_analysis.studies import hardware as hw
+
+
+@pytest.fixture(autouse=True)
+def _one_blas_thread():
+    with single_threaded_blas():
+        yield
+
+
+def _margin(tau_dm=0.0322, v_dm=1e-5, disk=1.72):
+    point = {"gain_margin": None, "phase_margin_deg": 85.6, "disk_margin": disk, "delay_margin_s": tau_dm}
+    return {"inputs": {"tau": dict(point), "u_m": dict(point), "u_L": dict(point), "v": {"delay_margin_s": v_dm}},
+            "multiloop_disk_margin": disk}
+
+
+def _planted():
+    """A study's data as hardware_study returns it, values chosen by hand."""
+    curve = {"case": "proposed", "delays_s": [1e-5, 1e-4, 1e-2], "intervals": [10, 20], "chebyshev_order": 8,
+             "critical_eta": {"10": [0.0, 5e-5, None], "20": [1e-6, 5.2e-5, None]},
+             "critical_zeta": {"10": [0.0, 0.1, None], "20": [0.0, 0.3, None]},
+             "converged": {"eta": [False, True, True], "zeta": [False, False, True]}}
+    err = {"case": "proposed", "error": "c2_tip_ratio", "linear": [0.01, 100.0], "funnels": [0.5, 6.3],
+           "funnels_2N": [0.5, 5.8], "linear_intervals": 20, "funnel_intervals": 10}
+    return {"settings": {"factor_span": [0.01, 100.0]}, "intervals": 10, "check_intervals": 20,
+            "least_authority": {"proposed": {"tau": 3.0, "u_m": 20.0, "u_L": 0.5, "v": 10.0, "all_scaled": 0.6},
+                                "pid": dict.fromkeys(hw.TARGETS)},
+            "least_authority_check": {"proposed": {"tau": 3.05, "u_m": 20.2, "u_L": 0.5, "v": 10.0,
+                                                   "all_scaled": 0.61},
+                                      "pid": dict.fromkeys(hw.TARGETS)},
+            "damping_delay": {"proposed": curve, "pid": copy.deepcopy(curve)},
+            "margins": {c: {"20": _margin(v_dm=1.28e-5), "40": _margin(v_dm=8e-7)} for c in ("proposed", "pid")},
+            "model_error": {c: {"c2_tip_ratio": dict(err)} for c in ("proposed", "pid")}}
+
+
+def test_authority_sentences_follow_the_numbers():
+    data = _planted()
+    s = hw.authority_sentences(data)
+    assert "60 % of their peak demands" in s[0] and "N = 20 confirms every value within 5 %" in s[0]
+    assert "no actuator limit keeps every funnel" in s[1]
+    data["least_authority_check"]["proposed"]["u_m"] = 30.0  # the finer grid disagrees
+    assert "not converged in N" in hw.authority_sentences(data)[0]
+    data["least_authority_check"]["proposed"]["u_m"] = None
+    assert "not converged in N" in hw.authority_sentences(data)[0]
+
+
+def test_delay_sentences_follow_the_numbers():
+    data = _planted()
+    s = hw.delay_sentences(data)
+    assert "falls with N, from 1.28e-05 s on N = 20 to 8e-07 s on N = 40 (about N^-4.0)" in s[0]
+    assert "Datko" in s[0]
+    assert "converged in N (the two finest grids within 10 %) at 2 of 3 delays (0.0001 s to 0.01 s)" in s[1]
+    assert "at 1e-05 s it still changes with N" in s[1]
+    assert "at 0.01 s no damping" in s[1]
+    data["margins"]["proposed"]["40"]["inputs"]["v"]["delay_margin_s"] = 2e-5
+    assert "does not fall with N" in hw.delay_sentences(data)[0]
+    assert "Datko" not in hw.delay_sentences(data)[0]
+    data["damping_delay"]["proposed"]["converged"]["eta"] = [False, False, False]
+    assert "converged in N at none of the delays" in hw.delay_sentences(data)[1]
+
+
+def test_margin_sentences_follow_the_numbers():
+    data = _planted()
+    assert "agree within 0.1 % on N = 20 and N = 40" in hw.margin_sentences(data)[0]
+    data["margins"]["proposed"]["40"]["inputs"]["u_L"]["phase_margin_deg"] = -83.7
+    assert "phase_margin_deg at u_L" in hw.margin_sentences(data)[0]
+    data["margins"]["proposed"]["40"]["multiloop_disk_margin"] = 1.5
+    assert "the multiloop disk margin" in hw.margin_sentences(data)[0]
+
+
+def test_model_error_sentences_follow_the_numbers():
+    data = _planted()
+    s = hw.model_error_sentences(data)[0]
+    assert "stays stable for f in [0.01, 100] (searched no further: it may extend below 0.01 and above 100)" in s
+    assert "the funnels hold for f in [0.5, 6.3] on N = 10 and in [0.5, 5.8] on N = 20" in s
+    data["model_error"]["proposed"]["c2_tip_ratio"].update(linear=[0.2, 3.0], funnels=[None, None])
+    s = hw.model_error_sentences(data)[0]
+    assert "stays stable for f in [0.2, 3]." not in s and "for f in [0.2, 3];" in s
+    assert "lost already without error" in s
+    data["model_error"]["proposed"]["c2_tip_ratio"]["linear"] = None
+    assert "no linear loop" in hw.model_error_sentences(data)[0]
+
+
+def test_factor_range_finds_both_ends():
+    lo, hi = hw.factor_range(lambda f: 0.3 < f < 7.0, rtol=1e-4)
+    assert lo == pytest.approx(0.3, rel=2e-4) and hi == pytest.approx(7.0, rel=2e-4)
+    assert hw.factor_range(lambda f: f < 1e6) == (0.01, 100.0)  # holds over the whole span: its ends
+    assert hw.factor_range(lambda f: f != 1.0) == (None, None)
+
+
+def test_power_law_and_relative_change():
+    n = [20, 40, 80]
+    assert hw.power_law(n, [3.0 * x**-2.5 for x in n]) == pytest.approx(-2.5)
+    assert hw.power_law(n, [None, 0.0, 1.0]) is None
+    assert hw.relative_change([1.0, 2.0, 2.2]) == pytest.approx(0.2 / 2.2)
+    assert hw.relative_change([None, 1.0]) is None
+
+
+def test_the_linear_range_of_the_tip_ratio_is_stable_at_its_ends():
+    """The linear loop is stable at both ends of the c2_tip_ratio range found, and the funnels' range holds 1."""
+    p = paper()
+    r = hw.model_error_range("proposed", "c2_tip_ratio", p, linear_intervals=8, funnel_intervals=6, t_end=0.5)
+    lo, hi = r.linear
+    assert hw.linear_stable("proposed", p.replace(controller={"c2_tip_ratio": lo}), 8)
+    assert hw.linear_stable("proposed", p.replace(controller={"c2_tip_ratio": hi}), 8)
+    assert r.funnels[0] <= 1.0 <= r.funnels[1]
+
+
+def test_the_funnels_hold_inside_the_range_and_not_just_outside():
+    p = paper()
+    r = hw.model_error_range("proposed", "rho_M", p, linear_intervals=8, funnel_intervals=6, t_end=0.5, rtol=1e-2)
+    assert r.linear is None  # the set point is no equilibrium with the law's rho, M not the plant's
+    lo, hi = r.funnels
+    for f, expected in ((lo, True), (hi, True), (lo / 1.03, lo <= 0.01), (hi * 1.03, hi >= 100.0)):
+        q = p.replace(controller=hw.controller_values("rho_M", f, p))
+        assert hw.funnels_held("proposed", q, 6, 0.5) is expected, f
+
+
+def test_margins_convergence_leaves_the_voltage_out_where_asked():
+    conv = hw.margins_convergence("pid", intervals=(4, 6), voltage_intervals=(4,), points=200)
+    assert conv[4]["inputs"]["v"]["delay_margin_s"] > 0 and conv[6]["inputs"]["v"]["delay_margin_s"] is None
+    direct = mg.margins("pid", paper(), 6, points=200)
+    assert conv[6]["inputs"]["tau"]["disk_margin"] == direct.inputs["tau"]["disk_margin"]
+
+
+def test_the_critical_limit_run_uses_the_common_fraction_of_each_peak():
+    table = {"least_authority": {"proposed": {"all_scaled": 0.5}}, "peak_demand": {
+        "proposed": {"tau": 2.0, "u_m": 10.0, "u_L": 1.0, "v": 4.0}}}
+    run = hw.critical_limit_run("proposed", table, intervals=6, t_end=0.2)
+    lim = paper().replace(actuators={"tau_max": 1.0, "u_m_max": 5.0, "u_L_max": 0.5, "v_max": 2.0})
+    same = simulate("proposed", lim, intervals=6, t_end=0.2)
+    np.testing.assert_array_equal(run.e, same.e)
+    assert hw.critical_limit_run("pid", {"least_authority": {"pid": {"all_scaled": None}}}) is None
