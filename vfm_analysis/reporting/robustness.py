@@ -1,9 +1,11 @@
-"""Report: robustness of Case 3 against Case 2 under +/- 20 % parameter uncertainty.
+"""Report: robustness of the nominal laws, Case 3 against Case 2, on plants within +/- 20 % of Table 1.
 
 Two Monte Carlo sweeps (:mod:`vfm_analysis.studies.sweep`) over the same 200 plants,
 plant.M, plant.EI, plant.rho and plant.I_h uniform within +/- 20 % of
 Table 1, one under the PID control (Case 2) and one under the proposed
-control (Case 3), on the paper's grid and horizon. The specs are
+control (Case 3), on the paper's grid and horizon. The laws are nominal:
+their own model values (``[controller]``: rho, M) stay Table 1's whatever
+the plant, so a sampled rho or M is a controller-plant mismatch. The specs are
 ``reports/configs/robustness_pid.toml`` and ``robustness_proposed.toml``
 (written from :data:`SPEC_TEMPLATE` when missing; they must differ only in
 the case); the tables are stored in ``reports/data/robustness_<case>.csv``
@@ -23,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from vfm_analysis.model.params import paper
 from vfm_analysis.studies import sweep
 from vfm_analysis.studies.robustness import (
     CASES,
@@ -33,17 +36,17 @@ from vfm_analysis.studies.robustness import (
     table_matches,  # noqa: F401 (re-exported: the stored-table check)
 )
 
-__all__ = ["write", "CASES", "SPEC_TEMPLATE", "spec_paths", "table_matches"]
+__all__ = ["write", "CASES", "SPEC_TEMPLATE", "spec_text", "spec_paths", "table_matches"]
 _LABELS = {"pid": "Case 2 (PID)", "proposed": "Case 3 (proposed)"}
 _COLORS = {"pid": "C0", "proposed": "C1"}
 _SERIAL_BELOW = 20
 _NAME = "robustness"
 
 SPEC_TEMPLATE = """\
-# Robustness study of the report reports/robustness.md: {title} under
-# +/- 20 % uncertainty of the plant parameters (200 plants, the same for both
-# cases). robustness_pid.toml and robustness_proposed.toml must differ only
-# in sweep.case.
+# Robustness study of the report reports/robustness.md: {title} with its
+# nominal model values (Table 1's rho and M in [fixed.controller]) on plants
+# within +/- 20 % of Table 1 (200 plants, the same for both cases).
+# robustness_pid.toml and robustness_proposed.toml must differ only in sweep.case.
 # Run alone:   vfm sweep reports/configs/robustness_{case}.toml --out DIR
 # (DIR/runs.csv then holds the table of reports/data/robustness_{case}.csv, every
 # value to 12 significant digits; on another machine a last digit can differ
@@ -53,11 +56,18 @@ SPEC_TEMPLATE = """\
 case = "{case}"
 runs = 200
 seed = 2018
-metrics = ["funnel_held", "settling_time", "peak_inputs", "final_errors", "peak_errors", "spectral_abscissa"]
+# No spectral abscissa: with the law's rho, M not the plant's the set point is no equilibrium of the
+# closed loop, and the linear models refuse to linearise about it.
+metrics = ["funnel_held", "settling_time", "peak_inputs", "final_errors", "peak_errors"]
 
 # The paper's settings: 10 intervals, dt = 2e-4 s, 4 s.
 [fixed.numerics]
 t_end = 4.0
+
+# The laws' own model values: Table 1's, whatever the sampled plant (EI and I_h do not appear in the laws).
+[fixed.controller]
+rho = @RHO@
+M = @M@
 
 # Uniform within +/- 20 % of the paper's values (Table 1).
 [distributions]
@@ -66,7 +76,14 @@ t_end = 4.0
 "plant.rho" = {{ distribution = "uniform", relative = 0.2 }}
 "plant.I_h" = {{ distribution = "uniform", relative = 0.2 }}
 """
+# The laws' own rho and M: Table 1's (the paper's parameters).
+SPEC_TEMPLATE = SPEC_TEMPLATE.replace("@RHO@", repr(paper().plant.rho)).replace("@M@", repr(paper().plant.M))
 _TITLES = {"pid": "Case 2 (PID with gravity compensation)", "proposed": "Case 3 (the proposed control)"}
+
+
+def spec_text(case: str) -> str:
+    """The spec of ``case`` written when missing (:data:`SPEC_TEMPLATE`)."""
+    return SPEC_TEMPLATE.format(case=case, title=_TITLES[case])
 
 
 def spec_paths(reports_dir) -> dict:
@@ -81,7 +98,7 @@ def _specs(reports_dir) -> dict:
             from vfm_analysis.results import files as io
 
             # Atomically, never through a link (a dangling one is not "missing": it is refused).
-            io.write_text_atomic(path, SPEC_TEMPLATE.format(case=case, title=_TITLES[case]), force=False)
+            io.write_text_atomic(path, spec_text(case), force=False)
         specs[case] = sweep.load_spec(path)
         if specs[case].case != case:
             raise ValueError(f"{path}: sweep.case must be {case!r}, got {specs[case].case!r}")
@@ -161,7 +178,7 @@ _SENSITIVITY = SENSITIVITY
 # ----------------------------------------------------------------- figures
 
 
-def _figures(fig_dir: Path, tables: dict) -> list[Path]:
+def _figures(fig_dir: Path, tables: dict, nominal: bool = False) -> list[Path]:
     import matplotlib.pyplot as plt
 
     from vfm_analysis.plotting import funnel_share, metric_histogram
@@ -172,7 +189,8 @@ def _figures(fig_dir: Path, tables: dict) -> list[Path]:
 
     fig, ax = plt.subplots(figsize=(6.4, 4))
     funnel_share({_LABELS[c]: t.funnel_share() for c, t in tables.items()}, ax=ax)
-    ax.set_title(f"Funnels held over the whole 4 s, {len(tables['proposed'])} plants with +/- 20 % M, EI, rho, I_h",
+    ax.set_title(f"Funnels held over the whole 4 s, {len(tables['proposed'])} plants with +/- 20 % M, EI, rho, I_h"
+                 + (", nominal laws" if nominal else ""),
                  fontsize="small")
     fig.tight_layout()
     save_figure(fig, fig_dir / "funnel_share.png", dpi=110, previous=fig_dir / "funnel_share.png")
@@ -239,13 +257,44 @@ def _figures(fig_dir: Path, tables: dict) -> list[Path]:
 # ----------------------------------------------------------------- report
 
 
+def _nominal(spec) -> dict:
+    """{name: value} of the laws' own model values the spec fixes ([fixed.controller] rho, M, g, h_L, beta_L)."""
+    law = spec.base.controller
+    return {k: getattr(law, k) for k in ("rho", "M", "g", "h_L", "beta_L") if getattr(law, k) is not None}
+
+
+def _title(spec) -> str:
+    """The report's title: what the sweeps test, read from the spec."""
+    if _nominal(spec):
+        return "Robustness of the nominal laws: Case 3 against Case 2 on plants within +/- 20 % of Table 1"
+    return "Robustness of Case 3 against Case 2 under +/- 20 % parameter uncertainty (laws knowing the plant)"
+
+
+def _what_varies(spec) -> str:
+    """The set-up line saying whether the laws know the sampled plant, read from the spec."""
+    fixed = _nominal(spec)
+    sampled = [d.name.split(".", 1)[1] for d in spec.distributions if d.name.startswith("plant.")]
+    if fixed:
+        known = ", ".join(f"{k} = {_fmt(v)}" for k, v in fixed.items())
+        mismatched = [k for k in fixed if k in sampled]
+        unused = [k for k in sampled if k in ("EI", "I_h")]
+        return ("- **The laws are nominal: a controller-plant mismatch.** Their own model values ([controller]) "
+                f"stay {known} whatever the sampled plant, so the gravity feed-forward of (23)-(25) and (65) "
+                f"uses the wrong {', '.join(mismatched) or 'values'}"
+                + (f"; {' and '.join(unused)} do not appear in the laws (an uncertainty the laws do not model)"
+                   if unused else "") + ".")
+    return ("- **What varies is the plant the fixed gains act on, not a controller-plant mismatch.** The "
+            "model-based terms of the laws (the gravity feed-forward of (23)-(25) and (65) uses rho, M, L, g) are "
+            "evaluated with the sampled values: the controller is assumed to know the payload and the link's mass.")
+
+
 def _markdown(reports_dir: Path, specs: dict, report: RobustnessReport, figures: list[Path]) -> str:
     spec = specs["proposed"]
     base = spec.base
     paths = spec_paths(reports_dir)
     ranges = ", ".join(f"{d.name} in [{_fmt(d.a)}, {_fmt(d.b)}]" for d in spec.distributions)
     lines = [
-        "# Robustness of Case 3 against Case 2 under +/- 20 % parameter uncertainty",
+        f"# {_title(spec)}",
         "",
         "Regenerate with `vfm report` (reuses `reports/data/robustness_pid.csv` and "
         "`reports/data/robustness_proposed.csv` when they match the specs) or `vfm report --full` "
@@ -264,15 +313,15 @@ def _markdown(reports_dir: Path, specs: dict, report: RobustnessReport, figures:
         f"- The paper's numerics: N = {base.numerics.intervals} intervals, dt = 2e-4 s, t_end = "
         f"{_fmt(base.numerics.t_end)} s; set points theta_d = {_fmt(base.setpoint.theta_d)} rad, "
         f"r_d = {_fmt(base.setpoint.r_d)} m; gains of Table 3 (Case 3) and of (62)-(65) (Case 2), not re-tuned.",
-        "- **What varies is the plant the fixed gains act on, not a controller-plant mismatch.** The model-based "
-        "terms of the laws (the gravity feed-forward of (23)-(25) and (65) uses rho, M, L, g) are evaluated with "
-        "the sampled values, as the package's laws take one parameter set. EI and I_h do not appear in the laws, "
-        "so for them this *is* an uncertainty study; for M and rho the controller is assumed to know the payload "
-        "and the link's mass. A mismatch study needs the laws to take their own parameter set (not offered yet).",
+        _what_varies(spec),
         "- Settling time of e_i: the first sample time after which |e_i| <= lambda_i_inf (the funnel's final "
         "width: 0.002 rad, 0.003 m, 2e-5 m) up to 4 s; undefined when |e_i(4 s)| > lambda_i_inf.",
-        "- Spectral abscissa: largest real part of the eigenvalues of the FD model linearised about the set point "
-        "(`vfm_analysis.linear.models.state_space(case, 'fd', params)`), Case 3 with Pi -> -2 lambda_inf e.",
+    ]
+    if "spectral_abscissa" in spec.columns():
+        lines.append("- Spectral abscissa: largest real part of the eigenvalues of the FD model linearised about the "
+                     "set point (`vfm_analysis.linear.models.state_space(case, 'fd', params)`), Case 3 with "
+                     "Pi -> -2 lambda_inf e.")
+    lines += [
         "",
         "## Results",
         "",
@@ -347,7 +396,7 @@ def write(reports_dir, *, progress: bool = True, full: bool = False) -> Path:
     reports_dir = Path(reports_dir)
     specs = _specs(reports_dir)
     tables = _tables(reports_dir, specs, progress, full)
-    figures = _figures(reports_dir / "figures" / _NAME, tables)
+    figures = _figures(reports_dir / "figures" / _NAME, tables, nominal=bool(_nominal(specs["proposed"])))
     text = _markdown(reports_dir, specs, robustness_report(tables), figures)
     out = reports_dir / f"{_NAME}.md"
     from vfm_analysis.results import files as io
