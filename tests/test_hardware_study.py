@@ -141,3 +141,68 @@ def test_the_critical_limit_run_uses_the_common_fraction_of_each_peak():
     same = simulate("proposed", lim, intervals=6, t_end=0.2)
     np.testing.assert_array_equal(run.e, same.e)
     assert hw.critical_limit_run("pid", {"least_authority": {"pid": {"all_scaled": None}}}) is None
+
+
+def _report_data():
+    data = _planted()
+    data["settings"].update(t_end=4.0, authority_rtol=0.01, chebyshev_order=8, curve_grids=[10, 20],
+                            factor_rtol=1e-3, error_linear_intervals=20, margin_points=1000)
+    data["peak_demand"] = {c: {"tau": 8.5, "u_m": 41.0, "u_L": 0.8, "v": 55.0} for c in ("proposed", "pid")}
+    data["chebyshev_check"] = {"order": [8, 16], "delays_s": [1e-4], "intervals": 20, "eta": [[5.6e-5], [5.6e-5]],
+                               "zeta": [[0.149], [0.149]]}
+    data["sampled_check"] = {"delays_s": [3e-4], "steps": [4, 8], "intervals": 10, "chebyshev": [6.9e-5],
+                             "sampled": {"4": [6.9e-5], "8": [6.9e-5]}}
+    return data
+
+
+def test_the_hardware_report_formats_the_studys_sentences_and_numbers():
+    from vfm_analysis.reporting import hardware as report
+
+    data = _report_data()
+    text = report.render(data, {"funnels": "figures/hardware/critical_funnels.png"})
+    assert text.startswith("# What the paper's law asks of real hardware")
+    for sentence in (hw.authority_sentences(data) + hw.delay_sentences(data) + hw.margin_sentences(data)
+                     + hw.model_error_sentences(data)):
+        assert f"- {sentence}" in text
+    assert "| Case 3 (proposed) | u_m [N] | 20 | 20.2 | 41 |" in text
+    assert "![The funnels of Case 3" in text
+    data["least_authority_check"]["proposed"]["u_m"] = 30.0
+    assert "not converged in N" in report.render(data, {})
+
+
+def test_the_hardware_report_is_a_writer_of_vfm_report():
+    from vfm_analysis import reporting
+
+    names = [name for name, _ in reporting.writers()]
+    assert "hardware" in names and names.index("hardware") == reporting.ORDER.index("hardware")
+
+
+def test_the_robustness_reports_title_says_whether_the_laws_are_nominal(tmp_path):
+    from vfm_analysis.reporting import robustness
+    from vfm_analysis.studies import sweep
+
+    path = tmp_path / "spec.toml"
+    path.write_text(robustness.SPEC_TEMPLATE.format(case="proposed", title="t"))
+    nominal = sweep.load_spec(path)
+    assert "nominal laws" in robustness._title(nominal)
+    assert "controller-plant mismatch" in robustness._what_varies(nominal)
+    assert "rho = 0.08, M = 0.03" in robustness._what_varies(nominal)
+    text = path.read_text()
+    path.write_text(text[:text.index("\n[fixed.controller]")] + "\n" + text[text.index("# Uniform"):])
+    knowing = sweep.load_spec(path)
+    assert "laws knowing the plant" in robustness._title(knowing)
+    assert "not a controller-plant mismatch" in robustness._what_varies(knowing)
+
+
+def test_the_critical_funnels_plot_draws_the_runs_errors_and_bounds():
+    import matplotlib.pyplot as plt
+
+    from vfm_analysis.plotting.hardware import critical_funnels_plot
+
+    run = simulate("proposed", paper(), intervals=6, t_end=0.1)
+    drawn = critical_funnels_plot(run, title="t")
+    assert len(drawn.axes) == 3
+    for i in range(3):
+        np.testing.assert_array_equal(drawn[f"e{i + 1}"]["error"].get_ydata() / drawn[f"e{i + 1}"]["upper"].get_ydata(),
+                                      run.e[i] / run.lam[i])
+    plt.close(drawn.figure)

@@ -6,6 +6,7 @@ name); they compute nothing that is not already in the data they are given
 and write no files (saving is :mod:`vfm_analysis.reporting.figures`).
 """
 
+from vfm_analysis.plotting.hardware import *  # noqa: F401,F403
 from vfm_analysis.plotting.linear import *  # noqa: F401,F403
 from vfm_analysis.plotting.performance import *  # noqa: F401,F403
 from vfm_analysis.plotting.result import PlotResult  # noqa: F401

@@ -10,7 +10,7 @@ from __future__ import annotations
 import importlib
 import pkgutil
 
-ORDER = ("paper", "linear", "spillover", "performance", "robustness")
+ORDER = ("paper", "linear", "spillover", "performance", "robustness", "hardware")
 
 
 def writers():
