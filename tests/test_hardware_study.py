@@ -148,8 +148,9 @@ def _report_data():
     data["settings"].update(t_end=4.0, authority_rtol=0.01, chebyshev_order=8, curve_grids=[10, 20],
                             factor_rtol=1e-3, error_linear_intervals=20, margin_points=1000)
     data["peak_demand"] = {c: {"tau": 8.5, "u_m": 41.0, "u_L": 0.8, "v": 55.0} for c in ("proposed", "pid")}
-    data["chebyshev_check"] = {"order": [8, 16], "delays_s": [1e-4], "intervals": 20, "eta": [[5.6e-5], [5.6e-5]],
-                               "zeta": [[0.149], [0.149]]}
+    data["chebyshev_check"] = {c: {"order": [8, 16], "delays_s": [1e-4], "intervals": 20,
+                                   "eta": [[5.6e-5], [5.6e-5]], "zeta": [[0.149], [0.149]]}
+                               for c in ("proposed", "pid")}
     data["sampled_check"] = {"delays_s": [3e-4], "steps": [4, 8], "intervals": 10, "chebyshev": [6.9e-5],
                              "sampled": {"4": [6.9e-5], "8": [6.9e-5]}}
     return data
@@ -162,7 +163,7 @@ def test_the_hardware_report_formats_the_studys_sentences_and_numbers():
     text = report.render(data, {"funnels": "figures/hardware/critical_funnels.png"})
     assert text.startswith("# What the paper's law asks of real hardware")
     for sentence in (hw.authority_sentences(data) + hw.delay_sentences(data) + hw.margin_sentences(data)
-                     + hw.model_error_sentences(data)):
+                     + hw.model_error_sentences(data) + hw.check_sentences(data)):
         assert f"- {sentence}" in text
     assert "| Case 3 (proposed) | u_m [N] | 20 | 20.2 | 41 |" in text
     assert "![The funnels of Case 3" in text
@@ -206,3 +207,30 @@ def test_the_critical_funnels_plot_draws_the_runs_errors_and_bounds():
         np.testing.assert_array_equal(drawn[f"e{i + 1}"]["error"].get_ydata() / drawn[f"e{i + 1}"]["upper"].get_ydata(),
                                       run.e[i] / run.lam[i])
     plt.close(drawn.figure)
+
+
+def test_the_voltage_margin_check_flips_with_the_margin_it_is_given():
+    margin = mg.delay_margin(mg.loop_parts("proposed", paper(), 8), "v", points=800)
+    assert hw.voltage_margin_check("proposed", margin, intervals=8) == (True, True)
+    assert hw.voltage_margin_check("proposed", 1.2 * margin, intervals=8) == (False, True)
+    assert hw.voltage_margin_check("proposed", 0.8 * margin, intervals=8) == (True, False)
+    data = _planted()
+    data["voltage_margin_check"] = {c: {"intervals": 40, "stable_below": True, "unstable_above": True}
+                                    for c in ("proposed", "pid")}
+    assert "confirms the voltage's delay margin" in hw.delay_sentences(data)[1]
+    data["voltage_margin_check"]["proposed"]["stable_below"] = False
+    assert "does not confirm the voltage's delay margin (unstable 1 % below it)" in hw.delay_sentences(data)[1]
+
+
+def test_check_sentences_follow_the_numbers():
+    data = _report_data()
+    s = hw.check_sentences(data)
+    assert "order 16 gives the critical eta and zeta of order 8 within 10 % on N = 20 at 0.0001 s" in s[0]
+    assert "with 8 whole steps gives the collocation's critical eta within 10 %" in s[2]
+    data["chebyshev_check"]["pid"]["zeta"][1] = [0.2]
+    data["sampled_check"]["sampled"]["8"] = [9e-5]
+    s = hw.check_sentences(data)
+    assert "differs from order 8 by more than 10 % on N = 20 at 0.0001 s: zeta at 0.0001 s (0.149 against 0.2)" in s[1]
+    assert "does not give" in s[2]
+    data["chebyshev_check"]["pid"]["zeta"][1] = [None]
+    assert "(0.149 against none)" in hw.check_sentences(data)[1]

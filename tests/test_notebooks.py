@@ -9,10 +9,10 @@ from nbclient import NotebookClient
 NOTEBOOKS = sorted((Path(__file__).resolve().parent.parent / "notebooks").glob("*.ipynb"))
 
 
-def test_there_are_four_notebooks():
+def test_there_are_five_notebooks():
     assert [p.name for p in NOTEBOOKS] == [
         "01_model_and_simulation.ipynb", "02_modal_truncation.ipynb", "03_spillover.ipynb",
-        "04_balanced_truncation.ipynb"]
+        "04_balanced_truncation.ipynb", "05_delayed_voltage.ipynb"]
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])

@@ -99,15 +99,18 @@ def render(data: dict, figures: dict) -> str:
             "[1e-12, 1e-3] s, zeta in [1e-9, 1]; 0: stable undamped, '-': unstable up to the upper end). The delayed "
             "loop's eigenvalues are those of the Chebyshev collocation of the delay line of order "
             f"{s['chebyshev_order']} on FD grids N = {', '.join(map(str, s['curve_grids']))}.", "",
-            f"Error control: on N = {cheb['intervals']} the collocation of order {cheb['order'][1]} gives at "
-            f"delays {', '.join(f'{d:g}' for d in cheb['delays_s'])} s the critical eta "
-            f"{', '.join(_f(v) for v in cheb['eta'][1])} and zeta {', '.join(_f(v) for v in cheb['zeta'][1])} "
-            f"(order {cheb['order'][0]}: {', '.join(_f(v) for v in cheb['eta'][0])} and "
-            f"{', '.join(_f(v) for v in cheb['zeta'][0])}); on N = {samp['intervals']} the exact sampled-data loop "
-            "(the voltage sampled and held, the delay as whole periods) gives the critical eta "
-            + "; ".join(f"{k} steps: {', '.join(_f(v) for v in row)}" for k, row in samp["sampled"].items())
-            + f" at {', '.join(f'{d:g}' for d in samp['delays_s'])} s, the collocation "
-            f"{', '.join(_f(v) for v in samp['chebyshev'])}.", ""]
+            "Error control: the critical values again with the collocation of twice the order, and by the exact "
+            "sampled-data loop (the voltage sampled and held, the delay as whole periods):", ""]
+    for case, c in cheb.items():
+        out.append(f"- {_CASE[case]}, N = {c['intervals']}, delays {', '.join(f'{d:g}' for d in c['delays_s'])} s: "
+                   f"eta {', '.join(_f(v) for v in c['eta'][0])} (order {c['order'][0]}), "
+                   f"{', '.join(_f(v) for v in c['eta'][1])} (order {c['order'][1]}); zeta "
+                   f"{', '.join(_f(v) for v in c['zeta'][0])}, {', '.join(_f(v) for v in c['zeta'][1])}.")
+    steps = "; ".join(f"{k} steps {', '.join(_f(v) for v in row)}" for k, row in samp["sampled"].items())
+    out.append(f"- {_CASE['proposed']}, N = {samp['intervals']}, delays "
+               f"{', '.join(f'{d:g}' for d in samp['delays_s'])} s: eta {steps}; collocation "
+               f"{', '.join(_f(v) for v in samp['chebyshev'])}.")
+    out += [""] + [f"- {x}" for x in hw.check_sentences(data)] + [""]
     for case in _CASES:
         out += [f"### {_CASE[case]}", ""] + _curve_table(data["damping_delay"][case]) + [""]
         for which in ("eta", "zeta"):

@@ -36,7 +36,8 @@ from vfm_analysis.spillover.critical import CONVERGENCE_RTOL, LoopSpec, _round, 
 __all__ = ["Authority", "least_authority", "peak_demands", "TARGETS", "DELAYS", "CURVE_GRIDS", "CHEBYSHEV_ORDER",
            "DelayedVoltageLoop", "sampled_delay_eigenvalues", "DampingDelayCurve", "damping_delay_curve",
            "chebyshev_check", "sampled_check", "MARGIN_GRIDS", "MARGIN_VOLTAGE_GRIDS", "MARGIN_POINTS",
-           "margins_convergence", "relative_change", "power_law", "MODEL_ERRORS", "FACTOR_SPAN", "FACTOR_RTOL",
+           "margins_convergence", "voltage_margin_check", "relative_change", "power_law", "MODEL_ERRORS",
+           "FACTOR_SPAN", "FACTOR_RTOL", "check_sentences",
            "controller_values", "LINEARISABLE", "linear_stable", "funnels_held", "factor_range", "ModelErrorRange",
            "model_error_range", "STUDY_SETTINGS", "AUTHORITY_RTOL", "MARGIN_RTOL", "least_authority_table",
            "critical_limit_run", "hardware_study", "authority_sentences", "delay_sentences", "margin_sentences",
@@ -354,6 +355,22 @@ def margins_convergence(case: str, params: Params | None = None, *, intervals=MA
             for n in intervals}
 
 
+def voltage_margin_check(case: str, margin: float, params: Params | None = None, *, intervals: int = 20,
+                         order: int = CHEBYSHEV_ORDER, step: float = 0.01) -> tuple:
+    """(stable at (1 - step) ``margin``, unstable at (1 + step) ``margin``) of the loop with its voltage delayed,
+    by the Chebyshev collocation of the delay line: the frequency scan's margin checked by a separate method
+    (a crossing the scan missed would leave the loop unstable below it)."""
+    params = paper() if params is None else params
+    truth = sp.plant_model("fd", int(intervals), params)
+
+    def stable(delay):
+        """The collocated delayed loop is stable (the spillover study's tolerance)."""
+        a, tol = abscissa_of(DelayedVoltageLoop(case=case, delay=delay, order=order).eigenvalues(truth))
+        return a <= tol
+
+    return bool(stable((1 - step) * margin)), bool(not stable((1 + step) * margin))
+
+
 def relative_change(values) -> float | None:
     """|last - previous| / |last| of a sequence of values (None: fewer than two finite ones, or a 0 last)."""
     finite = [float(v) for v in values if v is not None and np.isfinite(v)]
@@ -574,10 +591,13 @@ def hardware_study(params: Params | None = None, *, settings: dict | None = None
     data["damping_delay"] = {case: damping_delay_curve(case, params, intervals=s["curve_grids"],
                                                        delays=s["delays_s"], order=s["chebyshev_order"]).as_dict()
                              for case in ("proposed", "pid")}
-    cheb = chebyshev_check("proposed", params, intervals=s["curve_grids"][1], order=s["chebyshev_order"])
-    data["chebyshev_check"] = {"order": list(cheb["order"]), "delays_s": list(cheb["delays_s"]),
-                               "intervals": s["curve_grids"][1],
-                               **{w: [[_round(v) for v in row] for row in cheb[w]] for w in ("eta", "zeta")}}
+    data["chebyshev_check"] = {}
+    for case in ("proposed", "pid"):
+        cheb = chebyshev_check(case, params, intervals=s["curve_grids"][1], order=s["chebyshev_order"],
+                               delays=(1e-3, 1e-2))
+        data["chebyshev_check"][case] = {"order": list(cheb["order"]), "delays_s": list(cheb["delays_s"]),
+                                         "intervals": s["curve_grids"][1],
+                                         **{w: [[_round(v) for v in row] for row in cheb[w]] for w in ("eta", "zeta")}}
     samp = sampled_check("proposed", params, intervals=s["curve_grids"][0])
     data["sampled_check"] = {"delays_s": list(samp["delays_s"]), "steps": list(samp["steps"]),
                              "intervals": s["curve_grids"][0], "chebyshev": [_round(v) for v in samp["chebyshev"]],
@@ -590,6 +610,12 @@ def hardware_study(params: Params | None = None, *, settings: dict | None = None
                                                      for ch, d in m["inputs"].items()},
                                           "multiloop_disk_margin": _rounded(m["multiloop_disk_margin"])}
                                  for n, m in conv.items()}
+    data["voltage_margin_check"] = {}
+    for case in ("proposed", "pid"):
+        n = str(s["margin_grids"][-1])
+        dm = data["margins"][case][n]["inputs"]["v"]["delay_margin_s"]
+        below, above = voltage_margin_check(case, dm, params, intervals=int(n), order=s["chebyshev_order"])
+        data["voltage_margin_check"][case] = {"intervals": int(n), "stable_below": below, "unstable_above": above}
     data["model_error"] = {case: {e: model_error_range(case, e, params, linear_intervals=s["error_linear_intervals"],
                                                        funnel_intervals=s["error_funnel_intervals"], t_end=s["t_end"],
                                                        rtol=s["factor_rtol"]).as_dict()
@@ -606,6 +632,39 @@ _UNITS = {"tau": "N m", "u_m": "N", "u_L": "N", "v": "V", "all_scaled": "of each
 def _g(x) -> str:
     """A number to 3 significant digits."""
     return f"{x:.3g}"
+
+
+def _agree(a, b, rtol: float) -> bool:
+    """Two critical values agree: both None, both 0, or within ``rtol`` of each other."""
+    if a is None or b is None or a == 0 or b == 0:
+        return a == b
+    return abs(a - b) <= rtol * max(abs(a), abs(b))
+
+
+def check_sentences(data: dict) -> list:
+    """Whether the collocation of twice the order, and the sampled-data loop, agree with the curve's values."""
+    out = []
+    for case, c in data["chebyshev_check"].items():
+        bad = [f"{w} at {d:g} s ({_g(x) if x is not None else 'none'} against "
+               f"{_g(y) if y is not None else 'none'})" for w in ("eta", "zeta")
+               for d, x, y in zip(c["delays_s"], c[w][0], c[w][1]) if not _agree(x, y, CONVERGENCE_RTOL)]
+        where = f"on N = {c['intervals']} at {', '.join(f'{d:g}' for d in c['delays_s'])} s"
+        if bad:
+            out.append(f"{_CASE[case]}: the collocation of order {c['order'][1]} differs from order {c['order'][0]} "
+                       f"by more than {_g(100 * CONVERGENCE_RTOL)} % {where}: {'; '.join(bad)}; the curve's values "
+                       "there are not converged in the order.")
+        else:
+            out.append(f"{_CASE[case]}: the collocation of order {c['order'][1]} gives the critical eta and zeta of "
+                       f"order {c['order'][0]} within {_g(100 * CONVERGENCE_RTOL)} % {where}.")
+    samp = data.get("sampled_check")
+    if samp:
+        last = samp["sampled"][str(samp["steps"][-1])]
+        ok = all(_agree(x, y, CONVERGENCE_RTOL) for x, y in zip(last, samp["chebyshev"]))
+        out.append(f"Case 3 (proposed): the exact sampled-data loop with {samp['steps'][-1]} whole steps "
+                   + ("gives" if ok else "does not give") + f" the collocation's critical eta within "
+                   f"{_g(100 * CONVERGENCE_RTOL)} % on N = {samp['intervals']} at "
+                   f"{', '.join(f'{d:g}' for d in samp['delays_s'])} s.")
+    return out
 
 
 def authority_sentences(data: dict) -> list:
@@ -651,6 +710,14 @@ def delay_sentences(data: dict) -> list:
                      "loop predicts" if dv[-1] < dv[0] else "")
             out.append(f"{_CASE[case]}: the voltage's delay margin {trend} with N, from {_g(dv[0])} s on "
                        f"N = {grids[0]} to {_g(dv[-1])} s on N = {grids[-1]} (about N^{p:.1f}){datko}.")
+        check = data.get("voltage_margin_check", {}).get(case)
+        if check is not None:
+            ok = check["stable_below"] and check["unstable_above"]
+            out.append(f"{_CASE[case]}: on N = {check['intervals']} the collocation of the delay line "
+                       + ("confirms the voltage's delay margin (stable 1 % below it, unstable 1 % above)." if ok else
+                          "does not confirm the voltage's delay margin ("
+                          + ("unstable 1 % below it" if not check["stable_below"] else "stable 1 % above it")
+                          + "): the frequency scan missed a crossing or the margin is not where it says."))
         curve = data["damping_delay"][case]
         for which, name in (("eta", "Kelvin-Voigt eta"), ("zeta", "modal zeta")):
             conv = curve["converged"][which]
