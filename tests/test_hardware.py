@@ -31,7 +31,17 @@ def test_no_limit_helps_a_law_that_loses_its_funnels_unlimited():
     assert least_authority("pid", "tau", intervals=10, peaks=peaks).limit is None
 
 
-def test_vfm_hardware_json(tmp_path, capsys):
+@pytest.fixture
+def _small_study(monkeypatch):
+    """The hardware study on small grids (its cost, not its logic, shrinks)."""
+    from vfm_analysis.studies import hardware as hw
+
+    monkeypatch.setattr(hw, "STUDY_SETTINGS", dict(hw.STUDY_SETTINGS, curve_grids=(6, 8), delays_s=(1e-3,),
+                                                   margin_grids=(6, 8), margin_points=200, error_linear_intervals=6,
+                                                   error_funnel_intervals=6, t_end=0.5, factor_rtol=0.05))
+
+
+def test_vfm_hardware_json(tmp_path, capsys, _small_study):
     out = tmp_path / "hw"
     assert main(["hardware", "--out", str(out), "--intervals", "6", "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
@@ -40,6 +50,8 @@ def test_vfm_hardware_json(tmp_path, capsys):
         assert set(data["least_authority"][case]) == {"u_m", "tau", "u_L", "v", "all_scaled"}
     assert all(v is None for v in data["least_authority"]["pid"].values())
     assert all(v > 0 for v in data["least_authority"]["proposed"].values())
+    assert set(data) >= {"damping_delay", "margins", "model_error", "settings", "voltage_margin_check"}
+    assert data["settings"]["intervals"] == 6
     assert main(["hardware", "--out", str(out), "--intervals", "6"]) == 2  # an existing output, no --force
 
 
@@ -62,3 +74,16 @@ def test_vfm_hardware_output_follows_the_one_overwrite_rule(tmp_path, monkeypatc
     (out / "my_notes.txt").write_text("mine")
     with pytest.raises(ValueError, match="my_notes.txt"):
         io.check_destination(out, force=True, marker="hardware.json")
+
+
+@pytest.mark.slow
+def test_the_hardware_report_is_written_and_rewritten_by_vfm_report(tmp_path, capsys, _small_study):
+    assert main(["report", "--only", "hardware", "--out", str(tmp_path)]) == 0
+    text = (tmp_path / "hardware.md").read_text()
+    assert text.startswith("# What the paper's law asks of real hardware")
+    figures = {p.name for p in (tmp_path / "figures" / "hardware").iterdir()}
+    assert {"critical_funnels.png", "damping_delay_proposed_eta.png", "damping_delay_pid_zeta.png"} <= figures
+    for name in figures:
+        assert f"figures/hardware/{name}" in text
+    assert main(["report", "--only", "hardware", "--out", str(tmp_path)]) == 0  # its own file: replaced
+    assert (tmp_path / "hardware.md").read_text() == text  # the same numbers on every run

@@ -145,7 +145,8 @@ def test_the_critical_limit_run_uses_the_common_fraction_of_each_peak():
 
 def _report_data():
     data = _planted()
-    data["settings"].update(t_end=4.0, authority_rtol=0.01, chebyshev_order=8, curve_grids=[10, 20],
+    data["settings"].update(t_end=4.0, authority_rtol=0.01, chebyshev_order=8, curve_grids=[10, 20], intervals=10,
+                            margin_grids=[20, 40],
                             factor_rtol=1e-3, error_linear_intervals=20, margin_points=1000)
     data["peak_demand"] = {c: {"tau": 8.5, "u_m": 41.0, "u_L": 0.8, "v": 55.0} for c in ("proposed", "pid")}
     data["chebyshev_check"] = {c: {"order": [8, 16], "delays_s": [1e-4], "intervals": 20,

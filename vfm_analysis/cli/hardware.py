@@ -1,4 +1,4 @@
-"""``vfm hardware``: the least actuator authority of Cases 2 and 3 (vfm_analysis.studies.hardware)."""
+"""``vfm hardware``: the hardware study of Cases 2 and 3 (vfm_analysis.studies.hardware.hardware_study)."""
 
 from __future__ import annotations
 
@@ -11,11 +11,14 @@ __all__ = ["register", "run_hardware"]
 def register(subparsers) -> None:
     """Add ``hardware`` to the ``vfm`` parser."""
     p = subparsers.add_parser(
-        "hardware", help="least actuator authority of pid and proposed (bisection on the nonlinear simulator)",
+        "hardware", help="what the laws ask of hardware: least actuator authority, the damping a delayed voltage "
+                         "needs, model-error ranges, margins (the study of reports/hardware.md)",
         description="For Case 2 (pid) and Case 3 (proposed): the smallest limit of each actuator (the others "
                     "unlimited) and the smallest factor of all four peak demands together for which the 4 s run "
-                    "completes with every funnel held, by bisection; on N and on 2N as a check. Writes "
-                    "hardware.json to DIR.")
+                    "completes with every funnel held, by bisection, on N and on 2N as a check; the critical "
+                    "structural damping against the voltage's delay; the ranges of the law's model errors that stay "
+                    "stable and keep the funnels; the stability margins on two grids. The study of "
+                    "reports/hardware.md (a few tens of seconds). Writes hardware.json to DIR.")
     p.add_argument("--out", required=True, type=Path, metavar="DIR", help="output folder")
     p.add_argument("--intervals", type=int, default=10, metavar="N", help="FD intervals (default 10; check on 2N)")
     p.add_argument("--config", type=Path, metavar="FILE", help="parameter file (TOML; see `vfm params`)")
@@ -25,16 +28,18 @@ def register(subparsers) -> None:
 
 
 def run_hardware(args) -> int:
-    """Compute the least authorities and write hardware.json."""
+    """Run the hardware study and write hardware.json."""
     from vfm_analysis.cli.margins import checked_intervals
     from vfm_analysis.model.params import load, paper
     from vfm_analysis.results import files as io
-    from vfm_analysis.studies.hardware import least_authority_table
+    from vfm_analysis.spillover.critical import single_threaded_blas
+    from vfm_analysis.studies.hardware import hardware_study
 
     n = checked_intervals(args.intervals)
     out = io.check_destination(args.out, force=args.force, marker="hardware.json")  # resolved: checked = written
     params = paper() if args.config is None else load(args.config)
-    data = least_authority_table(params, intervals=n)  # the table of the report's study (studies.hardware)
+    with single_threaded_blas():  # many small dense eigenproblems: threads only contend
+        data = hardware_study(params, settings={"intervals": n})  # the report's study (reports/hardware.md)
     text = json.dumps(data, indent=2, allow_nan=False) + "\n"
     with io.atomic_directory(out, force=args.force, marker="hardware.json") as tmp:
         (tmp / "hardware.json").write_text(text, encoding="utf-8")

@@ -493,10 +493,10 @@ class ModelErrorRange:
     funnel_intervals: int
 
     def as_dict(self) -> dict:
-        """The JSON object (factors to 3 significant digits)."""
+        """The JSON object (factors to 4 significant digits)."""
         return {"case": self.case, "error": self.error,
-                "linear": None if self.linear is None else [_round(v) for v in self.linear],
-                "funnels": [_round(v) for v in self.funnels], "funnels_2N": [_round(v) for v in self.funnels_fine],
+                "linear": None if self.linear is None else [_rounded(v) for v in self.linear],
+                "funnels": [_rounded(v) for v in self.funnels], "funnels_2N": [_rounded(v) for v in self.funnels_fine],
                 "linear_intervals": self.linear_intervals, "funnel_intervals": self.funnel_intervals}
 
 
@@ -727,9 +727,9 @@ def delay_sentences(data: dict) -> list:
             none = [d for d, v in zip(curve["delays_s"], fine) if v is None]
             parts = []
             if delays:
+                where = (f"{_g(min(delays))} s" if len(delays) == 1 else f"{_g(min(delays))} s to {_g(max(delays))} s")
                 parts.append(f"the critical {name} is converged in N (the two finest grids within "
-                             f"{_g(100 * CONVERGENCE_RTOL)} %) at {len(delays)} of {len(conv)} delays "
-                             f"({_g(min(delays))} s to {_g(max(delays))} s)")
+                             f"{_g(100 * CONVERGENCE_RTOL)} %) at {len(delays)} of {len(conv)} delays ({where})")
             else:
                 parts.append(f"the critical {name} is converged in N at none of the delays")
             if grow:
@@ -778,7 +778,7 @@ def model_error_sentences(data: dict) -> list:
         lo, hi = r
         left = f"below {_g(span[0])}" if lo is not None and lo <= span[0] else None
         right = f"above {_g(span[1])}" if hi is not None and hi >= span[1] else None
-        text = f"[{_g(lo)}, {_g(hi)}]"
+        text = f"[{lo:.4g}, {hi:.4g}]"
         reach = [x for x in (left, right) if x]
         return text + (f" (searched no further: it may extend {' and '.join(reach)})" if reach else "")
 
