@@ -39,6 +39,9 @@ def _small_study(monkeypatch):
     monkeypatch.setattr(hw, "STUDY_SETTINGS", dict(hw.STUDY_SETTINGS, curve_grids=(6, 8), delays_s=(1e-3,),
                                                    margin_grids=(6, 8), margin_points=200, error_linear_intervals=6,
                                                    error_funnel_intervals=6, t_end=0.5, factor_rtol=0.05))
+    monkeypatch.setattr(hw, "MARGIN_GRIDS", (6, 8))
+    monkeypatch.setattr(hw, "MARGIN_VOLTAGE_GRIDS", (6,))
+    monkeypatch.setattr(hw, "MARGIN_POINTS", 200)
 
 
 def test_vfm_hardware_json(tmp_path, capsys, _small_study):
@@ -85,5 +88,8 @@ def test_the_hardware_report_is_written_and_rewritten_by_vfm_report(tmp_path, ca
     assert {"critical_funnels.png", "damping_delay_proposed_eta.png", "damping_delay_pid_zeta.png"} <= figures
     for name in figures:
         assert f"figures/hardware/{name}" in text
+    stored = json.loads((tmp_path / "data" / "hardware_margins.json").read_text())
+    assert set(stored["margins"]["pid"]) == {"6", "8"} and stored["margins"]["pid"]["8"]["inputs"]["v"] == {
+        "delay_margin_s": None}
     assert main(["report", "--only", "hardware", "--out", str(tmp_path)]) == 0  # its own file: replaced
-    assert (tmp_path / "hardware.md").read_text() == text  # the same numbers on every run
+    assert (tmp_path / "hardware.md").read_text() == text  # the same numbers on every run (the margins reused)

@@ -2,19 +2,31 @@
 
 ``write(reports_dir)`` runs :func:`vfm_analysis.studies.hardware.hardware_study`
 (the study ``vfm hardware`` writes too) and renders ``hardware.md`` with the
-figures in ``figures/hardware/``. Every sentence comes from the study's
+figures in ``figures/hardware/``. The margins on N = 20 .. 320 (minutes) are
+stored in ``data/hardware_margins.json`` and reused while their settings match
+(``full`` recomputes them). Every sentence comes from the study's
 sentence functions (:func:`~vfm_analysis.studies.hardware.authority_sentences`
 and the others); this module only formats.
 """
 
 from __future__ import annotations
 
+import json
 import sys
 from pathlib import Path
 
 from vfm_analysis.studies import hardware as hw
 
-__all__ = ["write", "render"]
+__all__ = ["write", "render", "MARGINS_FILE"]
+
+#: The stored margins (the costly part: N up to 320), under the reports' data folder.
+MARGINS_FILE = "hardware_margins.json"
+
+
+def _margin_settings() -> dict:
+    """The settings a stored margins table must have been computed with to be reused."""
+    return {"intervals": list(hw.MARGIN_GRIDS), "voltage_intervals": list(hw.MARGIN_VOLTAGE_GRIDS),
+            "points": hw.MARGIN_POINTS}
 
 _NAME = "hardware"
 _CASES = ("proposed", "pid")
@@ -136,8 +148,9 @@ def render(data: dict, figures: dict) -> str:
             "and the three broken together (multiloop disk margin); delay margins by the frequency-domain "
             f"crossings, checked against the collocation of the delay line (`vfm margins`); {s['margin_points']} "
             "points of a log grid plus clusters around every eigenfrequency; on N = "
-            f"{', '.join(map(str, s['margin_grids']))} (`vfm margins --intervals N` for others). 'inf': no gain "
-            "crossing upwards.", ""]
+            f"{', '.join(map(str, s['margin_grids']))}, the voltage's delay margin where shown (an N x N "
+            "eigenproblem at every frequency; stored in `reports/data/hardware_margins.json`, recomputed by "
+            "`vfm report --full`). 'inf': no gain crossing upwards; '-': not computed.", ""]
     for case in _CASES:
         out += [f"### {_CASE[case]}", ""] + _margins_table(data["margins"][case]) + [""]
     out += [f"- {x}" for x in hw.margin_sentences(data)] + [""]
@@ -154,7 +167,8 @@ def write(reports_dir, *, progress: bool = True, full: bool = False) -> Path:
     progress : bool
         A message on stderr.
     full : bool
-        Accepted for ``vfm report --full``; the study always runs (it stores nothing).
+        Recompute the margins on N = 20 .. 320 even when ``data/hardware_margins.json`` holds them for the
+        same settings (the rest of the study always runs: a few tens of seconds).
     """
     from vfm_analysis.plotting.hardware import critical_funnels_plot, damping_delay_plot
     from vfm_analysis.reporting.figures import save_figure
@@ -162,10 +176,26 @@ def write(reports_dir, *, progress: bool = True, full: bool = False) -> Path:
     from vfm_analysis.spillover.critical import single_threaded_blas
 
     reports_dir = Path(reports_dir)
-    if progress:
-        print("hardware: running the hardware study", file=sys.stderr, flush=True)
+    stored = reports_dir / "data" / MARGINS_FILE
     with single_threaded_blas():
-        data = hw.hardware_study()
+        table = None
+        if stored.is_file() and not full:
+            table = json.loads(stored.read_text(encoding="utf-8"))
+            if table.get("settings") != _margin_settings():
+                if progress:
+                    print(f"hardware: {stored} was computed with other settings; recomputing", file=sys.stderr)
+                table = None
+        if table is None:
+            if progress:
+                print(f"hardware: the margins on N = {', '.join(map(str, hw.MARGIN_GRIDS))} (minutes)",
+                      file=sys.stderr, flush=True)
+            table = hw.margins_table(intervals=hw.MARGIN_GRIDS, voltage_intervals=hw.MARGIN_VOLTAGE_GRIDS,
+                                     points=hw.MARGIN_POINTS)
+            stored.parent.mkdir(parents=True, exist_ok=True)
+            io.write_text_atomic(stored, json.dumps(table, indent=1, sort_keys=True, allow_nan=False) + "\n")
+        if progress:
+            print("hardware: running the hardware study", file=sys.stderr, flush=True)
+        data = hw.hardware_study(margins=table)
     fig_dir = reports_dir / "figures" / _NAME
     fig_dir.mkdir(parents=True, exist_ok=True)
     figures = {}

@@ -36,7 +36,8 @@ from vfm_analysis.spillover.critical import CONVERGENCE_RTOL, LoopSpec, _round, 
 __all__ = ["Authority", "least_authority", "peak_demands", "TARGETS", "DELAYS", "CURVE_GRIDS", "CHEBYSHEV_ORDER",
            "DelayedVoltageLoop", "sampled_delay_eigenvalues", "DampingDelayCurve", "damping_delay_curve",
            "chebyshev_check", "sampled_check", "MARGIN_GRIDS", "MARGIN_VOLTAGE_GRIDS", "MARGIN_POINTS",
-           "margins_convergence", "voltage_margin_check", "relative_change", "power_law", "MODEL_ERRORS",
+           "margins_convergence", "margins_table", "voltage_margin_check", "relative_change", "power_law",
+           "MODEL_ERRORS",
            "FACTOR_SPAN", "FACTOR_RTOL", "check_sentences",
            "controller_values", "LINEARISABLE", "linear_stable", "funnels_held", "factor_range", "ModelErrorRange",
            "model_error_range", "STUDY_SETTINGS", "AUTHORITY_RTOL", "MARGIN_RTOL", "least_authority_table",
@@ -355,6 +356,25 @@ def margins_convergence(case: str, params: Params | None = None, *, intervals=MA
             for n in intervals}
 
 
+def margins_table(params: Params | None = None, *, intervals=MARGIN_GRIDS, voltage_intervals=MARGIN_VOLTAGE_GRIDS,
+                  points: int = MARGIN_POINTS) -> dict:
+    """The margins of both cases on each grid, rounded to 4 significant digits, with the settings they used.
+
+    ``{"settings": {...}, "margins": {case: {"N": margins JSON}}}``: what ``reports/hardware.md`` stores in
+    ``reports/data/hardware_margins.json`` (minutes on the finest grids) and reuses while its settings match.
+    """
+    settings = {"intervals": [int(n) for n in intervals], "voltage_intervals": [int(n) for n in voltage_intervals],
+                "points": int(points)}
+    out = {}
+    for case in ("proposed", "pid"):
+        conv = margins_convergence(case, params, intervals=intervals, voltage_intervals=voltage_intervals,
+                                   points=points)
+        out[case] = {str(n): {"inputs": {ch: {k: _rounded(v) for k, v in d.items()} for ch, d in m["inputs"].items()},
+                              "multiloop_disk_margin": _rounded(m["multiloop_disk_margin"])}
+                     for n, m in conv.items()}
+    return {"settings": settings, "margins": out}
+
+
 def voltage_margin_check(case: str, margin: float, params: Params | None = None, *, intervals: int = 20,
                          order: int = CHEBYSHEV_ORDER, step: float = 0.01) -> tuple:
     """(stable at (1 - step) ``margin``, unstable at (1 + step) ``margin``) of the loop with its voltage delayed,
@@ -573,12 +593,15 @@ def _rounded(x, digits: int = 4):
     return None if x is None or not np.isfinite(x) else float(f"{x:.{digits}g}")
 
 
-def hardware_study(params: Params | None = None, *, settings: dict | None = None) -> dict:
+def hardware_study(params: Params | None = None, *, settings: dict | None = None, margins: dict | None = None
+                   ) -> dict:
     """Everything ``reports/hardware.md`` says, as one JSON-ready dict (values rounded: identical on every machine).
 
     Keys: ``settings``, the least authorities (:func:`least_authority_table`), ``damping_delay``
     {case: :meth:`DampingDelayCurve.as_dict`}, ``chebyshev_check`` and ``sampled_check`` (Case 3),
     ``margins`` {case: {N: margins}}, ``model_error`` {case: {error: :meth:`ModelErrorRange.as_dict`}}.
+    ``margins``, when given, is a :func:`margins_table` already computed (the report's stored one, on grids
+    up to N = 320); otherwise the margins are computed on the settings' ``margin_grids``.
     """
     params = paper() if params is None else params
     s = dict(STUDY_SETTINGS, **(settings or {}))
@@ -602,17 +625,15 @@ def hardware_study(params: Params | None = None, *, settings: dict | None = None
     data["sampled_check"] = {"delays_s": list(samp["delays_s"]), "steps": list(samp["steps"]),
                              "intervals": s["curve_grids"][0], "chebyshev": [_round(v) for v in samp["chebyshev"]],
                              "sampled": {str(k): [_round(v) for v in row] for k, row in samp["sampled"].items()}}
-    data["margins"] = {}
-    for case in ("proposed", "pid"):
-        conv = margins_convergence(case, params, intervals=s["margin_grids"], voltage_intervals=s["margin_grids"],
-                                   points=s["margin_points"])
-        data["margins"][case] = {str(n): {"inputs": {ch: {k: _rounded(v) for k, v in d.items()}
-                                                     for ch, d in m["inputs"].items()},
-                                          "multiloop_disk_margin": _rounded(m["multiloop_disk_margin"])}
-                                 for n, m in conv.items()}
+    if margins is None:
+        margins = margins_table(params, intervals=s["margin_grids"], voltage_intervals=s["margin_grids"],
+                                points=s["margin_points"])
+    data["margins"] = margins["margins"]
+    data["settings"]["margin_grids"] = list(margins["settings"]["intervals"])
+    data["settings"]["margin_points"] = margins["settings"]["points"]
     data["voltage_margin_check"] = {}
     for case in ("proposed", "pid"):
-        n = str(s["margin_grids"][-1])
+        n = [k for k, m in data["margins"][case].items() if m["inputs"]["v"]["delay_margin_s"] is not None][-1]
         dm = data["margins"][case][n]["inputs"]["v"]["delay_margin_s"]
         below, above = voltage_margin_check(case, dm, params, intervals=int(n), order=s["chebyshev_order"])
         data["voltage_margin_check"][case] = {"intervals": int(n), "stable_below": below, "unstable_above": above}
@@ -701,7 +722,7 @@ def delay_sentences(data: dict) -> list:
     out = []
     for case in ("proposed", "pid"):
         m = data["margins"][case]
-        grids = [int(n) for n in m]
+        grids = [int(n) for n in m if m[n]["inputs"]["v"]["delay_margin_s"] is not None]
         dv = [m[str(n)]["inputs"]["v"]["delay_margin_s"] for n in grids]
         p = power_law(grids, dv)
         if p is not None and len(grids) >= 2:
