@@ -235,3 +235,35 @@ def test_check_sentences_follow_the_numbers():
     assert "does not give" in s[2]
     data["chebyshev_check"]["pid"]["zeta"][1] = [None]
     assert "(0.149 against none)" in hw.check_sentences(data)[1]
+
+
+def test_the_robustness_summary_of_final_errors_leaves_out_runs_that_stopped_early():
+    """A run stopped by a funnel breach has no error at 4 s: |final_e| is summarised over completed runs only."""
+    from vfm_analysis.studies import robustness as rb
+
+    class Table(dict):
+        columns = ("status", "final_e1", "final_e2", "peak_v", "plant.M", "settling_e1", "settling_e2",
+                   "settling_e3")
+        parameters = ("plant.M",)
+
+        def __len__(self):
+            return 4
+
+        def status_counts(self):
+            return {}
+
+        def funnel_share(self):
+            return dict.fromkeys(("e1", "e2", "e3", "all"), 0.5)
+
+    def table(status):
+        return Table({"status": np.array(status), "final_e1": np.array([1.0, -2.0, 3.0, 100.0]),
+                      "final_e2": np.array([1.0, 1.0, 1.0, 1.0]), "peak_v": np.ones(4), "plant.M": np.arange(4.0),
+                      "settling_e1": np.ones(4), "settling_e2": np.ones(4), "settling_e3": np.ones(4)})
+
+    done = ["completed"] * 4
+    stopped = ["completed", "completed", "completed", "funnel_breach"]
+    rep = rb.robustness_report({"pid": table(done), "proposed": table(stopped)})
+    s = rep.summaries[("final_e1", "proposed")]
+    assert (s.median, s.high, s.finite, s.total) == (2.0, 3.0, 3, 4)
+    assert rep.summaries[("final_e1", "pid")].high == 100.0
+    assert rep.final_ratios["final_e1"] == pytest.approx(2.5 / 2.0)

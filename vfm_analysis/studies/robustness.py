@@ -108,8 +108,22 @@ def table_matches(table, spec) -> bool:
 
 
 def _metric(table, col) -> np.ndarray:
+    """The column as floats; |final_*| with NaN for the runs that stopped before the end (a funnel breach):
+    their last value is not the error at the horizon the row names."""
     v = np.asarray(table[col], dtype=float)
-    return np.abs(v) if col.startswith("final_") else v
+    if not col.startswith("final_"):
+        return v
+    v = np.abs(v)
+    if "status" in table.columns:
+        v = np.where(np.asarray(table["status"]) == "completed", v, np.nan)
+    return v
+
+
+def _median(values) -> float:
+    """The median of the finite values (NaN when there are none)."""
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    return float(np.median(v)) if v.size else math.nan
 
 
 @dataclass(frozen=True)
@@ -133,7 +147,8 @@ class RobustnessReport:
     settled : dict
         ``{(column, case): runs settled}`` for settling_e1..e3.
     final_ratios : dict
-        ``{column: median |e(4 s)| under Case 2 / under Case 3}`` for final_e1, final_e2.
+        ``{column: median |e(4 s)| under Case 2 / under Case 3}`` for final_e1, final_e2, over the runs
+        that reached 4 s (completed).
     voltage_spread : dict
         ``{case: max - min of peak_v}`` [V].
     """
@@ -161,7 +176,7 @@ class RobustnessReport:
                        f"{self.settled[(col, 'proposed')]} of {n} plants under Case 3, "
                        f"{self.settled[(col, 'pid')]} of {n} under Case 2.")
         for col, ratio in self.final_ratios.items():
-            out.append(f"Median |{col[-2:]}(4 s)|: Case 2 / Case 3 = {_short(ratio)}.")
+            out.append(f"Median |{col[-2:]}(4 s)| over the runs that reached 4 s: Case 2 / Case 3 = {_short(ratio)}.")
         out.append(f"The peak voltage varies most with the plant (range {_short(self.voltage_spread['proposed'])} V "
                    f"under Case 3, {_short(self.voltage_spread['pid'])} V under Case 2); see the sensitivity table "
                    "for which parameter drives it.")
@@ -196,8 +211,9 @@ def robustness_report(tables: dict) -> RobustnessReport:
                     correlations[(col, c, name)] = correlation(t[name], _metric(t, col))
     settled = {(col, c): int(np.isfinite(np.asarray(tables[c][col], dtype=float)).sum())
                for col in ("settling_e1", "settling_e2", "settling_e3") for c in CASES}
-    ratios = {col: float(np.median(np.abs(tables["pid"][col])) / np.median(np.abs(prop[col])))
-              for col in ("final_e1", "final_e2")}
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratios = {col: float(np.float64(_median(_metric(tables["pid"], col))) / _median(_metric(prop, col)))
+                  for col in ("final_e1", "final_e2")}
     spread = {c: float(np.ptp(np.asarray(t["peak_v"], dtype=float))) for c, t in tables.items()}
     return RobustnessReport(
         runs=len(prop), parameters=params, counts={c: t.status_counts() for c, t in tables.items()},
