@@ -216,11 +216,12 @@ def test_the_voltage_margin_check_flips_with_the_margin_it_is_given():
     assert hw.voltage_margin_check("proposed", 1.2 * margin, intervals=8) == (False, True)
     assert hw.voltage_margin_check("proposed", 0.8 * margin, intervals=8) == (True, False)
     data = _planted()
-    data["voltage_margin_check"] = {c: {"intervals": 40, "stable_below": True, "unstable_above": True}
-                                    for c in ("proposed", "pid")}
-    assert "confirms the voltage's delay margin" in hw.delay_sentences(data)[1]
-    data["voltage_margin_check"]["proposed"]["stable_below"] = False
-    assert "does not confirm the voltage's delay margin (unstable 1 % below it)" in hw.delay_sentences(data)[1]
+    data["voltage_margin_check"] = {c: [{"intervals": n, "stable_below": True, "unstable_above": True}
+                                        for n in (20, 40)] for c in ("proposed", "pid")}
+    assert "on N = 20, 40 the collocation of the delay line confirms the voltage's delay margin" in \
+        hw.delay_sentences(data)[1]
+    data["voltage_margin_check"]["proposed"][1]["stable_below"] = False
+    assert "does not confirm the voltage's delay margin (N = 40: unstable 1 % below it)" in hw.delay_sentences(data)[1]
 
 
 def test_check_sentences_follow_the_numbers():

@@ -633,10 +633,13 @@ def hardware_study(params: Params | None = None, *, settings: dict | None = None
     data["settings"]["margin_points"] = margins["settings"]["points"]
     data["voltage_margin_check"] = {}
     for case in ("proposed", "pid"):
-        n = [k for k, m in data["margins"][case].items() if m["inputs"]["v"]["delay_margin_s"] is not None][-1]
-        dm = data["margins"][case][n]["inputs"]["v"]["delay_margin_s"]
-        below, above = voltage_margin_check(case, dm, params, intervals=int(n), order=s["chebyshev_order"])
-        data["voltage_margin_check"][case] = {"intervals": int(n), "stable_below": below, "unstable_above": above}
+        rows = []
+        for n, m in data["margins"][case].items():
+            dm = m["inputs"]["v"]["delay_margin_s"]
+            if dm is not None:
+                below, above = voltage_margin_check(case, dm, params, intervals=int(n), order=s["chebyshev_order"])
+                rows.append({"intervals": int(n), "stable_below": below, "unstable_above": above})
+        data["voltage_margin_check"][case] = rows
     data["model_error"] = {case: {e: model_error_range(case, e, params, linear_intervals=s["error_linear_intervals"],
                                                        funnel_intervals=s["error_funnel_intervals"], t_end=s["t_end"],
                                                        rtol=s["factor_rtol"]).as_dict()
@@ -731,14 +734,20 @@ def delay_sentences(data: dict) -> list:
                      "loop predicts" if dv[-1] < dv[0] else "")
             out.append(f"{_CASE[case]}: the voltage's delay margin {trend} with N, from {_g(dv[0])} s on "
                        f"N = {grids[0]} to {_g(dv[-1])} s on N = {grids[-1]} (about N^{p:.1f}){datko}.")
-        check = data.get("voltage_margin_check", {}).get(case)
-        if check is not None:
-            ok = check["stable_below"] and check["unstable_above"]
-            out.append(f"{_CASE[case]}: on N = {check['intervals']} the collocation of the delay line "
-                       + ("confirms the voltage's delay margin (stable 1 % below it, unstable 1 % above)." if ok else
-                          "does not confirm the voltage's delay margin ("
-                          + ("unstable 1 % below it" if not check["stable_below"] else "stable 1 % above it")
-                          + "): the frequency scan missed a crossing or the margin is not where it says."))
+        checks = data.get("voltage_margin_check", {}).get(case) or []
+        if checks:
+            grids_checked = ", ".join(str(c["intervals"]) for c in checks)
+            failed = [c for c in checks if not (c["stable_below"] and c["unstable_above"])]
+            if not failed:
+                out.append(f"{_CASE[case]}: on N = {grids_checked} the collocation of the delay line confirms the "
+                           "voltage's delay margin (stable 1 % below it, unstable 1 % above).")
+            else:
+                what = "; ".join(f"N = {c['intervals']}: "
+                                 + ("unstable 1 % below it" if not c["stable_below"] else "stable 1 % above it")
+                                 for c in failed)
+                out.append(f"{_CASE[case]}: the collocation of the delay line does not confirm the voltage's delay "
+                           f"margin ({what}): the frequency scan missed a crossing or the margin is not where it "
+                           "says.")
         curve = data["damping_delay"][case]
         for which, name in (("eta", "Kelvin-Voigt eta"), ("zeta", "modal zeta")):
             conv = curve["converged"][which]
