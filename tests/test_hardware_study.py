@@ -268,3 +268,37 @@ def test_the_robustness_summary_of_final_errors_leaves_out_runs_that_stopped_ear
     assert (s.median, s.high, s.finite, s.total) == (2.0, 3.0, 3, 4)
     assert rep.summaries[("final_e1", "pid")].high == 100.0
     assert rep.final_ratios["final_e1"] == pytest.approx(2.5 / 2.0)
+
+
+def test_a_stored_margins_table_is_read_in_increasing_n(monkeypatch):
+    """JSON sorts the grids as strings ("160" before "20"); the study puts them back in increasing N."""
+    table = {"settings": {"intervals": [20, 160], "voltage_intervals": [20], "points": 10},
+             "margins": {c: {"160": _margin(v_dm=None), "20": _margin(v_dm=1e-5)} for c in ("proposed", "pid")}}
+    for name in ("least_authority_table", "damping_delay_curve", "chebyshev_check", "sampled_check",
+                 "voltage_margin_check", "model_error_range"):
+        monkeypatch.setattr(hw, name, _stub(name))
+    data = hw.hardware_study(margins=table)
+    assert list(data["margins"]["pid"]) == ["20", "160"]
+    assert data["settings"]["margin_grids"] == [20, 160]
+    assert [c["intervals"] for c in data["voltage_margin_check"]["pid"]] == [20]
+
+
+def _stub(name):
+    """Cheap stand-ins for the study's pieces (only the margins' handling is under test)."""
+    def least_authority_table(*a, **k):
+        return {key: {c: dict.fromkeys(hw.TARGETS) for c in ("proposed", "pid")}
+                for key in ("least_authority", "least_authority_check", "peak_demand", "bracketed")} | {
+            "intervals": 10, "check_intervals": 20}
+
+    class Curve:
+        def as_dict(self):
+            return {}
+
+    stubs = {"least_authority_table": least_authority_table,
+             "damping_delay_curve": lambda *a, **k: Curve(),
+             "chebyshev_check": lambda *a, **k: {"order": (8, 16), "delays_s": (), "eta": ((), ()),
+                                                 "zeta": ((), ())},
+             "sampled_check": lambda *a, **k: {"delays_s": (), "steps": (), "chebyshev": (), "sampled": {}},
+             "voltage_margin_check": lambda *a, **k: (True, True),
+             "model_error_range": lambda case, e, *a, **k: hw.ModelErrorRange(case, e, None, (1, 1), (1, 1), 20, 10)}
+    return stubs[name]

@@ -628,7 +628,8 @@ def hardware_study(params: Params | None = None, *, settings: dict | None = None
     if margins is None:
         margins = margins_table(params, intervals=s["margin_grids"], voltage_intervals=s["margin_grids"],
                                 points=s["margin_points"])
-    data["margins"] = margins["margins"]
+    # Grids in increasing N (a stored table's keys are strings, in whatever order its file has them).
+    data["margins"] = {case: {n: m[n] for n in sorted(m, key=int)} for case, m in margins["margins"].items()}
     data["settings"]["margin_grids"] = list(margins["settings"]["intervals"])
     data["settings"]["margin_points"] = margins["settings"]["points"]
     data["voltage_margin_check"] = {}
