@@ -37,11 +37,13 @@ def _small_study(monkeypatch):
     from vfm_analysis.studies import hardware as hw
 
     monkeypatch.setattr(hw, "STUDY_SETTINGS", dict(hw.STUDY_SETTINGS, curve_grids=(6, 8), delays_s=(1e-3,),
-                                                   margin_grids=(6, 8), margin_points=200, error_linear_intervals=6,
+                                                   margin_grids=(6, 8), margin_points=200,
+                                                   margin_voltage_points=400, error_linear_intervals=6,
                                                    error_funnel_intervals=6, t_end=0.5, factor_rtol=0.05))
     monkeypatch.setattr(hw, "MARGIN_GRIDS", (6, 8))
     monkeypatch.setattr(hw, "MARGIN_VOLTAGE_GRIDS", (6,))
     monkeypatch.setattr(hw, "MARGIN_POINTS", 200)
+    monkeypatch.setattr(hw, "MARGIN_VOLTAGE_POINTS", 400)
 
 
 def test_vfm_hardware_json(tmp_path, capsys, _small_study):

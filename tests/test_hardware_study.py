@@ -127,8 +127,10 @@ def test_the_funnels_hold_inside_the_range_and_not_just_outside():
 
 
 def test_margins_convergence_leaves_the_voltage_out_where_asked():
-    conv = hw.margins_convergence("pid", intervals=(4, 6), voltage_intervals=(4,), points=200)
+    conv = hw.margins_convergence("pid", intervals=(4, 6), voltage_intervals=(4,), points=200, voltage_points=500)
     assert conv[4]["inputs"]["v"]["delay_margin_s"] > 0 and conv[6]["inputs"]["v"]["delay_margin_s"] is None
+    assert conv[4]["inputs"]["v"]["delay_margin_s"] == mg.delay_margin(mg.loop_parts("pid", paper(), 4), "v",
+                                                                        points=500)
     direct = mg.margins("pid", paper(), 6, points=200)
     assert conv[6]["inputs"]["tau"]["disk_margin"] == direct.inputs["tau"]["disk_margin"]
 
@@ -146,7 +148,7 @@ def test_the_critical_limit_run_uses_the_common_fraction_of_each_peak():
 def _report_data():
     data = _planted()
     data["settings"].update(t_end=4.0, authority_rtol=0.01, chebyshev_order=8, curve_grids=[10, 20], intervals=10,
-                            margin_grids=[20, 40],
+                            margin_grids=[20, 40], margin_voltage_points=4000,
                             factor_rtol=1e-3, error_linear_intervals=20, margin_points=1000)
     data["peak_demand"] = {c: {"tau": 8.5, "u_m": 41.0, "u_L": 0.8, "v": 55.0} for c in ("proposed", "pid")}
     data["chebyshev_check"] = {c: {"order": [8, 16], "delays_s": [1e-4], "intervals": 20,

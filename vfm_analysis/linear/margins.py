@@ -341,11 +341,13 @@ class Margins:
 
 
 def margins(case: str, params: Params | None = None, intervals: int = 20, *, points: int = 4000,
-            voltage: bool = True) -> Margins:
+            voltage: bool = True, voltage_points: int | None = None) -> Margins:
     """Gain, phase, disk and delay margins of the linearised ``case`` loop on the FD model with N = ``intervals``.
 
     ``voltage=False`` leaves out the voltage's delay margin (its ``delay_margin_s`` is then None): it is the
-    costly one on fine grids (an N x N eigenproblem at every frequency of its scan).
+    costly one on fine grids (an N x N eigenproblem at every frequency of its scan). ``voltage_points``: the
+    log grid of that scan (default ``points``; its crossings lie in narrow bands near the high modes, and a
+    coarse grid can step over a pair of them).
 
     Examples
     --------
@@ -374,7 +376,8 @@ def margins(case: str, params: Params | None = None, intervals: int = 20, *, poi
         dm, _, _ = ct.disk_margins(loop_system(loop, (name,)), omega)
         inputs[name] = {"gain_margin": float(gm), "phase_margin_deg": float(pm), "disk_margin": float(dm),
                         "delay_margin_s": delay_margin(loop, name, points=points)}
-    inputs["v"] = {"delay_margin_s": delay_margin(loop, "v", points=points) if voltage else None}
+    vp = points if voltage_points is None else int(voltage_points)
+    inputs["v"] = {"delay_margin_s": delay_margin(loop, "v", points=vp) if voltage else None}
     omega = _frequency_grid(np.linalg.eigvals(loop.open_at(POINT_CHANNELS)), points)
     mdm, _, _ = ct.disk_margins(loop_system(loop), omega)
     return Margins(case, int(intervals), inputs, float(mdm))

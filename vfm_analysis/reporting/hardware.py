@@ -26,7 +26,7 @@ MARGINS_FILE = "hardware_margins.json"
 def _margin_settings() -> dict:
     """The settings a stored margins table must have been computed with to be reused."""
     return {"intervals": list(hw.MARGIN_GRIDS), "voltage_intervals": list(hw.MARGIN_VOLTAGE_GRIDS),
-            "points": hw.MARGIN_POINTS}
+            "points": hw.MARGIN_POINTS, "voltage_points": hw.MARGIN_VOLTAGE_POINTS}
 
 _NAME = "hardware"
 _CASES = ("proposed", "pid")
@@ -147,7 +147,8 @@ def render(data: dict, figures: dict) -> str:
             "Loop at a time at tau, u_m, u_L (python-control's `stability_margins` and `disk_margins`, balanced) "
             "and the three broken together (multiloop disk margin); delay margins by the frequency-domain "
             f"crossings, checked against the collocation of the delay line (`vfm margins`); {s['margin_points']} "
-            "points of a log grid plus clusters around every eigenfrequency; on N = "
+            f"points of a log grid ({s['margin_voltage_points']} for the voltage) plus clusters around every "
+            "eigenfrequency; on N = "
             f"{', '.join(map(str, s['margin_grids']))}, the voltage's delay margin where shown (an N x N "
             "eigenproblem at every frequency; stored in `reports/data/hardware_margins.json`, recomputed by "
             "`vfm report --full`). 'inf': no gain crossing upwards; '-': not computed.", ""]
@@ -190,7 +191,7 @@ def write(reports_dir, *, progress: bool = True, full: bool = False) -> Path:
                 print(f"hardware: the margins on N = {', '.join(map(str, hw.MARGIN_GRIDS))} (minutes)",
                       file=sys.stderr, flush=True)
             table = hw.margins_table(intervals=hw.MARGIN_GRIDS, voltage_intervals=hw.MARGIN_VOLTAGE_GRIDS,
-                                     points=hw.MARGIN_POINTS)
+                                     points=hw.MARGIN_POINTS, voltage_points=hw.MARGIN_VOLTAGE_POINTS)
             stored.parent.mkdir(parents=True, exist_ok=True)
             io.write_text_atomic(stored, json.dumps(table, indent=1, sort_keys=True, allow_nan=False) + "\n")
         if progress:

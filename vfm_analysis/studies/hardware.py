@@ -36,6 +36,7 @@ from vfm_analysis.spillover.critical import CONVERGENCE_RTOL, LoopSpec, _round, 
 __all__ = ["Authority", "least_authority", "peak_demands", "TARGETS", "DELAYS", "CURVE_GRIDS", "CHEBYSHEV_ORDER",
            "DelayedVoltageLoop", "sampled_delay_eigenvalues", "DampingDelayCurve", "damping_delay_curve",
            "chebyshev_check", "sampled_check", "MARGIN_GRIDS", "MARGIN_VOLTAGE_GRIDS", "MARGIN_POINTS",
+           "MARGIN_VOLTAGE_POINTS",
            "margins_convergence", "margins_table", "voltage_margin_check", "relative_change", "power_law",
            "MODEL_ERRORS",
            "FACTOR_SPAN", "FACTOR_RTOL", "check_sentences",
@@ -341,34 +342,38 @@ def sampled_check(case: str, params: Params | None = None, *, intervals: int = 1
 #: The grids of the margins; the voltage's delay margin (an N x N eigenproblem at each frequency) on the first three.
 MARGIN_GRIDS = (20, 40, 80, 160, 320)
 MARGIN_VOLTAGE_GRIDS = (20, 40, 80)
-#: Frequencies of the margins' log grid (the eigenfrequency clusters are added).
+#: Frequencies of the margins' log grid (the eigenfrequency clusters are added); the voltage's scan on a finer
+#: one (on N = 80 a 1000-point grid stepped over a pair of crossings: 5.04e-8 s instead of 4.95e-8 s, the value
+#: of the 4000-point grid and of the collocation of the delay line).
 MARGIN_POINTS = 1000
+MARGIN_VOLTAGE_POINTS = 4000
 
 
 def margins_convergence(case: str, params: Params | None = None, *, intervals=MARGIN_GRIDS,
-                        voltage_intervals=MARGIN_VOLTAGE_GRIDS, points: int = MARGIN_POINTS) -> dict:
+                        voltage_intervals=MARGIN_VOLTAGE_GRIDS, points: int = MARGIN_POINTS,
+                        voltage_points: int | None = None) -> dict:
     """{N: :meth:`vfm_analysis.linear.margins.Margins.to_json`} of ``case`` on each grid.
 
     The voltage's delay margin is computed on ``voltage_intervals`` only (None elsewhere).
     """
     params = paper() if params is None else params
-    return {int(n): margins(case, params, int(n), points=points, voltage=int(n) in voltage_intervals).to_json()
-            for n in intervals}
+    return {int(n): margins(case, params, int(n), points=points, voltage=int(n) in voltage_intervals,
+                            voltage_points=voltage_points).to_json() for n in intervals}
 
 
 def margins_table(params: Params | None = None, *, intervals=MARGIN_GRIDS, voltage_intervals=MARGIN_VOLTAGE_GRIDS,
-                  points: int = MARGIN_POINTS) -> dict:
+                  points: int = MARGIN_POINTS, voltage_points: int = MARGIN_VOLTAGE_POINTS) -> dict:
     """The margins of both cases on each grid, rounded to 4 significant digits, with the settings they used.
 
     ``{"settings": {...}, "margins": {case: {"N": margins JSON}}}``: what ``reports/hardware.md`` stores in
     ``reports/data/hardware_margins.json`` (minutes on the finest grids) and reuses while its settings match.
     """
     settings = {"intervals": [int(n) for n in intervals], "voltage_intervals": [int(n) for n in voltage_intervals],
-                "points": int(points)}
+                "points": int(points), "voltage_points": int(voltage_points)}
     out = {}
     for case in ("proposed", "pid"):
         conv = margins_convergence(case, params, intervals=intervals, voltage_intervals=voltage_intervals,
-                                   points=points)
+                                   points=points, voltage_points=voltage_points)
         out[case] = {str(n): {"inputs": {ch: {k: _rounded(v) for k, v in d.items()} for ch, d in m["inputs"].items()},
                               "multiloop_disk_margin": _rounded(m["multiloop_disk_margin"])}
                      for n, m in conv.items()}
@@ -542,7 +547,8 @@ def model_error_range(case: str, error: str, params: Params | None = None, *, li
 #: What the report's study computes, and on which grids (its cost: a few tens of seconds on one core).
 STUDY_SETTINGS = {"intervals": 10, "authority_rtol": 0.01, "t_end": 4.0, "curve_grids": CURVE_GRIDS,
                   "delays_s": DELAYS, "chebyshev_order": CHEBYSHEV_ORDER, "margin_grids": (20, 40),
-                  "margin_points": MARGIN_POINTS, "error_linear_intervals": 20, "error_funnel_intervals": 10,
+                  "margin_points": MARGIN_POINTS, "margin_voltage_points": MARGIN_VOLTAGE_POINTS,
+                  "error_linear_intervals": 20, "error_funnel_intervals": 10,
                   "factor_span": FACTOR_SPAN, "factor_rtol": FACTOR_RTOL}
 #: Two grids agree on a least authority when they differ by at most this fraction.
 AUTHORITY_RTOL = 0.05
@@ -627,11 +633,12 @@ def hardware_study(params: Params | None = None, *, settings: dict | None = None
                              "sampled": {str(k): [_round(v) for v in row] for k, row in samp["sampled"].items()}}
     if margins is None:
         margins = margins_table(params, intervals=s["margin_grids"], voltage_intervals=s["margin_grids"],
-                                points=s["margin_points"])
+                                points=s["margin_points"], voltage_points=s["margin_voltage_points"])
     # Grids in increasing N (a stored table's keys are strings, in whatever order its file has them).
     data["margins"] = {case: {n: m[n] for n in sorted(m, key=int)} for case, m in margins["margins"].items()}
     data["settings"]["margin_grids"] = list(margins["settings"]["intervals"])
     data["settings"]["margin_points"] = margins["settings"]["points"]
+    data["settings"]["margin_voltage_points"] = margins["settings"].get("voltage_points", margins["settings"]["points"])
     data["voltage_margin_check"] = {}
     for case in ("proposed", "pid"):
         rows = []
