@@ -95,7 +95,10 @@ def test_sweep_table_to_parquet_round_trips(tmp_path):
     pytest.importorskip("pyarrow", reason="pyarrow missing: the formats extra is not installed")
     table = sweep.read_table(STORED_TABLE)
     path = table.to_parquet(tmp_path / "runs.parquet")
-    pd.testing.assert_frame_equal(pd.read_parquet(path), pd.read_csv(STORED_TABLE))
+    back = pd.read_parquet(path)
+    # An undecided funnel flag is a null: Parquet reads it back as None, read_csv as NaN (the same missing value).
+    back = back.astype({c: object for c in back.columns if back[c].dtype == object}).where(back.notna(), np.nan)
+    pd.testing.assert_frame_equal(back, pd.read_csv(STORED_TABLE))
 
 
 def test_result_npz_holds_w_L_and_older_files_are_still_read(run, tmp_path):

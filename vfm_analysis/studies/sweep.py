@@ -969,7 +969,17 @@ class Table:
             import pandas as pd
         except ImportError as exc:  # pragma: no cover - depends on the environment
             raise ImportError('Table.to_pandas needs pandas: pip install "vfm_analysis[formats]"') from exc
-        return pd.DataFrame({c: np.asarray(self.data[c]) for c in self.columns}, columns=list(self.columns))
+        def column(name):
+            """The column; a funnel flag with undecided runs as objects, NaN where undecided (as read_csv)."""
+            values = np.asarray(self.data[name])
+            undecided = np.asarray(self.undecided.get(name, np.zeros(values.shape, dtype=bool)), dtype=bool)
+            if not undecided.any():
+                return values
+            out = values.astype(object)
+            out[undecided] = np.nan
+            return out
+
+        return pd.DataFrame({c: column(c) for c in self.columns}, columns=list(self.columns))
 
     def to_xarray(self):
         """The table as an ``xarray.Dataset`` along the dimension ``run`` (needs xarray).
