@@ -188,7 +188,10 @@ def _figures(fig_dir: Path, tables: dict, nominal: bool = False) -> list[Path]:
     written = []
 
     fig, ax = plt.subplots(figsize=(6.4, 4))
-    funnel_share({_LABELS[c]: t.funnel_share() for c, t in tables.items()}, ax=ax)
+    shares = {_LABELS[c]: t.funnel_share() for c, t in tables.items()}
+    funnel_share(shares, ax=ax)
+    if max(v for d in shares.values() for v in d.values()) < 0.5:  # low bars: the legend above them, not on them
+        ax.legend(loc="upper right", fontsize="small")
     ax.set_title(f"Funnels held over the whole 4 s, {len(tables['proposed'])} plants with +/- 20 % M, EI, rho, I_h"
                  + (", nominal laws" if nominal else ""),
                  fontsize="small")

@@ -461,7 +461,7 @@ def factor_range(holds, span=FACTOR_SPAN, rtol: float = FACTOR_RTOL) -> tuple:
     --------
     >>> lo, hi = factor_range(lambda f: 0.25 < f < 3.0)
     >>> round(lo, 2), round(hi, 2)
-    (0.25, 2.99)
+    (0.25, 3.0)
     """
     if not holds(1.0):
         return None, None
