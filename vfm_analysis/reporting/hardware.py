@@ -93,8 +93,20 @@ def _errors_table(data) -> list:
 
 
 def render(data: dict, figures: dict) -> str:
-    """The Markdown of the report from :func:`~vfm_analysis.studies.hardware.hardware_study`'s data and the
-    figures' paths relative to the report ({name: path})."""
+    """The Markdown of the report.
+
+    Parameters
+    ----------
+    data : dict
+        The JSON data of :func:`~vfm_analysis.studies.hardware.hardware_study` (its sentences included).
+    figures : dict
+        ``{name: path}`` of the figures, relative to the report.
+
+    Returns
+    -------
+    str
+        The Markdown text.
+    """
     s = data["settings"]
     cheb, samp = data["chebyshev_check"], data["sampled_check"]
     out = ["# What the paper's law asks of real hardware", "",
@@ -170,6 +182,11 @@ def write(reports_dir, *, progress: bool = True, full: bool = False) -> Path:
     full : bool
         Recompute the margins on N = 20 .. 320 even when ``data/hardware_margins.json`` holds them for the
         same settings (the rest of the study always runs: a few tens of seconds).
+
+    Returns
+    -------
+    Path
+        The Markdown file written.
     """
     from vfm_analysis.plotting.hardware import critical_funnels_plot, damping_delay_plot
     from vfm_analysis.reporting.figures import save_figure
