@@ -175,6 +175,28 @@ class LoopSpec:
             return sp.realisation_eigenvalues(truth, self.realisation, self.patches)
         return sp.sampled_eigenvalues(truth, self.sample_rate, self.filter)[0]
 
+    def matrix(self, truth: sp.PlantModel, discretisation: str = "van_loan") -> tuple[np.ndarray, float | None]:
+        """(closed-loop matrix, sample period [s] or None) whose eigenvalues :meth:`eigenvalues` gives.
+
+        Continuous loops: A with eigenvalues s [1/s]; sampled: the one-period map with eigenvalues
+        z = exp(s T). The same matrices as :meth:`eigenvalues` builds (what the tracked decisions of
+        :func:`critical_damping` follow by shift-invert). ``discretisation`` (sampled only): see
+        :func:`~vfm_analysis.spillover.models.sampled_closed_loop`.
+        """
+        if self.controller is not None:
+            return sp._close_loop(self.controller, truth), None
+        if self.kind == "paper":
+            from vfm_analysis.linear import models as linear
+
+            return linear.state_space("proposed", "fd", truth.params, intervals=truth.size).A, None
+        if self.kind == "paper_patches":
+            M, D, K = sp.realisation_matrices(truth, self.realisation, self.patches)
+            return sp._first_order(M, D, K, np.zeros((M.shape[0], 1)))[0], None
+        cutoff = 2 * np.pi * self.sample_rate / 10 if self.filter == "modal_lowpass" else None
+        period = 1.0 / self.sample_rate
+        closed, _ = sp.sampled_closed_loop(truth, period, filter_cutoff_rad_s=cutoff, discretisation=discretisation)
+        return closed, period
+
     def evaluate(self, truth: sp.PlantModel):
         """The spillover measures of the loop on ``truth``."""
         if self.controller is not None:
@@ -235,7 +257,10 @@ class CriticalDamping:
         A decade point above ``value`` was found unstable (stability not
         monotone in the damping).
     evaluations : int
-        Eigenvalue problems solved.
+        Eigenvalue problems solved (dense or by shift-invert).
+    proved : int
+        Of those, the decisions "unstable" proved by a followed eigenvalue without a dense
+        eigensolve (:func:`critical_damping`'s tracking; the result is the same without).
     """
 
     which: str
@@ -246,6 +271,7 @@ class CriticalDamping:
     abscissa_undamped: float
     regains_instability: bool
     evaluations: int
+    proved: int = 0
 
     def as_dict(self) -> dict:
         """The JSON object of the result (``value`` rounded to 3 significant digits, None if not found)."""
@@ -260,9 +286,121 @@ def _round(value, digits: int = 3):
     return float(f"{value:.{digits}g}")
 
 
+#: Eigenvalues followed by shift-invert between two decisions of a search (the rightmost unstable ones).
+TRACKED = 2
+#: A tracked eigenvalue proves instability when its real part exceeds this many times the largest
+#: stability tolerance the dense spectrum can have (a rigorous bound, see :class:`_Tracker`).
+TRACKING_MARGIN = 10.0
+#: Relative residual ||A v - lambda v|| / (||A|| ||v||) below which a tracked eigenpair is accepted.
+TRACKING_RESIDUAL = 1e-10
+#: A sampled loop's decision is taken on the cheaper one-period map (``discretisation="inverse"``,
+#: equal to rounding) when its abscissa is below this fraction of the tolerance or above its inverse
+#: times it; in between on the Van Loan map itself. Measured at N = 80 and 320, 1e3 to 1e5 Hz: the two
+#: maps' abscissae differ by at most 4e-2 tolerances, their tolerances by 3 % (the fastest decaying
+#: eigenvalues, z near 0, set max|s|).
+SAMPLED_MARGIN = 0.5
+#: |z| below which a sampled loop's eigenvalue is dropped (as in
+#: :func:`~vfm_analysis.spillover.models.sampled_eigenvalues`).
+_Z_FLOOR = 1e-300
+
+
+def _period(loop) -> float | None:
+    """The sample period [s] of a sampled loop (its matrix's eigenvalues are z = exp(s T)), else None."""
+    rate = getattr(loop, "sample_rate", None)
+    return None if rate is None else 1.0 / rate
+
+
+class _Tracker:
+    """Proofs of instability from a few eigenvalues followed by shift-invert (no dense eigensolve).
+
+    A search's decisions are (un)stable by the dense spectrum (:func:`abscissa_of`). A decision
+    "unstable" is also proved by a single eigenvalue: if an eigenpair (lambda, v) of the loop's matrix
+    has a small residual (it is an exact eigenpair of A + E, ||E|| ~ 1e-10 ||A||, as good as the dense
+    solver's backward error) and Re s(lambda) exceeds :data:`TRACKING_MARGIN` times an upper bound of the
+    dense stability tolerance, then the dense spectral abscissa exceeds that tolerance too. So every
+    "unstable" decision taken here is the dense one; "stable" can only be decided densely (an
+    eigenvalue not followed might be unstable) and so is every case where the proof is not reached.
+    The bound: continuous loops, tolerance = 1e-10 max|s| <= 1e-10 ||B||_1 with B the balanced A
+    (similar to A); sampled, |s| = |log z| / T <= (|log 1e-300| + pi) / T.
+
+    Seeds are the rightmost unstable eigenvalues (upper half plane) of the last spectrum found
+    unstable, dense or tracked; each decision factorises A - sigma I once per seed, shifted at the seed.
+    """
+
+    def __init__(self, loop):
+        self.loop = loop
+        self.seeds = []  # (eigenvalue of the matrix, eigenvector or None)
+        self.usable = hasattr(loop, "matrix")
+        self.proofs = 0
+        self.scale = None
+
+    def seed_from_spectrum(self, eigenvalues) -> None:
+        """Seeds from a dense spectrum s [1/s] (:meth:`LoopSpec.eigenvalues`; sampled: z = exp(s T))."""
+        s = np.asarray(eigenvalues)
+        s = s[np.isfinite(s) & (s.imag >= 0)]
+        order = np.argsort(-s.real)[:TRACKED]
+        period = _period(self.loop)
+        self.seeds = [(complex(s[i]) if period is None else complex(np.exp(s[i] * period)), None)
+                      for i in order if s[i].real > 0]
+
+    def proves_unstable(self, A: np.ndarray, period: float | None) -> bool:
+        """Whether a tracked eigenvalue proves the loop of matrix ``A`` unstable (seeds updated if so)."""
+        if not self.usable or not self.seeds or not np.all(np.isfinite(A)):
+            return False
+        import scipy.linalg
+        import scipy.sparse.linalg
+
+        if self.scale is None or self.scale.shape[0] != A.shape[0]:  # a diagonal similarity, found once
+            self.scale = scipy.linalg.matrix_balance(A, permute=False, separate=True)[1][0]
+        # rho(A) = rho(T^-1 A T) <= ||T^-1 A T||_1 for T = diag(scale): a rigorous bound of max|s|.
+        norm = float(np.max(np.sum(np.abs(A) * (self.scale[None, :] / self.scale[:, None]), axis=0)))
+        size = norm if period is None else (abs(np.log(_Z_FLOOR)) + np.pi) / period
+        threshold = TRACKING_MARGIN * sp.STABILITY_RTOL * max(size, 1.0)
+        scale_A = float(np.linalg.norm(A, 1))
+        Ac = A.astype(complex)
+        found = []
+        for sigma, v0 in self.seeds:
+            try:
+                w, v = scipy.sparse.linalg.eigs(Ac, k=1, sigma=sigma, which="LM", v0=v0, ncv=8)
+            except (scipy.sparse.linalg.ArpackError, scipy.sparse.linalg.ArpackNoConvergence,
+                    np.linalg.LinAlgError, ValueError):
+                continue
+            lam, vec = complex(w[0]), v[:, 0]
+            residual = np.linalg.norm(A @ vec - lam * vec) / (scale_A * np.linalg.norm(vec))
+            if not np.isfinite(residual) or residual > TRACKING_RESIDUAL:
+                continue
+            if period is not None:
+                if abs(lam) <= _Z_FLOOR:
+                    continue
+                rate = np.log(abs(lam)) / period
+            else:
+                rate = lam.real
+            if rate > threshold:
+                found.append((rate, lam if lam.imag >= 0 else lam.conjugate(),
+                              vec if lam.imag >= 0 else vec.conjugate()))
+        if not found:
+            return False
+        found.sort(key=lambda f: -f[0])
+        self.seeds = [(lam, vec) for _, lam, vec in found]
+        self.proofs += 1
+        return True
+
+
+def _eigenvalues_of(A: np.ndarray, period: float | None) -> np.ndarray:
+    """The closed-loop eigenvalues [1/s] of :meth:`LoopSpec.matrix`'s output, as :meth:`LoopSpec.eigenvalues`
+    computes them (the same operations: the same numbers)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        if period is None:
+            return np.linalg.eigvals(A)
+        z = np.linalg.eigvals(A)
+        z = z[np.abs(z) > 1e-300]
+        return np.log(z.astype(complex)) / period
+
+
 def critical_damping(loop: LoopSpec, truth: sp.PlantModel, which: str, *, lower: float | None = None,
                      upper: float | None = None, guess: float | None = None,
-                     undamped: tuple[float, float] | None = None) -> CriticalDamping:
+                     undamped: tuple[float, float] | None = None, spectrum=None,
+                     tracking: bool = True) -> CriticalDamping:
     """Smallest eta [s] or zeta [-] making ``loop`` stable on ``truth``, by bisection in log scale.
 
     Stable at the truth's own damping -> 0; unstable at ``upper`` -> None;
@@ -274,6 +412,12 @@ def critical_damping(loop: LoopSpec, truth: sp.PlantModel, which: str, *, lower:
     with or without a guess, the loop is checked at 10 times the answer
     (``regains_instability``: stability is not assumed monotone in the
     damping, only tested there and at ``upper``).
+
+    Every decision is the dense spectrum's (:func:`abscissa_of`); with
+    ``tracking`` an "unstable" one is first tried from the few rightmost
+    unstable eigenvalues followed by shift-invert (:class:`_Tracker`: a proof
+    of instability, never a guess of stability), which is cheaper than a
+    dense eigensolve. The result is the same with or without tracking.
 
     Parameters
     ----------
@@ -288,6 +432,11 @@ def critical_damping(loop: LoopSpec, truth: sp.PlantModel, which: str, *, lower:
         The spectral abscissa [1/s] and stability tolerance of ``loop`` on
         ``truth`` itself when already known (the caller's evaluation of the
         same eigenproblem, :func:`abscissa_of`): it is not solved again.
+    spectrum : array, optional
+        The closed-loop eigenvalues [1/s] on ``truth`` (:meth:`LoopSpec.eigenvalues`)
+        when known: the first eigenvalues followed.
+    tracking : bool, optional
+        Prove "unstable" decisions from followed eigenvalues where possible (default True).
     """
     if which not in ("eta", "zeta"):
         raise ValueError(f"which must be 'eta' or 'zeta', got {which!r}")
@@ -297,6 +446,9 @@ def critical_damping(loop: LoopSpec, truth: sp.PlantModel, which: str, *, lower:
         raise ValueError(f"need 0 < lower < upper, got lower = {lower!r}, upper = {upper!r}")
     count = 0
     cache = {}
+    tracker = _Tracker(loop) if tracking else None
+    if tracker is not None and tracker.usable and spectrum is not None:
+        tracker.seed_from_spectrum(spectrum)
 
     def stable(value):
         """Whether the loop is stable with ``which`` = ``value`` (clipped to the range; cached, counted)."""
@@ -304,7 +456,23 @@ def critical_damping(loop: LoopSpec, truth: sp.PlantModel, which: str, *, lower:
         value = float(min(max(value, lower), upper))
         if value not in cache:
             count += 1
-            a, tol = _abscissa(loop, truth.damped(**{which: value}))
+            damped = truth.damped(**{which: value})
+            if tracker is None or not tracker.usable:
+                a, tol = _abscissa(loop, damped)
+            else:
+                sampled = _period(loop) is not None
+                A, period = loop.matrix(damped, "inverse") if sampled else loop.matrix(damped)
+                if tracker.proves_unstable(A, period):
+                    cache[value] = False
+                    return False
+                s = _eigenvalues_of(A, period)
+                a, tol = abscissa_of(s)
+                if sampled and not (a < SAMPLED_MARGIN * tol or a > tol / SAMPLED_MARGIN):
+                    # near the tolerance: decided on the study's own Van Loan map
+                    s = _eigenvalues_of(*loop.matrix(damped))
+                    a, tol = abscissa_of(s)
+                if a > tol:
+                    tracker.seed_from_spectrum(s)
             cache[value] = a <= tol
         return cache[value]
 
@@ -315,7 +483,8 @@ def critical_damping(loop: LoopSpec, truth: sp.PlantModel, which: str, *, lower:
 
     def result(value, regains=False):
         """The :class:`CriticalDamping` of a damped search ending at ``value`` (not marginal)."""
-        return CriticalDamping(which, value, lower, upper, False, a0, regains, count)
+        return CriticalDamping(which, value, lower, upper, False, a0, regains, count,
+                               tracker.proofs if tracker is not None else 0)
 
     if guess is not None and lower < guess < upper:
         lo, hi = guess / 1.1, guess * 1.1
@@ -427,9 +596,13 @@ def convergence(loop: LoopSpec, params, intervals, *, known: dict | None = None)
             rows.append(known[n])
             continue
         truth = sp.plant_model("fd", int(n), params)
-        a, tol = _abscissa(loop, truth)  # solved once for the grid: both searches start from it
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = loop.eigenvalues(truth)  # solved once for the grid: both searches start from it
+        a, tol = abscissa_of(s)
         guesses = [rows[-1][1].value, rows[-1][2].value] if rows else [None, None]
-        rows.append((a, critical_damping(loop, truth, "eta", guess=guesses[0] or None, undamped=(a, tol)),
-                     critical_damping(loop, truth, "zeta", guess=guesses[1] or None, undamped=(a, tol)), tol))
+        rows.append((a, critical_damping(loop, truth, "eta", guess=guesses[0] or None, undamped=(a, tol),
+                                         spectrum=s),
+                     critical_damping(loop, truth, "zeta", guess=guesses[1] or None, undamped=(a, tol),
+                                      spectrum=s), tol))
     return Convergence(tuple(int(n) for n in intervals), tuple(r[0] for r in rows), tuple(r[1] for r in rows),
                        tuple(r[2] for r in rows), tuple(r[3] for r in rows))

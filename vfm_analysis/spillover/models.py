@@ -1080,7 +1080,8 @@ def paper_patches(intervals: int | None = None, patches: int | None = None, para
 
 
 def sampled_closed_loop(truth: PlantModel, period: float, *, passive_piezo: bool = False,
-                        filter_cutoff_rad_s: float | None = None) -> tuple[np.ndarray, int | None]:
+                        filter_cutoff_rad_s: float | None = None,
+                        discretisation: str = "van_loan") -> tuple[np.ndarray, int | None]:
     """The one-period map of the free-end law with w sampled every ``period`` [s], w_t by backward
     differences and the voltage held, on an FD truth; and the modes the filter keeps (None: no filter).
 
@@ -1090,8 +1091,13 @@ def sampled_closed_loop(truth: PlantModel, period: float, *, passive_piezo: bool
     c2 w_xx, is supplied by the layer itself (open electrodes or a charge drive), continuous in the
     plant's stiffness, and only the kp4, kd4 parts are held. ``filter_cutoff_rad_s`` projects the
     sensed field on the clamped-link modes below that frequency. Phi = e^{AT} and
-    Gamma = int_0^T e^{As} ds B by Van Loan's block exponential.
+    Gamma = int_0^T e^{As} ds B by Van Loan's block exponential; ``discretisation="inverse"``
+    instead takes Gamma = (Phi - I) A^-1 B with A^-1 B = (-K^-1 B_f, 0) (K is invertible: the rigid
+    and tip feedback), an exponential of the plant's order only, about three times cheaper at
+    N = 320 and equal to rounding (the critical-damping search's decisions away from the margin).
     """
+    if discretisation not in ("van_loan", "inverse"):
+        raise ValueError(f"discretisation must be 'van_loan' or 'inverse', got {discretisation!r}")
     params = truth.params
     pl = params.plant
     g = params.proposed
@@ -1109,11 +1115,17 @@ def sampled_closed_loop(truth: PlantModel, period: float, *, passive_piezo: bool
     Bf[2:] = np.eye(n)
     A, B = _first_order(so.mass, D, K, Bf)
     nx = A.shape[0]
-    block = np.zeros((nx + n, nx + n))
-    block[:nx, :nx] = A * T
-    block[:nx, nx:] = B * T
-    E = scipy.linalg.expm(block)
-    Phi, Gamma = E[:nx, :nx], E[:nx, nx:]
+    if discretisation == "van_loan":
+        block = np.zeros((nx + n, nx + n))
+        block[:nx, :nx] = A * T
+        block[:nx, nx:] = B * T
+        E = scipy.linalg.expm(block)
+        Phi, Gamma = E[:nx, :nx], E[:nx, nx:]
+    else:
+        Phi = scipy.linalg.expm(A * T)
+        inverse_B = np.zeros((nx, n))
+        inverse_B[:nq] = -np.linalg.solve(K, Bf)
+        Gamma = (Phi - np.eye(nx)) @ inverse_B
     nu = np.diag(ops.overlap)
     Fw = -np.diag(nu) * (g.kp4 + g.kd4 / T)
     if not passive_piezo:
