@@ -811,9 +811,15 @@ def cross_validate(params: Params | None = None, *, intervals: int = 10, theta_s
             B += d * dB
         return A, B
 
+    # The right-hand side by matrix-vector products (Radau calls it some 10^5 times): no matrix is formed.
+    forced0 = B0 @ u0
+    forced = [dB @ u0 for _, dB in slopes]
+
     def rhs(time, x):
-        A, B = system(time)
-        return A @ x + B @ u0
+        y = A0 @ x + forced0
+        for d, (dA, _), f in zip(excess(time), slopes, forced):
+            y += d * (dA @ x + f)
+        return y
 
     sol = solve_ivp(rhs, (0.0, float(t[-1])), np.zeros(A0.shape[0]), method="Radau", t_eval=t,
                     jac=lambda time, x: system(time)[0], rtol=1e-10, atol=1e-14)
