@@ -42,7 +42,9 @@ def test_tracked_search_is_the_dense_search(name, which):
     assert dense.proved == 0
     assert (tracked.value, tracked.regains_instability, tracked.evaluations) == \
         (dense.value, dense.regains_instability, dense.evaluations)
-    if dense.value is not None and dense.value > dense.lower:  # a bisection ran: its unstable steps were proved
+    if loop.sample_rate is not None:  # decided on the cheaper one-period map, no eigenvalue followed
+        assert tracked.proved == 0
+    elif dense.value is not None and dense.value > dense.lower:  # a bisection ran: unstable steps were proved
         assert tracked.proved > 0
     warm_dense = cr.critical_damping(loop, truth, which, undamped=undamped, tracking=False,
                                      guess=dense.value and 1.3 * dense.value or None)

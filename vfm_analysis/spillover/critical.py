@@ -291,6 +291,9 @@ TRACKED = 2
 #: A tracked eigenvalue proves instability when its real part exceeds this many times the largest
 #: stability tolerance the dense spectrum can have (a rigorous bound, see :class:`_Tracker`).
 TRACKING_MARGIN = 10.0
+#: Arnoldi restarts allowed to a followed eigenvalue (near its shift it converges in one or two; a cluster
+#: there would make ARPACK iterate long: the decision then goes to the dense spectrum).
+TRACKING_RESTARTS = 5
 #: Relative residual ||A v - lambda v|| / (||A|| ||v||) below which a tracked eigenpair is accepted.
 TRACKING_RESIDUAL = 1e-10
 #: A sampled loop's decision is taken on the cheaper one-period map (``discretisation="inverse"``,
@@ -361,7 +364,8 @@ class _Tracker:
         found = []
         for sigma, v0 in self.seeds:
             try:
-                w, v = scipy.sparse.linalg.eigs(Ac, k=1, sigma=sigma, which="LM", v0=v0, ncv=8)
+                w, v = scipy.sparse.linalg.eigs(Ac, k=1, sigma=sigma, which="LM", v0=v0, ncv=8,
+                                                maxiter=TRACKING_RESTARTS)
             except (scipy.sparse.linalg.ArpackError, scipy.sparse.linalg.ArpackNoConvergence,
                     np.linalg.LinAlgError, ValueError):
                 continue
@@ -417,7 +421,10 @@ def critical_damping(loop: LoopSpec, truth: sp.PlantModel, which: str, *, lower:
     ``tracking`` an "unstable" one is first tried from the few rightmost
     unstable eigenvalues followed by shift-invert (:class:`_Tracker`: a proof
     of instability, never a guess of stability), which is cheaper than a
-    dense eigensolve. The result is the same with or without tracking.
+    dense eigensolve; a sampled loop's decisions are instead taken on its
+    cheaper one-period map (:data:`SAMPLED_MARGIN`; followed eigenvalues of its
+    z-spectrum cost as much as the dense solve). The result is the same with
+    or without tracking.
 
     Parameters
     ----------
@@ -447,7 +454,7 @@ def critical_damping(loop: LoopSpec, truth: sp.PlantModel, which: str, *, lower:
     count = 0
     cache = {}
     tracker = _Tracker(loop) if tracking else None
-    if tracker is not None and tracker.usable and spectrum is not None:
+    if tracker is not None and tracker.usable and spectrum is not None and _period(loop) is None:
         tracker.seed_from_spectrum(spectrum)
 
     def stable(value):
@@ -462,7 +469,7 @@ def critical_damping(loop: LoopSpec, truth: sp.PlantModel, which: str, *, lower:
             else:
                 sampled = _period(loop) is not None
                 A, period = loop.matrix(damped, "inverse") if sampled else loop.matrix(damped)
-                if tracker.proves_unstable(A, period):
+                if not sampled and tracker.proves_unstable(A, period):
                     cache[value] = False
                     return False
                 s = _eigenvalues_of(A, period)
@@ -471,7 +478,7 @@ def critical_damping(loop: LoopSpec, truth: sp.PlantModel, which: str, *, lower:
                     # near the tolerance: decided on the study's own Van Loan map
                     s = _eigenvalues_of(*loop.matrix(damped))
                     a, tol = abscissa_of(s)
-                if a > tol:
+                if a > tol and not sampled:
                     tracker.seed_from_spectrum(s)
             cache[value] = a <= tol
         return cache[value]
