@@ -294,8 +294,13 @@ TRACKING_MARGIN = 10.0
 #: Arnoldi restarts allowed to a followed eigenvalue (near its shift it converges in one or two; a cluster
 #: there would make ARPACK iterate long: the decision then goes to the dense spectrum).
 TRACKING_RESTARTS = 5
-#: Relative residual ||A v - lambda v|| / (||A|| ||v||) below which a tracked eigenpair is accepted.
+#: Relative residual ||A v - lambda v|| / (||A|| ||v||) (balanced coordinates) below which a followed
+#: eigenpair is accepted.
 TRACKING_RESIDUAL = 1e-10
+#: Eigenvector condition number assumed in the balanced coordinates (measured up to ~1e4 for these loops,
+#: see :func:`~vfm_analysis.spillover.models.stability_tolerance`), times a safety of 100: an eigenpair proves
+#: instability only if this times its residual is below its growth rate's excess over the threshold.
+TRACKING_CONDITION = 1e6
 #: A sampled loop's decision is taken on the cheaper one-period map (``discretisation="inverse"``,
 #: equal to rounding) when its abscissa is below this fraction of the tolerance or above its inverse
 #: times it; in between on the Van Loan map itself. Measured at N = 80 and 320, 1e3 to 1e5 Hz: the two
@@ -359,7 +364,6 @@ class _Tracker:
         norm = float(np.max(np.sum(np.abs(A) * (self.scale[None, :] / self.scale[:, None]), axis=0)))
         size = norm if period is None else (abs(np.log(_Z_FLOOR)) + np.pi) / period
         threshold = TRACKING_MARGIN * sp.STABILITY_RTOL * max(size, 1.0)
-        scale_A = float(np.linalg.norm(A, 1))
         Ac = A.astype(complex)
         found = []
         for sigma, v0 in self.seeds:
@@ -370,16 +374,19 @@ class _Tracker:
                     np.linalg.LinAlgError, ValueError):
                 continue
             lam, vec = complex(w[0]), v[:, 0]
-            residual = np.linalg.norm(A @ vec - lam * vec) / (scale_A * np.linalg.norm(vec))
-            if not np.isfinite(residual) or residual > TRACKING_RESIDUAL:
-                continue
+            # (lam, vec) is an exact eigenpair of A + E, ||E|| = ||r|| / ||v|| in the balanced coordinates
+            # (those of LAPACK's dense solve); an eigenvalue of A lies within kappa ||E|| of lam.
+            residual = (np.linalg.norm((A @ vec - lam * vec) / self.scale)
+                        / np.linalg.norm(vec / self.scale))
             if period is not None:
                 if abs(lam) <= _Z_FLOOR:
                     continue
                 rate = np.log(abs(lam)) / period
             else:
                 rate = lam.real
-            if rate > threshold:
+            if not np.isfinite(residual) or residual > TRACKING_RESIDUAL * norm:
+                continue  # not converged
+            if rate > threshold + TRACKING_CONDITION * residual:
                 found.append((rate, lam if lam.imag >= 0 else lam.conjugate(),
                               vec if lam.imag >= 0 else vec.conjugate()))
         if not found:
