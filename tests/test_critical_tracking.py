@@ -131,3 +131,24 @@ def test_the_cheaper_one_period_map_is_van_loans_to_rounding(rate, eta):
     assert np.linalg.norm(cheaper - exact, 1) <= 1e-10 * np.linalg.norm(exact, 1)
     with pytest.raises(ValueError, match="discretisation must be 'van_loan' or 'inverse', got 'euler'"):
         sp.sampled_closed_loop(truth, 1.0 / rate, discretisation="euler")
+
+
+def test_a_loop_with_its_own_eigenvalues_is_decided_by_them():
+    # A LoopSpec subclass that overrides eigenvalues alone (as the hardware study's delayed-voltage loop does)
+    # must be decided by those eigenvalues, not by the base class's matrix: its growth rate 1 - 1000 eta
+    # crosses zero at eta = 1e-3 s exactly.
+    from dataclasses import dataclass
+
+    from vfm_analysis import paper
+    from vfm_analysis.spillover import critical as cr
+    from vfm_analysis.spillover.models import plant_model
+
+    @dataclass(frozen=True)
+    class OwnSpectrum(cr.LoopSpec):
+        def eigenvalues(self, truth):
+            rate = 1.0 - 1000.0 * truth.params.plant.eta
+            return np.array([rate + 5j, rate - 5j, -2.0])
+
+    truth = plant_model("fd", 10, paper())
+    found = cr.critical_damping(OwnSpectrum("own"), truth, "eta")
+    assert found.value == pytest.approx(1e-3, rel=2 * cr.BISECTION_RTOL)

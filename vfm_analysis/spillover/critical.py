@@ -338,7 +338,12 @@ class _Tracker:
     def __init__(self, loop):
         self.loop = loop
         self.seeds = []  # (eigenvalue of the matrix, eigenvector or None)
-        self.usable = hasattr(loop, "matrix")
+        # A loop whose eigenvalues come from elsewhere than its matrix (a subclass that overrides
+        # eigenvalues alone, e.g. a delay line's collocation) is decided by its own eigenvalues only.
+        kind = type(loop)
+        own_eigenvalues = getattr(kind, "eigenvalues", None) is not LoopSpec.eigenvalues
+        own_matrix = getattr(kind, "matrix", None) is not LoopSpec.matrix
+        self.usable = hasattr(loop, "matrix") and (own_matrix or not own_eigenvalues)
         self.proofs = 0
         self.scale = None
 
