@@ -33,7 +33,7 @@ def measure(full: bool = False) -> dict:
         cr.critical_damping = lambda *a, _t=tracking, **k: original(*a, **dict(k, tracking=_t))
         try:
             wall, cpu = time.perf_counter(), time.process_time()
-            texts[label] = json.dumps(run(**options).as_json(), sort_keys=True)
+            texts[label] = json.dumps(run(**options).as_dict(), sort_keys=True)
             out[label] = (time.process_time() - cpu, time.perf_counter() - wall)
         finally:
             cr.critical_damping = original

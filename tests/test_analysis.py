@@ -69,7 +69,7 @@ def test_eigen_summary_of_the_clamped_link():
     s = analysis.eigen_summary("clamped", "modal", PAPER, modes=6)
     assert s.frequencies == pytest.approx(clamped_frequencies(PAPER.plant, 6), rel=1e-11)
     assert s.exact_frequencies == pytest.approx(clamped_frequencies(PAPER.plant, 6), rel=1e-15)
-    d = s.to_dict()
+    d = s.as_dict()
     assert set(d) == {"case", "model", "intervals", "modes", "eigenvalues", "spectral_abscissa", "frequencies_rad_s",
                       "damping_ratios", "natural_frequencies_rad_s"}
     assert d["intervals"] is None and d["modes"] == 6 and len(d["eigenvalues"]) == 12
@@ -78,7 +78,7 @@ def test_eigen_summary_of_the_clamped_link():
 
 def test_eigen_summary_of_a_closed_loop_has_no_frequencies():
     s = analysis.eigen_summary("proposed", "fd", PAPER, intervals=12)
-    assert s.frequencies is None and s.to_dict()["frequencies_rad_s"] is None
+    assert s.frequencies is None and s.as_dict()["frequencies_rad_s"] is None
     assert s.spectral_abscissa < 0
     assert s.spectral_abscissa == pytest.approx(np.max(np.linalg.eigvals(
         linear.state_space("proposed", "fd", PAPER, intervals=12).A).real), rel=1e-9)

@@ -21,7 +21,7 @@ def small_study():
 
 
 def test_json_entries_carry_their_reduction_order_and_bound(small_study):
-    designs = small_study.as_json()["designs"]
+    designs = small_study.as_dict()["designs"]
     balanced = [d for d in designs if d.get("reduction") == "balanced"]
     modal = [d for d in designs if d.get("reduction") == "modal"]
     papers = [d for d in designs if d.get("realisation") is not None]

@@ -481,7 +481,7 @@ def tiny_study():
 def test_json_entries_have_unique_names_and_explicit_statuses(tiny_study):
     from vfm_analysis.spillover.study import STATUSES
 
-    entries = tiny_study.as_json()["designs"]
+    entries = tiny_study.as_dict()["designs"]
     names = [e["name"] for e in entries]
     assert len(set(names)) == len(names) > 10
     for e in entries:
@@ -515,7 +515,7 @@ def test_json_real_link_comparison_follows_the_critical_damping(tiny_study):
         planted = dataclasses.replace(st, zeta=dataclasses.replace(st.zeta, value=zeta), resolution=resolution)
         study = dataclasses.replace(tiny_study, designs=(ev,), design_stability=(planted,), paper=(),
                                     paper_stability=(), balanced=(), balanced_stability=())
-        out = study.as_json()
+        out = study.as_dict()
         assert out["settings"]["damping_band_at_mode"] == list(ZETA_BAND)
         return out["designs"][0]
 
@@ -539,7 +539,7 @@ CONTRACT_KEYS = ("passive_piezo", "filter", "unstable_mode", "resolved_unstable"
 
 
 def test_every_entry_carries_the_contract_fields(small_study):
-    summary = small_study.as_json()
+    summary = small_study.as_dict()
     settings = summary["settings"]
     assert settings["parameter_set"] == "paper"
     assert settings["validity_cutoff_rad_s"] == pytest.approx(51.72, rel=1e-3)  # test_timoshenko derives it
@@ -582,15 +582,15 @@ def test_a_planted_unresolved_eigenvalue_is_not_converged_and_leaves_the_counts(
     i = next(i for i, p in enumerate(small_study.paper)
              if p.variant == "patches" and p.realisation == "free_end" and p.patches is None)
     st = small_study.paper_stability[i]
-    name = small_study.as_json()["designs"][len(small_study.designs) + i]["name"]
+    name = small_study.as_dict()["designs"][len(small_study.designs) + i]["name"]
 
     def entry(resolution):
         stab = list(small_study.paper_stability)
         stab[i] = dataclasses.replace(st, resolution=resolution)
-        summary = dataclasses.replace(small_study, paper_stability=tuple(stab)).as_json()
+        summary = dataclasses.replace(small_study, paper_stability=tuple(stab)).as_dict()
         return next(d for d in summary["designs"] if d["name"] == name)
 
-    before = small_study.as_json()["designs"][len(small_study.designs) + i]
+    before = small_study.as_dict()["designs"][len(small_study.designs) + i]
     assert before["convergence"]["converged"] == {"spectral_abscissa": True, "eta": True, "zeta": True}
     background = [-5.0 + 10j, -5.0 - 10j, -3.0]
     grown = rs.resolve({20: np.array(background + [180 + 2e4j, 180 - 2e4j]),

@@ -20,7 +20,7 @@ SMALL = dict(intervals=20, modes=(1, 2), patches=(2,), paper_intervals=(10, 20),
 def test_two_workers_give_the_serial_study_in_the_serial_order():
     serial = run(workers=1, **SMALL)
     parallel = run(workers=2, **SMALL)
-    assert json.dumps(parallel.as_json()) == json.dumps(serial.as_json())
+    assert json.dumps(parallel.as_dict()) == json.dumps(serial.as_dict())
     assert [e.name for e in parallel.designs] == [e.name for e in serial.designs]
     for a, b in zip(serial.paper, parallel.paper):
         np.testing.assert_array_equal(a.eigenvalues, b.eigenvalues)

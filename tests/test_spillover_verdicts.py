@@ -154,7 +154,7 @@ def test_the_map_has_the_fixed_cutoffs_the_rule_and_nyquist_and_its_zeta_bracket
         above, tol_a = cr.abscissa_of(loop.eigenvalues(truth.damped(zeta=p.critical_zeta * 1.001)))
         below, tol_b = cr.abscissa_of(loop.eigenvalues(truth.damped(zeta=p.critical_zeta / 1.1)))
         assert above <= tol_a and below > tol_b
-    summary = mapped.as_json()
+    summary = mapped.as_dict()
     assert len(summary["cutoff_map"]) == len(points)
     assert summary["settings"]["map_rule"] == "hold_lag_cutoff_hz"
 
@@ -200,7 +200,7 @@ def test_the_physical_link_is_rendered_beside_the_paper_s(study):
     options = dict(PHYSICAL_REDUCED, intervals=16, paper_intervals=(8, 16), convergence_intervals=(16, 32),
                    patches=(2,), modal_truth_modes=8)
     phys = run(physical(), progress=False, **options)
-    assert phys.as_json()["settings"]["parameter_set"] == "physical"
+    assert phys.as_dict()["settings"]["parameter_set"] == "physical"
     text = render(study, "figs", physical=phys)
     section = text[text.index("## 7. A physical link beside the paper's"):]
     mine, theirs = verdicts(study), verdicts(phys)
@@ -209,7 +209,7 @@ def test_the_physical_link_is_rendered_beside_the_paper_s(study):
         assert mine[key].heading in row
         if key in theirs.keys:
             assert theirs[key].heading in row
-    lo, hi = phys.as_json()["settings"]["damping_band_at_mode"]
+    lo, hi = phys.as_dict()["settings"]["damping_band_at_mode"]
     assert f"{lo:.2%} to {hi:.2%}" in section
     assert "## 7." not in render(study, "figs")
 

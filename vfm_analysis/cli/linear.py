@@ -180,7 +180,7 @@ def run_eig(args) -> int:
     if args.json:
         from vfm_analysis.results.strict import clean
 
-        data, nulls = clean(s.to_dict())
+        data, nulls = clean(s.as_dict())
         if nulls:  # JSON has no NaN or infinity: null, and say why
             data["status"] = ("non-finite values (null) in " + ", ".join(nulls[:3]) + (" ..." if len(nulls) > 3 else "")
                               + ": the parameters overflow double precision in the linear model")
@@ -208,7 +208,7 @@ def _run_slowest(args, params) -> int:
         s = slowest_eigenvalues(args.case, params, intervals=args.intervals, count=args.slowest)
     else:
         s = slowest_from_dense(args.case, args.model, params, modes=args.modes, count=args.slowest)
-    out = s.to_dict()
+    out = s.as_dict()
     if args.json:
         print(json.dumps(out, allow_nan=False))
         return 0

@@ -39,7 +39,7 @@ def run_margins(args) -> int:
     params = paper() if args.config is None else load(args.config)
     with single_threaded_blas():  # many small dense eigenproblems: threads only contend (see there)
         m = margins(args.case, params, n)
-    data = m.to_json()
+    data = m.as_dict()
     if args.json:
         print(json.dumps(data, allow_nan=False))
         return 0

@@ -121,7 +121,7 @@ def run_spillover(args) -> int:
     if args.json:
         from vfm_analysis.results.strict import dumps
 
-        print(dumps(study.as_json()))  # strict JSON: a non-finite number is null
+        print(dumps(study.as_dict()))  # strict JSON: a non-finite number is null
     else:
         print(f"spillover: {len(study.designs) + len(study.paper)} evaluations written to {args.out}")
     return 0

@@ -216,7 +216,7 @@ class EigenSummary:
         with np.errstate(invalid="ignore", divide="ignore"):
             return np.where(wn > 0, -self.eigenvalues.real / np.where(wn > 0, wn, 1.0), np.nan)
 
-    def to_dict(self) -> dict:
+    def as_dict(self) -> dict:
         """The JSON object of ``vfm eig --json``."""
         def num(v):
             """``v`` as a float, None if it is not finite (JSON has no NaN)."""

@@ -257,7 +257,7 @@ class SlowestEigenvalues:
     model: str = "fd"
     modes: int | None = None
 
-    def to_dict(self) -> dict:
+    def as_dict(self) -> dict:
         """The JSON object of ``vfm eig --slowest K --json``.
 
         Returns

@@ -331,7 +331,7 @@ class Margins:
     inputs: dict
     multiloop_disk_margin: float
 
-    def to_json(self) -> dict:
+    def as_dict(self) -> dict:
         """The contract's JSON (inf as null)."""
         def clean(x):
             """A finite float, else None."""

@@ -89,7 +89,7 @@ def table_csv(study: SpilloverStudy) -> str:
               "control_spillover_max", "observation_spillover_max", "h2_residual", "min_damping"]
     writer = csv.DictWriter(buf, fieldnames=fields, lineterminator="\n")
     writer.writeheader()
-    for entry in study.as_json()["designs"]:
+    for entry in study.as_dict()["designs"]:
         row = {k: entry.get(k) for k in fields}
         settings = entry.get("settings") or {}
         row["observer_scale"] = settings.get("observer_scale")
@@ -135,7 +135,7 @@ def write_outputs(study: SpilloverStudy, directory: Path) -> dict[str, Path]:
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     files = {}
-    (directory / "spillover.json").write_text(strict.dumps(study.as_json(), indent=1), encoding="utf-8")
+    (directory / "spillover.json").write_text(strict.dumps(study.as_dict(), indent=1), encoding="utf-8")
     files["json"] = directory / "spillover.json"
     (directory / "spillover.csv").write_text(table_csv(study), encoding="utf-8")
     files["csv"] = directory / "spillover.csv"
@@ -640,6 +640,6 @@ def write(reports_dir: str | Path = "reports", *, progress: bool = True, params:
     with io.atomic_directory(figure_dir, force=True, marker="spillover.json") as tmp:
         write_outputs(study, tmp)
         if physical is not None:
-            (tmp / "spillover_physical.json").write_text(strict.dumps(physical.as_json(), indent=1),
+            (tmp / "spillover_physical.json").write_text(strict.dumps(physical.as_dict(), indent=1),
                                                          encoding="utf-8")
     return io.write_text_atomic(reports_dir / REPORT_NAME, render(study, FIGURE_DIR.as_posix(), physical=physical))

@@ -1,7 +1,7 @@
 """What each entry of the spillover study is, where its instability lies, what its damping means there.
 
 Pure functions on a study's evaluations and :class:`~vfm_analysis.spillover.study.Stability` objects,
-shared by the JSON summary (:meth:`~vfm_analysis.spillover.study.SpilloverStudy.as_json`) and the
+shared by the JSON summary (:meth:`~vfm_analysis.spillover.study.SpilloverStudy.as_dict`) and the
 verdicts (:mod:`~vfm_analysis.spillover.verdicts`): an entry's unique name, its ``unstable_mode``, the
 damping ratio each critical damping gives that mode, and its class against a band of real links.
 

@@ -25,7 +25,7 @@ Examples
 >>> study = run(intervals=20, modes=(2,), patches=(2,), paper_intervals=(10,),
 ...             observer_scales=(1.0,), sample_rates=(1e4,), modal_truth_modes=8,
 ...             convergence_intervals=(20, 40), simulate=False, progress=False)
->>> sorted({d["kind"] for d in study.as_json()["designs"]})   # doctest: +NORMALIZE_WHITESPACE
+>>> sorted({d["kind"] for d in study.as_dict()["designs"]})   # doctest: +NORMALIZE_WHITESPACE
 ['collocated_rate', 'lqg_rolloff', 'lqr_observer', 'modal_pd', 'paper', 'paper_patches',
  'paper_sampled']
 """
@@ -178,7 +178,7 @@ class SpilloverStudy:
         ps = self.paper_stability or (None,) * len(self.paper)
         return list(zip(self.designs, ds)) + list(zip(self.paper, ps))
 
-    def as_json(self) -> dict:
+    def as_dict(self) -> dict:
         """The JSON summary ``{"designs": [...], "residual_energy": [...], "settings": {...}}``.
 
         Every entry has a unique ``name`` (the design with its observer, strain

@@ -352,13 +352,13 @@ MARGIN_VOLTAGE_POINTS = 4000
 def margins_convergence(case: str, params: Params | None = None, *, intervals=MARGIN_GRIDS,
                         voltage_intervals=MARGIN_VOLTAGE_GRIDS, points: int = MARGIN_POINTS,
                         voltage_points: int | None = None) -> dict:
-    """{N: :meth:`vfm_analysis.linear.margins.Margins.to_json`} of ``case`` on each grid.
+    """{N: :meth:`vfm_analysis.linear.margins.Margins.as_dict`} of ``case`` on each grid.
 
     The voltage's delay margin is computed on ``voltage_intervals`` only (None elsewhere).
     """
     params = paper() if params is None else params
     return {int(n): margins(case, params, int(n), points=points, voltage=int(n) in voltage_intervals,
-                            voltage_points=voltage_points).to_json() for n in intervals}
+                            voltage_points=voltage_points).as_dict() for n in intervals}
 
 
 def margins_table(params: Params | None = None, *, intervals=MARGIN_GRIDS, voltage_intervals=MARGIN_VOLTAGE_GRIDS,
