@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers_loops import StandInTruth
 
 from vfm_analysis import paper
 from vfm_analysis.spillover import critical as cr
@@ -63,18 +64,6 @@ def test_the_convergence_study_is_the_dense_one(monkeypatch):
     assert any(c.proved for c in tracked.eta + tracked.zeta)
 
 
-class _Truth:
-    """A stand-in truth: only its Kelvin-Voigt eta matters to the planted loop."""
-
-    model = "fd"
-
-    def __init__(self, eta=0.0):
-        self.eta = eta
-
-    def damped(self, eta=None, zeta=None):
-        return _Truth(self.eta if eta is None else eta)
-
-
 class _ThreeModes:
     """Block-diagonal loop of three oscillating modes with planted growth rates in log10(eta).
 
@@ -102,12 +91,12 @@ class _ThreeModes:
 
 def test_a_followed_eigenvalue_that_stops_deciding_hands_the_decision_back_to_the_dense_spectrum():
     planted = _ThreeModes()
-    s = planted.eigenvalues(_Truth())
+    s = planted.eigenvalues(StandInTruth())
     followed = cr._Tracker(planted)
     followed.seed_from_spectrum(s)
     assert sorted(round(abs(sigma.imag)) for sigma, _ in followed.seeds) == [20, 30]  # modes a and b, not c
-    dense = cr.critical_damping(_ThreeModes(), _Truth(), "eta", tracking=False)
-    tracked = cr.critical_damping(planted, _Truth(), "eta", spectrum=s)
+    dense = cr.critical_damping(_ThreeModes(), StandInTruth(), "eta", tracking=False)
+    tracked = cr.critical_damping(planted, StandInTruth(), "eta", spectrum=s)
     assert dense.value == pytest.approx(1e-6, rel=cr.BISECTION_RTOL)  # mode c's crossing
     assert (tracked.value, tracked.regains_instability) == (dense.value, dense.regains_instability)
     assert 0 < tracked.proved < tracked.evaluations - 1
@@ -118,7 +107,7 @@ def test_a_loop_without_a_matrix_is_searched_densely():
         def eigenvalues(self, truth):
             return np.array([1e-6 / max(truth.eta, 1e-15) - 1.0 + 5j, -1.0])
 
-    found = cr.critical_damping(OnlyEigenvalues(), _Truth(), "eta")
+    found = cr.critical_damping(OnlyEigenvalues(), StandInTruth(), "eta")
     assert found.proved == 0 and found.value == pytest.approx(1e-6, rel=cr.BISECTION_RTOL)
 
 

@@ -7,6 +7,7 @@ import json
 
 import numpy as np
 import pytest
+from helpers_loops import StandInTruth
 
 from vfm_analysis.spillover import critical as cr
 from vfm_analysis.spillover import execution as ex
@@ -39,18 +40,6 @@ def test_a_task_error_reaches_the_caller():
         ex.execute([lambda: 1, bad, lambda: 3], workers=2)
 
 
-class _Truth:
-    """A stand-in truth: only its Kelvin-Voigt eta matters to the planted loops."""
-
-    model = "fd"
-
-    def __init__(self, eta=0.0):
-        self.eta = eta
-
-    def damped(self, eta=None, zeta=None):
-        return _Truth(self.eta if eta is None else eta)
-
-
 class _Loop:
     """A loop whose growth rate is a planted function of eta; counts its eigenproblems."""
 
@@ -69,20 +58,20 @@ def _window(eta):
 
 
 def test_a_warm_started_search_still_checks_ten_times_its_answer():
-    warm = cr.critical_damping(_Loop(_window), _Truth(), "eta", guess=1.2e-6)
+    warm = cr.critical_damping(_Loop(_window), StandInTruth(), "eta", guess=1.2e-6)
     assert warm.value == pytest.approx(1e-6, rel=0.11)
     assert warm.regains_instability
     monotone = _Loop(lambda eta: -1.0 if eta >= 1e-6 else 1.0)
-    assert not cr.critical_damping(monotone, _Truth(), "eta", guess=1.2e-6).regains_instability
+    assert not cr.critical_damping(monotone, StandInTruth(), "eta", guess=1.2e-6).regains_instability
 
 
 def test_a_known_undamped_spectrum_is_not_solved_again():
     planted = _Loop(lambda eta: -1.0 if eta >= 1e-6 else 1.0)
-    plain = cr.critical_damping(planted, _Truth(), "eta")
+    plain = cr.critical_damping(planted, StandInTruth(), "eta")
     again = _Loop(planted.rate)
-    known = cr.abscissa_of(again.eigenvalues(_Truth()))
+    known = cr.abscissa_of(again.eigenvalues(StandInTruth()))
     again.solved = 0
-    reused = cr.critical_damping(again, _Truth(), "eta", undamped=known)
+    reused = cr.critical_damping(again, StandInTruth(), "eta", undamped=known)
     assert (reused.value, reused.abscissa_undamped, reused.regains_instability) == \
         (plain.value, plain.abscissa_undamped, plain.regains_instability)
     assert again.solved == planted.solved - 1

@@ -38,6 +38,7 @@ __all__ = [
     "BODE_PAIRS",
     "RIGID_TOLERANCE",
     "sort_eigenvalues",
+    "match_eigenvalues",
     "fitted_levels",
     "spectral_abscissa",
     "eigenvalues",
@@ -478,10 +479,21 @@ class EigenConvergence:
         return "exact" if self.reference is not None else "successive"
 
 
-def _match(targets: np.ndarray, values: np.ndarray) -> np.ndarray:
+def match_eigenvalues(targets: np.ndarray, values: np.ndarray) -> np.ndarray:
     """The values assigned one-to-one to the targets minimising the total relative distance.
 
-    NaN for targets left without a value (a coarse model with fewer eigenvalues).
+    Parameters
+    ----------
+    targets : ndarray (k,) complex
+        The eigenvalues to follow (nonzero).
+    values : ndarray (m,) complex
+        The eigenvalues of another level.
+
+    Returns
+    -------
+    ndarray (k,) complex
+        The value matched to each target; NaN for targets left without one (a coarse model with fewer
+        eigenvalues).
     """
     from scipy.optimize import linear_sum_assignment
 
@@ -536,7 +548,7 @@ def eigen_convergence(case: str, model: str, sizes, params: Params | None = None
     k = targets.size
     table = np.full((sizes.size, k), np.nan + 0j)
     for row, values in enumerate(levels):
-        table[row] = _match(targets, values)
+        table[row] = match_eigenvalues(targets, values)
     reference = None
     if case == "clamped":
         reference = 1j * _exact_frequencies(params, k)
@@ -645,7 +657,7 @@ def slowest_agreement(case: str, params: Params | None = None, *, intervals: int
         v = sort_eigenvalues(eigenvalues(A))
         vals[model] = v[np.abs(v) >= RIGID_TOLERANCE]
     fd_vals = vals["fd"][:count]
-    return np.abs(_match(fd_vals, vals["modal"]) - fd_vals) / np.abs(fd_vals)
+    return np.abs(match_eigenvalues(fd_vals, vals["modal"]) - fd_vals) / np.abs(fd_vals)
 
 
 def convergence_study(params: Params | None = None, *, fd_sizes=(10, 20, 40, 80, 160, 320),

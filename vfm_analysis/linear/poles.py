@@ -249,18 +249,6 @@ class PoleGroup:
         return float(values.max()) if values.size else float("nan")
 
 
-def _track(targets, values):
-    """The values nearest to the targets one to one (NaN where there are too few)."""
-    from scipy.optimize import linear_sum_assignment
-
-    out = np.full(targets.size, np.nan + 0j)
-    if values.size and targets.size:
-        cost = np.abs(targets[:, None] - values[None, :]) / np.abs(targets)[:, None]
-        rows, cols = linear_sum_assignment(cost)
-        out[rows] = values[cols]
-    return out
-
-
 def pole_groups(case: str, model: str = "fd", sizes=(10, 20, 40, 80, 160), params: Params | None = None, *,
                 count: int = 3) -> dict[str, PoleGroup]:
     """The ``count`` slowest poles of each kind (:data:`KINDS`) of a linear loop, followed over ``sizes``.
@@ -308,7 +296,7 @@ def pole_groups(case: str, model: str = "fd", sizes=(10, 20, 40, 80, 160), param
         if not pick:
             continue
         targets = upper[pick]
-        table = np.array([_track(targets, values) for _, values, _ in levels])
+        table = np.array([analysis.match_eigenvalues(targets, values) for _, values, _ in levels])
         bound = np.array([accuracy.match_bounds(row, values, b) for row, (_, values, b) in zip(table, levels)])
         changes, resolved, noise = (np.array(x).T for x in zip(*(resolved_changes(table[:, j], bound[:, j])
                                                                    for j in range(targets.size))))
