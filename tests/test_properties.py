@@ -204,9 +204,9 @@ def malformed_configs(draw):
     if kind == "type":
         group = draw(st.sampled_from(sorted(GROUP_KEYS)))
         key = draw(st.sampled_from(GROUP_KEYS[group]))
-        if group == "choices":
+        if group == "choices" or (group, key) == ("numerics", "integrator"):  # keys whose values are names
             value = draw(st.sampled_from(['"plus"', "1", "true", "[1]"]))
-            return _table(group, **{key: value}), f"choices.{key} = ", True
+            return _table(group, **{key: value}), f"{group}.{key} = ", True
         value = draw(st.sampled_from(BAD_TYPES + (("10.5",) if key == "intervals" else ())))
         return _table(group, **{key: value}), f"{group}.{key} must be ", True
     if kind == "plant":
