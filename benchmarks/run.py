@@ -179,9 +179,9 @@ def _child_bode(spec: dict) -> dict:
                                      intervals=intervals, omega=omega)
         walls.append(time.perf_counter() - t0)
         cpus.append(time.process_time() - c0)
-    from vfm_analysis.linear import models as linear
+    from vfm_analysis.linear import models
 
-    states = len(linear.second_order("proposed", "fd", paper(), intervals=intervals).states)
+    states = len(models.second_order("proposed", "fd", paper(), intervals=intervals).states)
     return {"walls_s": walls, "cpus_s": cpus, "states": states, "intervals": intervals,
             "points": int(np.size(omega)), "api": "analysis.bode_data('proposed', ('fd',), input='tau', "
                                                    "output='theta', intervals=198, omega=default_omega(1000))"}

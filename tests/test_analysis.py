@@ -8,8 +8,7 @@ import numpy as np
 import pytest
 
 from vfm_analysis import paper
-from vfm_analysis.linear import analysis
-from vfm_analysis.linear import models as linear
+from vfm_analysis.linear import analysis, models
 from vfm_analysis.model.physics import clamped_frequencies
 
 PAPER = paper()
@@ -50,7 +49,7 @@ def _factored_clamped_frequencies(n):
 @pytest.mark.parametrize("n", [40, 160])
 def test_slow_eigenvalues_of_a_fine_grid_are_within_the_rounding_bound(n):
     sv = _factored_clamped_frequencies(n)
-    ev = analysis.eigenvalues(linear.state_space("clamped", "fd", PAPER, intervals=n).A)
+    ev = analysis.eigenvalues(models.state_space("clamped", "fd", PAPER, intervals=n).A)
     w = np.sort(ev.imag[ev.imag > 0])
     bound = np.finfo(float).eps * (sv[-1] / sv[:3]) ** 2
     assert np.all(np.abs(w[:3] / sv[:3] - 1) < bound)
@@ -81,7 +80,7 @@ def test_eigen_summary_of_a_closed_loop_has_no_frequencies():
     assert s.frequencies is None and s.as_dict()["frequencies_rad_s"] is None
     assert s.spectral_abscissa < 0
     assert s.spectral_abscissa == pytest.approx(np.max(np.linalg.eigvals(
-        linear.state_space("proposed", "fd", PAPER, intervals=12).A).real), rel=1e-9)
+        models.state_space("proposed", "fd", PAPER, intervals=12).A).real), rel=1e-9)
 
 
 def test_clamped_fd_convergence_is_second_order_and_modal_is_exact():
@@ -107,7 +106,7 @@ def test_observed_order_stops_where_rounding_starts():
     assert np.isnan(analysis.observed_order(sizes, [1e-15] * 5))
 
 
-@pytest.mark.parametrize("case", linear.CASES)
+@pytest.mark.parametrize("case", models.CASES)
 def test_slowest_eight_eigenvalues_agree_between_fd_and_modal(case):
     agree = analysis.slowest_agreement(case, PAPER, intervals=160, modes=32, count=8)
     assert agree.size == 8 and np.all(agree < 5e-3)
@@ -123,7 +122,7 @@ def test_modal_response_approaches_the_fd_response_as_modes_are_added():
 def test_bode_data_agrees_with_python_control():
     fd_data, modal_data = analysis.bode_data("plant", input="u_L", output="w_L", params=PAPER,
                                              intervals=10, modes=5, omega=np.logspace(0, 3, 25) * 1.01)
-    sys = linear.state_space("plant", "fd", PAPER, intervals=10)
+    sys = models.state_space("plant", "fd", PAPER, intervals=10)
     ref = ct.frequency_response(sys[sys.find_output("w_L"), sys.find_input("u_L")], fd_data.omega)
     assert np.allclose(fd_data.response, ref.complex.ravel(), rtol=1e-9)
     frd = modal_data.to_control()

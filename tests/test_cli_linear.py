@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from vfm_analysis import paper, save
-from vfm_analysis.linear import models as linear
+from vfm_analysis.linear import models
 from vfm_analysis.model.physics import clamped_frequencies
 
 PAPER = paper()
@@ -45,7 +45,7 @@ def test_eig_text_lists_every_eigenvalue_sorted_with_the_abscissa(cli):
     np.testing.assert_allclose(zeta, -values.real / np.abs(values), atol=1e-6)
     assert values.size == 2 * (n + 2)
     assert np.all(np.diff(np.abs(values)) >= -1e-9 * np.abs(values[1:]))
-    reference = np.linalg.eigvals(linear.state_space("proposed", "fd", PAPER, intervals=n).A)
+    reference = np.linalg.eigvals(models.state_space("proposed", "fd", PAPER, intervals=n).A)
     abscissa = float(out.split("spectral abscissa:")[1].split()[0])
     assert abscissa == pytest.approx(np.max(reference.real), rel=1e-8) and abscissa < 0
 
@@ -98,7 +98,7 @@ def test_bode_writes_the_overlay_and_one_csv_per_model(cli, tmp_path):
     data = _read_csv(out_dir / "bode_plant_tau_w_L_fd_N8.csv")
     assert data.shape == (40, 3)
     assert data[0, 0] == pytest.approx(0.5) and data[-1, 0] == pytest.approx(500.0)
-    sys = linear.state_space("plant", "fd", PAPER, intervals=8)
+    sys = models.state_space("plant", "fd", PAPER, intervals=8)
     ref = ct.frequency_response(sys[sys.find_output("w_L"), sys.find_input("tau")], data[:, 0])
     assert data[:, 1] == pytest.approx(np.abs(ref.complex.ravel()), rel=1e-8)
     wrapped = np.angle(np.exp(1j * np.radians(data[:, 2])))

@@ -15,7 +15,7 @@ from vfm_analysis.controllers import layout
 from vfm_analysis.controllers.base import Controller
 from vfm_analysis.controllers.paper import PAPER_LAWS, Unfused, law
 from vfm_analysis.controllers.statespace import SystemController
-from vfm_analysis.linear import models as linear
+from vfm_analysis.linear import models
 from vfm_analysis.model import fd
 
 PAPER = paper()
@@ -105,7 +105,7 @@ def test_linearisation_is_the_derivative_of_the_unfused_law(case):
     n = 8
     p = PAPER.replace(plant={"g": 0.0})
     grid = fd.Grid.make(p.plant, n)
-    ops = linear.fd_operators(p.plant, n)
+    ops = models.fd_operators(p.plant, n)
     lin = law(case).linearisation(p, ops)
     k = laws.pack_constants(p, grid)
     t = 1e3  # lambda_i = lambda_i_inf, the linearisation's default

@@ -13,7 +13,7 @@ import pytest
 
 from vfm_analysis import paper
 from vfm_analysis.cli import main
-from vfm_analysis.linear import models as linear
+from vfm_analysis.linear import models
 from vfm_analysis.model.physics import clamped_frequencies, damped_clamped_eigenvalues
 
 
@@ -37,7 +37,7 @@ def test_modal_clamped_link_decays_at_the_analytic_rates(eta, zeta):
     """The modal model of the clamped link is exact for its modes: every eigenvalue to rounding."""
     p = _params(eta=eta, zeta=zeta)
     n = 6
-    eig = np.linalg.eigvals(linear.state_space("clamped", "modal", p, modes=n).A)
+    eig = np.linalg.eigvals(models.state_space("clamped", "modal", p, modes=n).A)
     expected = damped_clamped_eigenvalues(p.plant, n).ravel()
     # Same formula through numpy.roots of each mode's characteristic polynomial: a second reference.
     assert np.allclose(np.sort_complex(expected),
@@ -68,8 +68,8 @@ def test_fd_clamped_link_is_stiffness_and_mass_proportionally_damped(N):
     and the first three approach the analytic eigenvalues (second-order scheme)."""
     eta, zeta = 2e-5, 0.01
     p = _params(eta=eta, zeta=zeta)
-    eig = np.linalg.eigvals(linear.state_space("clamped", "fd", p, intervals=N).A)
-    omega_fd = np.sort(np.abs(np.linalg.eigvals(linear.state_space("clamped", "fd", paper(), intervals=N).A)))[::2]
+    eig = np.linalg.eigvals(models.state_space("clamped", "fd", p, intervals=N).A)
+    omega_fd = np.sort(np.abs(np.linalg.eigvals(models.state_space("clamped", "fd", paper(), intervals=N).A)))[::2]
     expected = _roots_of_modes(omega_fd, zeta, eta).ravel()
     big = np.max(np.abs(eig))
     for s in expected:
@@ -86,12 +86,12 @@ def test_fd_clamped_link_is_stiffness_and_mass_proportionally_damped(N):
 @pytest.mark.parametrize("model", ["fd", "modal"])
 def test_undamped_limit_recovers_todays_eigenvalues(model):
     kw = dict(intervals=20) if model == "fd" else dict(modes=6)
-    for case in linear.CASES:
-        base = linear.second_order(case, model, paper(), **kw)
-        zero = linear.second_order(case, model, _params(eta=0.0, zeta=0.0), **kw)
+    for case in models.CASES:
+        base = models.second_order(case, model, paper(), **kw)
+        zero = models.second_order(case, model, _params(eta=0.0, zeta=0.0), **kw)
         assert np.array_equal(base.damping, zero.damping)
-        assert not np.any(linear.fd_operators(paper().plant, 10).structural_damping)
-        tiny = np.linalg.eigvals(linear.second_order(case, model, _params(eta=1e-12, zeta=1e-12), **kw)
+        assert not np.any(models.fd_operators(paper().plant, 10).structural_damping)
+        tiny = np.linalg.eigvals(models.second_order(case, model, _params(eta=1e-12, zeta=1e-12), **kw)
                                  .state_matrices()[0])
         ref = np.linalg.eigvals(base.state_matrices()[0])
         for s in ref:
@@ -102,10 +102,10 @@ def test_undamped_limit_recovers_todays_eigenvalues(model):
 def test_damping_enters_every_closed_loop():
     """The link's damping adds to the controller's in pid and proposed (kd4 not overwritten)."""
     p = _params(eta=1e-4)
-    ops = linear.fd_operators(p.plant, 10)
+    ops = models.fd_operators(p.plant, 10)
     for case in ("plant", "pid", "proposed"):
-        d = linear.second_order(case, "fd", p, intervals=10).damping
-        d0 = linear.second_order(case, "fd", paper(), intervals=10).damping
+        d = models.second_order(case, "fd", p, intervals=10).damping
+        d0 = models.second_order(case, "fd", paper(), intervals=10).damping
         assert np.allclose(d[2:, 2:] - d0[2:, 2:], ops.damping)
 
 
@@ -133,7 +133,7 @@ def test_frequency_response_of_a_damped_mode_peaks_at_the_analytic_height():
 
     zeta = 0.01
     p = _params(zeta=zeta)
-    so = linear.second_order("clamped", "modal", p, modes=1)
+    so = models.second_order("clamped", "modal", p, modes=1)
     basis = modal.mode_basis(p.plant, 1)
     w1 = basis.frequencies()[0]
     tip = basis.shape([p.plant.L])[0, 0]

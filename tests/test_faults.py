@@ -32,7 +32,7 @@ import pytest
 from vfm_analysis import paper, simulate
 from vfm_analysis.cli import EXIT_INTERRUPTED
 from vfm_analysis.cli import sim as cli_sim
-from vfm_analysis.results import files as io
+from vfm_analysis.results import files
 from vfm_analysis.results.files import RESULT_FILES, load_result
 
 
@@ -50,7 +50,7 @@ def one_error_line(err: str) -> str:
 def stored(tmp_path_factory):
     """A complete result directory of a short Case 3 run."""
     out = tmp_path_factory.mktemp("stored") / "run"
-    io.save_result(simulate("proposed", paper(), t_end=0.02), out, argv=["vfm", "simulate"])
+    files.save_result(simulate("proposed", paper(), t_end=0.02), out, argv=["vfm", "simulate"])
     return out
 
 
@@ -113,14 +113,14 @@ def test_ctrl_c_while_writing_leaves_nothing_and_keeps_the_old_result(cli, tmp_p
     old = tmp_path / "old"
     shutil.copytree(stored, old)
     before = {name: (old / name).read_bytes() for name in RESULT_FILES}
-    real = io.write_result_files
+    real = files.write_result_files
 
     def interrupted_half_way(result, directory, **kwargs):
         real(result, directory, **kwargs)
         (Path(directory) / "summary.json").unlink()
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(io, "write_result_files", interrupted_half_way)
+    monkeypatch.setattr(files, "write_result_files", interrupted_half_way)
     for out, force in ((tmp_path / "new", []), (old, ["--force"])):
         code, _, err = cli("simulate", "--case", "open", "--t-end", "0.01", "--out", out, *force)
         assert code == EXIT_INTERRUPTED and one_error_line(err) == "vfm: interrupted"
@@ -185,7 +185,7 @@ def test_a_truncated_result_file_is_refused_naming_it(tmp_path, stored, name, ke
 
 def test_files_from_different_runs_are_refused(tmp_path, stored):
     other = tmp_path / "other"
-    io.save_result(simulate("proposed", paper(), t_end=0.03), other)
+    files.save_result(simulate("proposed", paper(), t_end=0.03), other)
     mixed = tmp_path / "mixed"
     shutil.copytree(stored, mixed)
     shutil.copy(other / "result.npz", mixed / "result.npz")
@@ -311,7 +311,7 @@ def test_save_result_api_leaves_nothing_on_a_full_disk(tmp_path, monkeypatch, st
     monkeypatch.setattr(np, "savez", _enospc)
     result = simulate("open", paper(), t_end=0.01)
     with pytest.raises(OSError) as info:
-        io.save_result(result, tmp_path / "run")
+        files.save_result(result, tmp_path / "run")
     assert info.value.errno == errno.ENOSPC and info.value.filename == str(tmp_path / "run" / "result.npz")
     assert listing(tmp_path) == []
 

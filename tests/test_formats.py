@@ -7,7 +7,7 @@ import pytest
 
 from vfm_analysis import paper, simulate
 from vfm_analysis.cli import main
-from vfm_analysis.results import files as io
+from vfm_analysis.results import files
 from vfm_analysis.studies import sweep
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -39,8 +39,8 @@ def test_to_xarray_has_coordinates_units_and_symbols(run):
     assert ds["t"].attrs["units"] == "s" and ds["x"].attrs["units"] == "m"
     assert ds["tau"].attrs["units"] == "N m" and ds["theta"].attrs["symbol"] == "θ(t)"
     # Every array of result.npz is in the dataset, each with units.
-    assert set(io.RESULT_ARRAYS) == set(ds.data_vars) | set(ds.coords)
-    assert all("units" in ds[name].attrs for name in io.RESULT_ARRAYS)
+    assert set(files.RESULT_ARRAYS) == set(ds.data_vars) | set(ds.coords)
+    assert all("units" in ds[name].attrs for name in files.RESULT_ARRAYS)
     assert ds.attrs["case"] == "proposed" and ds.attrs["status"] == "completed"
 
 
@@ -62,7 +62,7 @@ def test_cli_format_netcdf_writes_result_nc(tmp_path, capsys):
     out = tmp_path / "run"
     assert main(["simulate", "--case", "pid", "--t-end", "0.02", "--format", "netcdf", "--out", str(out)]) == 0
     ds = xr.load_dataset(out / "result.nc")
-    stored = io.load_result(out)  # result.npz is still written and read
+    stored = files.load_result(out)  # result.npz is still written and read
     np.testing.assert_array_equal(ds["theta"].values, stored.data["theta"])
     np.testing.assert_array_equal(ds["w"].values, stored.data["w"])
 
@@ -102,30 +102,30 @@ def test_sweep_table_to_parquet_round_trips(tmp_path):
 
 
 def test_result_npz_holds_w_L_and_older_files_are_still_read(run, tmp_path):
-    out = io.save_result(run, tmp_path / "new")
+    out = files.save_result(run, tmp_path / "new")
     with np.load(out / "result.npz") as npz:
         assert "w_L" in npz.files
         np.testing.assert_array_equal(npz["w_L"], run.w[:, -1])
     # Files of the two previous formats (no dissipated work; before that, no w_L either): read, w_L
     # taken from w, the dissipated work 0 (damping did not exist then).
     old = tmp_path / "old"
-    io.save_result(run, old)
+    files.save_result(run, old)
     for dropped in (("dissipated",), ("dissipated", "w_L")):
         with np.load(old / "result.npz") as npz:
             arrays = {name: npz[name] for name in npz.files if name not in dropped}
         with open(old / "result.npz", "wb") as handle:
             np.savez(handle, **arrays)
-        stored = io.load_result(old)
-        assert tuple(stored.data) == io.RESULT_ARRAYS
+        stored = files.load_result(old)
+        assert tuple(stored.data) == files.RESULT_ARRAYS
         np.testing.assert_array_equal(stored.data["w_L"], run.w[:, -1])
         assert not stored.data["dissipated"].any()
     # A w_L that is not the tip column is refused.
     arrays["w_L"] = run.w[:, -2]
     arrays["dissipated"] = run.dissipated
     with open(old / "result.npz", "wb") as handle:
-        np.savez(handle, **{name: arrays[name] for name in io.RESULT_ARRAYS})
+        np.savez(handle, **{name: arrays[name] for name in files.RESULT_ARRAYS})
     with pytest.raises(ValueError, match="w_L differs"):
-        io.load_result(old)
+        files.load_result(old)
 
 
 def test_a_damped_run_saves_and_reads_back_its_dissipated_work(tmp_path):
@@ -133,5 +133,5 @@ def test_a_damped_run_saves_and_reads_back_its_dissipated_work(tmp_path):
 
     res = simulate("open", paper().replace(plant={"eta": 1e-4}), t_end=0.05)
     assert res.dissipated[-1] > 0  # the link's damping did work
-    out = io.save_result(res, tmp_path / "damped")
-    np.testing.assert_array_equal(io.load_result(out).data["dissipated"], res.dissipated)
+    out = files.save_result(res, tmp_path / "damped")
+    np.testing.assert_array_equal(files.load_result(out).data["dissipated"], res.dissipated)

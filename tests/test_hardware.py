@@ -67,18 +67,18 @@ def test_vfm_hardware_output_follows_the_one_overwrite_rule(tmp_path, monkeypatc
 
     import pytest
 
-    from vfm_analysis.results import files as io
+    from vfm_analysis.results import files
 
     out = tmp_path / "out"
     out.mkdir()
     (out / "hardware.json").write_text(json.dumps({"least_authority": {}, "intervals": 10}))
     monkeypatch.chdir(tmp_path)
     with pytest.raises(ValueError, match="exists"):
-        io.check_destination("nothere/../out", marker="hardware.json")
-    assert io.check_destination("nothere/../out", force=True, marker="hardware.json") == out.resolve()
+        files.check_destination("nothere/../out", marker="hardware.json")
+    assert files.check_destination("nothere/../out", force=True, marker="hardware.json") == out.resolve()
     (out / "my_notes.txt").write_text("mine")
     with pytest.raises(ValueError, match="my_notes.txt"):
-        io.check_destination(out, force=True, marker="hardware.json")
+        files.check_destination(out, force=True, marker="hardware.json")
 
 
 @pytest.mark.slow

@@ -9,7 +9,7 @@ import pytest
 
 from vfm_analysis import paper
 from vfm_analysis.controllers import laws
-from vfm_analysis.linear import models as linear
+from vfm_analysis.linear import models
 from vfm_analysis.model import fd
 from vfm_analysis.model.physics import clamped_frequencies
 from vfm_analysis.simulation.kernel import _derivative
@@ -68,7 +68,7 @@ def test_proposed_jacobian_matches_central_differences(n, theta_d, r_d):
     # At t = 1e3 every lambda_i is lambda_i_inf: the model's t -> infinity closed loop.
     params = _params_at(theta_d, r_d)
     J, dk = _kernel_jacobian("proposed", params, n, t=1e3)
-    model = linear.second_order("proposed", "fd", params, intervals=n)
+    model = models.second_order("proposed", "fd", params, intervals=n)
     A, B, _, _ = model.state_matrices()
     m = A.shape[0]
     _assert_close(A, J[:m, :m])
@@ -82,7 +82,7 @@ def test_pid_jacobian_matches_central_differences(boundary, theta_d, r_d):
     n = 9
     params = _params_at(theta_d, r_d, choices={"pid_boundary_voltage": boundary})
     J, dk = _kernel_jacobian("pid", params, n, t=0.0)
-    model = linear.second_order("pid", "fd", params, intervals=n)
+    model = models.second_order("pid", "fd", params, intervals=n)
     A, B, _, _ = model.state_matrices()
     _assert_close(A, J)  # including the integral states z1..z3
     _assert_close(B[:, [model.input_index("theta_d"), model.input_index("r_d")]], dk)
@@ -99,7 +99,7 @@ def test_plant_jacobian_matches_the_kernel_with_feed_forward_only(theta_d):
     n = 8
     params = _params_at(theta_d, 1.0)
     J, _ = _kernel_jacobian("pid", _zero_pid(params), n, t=0.0)
-    A = linear.second_order("plant", "fd", params, intervals=n).state_matrices()[0]
+    A = models.second_order("plant", "fd", params, intervals=n).state_matrices()[0]
     m = A.shape[0]
     _assert_close(A, J[:m, :m])
 
@@ -119,7 +119,7 @@ def test_plant_input_columns_match_the_kernel(gain, signal, column):
     J0, _ = _kernel_jacobian("pid", _zero_pid(params), n, t=0.0, h=1e-5)
     gained = _zero_pid(params).replace(pid={gain: 30.0})
     J1, _ = _kernel_jacobian("pid", gained, n, t=0.0, h=1e-5)
-    model = linear.second_order("plant", "fd", params, intervals=n)
+    model = models.second_order("plant", "fd", params, intervals=n)
     A, B, _, _ = model.state_matrices()
     m = A.shape[0]
     col = model.states.index(column)
@@ -134,7 +134,7 @@ def test_clamped_fd_frequencies_converge_at_order_two():
     sizes = np.array([10, 20, 40, 80])
     errors = []
     for n in sizes:
-        A = linear.state_space("clamped", "fd", PAPER, intervals=int(n)).A
+        A = models.state_space("clamped", "fd", PAPER, intervals=int(n)).A
         ev = np.linalg.eigvals(A)
         assert np.max(np.abs(ev.real)) < 1e-8 * np.max(np.abs(ev))  # undamped: +/- i omega
         w = np.sort(ev.imag[ev.imag > 0])[:3]
@@ -146,19 +146,19 @@ def test_clamped_fd_frequencies_converge_at_order_two():
 
 
 def test_clamped_modal_frequencies_are_exact():
-    sys = linear.state_space("clamped", "modal", PAPER, modes=20)
+    sys = models.state_space("clamped", "modal", PAPER, modes=20)
     ev = np.linalg.eigvals(sys.A)
     w = np.sort(ev.imag[ev.imag > 0])
     assert w == pytest.approx(clamped_frequencies(PAPER.plant, 20), rel=1e-11)
 
 
 def _slowest(case, model, count, **size):
-    ev = np.linalg.eigvals(linear.state_space(case, model, PAPER, **size).A)
+    ev = np.linalg.eigvals(models.state_space(case, model, PAPER, **size).A)
     ev = ev[np.abs(ev) > 1e-5]  # the plant's rigid-body zeros
     return ev[np.lexsort((ev.imag, np.abs(ev)))][:count]
 
 
-@pytest.mark.parametrize("case", linear.CASES)
+@pytest.mark.parametrize("case", models.CASES)
 def test_fd_and_modal_eigenvalues_agree(case):
     # Two discretisations of the same PDE: the 8 slowest eigenvalues within 0.5 %.
     fd_vals = _slowest(case, "fd", 8, intervals=160)
@@ -169,7 +169,7 @@ def test_fd_and_modal_eigenvalues_agree(case):
 
 def test_plant_has_two_rigid_body_modes_and_undamped_flexible_ones():
     for model, size in (("fd", {"intervals": 12}), ("modal", {"modes": 6})):
-        ev = np.linalg.eigvals(linear.state_space("plant", model, PAPER, **size).A)
+        ev = np.linalg.eigvals(models.state_space("plant", model, PAPER, **size).A)
         scale = np.max(np.abs(ev))
         assert np.sum(np.abs(ev) < 1e-6 * scale) == 4  # theta and r: a double zero each
         assert np.max(np.abs(ev.real)) < 1e-8 * scale
@@ -177,13 +177,13 @@ def test_plant_has_two_rigid_body_modes_and_undamped_flexible_ones():
 
 @pytest.mark.parametrize("n", [4, 5, 10, 20, 40, 80, 160])
 def test_proposed_is_stable_on_every_fd_grid(n):
-    A = linear.state_space("proposed", "fd", PAPER, intervals=n).A
+    A = models.state_space("proposed", "fd", PAPER, intervals=n).A
     assert np.max(np.linalg.eigvals(A).real) < 0
 
 
 @pytest.mark.parametrize("n", [1, 2, 5, 10, 20, 40])
 def test_proposed_is_stable_for_every_modal_truncation(n):
-    A = linear.state_space("proposed", "modal", PAPER, modes=n).A
+    A = models.state_space("proposed", "modal", PAPER, modes=n).A
     assert np.max(np.linalg.eigvals(A).real) < 0
 
 
@@ -192,7 +192,7 @@ def test_proposed_is_stable_for_every_modal_truncation(n):
 def test_closed_loops_track_set_points_exactly_at_dc(case, model, size):
     # Gravity is cancelled and the loops have proportional (and integral) action:
     # a set-point step moves theta and r by exactly the step, and leaves no tip deflection.
-    sys = linear.state_space(case, model, PAPER, **size)
+    sys = models.state_space(case, model, PAPER, **size)
     dc = -sys.C @ np.linalg.solve(sys.A, sys.B)
     i_thd, i_rd = sys.find_input("theta_d"), sys.find_input("r_d")
     o = {name: sys.find_output(name) for name in ("theta", "r", "w_L")}
@@ -203,21 +203,21 @@ def test_closed_loops_track_set_points_exactly_at_dc(case, model, size):
 
 def test_pid_rejects_a_constant_torque_disturbance():
     # Integral action: a constant extra torque leaves no steady error in theta.
-    sys = linear.state_space("pid", "fd", PAPER, intervals=10)
+    sys = models.state_space("pid", "fd", PAPER, intervals=10)
     dc = -sys.C @ np.linalg.solve(sys.A, sys.B)
     assert abs(dc[sys.find_output("theta"), sys.find_input("tau")]) < 1e-9
 
 
 def test_proposed_static_compliance_is_one_over_the_total_stiffness():
     # Case 3: a constant torque d gives theta = d / (kp1 + 2 lambda1_inf).
-    sys = linear.state_space("proposed", "fd", PAPER, intervals=10)
+    sys = models.state_space("proposed", "fd", PAPER, intervals=10)
     dc = -sys.C @ np.linalg.solve(sys.A, sys.B)
     k = PAPER.proposed.kp1 + 2 * PAPER.performance.lambda1_inf
     assert dc[sys.find_output("theta"), sys.find_input("tau")] == pytest.approx(1.0 / k, rel=1e-9)
 
 
 def test_modal_mass_matrix_carries_the_continuous_inertias():
-    m = linear.second_order("plant", "modal", PAPER, modes=5)
+    m = models.second_order("plant", "modal", PAPER, modes=5)
     pl = PAPER.plant
     s0 = np.sin(PAPER.setpoint.theta_d)
     assert m.mass[0, 0] == pytest.approx(pl.I_h + pl.rho * pl.L**3 / 3 + pl.M * pl.L**2, rel=1e-14)
@@ -229,15 +229,15 @@ def test_modal_mass_matrix_carries_the_continuous_inertias():
 
 def test_signals_are_named():
     n = 5
-    sys = linear.state_space("pid", "fd", PAPER, intervals=n)
+    sys = models.state_space("pid", "fd", PAPER, intervals=n)
     assert sys.state_labels == (["theta", "r"] + [f"w[{j}]" for j in range(1, n + 1)] + ["theta_t", "r_t"]
                                 + [f"w_t[{j}]" for j in range(1, n + 1)] + ["z1", "z2", "z3"])
     assert sys.input_labels == ["tau", "u_m", "u_L", "theta_d", "r_d"]
     assert sys.output_labels == ["theta", "r", "w_L"]
-    plant = linear.state_space("plant", "modal", PAPER, modes=3)
+    plant = models.state_space("plant", "modal", PAPER, modes=3)
     assert plant.state_labels == ["theta", "r", "q[1]", "q[2]", "q[3]", "theta_t", "r_t", "q_t[1]", "q_t[2]", "q_t[3]"]
     assert plant.input_labels == ["tau", "u_m", "u_L", "v_xx", "v_mode[1]", "v_mode[2]", "v_mode[3]"]
-    clamped = linear.state_space("clamped", "fd", PAPER, intervals=4)
+    clamped = models.state_space("clamped", "fd", PAPER, intervals=4)
     assert clamped.input_labels == ["u_L"] and clamped.output_labels == ["w_L"]
 
 
@@ -246,7 +246,7 @@ def test_signals_are_named():
     ("clamped", "modal", {"modes": 3}), ("pid", "modal", {"modes": 5}),
 ])
 def test_second_order_frequency_response_matches_python_control(case, model, size):
-    m = linear.second_order(case, model, PAPER, **size)
+    m = models.second_order(case, model, PAPER, **size)
     sys = m.state_space()
     omega = np.logspace(-1, 3, 37) * 1.0173  # off the undamped resonances
     # Reference: C (jw I - A)^-1 B + D by a dense LU solve on the StateSpace's own matrices. Not
@@ -265,7 +265,7 @@ def test_second_order_frequency_response_matches_python_control(case, model, siz
 
 def test_banded_and_dense_frequency_responses_agree_on_a_fine_grid():
     # N = 60: the banded Schur path; the dense first-order solve is the reference.
-    m = linear.second_order("proposed", "fd", PAPER, intervals=60)
+    m = models.second_order("proposed", "fd", PAPER, intervals=60)
     A, B, C, _ = m.state_matrices()
     omega = np.array([0.3, 7.0, 55.0, 900.0])
     j, i = m.input_index("tau"), m.output_index("w_L")
@@ -274,21 +274,21 @@ def test_banded_and_dense_frequency_responses_agree_on_a_fine_grid():
 
 
 @pytest.mark.parametrize("call, match", [
-    (lambda: linear.state_space("open", "fd"), "unknown case 'open'"),
-    (lambda: linear.state_space("plant", "spectral"), "unknown model 'spectral'"),
-    (lambda: linear.state_space("plant", "fd", intervals=3), "intervals"),
-    (lambda: linear.state_space("plant", "fd", intervals=10.0), "intervals"),
-    (lambda: linear.state_space("plant", "modal", modes=0), "modes"),
-    (lambda: linear.state_space("plant", "fd", modes=4), "modes = 4 applies to the modal model only"),
-    (lambda: linear.state_space("plant", "modal", intervals=10), "applies to the fd model only"),
-    (lambda: linear.state_space("pid", "fd", lambdas=(1, 1, 1)), "lambdas apply to the proposed case only"),
-    (lambda: linear.state_space("proposed", "fd", lambdas=(1, -1, 1)), "lambdas"),
-    (lambda: linear.state_space("pid", "fd", PAPER.replace(choices={"pid_gravity_sign": "as_printed"})),
+    (lambda: models.state_space("open", "fd"), "unknown case 'open'"),
+    (lambda: models.state_space("plant", "spectral"), "unknown model 'spectral'"),
+    (lambda: models.state_space("plant", "fd", intervals=3), "intervals"),
+    (lambda: models.state_space("plant", "fd", intervals=10.0), "intervals"),
+    (lambda: models.state_space("plant", "modal", modes=0), "modes"),
+    (lambda: models.state_space("plant", "fd", modes=4), "modes = 4 applies to the modal model only"),
+    (lambda: models.state_space("plant", "modal", intervals=10), "applies to the fd model only"),
+    (lambda: models.state_space("pid", "fd", lambdas=(1, 1, 1)), "lambdas apply to the proposed case only"),
+    (lambda: models.state_space("proposed", "fd", lambdas=(1, -1, 1)), "lambdas"),
+    (lambda: models.state_space("pid", "fd", PAPER.replace(choices={"pid_gravity_sign": "as_printed"})),
      "compensating"),
-    (lambda: linear.state_space("plant", "fd", params={"plant": {}}), "params must be a Params"),
-    (lambda: linear.second_order("plant", "fd", intervals=6).frequency_response([1.0], "torque", "theta"),
+    (lambda: models.state_space("plant", "fd", params={"plant": {}}), "params must be a Params"),
+    (lambda: models.second_order("plant", "fd", intervals=6).frequency_response([1.0], "torque", "theta"),
      "unknown input 'torque'; allowed: tau, u_m, u_L, v_xx, v_xx\\[1\\]..v_xx\\[6\\]"),
-    (lambda: linear.second_order("plant", "fd", intervals=6).frequency_response([0.0], "tau", "theta"), "omega"),
+    (lambda: models.second_order("plant", "fd", intervals=6).frequency_response([0.0], "tau", "theta"), "omega"),
 ])
 def test_bad_input_is_refused_with_a_message(call, match):
     with pytest.raises(ValueError, match=match):
@@ -302,7 +302,7 @@ def test_kelvin_voigt_damping_is_the_same_in_the_kernel_and_the_linear_model(cas
     params = _params_at(0.2, 1.0, plant={"eta": 2e-3})
     n = 7
     J, _ = _kernel_jacobian(case, params, n, t=1e3 if case == "proposed" else 0.0)
-    A, _, _, _ = linear.second_order(case, "fd", params, intervals=n).state_matrices()
+    A, _, _, _ = models.second_order(case, "fd", params, intervals=n).state_matrices()
     _assert_close(A, J[: A.shape[0], : A.shape[0]])
-    undamped, _, _, _ = linear.second_order(case, "fd", _params_at(0.2, 1.0), intervals=n).state_matrices()
+    undamped, _, _, _ = models.second_order(case, "fd", _params_at(0.2, 1.0), intervals=n).state_matrices()
     assert np.max(np.abs(A - undamped)) > 1e-3 * np.max(np.abs(A))  # the damping is seen at all

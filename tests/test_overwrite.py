@@ -16,7 +16,7 @@ import pytest
 from helpers_faults import run_cli, snapshot
 
 from vfm_analysis import paper, simulate
-from vfm_analysis.results import files as io
+from vfm_analysis.results import files
 from vfm_analysis.studies import sweep
 
 SWEEP_SPEC = ('[sweep]\ncase = "proposed"\nmetrics = ["funnel_held"]\n[fixed.numerics]\nt_end = 0.01\n'
@@ -125,7 +125,7 @@ def test_force_replaces_a_result_the_package_wrote(tmp_path, capsys):
 
 def test_a_file_appearing_during_the_run_is_kept(tmp_path, capsys, monkeypatch):
     out = tmp_path / "run"
-    io.save_result(simulate("open", paper(), t_end=0.01), out)
+    files.save_result(simulate("open", paper(), t_end=0.01), out)
     from vfm_analysis.cli import sim as cli_sim
 
     real = cli_sim.simulate
@@ -253,11 +253,11 @@ def test_the_path_checked_is_the_path_written(tmp_path):
     elsewhere = tmp_path / "elsewhere"
     (elsewhere / "deep").mkdir(parents=True)
     (tmp_path / "link").symlink_to(elsewhere / "deep")
-    assert io.resolve_output(tmp_path / "link" / ".." / "keep") == elsewhere.resolve() / "keep"
-    io.save_result(simulate("open", paper(), t_end=0.01), tmp_path / "link" / ".." / "keep")
+    assert files.resolve_output(tmp_path / "link" / ".." / "keep") == elsewhere.resolve() / "keep"
+    files.save_result(simulate("open", paper(), t_end=0.01), tmp_path / "link" / ".." / "keep")
     assert (elsewhere / "keep" / "summary.json").is_file() and not (tmp_path / "keep").exists()
     with pytest.raises(ValueError, match="already exists"):
-        io.save_result(simulate("open", paper(), t_end=0.01), elsewhere / "keep")
+        files.save_result(simulate("open", paper(), t_end=0.01), elsewhere / "keep")
 
 
 # ------------------------------------------------------------------ manifests that cannot cross "/"; markers validated

@@ -36,7 +36,7 @@ from hypothesis import strategies as st
 from vfm_analysis import paper
 from vfm_analysis.cli import main
 from vfm_analysis.controllers import laws
-from vfm_analysis.linear import models as linear
+from vfm_analysis.linear import models
 from vfm_analysis.model.params import CHOICE_VALUES, Params, from_toml, to_toml
 from vfm_analysis.simulation.kernel import _pi as kernel_pi
 from vfm_analysis.simulation.simulate import stable_dt
@@ -141,7 +141,7 @@ def nearby_parameter_sets(draw):
 @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
 @given(p=nearby_parameter_sets(), intervals=st.integers(4, 16))
 def test_linearised_case3_is_stable_within_fifty_percent_of_the_papers_parameters(p, intervals):
-    model = linear.second_order("proposed", "fd", p, intervals=intervals)
+    model = models.second_order("proposed", "fd", p, intervals=intervals)
     M, D, K = model.mass, model.damping, model.stiffness
     for matrix in (M, D, K):
         assert np.all(np.isfinite(matrix))
@@ -151,7 +151,7 @@ def test_linearised_case3_is_stable_within_fifty_percent_of_the_papers_parameter
     # For an eigenpair, lambda^2 x'Mx + lambda x'Dx + x'Kx = 0, so Re(lambda) <= -min(d/2m, k/d) over
     # Rayleigh quotients: an upper bound on the spectral abscissa from the energy argument alone.
     bound = -min(d[0] / (2 * m[-1]), k[0] / d[-1])
-    sys = linear.state_space("proposed", "fd", p, intervals=intervals)
+    sys = models.state_space("proposed", "fd", p, intervals=intervals)
     assert sys.nstates == 2 * M.shape[0] and sys.state_labels[:2] == ["theta", "r"]
     poles = np.linalg.eigvals(sys.A)
     assert np.all(np.isfinite(poles))

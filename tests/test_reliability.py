@@ -21,9 +21,8 @@ import pytest
 from vfm_analysis import paper, simulate
 from vfm_analysis.cli import one_line
 from vfm_analysis.cli import sim as cli_sim
-from vfm_analysis.linear import modal
-from vfm_analysis.linear import models as linear
-from vfm_analysis.results import files as io
+from vfm_analysis.linear import modal, models
+from vfm_analysis.results import files
 from vfm_analysis.results.files import load_result
 from vfm_analysis.simulation.simulate import stable_dt
 
@@ -278,13 +277,13 @@ def test_simulate_api_refuses_what_is_not_params():
 ])
 def test_linear_models_refuse_sizes_the_solvers_cannot_take(kwargs, fragment):
     with pytest.raises(ValueError) as info:
-        linear.state_space("proposed", params=paper(), **kwargs)
+        models.state_space("proposed", params=paper(), **kwargs)
     assert fragment in str(info.value)
 
 
 def test_linear_models_refuse_an_unknown_case():
     with pytest.raises(ValueError, match="unknown case 'cart'"):
-        linear.state_space("cart", "fd", paper())
+        models.state_space("cart", "fd", paper())
 
 
 def test_check_run_accepts_the_papers_runs_and_refuses_impossible_ones():
@@ -302,11 +301,11 @@ def test_check_run_accepts_the_papers_runs_and_refuses_impossible_ones():
 def test_check_destination_refuses_what_cannot_be_written(tmp_path):
     (tmp_path / "file").write_text("x")
     with pytest.raises(ValueError, match="is not a directory"):
-        io.check_destination(tmp_path / "file" / "deeper" / "run")
+        files.check_destination(tmp_path / "file" / "deeper" / "run")
     with pytest.raises(ValueError, match="exists and is not a directory"):
-        io.check_destination(tmp_path / "file", force=True)
+        files.check_destination(tmp_path / "file", force=True)
     # A missing chain of folders is fine: it is created next to the nearest existing one.
-    assert io.check_destination(tmp_path / "a" / "b" / "run") == tmp_path / "a" / "b" / "run"
+    assert files.check_destination(tmp_path / "a" / "b" / "run") == tmp_path / "a" / "b" / "run"
     assert listing(tmp_path) == ["file"]
 
 

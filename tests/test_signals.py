@@ -23,7 +23,7 @@ import pytest
 from helpers_faults import gated_sweep_process, listing, run_cli, signal_when, snapshot, strict_json, vfm_process
 
 from vfm_analysis import paper, simulate
-from vfm_analysis.results import files as io
+from vfm_analysis.results import files
 from vfm_analysis.results.files import load_result
 from vfm_analysis.studies import sweep
 
@@ -63,7 +63,7 @@ def test_a_signal_in_the_time_loop_saves_the_partial_result_exit_3(tmp_path, com
 @pytest.mark.parametrize("name", ["SIGTERM", "SIGHUP", "SIGINT"])
 def test_a_signal_while_writing_leaves_nothing_and_keeps_the_old_result(tmp_path, capsys, monkeypatch, name):
     old = tmp_path / "run"
-    io.save_result(simulate("open", paper(), t_end=0.01), old)
+    files.save_result(simulate("open", paper(), t_end=0.01), old)
     before = snapshot(tmp_path)
     real = np.savez
 
@@ -359,4 +359,4 @@ def test_a_ctrl_c_while_the_command_loads_is_one_line(tmp_path):
 def test_the_supervisor_and_the_writers_name_the_same_pipe():
     from vfm_analysis.cli import _supervisor
 
-    assert _supervisor.TEMPORARY_FD_ENV == io.TEMPORARY_FD_ENV  # the parent reads what results.files reports
+    assert _supervisor.TEMPORARY_FD_ENV == files.TEMPORARY_FD_ENV  # the parent reads what results.files reports

@@ -9,7 +9,7 @@ import scipy.linalg
 
 from vfm_analysis import paper
 from vfm_analysis.cli import main
-from vfm_analysis.linear import models as linear
+from vfm_analysis.linear import models
 from vfm_analysis.model import fd
 from vfm_analysis.spillover import models as sp
 from vfm_analysis.spillover import simulation as ss
@@ -128,7 +128,7 @@ def test_first_two_link_modes_of_the_paper_loop_are_overdamped(params):
     assert rates["overdamped"]
     slow = sorted(-s.real for s in rates["slowest"])
     # Independent reference: the same link block from the Galerkin (analytic clamped modes) model.
-    so = linear.second_order("proposed", "modal", params, modes=12)
+    so = models.second_order("proposed", "modal", params, modes=12)
     A, _ = sp._first_order(so.mass[2:, 2:], so.damping[2:, 2:], so.stiffness[2:, 2:], np.zeros((12, 1)))
     ref = np.linalg.eigvals(A)
     ref = np.sort(-ref.real[np.abs(ref.imag) < 1e-9])[:2]
@@ -143,7 +143,7 @@ def test_weak_form_of_the_curvature_feedback_restores_EI(params):
     # closed loop that linear.py assembles independently from (11) and (38): EI instead of EI_eff.
     p = params.replace(proposed={"kp4": 0.0, "kd4": 0.0})
     weak = np.sort_complex(sp.paper_patches(20, None, p).eigenvalues)
-    reference = np.sort_complex(np.linalg.eigvals(linear.state_space("proposed", "fd", p, intervals=20).A))
+    reference = np.sort_complex(np.linalg.eigvals(models.state_space("proposed", "fd", p, intervals=20).A))
     assert np.allclose(weak, reference, rtol=1e-7, atol=1e-6)
 
 
@@ -231,7 +231,7 @@ def test_free_end_realisation_through_the_weak_form_is_the_papers_closed_loop(pa
     """(26) from the free end through -(b h/beta) D^T diag(nuc) v equals (11)+(13)+(38) as linear.py assembles it."""
     truth = sp.plant_model("fd", N, params)
     M, D, K = sp.realisation_matrices(truth, "free_end")
-    ref = linear.second_order("proposed", "fd", params, intervals=N)
+    ref = models.second_order("proposed", "fd", params, intervals=N)
     # To rounding: entries of K reach EI * 6/dx^4 ~ 1e8 at N = 80; 1e-13 relative is a few ulps.
     assert np.allclose(M, ref.mass, rtol=0, atol=1e-15)
     assert np.max(np.abs(K - ref.stiffness)) <= 1e-13 * np.max(np.abs(ref.stiffness))
@@ -329,7 +329,7 @@ def test_critical_damping_zero_none_and_a_bracketed_value(params):
 def test_damped_truth_carries_its_damping_into_every_loop(params):
     truth = sp.plant_model("fd", 20, params).damped(eta=1e-5)
     assert truth.eta == 1e-5 and truth.zeta == 0
-    ops = linear.fd_operators(params.replace(plant={"eta": 1e-5}).plant, 20)
+    ops = models.fd_operators(params.replace(plant={"eta": 1e-5}).plant, 20)
     assert np.allclose(truth.second_order.damping[2:, 2:], ops.damping)
     ev = sp.paper_on_truth(truth=truth)
     assert ev.truth_eta == 1e-5

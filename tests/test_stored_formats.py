@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from vfm_analysis import paper, simulate
-from vfm_analysis.results import files as io
+from vfm_analysis.results import files
 from vfm_analysis.studies import sweep
 
 xr = pytest.importorskip("xarray")
@@ -26,7 +26,7 @@ def test_a_stored_result_gives_the_runs_xarray_and_time_response(tmp_path, cli):
     code, _, _ = cli("simulate", "--case", "proposed", "--t-end", "0.05", "--out", tmp_path / "r")
     assert code == 0
     run = simulate("proposed", PAPER, t_end=0.05)
-    stored = io.load_result(tmp_path / "r")
+    stored = files.load_result(tmp_path / "r")
     got, want = stored.to_xarray(), run.to_xarray()
     xr.testing.assert_equal(got, want)
     _same_attrs(got.attrs, want.attrs)
@@ -48,8 +48,8 @@ def test_a_stored_partial_result_keeps_its_undecided_funnels(tmp_path):
     p = PAPER.replace(performance={"lambda1_0": 0.21, "l1": 40.0})
     run = simulate("proposed", p, t_end=0.5)
     assert run.status == "funnel_breach" and None in run.funnel_held
-    io.save_result(run, tmp_path / "b")
-    back = io.load_result(tmp_path / "b").to_result()
+    files.save_result(run, tmp_path / "b")
+    back = files.load_result(tmp_path / "b").to_result()
     assert back.funnel_held == run.funnel_held
     assert back.first_crossing == run.first_crossing and back.stop_time == run.stop_time
 

@@ -8,7 +8,7 @@ import pytest
 
 from vfm_analysis import paper, plant_system, simulate
 from vfm_analysis.controllers.base import Controller
-from vfm_analysis.results import files as io
+from vfm_analysis.results import files
 from vfm_analysis.simulation.plant import plant_initial_state
 
 PAPER = paper()
@@ -204,8 +204,8 @@ def test_a_controller_that_raises_keeps_the_partial_result(tmp_path):
     np.testing.assert_array_equal(res.w, full.w[:k])
     assert True not in res.funnel_held  # a run that stopped held no funnel to the end
     # Saved and loaded back (its case is the function's name, not a paper case).
-    io.save_result(res, tmp_path / "r")
-    back = io.load_result(tmp_path / "r")
+    files.save_result(res, tmp_path / "r")
+    back = files.load_result(tmp_path / "r")
     assert back.case == "_fails_later" and back.status == "controller_error"
     np.testing.assert_array_equal(back.to_result().w, res.w)
 

@@ -31,17 +31,17 @@ def run_hardware(args) -> int:
     """Run the hardware study and write hardware.json."""
     from vfm_analysis.cli.margins import checked_intervals
     from vfm_analysis.model.params import load, paper
-    from vfm_analysis.results import files as io
+    from vfm_analysis.results import files
     from vfm_analysis.spillover.critical import single_threaded_blas
     from vfm_analysis.studies.hardware import hardware_study
 
     n = checked_intervals(args.intervals)
-    out = io.check_destination(args.out, force=args.force, marker="hardware.json")  # resolved: checked = written
+    out = files.check_destination(args.out, force=args.force, marker="hardware.json")  # resolved: checked = written
     params = paper() if args.config is None else load(args.config)
     with single_threaded_blas():  # many small dense eigenproblems: threads only contend
         data = hardware_study(params, settings={"intervals": n})  # the report's study (reports/hardware.md)
     text = json.dumps(data, indent=2, allow_nan=False) + "\n"
-    with io.atomic_directory(out, force=args.force, marker="hardware.json") as tmp:
+    with files.atomic_directory(out, force=args.force, marker="hardware.json") as tmp:
         (tmp / "hardware.json").write_text(text, encoding="utf-8")
     if args.json:
         print(text, end="")

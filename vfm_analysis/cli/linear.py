@@ -288,7 +288,7 @@ def run_bode(args) -> int:
 def run_convergence(args) -> int:
     """Run the convergence study and write its tables and plots into a new directory."""
     from vfm_analysis.linear.analysis import convergence_study
-    from vfm_analysis.results import files as io
+    from vfm_analysis.results import files
 
     fd_sizes = parse_int_list(args.fd_sizes, "--fd-sizes")
     modal_sizes = parse_int_list(args.modal_sizes, "--modal-sizes")
@@ -313,7 +313,7 @@ def run_convergence(args) -> int:
     if len(set(cases)) != len(cases):
         raise ValueError(f"--cases {args.cases!r} repeats a case")
     params = _params(args)
-    out = io.check_destination(args.out, force=args.force, marker="convergence.json")  # resolved: checked = written
+    out = files.check_destination(args.out, force=args.force, marker="convergence.json")  # resolved: checked = written
     from vfm_analysis.linear.analysis import BODE_PAIRS
 
     # One step per eigenvalue study (fd, modal) and per response distance of each configuration.
@@ -335,7 +335,7 @@ def run_convergence(args) -> int:
         bar.update(1)
     from vfm_analysis.reporting.linear import write_convergence_files
 
-    with io.atomic_directory(out, force=args.force, marker="convergence.json") as tmp:
+    with files.atomic_directory(out, force=args.force, marker="convergence.json") as tmp:
         summary = write_convergence_files(study, tmp)
     import numpy as np
 

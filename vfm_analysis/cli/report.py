@@ -93,16 +93,16 @@ def register(subparsers) -> None:
 def run_report(args) -> int:
     """Run the selected writers; 0 if all succeeded, 1 if any failed."""
     from vfm_analysis.reporting import writers
-    from vfm_analysis.results import files as io
+    from vfm_analysis.results import files
 
     # Checked first: the writers run simulations for minutes before they write anything.
     if args.out.exists() and not args.out.is_dir():
         raise ValueError(f"--out {args.out} exists and is not a directory")
-    io.check_writable_parent(args.out / "report.md")
+    files.check_writable_parent(args.out / "report.md")
     for sub in ("figures", "configs", "data"):  # the writers' folders: never written through a link
         if (args.out / sub).is_symlink():
             raise ValueError(f"{args.out / sub} is a symbolic link; refusing to write through it (remove the link)")
-        io.refuse_links(args.out / sub, f"the reports folder {args.out}")
+        files.refuse_links(args.out / sub, f"the reports folder {args.out}")
     found = writers()
     names = [name for name, _ in found]
     if args.only:

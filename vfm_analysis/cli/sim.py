@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from vfm_analysis.model.params import PRESETS, Params, load, paper, preset, to_toml
-from vfm_analysis.results import files as io
+from vfm_analysis.results import files
 from vfm_analysis.simulation.simulate import MAX_STEPS, simulate
 from vfm_analysis.simulation.simulate import check_feasible as check_run
 
@@ -44,7 +44,7 @@ FORMATS = ("npz", "netcdf")
 
 
 #: The arrays the paper's figures draw (energy and V are not drawn; V is NaN outside a funnel by definition).
-PLOTTED_ARRAYS = tuple(name for name in io.RESULT_ARRAYS if name not in ("energy", "lyapunov"))
+PLOTTED_ARRAYS = tuple(name for name in files.RESULT_ARRAYS if name not in ("energy", "lyapunov"))
 
 _NUMERICS_OPTIONS = (("intervals", "--intervals"), ("dt", "--dt"), ("t_end", "--t-end"),
                      ("sample_rate", "--sample-rate"), ("integrator", "--integrator"))
@@ -155,7 +155,7 @@ def nonfinite_arrays(result) -> list[str]:
 def run_simulate(args) -> int:
     """``vfm simulate``: returns 0, or 3 for a run that stopped early (or whose figures were not drawn)."""
     params = run_params_from(args)
-    out = io.check_destination(args.out, force=args.force)
+    out = files.check_destination(args.out, force=args.force)
     check_run(params, integrator=params.numerics.integrator)
     if getattr(args, "format", "npz") == "netcdf":
         _check_netcdf()
@@ -165,10 +165,10 @@ def run_simulate(args) -> int:
                                             ("format", "--format"),
                                             ("force", "--force")])
     bad = nonfinite_arrays(result) if args.plot else []
-    with io.atomic_directory(out, force=args.force) as tmp:
-        io.write_result_files(result, tmp, argv=argv)
+    with files.atomic_directory(out, force=args.force) as tmp:
+        files.write_result_files(result, tmp, argv=argv)
         if getattr(args, "format", "npz") == "netcdf":
-            io.write_netcdf(result, tmp / "result.nc")
+            files.write_netcdf(result, tmp / "result.nc")
         if args.plot and not bad:
             from vfm_analysis.plotting.paper import draw_figures
             from vfm_analysis.reporting.figures import save_figures
@@ -304,7 +304,7 @@ def run_params(args) -> int:
     if args.out is None:
         sys.stdout.write(text)
     else:
-        io.write_text_atomic(args.out, text, force=args.force)
+        files.write_text_atomic(args.out, text, force=args.force)
         print(f"wrote {args.out}")
     return 0
 
@@ -315,7 +315,7 @@ def run_figures(args) -> int:
     from vfm_analysis.reporting.figures import save_figures
 
     params = load(args.config) if args.config is not None else paper()
-    out = io.check_destination(args.out, force=args.force, marker="figures.json")
+    out = files.check_destination(args.out, force=args.force, marker="figures.json")
     check_run(params)
     results = {}
     show = _show_progress(args)
@@ -340,7 +340,7 @@ def run_figures(args) -> int:
         raise ValueError(f"figures not drawn: the {first} run has {not_drawn[first]}")
     from vfm_analysis._version import __version__
 
-    with io.atomic_directory(out, force=args.force, marker="figures.json") as tmp:
+    with files.atomic_directory(out, force=args.force, marker="figures.json") as tmp:
         paths = save_figures(draw_figures(drawn, progress=show), tmp, dpi=100)
         manifest = {
             "version": __version__,

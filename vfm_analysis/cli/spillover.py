@@ -96,7 +96,7 @@ def register(subparsers) -> None:
 def run_spillover(args) -> int:
     from vfm_analysis.model import params
     from vfm_analysis.reporting.spillover import write_outputs
-    from vfm_analysis.results import files as io
+    from vfm_analysis.results import files
     from vfm_analysis.spillover.study import run
 
     p = params.load(args.config) if args.config else params.paper()
@@ -104,7 +104,7 @@ def run_spillover(args) -> int:
         raise ValueError(f"--intervals must be at least 4, got {args.intervals}")
     if args.workers is not None and args.workers < 1:
         raise ValueError(f"--workers must be at least 1, got {args.workers}")
-    out = io.check_destination(args.out, force=args.force, marker="spillover.json")  # resolved: checked = written
+    out = files.check_destination(args.out, force=args.force, marker="spillover.json")  # resolved: checked = written
     paper_intervals, sample_rates = _int_list(args.paper_intervals), _float_list(args.sample_rates)
     check_computable(p, paper_intervals, sample_rates)
     study = run(p, intervals=args.intervals, modes=_int_list(args.modes), patches=_int_list(args.patches),
@@ -116,7 +116,7 @@ def run_spillover(args) -> int:
                 modal_truth_modes=args.modal_truth, sim_intervals=args.sim_intervals,
                 simulate=not args.no_simulate, progress=True if args.progress is None else args.progress,
                 workers=args.workers)
-    with io.atomic_directory(out, force=args.force, marker="spillover.json") as tmp:
+    with files.atomic_directory(out, force=args.force, marker="spillover.json") as tmp:
         write_outputs(study, tmp)
     if args.json:
         from vfm_analysis.results.strict import dumps

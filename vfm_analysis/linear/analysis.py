@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from vfm_analysis.linear import models as linear
+from vfm_analysis.linear import models as linear_models
 from vfm_analysis.model.params import Params, paper
 from vfm_analysis.model.physics import clamped_frequencies
 
@@ -254,7 +254,7 @@ def eigen_summary(case: str, model: str = "fd", params: Params | None = None, *,
     True
     """
     params = _params(params)
-    m = linear.second_order(case, model, params, intervals=intervals, modes=modes)
+    m = linear_models.second_order(case, model, params, intervals=intervals, modes=modes)
     A = m.state_matrices()[0]
     values = sort_eigenvalues(eigenvalues(A))
     freqs = exact = None
@@ -372,8 +372,8 @@ def bode_data(case: str, models=("fd", "modal"), *, input: str, output: str, par
     if not models:
         raise ValueError("models must name at least one of: fd, modal")
     for model in models:
-        if model not in linear.MODELS:
-            raise ValueError(f"unknown model {model!r}; allowed: {', '.join(linear.MODELS)}")
+        if model not in linear_models.MODELS:
+            raise ValueError(f"unknown model {model!r}; allowed: {', '.join(linear_models.MODELS)}")
     if len(set(models)) != len(models):
         raise ValueError(f"models must not repeat, got {','.join(models)}")
     if intervals is not None and "fd" not in models:
@@ -384,7 +384,7 @@ def bode_data(case: str, models=("fd", "modal"), *, input: str, output: str, par
     out = []
     built = []
     for model in models:
-        m = linear.second_order(case, model, params, intervals=intervals if model == "fd" else None,
+        m = linear_models.second_order(case, model, params, intervals=intervals if model == "fd" else None,
                                 modes=modes if model == "modal" else None)
         m.input_index(input)
         m.output_index(output)
@@ -542,7 +542,7 @@ def eigen_convergence(case: str, model: str, sizes, params: Params | None = None
     levels = []
     for size in sizes:
         kw = {"intervals": int(size)} if model == "fd" else {"modes": int(size)}
-        A = linear.second_order(case, model, params, **kw).state_matrices()[0]
+        A = linear_models.second_order(case, model, params, **kw).state_matrices()[0]
         levels.append(_upper_half(eigenvalues(A)))
     targets = levels[-1][:count]
     k = targets.size
@@ -604,10 +604,11 @@ def response_distance(case: str, input: str, output: str, modes, params: Params 
     params = _params(params)
     omega = np.logspace(-1, 3, 400) if omega is None else np.asarray(omega, dtype=float)
     modes = np.asarray(modes, dtype=int)
-    ref = linear.second_order(case, "fd", params, intervals=intervals).frequency_response(omega, input, output)
+    ref = linear_models.second_order(case, "fd", params, intervals=intervals).frequency_response(omega, input, output)
     norm = np.linalg.norm(ref)
     dist = np.array([
-        np.linalg.norm(linear.second_order(case, "modal", params, modes=int(n)).frequency_response(omega, input, output)
+        np.linalg.norm(linear_models.second_order(case, "modal", params, modes=int(n))
+                       .frequency_response(omega, input, output)
                        - ref) / norm
         for n in modes
     ])
@@ -653,7 +654,7 @@ def slowest_agreement(case: str, params: Params | None = None, *, intervals: int
     params = _params(params)
     vals = {}
     for model, kw in (("fd", {"intervals": intervals}), ("modal", {"modes": modes})):
-        A = linear.second_order(case, model, params, **kw).state_matrices()[0]
+        A = linear_models.second_order(case, model, params, **kw).state_matrices()[0]
         v = sort_eigenvalues(eigenvalues(A))
         vals[model] = v[np.abs(v) >= RIGID_TOLERANCE]
     fd_vals = vals["fd"][:count]
@@ -661,7 +662,7 @@ def slowest_agreement(case: str, params: Params | None = None, *, intervals: int
 
 
 def convergence_study(params: Params | None = None, *, fd_sizes=(10, 20, 40, 80, 160, 320),
-                      modal_sizes=(2, 4, 8, 16, 32, 64), count: int = 4, cases=linear.CASES,
+                      modal_sizes=(2, 4, 8, 16, 32, 64), count: int = 4, cases=linear_models.CASES,
                       pairs=BODE_PAIRS, distance_modes=(1, 2, 3, 4, 6, 8, 12, 16, 24, 32),
                       progress=None) -> ConvergenceStudy:
     """Eigenvalue convergence of every configuration and modal-vs-FD response distances.
@@ -711,7 +712,7 @@ class CrossValidation:
     terms act with lambda_i(t), not lambda_i_inf. Two linear references:
 
     * ``lti``: the closed loop at t -> infinity (Pi -> -2 lambda_inf e), by
-      ``control.forced_response``: what :func:`linear.state_space` gives;
+      ``control.forced_response``: what :func:`vfm_analysis.linear.models.state_space` gives;
     * ``ltv``: the exact linearisation along the run, Pi -> -2 lambda_i(t) e,
       a time-varying linear system integrated by Radau to 1e-10.
 
@@ -791,7 +792,7 @@ def cross_validate(params: Params | None = None, *, intervals: int = 10, theta_s
     nonlinear = {"theta": run.theta - sp.theta_d, "r": run.r - sp.r_d, "w_L": run.w_L.copy()}
 
     # Linearised about the starting set point; the step enters through the set-point inputs.
-    base = linear.second_order("proposed", "fd", params, intervals=intervals)
+    base = linear_models.second_order("proposed", "fd", params, intervals=intervals)
     sys = base.state_space()
     u = np.zeros((sys.ninputs, t.size))
     u[base.input_index("theta_d")] = theta_step
@@ -807,7 +808,7 @@ def cross_validate(params: Params | None = None, *, intervals: int = 10, theta_s
     for i in range(3):
         shifted = lam_inf.copy()
         shifted[i] += 1.0
-        A1, B1, _, _ = linear.second_order("proposed", "fd", params, intervals=intervals,
+        A1, B1, _, _ = linear_models.second_order("proposed", "fd", params, intervals=intervals,
                                            lambdas=shifted).state_matrices()
         slopes.append((A1 - A0, B1 - B0))
     u0 = u[:, 0]

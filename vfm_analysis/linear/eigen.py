@@ -48,7 +48,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vfm_analysis.linear import models as linear
+from vfm_analysis.linear import models
 from vfm_analysis.linear.analysis import EIGEN_SHIFT, _params
 from vfm_analysis.model import fd
 from vfm_analysis.model.params import Params
@@ -141,9 +141,9 @@ def sparse_second_order(case: str, params: Params | None = None, *, intervals: i
     """
     import scipy.sparse as sp
 
-    linear._check_case(case)
+    models._check_case(case)
     params = _params(params)
-    n = linear._resolve_size("fd", params, intervals, None)
+    n = models._resolve_size("fd", params, intervals, None)
     pl = params.plant
     grid = fd.Grid.make(pl, n)
     khat = _sparse_stiffness(grid)

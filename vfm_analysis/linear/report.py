@@ -24,8 +24,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from vfm_analysis.linear import accuracy, analysis, poles
-from vfm_analysis.linear import models as linear
+from vfm_analysis.linear import accuracy, analysis, models, poles
 from vfm_analysis.model.params import Params, paper
 from vfm_analysis.model.physics import clamped_frequencies
 
@@ -139,7 +138,7 @@ def _round_order(order, bound) -> float:
 
 def _state_matrix(case, model, params, size):
     kw = {"intervals": int(size)} if model == "fd" else {"modes": int(size)}
-    return linear.second_order(case, model, params, **kw).state_matrices()[0]
+    return models.second_order(case, model, params, **kw).state_matrices()[0]
 
 
 def rounded_summary(summary: analysis.EigenSummary, bounds) -> analysis.EigenSummary:
@@ -406,7 +405,7 @@ def eigen_study(params: Params | None = None, *, fd_sizes=(10, 20, 40, 80, 160, 
     fine_fd, fine_modal = max(fd_sizes), max(modal_sizes)
     say("eigenvalue tables")
     tables = {}
-    for case in linear.CASES:
+    for case in models.CASES:
         cols = [analysis.eigen_summary(case, "fd", params, intervals=n) for n in (params.numerics.intervals, fine_fd)]
         cols += [analysis.eigen_summary(case, "modal", params, modes=n) for n in (table_modes, fine_modal)]
         tables[case] = cols

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vfm_analysis.results import files as io
+from vfm_analysis.results import files
 
 __all__ = ["RC", "METADATA", "PIXEL_TOLERANCE", "save_figure", "save_figures", "same_image"]
 
@@ -98,7 +98,7 @@ def save_figure(drawn, path: str | Path, *, dpi: int = 110, previous: str | Path
     fig = _figure(drawn)
     path = Path(path)
     try:
-        with io.atomic_file(path) as tmp, matplotlib.rc_context(RC):
+        with files.atomic_file(path) as tmp, matplotlib.rc_context(RC):
             fig.savefig(tmp, dpi=dpi, format="png", metadata=METADATA, bbox_inches=bbox_inches)
             if previous is not None and Path(previous).is_file() and same_image(tmp, previous):
                 shutil.copyfile(previous, tmp)

@@ -190,7 +190,7 @@ def write(reports_dir, *, progress: bool = True, full: bool = False) -> Path:
     """
     from vfm_analysis.plotting.hardware import critical_funnels_plot, damping_delay_plot
     from vfm_analysis.reporting.figures import save_figure
-    from vfm_analysis.results import files as io
+    from vfm_analysis.results import files
     from vfm_analysis.spillover.critical import single_threaded_blas
 
     reports_dir = Path(reports_dir)
@@ -210,7 +210,7 @@ def write(reports_dir, *, progress: bool = True, full: bool = False) -> Path:
             table = hw.margins_table(intervals=hw.MARGIN_GRIDS, voltage_intervals=hw.MARGIN_VOLTAGE_GRIDS,
                                      points=hw.MARGIN_POINTS, voltage_points=hw.MARGIN_VOLTAGE_POINTS)
             stored.parent.mkdir(parents=True, exist_ok=True)
-            io.write_text_atomic(stored, json.dumps(table, indent=1, sort_keys=True, allow_nan=False) + "\n")
+            files.write_text_atomic(stored, json.dumps(table, indent=1, sort_keys=True, allow_nan=False) + "\n")
         if progress:
             print("hardware: running the hardware study", file=sys.stderr, flush=True)
         data = hw.hardware_study(margins=table)
@@ -230,4 +230,4 @@ def write(reports_dir, *, progress: bool = True, full: bool = False) -> Path:
             save_figure(damping_delay_plot(data["damping_delay"][case], which), fig_dir / name,
                         previous=fig_dir / name)
             figures[f"{case}_{which}"] = f"figures/{_NAME}/{name}"
-    return io.write_text_atomic(reports_dir / f"{_NAME}.md", render(data, figures))
+    return files.write_text_atomic(reports_dir / f"{_NAME}.md", render(data, figures))

@@ -28,13 +28,11 @@ from pathlib import Path
 
 import numpy as np
 
-from vfm_analysis.linear import accuracy, analysis, poles, verdicts
-from vfm_analysis.linear import models as linear
+from vfm_analysis.linear import accuracy, analysis, models, poles, verdicts
 from vfm_analysis.linear.report import BAND_LIMIT, LinearReport, linear_report, order_label
 from vfm_analysis.model.params import Params, paper
 from vfm_analysis.reporting.figures import save_figure
-from vfm_analysis.results import files as io
-from vfm_analysis.results import strict
+from vfm_analysis.results import files, strict
 from vfm_analysis.results.formatting import dumps as rounded_json
 
 __all__ = ["write", "write_convergence_files", "write_eigenvalue_maps", "eigen_tables_text", "complex_text",
@@ -141,7 +139,7 @@ def write_convergence_files(study: analysis.ConvergenceStudy, directory: Path, p
     directory = Path(directory)
     summary = {"fd_sizes": list(study.fd_sizes), "modal_sizes": list(study.modal_sizes), "eigen": {},
                "agreement": {}, "distance": []}
-    cases = sorted({case for case, _ in study.eigen}, key=linear.CASES.index)
+    cases = sorted({case for case, _ in study.eigen}, key=models.CASES.index)
     for (case, model), conv in study.eigen.items():
         buf = _stringio.StringIO()
         w = csv.writer(buf, lineterminator="\n")
@@ -309,7 +307,7 @@ def write(reports_dir: str | Path = "reports", *, progress: bool = True, params:
     tables, study, bodes, cross = report.tables, report.study, report.bodes, report.cross
     figure_dir = reports_dir / FIGURE_DIR
     _say(progress, f"drawing into {figure_dir}")
-    with io.atomic_directory(figure_dir, force=True, marker="figures.json") as tmp:
+    with files.atomic_directory(figure_dir, force=True, marker="figures.json") as tmp:
         write_convergence_files(study, tmp, figure_dir)
         names = {}
         for case in ("plant", "proposed"):
@@ -328,7 +326,7 @@ def write(reports_dir: str | Path = "reports", *, progress: bool = True, params:
 
     text = _render(report, names, __version__)
     report = reports_dir / REPORT_NAME
-    io.write_text_atomic(report, text)
+    files.write_text_atomic(report, text)
     return report
 
 
@@ -382,7 +380,7 @@ def _render(report: LinearReport, names, version) -> str:
         f"e.g. `vfm eig --case proposed --model fd --intervals {fine_fd}` (or `--model modal --modes 10`, "
         f"`--json` for machine-readable output).")
     add("")
-    for case in linear.CASES:
+    for case in models.CASES:
         add(f"### {case}: {_CASE_TITLE[case]}")
         add("")
         L.extend(_render_eigen_table(case, tables[case], 8))
@@ -432,7 +430,7 @@ def _render(report: LinearReport, names, version) -> str:
     add("")
     L.extend(_orders_table(study, report.order_bounds))
     add("")
-    for case in linear.CASES:
+    for case in models.CASES:
         add(f"### {case}")
         add("")
         for model in ("fd", "modal"):

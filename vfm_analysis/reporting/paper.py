@@ -17,8 +17,7 @@ from pathlib import Path
 from vfm_analysis.model.params import Params, paper
 from vfm_analysis.plotting.paper import CAPTIONS, FIGURE_NUMBERS, draw_figures
 from vfm_analysis.reporting.figures import save_figures
-from vfm_analysis.results import files as io
-from vfm_analysis.results import strict
+from vfm_analysis.results import files, strict
 from vfm_analysis.simulation.simulate import simulate
 from vfm_analysis.studies.paper import (
     CASES,
@@ -223,7 +222,7 @@ def write(reports_dir: str | Path = "reports", *, progress: bool = True, params:
     report = paper_report(results, fine)
     figure_dir = reports_dir / FIGURE_DIR
     _say(progress, f"drawing Figs. 3-18 into {figure_dir}")
-    with io.atomic_directory(figure_dir, force=True, marker="figures.json") as tmp:
+    with files.atomic_directory(figure_dir, force=True, marker="figures.json") as tmp:
         names = [p.name for p in save_figures(draw_figures(results, numbers=FIGURE_NUMBERS), tmp, dpi=100,
                                               previous=figure_dir)]
         manifest = {"version": __version__, "regenerate": REGENERATE,
@@ -231,6 +230,6 @@ def write(reports_dir: str | Path = "reports", *, progress: bool = True, params:
         (tmp / "figures.json").write_text(strict.dumps(manifest, indent=2) + "\n", encoding="utf-8")
     paths = [figure_dir / name for name in names]
     text = render(report, paths, reports_dir)
-    out = io.write_text_atomic(reports_dir / REPORT_NAME, text)
+    out = files.write_text_atomic(reports_dir / REPORT_NAME, text)
     _say(progress, f"wrote {out}")
     return out

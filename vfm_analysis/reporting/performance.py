@@ -111,13 +111,13 @@ def render_report(results: dict, reports_dir) -> Path:
     Path
         The report written.
     """
-    from vfm_analysis.results import files as io
+    from vfm_analysis.results import files
 
     reports_dir = Path(reports_dir)
     fig_dir = reports_dir / FIGURE_DIR
     fig_dir.mkdir(parents=True, exist_ok=True)
     _figures(results, fig_dir)
-    return io.write_text_atomic(reports_dir / REPORT_NAME, render(results))
+    return files.write_text_atomic(reports_dir / REPORT_NAME, render(results))
 
 
 def _figures(results: dict, fig_dir: Path) -> list[Path]:

@@ -95,10 +95,10 @@ def _specs(reports_dir) -> dict:
     specs = {}
     for case, path in spec_paths(reports_dir).items():
         if not path.exists():
-            from vfm_analysis.results import files as io
+            from vfm_analysis.results import files
 
             # Atomically, never through a link (a dangling one is not "missing": it is refused).
-            io.write_text_atomic(path, spec_text(case), force=False)
+            files.write_text_atomic(path, spec_text(case), force=False)
         specs[case] = sweep.load_spec(path)
         if specs[case].case != case:
             raise ValueError(f"{path}: sweep.case must be {case!r}, got {specs[case].case!r}")
@@ -402,6 +402,6 @@ def write(reports_dir, *, progress: bool = True, full: bool = False) -> Path:
     figures = _figures(reports_dir / "figures" / _NAME, tables, nominal=bool(_nominal(specs["proposed"])))
     text = _markdown(reports_dir, specs, robustness_report(tables), figures)
     out = reports_dir / f"{_NAME}.md"
-    from vfm_analysis.results import files as io
+    from vfm_analysis.results import files
 
-    return io.write_text_atomic(out, text)
+    return files.write_text_atomic(out, text)

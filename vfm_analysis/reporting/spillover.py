@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from vfm_analysis.model.params import Params, paper
-from vfm_analysis.results import files as io
+from vfm_analysis.results import files as result_files
 from vfm_analysis.results import strict
 from vfm_analysis.spillover.settings import DEFAULTS
 from vfm_analysis.spillover.study import SpilloverStudy, run
@@ -637,9 +637,9 @@ def write(reports_dir: str | Path = "reports", *, progress: bool = True, params:
         _say(progress, "running the reduced study on the physical link")
         physical = run(physical_params(), progress=progress, **PHYSICAL_REDUCED)
     figure_dir = reports_dir / FIGURE_DIR
-    with io.atomic_directory(figure_dir, force=True, marker="spillover.json") as tmp:
+    with result_files.atomic_directory(figure_dir, force=True, marker="spillover.json") as tmp:
         write_outputs(study, tmp)
         if physical is not None:
             (tmp / "spillover_physical.json").write_text(strict.dumps(physical.as_dict(), indent=1),
                                                          encoding="utf-8")
-    return io.write_text_atomic(reports_dir / REPORT_NAME, render(study, FIGURE_DIR.as_posix(), physical=physical))
+    return result_files.write_text_atomic(reports_dir / REPORT_NAME, render(study, FIGURE_DIR.as_posix(), physical=physical))

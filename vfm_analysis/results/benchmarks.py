@@ -15,8 +15,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from vfm_analysis.results import files as io
-from vfm_analysis.results import strict
+from vfm_analysis.results import files, strict
 
 __all__ = ["RESULTS_NAME", "read_results", "write_results", "table_rows"]
 
@@ -64,7 +63,7 @@ def write_results(results: dict, path: str | Path) -> Path:
     Path
         The path written.
     """
-    return io.write_text_atomic(Path(path), strict.dumps(results, indent=2) + "\n")  # non-finite -> null
+    return files.write_text_atomic(Path(path), strict.dumps(results, indent=2) + "\n")  # non-finite -> null
 
 
 #: The simulated span of the suite's runs [s] (benchmarks/run.py's T_END).

@@ -167,9 +167,9 @@ class LoopSpec:
         if self.controller is not None:
             return sp.design_eigenvalues(self.controller, truth)
         if self.kind == "paper":
-            from vfm_analysis.linear import models as linear
+            from vfm_analysis.linear import models
 
-            A = linear.state_space("proposed", "fd", truth.params, intervals=truth.size).A
+            A = models.state_space("proposed", "fd", truth.params, intervals=truth.size).A
             return np.linalg.eigvals(A)
         if self.kind == "paper_patches":
             return sp.realisation_eigenvalues(truth, self.realisation, self.patches)
@@ -186,9 +186,9 @@ class LoopSpec:
         if self.controller is not None:
             return sp._close_loop(self.controller, truth), None
         if self.kind == "paper":
-            from vfm_analysis.linear import models as linear
+            from vfm_analysis.linear import models
 
-            return linear.state_space("proposed", "fd", truth.params, intervals=truth.size).A, None
+            return models.state_space("proposed", "fd", truth.params, intervals=truth.size).A, None
         if self.kind == "paper_patches":
             M, D, K = sp.realisation_matrices(truth, self.realisation, self.patches)
             return sp._first_order(M, D, K, np.zeros((M.shape[0], 1)))[0], None

@@ -51,8 +51,7 @@ import control as ct
 import numpy as np
 import scipy.linalg
 
-from vfm_analysis.linear import modal
-from vfm_analysis.linear import models as linear
+from vfm_analysis.linear import modal, models
 from vfm_analysis.linear.analysis import spectral_abscissa  # noqa: F401 (one definition: of eigenvalues)
 from vfm_analysis.model import fd
 from vfm_analysis.model.params import Params, paper
@@ -125,9 +124,9 @@ class PlantModel:
         ``"fd"`` or ``"modal"``.
     size : int
         N (FD intervals) or n (modes).
-    second_order : linear.SecondOrderModel
+    second_order : vfm_analysis.linear.models.SecondOrderModel
         The ``plant`` configuration (gravity fed forward, EI_eff, no feedback).
-    ops : linear.LinkOperators
+    ops : vfm_analysis.linear.models.LinkOperators
         The link's operators in this model's coordinates.
     frequencies : ndarray (nq,)
         Undamped natural frequencies [rad/s], the first two (rigid) zero.
@@ -145,8 +144,8 @@ class PlantModel:
 
     model: str
     size: int
-    second_order: linear.SecondOrderModel
-    ops: linear.LinkOperators
+    second_order: models.SecondOrderModel
+    ops: models.LinkOperators
     frequencies: np.ndarray
     shapes: np.ndarray
     strain_rows: np.ndarray
@@ -169,9 +168,9 @@ class PlantModel:
         if not changes:
             return self
         params = self.params.replace(plant=changes)
-        ops = (linear.fd_operators(params.plant, self.size) if self.model == "fd"
-               else linear.modal_operators(params.plant, self.size))
-        so = linear.assemble("plant", ops, params)
+        ops = (models.fd_operators(params.plant, self.size) if self.model == "fd"
+               else models.modal_operators(params.plant, self.size))
+        so = models.assemble("plant", ops, params)
         return dataclasses.replace(self, second_order=so, ops=ops, params=params)
 
     @property
@@ -232,7 +231,7 @@ def _first_order(M, D, K, B):
     return A, Bx
 
 
-def design_plant(second_order: linear.SecondOrderModel, ops: linear.LinkOperators, params: Params,
+def design_plant(second_order: models.SecondOrderModel, ops: models.LinkOperators, params: Params,
                  strain_rows: np.ndarray, reduction: str) -> PlantModel:
     """A design model from any reduced second-order model of the free plant.
 
@@ -243,10 +242,10 @@ def design_plant(second_order: linear.SecondOrderModel, ops: linear.LinkOperator
 
     Parameters
     ----------
-    second_order : linear.SecondOrderModel
+    second_order : vfm_analysis.linear.models.SecondOrderModel
         The reduced plant: coordinates theta, r and the reduced link
         coordinates; inputs tau, u_m, u_L (and any piezo inputs).
-    ops : linear.LinkOperators
+    ops : vfm_analysis.linear.models.LinkOperators
         The link operators in the reduced coordinates (tip, mass, ...).
     params : Params
     strain_rows : ndarray (len(STRAIN_POINTS), nq)
@@ -278,11 +277,11 @@ def plant_model(model: str, size: int, params: Params | None = None) -> PlantMod
     """
     params = paper() if params is None else params
     if model == "fd":
-        so = linear.second_order("plant", "fd", params, intervals=size)
-        ops = linear.fd_operators(params.plant, size)
+        so = models.second_order("plant", "fd", params, intervals=size)
+        ops = models.fd_operators(params.plant, size)
     elif model == "modal":
-        so = linear.second_order("plant", "modal", params, modes=size)
-        ops = linear.modal_operators(params.plant, size)
+        so = models.second_order("plant", "modal", params, modes=size)
+        ops = models.modal_operators(params.plant, size)
     else:
         raise ValueError(f"unknown model {model!r}; allowed: fd, modal")
     omega2, shapes = scipy.linalg.eigh(so.stiffness, so.mass)
@@ -889,7 +888,7 @@ def _fd_truth(truth, intervals, params) -> PlantModel:
     return plant_model("fd", intervals, params)
 
 
-def _rigid_and_tip_feedback(params: Params, so: linear.SecondOrderModel, ops) -> tuple[np.ndarray, np.ndarray]:
+def _rigid_and_tip_feedback(params: Params, so: models.SecondOrderModel, ops) -> tuple[np.ndarray, np.ndarray]:
     """Stiffness and damping of (23)-(25) linearised (Pi -> -2 lambda_inf e) on theta, r, w_L.
 
     Starts from the plant's K and D (EI_eff and the link's structural damping).
@@ -917,7 +916,7 @@ def paper_on_truth(intervals: int | None = None, params: Params | None = None, *
     """
     truth = _fd_truth(truth, intervals, params)
     params = truth.params
-    A = linear.state_space("proposed", "fd", params, intervals=truth.size).A
+    A = models.state_space("proposed", "fd", params, intervals=truth.size).A
     eig = np.linalg.eigvals(A)
     return PaperEvaluation(f"paper N={truth.size}", "distributed", truth.size, None, None, eig,
                            float(np.max(eig.real)), _flexible_min_damping(eig), realisation="free_end",

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vfm_analysis.linear import models as linear
+from vfm_analysis.linear import models
 from vfm_analysis.model.physics import clamped_frequencies
 from vfm_analysis.spillover import critical as cr
 from vfm_analysis.spillover.models import _first_order
@@ -62,7 +62,7 @@ def link_block_rates(params, intervals: int) -> dict:
     decay rate among oscillatory ones with |Im s| > 100 rad/s, and
     kd4 / (2 rho) of ``params``.
     """
-    so = linear.second_order("proposed", "fd", params, intervals=intervals)
+    so = models.second_order("proposed", "fd", params, intervals=intervals)
     M, D, K = so.mass[2:, 2:], so.damping[2:, 2:], so.stiffness[2:, 2:]
     A, _ = _first_order(M, D, K, np.zeros((M.shape[0], 1)))
     s = np.linalg.eigvals(A)

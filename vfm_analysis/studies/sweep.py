@@ -240,18 +240,17 @@ def _peak_errors(result):
 def _linear_module():
     """The linearisation module, or a ValueError saying it is not available."""
     try:
-        from vfm_analysis.linear import models as linear
+        from vfm_analysis.linear import models
     except ImportError as exc:
         raise ValueError(f"metric spectral_abscissa is not available: vfm_analysis.linear.models cannot be imported ({exc})") from None
-    if not hasattr(linear, "state_space"):
+    if not hasattr(models, "state_space"):
         raise ValueError("metric spectral_abscissa is not available: vfm_analysis.linear.models has no state_space()")
-    return linear
+    return models
 
 
 def _spectral_abscissa(result):
     # The FD Jacobian on the run's own grid, so that it is the linearisation of the simulated model.
-    linear = _linear_module()
-    model = linear.state_space(result.case, "fd", result.params, intervals=result.intervals)
+    model = _linear_module().state_space(result.case, "fd", result.params, intervals=result.intervals)
     return {"spectral_abscissa": float(np.max(np.real(np.linalg.eigvals(model.A))))}
 
 
@@ -832,9 +831,9 @@ def run_one(spec: Spec, index: int, values: Mapping, run_dir: str | None = None)
     if problems:
         row["message"] = _one_line(row["message"] + "; metric failed: " + "; ".join(problems))
     if run_dir is not None:
-        from vfm_analysis.results import files as io
+        from vfm_analysis.results import files
 
-        io.save_result(result, run_dir, argv=["vfm", "sweep", f"run {index}"], force=True)
+        files.save_result(result, run_dir, argv=["vfm", "sweep", f"run {index}"], force=True)
     return row
 
 
@@ -2142,7 +2141,7 @@ class Sweep:
         Its ``to_result()``, ``to_xarray()`` and ``to_timeresponse()`` give the
         trajectory; only sweeps run with ``save_runs`` have these directories.
         """
-        from vfm_analysis.results import files as io
+        from vfm_analysis.results import files
 
         if isinstance(index, bool) or not isinstance(index, (int, np.integer)) or not 0 <= index < _MAX_RUNS:
             raise ValueError(f"index must be a run index (an integer from 0), got {index!r}")
@@ -2150,7 +2149,7 @@ class Sweep:
         if not path.is_dir():
             raise ValueError(f"{path} does not exist: run {index} has no stored result (the sweep was run without "
                              f"save_runs, or the run is not done)")
-        return io.load_result(path)
+        return files.load_result(path)
 
 
 def load(path: str | Path) -> Sweep:
