@@ -30,6 +30,19 @@ STAGES = {
 }
 
 
+#: Imports that go up a stage on purpose, each inside a function (never at module level, so importing the
+#: lower module does not import the upper one): ``{(module, module it imports): why}``.
+#: ``tests/test_architecture.py`` accepts exactly these edges, and only as imports inside a function.
+LAZY_UPWARD = {
+    ("vfm_analysis.simulation.result", "vfm_analysis.results.files"):
+        "`SimulationResult.save` and `SimulationResult.load` hand the run to the file stage's writer and "
+        "reader, so that a run read back from disk is the type that was simulated; the atomic writes and "
+        "the checks of a result directory stay with the other files on disk",
+    ("vfm_analysis.simulation.result", "vfm_analysis.plotting.simulation"):
+        "`SimulationResult.plot` hands the run to the plotting stage, as python-control's "
+        "`TimeResponseData.plot` does; the simulation itself draws nothing",
+}
+
 #: Where the code departs from the design (the architecture and style guide the project follows), and why.
 #: Each line says whether it is on purpose or work still to do (and where it is tracked).
 DEPARTURES = (
@@ -49,7 +62,8 @@ DEPARTURES = (
      "80 lines",
      "work to do, measured: `tests/data/quality_budget.json` lists every function and module over the limits "
      "(`tests/test_quality_budget.py` lets the list only shrink)."),
-)
+) + tuple((f"`{source}` imports `{target}` inside a function (up a stage)", f"on purpose: {why}.")
+          for (source, target), why in LAZY_UPWARD.items())
 
 
 def module_name(path: Path) -> str:
@@ -101,7 +115,8 @@ def render() -> str:
         "models, studies run them, results go to files, figures and reports are drawn",
         "from them, and the `vfm` command parses arguments and prints. Each stage is a",
         "subpackage; a module imports only its own stage and the stages below",
-        "(`tests/test_architecture.py` refuses an upward import or a cycle).",
+        "(`tests/test_architecture.py` refuses an upward import or a cycle, but for the",
+        "imports inside a function listed below as departures on purpose).",
         "`vfm_analysis/__init__.py` is the public face.",
         "",
         "## Stages, bottom to top",
@@ -111,8 +126,8 @@ def render() -> str:
     ]
     order = list(STAGES)
     for stage, what in STAGES.items():
-        below = sorted({stage_of(t) for s, ts in edges.items() if stage_of(s) == stage for t in ts}
-                       - {stage, "(face)"}, key=order.index)
+        below = sorted({stage_of(t) for s, ts in edges.items() if stage_of(s) == stage for t in ts
+                        if (s, t) not in LAZY_UPWARD} - {stage, "(face)"}, key=order.index)
         lines.append(f"| `{stage}` | {what} | {', '.join(f'`{b}`' for b in below) or '-'} |")
     lines += ["", f"The order, bottom to top: {' -> '.join(STAGES)} (the order `tests/test_architecture.py` "
               "checks, read from this table).", ""]

@@ -211,7 +211,7 @@ def test_the_actuation_record_round_trips_through_result_npz(tmp_path, actuators
     names = tuple(stored.arrays())
     assert names[: len(RESULT_ARRAYS)] == RESULT_ARRAYS
     assert ("v_demanded" in names) == ("v_max" in actuators)
-    back = stored.to_result().actuation
+    back = stored.actuation
     assert back is not None
     for name in ("demanded", "applied", "v_demanded", "v_applied"):
         a, b = getattr(rec, name), getattr(back, name)
@@ -220,7 +220,7 @@ def test_the_actuation_record_round_trips_through_result_npz(tmp_path, actuators
     assert back.limits == rec.limits and back.delays == rec.delays
     # An ideal run stores no record and reads back none.
     ideal = load_result(save_result(simulate("proposed", paper(), t_end=0.01), tmp_path / "ideal"))
-    assert tuple(ideal.arrays()) == RESULT_ARRAYS and ideal.to_result().actuation is None
+    assert tuple(ideal.arrays()) == RESULT_ARRAYS and ideal.actuation is None
 
 
 def test_a_stored_record_without_actuators_in_its_parameters_is_refused(tmp_path):
@@ -230,4 +230,4 @@ def test_a_stored_record_without_actuators_in_its_parameters_is_refused(tmp_path
     res = simulate("pid", paper().replace(actuators={"u_m_max": 5.0}), t_end=0.01)
     stored = load_result(save_result(res, tmp_path / "run"))
     with pytest.raises(ValueError, match="actuation record but the parameters have no"):
-        SimulationResult.from_arrays(stored.arrays(), stored.summary, paper())
+        SimulationResult.from_arrays(stored.arrays(), stored.summary(), paper())

@@ -8,11 +8,25 @@ including those inside functions, so a lazy import cannot hide an upward edge.
 from __future__ import annotations
 
 import ast
+import importlib.util
 from pathlib import Path
 
 import vfm_analysis
 
 PACKAGE = Path(vfm_analysis.__file__).parent
+
+
+def _documented_lazy_edges() -> dict:
+    """``LAZY_UPWARD`` of ``docs/architecture_graph.py``: the upward imports inside functions the page documents."""
+    page_script = PACKAGE.parent / "docs" / "architecture_graph.py"
+    spec = importlib.util.spec_from_file_location("architecture_graph", page_script)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.LAZY_UPWARD
+
+
+#: Upward edges accepted because the architecture page documents them, each only as an import inside a function.
+LAZY_UPWARD = _documented_lazy_edges()
 
 #: Stages from the bottom up; a module may import its own stage and those below.
 STAGES = ("model", "controllers", "simulation", "linear", "spillover", "results", "studies",
@@ -51,6 +65,34 @@ def imports_in(source: str, name: str, is_package: bool = False) -> set[str]:
                 found.add(f"{target}.{alias.name}" if _is_module(f"{target}.{alias.name}") else target)
     found.discard(name)
     return found
+
+
+def module_level_imports(source: str, name: str, is_package: bool = False) -> set[str]:
+    """The imports of ``source`` executed when module ``name`` is imported (not those inside a function or class)."""
+    tree = ast.parse(source)
+
+    def top(nodes):
+        for node in nodes:
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+                continue
+            if isinstance(node, (ast.Import, ast.ImportFrom)):
+                yield node
+            for child in ("body", "orelse", "finalbody", "handlers"):
+                yield from top(getattr(node, child, ()))
+
+    return imports_in(ast.unparse(ast.Module(body=list(top(tree.body)), type_ignores=[])), name, is_package)
+
+
+def documented_lazy(edges: dict[str, set[str]], top_level: dict[str, set[str]]) -> dict[str, set[str]]:
+    """``edges`` without the documented upward edges (:data:`LAZY_UPWARD`) that are imports inside a function."""
+    return {source: {t for t in targets if (source, t) not in LAZY_UPWARD or t in top_level.get(source, set())}
+            for source, targets in edges.items()}
+
+
+def top_level_graph() -> dict[str, set[str]]:
+    return {module_name(p): module_level_imports(p.read_text(encoding="utf-8"), module_name(p),
+                                                 p.name == "__init__.py")
+            for p in sorted(PACKAGE.rglob("*.py"))}
 
 
 def graph() -> dict[str, set[str]]:
@@ -106,12 +148,19 @@ def test_every_module_belongs_to_a_stage():
 
 
 def test_no_import_goes_up_a_stage():
-    upward = upward_edges(graph())
+    upward = upward_edges(documented_lazy(graph(), top_level_graph()))
     assert upward == [], "imports that go up a stage:\n" + "\n".join(upward)
 
 
+def test_the_documented_upward_imports_exist_and_are_inside_functions():
+    edges, top_level = graph(), top_level_graph()
+    for source, target in LAZY_UPWARD:
+        assert target in edges[source], f"{source} -> {target} is documented but not imported: drop it from the page"
+        assert target not in top_level[source], f"{source} imports {target} at module level"
+
+
 def test_no_import_cycle():
-    found = cycles(graph())
+    found = cycles(documented_lazy(graph(), top_level_graph()))
     assert found == [], "import cycles: " + "; ".join(" -> ".join(c) for c in found)
 
 
@@ -141,3 +190,11 @@ def test_the_checks_see_a_planted_upward_import_and_cycle():
         "vfm_analysis.model.params", "vfm_analysis.simulation.kernel"}
     loop = {"vfm_analysis.model.a": {"vfm_analysis.model.b"}, "vfm_analysis.model.b": {"vfm_analysis.model.a"}}
     assert cycles(loop) == [["vfm_analysis.model.a", "vfm_analysis.model.b", "vfm_analysis.model.a"]]
+    # A documented lazy edge is accepted inside a function only: at module level it is upward again.
+    (source, target), = list(LAZY_UPWARD)[:1]
+    inside = f"def f():\n    import {target}\n"
+    at_top = f"import {target}\n"
+    for text, accepted in ((inside, True), (at_top, False)):
+        found = {source: imports_in(text, source)}
+        upward = upward_edges(documented_lazy(found, {source: module_level_imports(text, source)}))
+        assert (upward == []) is accepted, text

@@ -87,7 +87,7 @@ def test_ctrl_c_in_a_subprocess_saves_the_partial_result(tmp_path):
     assert last.startswith("vfm: run stopped (status interrupted): interrupted at t = "), err
 
     stored = load_result(out)  # complete and consistent, though the run was not
-    summary = stored.summary
+    summary = json.loads((out / "summary.json").read_text())  # with the command line
     assert summary["status"] == "interrupted"
     stop = summary["stop_time"]
     assert 0 < stop < 200 and f"{stop:.6g}" in last
@@ -159,7 +159,7 @@ def test_divergence_exits_3_with_the_finite_part_saved(cli, tmp_path):
     code, _, err = cli("simulate", "--case", "pid", "--config", config, "--t-end", "1", "--out", out)
     assert code == cli_sim.EXIT_STOPPED and "status diverged" in one_error_line(err)
     stored = load_result(out)
-    assert stored.status == "diverged" and 0 < stored.summary["stop_time"] < 1
+    assert stored.status == "diverged" and 0 < stored.stop_time < 1
     assert all(np.all(np.isfinite(a)) for a in stored.arrays().values())
 
 
@@ -337,11 +337,11 @@ def test_netcdf_keeps_a_run_that_stopped_early(cli, tmp_path, monkeypatch):
     code, _, err = cli("simulate", "--case", "proposed", "--t-end", "0.02", "--format", "netcdf", "--out", out)
     assert code == cli_sim.EXIT_STOPPED and "status interrupted" in one_error_line(err)
     stored = load_result(out)
-    assert stored.summary["funnel_held"] == {"e1": None, "e2": True, "e3": None}
+    assert stored.summary()["funnel_held"] == {"e1": None, "e2": True, "e3": None}
     with xr.open_dataset(out / "result.nc", engine="h5netcdf") as ds:
         assert ds.attrs["status"] == "interrupted"
         assert list(np.atleast_1d(ds.attrs["funnel_held"])) == [-1, 1, -1]
-        assert np.array_equal(ds["w"].values, stored.data["w"])
+        assert np.array_equal(ds["w"].values, stored.w)
 
 
 def test_netcdf_on_a_full_disk_is_one_line_and_leaves_nothing(cli, tmp_path, monkeypatch):

@@ -63,8 +63,8 @@ def test_cli_format_netcdf_writes_result_nc(tmp_path, capsys):
     assert main(["simulate", "--case", "pid", "--t-end", "0.02", "--format", "netcdf", "--out", str(out)]) == 0
     ds = xr.load_dataset(out / "result.nc")
     stored = files.load_result(out)  # result.npz is still written and read
-    np.testing.assert_array_equal(ds["theta"].values, stored.data["theta"])
-    np.testing.assert_array_equal(ds["w"].values, stored.data["w"])
+    np.testing.assert_array_equal(ds["theta"].values, stored.theta)
+    np.testing.assert_array_equal(ds["w"].values, stored.w)
 
 
 def test_to_timeresponse_names_the_signals_as_the_linear_models(run):
@@ -116,9 +116,9 @@ def test_result_npz_holds_w_L_and_older_files_are_still_read(run, tmp_path):
         with open(old / "result.npz", "wb") as handle:
             np.savez(handle, **arrays)
         stored = files.load_result(old)
-        assert tuple(stored.data) == files.RESULT_ARRAYS
-        np.testing.assert_array_equal(stored.data["w_L"], run.w[:, -1])
-        assert not stored.data["dissipated"].any()
+        assert tuple(stored.arrays()) == files.RESULT_ARRAYS
+        np.testing.assert_array_equal(stored.w_L, run.w[:, -1])
+        assert not stored.dissipated.any()
     # A w_L that is not the tip column is refused.
     arrays["w_L"] = run.w[:, -2]
     arrays["dissipated"] = run.dissipated
@@ -134,4 +134,4 @@ def test_a_damped_run_saves_and_reads_back_its_dissipated_work(tmp_path):
     res = simulate("open", paper().replace(plant={"eta": 1e-4}), t_end=0.05)
     assert res.dissipated[-1] > 0  # the link's damping did work
     out = files.save_result(res, tmp_path / "damped")
-    np.testing.assert_array_equal(files.load_result(out).data["dissipated"], res.dissipated)
+    np.testing.assert_array_equal(files.load_result(out).dissipated, res.dissipated)

@@ -4,12 +4,15 @@ from __future__ import annotations
 
 import json
 from dataclasses import asdict
+from pathlib import Path
 
+import numpy as np
 import pytest
 
 from vfm_analysis import paper, simulate
 from vfm_analysis.model.params import load
 from vfm_analysis.results import files
+from vfm_analysis.simulation.result import SimulationResult
 
 
 def _siblings(parent):
@@ -124,3 +127,120 @@ def test_write_text_atomic_refuses_without_force(tmp_path):
         files.write_text_atomic(path, "x = 2\n", force=False)
     assert path.read_text() == "x = 1\n"
     assert _siblings(tmp_path) == ["a.toml"]
+
+
+# ------------------------------------------------- a run read back is a run
+
+
+DATA = Path(__file__).parent / "data"
+
+
+def _same_run(back, res) -> None:
+    """``back`` is ``res`` read back: the same type, every array bit for bit, the same summary and record."""
+    assert type(back) is SimulationResult
+    assert tuple(back.arrays()) == tuple(res.arrays())
+    for name, a in res.arrays().items():
+        b = back.arrays()[name]
+        assert b.dtype == a.dtype and b.shape == a.shape and b.tobytes() == a.tobytes(), name
+    assert back.summary() == res.summary()
+    for name in ("case", "status", "message", "stop_time", "funnel_held", "first_crossing", "dt", "intervals",
+                 "steps", "integrator", "wall_s"):
+        assert getattr(back, name) == getattr(res, name), name
+    assert back.params == files.run_params(res)
+    if res.actuation is None:
+        assert back.actuation is None
+    else:
+        for name in ("demanded", "applied", "v_demanded", "v_applied"):
+            a, b = getattr(res.actuation, name), getattr(back.actuation, name)
+            assert (a is None and b is None) or a.tobytes() == b.tobytes(), name
+        assert back.actuation.saturated_time == res.actuation.saturated_time
+        assert (back.actuation.limits, back.actuation.delays) == (res.actuation.limits, res.actuation.delays)
+
+
+def _damper(t, m):
+    return {"tau": -20.0 * m["theta_t"]}
+
+
+@pytest.mark.parametrize("run", [
+    lambda: simulate("proposed", paper(), t_end=0.03, dt=1e-4, sample_rate=5000.0),
+    lambda: simulate("proposed", paper().replace(performance={"lambda1_0": 0.21, "l1": 40.0}), t_end=0.5),
+    lambda: simulate("proposed", paper().replace(actuators={"u_m_max": 5.0, "tau_delay": 4e-4}), t_end=0.05),
+    lambda: simulate("proposed", paper().replace(actuators={"u_L_max": 0.1, "v_max": 3.0}), t_end=0.05),
+    lambda: simulate(_damper, paper(), t_end=0.02),
+], ids=["completed", "funnel_breach", "actuation", "actuation_voltage", "user_controller"])
+def test_save_then_load_gives_the_same_simulation_result(tmp_path, run):
+    res = run()
+    if res.actuation is not None:  # the record is not trivial: something was clipped or delayed
+        assert res.actuation.applied.tobytes() != res.actuation.demanded.tobytes()
+    out = res.save(tmp_path / "run")
+    assert out == tmp_path / "run" and sorted(p.name for p in out.iterdir()) == sorted(files.RESULT_FILES)
+    back = SimulationResult.load(out)
+    _same_run(back, res)
+    _same_run(files.load_result(out), res)  # the function form, the same type
+    again = back.save(tmp_path / "again")  # and what was read back saves the same arrays again
+    assert (again / "result.npz").read_bytes() == (out / "result.npz").read_bytes()
+
+
+def test_save_refuses_an_existing_directory_unless_forced(tmp_path, short_run):
+    out = short_run.save(tmp_path / "run")
+    with pytest.raises(ValueError, match="already exists; pass force=True"):
+        short_run.save(out)
+    assert short_run.save(out, force=True) == out
+
+
+def test_the_output_of_vfm_simulate_loads_as_the_run(tmp_path, cli):
+    code, _, err = cli("simulate", "--case", "pid", "--t-end", "0.02", "--out", tmp_path / "r")
+    assert code == 0, err
+    back = SimulationResult.load(tmp_path / "r")
+    res = simulate("pid", paper(), t_end=0.02)
+    assert type(back) is SimulationResult and back.case == "pid" and back.status == "completed"
+    for name, a in res.arrays().items():
+        assert back.arrays()[name].tobytes() == a.tobytes(), name
+    assert json.loads((tmp_path / "r" / "summary.json").read_text())["argv"][:2] == ["vfm", "simulate"]
+
+
+@pytest.mark.parametrize("folder, missing", [("result_before_w_L", ("w_L", "dissipated")),
+                                             ("result_before_dissipated", ("dissipated",))])
+def test_result_folders_of_older_versions_load(folder, missing):
+    """Folders written by ``vfm simulate --out`` of older versions (before w_L, before dissipated were stored).
+
+    They were written by the code of those versions (``tests/data/README.md``), so the arrays they
+    hold are an independent record: simulating their ``params.toml`` today must repeat them.
+    """
+    with np.load(DATA / folder / "result.npz") as npz:
+        assert set(missing).isdisjoint(npz.files)
+        stored = {name: npz[name] for name in npz.files}
+    back = SimulationResult.load(DATA / folder)
+    assert type(back) is SimulationResult and tuple(back.arrays()) == files.RESULT_ARRAYS
+    np.testing.assert_array_equal(back.w_L, stored["w"][:, -1])
+    assert not back.dissipated.any()  # damping did not exist then
+    again = simulate(back.case, back.params)
+    for name, a in stored.items():
+        assert again.arrays()[name].tobytes() == a.tobytes(), name
+
+
+def test_plot_draws_the_outputs_and_inputs_of_the_run(short_run):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from vfm_analysis.plotting.result import PlotResult
+
+    drawn = short_run.plot()
+    try:
+        assert isinstance(drawn, PlotResult) and len(drawn.axes) == 6
+        for name in ("theta", "r", "w_L", "tau", "u_m", "u_L"):
+            line = drawn[name]
+            np.testing.assert_array_equal(line.get_xdata(), short_run.t)
+            # Drawn in the unit of its axis label: SI, or milli- or micro- when the values are small.
+            a = short_run.arrays()[name]
+            scales = [f for f in (1.0, 1e3, 1e6) if np.allclose(line.get_ydata(), f * a, rtol=1e-12, atol=0)]
+            assert len(scales) == 1, name
+            unit = line.axes.get_ylabel().rsplit("(", 1)[1].rstrip(")")
+            si = {"theta": "rad", "r": "m", "w_L": "m", "tau": "N m", "u_m": "N", "u_L": "N"}[name]
+            assert unit == {1.0: "", 1e3: "m", 1e6: "µ"}[scales[0]] + si, (name, unit)
+        with pytest.raises(ValueError, match="axes must hold 6 axes"):
+            short_run.plot(axes=drawn.axes[:2])
+    finally:
+        plt.close(drawn.figure)

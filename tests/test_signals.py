@@ -54,9 +54,9 @@ def test_a_signal_in_the_time_loop_saves_the_partial_result_exit_3(tmp_path, com
     code = signal_when(proc, lambda: any(float(m) > 0 for m in progressed.findall(proc.err())), SIGNALS[name])
     assert code == 3, proc.err()
     stored = load_result(out)
-    assert stored.summary["status"] == "interrupted"
-    assert 0 < stored.summary["stop_time"] < 200
-    assert set(stored.summary["funnel_held"].values()) <= {None, False}  # undecided: it did not finish
+    assert stored.summary()["status"] == "interrupted"
+    assert 0 < stored.summary()["stop_time"] < 200
+    assert set(stored.summary()["funnel_held"].values()) <= {None, False}  # undecided: it did not finish
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
 
 

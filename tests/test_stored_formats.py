@@ -38,7 +38,7 @@ def test_a_stored_result_gives_the_runs_xarray_and_time_response(tmp_path, cli):
     np.testing.assert_array_equal(resp.outputs, ref.outputs)
     np.testing.assert_array_equal(resp.states, ref.states)
     np.testing.assert_array_equal(resp.inputs, ref.inputs)
-    back = stored.to_result()
+    back = stored
     assert back.funnel_held == run.funnel_held and back.first_crossing == run.first_crossing
     assert (back.status, back.steps, back.dt, back.intervals) == (run.status, run.steps, run.dt, run.intervals)
 
@@ -49,7 +49,7 @@ def test_a_stored_partial_result_keeps_its_undecided_funnels(tmp_path):
     run = simulate("proposed", p, t_end=0.5)
     assert run.status == "funnel_breach" and None in run.funnel_held
     files.save_result(run, tmp_path / "b")
-    back = files.load_result(tmp_path / "b").to_result()
+    back = files.load_result(tmp_path / "b")
     assert back.funnel_held == run.funnel_held
     assert back.first_crossing == run.first_crossing and back.stop_time == run.stop_time
 

@@ -207,7 +207,7 @@ def test_a_controller_that_raises_keeps_the_partial_result(tmp_path):
     files.save_result(res, tmp_path / "r")
     back = files.load_result(tmp_path / "r")
     assert back.case == "_fails_later" and back.status == "controller_error"
-    np.testing.assert_array_equal(back.to_result().w, res.w)
+    np.testing.assert_array_equal(back.w, res.w)
 
 
 @pytest.mark.parametrize("where", ["output", "dynamics"])

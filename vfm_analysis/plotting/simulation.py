@@ -32,7 +32,8 @@ from matplotlib.ticker import FuncFormatter, MaxNLocator
 
 from vfm_analysis.plotting.result import PlotResult
 
-__all__ = ["tracking", "funnel", "surface", "signal", "case_label", "scaled_unit", "mark_stop"]
+__all__ = ["tracking", "funnel", "surface", "signal", "trajectory_plot", "case_label", "scaled_unit",
+           "mark_stop"]
 
 _TIME = "Time (s)"
 
@@ -347,3 +348,59 @@ def surface(t, x, z, *, zlabel: str, title: str | None = None, rows: int = 400, 
         bar.update_ticks()
         artists["colorbar"] = bar
     return PlotResult.of(ax, **artists)
+
+
+#: The panels of :func:`trajectory_plot`: (array of ``result.arrays()``, y label with units), outputs then inputs.
+_TRAJECTORY_PANELS = (
+    ("theta", "Joint angle θ (rad)"), ("r", "Vehicle position r (m)"), ("w_L", "Tip deflection w(L) (m)"),
+    ("tau", "Joint torque τ (N m)"), ("u_m", "Vehicle force u_m (N)"), ("u_L", "Tip force u_L (N)"),
+)
+
+
+def trajectory_plot(result, *, axes=None) -> PlotResult:
+    """A run's outputs (theta, r, w_L) and inputs (tau, u_m, u_L) against time, one panel each.
+
+    What ``SimulationResult.plot()`` draws, as python-control's
+    ``TimeResponseData.plot`` draws outputs and inputs: the outputs in the
+    left column, the inputs in the right; a run that stopped early is
+    marked where it stopped (:func:`mark_stop`).
+
+    Parameters
+    ----------
+    result : SimulationResult
+        The run (anything with ``arrays()``, ``case``, ``status`` and
+        ``stop_time``, e.g. a run read back by ``SimulationResult.load``).
+    axes : sequence of 6 matplotlib Axes, optional
+        The panels theta, r, w_L, tau, u_m, u_L (default a new figure of
+        3 x 2 panels).
+
+    Returns
+    -------
+    PlotResult
+        Artists ``theta``, ``r``, ``w_L``, ``tau``, ``u_m``, ``u_L`` (Line2D).
+
+    Examples
+    --------
+    >>> from vfm_analysis import simulate, paper
+    >>> drawn = simulate("pid", paper(), t_end=0.01).plot()
+    >>> sorted(drawn.artists), len(drawn.axes)
+    (['r', 'tau', 'theta', 'u_L', 'u_m', 'w_L'], 6)
+    """
+    if axes is None:
+        fig, grid = plt.subplots(3, 2, figsize=(10, 7), sharex=True)
+        axes = [grid[i, 0] for i in range(3)] + [grid[i, 1] for i in range(3)]
+    axes = list(axes)
+    if len(axes) != len(_TRAJECTORY_PANELS):
+        raise ValueError(f"axes must hold {len(_TRAJECTORY_PANELS)} axes (theta, r, w_L, tau, u_m, u_L), "
+                         f"got {len(axes)}")
+    arrays = result.arrays()
+    drawn = {}
+    for ax, (name, ylabel) in zip(axes, _TRAJECTORY_PANELS):
+        drawn[name] = signal(arrays["t"], arrays[name], ylabel=ylabel, ax=ax)["signal"]
+        if result.status != "completed" and result.stop_time is not None:
+            mark_stop(ax, result.stop_time, result.status, title=False)
+    axes[0].set_title(_CASE_LABELS.get(result.case, f"Controller {result.case}"), fontsize="medium")
+    if result.status != "completed" and result.stop_time is not None:
+        mark_stop(axes[0], result.stop_time, result.status)
+    axes[0].figure.align_ylabels(axes)
+    return PlotResult.of(axes, **drawn)

@@ -32,8 +32,8 @@ Examples
 >>> out = pathlib.Path(tempfile.mkdtemp()) / "run"
 >>> _ = save_result(res, out, argv=["vfm", "simulate"])
 >>> stored = load_result(out)
->>> stored.summary["status"], bool((stored.arrays()["w"] == res.w).all())
-('completed', True)
+>>> type(stored).__name__, stored.status, bool((stored.w == res.w).all()), stored.summary() == res.summary()
+('SimulationResult', 'completed', True, True)
 >>> stored.params == run_params(res)
 True
 """
@@ -49,12 +49,12 @@ import zipfile
 import zlib
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
 
-from vfm_analysis.model.params import Params, to_toml
+from vfm_analysis.model.params import Params, from_dict, to_toml
 from vfm_analysis.model.params import load as load_params
 from vfm_analysis.simulation.actuation import RECORD_ARRAYS, VOLTAGE_RECORD_ARRAYS
 
@@ -62,7 +62,6 @@ __all__ = [
     "save_params",
     "RESULT_ARRAYS",
     "RESULT_FILES",
-    "StoredResult",
     "atomic_directory",
     "check_destination",
     "check_writable_parent",
@@ -740,70 +739,37 @@ def save_result(result, out_dir: str | Path, *, argv: Sequence[str] | None = Non
     return Path(out_dir)
 
 
-@dataclass(frozen=True)
-class StoredResult:
-    """A result directory read back.
+def load_result(path: str | Path):
+    """Read a result directory written by :func:`save_result`: the run as a ``SimulationResult``.
 
-    Attributes
+    ``SimulationResult.load(path)`` is the same call as a method. Every file
+    is checked, so that a damaged directory (a truncated copy, a hand-edited
+    file) is refused instead of giving wrong numbers: the arrays must be
+    those of :data:`RESULT_ARRAYS` (or of an older format: before ``w_L``, then
+    taken from ``w``, or before ``dissipated``, then 0) with consistent
+    shapes, the summary valid JSON with a known status, and ``params.toml``
+    the parameter set recorded in the summary.
+
+    Parameters
     ----------
-    path : Path
-        The directory.
-    data : dict of str to ndarray
-        The arrays of ``result.npz`` (SI units, see :class:`SimulationResult`).
-    summary : dict
-        The contents of ``summary.json``.
-    params : Params
-        The parameters of ``params.toml``.
-    """
+    path : str or Path
+        The result directory.
 
-    path: Path
-    data: dict = field(repr=False)
-    summary: dict = field(repr=False)
-    params: Params = field(repr=False)
-
-    @property
-    def case(self) -> str:
-        """``open``, ``pid`` or ``proposed``, or the name of the user's controller that ran."""
-        return self.summary["case"]
-
-    @property
-    def status(self) -> str:
-        """How the run ended (see :data:`vfm_analysis.simulation.simulate.STATUSES`)."""
-        return self.summary["status"]
-
-    def arrays(self) -> dict[str, np.ndarray]:
-        """The arrays under their ``result.npz`` names (same as ``SimulationResult.arrays``)."""
-        return dict(self.data)
-
-    def to_result(self):
-        """The stored run as a :class:`~vfm_analysis.simulation.result.SimulationResult` (not simulated again)."""
-        from vfm_analysis.simulation.result import SimulationResult
-
-        return SimulationResult.from_arrays(self.data, self.summary, self.params)
-
-    def to_xarray(self):
-        """The stored run as an ``xarray.Dataset`` (``SimulationResult.to_xarray``; needs xarray)."""
-        return self.to_result().to_xarray()
-
-    def to_timeresponse(self):
-        """The stored run as a python-control ``TimeResponseData`` with named signals (``SimulationResult``'s)."""
-        return self.to_result().to_timeresponse()
-
-
-def load_result(path: str | Path) -> StoredResult:
-    """Read a result directory written by :func:`save_result`.
-
-    Every file is checked, so that a damaged directory (a truncated copy, a
-    hand-edited file) is refused instead of giving wrong numbers: the arrays
-    must be those of :data:`RESULT_ARRAYS` with consistent shapes, the summary
-    valid JSON with a known status, and ``params.toml`` the parameter set
-    recorded in the summary.
+    Returns
+    -------
+    SimulationResult
+        The stored run, of the type :func:`vfm_analysis.simulate` returns: its
+        arrays bit for bit, its summary and actuation record, and ``params``
+        those of ``params.toml``. What ``summary.json`` adds (the version,
+        the command line) is read with :mod:`json`.
 
     Raises
     ------
     ValueError
         One line naming the file and what is wrong with it.
     """
+    from vfm_analysis.simulation.result import SimulationResult
+
     path = Path(path)
     if not path.is_dir():
         raise ValueError(f"{path} is not a result directory: it {'is a file' if path.exists() else 'does not exist'}")
@@ -813,8 +779,7 @@ def load_result(path: str | Path) -> StoredResult:
     data = _read_arrays(path / "result.npz")
     summary = _read_summary(path / "summary.json")
     params = load_params(path / "params.toml")
-    recorded = summary.get("params")
-    if recorded is not None and recorded != asdict(params):
+    if not _same_params(summary.get("params"), params):
         raise ValueError(f"{path / 'params.toml'} differs from the parameter set recorded in summary.json "
                          f"(truncated or edited?)")
     n = data["t"].size
@@ -824,7 +789,22 @@ def load_result(path: str | Path) -> StoredResult:
     if summary.get("t_last") is not None and n and summary["t_last"] != float(data["t"][-1]):
         raise ValueError(f"{path}: summary.json ends at t = {summary['t_last']!r} s but result.npz at "
                          f"{float(data['t'][-1])!r} s (files from different runs?)")
-    return StoredResult(path=path, data=data, summary=summary, params=params)
+    return SimulationResult.from_arrays(data, summary, params)
+
+
+def _same_params(recorded, params: Params) -> bool:
+    """Whether the parameter set recorded in ``summary.json`` is ``params`` (True when none is recorded).
+
+    A file written before a table or key existed records the parameters of
+    its time: the keys it leaves out take their defaults, as they do in its
+    ``params.toml`` (a key since removed makes it a different set).
+    """
+    if recorded is None or recorded == asdict(params):
+        return True
+    try:
+        return asdict(from_dict(recorded)) == asdict(params)
+    except (ValueError, TypeError):
+        return False
 
 
 _FIELDS = ("w", "w_t", "v", *VOLTAGE_RECORD_ARRAYS)  # arrays of shape (len(t), len(x)); the others (len(t),) but x

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -161,10 +163,9 @@ class SimulationResult:
     def from_arrays(cls, arrays: dict, summary: dict, params: Params) -> SimulationResult:
         """The result stored as ``result.npz`` arrays, a ``summary.json`` dict and its parameters.
 
-        The inverse of :meth:`arrays` and :meth:`summary`: what
-        ``vfm_analysis.results.files.load_result`` reads back becomes a
-        result again (``StoredResult.to_result``), with :meth:`to_xarray`
-        and :meth:`to_timeresponse`, without simulating again.
+        The inverse of :meth:`arrays` and :meth:`summary`: :meth:`load`
+        (``vfm_analysis.results.files.load_result``) builds the result it
+        reads back from disk with it, without simulating again.
 
         Parameters
         ----------
@@ -175,6 +176,11 @@ class SimulationResult:
             may be null there).
         params : Params
             The parameters of the run.
+
+        Returns
+        -------
+        SimulationResult
+            The stored run (its ``wall_s`` is the recorded one, 0 if none).
 
         Examples
         --------
@@ -210,6 +216,98 @@ class SimulationResult:
             integrator=str(summary.get("integrator") or "rk4"),
             actuation=cls._stored_actuation(arrays, summary, params),
         )
+
+    def save(self, path: str | Path, *, argv: Sequence[str] | None = None, force: bool = False,
+             sample_rate: float | None = None) -> Path:
+        """Write the run as a result directory (``result.npz``, ``params.toml``, ``summary.json``), atomically.
+
+        The directory ``vfm simulate --out`` writes; :meth:`load` reads it
+        back as a ``SimulationResult`` equal to this one. The writing is
+        :func:`vfm_analysis.results.files.save_result`'s (imported when
+        called: the file stage sits above the simulation, see
+        ``docs/architecture.md``).
+
+        Parameters
+        ----------
+        path : str or Path
+            The directory to create.
+        argv : sequence of str, optional
+            The command line to record in ``summary.json``.
+        force : bool, optional
+            Replace an existing result directory written by this package
+            (default False: an existing one is refused).
+        sample_rate : float, optional
+            The requested output rate [Hz] to record (default the one in
+            ``params``).
+
+        Returns
+        -------
+        Path
+            The directory written.
+
+        Examples
+        --------
+        >>> import tempfile, pathlib
+        >>> from vfm_analysis import simulate, paper
+        >>> res = simulate("pid", paper(), t_end=0.01)
+        >>> back = SimulationResult.load(res.save(pathlib.Path(tempfile.mkdtemp()) / "run"))
+        >>> type(back).__name__, bool((back.w == res.w).all()), back.summary() == res.summary()
+        ('SimulationResult', True, True)
+        """
+        from vfm_analysis.results.files import save_result  # a documented lazy import (docs/architecture.md)
+
+        return save_result(self, path, argv=argv, force=force, sample_rate=sample_rate)
+
+    @classmethod
+    def load(cls, path: str | Path) -> SimulationResult:
+        """The run stored in the result directory ``path`` (by :meth:`save` or ``vfm simulate --out``).
+
+        Every file is checked first (:func:`vfm_analysis.results.files.load_result`,
+        of which this is the method form): a damaged or mixed-up directory
+        is refused in one line. Files of the older formats (before ``w_L``
+        and ``dissipated`` were stored) are read too.
+
+        Parameters
+        ----------
+        path : str or Path
+            The result directory.
+
+        Returns
+        -------
+        SimulationResult
+            The run as it was simulated: its arrays bit for bit, its summary,
+            its actuation record, and ``params`` those of ``params.toml`` (the
+            run's parameters with the numerics resolved).
+
+        Raises
+        ------
+        ValueError
+            If ``path`` is not a complete, consistent result directory.
+        """
+        from vfm_analysis.results.files import load_result  # a documented lazy import (docs/architecture.md)
+
+        return load_result(path)
+
+    def plot(self, **kwargs):
+        """Draw the run: outputs and inputs against time (:func:`vfm_analysis.plotting.simulation.trajectory_plot`).
+
+        As python-control's ``TimeResponseData.plot``, the method only hands
+        the data to the plotting stage (imported when called).
+
+        Parameters
+        ----------
+        **kwargs
+            Passed to :func:`~vfm_analysis.plotting.simulation.trajectory_plot`
+            (``axes``).
+
+        Returns
+        -------
+        PlotResult
+            The figure, its six axes and the artists by name.
+        """
+        from vfm_analysis.plotting.simulation import trajectory_plot  # a documented lazy import
+
+        return trajectory_plot(self, **kwargs)
 
     @staticmethod
     def _stored_actuation(arrays: dict, summary: dict, params: Params) -> ActuatorRecord | None:
