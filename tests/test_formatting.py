@@ -1,4 +1,4 @@
-"""Rounding of floats in committed files (vfm_analysis.results.formatting)."""
+"""Rounding of floats in committed files (vfm_analysis.results.formatting, written by results.strict)."""
 
 import json
 import math
@@ -6,7 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from vfm_analysis.results.formatting import dumps, format_float, round_significant
+from vfm_analysis.results.formatting import format_float, round_significant
+from vfm_analysis.results.strict import dumps
 
 
 def test_machine_noise_is_rounded_away():

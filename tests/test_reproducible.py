@@ -41,7 +41,7 @@ from pathlib import Path
 from vfm_analysis.linear import analysis
 from vfm_analysis.linear.report import eigen_study
 from vfm_analysis.reporting import linear
-from vfm_analysis.results.formatting import dumps
+from vfm_analysis.results.strict import dumps
 
 out = Path(sys.argv[1])
 (out / "rounded").mkdir(parents=True)

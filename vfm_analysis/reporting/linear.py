@@ -33,7 +33,6 @@ from vfm_analysis.linear.report import BAND_LIMIT, LinearReport, linear_report, 
 from vfm_analysis.model.params import Params, paper
 from vfm_analysis.reporting.figures import save_figure
 from vfm_analysis.results import files, strict
-from vfm_analysis.results.formatting import dumps as rounded_json
 
 __all__ = ["write", "write_convergence_files", "write_eigenvalue_maps", "eigen_tables_text", "complex_text",
            "error_text", "REPORT_NAME", "FIGURE_DIR",
@@ -179,7 +178,7 @@ def write_convergence_files(study: analysis.ConvergenceStudy, directory: Path, p
     plotting.response_distance_plot(study.distances, ax=ax)
     _save(fig, directory / "distance.png", previous)
     # Floats to 12 significant digits: the file is the same on every machine (results.formatting).
-    (directory / "convergence.json").write_text(rounded_json(summary, indent=2) + "\n", encoding="utf-8")
+    (directory / "convergence.json").write_text(strict.json_text(summary), encoding="utf-8")
     return summary
 
 
@@ -322,7 +321,7 @@ def write(reports_dir: str | Path = "reports", *, progress: bool = True, params:
             names[f"cross_{cv.intervals}"] = _save(fig, tmp / f"cross_validation_N{cv.intervals}.png", figure_dir)
         manifest = {"version": __version__, "regenerate": REGENERATE, "figures": sorted(
             [p.name for p in tmp.iterdir() if p.suffix == ".png"])}
-        (tmp / "figures.json").write_text(strict.dumps(manifest, indent=2) + "\n", encoding="utf-8")
+        (tmp / "figures.json").write_text(strict.json_text(manifest), encoding="utf-8")
 
     text = _render(report, names, __version__)
     report = reports_dir / REPORT_NAME

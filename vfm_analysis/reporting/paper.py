@@ -227,7 +227,7 @@ def write(reports_dir: str | Path = "reports", *, progress: bool = True, params:
                                               previous=figure_dir)]
         manifest = {"version": __version__, "regenerate": REGENERATE,
                     "figures": {name: CAPTIONS[int(name[3:5])] for name in names}}
-        (tmp / "figures.json").write_text(strict.dumps(manifest, indent=2) + "\n", encoding="utf-8")
+        (tmp / "figures.json").write_text(strict.json_text(manifest), encoding="utf-8")
     paths = [figure_dir / name for name in names]
     text = render(report, paths, reports_dir)
     out = files.write_text_atomic(reports_dir / REPORT_NAME, text)

@@ -56,6 +56,7 @@ import numpy as np
 
 from vfm_analysis.model.params import Params, from_dict, to_toml
 from vfm_analysis.model.params import load as load_params
+from vfm_analysis.results.strict import clean, json_text
 from vfm_analysis.simulation.actuation import RECORD_ARRAYS, VOLTAGE_RECORD_ARRAYS
 
 __all__ = [
@@ -659,7 +660,9 @@ def write_result_files(result, directory: str | Path, *, argv: Sequence[str] | N
         "params": asdict(params),
     })
     summary = strict_summary(summary)
-    text = json.dumps(summary, indent=2, allow_nan=False) + "\n"  # before any file: a failure leaves nothing
+    # Every digit: dt and t_last read back exactly (load_result checks them). Before any file: a failure
+    # leaves nothing.
+    text = json_text(summary, digits=None)
     with _naming(directory / "result.npz"):
         with open(directory / "result.npz", "wb") as handle:
             np.savez(handle, **arrays)
@@ -697,8 +700,6 @@ def strict_summary(summary: dict) -> dict:
     numbers, so they are written as ``null`` and listed in ``null_values``
     (``{"final_errors.e1": "non-finite: the run diverged ..."}``).
     """
-    from vfm_analysis.results.strict import clean
-
     cleaned, nulls = clean(summary)
     if nulls:
         why = f"non-finite value (status {summary.get('status')}: {summary.get('message')})"

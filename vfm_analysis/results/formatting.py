@@ -19,19 +19,19 @@ Examples
 {'a': [1.0, 7], 'b': nan}
 >>> format_float(1 / 3)
 '0.333333333333'
->>> dumps({"x": 2.4290000000000003, "inf": float("inf")})
-'{"x": 2.429, "inf": null}'
+
+JSON files are written with these digits by
+:func:`vfm_analysis.results.strict.json_text`.
 """
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Mapping
 
 import numpy as np
 
-__all__ = ["SIGNIFICANT_DIGITS", "round_significant", "format_float", "dumps", "RoundingEncoder"]
+__all__ = ["SIGNIFICANT_DIGITS", "round_significant", "format_float"]
 
 #: Significant digits of floats in committed files (machine noise is at about 1e-15 relative).
 SIGNIFICANT_DIGITS = 12
@@ -101,113 +101,3 @@ def format_float(value, digits: int = SIGNIFICANT_DIGITS) -> str:
     if not math.isfinite(x):
         return repr(x)
     return repr(float(f"{x:.{digits}g}"))
-
-
-def _finite_or_none(value):
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _finite_or_none(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [_finite_or_none(v) for v in value]
-    return value
-
-
-class RoundingEncoder(json.JSONEncoder):
-    """JSON encoder that rounds floats to ``digits`` significant digits and writes NaN and inf as ``null``.
-
-    Parameters
-    ----------
-    *args
-        Passed to :class:`json.JSONEncoder`.
-    digits : int, optional
-        Significant digits, default :data:`SIGNIFICANT_DIGITS`.
-    **kwargs
-        Passed to :class:`json.JSONEncoder` (``indent``, ``sort_keys``, ...);
-        ``allow_nan`` is always False (non-finite floats are written as
-        ``null`` before encoding).
-    """
-
-    def __init__(self, *args, digits: int = SIGNIFICANT_DIGITS, **kwargs):
-        kwargs["allow_nan"] = False
-        super().__init__(*args, **kwargs)
-        self.digits = _check_digits(digits)
-
-    def _prepare(self, o):
-        """``o`` rounded, non-finite floats as None."""
-        return _finite_or_none(_round(o, self.digits))
-
-    def encode(self, o):
-        """JSON text of ``o`` with rounded floats.
-
-        Parameters
-        ----------
-        o : object
-            JSON-ready data (numpy scalars and arrays allowed).
-
-        Returns
-        -------
-        str
-            The JSON text, NaN and inf as ``null``.
-        """
-        return super().encode(self._prepare(o))
-
-    def iterencode(self, o, _one_shot=False):
-        """JSON chunks of ``o`` with rounded floats (used by ``json.dump``).
-
-        Parameters
-        ----------
-        o : object
-            JSON-ready data (numpy scalars and arrays allowed).
-        _one_shot : bool, optional
-            As in :meth:`json.JSONEncoder.iterencode`.
-
-        Returns
-        -------
-        iterator of str
-            The JSON text in chunks.
-        """
-        return super().iterencode(self._prepare(o), _one_shot)
-
-    def default(self, o):
-        """numpy scalars and arrays as rounded Python numbers and lists.
-
-        Parameters
-        ----------
-        o : object
-            A value the base encoder cannot write.
-
-        Returns
-        -------
-        object
-            Its rounded plain-Python form (non-finite floats None).
-
-        Raises
-        ------
-        TypeError
-            For anything but a numpy scalar or array (as
-            :meth:`json.JSONEncoder.default`).
-        """
-        if isinstance(o, (np.generic, np.ndarray)):
-            return self._prepare(o.tolist() if isinstance(o, np.ndarray) else o.item())
-        return super().default(o)
-
-
-def dumps(obj, *, digits: int = SIGNIFICANT_DIGITS, **kwargs) -> str:
-    """``json.dumps`` with :class:`RoundingEncoder` (floats rounded, NaN and inf as ``null``).
-
-    Parameters
-    ----------
-    obj : object
-        JSON-ready data (numpy scalars and arrays allowed).
-    digits : int, optional
-        Significant digits, default :data:`SIGNIFICANT_DIGITS`.
-    **kwargs
-        Passed to :func:`json.dumps` (``indent``, ``sort_keys``).
-
-    Returns
-    -------
-    str
-        The JSON text, floats rounded, NaN and inf as ``null``.
-    """
-    return json.dumps(obj, cls=RoundingEncoder, digits=digits, **kwargs)
