@@ -160,7 +160,8 @@ class KernelConstants:
             S1 = rho * float(grid.weights @ grid.nodes) + M * pl.L  # sum mu x with the law's rho and M
             ratio = pl.piezo_gain * c1
         tip_extra = (law.c2_tip_ratio - 1.0) * pl.piezo_gain * law.h_L / pl.b
-        return cls(
+        # mypy cannot count the starred bounds and gains of this positional NamedTuple call (false positives).
+        return cls(  # type: ignore[call-arg, misc]
             pl.I_h, pl.m + pl.M + pl.rho * pl.L, grid.first_moment, pl.g, pl.EI_eff, EI, rho, M, pl.L,
             pl.piezo_gain, soft, params.setpoint.theta_d, params.setpoint.r_d, *bounds,
             pr.kp1, pr.kd1, pr.kp2, pr.kd2, pr.kp3, pr.kd3, pr.kp4, pr.kd4,

@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -81,11 +82,11 @@ class SparseModel:
 
     case: str
     intervals: int
-    mass: object
-    damping: object
-    stiffness: object
-    integral_force: object | None = None
-    integral_rate: object | None = None
+    mass: Any  # scipy.sparse.csr_array (scipy has no type information)
+    damping: Any
+    stiffness: Any
+    integral_force: Any = None
+    integral_rate: Any = None
 
 
 def _sparse_stiffness(grid):
@@ -250,7 +251,7 @@ class SlowestEigenvalues:
     """
 
     case: str
-    intervals: int
+    intervals: int | None
     eigenvalues: np.ndarray
     spectral_abscissa: float
     residual: float

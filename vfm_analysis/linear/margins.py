@@ -116,11 +116,14 @@ def loop_parts(case: str, params: Params | None = None, intervals: int = 20) -> 
     A, B_all, _, _ = model.state_matrices()
     ops = fd_operators(params.plant, intervals)
     lin = paper_laws.law(case).linearisation(params, ops)
+    assert lin is not None  # the paper's laws offer their linearisation (None is the base Controller's)
     nq = len(model.coordinates)
     nz = len(model.integrals)
     n = 2 * nq + nz
     link = slice(2, nq)
     tip = ops.tip
+    # {channel: ((state index or "tip", proportional gain), rate gain, integral gain or None)}
+    rows: dict[str, tuple[tuple[int | str, float], float, float | None]]
     if case == "proposed":
         g, perf = params.proposed, params.performance
         rows = {"tau": ((0, g.kp1 + 2 * perf.lambda1_inf), g.kd1, None),
@@ -133,7 +136,7 @@ def loop_parts(case: str, params: Params | None = None, intervals: int = 20) -> 
     for j, name in enumerate(POINT_CHANNELS):
         (where, kp), kd, ki = rows[name]
         c = np.zeros(n)
-        if where == "tip":
+        if isinstance(where, str):  # "tip"
             c[link] = kp * tip
             c[nq + 2 : 2 * nq] = kd * tip
         else:
@@ -358,7 +361,7 @@ def margins(case: str, params: Params | None = None, intervals: int = 20, *, poi
     import control as ct
 
     loop = loop_parts(case, params, intervals)
-    inputs = {}
+    inputs: dict[str, dict[str, float | None]] = {}
     for name in POINT_CHANNELS:
         resp = _Response(loop, name)
         omega = _frequency_grid(resp.lam, points)

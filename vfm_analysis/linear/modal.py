@@ -50,7 +50,9 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
+from numpy.typing import ArrayLike
 
+from vfm_analysis.model.params import Plant
 from vfm_analysis.model.physics import frequency_roots
 
 __all__ = ["MAX_MODES", "ModeBasis", "mode_basis", "shape_functions", "GalerkinMatrices", "galerkin"]
@@ -62,7 +64,7 @@ MAX_MODES = 400
 _GAUSS_ORDER = 16
 
 
-def shape_functions(beta: np.ndarray, length: float, x: np.ndarray, derivative: int = 0) -> np.ndarray:
+def shape_functions(beta: ArrayLike, length: float, x: ArrayLike, derivative: int = 0) -> np.ndarray:
     """Unnormalised clamped-free shapes, or a derivative, in the stable form.
 
     Parameters
@@ -146,7 +148,7 @@ class ModeBasis:
         int rho phi^2 + M phi(L)^2 is rho L + M [kg].
     """
 
-    plant: object
+    plant: Plant
     beta: np.ndarray
     scale: np.ndarray
 
@@ -177,7 +179,7 @@ class ModeBasis:
         EI = self.plant.EI_eff if EI is None else EI
         return self.beta**2 * np.sqrt(EI / self.plant.rho)
 
-    def shape(self, x: np.ndarray, derivative: int = 0) -> np.ndarray:
+    def shape(self, x: ArrayLike, derivative: int = 0) -> np.ndarray:
         """phi_k(x) (or a derivative [1/m^derivative]) of every mode, shape (n, m).
 
         Parameters

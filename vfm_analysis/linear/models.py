@@ -398,6 +398,7 @@ class SecondOrderModel:
         m = len(self.inputs)
         rhs = [self.stiffness, self.damping, self.input_matrix]
         if nz:
+            assert self.integral_force is not None  # a model with integral states has their force matrix
             rhs.append(self.integral_force)
         solved = np.linalg.solve(self.mass, np.hstack(rhs))
         minv_k = solved[:, :nq]
@@ -501,6 +502,9 @@ class SecondOrderModel:
         b = self.input_matrix[:, j]
         c = self.output_matrix[i].astype(complex)
         if nz:
+            # a model with integral states has their matrices
+            assert self.integral_force is not None and self.integral_rate is not None
+            assert self.integral_input is not None
             kz_ez = self.integral_force @ self.integral_rate
             kz_fz = self.integral_force @ self.integral_input[:, j]
         rigid = 2 if self.coordinates[:2] == ("theta", "r") else 0
@@ -693,9 +697,11 @@ def assemble(case: str, ops: LinkOperators, params: Params, *, lambdas=None) -> 
         lam = np.asarray(lambdas, dtype=float)
         if lam.shape != (3,) or not np.all(np.isfinite(lam)) or np.any(lam < 0):
             raise ValueError(f"lambdas must be three finite non-negative numbers, got {lambdas!r}")
-        lin = paper_laws.law(case).linearisation(params, ops, lambdas=tuple(lam))
+        # law() is typed as the base PaperLaw; the proposed law's linearisation takes the bounds' floors.
+        lin = paper_laws.law(case).linearisation(params, ops, lambdas=tuple(lam))  # type: ignore[call-arg]
     else:
         lin = paper_laws.law(case).linearisation(params, ops)
+    assert lin is not None  # the paper's laws offer their linearisation (None is the base Controller's)
     K[link, link] = pl.EI_eff * ops.bending  # the plant's link; the law adds its own stiffness below
     K += lin.stiffness
     D += lin.damping

@@ -21,6 +21,7 @@ Examples
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 
@@ -410,7 +411,7 @@ def eigen_study(params: Params | None = None, *, fd_sizes=(10, 20, 40, 80, 160, 
         cols += [analysis.eigen_summary(case, "modal", params, modes=n) for n in (table_modes, fine_modal)]
         tables[case] = cols
     say("convergence study")
-    options = {} if distance_modes is None else {"distance_modes": tuple(distance_modes)}
+    options: dict[str, Any] = {} if distance_modes is None else {"distance_modes": tuple(distance_modes)}
     study = analysis.convergence_study(params, fd_sizes=fd_sizes, modal_sizes=modal_sizes, progress=say, **options)
     say("eigenvalue bounds (rounding to the digits computed)")
     return _round_to_accuracy(params, tables, study)

@@ -545,7 +545,7 @@ class Params:
 
 
 _GROUPS = {f.name: f.type for f in fields(Params)}
-_GROUP_CLASSES = {
+_GROUP_CLASSES: dict[str, type[Any]] = {
     "plant": Plant,
     "performance": Performance,
     "setpoint": SetPoint,

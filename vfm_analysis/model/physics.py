@@ -21,6 +21,8 @@ Examples
 
 from __future__ import annotations
 
+from typing import overload
+
 import numpy as np
 from scipy.optimize import brentq
 
@@ -28,12 +30,20 @@ __all__ = ["frequency_function", "frequency_roots", "clamped_frequencies", "damp
            "mode_shape"]
 
 
-def frequency_function(beta_L: float, mass_ratio: float) -> float:
+@overload
+def frequency_function(beta_L: float, mass_ratio: float) -> float: ...
+
+
+@overload
+def frequency_function(beta_L: np.ndarray, mass_ratio: float) -> np.ndarray: ...
+
+
+def frequency_function(beta_L, mass_ratio):
     """The frequency equation divided by cosh(bL), well scaled for large bL.
 
     Parameters
     ----------
-    beta_L : float
+    beta_L : float or ndarray
         Dimensionless wavenumber beta L.
     mass_ratio : float
         Tip mass over link mass, M / (rho L).

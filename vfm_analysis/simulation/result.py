@@ -154,10 +154,9 @@ class SimulationResult:
         for name in ("w", "w_t", "v"):
             if getattr(self, name).shape != (n, self.x.size):
                 raise ValueError(f"{name} must have shape ({n}, {self.x.size})")
-        for a in (self.t, self.x, self.theta, self.theta_t, self.r, self.r_t, self.w, self.w_t,
-                  self.tau, self.u_m, self.u_L, self.v, self.e, self.lam, self.energy, self.lyapunov,
-                  self.dissipated):
-            a.setflags(write=False)
+        for name in ("t", "x", "theta", "theta_t", "r", "r_t", "w", "w_t", "tau", "u_m", "u_L", "v", "e", "lam",
+                     "energy", "lyapunov", "dissipated"):
+            getattr(self, name).setflags(write=False)
 
     @classmethod
     def from_arrays(cls, arrays: dict, summary: dict, params: Params) -> SimulationResult:
@@ -372,6 +371,7 @@ class SimulationResult:
             out[f"lambda{i + 1}"] = self.lam[i]
         out["energy"] = self.energy
         out["lyapunov"] = self.lyapunov
+        assert self.dissipated is not None  # zeros when none was given (__post_init__)
         out["dissipated"] = self.dissipated
         if self.actuation is not None:  # demanded and applied inputs, after the trajectory's arrays
             out.update(self.actuation.arrays())
