@@ -25,9 +25,9 @@ from vfm_analysis.studies.paper import (
     SAME_SCALE,
     SETTLING_FRACTION,
     PaperReport,
+    panel_label,
     paper_report,
 )
-from vfm_analysis.studies.paper import panel_label as _panel_of
 
 __all__ = ["render", "write", "REPORT_NAME", "FIGURE_DIR", "REGENERATE"]
 
@@ -136,7 +136,7 @@ def render(report: PaperReport, figure_paths, reports_dir) -> str:
         f"axis and at least {SAME_SCALE:.0%} of it), *smaller* (inside, but under {SAME_SCALE:.0%} of it), "
         "*larger* (beyond the axis), *differs* (another range or behaviour). Exemptions from this rule: a "
         "signal may overshoot the axis by 2 % of its span and still count as inside; "
-        + ", ".join(f"Fig. {r.figure}{_panel_of(r) and ' ' + _panel_of(r)} {r.quantity}" for r in PAPER_READINGS
+        + ", ".join(f"Fig. {r.figure}{panel_label(r) and ' ' + panel_label(r)} {r.quantity}" for r in PAPER_READINGS
                     if not r.scale_check)
         + " are exempt from the *smaller* test (their axes are drawn to include the set point); the funnel "
         "figures 12-14 are judged by whether the error stays inside +/-lambda_i (held for the proposed "

@@ -388,7 +388,7 @@ def _remove_written(old: Path, name: str, marker: str) -> None:
     """
     import warnings
 
-    from vfm_analysis.results.manifest import _matches, patterns_for
+    from vfm_analysis.results.manifest import matches, patterns_for
 
     patterns = patterns_for(marker)
     root = old / name
@@ -396,7 +396,7 @@ def _remove_written(old: Path, name: str, marker: str) -> None:
         base = Path(directory)
         for entry in files + [d for d in dirs if (base / d).is_symlink()]:
             path = base / entry
-            if _matches(path.relative_to(root).as_posix(), patterns):
+            if matches(path.relative_to(root).as_posix(), patterns):
                 path.unlink(missing_ok=True)
         for entry in dirs:
             try:

@@ -35,8 +35,8 @@ from __future__ import annotations
 import fnmatch
 from pathlib import Path
 
-__all__ = ["WRITTEN", "COMMANDS", "MARKER_KEYS", "patterns_for", "foreign_entries", "is_written_by_package",
-           "marker_problem", "RUN_LEFTOVERS"]
+__all__ = ["WRITTEN", "COMMANDS", "MARKER_KEYS", "patterns_for", "matches", "foreign_entries", "marker_problem",
+           "RUN_LEFTOVERS"]
 
 _RESULT = ("result.npz", "params.toml", "summary.json", "result.nc")
 _PAPER_FIGURES = ("fig[0-9][0-9].png",)
@@ -111,8 +111,26 @@ def patterns_for(marker: str) -> tuple[str, ...]:
     return WRITTEN[marker]
 
 
-def _matches(relative: str, patterns) -> bool:
-    """Whether the ``/``-separated ``relative`` path matches a pattern component by component (``*`` stays in one)."""
+def matches(relative: str, patterns) -> bool:
+    """Whether the ``/``-separated ``relative`` path matches a pattern component by component (``*`` stays in one).
+
+    Parameters
+    ----------
+    relative : str
+        A path relative to the output folder, ``/``-separated (``runs/000001/result.npz``).
+    patterns : iterable of str
+        Entry patterns of a manifest (:func:`patterns_for`), ``fnmatch`` patterns per component.
+
+    Returns
+    -------
+    bool
+        True when one pattern has as many components as ``relative`` and each matches.
+
+    Examples
+    --------
+    >>> matches("runs/000001/result.npz", ["runs/*/result.npz"]), matches("runs/a/b/result.npz", ["runs/*/result.npz"])
+    (True, False)
+    """
     parts = relative.split("/")
     for pattern in patterns:
         pieces = pattern.split("/")
@@ -171,7 +189,7 @@ def foreign_entries(folder: str | Path, marker: str, *, limit: int = 1) -> list[
         """Collect the foreign entries under ``directory`` (names prefixed by ``prefix``), stopping at ``limit``."""
         for entry in sorted(directory.iterdir(), key=lambda p: p.name):
             relative = f"{prefix}{entry.name}"
-            if not _matches(relative, patterns):
+            if not matches(relative, patterns):
                 found.append(relative)
             elif entry.is_dir() and not entry.is_symlink():
                 walk(entry, relative + "/")
@@ -182,6 +200,5 @@ def foreign_entries(folder: str | Path, marker: str, *, limit: int = 1) -> list[
     return found[:limit]
 
 
-def is_written_by_package(folder: str | Path, marker: str) -> bool:
-    """Whether ``folder`` holds a valid marker and only entries the command of ``marker`` writes."""
-    return marker_problem(folder, marker) is None and not foreign_entries(folder, marker)
+#: The former private name, still imported by ``studies.sweep`` (to be switched to :func:`matches`).
+_matches = matches
