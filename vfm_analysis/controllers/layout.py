@@ -30,7 +30,11 @@ __all__ = ["N_CONST", "OFFSETS", "KernelConstants"]
 class KernelConstants:
     """Constants of one run as the kernel reads them (SI units).
 
-    Attributes
+    With a ``[controller]`` table the law-only fields ``rho``, ``M``, ``c1`` and ``softening`` are the
+    law's (``softening`` is then (b h_L/beta_L) c2_tip_ratio c2, the tip term of (38)) and ``EI`` is
+    EI_eff plus the law's curvature feedback (b h_L/beta_L) c2.
+
+    Parameters
     ----------
     I_h : float
         Hub inertia [kg m^2].
@@ -58,7 +62,7 @@ class KernelConstants:
         Performance functions (16): initial and final bounds [rad, m, m] and rates [1/s].
     kp1, kd1, kp2, kd2, kp3, kd3, kp4, kd4 : float
         Gains of the proposed law (23)-(26).
-    k1 ... k12 : float
+    k1, k2, k3, k4, k5, k6, k7, k8, k9, k10, k11, k12 : float
         Gains of the PID law (62)-(65).
     pid_gravity_sign : float
         +1 for the compensating gravity term of (65), -1 for the sign as printed.
@@ -80,10 +84,6 @@ class KernelConstants:
     tip_extra : float
         Tip force per unit w_xxx(L) that (38) adds to the proposed law's c2 w_xx, (c2_tip_ratio - 1)
         (b h_L/beta_L) c2 [N m^2] (0 by default).
-
-    With a ``[controller]`` table the law-only fields ``rho``, ``M``, ``c1`` and ``softening`` are the
-    law's (``softening`` is then (b h_L/beta_L) c2_tip_ratio c2, the tip term of (38)) and ``EI`` is
-    EI_eff plus the law's curvature feedback (b h_L/beta_L) c2.
     """
 
     I_h: float
@@ -143,7 +143,20 @@ class KernelConstants:
 
     @classmethod
     def from_params(cls, params, grid) -> KernelConstants:
-        """The constants of ``params`` (a :class:`~vfm_analysis.model.params.Params`) on ``grid``."""
+        """The constants of ``params`` (a :class:`~vfm_analysis.model.params.Params`) on ``grid``.
+
+        Parameters
+        ----------
+        params : Params
+            The run's parameters (plant, gains, set point, performance, choices).
+        grid : Grid
+            The FD grid of the run (:class:`vfm_analysis.model.fd.Grid`).
+
+        Returns
+        -------
+        KernelConstants
+            The constants, the law's own numbers where ``[controller]`` gives them.
+        """
         pl = params.plant
         pr = params.proposed
         pid = params.pid
@@ -172,7 +185,13 @@ class KernelConstants:
         )
 
     def pack(self) -> np.ndarray:
-        """The flat array of the kernel, in field order."""
+        """The flat array of the kernel, in field order.
+
+        Returns
+        -------
+        ndarray, shape (N_CONST,)
+            The fields as floats, at the offsets of :data:`OFFSETS`.
+        """
         return np.array(astuple(self), dtype=float)
 
 

@@ -88,6 +88,16 @@ def sort_eigenvalues(values) -> np.ndarray:
     Moduli equal to 1e-9 relative (conjugate pairs) count as equal, so that
     a pair is always listed with its negative imaginary part first.
 
+    Parameters
+    ----------
+    values : array_like of complex
+        The eigenvalues [1/s] (any shape; flattened).
+
+    Returns
+    -------
+    ndarray of complex, shape (n,)
+        The values sorted.
+
     Examples
     --------
     >>> sort_eigenvalues([3j, -1.0, 2 - 3j]).tolist()
@@ -122,6 +132,21 @@ def eigenvalues(A) -> np.ndarray:
     accurate route) for the clamped link, the first frequency is good to
     3e-10, 6e-9 and 1e-7 at N = 80, 160 and 320 this way, against 2e-9, 2e-8
     and 3e-7 from LAPACK on A directly.
+
+    Parameters
+    ----------
+    A : array_like, shape (n, n)
+        The real state matrix [1/s].
+
+    Returns
+    -------
+    ndarray of complex, shape (n,)
+        Its eigenvalues [1/s], unsorted.
+
+    Raises
+    ------
+    ValueError
+        If ``A`` is not a square matrix.
 
     Examples
     --------
@@ -181,7 +206,7 @@ def spectral_abscissa(values) -> float:
 class EigenSummary:
     """Eigenvalues of one linear model.
 
-    Attributes
+    Parameters
     ----------
     case, model : str
     intervals, modes : int or None
@@ -218,7 +243,15 @@ class EigenSummary:
             return np.where(wn > 0, -self.eigenvalues.real / np.where(wn > 0, wn, 1.0), np.nan)
 
     def as_dict(self) -> dict:
-        """The JSON object of ``vfm eig --json``."""
+        """The JSON object of ``vfm eig --json``.
+
+        Returns
+        -------
+        dict
+            ``case``, ``model``, ``intervals``, ``modes``, ``spectral_abscissa``,
+            the eigenvalues as ``[re, im]`` pairs and, for ``clamped``, the
+            frequencies; non-finite numbers as None.
+        """
         def num(v):
             """``v`` as a float, None if it is not finite (JSON has no NaN)."""
             return None if not np.isfinite(v) else float(v)
@@ -247,6 +280,11 @@ def eigen_summary(case: str, model: str = "fd", params: Params | None = None, *,
     case, model, params, intervals, modes
         As for :func:`vfm_analysis.linear.models.state_space`.
 
+    Returns
+    -------
+    EigenSummary
+        The model's eigenvalues and spectral abscissa.
+
     Examples
     --------
     >>> s = eigen_summary("proposed", "fd", intervals=10)
@@ -274,7 +312,7 @@ def eigen_summary(case: str, model: str = "fd", params: Params | None = None, *,
 class FrequencyData:
     """Frequency response of one model from one input to one output.
 
-    Attributes
+    Parameters
     ----------
     case, model : str
     size : int
@@ -311,14 +349,27 @@ class FrequencyData:
         return np.degrees(np.unwrap(np.angle(self.response)))
 
     def to_control(self):
-        """The data as a python-control ``FrequencyResponseData``."""
+        """The data as a python-control ``FrequencyResponseData``.
+
+        Returns
+        -------
+        control.FrequencyResponseData
+            The response with its input and output names.
+        """
         import control as ct
 
         return ct.frd(self.response, self.omega, inputs=[self.input], outputs=[self.output],
                       name=f"{self.case}_{self.model}_{self.size}")
 
     def csv_text(self) -> str:
-        """CSV with columns omega_rad_s, magnitude, phase_deg."""
+        """CSV with columns omega_rad_s, magnitude, phase_deg.
+
+        Returns
+        -------
+        str
+            A comment line naming the response, the header and one row per
+            frequency (10 significant digits).
+        """
         lines = [f"# {self.case} {self.label}: {self.input} -> {self.output}",
                  "omega_rad_s,magnitude,phase_deg"]
         lines += [f"{w:.10g},{m:.10g},{p:.10g}" for w, m, p in zip(self.omega, self.magnitude, self.phase_deg)]
@@ -327,6 +378,18 @@ class FrequencyData:
 
 def default_omega(points: int = 1000, low: float = 0.1, high: float = 1e4) -> np.ndarray:
     """Log-spaced angular frequencies [rad/s].
+
+    Parameters
+    ----------
+    points : int, optional
+        Number of frequencies, at least 2 (default 1000).
+    low, high : float, optional
+        First and last frequency [rad/s] (default 0.1 and 1e4).
+
+    Returns
+    -------
+    ndarray, shape (points,)
+        The frequencies [rad/s], log-spaced from ``low`` to ``high``.
 
     Examples
     --------
@@ -359,6 +422,11 @@ def bode_data(case: str, models=("fd", "modal"), *, input: str, output: str, par
         N of the FD model, n of the modal model.
     omega : array_like, optional
         Frequencies [rad/s]; :func:`default_omega` by default.
+
+    Returns
+    -------
+    list of FrequencyData
+        One per family of ``models``, in order.
 
     Examples
     --------
@@ -402,6 +470,16 @@ def fitted_levels(errors) -> list[int]:
     """The levels :func:`observed_order` fits: from the coarsest finite error above 1e-12, up to the
     last before an error that is not smaller than the previous one (or a left-out level).
 
+    Parameters
+    ----------
+    errors : array_like of float
+        The errors of the levels, coarsest first.
+
+    Returns
+    -------
+    list of int
+        Indices of the levels fitted (consecutive; empty if none qualifies).
+
     Examples
     --------
     >>> fitted_levels([1e-2, 2.5e-3, 6.25e-4, 9e-4])
@@ -425,6 +503,18 @@ def observed_order(sizes, errors) -> float:
     over); errors that are not finite or below 1e-12 are left out. NaN if
     fewer than two levels remain (e.g. a model exact to rounding).
 
+    Parameters
+    ----------
+    sizes : array_like of float
+        N or n of the levels, increasing.
+    errors : array_like of float
+        The error of each level.
+
+    Returns
+    -------
+    float
+        The observed order p, NaN with fewer than two levels fitted.
+
     Examples
     --------
     >>> round(observed_order([10, 20, 40], [1e-2, 2.5e-3, 6.25e-4]), 6)
@@ -445,7 +535,7 @@ def observed_order(sizes, errors) -> float:
 class EigenConvergence:
     """The slowest eigenvalues of one configuration as the model is refined.
 
-    Attributes
+    Parameters
     ----------
     case, model : str
     sizes : ndarray (L,)
@@ -527,6 +617,11 @@ def eigen_convergence(case: str, model: str, sizes, params: Params | None = None
     count : int
         Number of eigenvalues followed (upper half plane, one per conjugate pair).
 
+    Returns
+    -------
+    EigenConvergence
+        The eigenvalues, errors and observed orders of the levels.
+
     Examples
     --------
     >>> c = eigen_convergence("clamped", "fd", [10, 20, 40], count=2)
@@ -564,7 +659,7 @@ def eigen_convergence(case: str, model: str, sizes, params: Params | None = None
 class ResponseDistance:
     """Distance between the modal and the FD frequency responses as n grows.
 
-    Attributes
+    Parameters
     ----------
     case, input, output : str
     intervals : int
@@ -594,6 +689,26 @@ def response_distance(case: str, input: str, output: str, modes, params: Params 
     The FD model at large N stands for the PDE; its own error is O(1/N^2),
     which is the floor the distance can reach.
 
+    Parameters
+    ----------
+    case : str
+        Configuration (:data:`vfm_analysis.linear.models.CASES`).
+    input, output : str
+        The response's signal names.
+    modes : sequence of int
+        The n of the modal models compared.
+    params : Params, optional
+        The parameters (default the paper's).
+    intervals : int, optional
+        N of the FD reference (default 320).
+    omega : array_like, optional
+        Frequencies [rad/s] (default :func:`default_omega`).
+
+    Returns
+    -------
+    ResponseDistance
+        The distance of each modal model's response to the FD one.
+
     Examples
     --------
     >>> d = response_distance("proposed", "tau", "theta", [1, 4], intervals=40,
@@ -619,7 +734,7 @@ def response_distance(case: str, input: str, output: str, modes, params: Params 
 class ConvergenceStudy:
     """Every configuration's eigenvalue convergence (FD and modal) and response distances.
 
-    Attributes
+    Parameters
     ----------
     eigen : dict
         ``{(case, model): EigenConvergence}``.
@@ -628,7 +743,13 @@ class ConvergenceStudy:
         slowest eigenvalues (both conjugates counted, rigid zeros left out) of
         the finest FD and modal models.
     distances : list of ResponseDistance
+        The modal models' response distances to the finest FD model.
     fd_sizes, modal_sizes : tuple of int
+        The refinement levels N and n.
+    agreement_count : int, optional
+        The number of slowest eigenvalues in ``agreement``: 8, the default of
+        :func:`slowest_agreement` that :func:`convergence_study` uses (no code
+        reads this field).
     """
 
     eigen: dict
@@ -644,6 +765,24 @@ def slowest_agreement(case: str, params: Params | None = None, *, intervals: int
     """|lambda_modal - lambda_fd| / |lambda_fd| for the ``count`` slowest non-zero eigenvalues.
 
     Eigenvalues are matched to the nearest one of the other model.
+
+    Parameters
+    ----------
+    case : str
+        Configuration (:data:`vfm_analysis.linear.models.CASES`).
+    params : Params, optional
+        The parameters (default the paper's).
+    intervals : int
+        N of the FD model.
+    modes : int
+        n of the modal model.
+    count : int, optional
+        The slowest eigenvalues compared (default 8).
+
+    Returns
+    -------
+    ndarray, shape (count,)
+        The relative distances [-], slowest first.
 
     Examples
     --------
@@ -682,6 +821,11 @@ def convergence_study(params: Params | None = None, *, fd_sizes=(10, 20, 40, 80,
         The n of the response distances; the FD reference uses max(fd_sizes).
     progress : callable, optional
         Called with a short text before each step (e.g. ``print``).
+
+    Returns
+    -------
+    ConvergenceStudy
+        The convergence of every configuration and the response distances.
     """
     params = _params(params)
     say = progress or (lambda text: None)
@@ -716,7 +860,7 @@ class CrossValidation:
     * ``ltv``: the exact linearisation along the run, Pi -> -2 lambda_i(t) e,
       a time-varying linear system integrated by Radau to 1e-10.
 
-    Attributes
+    Parameters
     ----------
     intervals : int
         N of the FD model (same grid for both).
@@ -766,6 +910,11 @@ def cross_validate(params: Params | None = None, *, intervals: int = 10, theta_s
         performance bounds lambda_10, lambda_20 (Assumption 2).
     t_end : float
         Duration [s].
+
+    Returns
+    -------
+    CrossValidation
+        The responses of the three models and their relative errors.
 
     Examples
     --------

@@ -31,11 +31,13 @@ __all__ = ["frequency_function", "frequency_roots", "clamped_frequencies", "damp
 
 
 @overload
-def frequency_function(beta_L: float, mass_ratio: float) -> float: ...
+def frequency_function(beta_L: float, mass_ratio: float) -> float:
+    """A float for a float beta L (the signature for the type checker)."""
 
 
 @overload
-def frequency_function(beta_L: np.ndarray, mass_ratio: float) -> np.ndarray: ...
+def frequency_function(beta_L: np.ndarray, mass_ratio: float) -> np.ndarray:
+    """An array for an array of beta L (the signature for the type checker)."""
 
 
 def frequency_function(beta_L, mass_ratio):

@@ -95,6 +95,12 @@ GEOMETRY = {"L": 0.64, "b": 0.05, "t_s": 3e-3, "t_p": 0.25e-3}
 def reduced_piezo_constants(piezo: dict = PZT5A) -> dict:
     """The beam (1-D, plane-stress) constants of a piezoceramic from its data sheet.
 
+    Parameters
+    ----------
+    piezo : dict, optional
+        ``s11E`` [m^2/N], ``d31`` [m/V], ``eps33T_rel`` [-] of the data sheet
+        (default :data:`PZT5A`).
+
     Returns
     -------
     dict
@@ -123,6 +129,17 @@ def smart_link(geometry: dict = GEOMETRY, piezo: dict = PZT5A, metal: dict = ALU
     and each layer's mid-plane is at z_p = (t_s + t_p) / 2. The upper layer is the actuator (h_L,
     beta_L); both layers add their open-electrode stiffness c11^D to EI.
 
+    Parameters
+    ----------
+    geometry : dict, optional
+        ``L``, ``b``, ``t_s``, ``t_p`` [m]: length, width, metal thickness and
+        the thickness of each piezo layer (default :data:`GEOMETRY`).
+    piezo : dict, optional
+        The piezoceramic's data sheet, keys as :data:`PZT5A` (the default).
+    metal : dict, optional
+        ``E`` [Pa], ``density`` [kg/m^3], ``loss`` (low, high) [-] of the metal
+        (default :data:`ALUMINIUM`).
+
     Returns
     -------
     dict
@@ -139,7 +156,25 @@ def smart_link(geometry: dict = GEOMETRY, piezo: dict = PZT5A, metal: dict = ALU
 
 
 def link_gain_scales(L: float, rho: float, EI: float) -> dict:
-    """The link's units of the gains that act on it, by gain name (see the module text)."""
+    """The link's units of the gains that act on it, by gain name (see the module text).
+
+    Parameters
+    ----------
+    L : float
+        Link length [m].
+    rho : float
+        Mass per length [kg/m].
+    EI : float
+        Flexural rigidity [N m^2].
+
+    Returns
+    -------
+    dict of str to float
+        The unit of each link gain (``kp3``, ``kd3``, ``kp4``, ``kd4``,
+        ``k7`` .. ``k12``): EI / L^3 or EI / L^4 for stiffness gains,
+        sqrt(rho EI) / L or / L^2 for rate gains, and the stiffness unit over
+        T = L^2 sqrt(rho / EI) for integral gains.
+    """
     T = L**2 * math.sqrt(rho / EI)
     point_k, dist_k = EI / L**3, EI / L**4
     point_c, dist_c = math.sqrt(rho * EI) / L, math.sqrt(rho * EI) / L**2
@@ -151,6 +186,18 @@ def rescale_link_gains(gains: dict, old: dict, new: dict) -> dict:
     """Gains with those that act on the link carried from plant ``old`` to plant ``new`` (same dimensionless value).
 
     ``old`` and ``new`` hold L, rho, EI; gains not named by :func:`link_gain_scales` are returned unchanged.
+
+    Parameters
+    ----------
+    gains : dict of str to float
+        Gains by name (``kp4``, ``k10``, ...; the others are kept).
+    old, new : dict
+        ``L`` [m], ``rho`` [kg/m] and ``EI`` [N m^2] of the two plants.
+
+    Returns
+    -------
+    dict of str to float
+        The gains for ``new``, in the order of ``gains``.
 
     Examples
     --------
@@ -168,6 +215,22 @@ def material_damping_band(geometry: dict = GEOMETRY, piezo: dict = PZT5A, metal:
 
     zeta = (1/2) sum_i (EI_i / EI) eta_i over the metal (eta from ``metal["loss"]``) and the two
     layers (eta = 1 / Q_m), the modal strain energy rule; the same for every bending mode.
+
+    Parameters
+    ----------
+    geometry : dict, optional
+        ``L``, ``b``, ``t_s``, ``t_p`` [m]: length, width, metal thickness and
+        the thickness of each piezo layer (default :data:`GEOMETRY`).
+    piezo : dict, optional
+        The piezoceramic's data sheet, keys as :data:`PZT5A` (the default).
+    metal : dict, optional
+        ``E`` [Pa], ``density`` [kg/m^3], ``loss`` (low, high) [-] of the metal
+        (default :data:`ALUMINIUM`).
+
+    Returns
+    -------
+    tuple of float
+        (low, high) modal damping ratio [-].
 
     Examples
     --------

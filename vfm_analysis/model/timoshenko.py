@@ -71,6 +71,21 @@ DEFAULT_TOLERANCE = 0.05
 def cowper_shear_coefficient(nu: float) -> float:
     """Cowper's shear coefficient of a rectangular section, 10 (1 + nu) / (12 + 11 nu).
 
+    Parameters
+    ----------
+    nu : float
+        Poisson's ratio, in (-1, 0.5).
+
+    Returns
+    -------
+    float
+        kappa [-].
+
+    Raises
+    ------
+    ValueError
+        For nu outside (-1, 0.5).
+
     Examples
     --------
     >>> round(cowper_shear_coefficient(0.3), 4)
@@ -127,6 +142,11 @@ def timoshenko_link(plant, EI: float | None = None, nu: float = DEFAULT_POISSON,
         Poisson's ratio [-] (0.3 by default).
     kappa : float, optional
         Shear coefficient [-]; default Cowper's for a rectangle at ``nu``.
+
+    Returns
+    -------
+    TimoshenkoLink
+        The dimensionless numbers of the link.
     """
     EI = plant.EI if EI is None else float(EI)
     if not EI > 0:
@@ -216,6 +236,18 @@ def timoshenko_roots(link: TimoshenkoLink, count: int) -> np.ndarray:
 
     Sign changes are bracketed on a grid uniform in sqrt(Omega) with step 0.01 (consecutive roots are
     at least about pi / 2 apart in sqrt(Omega) for the links of interest) and refined by Brent's method.
+
+    Parameters
+    ----------
+    link : TimoshenkoLink
+        The dimensionless link.
+    count : int
+        How many roots (at least 1).
+
+    Returns
+    -------
+    ndarray, shape (count,)
+        Omega_k = omega_k / scale [-], ascending.
     """
     if count < 1:
         raise ValueError(f"count must be at least 1, got {count}")
@@ -242,7 +274,25 @@ def timoshenko_frequencies(plant, count: int, EI: float | None = None, nu: float
                            kappa: float | None = None) -> np.ndarray:
     """Natural frequencies [rad/s] of the clamped Timoshenko link with tip mass.
 
-    Parameters as :func:`timoshenko_link`; ``count`` frequencies, ascending.
+    ``count`` frequencies, ascending, of :func:`timoshenko_link`'s link.
+
+    Parameters
+    ----------
+    plant : Plant
+        Physical constants (L, rho, M, a used).
+    count : int
+        How many frequencies (at least 1).
+    EI : float, optional
+        Flexural rigidity [N m^2] (default ``plant.EI``).
+    nu : float, optional
+        Poisson's ratio [-] (default 0.3).
+    kappa : float, optional
+        Shear coefficient [-] (default Cowper's at ``nu``).
+
+    Returns
+    -------
+    ndarray, shape (count,)
+        omega_k [rad/s], ascending (both spectra).
 
     Examples
     --------
@@ -298,7 +348,18 @@ class ValidityBand:
     second_spectrum_rad_s: float
 
     def within(self, omega: float) -> bool:
-        """Whether a frequency [rad/s] (the modulus of an eigenvalue's imaginary part) is inside the band."""
+        """Whether a frequency [rad/s] (the modulus of an eigenvalue's imaginary part) is inside the band.
+
+        Parameters
+        ----------
+        omega : float
+            Frequency [rad/s] (its modulus is compared).
+
+        Returns
+        -------
+        bool
+            True when |omega| is at most :attr:`cutoff_rad_s`.
+        """
         return bool(abs(omega) <= self.cutoff_rad_s)
 
 

@@ -14,7 +14,14 @@ ORDER = ("paper", "linear", "spillover", "performance", "robustness", "hardware"
 
 
 def writers():
-    """``[(name, write_function), ...]`` of every report module."""
+    """``[(name, write_function), ...]`` of every report module.
+
+    Returns
+    -------
+    list of (str, callable)
+        The report modules' names and their ``write(reports_dir, ...)``, in the
+        order of ``ORDER`` (the others after it, by name).
+    """
     names = [m.name for m in pkgutil.iter_modules(__path__) if not m.name.startswith("_")]
     names.sort(key=lambda n: (ORDER.index(n) if n in ORDER else len(ORDER), n))
     found = []

@@ -60,6 +60,20 @@ def complex_text(z: complex, *, pair: bool = False, digits: int = 5) -> str:
 
     ``z`` is already rounded to its accuracy (:mod:`vfm_analysis.linear.accuracy`):
     the real part of an undamped mode is 0 there, not here.
+
+    Parameters
+    ----------
+    z : complex
+        The eigenvalue [1/s], rounded to its accuracy.
+    pair : bool, optional
+        Write it as a conjugate pair, ``a ± bj`` (default False).
+    digits : int, optional
+        Significant digits of each part (default 5).
+
+    Returns
+    -------
+    str
+        The text of the table cell.
     """
     z = complex(z)
     re = f"{z.real:.{digits}g}"
@@ -71,8 +85,23 @@ def complex_text(z: complex, *, pair: bool = False, digits: int = 5) -> str:
 
 
 def error_text(error: float, bound: float, most: int = 3) -> str:
-    """A rounded nonnegative error in exponent form with the digits above its bound (at most ``most``),
-    ``< q`` when it rounded to 0 (q: its rounding floor), empty when not finite."""
+    """A rounded nonnegative error in exponent form, with the digits above its bound.
+
+    Parameters
+    ----------
+    error : float
+        The error, already rounded to its accuracy (0 when below it).
+    bound : float
+        Its error bound (:mod:`vfm_analysis.linear.accuracy`).
+    most : int, optional
+        Most significant digits written (default 3).
+
+    Returns
+    -------
+    str
+        ``1.23e-04``; ``< q`` when it rounded to 0 (q: its rounding floor);
+        empty when not finite.
+    """
     if not np.isfinite(error):
         return ""
     if error == 0:
@@ -130,6 +159,21 @@ def write_convergence_files(study: analysis.ConvergenceStudy, directory: Path, p
     eigenvalue), ``distance.csv``, ``convergence_<case>.png`` (FD and modal
     panels), ``distance.png``. Returns the JSON-ready summary. ``previous``:
     folder of earlier versions of the PNG files, kept when only rendering noise differs.
+
+    Parameters
+    ----------
+    study : ConvergenceStudy
+        The convergence study (:func:`vfm_analysis.linear.analysis.convergence_study`),
+        rounded to its accuracy.
+    directory : Path
+        The folder written into (it exists).
+    previous : Path, optional
+        Folder of earlier versions of the PNG files (default none).
+
+    Returns
+    -------
+    dict
+        The summary written to ``convergence.json``.
     """
     import matplotlib.pyplot as plt
 
@@ -187,6 +231,20 @@ def write_eigenvalue_maps(tables: dict, directory: Path, previous: Path | None =
 
     ``tables``: ``{case: [EigenSummary FD N0, FD fine, modal, modal fine]}``
     (:func:`vfm_analysis.linear.report.eigen_study`). Returns ``{"map_<case>": file name}``.
+
+    Parameters
+    ----------
+    tables : dict
+        ``{case: [EigenSummary FD N0, FD fine, modal, modal fine]}``.
+    directory : Path
+        The folder written into (it exists).
+    previous : Path, optional
+        Folder of earlier versions of the PNG files (default none).
+
+    Returns
+    -------
+    dict of str to str
+        ``{"map_<case>": file name}`` of the figures written.
     """
     import matplotlib.pyplot as plt
 
@@ -202,7 +260,20 @@ def write_eigenvalue_maps(tables: dict, directory: Path, previous: Path | None =
 
 
 def eigen_tables_text(tables: dict, count: int = 8) -> str:
-    """The Markdown eigenvalue tables of the report (one per case), from already rounded summaries."""
+    """The Markdown eigenvalue tables of the report (one per case), from already rounded summaries.
+
+    Parameters
+    ----------
+    tables : dict
+        ``{case: [EigenSummary, ...]}``, the columns of each table.
+    count : int, optional
+        Eigenvalues (pairs counted once) per column (default 8).
+
+    Returns
+    -------
+    str
+        Markdown: a heading and a table per case.
+    """
     lines = []
     for case, cols in tables.items():
         lines += [f"### {case}", ""] + _render_eigen_table(case, cols, count) + [""]

@@ -82,12 +82,34 @@ _TITLES = {"pid": "Case 2 (PID with gravity compensation)", "proposed": "Case 3 
 
 
 def spec_text(case: str) -> str:
-    """The spec of ``case`` written when missing (:data:`SPEC_TEMPLATE`)."""
+    """The spec of ``case`` written when missing (:data:`SPEC_TEMPLATE`).
+
+    Parameters
+    ----------
+    case : {"pid", "proposed"}
+        The law the sweep runs.
+
+    Returns
+    -------
+    str
+        The TOML text of the sweep spec.
+    """
     return SPEC_TEMPLATE.format(case=case, title=_TITLES[case])
 
 
 def spec_paths(reports_dir) -> dict:
-    """``{case: path of its spec}`` under ``reports_dir/configs``."""
+    """``{case: path of its spec}`` under ``reports_dir/configs``.
+
+    Parameters
+    ----------
+    reports_dir : str or Path
+        The reports directory.
+
+    Returns
+    -------
+    dict of str to Path
+        The spec file of each case, ``configs/<name>_<case>.toml``.
+    """
     return {case: Path(reports_dir) / "configs" / f"{_NAME}_{case}.toml" for case in CASES}
 
 
@@ -395,6 +417,11 @@ def write(reports_dir, *, progress: bool = True, full: bool = False) -> Path:
         Messages and sweep progress bars on stderr.
     full : bool
         Rerun both sweeps even if the stored tables match the specs.
+
+    Returns
+    -------
+    Path
+        The Markdown file written, ``reports_dir/robustness.md``.
     """
     reports_dir = Path(reports_dir)
     specs = _specs(reports_dir)

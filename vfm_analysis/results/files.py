@@ -137,6 +137,16 @@ def resolve_output(path: str | Path) -> Path:
     component is not followed: a destination that is itself a symbolic link
     is seen as a link (and refused by the checks).
 
+    Parameters
+    ----------
+    path : str or Path
+        The output as the user named it.
+
+    Returns
+    -------
+    Path
+        The absolute path: the folder resolved, the last component kept.
+
     Examples
     --------
     >>> import os, tempfile, pathlib
@@ -235,6 +245,18 @@ def refuse_links(root: str | Path, what: str = "the output folder") -> None:
     as ``rsync`` and ``git`` refuse to write through links they did not
     create. ``root`` itself may be reached through links (the user chose it).
 
+    Parameters
+    ----------
+    root : str or Path
+        The output folder (nothing is checked if it is not a directory).
+    what : str, optional
+        How the message names the folder (default ``the output folder``).
+
+    Raises
+    ------
+    ValueError
+        Naming the first symbolic link found, in sorted walk order.
+
     Examples
     --------
     >>> import tempfile, pathlib
@@ -260,6 +282,23 @@ def open_nofollow(path: str | Path, mode: str = "a"):
 
     ``mode`` is ``"a"`` (append, create), ``"w"`` (truncate, create) or
     ``"r+b"`` (update an existing file, binary). A link raises a ValueError naming it.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file.
+    mode : {"a", "w", "r+b"}, optional
+        Append (the default), truncate or update in place.
+
+    Returns
+    -------
+    file object
+        The open file (text, UTF-8, for ``a`` and ``w``; binary for ``r+b``).
+
+    Raises
+    ------
+    ValueError
+        If ``path`` is a symbolic link or ``mode`` is not allowed.
     """
     if mode not in ("a", "w", "r+b"):
         raise ValueError(f"mode must be 'a', 'w' or 'r+b', got {mode!r}")
@@ -292,6 +331,21 @@ def check_writable_parent(path: str | Path) -> Path:
 
     New files and directories are made next to ``path`` (a temporary sibling
     renamed into place), so this is where write permission is needed.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file or folder to be created.
+
+    Returns
+    -------
+    Path
+        Its nearest existing ancestor.
+
+    Raises
+    ------
+    ValueError
+        If that ancestor is not a directory or is not writable.
     """
     path = Path(path)
     parent = path.absolute().parent
@@ -326,6 +380,21 @@ def atomic_directory(out_dir: str | Path, *, force: bool = False, marker: str = 
     was; an OSError then names the final path, not the temporary one. With ``force`` an existing directory (see
     :func:`check_destination`) is replaced: it is renamed aside, the new one
     renamed into place, then the old one deleted.
+
+    Parameters
+    ----------
+    out_dir : str or Path
+        The directory to write.
+    force : bool, optional
+        Replace an existing directory written by this package (default False).
+    marker : str, optional
+        The file the command writes last, which marks a directory as its own
+        (default ``summary.json``; see :func:`check_destination`).
+
+    Yields
+    ------
+    Path
+        The temporary directory to write into.
 
     Examples
     --------
@@ -444,6 +513,16 @@ def atomic_file(path: str | Path) -> Iterator[Path]:
     appears at ``path`` only complete; on any error the temporary file is
     removed and ``path`` is left as it was. The file gets the permissions the
     umask gives a new file (``mkstemp`` alone would make it private).
+
+    Parameters
+    ----------
+    path : str or Path
+        The file to write (its folder exists).
+
+    Yields
+    ------
+    Path
+        The temporary file to write.
     """
     path = Path(path)
     fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp" + path.suffix, dir=path.parent)
@@ -476,6 +555,23 @@ def check_files(paths, *, force: bool = False) -> list[Path]:
     is the path written. Even with ``force``, only a regular file is
     replaced: a directory, a symbolic link (dangling or not), a FIFO, a
     socket or a device node is refused, naming it.
+
+    Parameters
+    ----------
+    paths : iterable of str or Path
+        The output files.
+    force : bool, optional
+        Allow replacing existing regular files (default False).
+
+    Returns
+    -------
+    list of Path
+        The paths resolved once (:func:`resolve_output`), in the order given.
+
+    Raises
+    ------
+    ValueError
+        Naming the first path that may not be written, and why.
     """
     resolved = []
     for given in map(Path, paths):
@@ -507,6 +603,19 @@ def write_files_atomic(writers: dict, *, force: bool = False) -> list[Path]:
     (a full disk, Ctrl-C, SIGTERM) removes the temporary files and leaves
     every destination as it was. The final renames follow one another
     without any computation in between.
+
+    Parameters
+    ----------
+    writers : dict of path to callable
+        ``{path: write(tmp_path)}``: each callable writes its file's content to
+        the temporary path it is given.
+    force : bool, optional
+        Replace existing regular files (default False; see :func:`check_files`).
+
+    Returns
+    -------
+    list of Path
+        The paths as given, in the order of ``writers``.
 
     Examples
     --------
@@ -568,6 +677,20 @@ def write_text_atomic(path: str | Path, text: str, *, force: bool = True) -> Pat
     Returns ``path`` as given; the file written is ``path`` resolved once
     (:func:`resolve_output`), the path that was checked.
 
+    Parameters
+    ----------
+    path : str or Path
+        The file.
+    text : str
+        Its content, written as UTF-8 without newline translation.
+    force : bool, optional
+        Replace an existing regular file (default True).
+
+    Returns
+    -------
+    Path
+        ``path`` as given.
+
     Raises
     ------
     ValueError
@@ -593,6 +716,19 @@ def run_params(result, sample_rate: float | None = None) -> Params:
     sample rate is the requested one (``params.numerics.sample_rate`` unless
     given) when it yields the run's sampling interval with the run's dt, else
     the rate 1/(every dt) actually used.
+
+    Parameters
+    ----------
+    result : SimulationResult
+        The run.
+    sample_rate : float, optional
+        The requested output rate [Hz] (default ``result.params.numerics.sample_rate``).
+
+    Returns
+    -------
+    Params
+        ``result.params`` with ``numerics`` resolved: the run's intervals, dt,
+        simulated time and sample rate.
     """
     p = result.params
     rate = p.numerics.sample_rate if sample_rate is None else float(sample_rate)
@@ -641,6 +777,22 @@ def write_result_files(result, directory: str | Path, *, argv: Sequence[str] | N
 
     Not atomic by itself; use :func:`save_result` or :func:`atomic_directory`.
     Returns the summary written.
+
+    Parameters
+    ----------
+    result : SimulationResult
+        The run.
+    directory : str or Path
+        An existing (temporary) directory.
+    argv : sequence of str, optional
+        The command line to record.
+    sample_rate : float, optional
+        The requested output rate [Hz] (default the one in ``result.params``).
+
+    Returns
+    -------
+    dict
+        The summary written to ``summary.json``.
     """
     directory = Path(directory)
     params = run_params(result, sample_rate)
@@ -681,6 +833,18 @@ def write_netcdf(result, path: str | Path) -> Path:
     ``path`` (the HDF5 library, writing by itself, crashed the process or
     left a partial file with pages of tracebacks). Call it inside
     :func:`atomic_directory`, which removes the partial directory.
+
+    Parameters
+    ----------
+    result : SimulationResult
+        The run.
+    path : str or Path
+        The file to write.
+
+    Returns
+    -------
+    Path
+        ``path``.
     """
     import importlib.util
 
@@ -699,6 +863,16 @@ def strict_summary(summary: dict) -> dict:
     A diverged run has infinite or NaN errors and inputs; JSON has no such
     numbers, so they are written as ``null`` and listed in ``null_values``
     (``{"final_errors.e1": "non-finite: the run diverged ..."}``).
+
+    Parameters
+    ----------
+    summary : dict
+        A summary (:meth:`SimulationResult.summary` and what is added to it).
+
+    Returns
+    -------
+    dict
+        A copy in plain Python types, non-finite numbers as None.
     """
     cleaned, nulls = clean(summary)
     if nulls:
@@ -734,6 +908,11 @@ def save_result(result, out_dir: str | Path, *, argv: Sequence[str] | None = Non
         Replace an existing result directory.
     sample_rate : float, optional
         The requested output rate [Hz] (default: the one in ``result.params``).
+
+    Returns
+    -------
+    Path
+        ``out_dir``.
     """
     with atomic_directory(out_dir, force=force) as tmp:
         write_result_files(result, tmp, argv=argv, sample_rate=sample_rate)
@@ -876,6 +1055,13 @@ def save_params(p: Params, path: str | Path) -> None:
     """Write parameters to a TOML file, atomically (a temporary sibling renamed into place).
 
     A failed write (a full disk, a read-only folder) leaves ``path`` as it was.
+
+    Parameters
+    ----------
+    p : Params
+        The parameters.
+    path : str or Path
+        The TOML file (replaced if it exists; never through a link).
     """
     if Path(path).is_dir():
         raise ValueError(f"parameter file {path} is a directory")

@@ -105,7 +105,25 @@ COMMANDS = {
 
 
 def patterns_for(marker: str) -> tuple[str, ...]:
-    """The entry patterns of the command whose marker file is ``marker``."""
+    """The entry patterns of the command whose marker file is ``marker``.
+
+    Parameters
+    ----------
+    marker : str
+        The marker file of a command (``summary.json``, ``sweep.json``, ...:
+        the keys of :data:`WRITTEN`).
+
+    Returns
+    -------
+    tuple of str
+        Its entry patterns, ``/``-separated relative paths with ``fnmatch``
+        wildcards.
+
+    Raises
+    ------
+    ValueError
+        For a marker no command writes.
+    """
     if marker not in WRITTEN:
         raise ValueError(f"no manifest for marker {marker!r}; known: {', '.join(WRITTEN)}")
     return WRITTEN[marker]
@@ -145,6 +163,19 @@ def marker_problem(folder: str | Path, marker: str) -> str | None:
     A marker is a regular file (not a link) holding a JSON object with the
     keys of :data:`MARKER_KEYS`; ``{}`` or a hand-made file is refused.
 
+    Parameters
+    ----------
+    folder : str or Path
+        The folder holding the marker.
+    marker : str
+        The marker's file name (a key of :data:`WRITTEN`).
+
+    Returns
+    -------
+    str or None
+        What is wrong with the marker (missing, a link, not JSON, keys
+        lacking), or None when it is the package's.
+
     Examples
     --------
     >>> import tempfile, pathlib
@@ -180,6 +211,21 @@ def foreign_entries(folder: str | Path, marker: str, *, limit: int = 1) -> list[
     walk order; empty if the folder may be replaced. Symbolic links are
     never followed (a link is foreign unless its own name matches, and then
     it is removed as a link, not followed).
+
+    Parameters
+    ----------
+    folder : str or Path
+        The folder to be replaced.
+    marker : str
+        The marker file of the command that wrote it (a key of :data:`WRITTEN`).
+    limit : int, optional
+        Most entries returned (default 1: the first is enough to refuse).
+
+    Returns
+    -------
+    list of str
+        Relative paths (``/``-separated) of the foreign entries, in sorted walk
+        order; empty if the folder may be replaced.
     """
     folder = Path(folder)
     patterns = patterns_for(marker)

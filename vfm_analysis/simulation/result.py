@@ -56,7 +56,7 @@ VARIABLES = {
 class SimulationResult:
     """Sampled trajectory of one run (SI units, radians).
 
-    Attributes
+    Parameters
     ----------
     case : str
         ``open``, ``pid`` or ``proposed``, or the name of the controller run.
@@ -94,8 +94,14 @@ class SimulationResult:
         without crossing it.
     first_crossing : tuple of (float or None)
         First time [s] each bound was crossed.
-    dt, intervals, wall_s, steps
-        Time step [s], N, wall-clock time [s], steps taken.
+    dt : float
+        Time step [s].
+    intervals : int
+        N, the FD intervals.
+    wall_s : float
+        Wall-clock time of the run [s] (0 if not recorded).
+    steps : int
+        Time steps taken.
     params : Params
         The parameters of the run.
     dissipated : ndarray (S,)
@@ -359,6 +365,12 @@ class SimulationResult:
         With an actuation record (a run with ``[actuators]`` limits or delays), its
         arrays follow (:meth:`ActuatorRecord.arrays`: ``tau_demanded`` ... ``u_L_applied``
         and, when the voltage was formed, ``v_demanded``, ``v_applied``).
+
+        Returns
+        -------
+        dict of str to ndarray
+            The arrays in the order of ``results.files.RESULT_ARRAYS`` (then the
+            actuation record's), read-only views of the result's own.
         """
         out = {
             "t": self.t, "x": self.x, "theta": self.theta, "theta_t": self.theta_t,
@@ -386,6 +398,11 @@ class SimulationResult:
         (``params`` holds the parameter set as TOML). Write it with
         ``to_netcdf("result.nc")`` (``vfm simulate --format netcdf``). Needs
         xarray (``pip install "vfm_analysis[formats]"``).
+
+        Returns
+        -------
+        xarray.Dataset
+            Data variables of every array, coordinates ``t`` and ``x``.
 
         Examples
         --------
@@ -438,6 +455,11 @@ class SimulationResult:
         ``<case>_nonlinear_<N>``, so ``control.time_response_plot`` titles it
         cleanly.
 
+        Returns
+        -------
+        control.TimeResponseData
+            Outputs, states and inputs with their labels.
+
         Examples
         --------
         >>> from vfm_analysis import simulate, paper
@@ -460,7 +482,17 @@ class SimulationResult:
         )
 
     def summary(self) -> dict:
-        """JSON-ready summary: settings, final and peak errors, funnels, input ranges."""
+        """JSON-ready summary: settings, final and peak errors, funnels, input ranges.
+
+        Returns
+        -------
+        dict
+            ``case``, ``status``, ``message``, ``stop_time``, the resolved numerics,
+            ``steps``, ``wall_s``, ``final_errors``, ``max_abs_errors``,
+            ``funnel_held``, ``first_crossing_s``, ``inputs`` (min and max) and
+            ``saturated_time`` [s]; numbers as Python floats (non-finite ones may
+            remain: ``results.files`` writes them as null).
+        """
         def f(v):
             return None if v is None else float(v)
         summary = {
