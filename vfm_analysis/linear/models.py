@@ -77,10 +77,12 @@ True
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any, cast
 
 import numpy as np
 
 from vfm_analysis.controllers import paper as paper_laws
+from vfm_analysis.controllers.base import Linearisation
 from vfm_analysis.linear import modal
 from vfm_analysis.model import fd
 from vfm_analysis.model.params import Params, paper
@@ -501,8 +503,7 @@ class SecondOrderModel:
         nz = len(self.integrals)
         b = self.input_matrix[:, j]
         c = self.output_matrix[i].astype(complex)
-        if nz:
-            # a model with integral states has their matrices
+        if nz:  # a model with integral states has their matrices
             assert self.integral_force is not None and self.integral_rate is not None
             assert self.integral_input is not None
             kz_ez = self.integral_force @ self.integral_rate
@@ -697,11 +698,9 @@ def assemble(case: str, ops: LinkOperators, params: Params, *, lambdas=None) -> 
         lam = np.asarray(lambdas, dtype=float)
         if lam.shape != (3,) or not np.all(np.isfinite(lam)) or np.any(lam < 0):
             raise ValueError(f"lambdas must be three finite non-negative numbers, got {lambdas!r}")
-        # law() is typed as the base PaperLaw; the proposed law's linearisation takes the bounds' floors.
-        lin = paper_laws.law(case).linearisation(params, ops, lambdas=tuple(lam))  # type: ignore[call-arg]
+        lin = cast(Any, paper_laws.law(case)).linearisation(params, ops, lambdas=tuple(lam))  # Proposed's takes them
     else:
-        lin = paper_laws.law(case).linearisation(params, ops)
-    assert lin is not None  # the paper's laws offer their linearisation (None is the base Controller's)
+        lin = cast(Linearisation, paper_laws.law(case).linearisation(params, ops))  # a paper law offers one
     K[link, link] = pl.EI_eff * ops.bending  # the plant's link; the law adds its own stiffness below
     K += lin.stiffness
     D += lin.damping
