@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from vfm_analysis.results.formatting import format_float, round_significant
-from vfm_analysis.results.strict import dumps
+from vfm_analysis.results.strict import json_text
 
 
 def test_machine_noise_is_rounded_away():
@@ -16,7 +16,7 @@ def test_machine_noise_is_rounded_away():
     y = x * (1 + 1e-15)
     assert x != y
     assert format_float(x) == format_float(y)
-    assert dumps({"v": x}) == dumps({"v": y})
+    assert json_text({"v": x}) == json_text({"v": y})
 
 
 def test_twelve_digits_are_kept():
@@ -26,7 +26,7 @@ def test_twelve_digits_are_kept():
 
 
 def test_numpy_and_nonfinite():
-    text = dumps({"a": np.array([1.0, np.nan]), "b": np.float64(0.1) + np.float64(0.2), "n": np.int64(3)})
+    text = json_text({"a": np.array([1.0, np.nan]), "b": np.float64(0.1) + np.float64(0.2), "n": np.int64(3)})
     assert json.loads(text) == {"a": [1.0, None], "b": 0.3, "n": 3}
     assert format_float(math.inf) == "inf"
 

@@ -54,9 +54,10 @@ def test_the_writer_rounds_nulls_and_refuses():
     noisy = {"x": 0.1 + 0.2, "nan": float("nan"), "a": np.array([1.0, np.inf]), "n": np.int64(3), "t": (1, 2)}
     assert json_text(noisy, indent=None) == '{"x": 0.3, "nan": null, "a": [1.0, null], "n": 3, "t": [1, 2]}\n'
     assert json_text({"a": [1]}) == '{\n  "a": [\n    1\n  ]\n}\n'  # indent 2 by default
-    assert dumps({"b": 1, "a": 0.1 + 0.2}, sort_keys=True) == '{"a": 0.3, "b": 1}'
-    assert dumps({"x": 0.1 + 0.2}, digits=None) == '{"x": 0.30000000000000004}'  # every digit: reads back exactly
-    assert json.loads(dumps({"dt": 1 / 3}, digits=None))["dt"] == 1 / 3
+    assert dumps({"b": 1, "a": 0.1 + 0.2}, sort_keys=True, digits=12) == '{"a": 0.3, "b": 1}'
+    assert dumps({"x": 0.1 + 0.2}) == '{"x": 0.30000000000000004}'  # a line: every digit unless asked
+    assert json_text({"x": 0.1 + 0.2}, digits=None) == '{\n  "x": 0.30000000000000004\n}\n'  # a file that must
+    assert json.loads(json_text({"dt": 1 / 3}, digits=None))["dt"] == 1 / 3  # read back exactly
     assert dumps({"x": 2.4290000000000003}, digits=3) == '{"x": 2.43}'
     with pytest.raises(ValueError, match="digits must be an integer from 1 to 17, got 0"):
         dumps({}, digits=0)

@@ -5,11 +5,14 @@ are not JSON (RFC 8259) and which most readers (``jq``, JavaScript, Go,
 Rust's serde) refuse. :func:`clean` replaces every non-finite float by
 ``None`` (``null``) and lists where it did so.
 
-:func:`json_text` is the one writer of the package's JSON files (and
-:func:`dumps` of its JSON lines on standard output): floats rounded to
+:func:`json_text` is the one writer of the package's JSON files, and
+:func:`dumps` (the same encoding, without the final newline) of its JSON
+lines on standard output: floats rounded to
 :data:`~vfm_analysis.results.formatting.SIGNIFICANT_DIGITS` significant
-digits (the README's rule for committed files; ``digits=None`` keeps every
-digit where a file must read back exactly), non-finite floats as ``null``,
+digits in a file (the README's rule for committed files; ``digits=None``
+keeps every digit where a file must read back exactly: a result's
+``summary.json``, a sweep's ``sweep.json`` compared with its spec), every
+digit in a line unless ``digits`` is given, non-finite floats as ``null``,
 numpy scalars and arrays as numbers and lists, ``allow_nan=False`` (a
 non-finite value that slipped through fails loudly instead of producing a
 file no one can read), keys in the order given unless ``sort_keys``, and a
@@ -19,8 +22,8 @@ Examples
 --------
 >>> clean({"a": 1.0, "b": [float("nan"), 2.0], "c": {"d": float("inf")}})
 ({'a': 1.0, 'b': [None, 2.0], 'c': {'d': None}}, ['b[0]', 'c.d'])
->>> dumps({"x": float("-inf"), "y": 0.1 + 0.2})
-'{"x": null, "y": 0.3}'
+>>> dumps({"x": float("-inf"), "y": 0.1 + 0.2}), dumps({"y": 0.1 + 0.2}, digits=12)
+('{"x": null, "y": 0.30000000000000004}', '{"y": 0.3}')
 >>> print(json_text({"b": 2.4290000000000003, "a": [1, None]}, indent=1, sort_keys=True), end="")
 {
  "a": [
@@ -86,9 +89,8 @@ def clean(obj: Any, where: str = "") -> tuple[Any, list[str]]:
     return walk(obj, where), nulls
 
 
-def dumps(obj: Any, *, indent: int | None = None, sort_keys: bool = False,
-          digits: int | None = SIGNIFICANT_DIGITS) -> str:
-    """Strict JSON text of ``obj``: floats rounded, non-finite floats as ``null``, ``allow_nan=False``.
+def dumps(obj: Any, *, indent: int | None = None, sort_keys: bool = False, digits: int | None = None) -> str:
+    """Strict JSON text of ``obj``: non-finite floats as ``null``, ``allow_nan=False``, floats rounded on request.
 
     The encoding of every JSON the package writes; a file's text is
     :func:`json_text` (this with a final newline), a line on standard
@@ -104,9 +106,8 @@ def dumps(obj: Any, *, indent: int | None = None, sort_keys: bool = False,
     sort_keys : bool, optional
         Write the keys of every object sorted (default False: in the order given).
     digits : int or None, optional
-        Significant digits of the floats (default
-        :data:`~vfm_analysis.results.formatting.SIGNIFICANT_DIGITS`); None
-        keeps every digit (the shortest text that reads back the same float).
+        Significant digits of the floats (1 to 17); None (the default) keeps
+        every digit (the shortest text that reads back the same float).
 
     Returns
     -------
