@@ -49,23 +49,26 @@ LEADING_MODULES = {
     "linear": ("models", "analysis"),
     "spillover": ("study", "verdicts"),
     "results": ("files",),
-    "studies": ("sweep",),
+    "studies": ("sweep", "sweep.execution", "sweep.parsing", "sweep.spec", "sweep.table", "sweep.stored"),
 }
 
 
 def stage_modules(stage: str) -> list[str]:
     """The modules of ``vfm_analysis.<stage>`` that declare a public API (``__all__``).
 
-    Those of :data:`LEADING_MODULES` first, in its order, then the others sorted by name.
+    A subpackage of the stage (``studies.sweep``) is listed with its modules: the package for the
+    API it exports, its modules for the rest. Private modules (``_name``) are left out. Those of
+    :data:`LEADING_MODULES` first, in its order, then the others sorted by name.
     """
     import pkgutil
 
     package = importlib.import_module(f"vfm_analysis.{stage}")
     found = []
-    for info in sorted(pkgutil.iter_modules(package.__path__), key=lambda i: i.name):
-        name = f"{package.__name__}.{info.name}"
-        if not info.ispkg and getattr(importlib.import_module(name), "__all__", None):
-            found.append(name)
+    for info in sorted(pkgutil.walk_packages(package.__path__, f"{package.__name__}."), key=lambda i: i.name):
+        if any(part.startswith("_") for part in info.name.split(".")):
+            continue
+        if getattr(importlib.import_module(info.name), "__all__", None):
+            found.append(info.name)
     lead = [f"{package.__name__}.{m}" for m in LEADING_MODULES.get(stage, ())]
     return [m for m in lead if m in found] + [m for m in found if m not in lead]
 
@@ -107,11 +110,26 @@ def _defined(module: str) -> set[str]:
     return names
 
 
+def _is_subpackage(module: str) -> bool:
+    """A package below a stage (``vfm_analysis.studies.sweep``), which documents the API it exports."""
+    return module.count(".") >= 2 and hasattr(importlib.import_module(module), "__path__")
+
+
 def public_names(module: str) -> list[str]:
-    """The names a module defines and exports: its ``__all__`` minus what it imports from elsewhere."""
+    """The names documented under ``module``.
+
+    A module's ``__all__`` minus what it imports from elsewhere and minus what the subpackage it
+    belongs to exports (documented there, under the name users import, as scipy's subpackages do); a
+    subpackage's whole ``__all__``.
+    """
     mod = importlib.import_module(module)
+    names = list(getattr(mod, "__all__", ()))
+    if _is_subpackage(module):
+        return names
     defined = _defined(module)
-    return [name for name in getattr(mod, "__all__", ()) if name in defined]
+    parent = module.rpartition(".")[0]
+    exported = set(getattr(importlib.import_module(parent), "__all__", ())) if _is_subpackage(parent) else set()
+    return [name for name in names if name in defined and name not in exported]
 
 
 def reexported(module: str) -> list[str]:
@@ -129,8 +147,10 @@ def page(name: str) -> str:
         skip = reexported(module)
         if skip:
             lines.append(f"   :exclude-members: {', '.join(skip)}")
-        lines += ["", f".. currentmodule:: {module}", "", ".. autosummary::", ""]
-        lines += [f"   {n}" for n in public_names(module)]
+        names = public_names(module)
+        if names:
+            lines += ["", f".. currentmodule:: {module}", "", ".. autosummary::", ""]
+            lines += [f"   {n}" for n in names]
         lines.append("")
     return "\n".join(lines)
 

@@ -45,8 +45,7 @@ DEPARTURES = (
     ("The law (23)-(26) is still written out in more than one place, and the three integrators are chosen by "
      "`if` chains",
      "work to do: one compiled force function per law and the steppers behind one interface."),
-    ("`studies/sweep.py` and `spillover/models.py` hold several concerns each, and some functions exceed "
-     "80 lines",
+    ("`spillover/models.py` holds several concerns, and some functions exceed 80 lines",
      "work to do, measured: `tests/data/quality_budget.json` lists every function and module over the limits "
      "(`tests/test_quality_budget.py` lets the list only shrink)."),
 )

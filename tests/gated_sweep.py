@@ -20,7 +20,7 @@ from vfm_analysis.studies import sweep
 
 if __name__ == "__main__":
     gate, free, argv = Path(sys.argv[1]), int(sys.argv[2]), sys.argv[3:]
-    real = sweep.run_one
+    real = sweep.point.run_one
 
     def gated(spec, index, values, run_dir=None):
         """The real run below FREE; from FREE on, the event, then a wait that only a signal ends."""
@@ -30,5 +30,5 @@ if __name__ == "__main__":
         while True:
             time.sleep(0.05)
 
-    sweep.run_one = gated
+    sweep.point.run_one = gated  # run_chunk calls it from the module that defines both
     sys.exit(main(argv))

@@ -55,7 +55,8 @@ def _api_listing() -> dict[str, set[str]]:
 def _stage_modules():
     for info in pkgutil.walk_packages(vfm_analysis.__path__, "vfm_analysis."):
         parts = info.name.split(".")
-        if len(parts) == 3 and parts[1] in DOCUMENTED_STAGES and not parts[2].startswith("_"):
+        # A stage's modules, and those of its subpackages (studies.sweep.*), but no private one.
+        if len(parts) >= 3 and parts[1] in DOCUMENTED_STAGES and not any(p.startswith("_") for p in parts[2:]):
             module = importlib.import_module(info.name)
             if getattr(module, "__all__", None):
                 yield info.name

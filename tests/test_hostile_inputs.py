@@ -85,7 +85,7 @@ def test_sizes_on_the_command_line_are_refused_at_once(tmp_path, capsys, monkeyp
     monkeypatch.setattr("vfm_analysis.linear.analysis.eigen_summary", forbidden)
     monkeypatch.setattr("vfm_analysis.linear.analysis.bode_data", forbidden)
     monkeypatch.setattr("vfm_analysis.linear.analysis.convergence_study", forbidden)
-    monkeypatch.setattr(sweep, "_dask_client", forbidden)
+    monkeypatch.setattr("vfm_analysis.studies.sweep.execution.start_client", forbidden)
     out = [] if argv[0] == "eig" else ["--out", tmp_path / "out"]
     code, _, err = run_cli(capsys, *argv, *out)
     assert_one_line(code, err, fragment)
@@ -398,10 +398,11 @@ NOT_SCHEDULERS = {
 @pytest.mark.parametrize("name", list(NOT_SCHEDULERS))
 def test_scheduler_that_is_not_a_dask_scheduler_is_one_line(tmp_path, capsys, monkeypatch, loopback, name):
     address, fragment = NOT_SCHEDULERS[name]
-    monkeypatch.setattr(sweep, "HANDSHAKE_TIMEOUT_S", 1.0)  # a bound on the silent server, not a timing
+    # A bound on the silent server, not a timing.
+    monkeypatch.setattr("vfm_analysis.studies.sweep.cluster.HANDSHAKE_TIMEOUT_S", 1.0)
     spec = tmp_path / "spec.toml"
     spec.write_text('[sweep]\ncase = "proposed"\n[fixed.numerics]\nt_end = 0.01\n[grid]\n"proposed.kp1" = [30, 40]\n')
-    monkeypatch.setattr(sweep, "run_chunk", lambda *a, **k: pytest.fail("a run started"))
+    monkeypatch.setattr("vfm_analysis.studies.sweep.execution.run_chunk", lambda *a, **k: pytest.fail("a run started"))
     code, _, err = run_cli(capsys, "sweep", spec, "--scheduler", address(loopback), "--no-progress",
                            "--out", tmp_path / "out")
     assert_one_line(code, err, fragment)

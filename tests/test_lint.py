@@ -95,7 +95,6 @@ PR01_RT01_PENDING = (
     "vfm_analysis.spillover.verdicts",
     "vfm_analysis.studies.hardware",
     "vfm_analysis.studies.robustness",
-    "vfm_analysis.studies.sweep",
 )
 
 

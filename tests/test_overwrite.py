@@ -72,7 +72,7 @@ def nothing_runs(monkeypatch):
     monkeypatch.setattr(cli_sim, "simulate", forbidden)
     monkeypatch.setattr(study, "run", forbidden)
     monkeypatch.setattr("vfm_analysis.linear.analysis.convergence_study", forbidden)
-    monkeypatch.setattr(sweep, "run_one", forbidden)
+    monkeypatch.setattr(sweep.point, "run_one", forbidden)
     return cli_linear
 
 

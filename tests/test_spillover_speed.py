@@ -143,7 +143,7 @@ def test_vfm_report_prints_a_line_every_few_seconds_when_stderr_is_piped(cli, tm
 def test_vfm_sweep_prints_progress_lines_when_stderr_is_piped(cli, tmp_path, monkeypatch):
     from vfm_analysis.studies import sweep
 
-    monkeypatch.setattr(sweep, "PROGRESS_LINE_S", 0.0)  # a line per run: no dependence on the clock
+    monkeypatch.setattr(sweep.execution, "PROGRESS_LINE_S", 0.0)  # a line per run: no dependence on the clock
     spec = tmp_path / "tiny.toml"
     spec.write_text('[sweep]\ncase = "proposed"\nruns = 3\nseed = 1\nmetrics = ["settling_time"]\n\n'
                     '[fixed.numerics]\nt_end = 0.05\n\n[distributions]\n'

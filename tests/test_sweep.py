@@ -210,7 +210,7 @@ def test_local_cluster_with_two_workers_gives_the_serial_table(tmp_path):
 
 
 def test_without_dask_the_sweep_runs_serially_and_says_so(tmp_path, monkeypatch):
-    monkeypatch.setattr(sweep, "_have_distributed", lambda: False)
+    monkeypatch.setattr("vfm_analysis.studies.sweep.execution.have_distributed", lambda: False)
     messages = []
     out = sweep.run(monte_carlo(runs=2), tmp_path / "s", serial=False, progress=False, log=messages.append)
     assert out.executor == "serial" and out.counts == {"completed": 2}

@@ -126,7 +126,7 @@ def test_a_lost_worker_leaves_its_runs_for_resume_and_says_so_in_one_line(tmp_pa
         return real(spec_, items)
 
     with monkeypatch.context() as patch:
-        patch.setattr(sweep, "run_chunk", dies_on_run_3)
+        patch.setattr("vfm_analysis.studies.sweep.execution.run_chunk", dies_on_run_3)
         code, _, err = run_cli(capsys, "sweep", write_spec(tmp_path, runs=16), "--out", out, "--scheduler",
                                threaded_cluster, "--no-progress")
     assert code == 2 and len(err.strip().splitlines()) == 1, err
@@ -198,7 +198,7 @@ def test_a_held_lock_refuses_a_resume_and_touches_nothing(tmp_path):
     out = tmp_path / "s"
     sweep.run(spec, out, serial=True, progress=False, log=None)
     before = {p.name: p.read_bytes() for p in out.iterdir()}
-    lock = sweep._FolderLock(out)
+    lock = sweep.folder.FolderLock(out)
     lock.acquire()
     try:
         with pytest.raises(ValueError, match=f"another sweep is writing to {out}"):
@@ -297,10 +297,10 @@ def test_a_command_line_cluster_gives_the_serial_table(tmp_path, capsys):
 
 def test_runs_are_grouped_into_a_few_tasks_per_worker_in_order():
     pending = list(range(200))
-    chunks = sweep._chunks(pending, workers=2)
+    chunks = sweep.cluster.chunks(pending, workers=2)
     assert [i for c in chunks for i in c] == pending  # every run once, in order
-    assert len(chunks) == 2 * sweep._TASKS_PER_WORKER and len({len(c) for c in chunks}) == 1
-    assert sweep._chunks([5, 7], workers=8) == [[5], [7]]
+    assert len(chunks) == 2 * sweep.cluster.TASKS_PER_WORKER and len({len(c) for c in chunks}) == 1
+    assert sweep.cluster.chunks([5, 7], workers=8) == [[5], [7]]
 
 
 def test_a_sweep_large_enough_goes_to_dask_and_a_small_one_does_not(tmp_path, monkeypatch):
@@ -313,8 +313,8 @@ def test_a_sweep_large_enough_goes_to_dask_and_a_small_one_does_not(tmp_path, mo
         called.append((scheduler, workers))
         raise Stop
 
-    monkeypatch.setattr(sweep, "_dask_client", record)
-    monkeypatch.setattr(sweep, "warm_up", lambda metrics=(): "ready")
+    monkeypatch.setattr("vfm_analysis.studies.sweep.execution.start_client", record)
+    monkeypatch.setattr("vfm_analysis.studies.sweep.execution.warm_up", lambda metrics=(): "ready")
     monkeypatch.setattr(os, "cpu_count", lambda: 2)
     big = sweep.load_spec(write_spec(tmp_path, runs=2000, t_end=4.0))  # ~60 s of runs by the estimate
     assert sweep.estimated_seconds(big) > 2 * sweep.STARTUP_S["local"]
