@@ -393,3 +393,33 @@ def test_the_tables_not_in_the_paper_enter_sweep_json_only_when_set():
     assert limited["actuators"]["tau_max"] == 5.0 and "controller" not in limited
     nominal = spec_of(grid=grid, fixed={**SHORT, "controller": {"rho": 0.2}}).canonical()["base"]
     assert nominal["controller"]["rho"] == 0.2
+
+
+def _forked_start(tmp_path, mode):
+    pytest.importorskip("distributed")
+    if not sys.platform.startswith("linux"):
+        pytest.skip("local workers are forked on Linux only")
+    script = Path(__file__).resolve().parent / "forked_start.py"
+    # A generous bound, not a timing: without the fixes below the sweep never ends.
+    proc = subprocess.run([sys.executable, str(script), mode, str(tmp_path)], capture_output=True, text=True,
+                          timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    import json
+
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def test_forked_workers_that_never_report_are_started_again_and_the_sweep_completes(tmp_path):
+    # A forked worker that never reports (one that inherited a held lock) stalled the LocalCluster's start
+    # for ever: the start is bounded, and the workers are started again with the configured method.
+    got = _forked_start(tmp_path, "never-report")
+    assert got["same_table"] and got["executor"] == "dask LocalCluster of 2 workers"
+    assert len(got["messages"]) == 1 and "the forked dask workers did not start" in got["messages"][0]
+    assert "spawn" in got["messages"][0]
+
+
+def test_workers_fork_only_while_the_dask_config_lock_is_free(tmp_path):
+    # The lock a forked worker takes first (dask.config.set) is held by another thread when the fork
+    # begins: the fork waits for it, so the workers start forked at the first attempt.
+    got = _forked_start(tmp_path, "lock-held")
+    assert got == {"executor": "dask LocalCluster of 2 workers", "messages": [], "same_table": True}

@@ -309,7 +309,7 @@ def test_a_sweep_large_enough_goes_to_dask_and_a_small_one_does_not(tmp_path, mo
     class Stop(Exception):
         pass
 
-    def record(scheduler, workers):
+    def record(scheduler, workers, **options):
         called.append((scheduler, workers))
         raise Stop
 

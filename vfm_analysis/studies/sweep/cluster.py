@@ -25,8 +25,8 @@ from vfm_analysis.studies.sweep.metrics import linear_module
 from vfm_analysis.studies.sweep.point import one_line
 from vfm_analysis.studies.sweep.spec import Spec
 
-__all__ = ["STARTUP_S", "HANDSHAKE_TIMEOUT_S", "WORKERS_PER_CORE", "TASKS_PER_WORKER", "max_local_workers",
-           "estimated_seconds", "chunks", "warm_up", "check_scheduler_address", "have_distributed",
+__all__ = ["STARTUP_S", "HANDSHAKE_TIMEOUT_S", "WORKER_START_TIMEOUT_S", "WORKERS_PER_CORE", "TASKS_PER_WORKER",
+           "max_local_workers", "estimated_seconds", "chunks", "warm_up", "check_scheduler_address", "have_distributed",
            "quiet_distributed", "start_client", "close_client", "check_client", "client_address"]
 
 
@@ -250,7 +250,7 @@ def _probe_scheduler(address: str) -> None:
                          f"{one_line(str(answer))[:80]})")
 
 
-def start_client(scheduler: str | None, workers: int | None):
+def start_client(scheduler: str | None, workers: int | None, *, log=None):
     """A dask client: connected to ``scheduler``, or to a new LocalCluster of ``workers`` processes.
 
     Parameters
@@ -260,6 +260,8 @@ def start_client(scheduler: str | None, workers: int | None):
     workers : int or None
         Workers of the LocalCluster (default: this machine's cores); with ``scheduler``, wait (60 s at
         most) until the cluster has this many.
+    log : callable, optional
+        Receives a line if forked workers could not start and are started again with the configured method.
 
     Returns
     -------
@@ -280,7 +282,7 @@ def start_client(scheduler: str | None, workers: int | None):
     if scheduler is not None:
         return _connect(scheduler, workers), None, f"dask scheduler {scheduler}"
     n = workers if workers is not None else (os.cpu_count() or 1)
-    return *_local_cluster(n), f"dask LocalCluster of {n} worker{'s' * (n != 1)}"
+    return *_local_cluster(n, log), f"dask LocalCluster of {n} worker{'s' * (n != 1)}"
 
 
 def _connect(scheduler: str, workers: int | None):
@@ -334,7 +336,34 @@ def _worker_signals() -> dict:
     return dispositions
 
 
-def _local_cluster(n: int):
+#: Longest wait [s] for the forked workers of a LocalCluster to report that they run; past it they are ended
+#: and the cluster is started again with the configured start method (spawn: fresh interpreters). A forked
+#: worker starts in well under a second; one that has not reported by then never will (it inherited a lock
+#: that a thread of this process held at the fork, see :func:`_fork_with_dask_config_free`).
+WORKER_START_TIMEOUT_S = 60.0
+_FORK_GUARDED: list = []
+
+
+def _fork_with_dask_config_free() -> None:
+    """Fork only while dask's configuration lock is free, as CPython does for its own locks (once per process).
+
+    A dask worker's first act in a forked process is ``dask.config.set`` (``distributed.nanny``), which takes
+    ``dask.config.config_lock``; a fork made while another thread of this process held that lock (a
+    ``Client`` being made, a ``dask.config.set`` in another thread) copied it locked into the child, whose
+    worker then waited for it for ever and never reported, and the LocalCluster's start waited for that
+    worker for ever: the sweep stalled before its first run. The fork now waits for the lock and the child
+    gets it free.
+    """
+    if _FORK_GUARDED or not hasattr(os, "register_at_fork"):
+        return
+    from dask.config import config_lock
+
+    os.register_at_fork(before=config_lock.acquire, after_in_parent=config_lock.release,
+                        after_in_child=config_lock.release)
+    _FORK_GUARDED.append(True)
+
+
+def _local_cluster(n: int, log=None):
     import logging
     import signal
 
@@ -349,13 +378,22 @@ def _local_cluster(n: int):
         # told otherwise, and a second cluster (or a running one) then warns and leaks a socket; any free port.
         options = dict(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
                        silence_logs=logging.CRITICAL)
-        try:
-            with dask.config.set({"distributed.worker.multiprocessing-method": "fork" if fork else method}):
-                cluster = LocalCluster(**options)
-        except RuntimeError:
-            if not fork:
-                raise
-            cluster = LocalCluster(**options)  # fork refused (a sandbox, say): the configured method
+        # No statistical profiler in the workers: it samples every task thread's stack every 10 ms for a
+        # dashboard this cluster does not show, taking the interpreter lock from the runs each time.
+        quiet = {"distributed.worker.profile.enabled": False}
+        cluster = None
+        if fork:
+            _fork_with_dask_config_free()
+            try:
+                with dask.config.set({**quiet, "distributed.worker.multiprocessing-method": "fork"}):
+                    cluster = LocalCluster(**options, death_timeout=WORKER_START_TIMEOUT_S)
+            except Exception as exc:  # fork refused (a sandbox), or forked workers that never reported
+                if log:
+                    log(f"the forked dask workers did not start ({one_line(exc) or type(exc).__name__}); "
+                        f"starting them with the {method} method")
+        if cluster is None:
+            with dask.config.set(quiet):
+                cluster = LocalCluster(**options)  # the configured start method
     except RuntimeError as exc:
         raise OSError(f"cannot start a dask LocalCluster of {n} workers: {one_line(exc)}") from None
     finally:

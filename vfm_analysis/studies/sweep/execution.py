@@ -248,7 +248,7 @@ def run(spec: Spec, out_dir: str | Path, *, resume: bool = False, scheduler: str
         job = _Job(spec, out, save_runs, pending)
         executor = _Executor(client)
         if pending and not serial:
-            executor.start(spec, scheduler, workers)
+            executor.start(spec, scheduler, workers, log)
         if stored is None:
             try:
                 create(spec, out)
@@ -350,14 +350,14 @@ class _Executor:
     def parallel(self) -> bool:
         return self.client is not None
 
-    def start(self, spec: Spec, scheduler, workers) -> None:
+    def start(self, spec: Spec, scheduler, workers, log=None) -> None:
         """Use the given client, or start one (a LocalCluster forked from this warmed-up process)."""
         if self.given is not None:
             self.client, self.name = self.given, f"the given dask client ({client_address(self.given)})"
             return
         if scheduler is None:
             warm_up(spec.metrics)  # here first: the local workers are forked from this process
-        self.client, self.cluster, self.name = start_client(scheduler, workers)
+        self.client, self.cluster, self.name = start_client(scheduler, workers, log=log)
 
     def close(self, *, quick: bool = False) -> None:
         close_client(None if self.given is not None else self.client, self.cluster, quick=quick)
