@@ -1,6 +1,7 @@
 """Serial against dask for one sweep, measured side by side in one run (not part of the tests).
 
     python benchmarks/sweep_speedup.py [SPEC.toml] [--workers K] [--repeats R]
+    python benchmarks/sweep_speedup.py --cold [--runs 600] [--workers K] [--repeats R]
 
 :func:`measure` is also the sweep rows of ``vfm bench`` (benchmarks/run.py): a
 LocalCluster, and a cluster started from the command line as ``dask scheduler``
@@ -14,6 +15,14 @@ times each, alternating, and prints the wall times (cluster start-up
 included: it is what a user waits for), the speed-up of the medians and
 whether the tables are byte-for-byte identical. Default spec:
 reports/configs/robustness_proposed.toml (200 runs).
+
+``--cold`` (:func:`measure_cold`) times what a user waits for from the
+shell: each sweep is a new ``vfm sweep`` process (``--serial`` against
+``--workers K``, alternating), so interpreter start, imports, loading the
+compiled kernels from numba's on-disk cache and the cluster's start are all
+inside the time; it reports the wall time and the CPU time of the command
+and every process it started, for the robustness spec with ``runs``
+replaced (600 by default).
 """
 
 from __future__ import annotations
@@ -132,12 +141,80 @@ def measure(spec_path: Path = DEFAULT_SPEC, *, workers: int = 2, repeats: int = 
             "tables_identical": {kind: tables[kind] == tables["serial"] for kind in kinds if kind != "serial"}}
 
 
+def _spec_with_runs(spec_path: Path, runs: int, folder: Path) -> Path:
+    """A copy of ``spec_path`` in ``folder`` with ``runs = RUNS`` (its config path made absolute)."""
+    import re
+
+    text = Path(spec_path).read_text(encoding="utf-8")
+    text, n = re.subn(r"(?m)^runs = \d+$", f"runs = {runs}", text)
+    if n != 1:
+        raise ValueError(f"{spec_path}: no single 'runs = N' line to replace")
+    if re.search(r"(?m)^config = ", text):
+        raise ValueError(f"{spec_path}: a spec with sweep.config is not supported here")
+    path = folder / f"{Path(spec_path).stem}_{runs}.toml"
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def measure_cold(spec_path: Path = DEFAULT_SPEC, *, runs: int = 600, workers: int = 2, repeats: int = 3,
+                 log=None) -> dict:
+    """Serial against ``--workers K``, each a new ``vfm sweep`` process, alternating, in one run.
+
+    Returns the wall and CPU times [s] of every repeat (CPU: user + system of the command and of every
+    process it waited for, the dask workers included), their medians, the speed-up of the median wall
+    times (serial / workers) and whether every table is byte-for-byte the serial one.
+    """
+    import resource
+    import sys
+
+    kinds = ("serial", "workers")
+    wall = {k: [] for k in kinds}
+    cpu = {k: [] for k in kinds}
+    tables = {}
+    with tempfile.TemporaryDirectory() as scratch:
+        scratch = Path(scratch)
+        spec = _spec_with_runs(spec_path, runs, scratch)
+        for r in range(repeats):
+            for kind in kinds:
+                out = scratch / f"{kind}{r}"
+                how = ["--serial"] if kind == "serial" else ["--workers", str(workers)]
+                argv = [sys.executable, "-m", "vfm_analysis", "sweep", str(spec), "--out", str(out), *how,
+                        "--no-progress"]
+                before = resource.getrusage(resource.RUSAGE_CHILDREN)
+                start = time.perf_counter()
+                proc = subprocess.run(argv, capture_output=True, text=True, timeout=1800)
+                wall[kind].append(time.perf_counter() - start)
+                after = resource.getrusage(resource.RUSAGE_CHILDREN)
+                cpu[kind].append((after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime))
+                if proc.returncode != 0:
+                    raise OSError(f"vfm sweep {' '.join(how)} exited {proc.returncode}: {proc.stderr[-500:]}")
+                tables.setdefault(kind, (out / sweep.TABLE_FILE).read_bytes())
+                if log:
+                    log(f"  cold {kind:7s} run {r + 1}: wall {wall[kind][-1]:.2f} s, cpu {cpu[kind][-1]:.2f} s")
+    medians = {k: statistics.median(v) for k, v in wall.items()}
+    return {"spec": Path(spec_path).name, "runs": runs, "workers": workers, "repeats": repeats,
+            "wall_s": wall, "cpu_s": cpu, "median_wall_s": medians,
+            "median_cpu_s": {k: statistics.median(v) for k, v in cpu.items()},
+            "speedup": medians["serial"] / medians["workers"],
+            "tables_identical": tables["workers"] == tables["serial"]}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("spec", nargs="?", type=Path, default=HERE.parent / "reports/configs/robustness_proposed.toml")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--repeats", type=int, default=2)
+    parser.add_argument("--cold", action="store_true", help="each sweep a new vfm sweep process")
+    parser.add_argument("--runs", type=int, default=600, help="runs of the spec with --cold (default 600)")
     args = parser.parse_args()
+    if args.cold:
+        m = measure_cold(args.spec, runs=args.runs, workers=args.workers, repeats=args.repeats,
+                         log=lambda s: print(s, flush=True))
+        print(f"{m['runs']} runs, cold: median wall serial {m['median_wall_s']['serial']:.2f} s, "
+              f"{args.workers} workers {m['median_wall_s']['workers']:.2f} s, speed-up {m['speedup']:.2f}x; "
+              f"median CPU serial {m['median_cpu_s']['serial']:.2f} s, workers {m['median_cpu_s']['workers']:.2f} s; "
+              f"tables identical: {m['tables_identical']}")
+        return
     spec = sweep.load_spec(args.spec)
     sweep.warm_up(spec.metrics)  # the compiled kernel (and metrics) here, as the workers' warm-up does in theirs
     times = {"serial": [], "dask": []}
