@@ -245,6 +245,3 @@ def foreign_entries(folder: str | Path, marker: str, *, limit: int = 1) -> list[
     walk(folder, "")
     return found[:limit]
 
-
-#: The former private name, still imported by ``studies.sweep`` (to be switched to :func:`matches`).
-_matches = matches
