@@ -291,7 +291,7 @@ def _converged_cell(st, which: str, ev) -> str:
     ok = {"abscissa": c.abscissa_converged, "eta": c.eta_converged, "zeta": c.zeta_converged}[which]
     if not ok:
         return "not converged"
-    if not st.converged_resolved:
+    if not st.resolved_for("rate" if which == "abscissa" else which):
         return "unresolved"
     if which == "abscissa":
         a = c.abscissa_reported[-1]

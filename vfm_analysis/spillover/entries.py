@@ -93,7 +93,10 @@ def zeta_at_unstable_mode(ev, st, plant) -> dict | None:
     """Each critical damping as the damping ratio it gives the unstable mode (``damping_at_mode``).
 
     The critical values are the finest grid's (the convergence's last, else the truth's); omega_u is
-    |s| of the deciding eigenvalue. ``eta`` and ``zeta`` are the ratios the mode sees: on the Case 3
+    |s| of the undamped loop's deciding eigenvalue (``omega_rad_s``), and each ratio is taken at the
+    eigenvalue that decides that critical damping (the one crossing last, ``st.crossing``, where it was
+    computed, else the same omega_u): ``omega_eta_rad_s``, ``omega_zeta_rad_s``. For a sampled loop these
+    are physical frequencies where the eigenvector places the branch (:mod:`~vfm_analysis.spillover.aliasing`). ``eta`` and ``zeta`` are the ratios the mode sees: on the Case 3
     link (EI, restored by the paper's laws) for their realisations, on the short-circuit link (EI_eff)
     for the truncation designs; ``*_short_circuit`` are eta omega_u / 2 and zeta themselves. None for a
     loop without an unstable mode.
@@ -110,8 +113,9 @@ def zeta_at_unstable_mode(ev, st, plant) -> dict | None:
     Returns
     -------
     dict or None
-        ``{"omega_rad_s", "link", "eta", "zeta", "eta_short_circuit", "zeta_short_circuit"}``: omega_u
-        [rad/s], the link the ratios refer to (``"EI"`` or ``"EI_eff"``) and the ratios [-].
+        ``{"omega_rad_s", "link", "omega_eta_rad_s", "eta", "eta_short_circuit", "omega_zeta_rad_s", "zeta",
+        "zeta_short_circuit"}``: omega_u and the deciding frequencies [rad/s], the link the ratios refer
+        to (``"EI"`` or ``"EI_eff"``) and the ratios [-].
     """
     res = st.resolution
     e = None if res is None else res.deciding
@@ -121,11 +125,15 @@ def zeta_at_unstable_mode(ev, st, plant) -> dict | None:
     values = {w: (getattr(conv, w)[-1].value if conv is not None else getattr(st, w).value) for w in ("eta", "zeta")}
     link = _link(ev)
     out = {"omega_rad_s": e.modulus_rad_s, "link": link}
+    crossing = getattr(st, "crossing", None) or {}
     for which, value in values.items():
+        # the mode the damping acts on: the eigenvalue that crosses last at the critical value, where known
+        deciding = crossing.get(which) or e
+        out[f"omega_{which}_rad_s"] = deciding.modulus_rad_s
         if value is None:
             out[which] = out[f"{which}_short_circuit"] = None
             continue
-        d = rs.damping_at_mode(which, value, e.modulus_rad_s, plant.EI, plant.EI_eff)
+        d = rs.damping_at_mode(which, value, deciding.modulus_rad_s, plant.EI, plant.EI_eff)
         out[which] = d.zeta_case3 if link == "EI" else d.zeta_short_circuit
         out[f"{which}_short_circuit"] = d.zeta_short_circuit
     return out

@@ -312,6 +312,32 @@ class SampledLoopSpec(LoopSpec):
         return sampled_loop_eigenvalues(truth, self.sample_rate, passive_piezo=self.passive_piezo,
                                         filter=self.filter, cutoff_hz=self.cutoff_hz)[0]
 
+    def matrix(self, truth: PlantModel, discretisation: str = "van_loan") -> tuple[np.ndarray, float]:
+        """(one-period map, T [s]) of this loop on ``truth``: its own piezo form and cutoff.
+
+        The matrix :meth:`eigenvalues` solves (Van Loan; ``discretisation="inverse"`` as in
+        :func:`~vfm_analysis.spillover.models.sampled_closed_loop`). Without it the critical-damping
+        search would take its decisions on the inherited map, which has neither.
+
+        Parameters
+        ----------
+        truth : PlantModel
+            An FD truth.
+        discretisation : {"van_loan", "inverse"}
+            How Gamma is computed.
+
+        Returns
+        -------
+        tuple
+            (matrix, period).
+        """
+        period = 1.0 / float(self.sample_rate)
+        cutoff = lowpass_cutoff_hz(self.sample_rate, self.cutoff_hz) if self.filter == "modal_lowpass" else None
+        closed, _ = sampled_closed_loop(truth, period, passive_piezo=self.passive_piezo,
+                                        filter_cutoff_rad_s=None if cutoff is None else 2 * np.pi * cutoff,
+                                        discretisation=discretisation)
+        return closed, period
+
     def evaluate(self, truth: PlantModel) -> PassiveSampledEvaluation:
         """:func:`paper_sampled_passive` on ``truth``."""
         return paper_sampled_passive(sample_rate=self.sample_rate, passive_piezo=self.passive_piezo,

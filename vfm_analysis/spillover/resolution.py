@@ -74,6 +74,7 @@ __all__ = [
     "with_modal",
     "resolve_against",
     "unresolvable",
+    "crossing",
     "VerdictCounts",
     "verdict_counts",
     "DampingAtMode",
@@ -484,6 +485,52 @@ def unresolvable(eigenvalues, *, validity=None, intervals: int | None = None) ->
                                  intervals=grids)
                for z in sorted(spectrum[(spectrum.real > tol) & (spectrum.imag >= 0)], key=lambda z: -z.real)]
     return Resolution(grids, (), RESOLUTION_FRACTION, AGREEMENT_RTOL, tuple(tracked))
+
+
+def crossing(finest: complex, coarser: complex, intervals: tuple, coarser_top_rad_s: float, *, validity=None,
+             fraction: float = RESOLUTION_FRACTION, rtol: float = AGREEMENT_RTOL) -> TrackedEigenvalue:
+    """The eigenvalue that decides a critical damping, on the last two grids, marked resolved or not.
+
+    A critical damping is decided by the eigenvalue that crosses last: the rightmost one just below the
+    critical value (on the finest grid), and its nearest counterpart on the coarser grid at the same
+    damping. There its rate is close to 0 by construction, so the two grids' rates cannot be compared
+    relative to the rate itself (the crossing's agreement is that of the critical values, checked by
+    the convergence); they agree when the two eigenvalues differ by at most ``rtol`` |s| in rate and in
+    frequency. Resolved when they agree and |s| lies below ``fraction`` of the coarser grid's top
+    frequency, as in :func:`resolve`.
+
+    Parameters
+    ----------
+    finest, coarser : complex
+        The eigenvalue [1/s] on the finest grid and its counterpart on the coarser one (any sign of Im).
+    intervals : tuple of int
+        (N coarser, N finest).
+    coarser_top_rad_s : float
+        The coarser grid's top frequency [rad/s] (:func:`top_frequency`).
+    validity : ValidityBand, optional
+        Marks ``within_validity``.
+    fraction, rtol : float
+        As in :func:`resolve`.
+
+    Returns
+    -------
+    TrackedEigenvalue
+
+    Examples
+    --------
+    >>> e = crossing(0.01 + 300j, -0.02 + 301j, (160, 320), 1e5)
+    >>> e.resolved, crossing(0.01 + 300j, 0.01 + 400j, (160, 320), 1e5).resolved
+    (True, False)
+    >>> crossing(0.01 + 3e4j, 0.01 + 3e4j, (160, 320), 1e5).resolved   # above 0.145 of the top
+    False
+    """
+    a, b = complex(finest.real, abs(finest.imag)), complex(coarser.real, abs(coarser.imag))
+    modulus = abs(a)
+    agrees = bool(abs(a.real - b.real) <= rtol * modulus and abs(a.imag - b.imag) <= rtol * modulus)
+    return TrackedEigenvalue(rates=(b.real, a.real), frequencies_rad_s=(b.imag, a.imag), agrees=agrees,
+                             below_fraction=bool(modulus < fraction * float(coarser_top_rad_s)),
+                             within_validity=None if validity is None else validity.within(modulus),
+                             intervals=tuple(int(n) for n in intervals))
 
 
 @dataclass(frozen=True)

@@ -117,30 +117,66 @@ class Stability:
     resolution: object = None
     #: The loop's undamped eigenvalues [1/s] on its finest grid (to check a modal truth against).
     finest: object = field(default=None, repr=False, compare=False)
+    #: The eigenvalue that decides each critical damping (``"eta"``, ``"zeta"``): the rightmost just below
+    #: the finest grid's critical value, followed to the next grid (:func:`~vfm_analysis.spillover.resolution.
+    #: crossing`); None where no eigenvalue decides it (stable undamped). A key absent: not computed (the
+    #: undamped resolution vetoes the value, as for the rate).
+    crossing: dict = field(default_factory=dict, compare=False)
 
     @property
     def converged_resolved(self) -> bool:
-        """No unresolved eigenvalue decides the loop's values (True without a resolution to veto them)."""
+        """No unresolved eigenvalue decides any of the loop's values (True without a resolution to veto them)."""
+        return all(self.resolved_for(w) for w in ("rate", "eta", "zeta"))
+
+    def resolved_for(self, which: str) -> bool:
+        """Whether the eigenvalue that decides ``which`` is resolved (True where nothing can veto it).
+
+        Parameters
+        ----------
+        which : {"rate", "eta", "zeta"}
+            The undamped spectral abscissa (decided by the undamped loop's rightmost eigenvalue) or a
+            critical damping (decided by :attr:`crossing`, else by the undamped rightmost).
+
+        Returns
+        -------
+        bool
+        """
+        if which not in ("rate", "eta", "zeta"):
+            raise ValueError(f"which must be 'rate', 'eta' or 'zeta', got {which!r}")
+        if which != "rate" and which in self.crossing:
+            e = self.crossing[which]
+            return e is None or e.resolved
         return self.resolution is None or self.resolution.converged
 
     def as_dict(self) -> dict:
         """The JSON object: critical eta [s] and zeta (rounded) with their ranges, and the convergence in N."""
+        deciding = {w: (None if self.crossing.get(w) is None else _mode_dict(self.crossing[w]))
+                    for w in ("eta", "zeta") if w in self.crossing}
         return {
             "critical_damping": {"eta": cr._round(self.eta.value), "zeta": cr._round(self.zeta.value),
                                  "eta_max": self.eta.upper, "zeta_max": self.zeta.upper,
                                  "eta_min": self.eta.lower, "zeta_min": self.zeta.lower,
                                  "marginal": self.eta.marginal,
-                                 "regains_instability": self.eta.regains_instability or self.zeta.regains_instability},
-            "convergence": None if self.convergence is None else _convergence_dict(self.convergence,
-                                                                                    self.converged_resolved),
+                                 "regains_instability": self.eta.regains_instability or self.zeta.regains_instability,
+                                 "deciding_eigenvalue": deciding or None},
+            "convergence": None if self.convergence is None else _convergence_dict(self.convergence, self),
         }
 
 
-def _convergence_dict(convergence: cr.Convergence, resolved: bool) -> dict:
-    """:meth:`Convergence.as_dict` with every ``converged`` flag false where an unresolved eigenvalue decides it."""
+def _mode_dict(e) -> dict:
+    """A tracked eigenvalue as the contract's ``unstable_mode`` object (rate [1/s], frequency [rad/s])."""
+    return {"rate": rs._round(e.rate), "frequency_rad_s": rs._round(e.frequency_rad_s), "resolved": e.resolved,
+            "within_validity": e.within_validity}
+
+
+def _convergence_dict(convergence: cr.Convergence, stability: Stability) -> dict:
+    """:meth:`Convergence.as_dict` with each ``converged`` flag false where an unresolved eigenvalue decides it:
+    the undamped rightmost for the rate, the eigenvalue crossing last for a critical damping."""
     d = convergence.as_dict()
-    d["converged"] = {k: bool(v and resolved) for k, v in d["converged"].items()}
-    d["resolved"] = bool(resolved)
+    which = {"spectral_abscissa": "rate", "eta": "eta", "zeta": "zeta"}
+    d["converged"] = {k: bool(v and stability.resolved_for(which[k])) for k, v in d["converged"].items()}
+    d["resolved"] = bool(stability.resolved_for("rate"))
+    d["resolved_critical"] = {w: bool(stability.resolved_for(w)) for w in ("eta", "zeta")}
     return d
 
 
@@ -307,6 +343,21 @@ class _Recording:
     def __getattr__(self, name):
         return getattr(self.loop, name)
 
+    @property
+    def matrix(self):
+        """The wrapped loop's ``matrix``, only where the search may take its decisions on it.
+
+        :func:`~vfm_analysis.spillover.critical.critical_damping` decides from a loop's matrix only when
+        its class defines the matrix its eigenvalues come from; the wrapper must not hide a loop that
+        does not (its decisions would be taken on an inherited matrix of another loop).
+        """
+        kind = type(self.loop)
+        own_eigenvalues = getattr(kind, "eigenvalues", None) is not cr.LoopSpec.eigenvalues
+        own_matrix = getattr(kind, "matrix", None) is not cr.LoopSpec.matrix
+        if not (hasattr(self.loop, "matrix") and (own_matrix or not own_eigenvalues)):
+            raise AttributeError("matrix")
+        return self.loop.matrix
+
     def eigenvalues(self, truth):
         s = self.loop.eigenvalues(truth)
         if truth.size != self.skip and truth.size not in self.spectra and (truth.eta, truth.zeta) == self.damping:
@@ -314,17 +365,72 @@ class _Recording:
         return s
 
 
-def _aliased(resolution):
-    """A sampled loop's resolution with no eigenvalue placed inside the validity band on its principal value.
+def _aliased(resolution, placed=frozenset()):
+    """A sampled loop's resolution with its unplaced eigenvalues judged on their principal value only.
 
-    s = log(z) / T gives |Im s| <= pi / T: the mode's physical frequency is |Im s + 2 pi j / T| for an
-    unknown integer j, so |s| is a lower bound of it (``rs.resolve``). Beyond the band on that bound is
-    certain; inside it is not, and such an eigenvalue is marked unplaced (``within_validity`` None) and
-    unresolved (``below_fraction`` False): it decides nothing.
+    The ``placed`` ones (:func:`~vfm_analysis.spillover.aliasing.physical_spectra`: the physical branch
+    read from the eigenvector) stand as they are. For the others s = log(z) / T gives |Im s| <= pi / T:
+    the physical frequency is |Im s + 2 pi j / T| for an unknown integer j, so |s| is a lower bound of
+    it. Beyond the band on that bound is certain; inside it is not (``within_validity`` None); and being
+    below the grid's fraction is never certain, so an unplaced eigenvalue is unresolved.
     """
-    unstable = tuple(dataclasses.replace(e, within_validity=None, below_fraction=False) if e.within_validity else e
+    unstable = tuple(e if complex(e.rate, e.frequency_rad_s) in placed else
+                     dataclasses.replace(e, within_validity=None if e.within_validity else e.within_validity,
+                                         below_fraction=False)
                      for e in resolution.unstable)
     return dataclasses.replace(resolution, unstable=unstable)
+
+
+def _crossings(loop, params, conv: cr.Convergence, grids: _Grids, link: str) -> dict:
+    """The eigenvalue that decides each critical damping of ``loop`` on the last two grids of ``conv``.
+
+    At the finest grid's critical value divided by 1 + :data:`~vfm_analysis.spillover.critical.BISECTION_RTOL`
+    (below the search's last unstable point: the loop is unstable there), or at the top of the range
+    where it is not stabilised, the rightmost eigenvalue on the finest grid, and its nearest counterpart
+    on the coarser grid at the same damping (:func:`~vfm_analysis.spillover.resolution.crossing`; a sampled
+    loop's on their physical branch). None where the finest grid is stable undamped; a value stable
+    already at the smallest damping tried is decided by the undamped rightmost (the key is left out).
+    """
+    from vfm_analysis.spillover import aliasing
+
+    out = {}
+    n_coarse, n_fine = conv.intervals[-2:]
+    sampled = loop.kind == "paper_sampled" and loop.sample_rate is not None
+    for which in ("eta", "zeta"):
+        c = getattr(conv, which)[-1]
+        if c.value == 0:
+            out[which] = None
+            continue
+        if c.value is not None and c.value <= c.lower:
+            continue
+        value = c.upper if c.value is None else c.value / (1.0 + cr.BISECTION_RTOL)
+        truths = {n: plant_model("fd", int(n), params).damped(**{which: value}) for n in (n_coarse, n_fine)}
+        if sampled:
+            period = 1.0 / loop.sample_rate
+            maps = {n: aliasing.one_period_map(loop, truths[n]) for n in truths}
+            with np.errstate(divide="ignore", invalid="ignore"):
+                z = np.linalg.eigvals(maps[n_fine])
+                z = z[np.abs(z) > 1e-300]
+                s = np.log(z.astype(complex)) / period
+        else:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                s = loop.eigenvalues(truths[n_fine])
+        s = s[np.isfinite(s) & (s.imag >= 0)]
+        fine = complex(s[int(np.argmax(s.real))])
+        if sampled:
+            passive = bool(getattr(loop, "passive_piezo", False))
+            u = aliasing.unwrap(maps[n_fine], period, [fine], truths[n_fine], passive_piezo=passive)[0]
+            zc = aliasing._eigenvalue(maps[n_coarse], np.exp(fine * period))
+            uc = aliasing.unwrap(maps[n_coarse], period, [np.log(zc) / period], truths[n_coarse],
+                                 passive_piezo=passive)[0]
+            fine_s, coarse_s = u.physical, uc.physical
+        else:   # the coarser grid's eigenvalue nearest the finest one, by inverse iteration shifted there
+            fine_s, coarse_s = fine, aliasing._eigenvalue(loop.matrix(truths[n_coarse])[0], fine)
+        e = rs.crossing(fine_s, coarse_s, (n_coarse, n_fine), grids.top[link][n_coarse], validity=grids.band[link])
+        if sampled and not u.placed:
+            e = dataclasses.replace(e, below_fraction=False, within_validity=None if e.within_validity else False)
+        out[which] = e
+    return out
 
 
 def _stability(loop: cr.LoopSpec, truth, params, convergence_intervals, evaluation, grids: _Grids | None = None
@@ -336,6 +442,7 @@ def _stability(loop: cr.LoopSpec, truth, params, convergence_intervals, evaluati
     zeta = cr.critical_damping(loop, truth, "zeta", undamped=undamped)
     conv = None
     resolution = None
+    crossing = {}
     finest = np.asarray(eig)
     if truth.model == "fd" and convergence_intervals:
         a = evaluation.spectral_abscissa_truth if hasattr(evaluation, "spectral_abscissa_truth") \
@@ -349,10 +456,17 @@ def _stability(loop: cr.LoopSpec, truth, params, convergence_intervals, evaluati
         finest = spectra[max(spectra)]
         if grids is not None and len(spectra) >= 2:
             link = grids.link(loop)
-            resolution = rs.resolve(spectra, {n: grids.top[link][n] for n in spectra}, validity=grids.band[link])
+            placed = None
             if loop.kind == "paper_sampled":
-                resolution = _aliased(resolution)
-    return Stability(eta, zeta, conv, resolution, finest)
+                from vfm_analysis.spillover.aliasing import physical_spectra
+
+                spectra, placed = physical_spectra(loop, params, spectra)
+            resolution = rs.resolve(spectra, {n: grids.top[link][n] for n in spectra}, validity=grids.band[link])
+            if placed is not None:
+                resolution = _aliased(resolution, placed)
+            if len(conv.intervals) >= 2:
+                crossing = _crossings(loop, params, conv, grids, link)
+    return Stability(eta, zeta, conv, resolution, finest, crossing)
 
 
 def run(params: Params | None = None, *, intervals: int = DEFAULTS["intervals"], modes=DEFAULTS["modes"],

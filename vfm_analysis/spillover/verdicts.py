@@ -372,8 +372,8 @@ def verdicts(study, params=None) -> SpilloverVerdicts:
     vetoed = 0
     for e, s in conv:
         c = s.convergence
-        resolved = getattr(s, "converged_resolved", True)
         for name, ok in (("rate", c.abscissa_converged), ("eta", c.eta_converged), ("zeta", c.zeta_converged)):
+            resolved = s.resolved_for(name) if hasattr(s, "resolved_for") else True
             if not (ok and resolved):
                 vetoed += bool(ok)
                 not_conv.append(f"{re.sub(r',? N=[0-9]+$', '', e.name)} ({name}"
@@ -386,7 +386,9 @@ def verdicts(study, params=None) -> SpilloverVerdicts:
         else "Not every rate and critical damping is converged in N",
         f"Each of {len(conv)} loops on the FD truth was recomputed on N = {', '.join(map(str, grids))}; a value is "
         f"converged when the last two grids agree to {cr.CONVERGENCE_RTOL:.0%} (rates below {cr.RATE_FLOOR:g} 1/s "
-        f"count as marginal) and the eigenvalue that decides it is resolved: its rate and frequency agree on the "
+        f"count as marginal) and the eigenvalue that decides it is resolved (for the rate the undamped loop's "
+        f"rightmost, for a critical damping the one that crosses last, just below the critical value; a sampled "
+        f"loop's on the physical branch its eigenvector gives): its rate and frequency agree on the "
         f"last two grids and it lies below the fraction of the grid's top frequency where the scheme errs by 5 %, "
         f"and, for a truncation design, the modal truth agrees where it resolves it. {vetoed} values whose grids "
         f"agree are decided by an unresolved eigenvalue. {total - len(not_conv)} of {total} values are converged"
