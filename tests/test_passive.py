@@ -134,3 +134,35 @@ def test_the_hold_lag_rule_by_hand():
     assert omega < np.sqrt(1250 * 1e5)
     with pytest.raises(ValueError, match="kd4"):
         hold_lag_cutoff_hz(p.replace(proposed={"kd4": 0.0}), 1e4, passive_piezo=False)
+
+
+def test_the_cutoff_map_rechecks_the_cells_next_to_its_stability_boundary():
+    import dataclasses
+
+    from vfm_analysis.spillover.passive import SampledLoopSpec, check_map_row, cutoff_map_row
+    from vfm_analysis.spillover.verdicts import _map_verdict
+
+    params = paper()
+    row = cutoff_map_row(plant_model("fd", 16, params), 1e3, passive_piezo=False)
+    checked = check_map_row(row, plant_model("fd", 32, params))
+    assert [dataclasses.replace(p, check_intervals=None, check_stable=None, check_critical_zeta=None,
+                                resolved=None) for p in checked] == list(row)      # the first grid is untouched
+    done = [p for p in checked if p.resolved is not None]
+    rule = next(p for p in checked if p.origin == "rule")
+    assert rule in done and all(p.check_intervals == 32 for p in done)
+    boundary = [i for i in range(len(row) - 1) if row[i].stable != row[i + 1].stable]
+    assert {i for i, p in enumerate(checked) if p.resolved is not None} >= {j for i in boundary for j in (i, i + 1)}
+    for p in done:   # the second grid's own answer, solved apart here
+        loop = SampledLoopSpec.make(1e3, "modal_lowpass", cutoff_hz=p.cutoff_hz)
+        s = loop.eigenvalues(plant_model("fd", 32, params))
+        assert p.check_stable == bool(s.real.max() <= 1e-10 * np.abs(s).max())
+    # a second "grid" that differs (no damper in the law: the held loop is unstable at every cutoff) marks the
+    # stable cells it checks unresolved, and the verdict says so
+    other = plant_model("fd", 32, params.replace(proposed={"kd4": 0.0}))
+    bad = check_map_row(row, other)
+    assert any(p.resolved is False for p in bad)
+    assert "unresolved" in _map_verdict(bad).text
+    planted = tuple(dataclasses.replace(p, resolved=False) if p.origin == "rule" else p for p in checked)
+    assert "second grid differs" in _map_verdict(planted).heading
+    assert "second grid differs" not in _map_verdict(tuple(dataclasses.replace(p, resolved=True) if p.origin == "rule"
+                                                           else p for p in checked)).heading

@@ -221,5 +221,49 @@ def test_a_sampled_eigenvalue_is_never_placed_inside_the_band_on_its_principal_v
     inside = _aliased(_mode(within=True))
     assert inside.unstable[0].within_validity is None and not inside.converged
     assert inside.unstable_mode()["resolved"] is False
+    # beyond the band on the principal value is certain; low in the grid is not: unplaced is unresolved
     beyond = _aliased(_mode(within=False))
-    assert beyond == _mode(within=False) and beyond.converged
+    assert beyond.unstable[0].within_validity is False and not beyond.converged
+    # placed on its physical branch by its eigenvector (spillover.aliasing): it stands as it is
+    placed = _aliased(_mode(within=True), {complex(5.0, 30.0)})
+    assert placed == _mode(within=True) and placed.converged
+
+
+# ------------------------------------------------------------ sentences quote converged values only
+
+
+def _with_convergence(study, coarse, fine, *, crossing_resolved=True):
+    """Every loop of ``study`` given a planted convergence: rate and both critical dampings ``coarse`` on
+    N = 20 and ``fine`` on N = 40, decided by resolved eigenvalues (the crossing as ``crossing_resolved``)."""
+    from vfm_analysis.spillover import critical as cr
+
+    cross = rs.TrackedEigenvalue(rates=(0.1, 0.1), frequencies_rad_s=(300.0, 300.0), agrees=crossing_resolved,
+                                 below_fraction=True, within_validity=False, intervals=(20, 40))
+
+    def plant(st):
+        if st is None or st.convergence is None:
+            return st
+        conv = cr.Convergence((20, 40), (coarse, fine),
+                              tuple(dataclasses.replace(st.eta, value=v) for v in (coarse, fine)),
+                              tuple(dataclasses.replace(st.zeta, value=v) for v in (coarse, fine)), (1e-9, 1e-9))
+        return dataclasses.replace(st, convergence=conv, resolution=_mode(), crossing={"eta": cross, "zeta": cross})
+
+    return dataclasses.replace(study, design_stability=tuple(plant(s) for s in study.design_stability),
+                               paper_stability=tuple(plant(s) for s in study.paper_stability))
+
+
+@pytest.mark.parametrize("key", ["truncation", "patches", "sampled"])
+def test_a_value_known_on_a_coarse_grid_only_is_not_quoted(study, key):
+    # grids disagree (0.0777 on N = 20, 0.0333 on N = 40): neither value is quoted, "not converged" is said
+    text = verdicts(_with_convergence(study, 0.0777, 0.0333))[key].text
+    assert "0.0777" not in text and "0.0333" not in text and "not converged" in text
+    # grids agree: the finest grid's value is quoted, the coarse one is not
+    text = verdicts(_with_convergence(study, 0.0336, 0.0333))[key].text
+    assert "0.0333" in text and "0.0336" not in text
+    # grids agree but the eigenvalue crossing last at the critical damping is unresolved: the dampings are not
+    # quoted (the rate, decided by the resolved undamped rightmost, still is)
+    text = verdicts(_with_convergence(study, 0.0336, 0.0333, crossing_resolved=False))[key].text
+    assert "not converged" in text
+    if key != "patches":
+        assert "0.0333" in text
+    assert "eta 0.0333" not in text and "zeta 0.0333" not in text

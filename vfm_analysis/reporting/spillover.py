@@ -261,6 +261,16 @@ def _crit_text(c) -> str:
     return _fmt(c.value, 2)
 
 
+def _map_check_cell(p) -> str:
+    """What the second grid says of a map cell (formatted: the check is the study's)."""
+    if p.resolved is None:
+        return "not rechecked"
+    what = "stable" if p.check_stable else ("zeta " + (_fmt(p.check_critical_zeta, 2)
+                                                        if p.check_critical_zeta is not None else "> max")
+                                             if p.stable == p.check_stable else "unstable")
+    return f"N = {p.check_intervals}: {what}" + ("" if p.resolved else ", unresolved")
+
+
 def _conv_cells(st) -> list[str]:
     if st is None or st.convergence is None:
         return ["-", "-", "-"]
@@ -579,11 +589,12 @@ def render(study: SpilloverStudy, figure_dir: str, command: str = REGENERATE,
     if study.cutoff_map:
         lines += ["", "### Sample rate x filter cutoff", "", v["cutoff_map"].heading + ". " + v["cutoff_map"].text,
                   "", "| f_s [Hz] | c2 w_xx | cutoff [Hz] | origin | modes kept | undamped abscissa [1/s] | "
-                  "critical zeta |", "|---|---|---|---|---|---|---|"]
+                  "critical zeta | second grid |", "|---|---|---|---|---|---|---|---|"]
         for p in sorted(study.cutoff_map, key=lambda p: (p.passive_piezo, p.sample_rate, p.cutoff_hz)):
             lines.append(f"| {p.sample_rate:g} | {'passive' if p.passive_piezo else 'held'} | {p.cutoff_hz:.4g} | "
                          f"{p.origin} | {p.kept_modes} | {'stable' if p.stable else _fmt(p.spectral_abscissa)} | "
-                         f"{_fmt(p.critical_zeta, 2) if p.critical_zeta is not None else '> max'} |")
+                         f"{_fmt(p.critical_zeta, 2) if p.critical_zeta is not None else '> max'} | "
+                         f"{_map_check_cell(p)} |")
     if study.diagnostics:
         lines += ["", "The same with terms of (26) switched off (as printed, distributed; and sampled at the "
                   "highest rate):", "",

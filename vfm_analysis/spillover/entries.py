@@ -96,7 +96,8 @@ def zeta_at_unstable_mode(ev, st, plant) -> dict | None:
     |s| of the undamped loop's deciding eigenvalue (``omega_rad_s``), and each ratio is taken at the
     eigenvalue that decides that critical damping (the one crossing last, ``st.crossing``, where it was
     computed, else the same omega_u): ``omega_eta_rad_s``, ``omega_zeta_rad_s``. For a sampled loop these
-    are physical frequencies where the eigenvector places the branch (:mod:`~vfm_analysis.spillover.aliasing`). ``eta`` and ``zeta`` are the ratios the mode sees: on the Case 3
+    are physical frequencies where the eigenvector places the branch
+    (:mod:`~vfm_analysis.spillover.aliasing`). ``eta`` and ``zeta`` are the ratios the mode sees: on the Case 3
     link (EI, restored by the paper's laws) for their realisations, on the short-circuit link (EI_eff)
     for the truncation designs; ``*_short_circuit`` are eta omega_u / 2 and zeta themselves. None for a
     loop without an unstable mode.
@@ -125,7 +126,7 @@ def zeta_at_unstable_mode(ev, st, plant) -> dict | None:
     values = {w: (getattr(conv, w)[-1].value if conv is not None else getattr(st, w).value) for w in ("eta", "zeta")}
     link = _link(ev)
     out = {"omega_rad_s": e.modulus_rad_s, "link": link}
-    crossing = getattr(st, "crossing", None) or {}
+    crossing = (getattr(st, "crossing", None) or {}) if conv is not None else {}
     for which, value in values.items():
         # the mode the damping acts on: the eigenvalue that crosses last at the critical value, where known
         deciding = crossing.get(which) or e

@@ -728,9 +728,12 @@ def _plan(params, intervals, modes, patches, paper_intervals, observer_scales, s
         from vfm_analysis.spillover.passive import cutoff_map_row
 
         def map_task(rate, form):
-            return lambda: cutoff_map_row(fd_truth, rate, passive_piezo=form)
+            # the cells next to the stability boundary (and the rule's) rechecked on a grid twice as fine
+            return lambda: cutoff_map_row(fd_truth, rate, passive_piezo=form,
+                                          check=plant_model("fd", 2 * intervals, params))
 
-        map_ids = [add(map_task(rate, form), 8 * _cost(fd_states + intervals, (), sampled=True, critical=False))
+        map_ids = [add(map_task(rate, form), 8 * _cost(fd_states + intervals, (), sampled=True, critical=False)
+                       + 4 * _cost(2 * fd_states + 2 * intervals, (), sampled=True, critical=False))
                    for form in piezo_forms for rate in sample_rates]
 
     settings = dict(intervals=intervals, modes=list(modes), patches=list(patches),
@@ -738,6 +741,7 @@ def _plan(params, intervals, modes, patches, paper_intervals, observer_scales, s
                     sample_rates=[float(r) for r in sample_rates], sampling_filters=list(sampling_filters),
                     piezo_forms=list(piezo_forms), comparator_modes=list(comparator_modes),
                     cutoff_map=bool(cutoff_map), map_intervals=intervals if cutoff_map else None,
+                    map_check_intervals=2 * intervals if cutoff_map else None,
                     map_cutoffs_hz=[100.0, 300.0, 1000.0, 3000.0, 10000.0, 30000.0] if cutoff_map else None,
                     map_rule="hold_lag_cutoff_hz" if cutoff_map else None,
                     realisations=list(REALISATIONS), convergence_intervals=list(convergence_intervals),

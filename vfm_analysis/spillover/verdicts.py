@@ -29,7 +29,8 @@ from vfm_analysis.spillover.models import _first_order
 from vfm_analysis.spillover.settings import ZETA_BAND as _ZETA_BAND
 
 __all__ = ["ZETA_BAND", "eta_band", "band_class", "Verdict", "SpilloverVerdicts", "verdicts", "link_block_rates",
-           "FamilyPair", "family_pairs", "COINCIDE_DEG", "GROUPS", "COMPARATOR_KINDS", "EntryRecord", "entry_records"]
+           "FamilyPair", "family_pairs", "COINCIDE_DEG", "GROUPS", "COMPARATOR_KINDS", "EntryRecord", "entry_records",
+           "NOT_CONVERGED", "converged_value"]
 
 #: Modal damping ratios [-] of real light metal links in their first modes (reports/spillover.md cites them).
 ZETA_BAND = _ZETA_BAND
@@ -113,6 +114,53 @@ def _g(x, digits=3) -> str:
 
 def _crit(st, which):
     return None if st is None else getattr(st, which).value
+
+
+#: A value whose grids disagree or whose deciding eigenvalue is unresolved (or known on one grid only).
+NOT_CONVERGED = "not converged"
+
+
+def converged_value(st, which: str):
+    """The finest grid's value of ``which`` where it is converged and resolved, else :data:`NOT_CONVERGED`.
+
+    Parameters
+    ----------
+    st : Stability or None
+        A loop's stability with its convergence in N.
+    which : {"rate", "eta", "zeta"}
+        The undamped spectral abscissa [1/s] or a critical damping (eta [s], zeta [-]; None: not
+        stabilised over the range searched).
+
+    Returns
+    -------
+    float, None or str
+        The value, or :data:`NOT_CONVERGED` (one grid only, grids disagreeing, or decided by an
+        unresolved eigenvalue): a sentence never quotes a coarse grid's value.
+    """
+    c = None if st is None else st.convergence
+    if c is None:
+        return NOT_CONVERGED
+    ok = {"rate": c.abscissa_converged, "eta": c.eta_converged, "zeta": c.zeta_converged}[which]
+    resolved = st.resolved_for(which) if hasattr(st, "resolved_for") else True
+    if not (ok and resolved):
+        return NOT_CONVERGED
+    return c.abscissa_reported[-1] if which == "rate" else getattr(c, which)[-1].value
+
+
+def _conv_range(stabilities, which: str, unit: str = "") -> str:
+    """:func:`_range` of the converged values only, saying how many are left out as not converged."""
+    values = [converged_value(s, which) for s in stabilities]
+    kept = [v for v in values if v is not NOT_CONVERGED]
+    left = len(values) - len(kept)
+    if not kept:
+        return f"not converged ({left} of {left})" if left else "-"
+    return _range(kept, unit) + (f" ({left} not converged, left out)" if left else "")
+
+
+def _conv_g(st, which: str, digits: int = 3) -> str:
+    """One converged value formatted (:func:`_g`), or "not converged"."""
+    v = converged_value(st, which)
+    return NOT_CONVERGED if v is NOT_CONVERGED else _g(v, digits)
 
 
 def _range(values, unit="") -> str:
@@ -274,9 +322,10 @@ def verdicts(study, params=None) -> SpilloverVerdicts:
         if ap is not None:
             ap_text = (f" Read as printed (double integrals from x = 0), the same law is "
                        f"{'stable' if ap.stable else 'unstable'} (spectral abscissa {ap.spectral_abscissa:.3g} 1/s at "
-                       f"N = {ap.intervals}; critical damping eta {_g(_crit(aps, 'eta'))}, zeta "
-                       f"{_g(_crit(aps, 'zeta'))}): it differs from the free-end reading by a linear function of x, "
-                       f"which acts only at the free end, as the moment v(L) and the shear force v_x(L) - c2 w_xxx(L).")
+                       f"N = {ap.intervals}; critical damping eta {_conv_g(aps, 'eta')}, zeta "
+                       f"{_conv_g(aps, 'zeta')} on the finest converged grid): it differs from the free-end "
+                       f"reading by a linear function of x, which acts only at the free end, as the moment v(L) "
+                       f"and the shear force v_x(L) - c2 w_xxx(L).")
         items.append(Verdict(
             "realisation", "free_end_is_paper" if (equal and fe.stable) else "free_end_differs",
             "(26) read from the free end is the paper's closed loop" if (equal and fe.stable)
@@ -299,11 +348,11 @@ def verdicts(study, params=None) -> SpilloverVerdicts:
             f"on the undamped FD truth (N = {study.settings.get('intervals')}).")
     for label, group in (("With strain gauges", strain), ("With theta, r, w_L only", plain)):
         if group:
-            rates = _range([e.spectral_abscissa_truth for e, _ in group], " 1/s")
-            etas = _range([_crit(s, "eta") for _, s in group], " s")
-            zetas = [_crit(s, "zeta") for _, s in group]
+            rates = _conv_range([s for _, s in group], "rate", " 1/s")
+            etas = _conv_range([s for _, s in group], "eta", " s")
+            zetas = _conv_range([s for _, s in group], "zeta")
             text += (f" {label}, the LQR + Kalman designs grow at {rates} undamped and need eta {etas} or zeta "
-                     f"{_range(zetas)} (judged at the unstable mode: "
+                     f"{zetas} (converged values of the finest grid; judged at the unstable mode: "
                      f"{_link_classes_text([record[id(e)] for e, _ in group])}).")
     if pd:
         text += (" The collocated modal PD is " + ("stable undamped on every truth (marginally: the residual modes it "
@@ -322,11 +371,12 @@ def verdicts(study, params=None) -> SpilloverVerdicts:
         if not rows:
             continue
         stable = [e.patches for e, _ in rows if e.stable]
-        zs = [_crit(s, "zeta") for _, s in rows]
+        zs = _conv_range([s for _, s in rows], "zeta")
         status.append(f"{realisation}:{len(stable)}/{len(rows)}")
-        etas = _range([_crit(s, "eta") for _, s in rows], " s")
+        etas = _conv_range([s for _, s in rows], "eta", " s")
         text += (f" {label} (P = {', '.join(str(e.patches) for e, _ in rows)}), {len(stable)} of {len(rows)} layouts "
-                 f"are stable undamped; critical zeta {_range(zs)}, eta {etas} (judged at the unstable mode: "
+                 f"are stable undamped; critical zeta {zs}, eta {etas} (converged values of the finest grid; "
+                 f"judged at the unstable mode: "
                  f"{_link_classes_text([record[id(e)] for e, _ in rows])}).")
     unstable_patches = [e for e, _ in patch_rows if not e.stable and e.realisation != "collocated_patches"]
     items.append(Verdict("patches", ";".join(status),
@@ -346,16 +396,20 @@ def verdicts(study, params=None) -> SpilloverVerdicts:
                 parts.append(f"{e.sample_rate:g} Hz{form}{filt}: stable undamped")
                 continue
             r = record[id(e)]
-            parts.append(f"{e.sample_rate:g} Hz{form}{filt}: growth {e.spectral_abscissa:.3g} 1/s undamped, stable "
-                         f"from eta {_g(_crit(s, 'eta'))} s or zeta {_g(_crit(s, 'zeta'))} "
-                         f"({_mode_text(r, band)})")
+            rate, eta = _conv_g(s, "rate"), _conv_g(s, "eta")
+            parts.append(f"{e.sample_rate:g} Hz{form}{filt}: growth {rate}{'' if rate == NOT_CONVERGED else ' 1/s'} "
+                         f"undamped, stable from eta {eta}{'' if eta == NOT_CONVERGED else ' s'}"
+                         f" or zeta {_conv_g(s, 'zeta')} ({_mode_text(r, band)})")
         n_ok = sum(1 for e, _ in sampled if e.stable)
+        grid_list = ", ".join(map(str, study.settings.get("convergence_intervals") or []))
         items.append(Verdict(
             "sampled", f"{n_ok}/{len(sampled)}",
             "The sampled law is unstable undamped" if n_ok < len(sampled) else "The sampled law is stable",
             f"The free-end law with w sampled, w_t by backward differences and the voltage held (zero-order hold), "
-            f"either all of it or (c2 w_xx passive) only its kp4, kd4 parts, the layer supplying c2 w_xx itself, "
-            f"on the N = {study.settings.get('intervals')} truth; critical damping: " + "; ".join(parts) + "."))
+            f"either all of it or (c2 w_xx passive) only its kp4, kd4 parts, the layer supplying c2 w_xx itself; "
+            f"stable or not undamped on the N = {study.settings.get('intervals')} truth, the values quoted those of "
+            f"the finest grid where converged (N = {grid_list}); "
+            f"critical damping: " + "; ".join(parts) + "."))
 
     # 5b. The sample rate x cutoff map and the rule that picks the cutoff.
     if getattr(study, "cutoff_map", ()):
@@ -524,12 +578,13 @@ def _map_verdict(points) -> Verdict:
     rows = {}
     for p in points:
         rows.setdefault((p.passive_piezo, p.sample_rate), []).append(p)
-    parts, rule_bad, rule_n = [], 0, 0
+    parts, rule_bad, rule_n, rule_unresolved = [], 0, 0, 0
     for (passive, rate), row in sorted(rows.items()):
         row = sorted(row, key=lambda p: p.cutoff_hz)
         stable = [p for p in row if p.stable]
         first_bad = next((p for p in row if not p.stable), None)
         rule = next((p for p in row if p.origin == "rule"), None)
+        unresolved = [p for p in row if p.resolved is False]
         text = (f"{rate:g} Hz{', c2 w_xx passive' if passive else ', all held'}: "
                 + (f"stable undamped up to {max(p.cutoff_hz for p in stable):.4g} Hz" if stable
                    else "unstable at every cutoff"))
@@ -539,21 +594,39 @@ def _map_verdict(points) -> Verdict:
         if rule is not None:
             rule_n += 1
             rule_bad += not rule.stable
-            text += f"; the rule's {rule.cutoff_hz:.4g} Hz is {'stable' if rule.stable else 'unstable'}"
+            rule_unresolved += rule.resolved is False
+            text += (f"; the rule's {rule.cutoff_hz:.4g} Hz is {'stable' if rule.stable else 'unstable'}"
+                     + (" (unresolved: the second grid differs)" if rule.resolved is False else ""))
+        if unresolved:
+            text += ("; unresolved (the second grid differs): "
+                     + ", ".join(f"{p.cutoff_hz:.4g} Hz" for p in unresolved))
         parts.append(text)
-    status = "rule_stable" if rule_bad == 0 else f"rule_fails:{rule_bad}/{rule_n}"
+    checked = [p for p in points if p.resolved is not None]
+    changed = [p for p in checked if not p.resolved]
+    status = ("rule_stable" if rule_bad == 0 else f"rule_fails:{rule_bad}/{rule_n}") + \
+        (f";rule_unresolved:{rule_unresolved}" if rule_unresolved else "")
     heading = ("The hold-lag rule picks a cutoff at which the filtered sampled law is stable undamped at every rate"
                if rule_bad == 0 else f"The hold-lag rule's cutoff is unstable at {rule_bad} of {rule_n} rates")
+    if rule_unresolved:
+        heading += f" (on the first grid; at {rule_unresolved} rate{'s' if rule_unresolved != 1 else ''} the second " \
+                   f"grid differs)"
     n = points[0].intervals
+    grids = sorted({p.check_intervals for p in checked})
+    check_text = (f"The cells next to each row's stability boundary and the rule's were solved again on N = "
+                  f"{', '.join(map(str, grids))}: {len(checked) - len(changed)} of {len(checked)} keep their "
+                  f"stability and critical zeta (within {cr.CONVERGENCE_RTOL:.0%})"
+                  + (f"; {len(changed)} change and are marked unresolved" if changed else "")
+                  + "; the other cells are on one grid only. ") if checked else \
+        "One grid only: these points are not checked for convergence. "
     return Verdict("cutoff_map", status, heading,
                    f"The free-end law sampled with the modal low-pass at fixed cutoffs (100, 300, 1000, 3000, "
-                   f"10000, 30000 Hz below f_s / 2, and f_s / 2), on the N = {n} grid only (one grid: these "
-                   f"points are not checked for convergence), the critical zeta searched where unstable. The rule "
-                   f"(vfm_analysis.spillover.passive.hold_lag_cutoff_hz) keeps the modes whose hold lag the law's "
-                   f"damper outweighs: to first order in the gains the held curvature gives a mode of frequency "
-                   f"omega the growth kappa omega sin(omega T / 2) / 2 and the held damper the decay "
-                   f"(kd4 / (2 rho)) cos(omega T), so the cutoff is where they balance (c2 w_xx held), or "
-                   f"omega T = pi / 2 where the damper's decay changes sign (c2 w_xx passive). "
+                   f"10000, 30000 Hz below f_s / 2, and f_s / 2), on the N = {n} grid, the critical zeta searched "
+                   f"where unstable. " + check_text + "The rule "
+                   "(vfm_analysis.spillover.passive.hold_lag_cutoff_hz) keeps the modes whose hold lag the law's "
+                   "damper outweighs: to first order in the gains the held curvature gives a mode of frequency "
+                   "omega the growth kappa omega sin(omega T / 2) / 2 and the held damper the decay "
+                   "(kd4 / (2 rho)) cos(omega T), so the cutoff is where they balance (c2 w_xx held), or "
+                   "omega T = pi / 2 where the damper's decay changes sign (c2 w_xx passive). "
                    + "; ".join(parts) + ".")
 
 
