@@ -1,4 +1,5 @@
-"""The fair comparators (vfm_analysis.spillover.comparators): LQG with roll-off, collocated rate feedback.
+"""The fair comparators (vfm_analysis.spillover.comparators): LQG with roll-off, collocated rate feedback,
+the LQR + Kalman design with a residual-mode filter.
 
 References are independent of the code under test: the Butterworth closed
 form |F(i w)| = 1 / sqrt(1 + (w / wc)^4) and its poles wc exp(+-3 i pi / 4);
@@ -216,7 +217,7 @@ def test_rate_feedback_refuses_bad_input(kwargs, match):
 def test_comparator_evaluations_on_the_truths():
     evs = cmp.comparator_evaluations(intervals=(20,), modal_truth_modes=6, orders=(1, 2))
     assert [(e.kind, e.design_modes, e.truth_model, e.truth_size) for e in evs] == [
-        (kind, n, model, size) for n in (1, 2) for kind in ("lqg_rolloff", "collocated_rate")
+        (kind, n, model, size) for n in (1, 2) for kind in ("lqg_rolloff", "collocated_rate", "residual_mode_filter")
         for model, size in (("fd", 20), ("modal", 6))]
     d = evs[0].as_dict()
     assert d["kind"] == "lqg_rolloff" and d["settings"]["cutoff_rad_s"] > 0
@@ -256,3 +257,36 @@ def test_lqg_rolloff_controller_rolls_off_two_orders_faster_than_the_lqg():
         big = mag[..., 0] > 1e-9 * mag[..., 0].max()  # the channels that do not vanish
         db = 20 * np.log10(mag[..., 1][big] / mag[..., 0][big])
         np.testing.assert_allclose(db, slope, atol=0.05)
+
+
+# ------------------------------------------------------------------ the residual-mode filter
+
+
+@pytest.mark.parametrize("n", [1, 2])
+def test_the_residual_mode_filter_cancels_the_residual_modes_it_models(n):
+    """On the (n + 2)-mode truth, the plant's own two highest modes (scipy's eigh, hub and cart free) are
+    what the filter predicts: the LQR + Kalman design, unstable there, becomes marginal, its residual modes
+    left at their own frequencies (neither controlled nor observed once cancelled)."""
+    params = paper()
+    design = plant_model("modal", n, params)
+    truth = plant_model("modal", n + 2, params)
+    rmf = cmp.residual_mode_filter(design, params)
+    plain = evaluate_design(lqr_observer(design, params), truth)
+    filtered = evaluate_design(rmf, truth)
+    assert plain.spectral_abscissa_truth > 1.0                       # spillover of the two residual modes
+    s = filtered.eigenvalues_truth
+    assert filtered.spectral_abscissa_truth < 1e-6 * np.abs(s).max()  # marginal: a double undamped pair
+    so = truth.second_order
+    omega = np.sqrt(scipy.linalg.eigh(so.stiffness, so.mass, eigvals_only=True)[-2:])
+    assert rmf.settings["residual_frequencies_rad_s"] == pytest.approx(list(omega), rel=1e-12)
+    for w in omega:   # each residual mode is in the loop twice (the plant's and the filter's), undamped
+        near = s[np.abs(s - 1j * w) < 1e-6 * w]
+        assert near.size == 2
+    # with the filter's model wrong (the residual modes of another link) the cancellation is lost
+    other = cmp.residual_mode_filter(design, params.replace(plant={"EI": 2 * params.plant.EI}))
+    assert evaluate_design(other, truth).spectral_abscissa_truth > 1e-3
+
+
+def test_the_residual_mode_filter_refuses_a_bad_count():
+    with pytest.raises(ValueError, match="residual"):
+        cmp.residual_mode_filter(plant_model("modal", 1), residual=0)

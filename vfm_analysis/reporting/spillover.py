@@ -58,6 +58,9 @@ def _label(d) -> str:
         return f"LQG with roll-off (theta, r, w_L + strain, low-pass), n = {d.design_modes}"
     if kind == "collocated_rate":
         return f"collocated tip rate feedback, n = {d.design_modes}"
+    if kind == "residual_mode_filter":
+        return (f"LQR + Kalman (theta, r, w_L + strain) with a residual-mode filter of "
+                f"{d.settings.get('residual_modes')} modes, n = {d.design_modes}")
     if hasattr(d, "eigenvalues_design"):
         return d.name
     if d.variant == "distributed":

@@ -71,6 +71,8 @@ __all__ = [
     "rate_gain",
     "first_flexible_mode",
     "collocated_rate",
+    "RESIDUAL_MODES",
+    "residual_mode_filter",
     "comparator_designs",
     "comparator_evaluations",
 ]
@@ -338,9 +340,83 @@ def collocated_rate(design: PlantModel, params: Params | None = None, *, gain: f
                       measurement_noise=np.concatenate([noise, noise]))
 
 
+#: Residual modes estimated and cancelled by the residual-mode filter (the first ones above the design order).
+RESIDUAL_MODES = 2
+
+
+def residual_mode_filter(design: PlantModel, params: Params | None = None, *, residual: int = RESIDUAL_MODES,
+                         observer_scale: float = 1.0, strain: bool = True) -> Controller:
+    """The LQR + Kalman design with a residual-mode filter (Balas 1978): the first residual modes' output
+    predicted from the commands and taken off the measurements before the observer.
+
+    The design of :func:`~vfm_analysis.spillover.models.lqr_observer` on the n-mode model (its gain and
+    observer unchanged) and a model of the next ``residual`` modes q_R of the same modal basis,
+    M_RR q_R_tt + D_RR q_R_t + K_RR q_R = B_R u, driven by the controller's own commands u: the blocks of
+    the (n + ``residual``)-mode model on those coordinates, the hub and cart held (their inertial coupling
+    with the rigid motion left out: the filter is a model of the residual modes alone). The observer is
+    fed y - C_R q_R, so the residual modes' observation spillover is cancelled to the accuracy of that
+    model (M. J. Balas, "Active control of flexible systems", J. Optim. Theory Appl. 25 (1978) 415-436;
+    "Feedback control of flexible systems", IEEE Trans. Automat. Control 23 (1978) 673-679, where the
+    spillover terms it removes are defined). Controller states (xhat, q_R, q_R_t):
+
+        xhat_t = A_k xhat + B_k (y - C_R q_R),  u = C_k xhat,
+        (q_R, q_R_t)_t = A_R (q_R, q_R_t) + B_R u.
+
+    Parameters
+    ----------
+    design : PlantModel
+        The n-mode design model (normally ``plant_model("modal", n)``).
+    params : Params, optional
+        Defaults to ``design.params``.
+    residual : int
+        Residual modes filtered (positive).
+    observer_scale, strain
+        As in :func:`~vfm_analysis.spillover.models.lqr_observer`.
+
+    Returns
+    -------
+    Controller
+        Kind ``residual_mode_filter``, inputs and outputs those of ``lqr_observer``; its design model the
+        (n + ``residual``)-mode model it knows; ``settings["residual_frequencies_rad_s"]`` the filtered
+        modes' frequencies (hub and cart held).
+    """
+    params = design.params if params is None else params
+    if isinstance(residual, bool) or int(residual) != residual or residual < 1:
+        raise ValueError(f"residual must be a positive integer, got {residual!r}")
+    residual = int(residual)
+    n = int(design.size)
+    lqg = lqr_observer(design, params, observer_scale=observer_scale, strain=strain)
+    big = plant_model("modal", n + residual, params)
+    so = big.second_order
+    # The plant's own modes (K phi = omega^2 M phi, mass-normalised; hub and cart free): decoupled exactly.
+    omega2, phi = scipy.linalg.eigh(np.asarray(so.stiffness), np.asarray(so.mass))
+    m = residual
+    phi_R = phi[:, -m:]                        # the highest m of the (n + m)-mode model: its residual modes
+    Bu = phi_R.T @ np.asarray(big.input_columns(ACTUATORS))
+    Dm = phi_R.T @ np.asarray(so.damping) @ phi_R
+    Cp, names = big.measurement_rows(strain)
+    if list(names) != list(lqg.system.input_labels):
+        raise ValueError(f"the residual model measures {list(names)}, the design {list(lqg.system.input_labels)}")
+    A_R = np.block([[np.zeros((m, m)), np.eye(m)], [-np.diag(omega2[-m:]), -Dm]])
+    B_R = np.vstack([np.zeros((m, len(ACTUATORS))), Bu])
+    C_R = np.hstack([np.asarray(Cp) @ phi_R, np.zeros((len(names), m))])
+    Ak, Bk, Ck = (np.asarray(x) for x in (lqg.system.A, lqg.system.B, lqg.system.C))
+    A = np.block([[Ak, -Bk @ C_R], [B_R @ Ck, A_R]])
+    B = np.vstack([Bk, np.zeros((2 * m, Bk.shape[1]))])
+    C = np.hstack([Ck, np.zeros((Ck.shape[0], 2 * m))])
+    states = list(lqg.system.state_labels) + [f"qR[{i}]" for i in range(m)] + [f"qR_t[{i}]" for i in range(m)]
+    system = ct.ss(A, B, C, np.zeros((Ck.shape[0], Bk.shape[1])), inputs=list(names), outputs=list(ACTUATORS),
+                   states=states, name=f"residual_mode_filter_n{n}")
+    omega = np.sqrt(np.clip(omega2[-m:], 0.0, None))
+    settings = dict(lqg.settings, residual_modes=m, residual_frequencies_rad_s=sorted(float(w) for w in omega))
+    return dataclasses.replace(lqg, name=f"residual_mode_filter n={n}", kind="residual_mode_filter",
+                               system=system, design=big, settings=settings)
+
+
 def comparator_designs(params: Params | None = None, orders=DEFAULTS["modes"], *, strain: bool = True,
                        multiple: float = ROLLOFF_MULTIPLE, damping: float = RATE_DAMPING) -> list[Controller]:
-    """The comparators on ``plant_model("modal", n)`` for each order n: LQG with roll-off, then rate feedback.
+    """The comparators on ``plant_model("modal", n)`` for each order n: LQG with roll-off, rate feedback, then
+    the LQR + Kalman design with a residual-mode filter.
 
     Parameters
     ----------
@@ -361,6 +437,7 @@ def comparator_designs(params: Params | None = None, orders=DEFAULTS["modes"], *
         design = plant_model("modal", int(n), params)
         out.append(lqg_rolloff(design, params, multiple=multiple, strain=strain))
         out.append(collocated_rate(design, params, damping=damping))
+        out.append(residual_mode_filter(design, params, strain=strain))
     return out
 
 

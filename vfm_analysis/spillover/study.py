@@ -27,7 +27,7 @@ Examples
 ...             convergence_intervals=(20, 40), simulate=False, progress=False)
 >>> sorted({d["kind"] for d in study.as_dict()["designs"]})   # doctest: +NORMALIZE_WHITESPACE
 ['collocated_rate', 'lqg_rolloff', 'lqr_observer', 'modal_pd', 'paper', 'paper_patches',
- 'paper_sampled']
+ 'paper_sampled', 'residual_mode_filter']
 """
 
 from __future__ import annotations

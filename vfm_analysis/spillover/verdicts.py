@@ -178,7 +178,7 @@ def _range(values, unit="") -> str:
 COINCIDE_DEG = 1.0
 
 #: Design kinds of :mod:`~vfm_analysis.spillover.comparators`.
-COMPARATOR_KINDS = ("lqg_rolloff", "collocated_rate")
+COMPARATOR_KINDS = ("lqg_rolloff", "collocated_rate", "residual_mode_filter")
 
 #: The loop groups of the counts (:func:`entry_records`), in report order.
 GROUPS = ("truncation", "comparators", "paper", "distributed realisation", "patches", "collocated patches",
@@ -635,7 +635,9 @@ def _comparator_verdict(records, band) -> Verdict:
     parts = []
     unstable = 0
     for kind, label in (("lqg_rolloff", "LQG with a low-pass roll-off on the measurements"),
-                        ("collocated_rate", "Collocated tip rate feedback")):
+                        ("collocated_rate", "Collocated tip rate feedback"),
+                        ("residual_mode_filter", "LQR + Kalman with a residual-mode filter (Balas 1978) of the "
+                                                 "first residual modes")):
         rows = sorted((r for r in records if r.evaluation.kind == kind), key=lambda r: r.evaluation.design_modes)
         if not rows:
             continue
@@ -649,7 +651,7 @@ def _comparator_verdict(records, band) -> Verdict:
     return Verdict("comparators", "stable" if not unstable else f"{unstable}/{len(records)} unstable",
                    "The comparators are stable on the undamped truth" if not unstable
                    else "Not every comparator is stable on the undamped truth",
-                   "Two truncation designs used against spillover, on the same design models, truths and measures "
+                   "Truncation designs used against spillover, on the same design models, truths and measures "
                    "(vfm_analysis.spillover.comparators): " + ". ".join(parts) + ".")
 
 
