@@ -81,6 +81,16 @@ def table_csv(study: SpilloverStudy) -> str:
     Rows are told apart by kind, design_modes, reduction, observer_scale, strain, realisation, patches,
     sample_rate, passive_piezo, filter (and its cutoff), truth_model and truth_size; floats as in the
     JSON (4 significant digits).
+
+    Parameters
+    ----------
+    study : SpilloverStudy
+        The study.
+
+    Returns
+    -------
+    str
+        The CSV text.
     """
     buf = _stringio.StringIO()
     fields = ["name", "kind", "design_modes", "reduction", "observer_scale", "strain", "realisation", "patches",
@@ -130,7 +140,20 @@ def _fd_entries(study):
 
 
 def write_outputs(study: SpilloverStudy, directory: Path) -> dict[str, Path]:
-    """Write ``spillover.json``, ``spillover.csv`` and the figures into ``directory``."""
+    """Write ``spillover.json``, ``spillover.csv`` and the figures into ``directory``.
+
+    Parameters
+    ----------
+    study : SpilloverStudy
+        The study.
+    directory : Path
+        The output directory.
+
+    Returns
+    -------
+    dict
+        Name -> path of every file written.
+    """
     import matplotlib.pyplot as plt
 
     from vfm_analysis import plotting
@@ -363,7 +386,24 @@ def _physical_section(study: SpilloverStudy, physical: SpilloverStudy) -> list[s
 def render(study: SpilloverStudy, figure_dir: str, command: str = REGENERATE,
            physical: SpilloverStudy | None = None) -> str:
     """The Markdown report (numbers and verdicts from ``study``, and from ``physical`` beside it when given;
-    this function only formats)."""
+    this function only formats).
+
+    Parameters
+    ----------
+    study : SpilloverStudy
+        The study on the paper's link.
+    figure_dir : str
+        The figures' directory, relative to the report.
+    command : str
+        How to regenerate it (quoted in the report).
+    physical : SpilloverStudy, optional
+        The same study on the physical link (section 7).
+
+    Returns
+    -------
+    str
+        The Markdown text.
+    """
     s = study.settings
     N = s["intervals"]
     v = verdicts(study)
@@ -635,6 +675,24 @@ def write(reports_dir: str | Path = "reports", *, progress: bool = True, params:
     On the paper's parameters (and ``with_physical``) the reduced study on the physical link
     (:data:`~vfm_analysis.spillover.settings.PHYSICAL_REDUCED`) runs too, its verdicts beside the paper's
     in section 7 and its JSON in ``spillover_physical.json`` beside the figures.
+
+    Parameters
+    ----------
+    reports_dir : str or Path
+        Where ``spillover.md`` and its figures go.
+    progress : bool
+        Progress on stderr.
+    params : Params, optional
+        The paper's by default.
+    with_physical : bool
+        Also run the physical link's reduced study.
+    **study_options
+        Overrides of :func:`~vfm_analysis.spillover.study.run`'s defaults.
+
+    Returns
+    -------
+    Path
+        The report written.
     """
     from vfm_analysis.model.params import physical as physical_params
     from vfm_analysis.model.params import preset_name

@@ -60,7 +60,7 @@ def branch(z: complex, period: float, omega_rad_s: float) -> tuple[complex, bool
     Returns
     -------
     s : complex
-        The branch [1/s], with the sign of Im of the principal value (conjugates stay conjugates).
+        The branch [1/s] (of z and its conjugate, conjugate branches; of a real z, the one with Im >= 0).
     clear : bool
         The nearest branch is at most :data:`BRANCH_MARGIN` times the distance of the next.
     """
@@ -72,17 +72,16 @@ def branch(z: complex, period: float, omega_rad_s: float) -> tuple[complex, bool
     if not (omega_rad_s >= 0 and np.isfinite(omega_rad_s)):
         raise ValueError(f"omega_rad_s must be finite and non-negative, got {omega_rad_s!r}")
     log = np.log(z)
-    theta = abs(log.imag)           # in [0, pi]
     k_max = int(np.ceil(omega_rad_s * period / (2 * np.pi))) + 2
     k = np.arange(-k_max, k_max + 1)
-    freqs = np.abs(theta + 2 * np.pi * k) / period
-    freqs = np.unique(freqs)        # |theta + 2 pi k| for k and -k - 1 differ; theta = 0 or pi repeat some
-    dist = np.abs(freqs - omega_rad_s)
-    order = np.argsort(dist)
-    chosen = float(freqs[order[0]])
-    clear = bool(len(order) < 2 or dist[order[0]] <= BRANCH_MARGIN * dist[order[1]])
-    sign = -1.0 if log.imag < 0 else 1.0
-    return complex(log.real / period, sign * chosen), clear
+    imag = (log.imag + 2 * np.pi * k) / period          # every branch, signed
+    dist = np.abs(np.abs(imag) - omega_rad_s)
+    order = np.lexsort((imag < 0, dist))                # nearest first; of two equally near, Im >= 0
+    chosen = float(imag[order[0]])
+    # the next branch with another frequency (theta = 0 or pi repeats |Im s| for k and -k or -k - 1)
+    others = [i for i in order[1:] if not np.isclose(abs(imag[i]), abs(chosen), rtol=0, atol=1e-9 / period)]
+    clear = bool(not others or dist[order[0]] <= BRANCH_MARGIN * dist[others[0]])
+    return complex(log.real / period, chosen), clear
 
 
 @dataclass(frozen=True)
@@ -146,7 +145,7 @@ def modal_frequency(vector: np.ndarray, modes: _Modes, nq: int) -> tuple[float, 
 class Unwrapped:
     """A sampled loop's eigenvalue on its physical branch.
 
-    Attributes
+    Parameters
     ----------
     principal : complex
         log(z) / T [1/s].

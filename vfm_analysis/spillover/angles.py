@@ -95,7 +95,13 @@ class SubspaceAngle:
         return self.angles_deg[0]
 
     def as_dict(self) -> dict:
-        """JSON-ready: order, strain, metric, largest_angle_deg."""
+        """JSON-ready: order, strain, metric, largest_angle_deg.
+
+        Returns
+        -------
+        dict
+            The fields by name (the angle in degrees).
+        """
         return {"order": self.order, "strain": self.strain, "metric": self.metric,
                 "largest_angle_deg": self.largest_deg}
 

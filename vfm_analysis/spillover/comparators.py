@@ -430,6 +430,11 @@ def comparator_designs(params: Params | None = None, orders=DEFAULTS["modes"], *
         Roll-off cutoff over the highest design mode's frequency.
     damping : float
         Damping ratio of the first flexible mode for the rate gain.
+
+    Returns
+    -------
+    list of Controller
+        Per order n: :func:`lqg_rolloff`, :func:`collocated_rate`, :func:`residual_mode_filter`.
     """
     params = paper() if params is None else params
     out = []

@@ -73,6 +73,18 @@ __all__ = ["SampledLoop", "sampled_loop", "sampled_loop_eigenvalues", "lowpass_c
 def lowpass_cutoff_hz(sample_rate: float, cutoff_hz: float | None = None) -> float:
     """The spatial filter's cutoff [Hz]: ``cutoff_hz`` if given, else the study's rule f_s / 10.
 
+    Parameters
+    ----------
+    sample_rate : float
+        f_s [Hz].
+    cutoff_hz : float, optional
+        A fixed cutoff [Hz] (positive).
+
+    Returns
+    -------
+    float
+        The cutoff [Hz].
+
     Examples
     --------
     >>> lowpass_cutoff_hz(1e4), lowpass_cutoff_hz(1e4, 300.0)
@@ -114,6 +126,11 @@ def hold_lag_cutoff_hz(params: Params, sample_rate: float, *, passive_piezo: boo
         f_s [Hz].
     passive_piezo : bool
         Whether c2 w_xx is the layer's own.
+
+    Returns
+    -------
+    float
+        The cutoff [Hz] (a clamped-link frequency on EI_eff).
 
     Examples
     --------
@@ -208,7 +225,22 @@ def sampled_loop(truth: PlantModel, sample_rate: float, *, passive_piezo: bool =
 
 def sampled_loop_eigenvalues(truth: PlantModel, sample_rate: float, *, passive_piezo: bool = False,
                              filter: str | None = None, cutoff_hz: float | None = None) -> tuple[np.ndarray, float]:
-    """(s [1/s], spectral radius) of :func:`sampled_loop`: s = log(z) / T of its nonzero eigenvalues z."""
+    """(s [1/s], spectral radius) of :func:`sampled_loop`: s = log(z) / T of its nonzero eigenvalues z.
+
+    Parameters
+    ----------
+    truth : PlantModel
+        An FD truth.
+    sample_rate : float
+        f_s [Hz].
+    passive_piezo, filter, cutoff_hz
+        As in :func:`sampled_loop`.
+
+    Returns
+    -------
+    tuple
+        (s [1/s], spectral radius of the one-period map [-]).
+    """
     loop = sampled_loop(truth, sample_rate, passive_piezo=passive_piezo, filter=filter, cutoff_hz=cutoff_hz)
     z = np.linalg.eigvals(loop.matrix)
     radius = float(np.max(np.abs(z)))
@@ -222,6 +254,10 @@ class PassiveSampledEvaluation(PaperEvaluation):
 
     Parameters
     ----------
+    name, variant, intervals, patches, sample_rate, eigenvalues, spectral_abscissa, min_damping, spectral_radius
+        As in :class:`~vfm_analysis.spillover.models.PaperEvaluation`.
+    realisation, filter, truth_eta, truth_zeta
+        As in :class:`~vfm_analysis.spillover.models.PaperEvaluation`.
     passive_piezo : bool
         c2 w_xx supplied by the layer (True) or sampled with the rest (False).
     cutoff_hz : float or None
@@ -235,7 +271,13 @@ class PassiveSampledEvaluation(PaperEvaluation):
     kept_modes: int | None = None
 
     def as_dict(self) -> dict:
-        """:meth:`PaperEvaluation.as_dict` with ``passive_piezo`` and ``filter`` as {kind, cutoff_hz} (or None)."""
+        """:meth:`PaperEvaluation.as_dict` with ``passive_piezo`` and ``filter`` as {kind, cutoff_hz} (or None).
+
+        Returns
+        -------
+        dict
+            The JSON entry.
+        """
         out = super().as_dict()
         out["passive_piezo"] = self.passive_piezo
         out["filter"] = None if self.filter is None else {"kind": self.filter, "cutoff_hz": self.cutoff_hz}
@@ -246,6 +288,24 @@ def paper_sampled_passive(intervals: int | None = None, sample_rate: float = 1e4
                           passive_piezo: bool = True, filter: str | None = None, cutoff_hz: float | None = None,
                           truth: PlantModel | None = None) -> PassiveSampledEvaluation:
     """The sampled free-end law on an FD truth in either piezo form (:func:`sampled_loop`), evaluated.
+
+    Parameters
+    ----------
+    intervals : int, optional
+        N of the FD truth (when ``truth`` is not given).
+    sample_rate : float
+        f_s [Hz].
+    params : Params, optional
+        The parameters (when ``truth`` is not given).
+    passive_piezo, filter, cutoff_hz
+        As in :func:`sampled_loop`.
+    truth : PlantModel, optional
+        The FD truth.
+
+    Returns
+    -------
+    PassiveSampledEvaluation
+        Its eigenvalues s = log(z) / T and measures.
 
     Examples
     --------
@@ -280,6 +340,8 @@ class SampledLoopSpec(LoopSpec):
 
     Parameters
     ----------
+    kind, controller, realisation, patches, sample_rate, filter
+        As in :class:`~vfm_analysis.spillover.critical.LoopSpec`.
     passive_piezo : bool
         c2 w_xx supplied by the layer (True) or sampled and held with the rest (False).
     cutoff_hz : float or None
@@ -301,14 +363,42 @@ class SampledLoopSpec(LoopSpec):
     @classmethod
     def make(cls, sample_rate: float, filter: str | None = None, *, passive_piezo: bool = False,
              cutoff_hz: float | None = None) -> SampledLoopSpec:
-        """The loop sampled at ``sample_rate`` [Hz] (arguments as :func:`sampled_loop`)."""
+        """The loop sampled at ``sample_rate`` [Hz] (arguments as :func:`sampled_loop`).
+
+        Parameters
+        ----------
+        sample_rate : float
+            f_s [Hz].
+        filter : {None, "modal_lowpass"}
+            Spatial filter.
+        passive_piezo : bool
+            c2 w_xx the layer's own.
+        cutoff_hz : float, optional
+            The filter's cutoff [Hz].
+
+        Returns
+        -------
+        SampledLoopSpec
+            The loop.
+        """
         if filter is None and cutoff_hz is not None:
             raise ValueError(f"cutoff_hz = {cutoff_hz!r} needs a filter (filter='modal_lowpass')")
         return cls("paper_sampled", realisation="free_end", sample_rate=float(sample_rate), filter=filter,
                    passive_piezo=bool(passive_piezo), cutoff_hz=None if cutoff_hz is None else float(cutoff_hz))
 
     def eigenvalues(self, truth: PlantModel) -> np.ndarray:
-        """s = log(z) / T [1/s] of the one-period map on ``truth``."""
+        """s = log(z) / T [1/s] of the one-period map on ``truth``.
+
+        Parameters
+        ----------
+        truth : PlantModel
+            An FD truth.
+
+        Returns
+        -------
+        ndarray
+            The eigenvalues [1/s] (principal values).
+        """
         return sampled_loop_eigenvalues(truth, self.sample_rate, passive_piezo=self.passive_piezo,
                                         filter=self.filter, cutoff_hz=self.cutoff_hz)[0]
 
@@ -339,7 +429,18 @@ class SampledLoopSpec(LoopSpec):
         return closed, period
 
     def evaluate(self, truth: PlantModel) -> PassiveSampledEvaluation:
-        """:func:`paper_sampled_passive` on ``truth``."""
+        """:func:`paper_sampled_passive` on ``truth``.
+
+        Parameters
+        ----------
+        truth : PlantModel
+            An FD truth.
+
+        Returns
+        -------
+        PassiveSampledEvaluation
+            The loop's measures.
+        """
         return paper_sampled_passive(sample_rate=self.sample_rate, passive_piezo=self.passive_piezo,
                                      filter=self.filter, cutoff_hz=self.cutoff_hz, truth=truth)
 
@@ -352,6 +453,22 @@ def map_cutoffs(sample_rate: float, params: Params, *, passive_piezo: bool,
                 fixed=MAP_CUTOFFS_HZ) -> tuple[tuple[float, str], ...]:
     """The cutoffs [Hz] of one row of the map, each with its origin: ``"fixed"``, ``"rule"``
     (:func:`hold_lag_cutoff_hz`) or ``"nyquist"`` (f_s / 2), ascending, without repeats.
+
+    Parameters
+    ----------
+    sample_rate : float
+        f_s [Hz].
+    params : Params
+        The parameters (for the rule).
+    passive_piezo : bool
+        The piezo form (for the rule).
+    fixed : sequence of float
+        The fixed cutoffs [Hz] (kept below f_s / 2).
+
+    Returns
+    -------
+    tuple of (float, str)
+        (cutoff [Hz], origin), ascending.
 
     Examples
     --------
@@ -496,6 +613,24 @@ def cutoff_map_row(truth: PlantModel, sample_rate: float, *, passive_piezo: bool
                    fixed=MAP_CUTOFFS_HZ, check: PlantModel | None = None) -> tuple[MapPoint, ...]:
     """One row of the sample rate x cutoff map on ``truth``: stability at every cutoff of :func:`map_cutoffs`,
     and the critical modal zeta where it is unstable (:func:`~vfm_analysis.spillover.critical.critical_damping`).
+
+    Parameters
+    ----------
+    truth : PlantModel
+        The FD truth of the map.
+    sample_rate : float
+        f_s [Hz].
+    passive_piezo : bool
+        The piezo form.
+    fixed : sequence of float
+        The fixed cutoffs [Hz] (:func:`map_cutoffs`).
+    check : PlantModel, optional
+        A second (finer) FD truth on which :func:`check_map_row` rechecks the row's boundary cells.
+
+    Returns
+    -------
+    tuple of MapPoint
+        Ascending in cutoff.
 
     Examples
     --------

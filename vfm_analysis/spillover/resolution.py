@@ -165,7 +165,7 @@ def top_frequency(plant, intervals: int, EI: float | None = None) -> float:
 class TrackedEigenvalue:
     """One unstable eigenvalue of the finest grid followed back through the coarser grids.
 
-    Attributes
+    Parameters
     ----------
     rates : tuple of float
         Re(s) [1/s] on each grid (ascending N), the nearest match on each coarser grid.
@@ -237,7 +237,7 @@ class TrackedEigenvalue:
 class Resolution:
     """The unstable eigenvalues of one loop on a sequence of grids, resolved or not.
 
-    Attributes
+    Parameters
     ----------
     intervals : tuple of int
         The grids (ascending N).
@@ -278,7 +278,13 @@ class Resolution:
         return self.deciding is None or self.deciding.resolved
 
     def unstable_mode(self) -> dict | None:
-        """The contract's ``"unstable_mode"`` object (None for a stable loop)."""
+        """The contract's ``"unstable_mode"`` object (None for a stable loop).
+
+        Returns
+        -------
+        dict or None
+            ``{"rate", "frequency_rad_s", "resolved", "within_validity"}`` of :attr:`deciding`.
+        """
         e = self.deciding
         if e is None:
             return None
@@ -413,6 +419,20 @@ def with_modal(resolution: Resolution, modal_eigenvalues, modal_top_rad_s: float
     with the nearest eigenvalue of ``modal_eigenvalues`` within the resolution's tolerance, else it is
     unresolved; above that fraction the second truth does not resolve it and says nothing.
 
+    Parameters
+    ----------
+    resolution : Resolution
+        On the FD grids.
+    modal_eigenvalues : array_like
+        The same loop's eigenvalues on the second truth [1/s].
+    modal_top_rad_s : float
+        The second truth's highest natural frequency [rad/s].
+
+    Returns
+    -------
+    Resolution
+        ``resolution`` with ``modal_agrees`` set.
+
     Examples
     --------
     >>> import numpy as np
@@ -441,6 +461,24 @@ def resolve_against(eigenvalues, top_rad_s: float, reference, *, validity=None, 
     finest FD grid) agrees within ``rtol``: one truth alone cannot show that a value does not belong to
     it. Without a reference nothing is resolved.
 
+    Parameters
+    ----------
+    eigenvalues : array_like
+        The loop's eigenvalues on this truth [1/s].
+    top_rad_s : float
+        This truth's highest natural frequency [rad/s].
+    reference : array_like or None
+        The same loop's eigenvalues on the finest FD grid [1/s].
+    validity : ValidityBand, optional
+        Marks ``within_validity``.
+    fraction, rtol : float
+        As in :func:`resolve`.
+
+    Returns
+    -------
+    Resolution
+        One "grid": its unstable eigenvalues, resolved or not.
+
     Examples
     --------
     >>> import numpy as np
@@ -468,6 +506,20 @@ def resolve_against(eigenvalues, top_rad_s: float, reference, *, validity=None, 
 
 def unresolvable(eigenvalues, *, validity=None, intervals: int | None = None) -> Resolution:
     """The unstable eigenvalues of a loop known on one grid only: none can be shown resolved.
+
+    Parameters
+    ----------
+    eigenvalues : array_like
+        The loop's eigenvalues [1/s].
+    validity : ValidityBand, optional
+        Marks ``within_validity``.
+    intervals : int, optional
+        N of the grid.
+
+    Returns
+    -------
+    Resolution
+        Every unstable eigenvalue unresolved.
 
     Examples
     --------
@@ -537,7 +589,7 @@ def crossing(finest: complex, coarser: complex, intervals: tuple, coarser_top_ra
 class VerdictCounts:
     """Entries of a study counted for its verdicts, apart inside and beyond the validity band.
 
-    Attributes
+    Parameters
     ----------
     stable : int
         Entries with no unstable mode (``unstable_mode`` None).
@@ -600,7 +652,7 @@ def verdict_counts(entries) -> VerdictCounts:
 class DampingAtMode:
     """A structural damping stated as the damping ratio it gives the unstable mode.
 
-    Attributes
+    Parameters
     ----------
     which : {"eta", "zeta"}
         Kelvin-Voigt time constant [s] or modal ratio [-] given.

@@ -84,7 +84,20 @@ JSON_DIGITS = 4
 
 
 def rounded(obj, digits: int = JSON_DIGITS):
-    """``obj`` with every float rounded to ``digits`` significant digits (recursively)."""
+    """``obj`` with every float rounded to ``digits`` significant digits (recursively).
+
+    Parameters
+    ----------
+    obj : object
+        A float, or dicts, lists and tuples of them (other values pass unchanged; non-finite floats -> None).
+    digits : int
+        Significant digits.
+
+    Returns
+    -------
+    object
+        The same structure, rounded (tuples as lists).
+    """
     if isinstance(obj, bool) or obj is None:
         return obj
     if isinstance(obj, float):
@@ -100,13 +113,19 @@ def rounded(obj, digits: int = JSON_DIGITS):
 class Stability:
     """Critical damping of one loop on its truth, and (FD truths) its convergence in N.
 
-    Attributes
+    Parameters
     ----------
     eta, zeta : CriticalDamping
         On the entry's truth.
     convergence : Convergence or None
         Undamped spectral abscissa and critical dampings on ``convergence_intervals``
         (None for modal truths).
+    resolution : Resolution or None
+        The undamped loop's unstable eigenvalues, resolved or not (see the field's comment).
+    finest : ndarray or None
+        The undamped eigenvalues on the finest grid [1/s].
+    crossing : dict
+        The eigenvalue deciding each critical damping (see the field's comment).
     """
 
     eta: cr.CriticalDamping
@@ -149,7 +168,14 @@ class Stability:
         return self.resolution is None or self.resolution.converged
 
     def as_dict(self) -> dict:
-        """The JSON object: critical eta [s] and zeta (rounded) with their ranges, and the convergence in N."""
+        """The JSON object: critical eta [s] and zeta (rounded) with their ranges, and the convergence in N.
+
+        Returns
+        -------
+        dict
+            ``{"critical_damping": {...}, "convergence": {...} or None}``; ``critical_damping`` carries the
+            eigenvalue deciding each value (``deciding_eigenvalue``, None where not computed).
+        """
         deciding = {w: (None if self.crossing.get(w) is None else _mode_dict(self.crossing[w]))
                     for w in ("eta", "zeta") if w in self.crossing}
         return {
@@ -186,6 +212,21 @@ class SpilloverStudy:
 
     ``design_stability[i]`` belongs to ``designs[i]`` and ``paper_stability[i]``
     to ``paper[i]``.
+
+    Parameters
+    ----------
+    designs : tuple of DesignEvaluation
+        The truncation designs and comparators, each on the FD then the modal truth.
+    paper : tuple of PaperEvaluation
+        The paper's law on its grids, then its realisations.
+    residual_energy : tuple of ResidualEnergy
+        The nonlinear runs' residual-mode energy.
+    settings : dict
+        The run's settings (serialised with the summary).
+    diagnostics, design_stability, paper_stability, balanced, balanced_stability, subspace_angles, cutoff_map
+        See the fields' comments.
+    params : Params or None
+        The run's parameters.
     """
 
     designs: tuple[DesignEvaluation, ...]
@@ -209,7 +250,13 @@ class SpilloverStudy:
     params: Params | None = field(default=None, repr=False, compare=False)
 
     def entries(self):
-        """(evaluation, Stability or None) for every design and every variant of the paper's law."""
+        """(evaluation, Stability or None) for every design and every variant of the paper's law.
+
+        Returns
+        -------
+        list of tuple
+            The designs' pairs, then the paper's.
+        """
         ds = self.design_stability or (None,) * len(self.designs)
         ps = self.paper_stability or (None,) * len(self.paper)
         return list(zip(self.designs, ds)) + list(zip(self.paper, ps))
@@ -229,6 +276,11 @@ class SpilloverStudy:
         ``validity_cutoff_rad_s`` and ``parameter_set``. Floats are rounded to
         :data:`JSON_DIGITS` significant digits; a spectral abscissa within the
         rounding tolerance of 0 is written as 0.
+
+        Returns
+        -------
+        dict
+            ``designs``, ``residual_energy``, ``diagnostics``, ``subspace_angles``, ``cutoff_map``, ``settings``.
         """
         from vfm_analysis.model.params import paper
         from vfm_analysis.spillover.verdicts import ZETA_BAND, eta_band
@@ -297,6 +349,18 @@ STATUSES = ("stable", "stabilised", "not stabilised")
 def entry_status(stable_truth: bool, stability: Stability | None) -> str:
     """``"stable"`` (on its undamped truth), ``"stabilised"`` (by some eta or zeta of the range searched)
     or ``"not stabilised"`` (unstable over both ranges, or no damping searched).
+
+    Parameters
+    ----------
+    stable_truth : bool
+        Stable on its undamped truth.
+    stability : Stability or None
+        Its critical dampings, if searched.
+
+    Returns
+    -------
+    str
+        One of :data:`STATUSES`.
 
     Examples
     --------
@@ -534,6 +598,11 @@ def run(params: Params | None = None, *, intervals: int = DEFAULTS["intervals"],
         computed by the same code whatever the number, one BLAS thread each,
         and the results are put back in the serial order: the study is the
         same (``tests/test_spillover.py`` compares 1 and 2 workers).
+
+    Returns
+    -------
+    SpilloverStudy
+        Every result of the study.
     """
     params = paper() if params is None else params
     modes = tuple(int(n) for n in modes)
@@ -821,7 +890,18 @@ def _resolve_papers(pairs, count: int, grids: _Grids):
 
 
 def summary_rows(study: SpilloverStudy) -> dict[str, list]:
-    """Tables for the report: spectral abscissae by design order and truth."""
+    """Tables for the report: spectral abscissae by design order and truth.
+
+    Parameters
+    ----------
+    study : SpilloverStudy
+        The study.
+
+    Returns
+    -------
+    dict
+        (kind, strain, observer scale, truth model, truth size) -> the designs of that row.
+    """
     rows = {}
     for d in study.designs:
         key = (d.kind, d.settings.get("strain"), d.settings.get("observer_scale"), d.truth_model, d.truth_size)

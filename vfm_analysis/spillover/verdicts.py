@@ -37,14 +37,38 @@ ZETA_BAND = _ZETA_BAND
 
 
 def eta_band(plant) -> tuple[float, float]:
-    """Kelvin-Voigt eta [s] equivalent to :data:`ZETA_BAND` on the first two clamped modes (2 zeta / omega_k)."""
+    """Kelvin-Voigt eta [s] equivalent to :data:`ZETA_BAND` on the first two clamped modes (2 zeta / omega_k).
+
+    Parameters
+    ----------
+    plant : Plant
+        The link's parameters (its clamped frequencies).
+
+    Returns
+    -------
+    tuple of float
+        (lowest, highest) eta [s].
+    """
     w = clamped_frequencies(plant, 2)
     return 2.0 * ZETA_BAND[0] / w[1], 2.0 * ZETA_BAND[1] / w[0]
 
 
 def band_class(value, band) -> str:
     """``"none needed"`` (0), ``"below"`` the band (any real link suffices), ``"within"``, ``"above"``
-    (more than real links have) or ``"unstable"`` (None: not stabilised over the range tried)."""
+    (more than real links have) or ``"unstable"`` (None: not stabilised over the range tried).
+
+    Parameters
+    ----------
+    value : float or None
+        A critical damping (eta [s] or zeta [-]).
+    band : tuple of float
+        (lowest, highest) of the same kind.
+
+    Returns
+    -------
+    str
+        The class.
+    """
     if value is None:
         return "unstable"
     if value == 0:
@@ -59,9 +83,19 @@ def band_class(value, band) -> str:
 def link_block_rates(params, intervals: int) -> dict:
     """Eigenvalues of the link block of the paper's closed loop (hub and cart held) [1/s].
 
-    Returns the two slowest eigenvalues (real when overdamped), the slowest
-    decay rate among oscillatory ones with |Im s| > 100 rad/s, and
-    kd4 / (2 rho) of ``params``.
+    Parameters
+    ----------
+    params : Params
+        The parameters of the loop.
+    intervals : int
+        N of the FD grid.
+
+    Returns
+    -------
+    dict
+        ``slowest``: the two slowest eigenvalues (real when overdamped), ``overdamped``, the slowest
+        decay rate among oscillatory ones with |Im s| > 100 rad/s (``slowest_oscillatory_decay``) and
+        ``kd4_over_2rho`` of ``params`` [1/s].
     """
     so = models.second_order("proposed", "fd", params, intervals=intervals)
     M, D, K = so.mass[2:, 2:], so.damping[2:, 2:], so.stiffness[2:, 2:]
@@ -77,7 +111,19 @@ def link_block_rates(params, intervals: int) -> dict:
 
 @dataclass(frozen=True)
 class Verdict:
-    """One verdict: ``status`` decides the heading; ``text`` carries the numbers."""
+    """One verdict: ``status`` decides the heading; ``text`` carries the numbers.
+
+    Parameters
+    ----------
+    key : str
+        Its name in :class:`SpilloverVerdicts`.
+    status : str
+        What the numbers decided (machine-readable).
+    heading : str
+        The sentence's bold heading.
+    text : str
+        The sentence with its numbers.
+    """
 
     key: str
     status: str
@@ -87,7 +133,19 @@ class Verdict:
 
 @dataclass(frozen=True)
 class SpilloverVerdicts:
-    """All verdicts of a study, in report order, and the reference damping bands."""
+    """All verdicts of a study, in report order, and the reference damping bands.
+
+    Parameters
+    ----------
+    items : tuple of Verdict
+        In report order.
+    zeta_band : tuple of float
+        Modal damping ratios of real links [-].
+    eta_band : tuple of float
+        The equivalent Kelvin-Voigt eta [s].
+    tolerance_margin : float
+        The smallest ratio of an unstable loop's growth rate to its stability tolerance [-].
+    """
 
     items: tuple
     zeta_band: tuple
@@ -189,10 +247,12 @@ GROUPS = ("truncation", "comparators", "paper", "distributed realisation", "patc
 class EntryRecord:
     """One loop of a study with what its verdicts read: its group, unstable mode, damping at the mode, classes.
 
-    Attributes
+    Parameters
     ----------
-    evaluation, stability
+    evaluation : DesignEvaluation or PaperEvaluation
         The study's entry.
+    stability : Stability or None
+        Its critical damping, convergence and resolution.
     group : str
         One of :data:`GROUPS`.
     mode : dict or None
@@ -225,7 +285,18 @@ def _group(ev) -> str:
 
 
 def entry_records(study) -> list[EntryRecord]:
-    """An :class:`EntryRecord` per loop of ``study`` (designs, the paper's law, balanced designs)."""
+    """An :class:`EntryRecord` per loop of ``study`` (designs, the paper's law, balanced designs).
+
+    Parameters
+    ----------
+    study : SpilloverStudy
+        The study.
+
+    Returns
+    -------
+    list of EntryRecord
+        In the order of ``study.entries()``, then the balanced designs.
+    """
     from vfm_analysis.model.params import paper
     from vfm_analysis.spillover import entries as st_mod
 
@@ -271,7 +342,20 @@ def _link_classes_text(records, which: str = "zeta") -> str:
 
 
 def verdicts(study, params=None) -> SpilloverVerdicts:
-    """Compute the verdicts of ``study`` (its ``params``, the paper's by default, give the band and kd4)."""
+    """Compute the verdicts of ``study`` (its ``params``, the paper's by default, give the band and kd4).
+
+    Parameters
+    ----------
+    study : SpilloverStudy
+        The study.
+    params : Params, optional
+        Used where the study carries none.
+
+    Returns
+    -------
+    SpilloverVerdicts
+        Every verdict, computed from the study's numbers.
+    """
     from vfm_analysis.model.params import paper
 
     params = getattr(study, "params", None) or (paper() if params is None else params)
@@ -685,7 +769,19 @@ def _stable_truth(e) -> bool:
 
 @dataclass(frozen=True)
 class FamilyPair:
-    """A modal and a balanced LQR + Kalman design of the same order and sensors, on the same FD truth."""
+    """A modal and a balanced LQR + Kalman design of the same order and sensors, on the same FD truth.
+
+    Parameters
+    ----------
+    design_modes : int
+        The order n.
+    strain : bool
+        Strain gauges measured.
+    modal, modal_stability
+        The modal design's evaluation and Stability.
+    balanced, balanced_stability
+        The balanced design's.
+    """
 
     design_modes: int
     strain: bool
@@ -701,7 +797,18 @@ class FamilyPair:
 
 
 def family_pairs(study) -> list[FamilyPair]:
-    """Modal designs (observer scale 1, FD truth of the study's N) paired with the balanced designs."""
+    """Modal designs (observer scale 1, FD truth of the study's N) paired with the balanced designs.
+
+    Parameters
+    ----------
+    study : SpilloverStudy
+        The study.
+
+    Returns
+    -------
+    list of FamilyPair
+        One per balanced design with a modal twin.
+    """
     N = study.settings.get("intervals")
     modal = {}
     for ev, st in zip(study.designs, study.design_stability or (None,) * len(study.designs)):
