@@ -139,7 +139,8 @@ def test_the_hold_lag_rule_by_hand():
 def test_the_cutoff_map_rechecks_the_cells_next_to_its_stability_boundary():
     import dataclasses
 
-    from vfm_analysis.spillover.passive import SampledLoopSpec, check_map_row, cutoff_map_row
+    from vfm_analysis.spillover.cutoff_map import check_map_row, cutoff_map_row
+    from vfm_analysis.spillover.passive import SampledLoopSpec
     from vfm_analysis.spillover.verdicts import _map_verdict
 
     params = paper()

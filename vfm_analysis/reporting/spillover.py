@@ -287,6 +287,19 @@ def _crit_text(c) -> str:
     return _fmt(c.value, 2)
 
 
+def _map_table(study, v) -> list[str]:
+    """The sample rate x cutoff section: its verdict and one row per cell (formatted, not decided)."""
+    lines = ["", "### Sample rate x filter cutoff", "", v["cutoff_map"].heading + ". " + v["cutoff_map"].text,
+             "", "| f_s [Hz] | c2 w_xx | cutoff [Hz] | origin | modes kept | undamped abscissa [1/s] | "
+             "critical zeta | second grid |", "|---|---|---|---|---|---|---|---|"]
+    for p in sorted(study.cutoff_map, key=lambda p: (p.passive_piezo, p.sample_rate, p.cutoff_hz)):
+        lines.append(f"| {p.sample_rate:g} | {'passive' if p.passive_piezo else 'held'} | {p.cutoff_hz:.4g} | "
+                     f"{p.origin} | {p.kept_modes} | {'stable' if p.stable else _fmt(p.spectral_abscissa)} | "
+                     f"{_fmt(p.critical_zeta, 2) if p.critical_zeta is not None else '> max'} | "
+                     f"{_map_check_cell(p)} |")
+    return lines
+
+
 def _map_check_cell(p) -> str:
     """What the second grid says of a map cell (formatted: the check is the study's)."""
     if p.resolved is None:
@@ -630,14 +643,7 @@ def render(study: SpilloverStudy, figure_dir: str, command: str = REGENERATE,
         lines.append(f"| {_label(p)} | {_fmt(p.spectral_abscissa)} | {_fmt(_noise_free(p.min_damping))} | "
                      f"{_fmt(p.spectral_radius, 6) if p.spectral_radius else '-'} |")
     if study.cutoff_map:
-        lines += ["", "### Sample rate x filter cutoff", "", v["cutoff_map"].heading + ". " + v["cutoff_map"].text,
-                  "", "| f_s [Hz] | c2 w_xx | cutoff [Hz] | origin | modes kept | undamped abscissa [1/s] | "
-                  "critical zeta | second grid |", "|---|---|---|---|---|---|---|---|"]
-        for p in sorted(study.cutoff_map, key=lambda p: (p.passive_piezo, p.sample_rate, p.cutoff_hz)):
-            lines.append(f"| {p.sample_rate:g} | {'passive' if p.passive_piezo else 'held'} | {p.cutoff_hz:.4g} | "
-                         f"{p.origin} | {p.kept_modes} | {'stable' if p.stable else _fmt(p.spectral_abscissa)} | "
-                         f"{_fmt(p.critical_zeta, 2) if p.critical_zeta is not None else '> max'} | "
-                         f"{_map_check_cell(p)} |")
+        lines += _map_table(study, v)
     if study.diagnostics:
         lines += ["", "The same with terms of (26) switched off (as printed, distributed; and sampled at the "
                   "highest rate):", "",

@@ -244,7 +244,7 @@ class SpilloverStudy:
     #: Principal angles between the balanced and modal design subspaces, per order and sensor set
     #: (:func:`~vfm_analysis.spillover.angles.design_subspace_angles`); empty where ``balanced=False``.
     subspace_angles: tuple = ()
-    #: The sample rate x cutoff map (:func:`~vfm_analysis.spillover.passive.cutoff_map_row`); empty if not run.
+    #: The sample rate x cutoff map (:func:`~vfm_analysis.spillover.cutoff_map.cutoff_map_row`); empty if not run.
     cutoff_map: tuple = ()
     #: The parameters of the run (not serialised; the verdicts read kd4, rho and the clamped frequencies).
     params: Params | None = field(default=None, repr=False, compare=False)
@@ -569,7 +569,7 @@ def run(params: Params | None = None, *, intervals: int = DEFAULTS["intervals"],
         sampled (:mod:`~vfm_analysis.spillover.passive`).
     cutoff_map : bool
         Map the filtered sampled law over ``sample_rates`` x cutoffs (100 Hz .. f_s / 2 and the rule's,
-        :func:`~vfm_analysis.spillover.passive.map_cutoffs`) in every piezo form, on the N = ``intervals``
+        :func:`~vfm_analysis.spillover.cutoff_map.map_cutoffs`) in every piezo form, on the N = ``intervals``
         grid, with the critical modal zeta where it is unstable.
     comparator_modes : sequence of int
         Orders of the comparators (:mod:`~vfm_analysis.spillover.comparators`: LQG with roll-off, collocated
@@ -698,6 +698,21 @@ def _grids(params, truths, grid_sizes) -> _Grids:
     return _Grids(top, band, float(truths[1].frequencies[-1]))
 
 
+def _map_tasks(fd_truth, params, intervals, sample_rates, piezo_forms) -> list:
+    """(task, cost) of each row of the sample rate x cutoff map: the row on ``fd_truth``, its cells next to
+    the stability boundary (and the rule's) rechecked on a grid twice as fine."""
+    from vfm_analysis.spillover.cutoff_map import cutoff_map_row
+
+    def map_task(rate, form):
+        return lambda: cutoff_map_row(fd_truth, rate, passive_piezo=form,
+                                      check=plant_model("fd", 2 * intervals, params))
+
+    states = 2 * intervals + 4
+    cost = (8 * _cost(states + intervals, (), sampled=True, critical=False)
+            + 4 * _cost(2 * states + 2 * intervals, (), sampled=True, critical=False))
+    return [(map_task(rate, form), cost) for form in piezo_forms for rate in sample_rates]
+
+
 def _plan(params, intervals, modes, patches, paper_intervals, observer_scales, sample_rates, sampling_filters,
           piezo_forms, convergence_intervals, modal_truth_modes, sim_intervals, simulate, balanced,
           cutoff_map=False, comparator_modes=()) -> _Plan:
@@ -792,18 +807,8 @@ def _plan(params, intervals, modes, patches, paper_intervals, observer_scales, s
     balanced_ids = [add(_loop_task(cr.LoopSpec.design(c), fd_truth, params, convergence_intervals, grids),
                         _cost(fd_states + c.system.nstates, convergence_intervals))
                     for c in balanced_controllers]
-    map_ids = []
-    if cutoff_map:
-        from vfm_analysis.spillover.passive import cutoff_map_row
-
-        def map_task(rate, form):
-            # the cells next to the stability boundary (and the rule's) rechecked on a grid twice as fine
-            return lambda: cutoff_map_row(fd_truth, rate, passive_piezo=form,
-                                          check=plant_model("fd", 2 * intervals, params))
-
-        map_ids = [add(map_task(rate, form), 8 * _cost(fd_states + intervals, (), sampled=True, critical=False)
-                       + 4 * _cost(2 * fd_states + 2 * intervals, (), sampled=True, critical=False))
-                   for form in piezo_forms for rate in sample_rates]
+    map_ids = [add(task, cost) for task, cost in _map_tasks(fd_truth, params, intervals, sample_rates, piezo_forms)
+               ] if cutoff_map else []
 
     settings = dict(intervals=intervals, modes=list(modes), patches=list(patches),
                     paper_intervals=[int(n) for n in paper_intervals], observer_scales=list(observer_scales),

@@ -470,30 +470,7 @@ def verdicts(study, params=None) -> SpilloverVerdicts:
     # 5. Sampling.
     sampled = [(e, s) for e, s in entries if getattr(e, "variant", None) == "sampled"]
     if sampled:
-        parts = []
-        for e, s in sorted(sampled, key=lambda r: (bool(getattr(r[0], "passive_piezo", False)), str(r[0].filter),
-                                                   r[0].sample_rate)):
-            form = ", c2 w_xx passive" if getattr(e, "passive_piezo", False) else ", all held"
-            cutoff = getattr(e, "cutoff_hz", None)
-            filt = "" if e.filter is None else f", {e.filter}" + (f" {cutoff:g} Hz" if cutoff else "")
-            if e.stable:
-                parts.append(f"{e.sample_rate:g} Hz{form}{filt}: stable undamped")
-                continue
-            r = record[id(e)]
-            rate, eta = _conv_g(s, "rate"), _conv_g(s, "eta")
-            parts.append(f"{e.sample_rate:g} Hz{form}{filt}: growth {rate}{'' if rate == NOT_CONVERGED else ' 1/s'} "
-                         f"undamped, stable from eta {eta}{'' if eta == NOT_CONVERGED else ' s'}"
-                         f" or zeta {_conv_g(s, 'zeta')} ({_mode_text(r, band)})")
-        n_ok = sum(1 for e, _ in sampled if e.stable)
-        grid_list = ", ".join(map(str, study.settings.get("convergence_intervals") or []))
-        items.append(Verdict(
-            "sampled", f"{n_ok}/{len(sampled)}",
-            "The sampled law is unstable undamped" if n_ok < len(sampled) else "The sampled law is stable",
-            f"The free-end law with w sampled, w_t by backward differences and the voltage held (zero-order hold), "
-            f"either all of it or (c2 w_xx passive) only its kp4, kd4 parts, the layer supplying c2 w_xx itself; "
-            f"stable or not undamped on the N = {study.settings.get('intervals')} truth, the values quoted those of "
-            f"the finest grid where converged (N = {grid_list}); "
-            f"critical damping: " + "; ".join(parts) + "."))
+        items.append(_sampled_verdict(sampled, record, band, study.settings))
 
     # 5b. The sample rate x cutoff map and the rule that picks the cutoff.
     if getattr(study, "cutoff_map", ()):
@@ -655,6 +632,32 @@ def _passive_flips(records) -> tuple[int, int]:
     held = [r for r in records if r.group == "sampled, all held" and r.mode is not None
             and key(r.evaluation) in passive]
     return sum(passive[key(r.evaluation)].mode is None for r in held), len(held)
+
+
+def _sampled_verdict(sampled, record, band, settings) -> Verdict:
+    """The sampled law in both piezo forms: stability on the study's grid, converged values (computed)."""
+    parts = []
+    for e, s in sorted(sampled, key=lambda r: (bool(getattr(r[0], "passive_piezo", False)), str(r[0].filter),
+                                               r[0].sample_rate)):
+        form = ", c2 w_xx passive" if getattr(e, "passive_piezo", False) else ", all held"
+        cutoff = getattr(e, "cutoff_hz", None)
+        filt = "" if e.filter is None else f", {e.filter}" + (f" {cutoff:g} Hz" if cutoff else "")
+        if e.stable:
+            parts.append(f"{e.sample_rate:g} Hz{form}{filt}: stable undamped")
+            continue
+        rate, eta = _conv_g(s, "rate"), _conv_g(s, "eta")
+        parts.append(f"{e.sample_rate:g} Hz{form}{filt}: growth {rate}{'' if rate == NOT_CONVERGED else ' 1/s'} "
+                     f"undamped, stable from eta {eta}{'' if eta == NOT_CONVERGED else ' s'}"
+                     f" or zeta {_conv_g(s, 'zeta')} ({_mode_text(record[id(e)], band)})")
+    n_ok = sum(1 for e, _ in sampled if e.stable)
+    grid_list = ", ".join(map(str, settings.get("convergence_intervals") or []))
+    return Verdict(
+        "sampled", f"{n_ok}/{len(sampled)}",
+        "The sampled law is unstable undamped" if n_ok < len(sampled) else "The sampled law is stable",
+        f"The free-end law with w sampled, w_t by backward differences and the voltage held (zero-order hold), "
+        f"either all of it or (c2 w_xx passive) only its kp4, kd4 parts, the layer supplying c2 w_xx itself; "
+        f"stable or not undamped on the N = {settings.get('intervals')} truth, the values quoted those of "
+        f"the finest grid where converged (N = {grid_list}); critical damping: " + "; ".join(parts) + ".")
 
 
 def _map_verdict(points) -> Verdict:
