@@ -177,8 +177,8 @@ def test_cli_writes_the_summary(tmp_path, capsys):
     assert code == 0
     summary = json.loads(capsys.readouterr().out)
     kinds = {d["kind"] for d in summary["designs"]}
-    assert kinds == {"lqr_observer", "modal_pd", "lqg_rolloff", "collocated_rate", "paper", "paper_patches",
-                     "paper_sampled"}
+    assert kinds == {"lqr_observer", "modal_pd", "lqg_rolloff", "collocated_rate", "residual_mode_filter", "paper",
+                     "paper_patches", "paper_sampled"}
     for d in summary["designs"]:
         for key in ("name", "kind", "design_modes", "patches", "truth", "spectral_abscissa_design",
                     "spectral_abscissa_truth", "realisation", "sample_rate", "reduction", "critical_damping",
@@ -584,9 +584,10 @@ def test_a_planted_unresolved_eigenvalue_is_not_converged_and_leaves_the_counts(
     st = small_study.paper_stability[i]
     name = small_study.as_dict()["designs"][len(small_study.designs) + i]["name"]
 
-    def entry(resolution):
+    def entry(resolution, crossing=None):
         stab = list(small_study.paper_stability)
-        stab[i] = dataclasses.replace(st, resolution=resolution)
+        # without crossings (none computed) the undamped rightmost decides every value
+        stab[i] = dataclasses.replace(st, resolution=resolution, crossing={} if crossing is None else crossing)
         summary = dataclasses.replace(small_study, paper_stability=tuple(stab)).as_dict()
         return next(d for d in summary["designs"] if d["name"] == name)
 
@@ -597,6 +598,11 @@ def test_a_planted_unresolved_eigenvalue_is_not_converged_and_leaves_the_counts(
                         40: np.array(background + [216 + 4e4j, 216 - 4e4j])}, {20: 1e7, 40: 4e7}, validity=band)
     after = entry(grown)
     assert after["convergence"]["converged"] == {"spectral_abscissa": False, "eta": False, "zeta": False}
+    # the critical dampings are decided by the eigenvalue crossing last: none here (the loop is stable
+    # undamped on the finest grid), so the planted undamped eigenvalue vetoes the rate only
+    assert st.crossing == {"eta": None, "zeta": None}
+    own = entry(grown, st.crossing)
+    assert own["convergence"]["converged"] == {"spectral_abscissa": False, "eta": True, "zeta": True}
     assert after["unstable_mode"]["resolved"] is False and after["resolved_unstable"] == []
     assert after["real_links"] == {"eta": "unresolved", "zeta": "unresolved"}
     assert rs.verdict_counts([after]).unresolved == 1 and rs.verdict_counts([after]).counted == 0
