@@ -58,6 +58,9 @@ def _label(d) -> str:
         return f"LQG with roll-off (theta, r, w_L + strain, low-pass), n = {d.design_modes}"
     if kind == "collocated_rate":
         return f"collocated tip rate feedback, n = {d.design_modes}"
+    if kind == "residual_mode_filter":
+        return (f"LQR + Kalman (theta, r, w_L + strain) with a residual-mode filter of "
+                f"{d.settings.get('residual_modes')} modes, n = {d.design_modes}")
     if hasattr(d, "eigenvalues_design"):
         return d.name
     if d.variant == "distributed":
@@ -78,6 +81,16 @@ def table_csv(study: SpilloverStudy) -> str:
     Rows are told apart by kind, design_modes, reduction, observer_scale, strain, realisation, patches,
     sample_rate, passive_piezo, filter (and its cutoff), truth_model and truth_size; floats as in the
     JSON (4 significant digits).
+
+    Parameters
+    ----------
+    study : SpilloverStudy
+        The study.
+
+    Returns
+    -------
+    str
+        The CSV text.
     """
     buf = _stringio.StringIO()
     fields = ["name", "kind", "design_modes", "reduction", "observer_scale", "strain", "realisation", "patches",
@@ -127,7 +140,20 @@ def _fd_entries(study):
 
 
 def write_outputs(study: SpilloverStudy, directory: Path) -> dict[str, Path]:
-    """Write ``spillover.json``, ``spillover.csv`` and the figures into ``directory``."""
+    """Write ``spillover.json``, ``spillover.csv`` and the figures into ``directory``.
+
+    Parameters
+    ----------
+    study : SpilloverStudy
+        The study.
+    directory : Path
+        The output directory.
+
+    Returns
+    -------
+    dict
+        Name -> path of every file written.
+    """
     import matplotlib.pyplot as plt
 
     from vfm_analysis import plotting
@@ -261,6 +287,29 @@ def _crit_text(c) -> str:
     return _fmt(c.value, 2)
 
 
+def _map_table(study, v) -> list[str]:
+    """The sample rate x cutoff section: its verdict and one row per cell (formatted, not decided)."""
+    lines = ["", "### Sample rate x filter cutoff", "", v["cutoff_map"].heading + ". " + v["cutoff_map"].text,
+             "", "| f_s [Hz] | c2 w_xx | cutoff [Hz] | origin | modes kept | undamped abscissa [1/s] | "
+             "critical zeta | second grid |", "|---|---|---|---|---|---|---|---|"]
+    for p in sorted(study.cutoff_map, key=lambda p: (p.passive_piezo, p.sample_rate, p.cutoff_hz)):
+        lines.append(f"| {p.sample_rate:g} | {'passive' if p.passive_piezo else 'held'} | {p.cutoff_hz:.4g} | "
+                     f"{p.origin} | {p.kept_modes} | {'stable' if p.stable else _fmt(p.spectral_abscissa)} | "
+                     f"{_fmt(p.critical_zeta, 2) if p.critical_zeta is not None else '> max'} | "
+                     f"{_map_check_cell(p)} |")
+    return lines
+
+
+def _map_check_cell(p) -> str:
+    """What the second grid says of a map cell (formatted: the check is the study's)."""
+    if p.resolved is None:
+        return "not rechecked"
+    what = "stable" if p.check_stable else ("zeta " + (_fmt(p.check_critical_zeta, 2)
+                                                        if p.check_critical_zeta is not None else "> max")
+                                             if p.stable == p.check_stable else "unstable")
+    return f"N = {p.check_intervals}: {what}" + ("" if p.resolved else ", unresolved")
+
+
 def _conv_cells(st) -> list[str]:
     if st is None or st.convergence is None:
         return ["-", "-", "-"]
@@ -291,7 +340,7 @@ def _converged_cell(st, which: str, ev) -> str:
     ok = {"abscissa": c.abscissa_converged, "eta": c.eta_converged, "zeta": c.zeta_converged}[which]
     if not ok:
         return "not converged"
-    if not st.converged_resolved:
+    if not st.resolved_for("rate" if which == "abscissa" else which):
         return "unresolved"
     if which == "abscissa":
         a = c.abscissa_reported[-1]
@@ -350,7 +399,24 @@ def _physical_section(study: SpilloverStudy, physical: SpilloverStudy) -> list[s
 def render(study: SpilloverStudy, figure_dir: str, command: str = REGENERATE,
            physical: SpilloverStudy | None = None) -> str:
     """The Markdown report (numbers and verdicts from ``study``, and from ``physical`` beside it when given;
-    this function only formats)."""
+    this function only formats).
+
+    Parameters
+    ----------
+    study : SpilloverStudy
+        The study on the paper's link.
+    figure_dir : str
+        The figures' directory, relative to the report.
+    command : str
+        How to regenerate it (quoted in the report).
+    physical : SpilloverStudy, optional
+        The same study on the physical link (section 7).
+
+    Returns
+    -------
+    str
+        The Markdown text.
+    """
     s = study.settings
     N = s["intervals"]
     v = verdicts(study)
@@ -577,13 +643,7 @@ def render(study: SpilloverStudy, figure_dir: str, command: str = REGENERATE,
         lines.append(f"| {_label(p)} | {_fmt(p.spectral_abscissa)} | {_fmt(_noise_free(p.min_damping))} | "
                      f"{_fmt(p.spectral_radius, 6) if p.spectral_radius else '-'} |")
     if study.cutoff_map:
-        lines += ["", "### Sample rate x filter cutoff", "", v["cutoff_map"].heading + ". " + v["cutoff_map"].text,
-                  "", "| f_s [Hz] | c2 w_xx | cutoff [Hz] | origin | modes kept | undamped abscissa [1/s] | "
-                  "critical zeta |", "|---|---|---|---|---|---|---|"]
-        for p in sorted(study.cutoff_map, key=lambda p: (p.passive_piezo, p.sample_rate, p.cutoff_hz)):
-            lines.append(f"| {p.sample_rate:g} | {'passive' if p.passive_piezo else 'held'} | {p.cutoff_hz:.4g} | "
-                         f"{p.origin} | {p.kept_modes} | {'stable' if p.stable else _fmt(p.spectral_abscissa)} | "
-                         f"{_fmt(p.critical_zeta, 2) if p.critical_zeta is not None else '> max'} |")
+        lines += _map_table(study, v)
     if study.diagnostics:
         lines += ["", "The same with terms of (26) switched off (as printed, distributed; and sampled at the "
                   "highest rate):", "",
@@ -621,6 +681,24 @@ def write(reports_dir: str | Path = "reports", *, progress: bool = True, params:
     On the paper's parameters (and ``with_physical``) the reduced study on the physical link
     (:data:`~vfm_analysis.spillover.settings.PHYSICAL_REDUCED`) runs too, its verdicts beside the paper's
     in section 7 and its JSON in ``spillover_physical.json`` beside the figures.
+
+    Parameters
+    ----------
+    reports_dir : str or Path
+        Where ``spillover.md`` and its figures go.
+    progress : bool
+        Progress on stderr.
+    params : Params, optional
+        The paper's by default.
+    with_physical : bool
+        Also run the physical link's reduced study.
+    **study_options
+        Overrides of :func:`~vfm_analysis.spillover.study.run`'s defaults.
+
+    Returns
+    -------
+    Path
+        The report written.
     """
     from vfm_analysis.model.params import physical as physical_params
     from vfm_analysis.model.params import preset_name

@@ -48,7 +48,6 @@ Examples
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -66,12 +65,23 @@ from vfm_analysis.spillover.models import (
 )
 
 __all__ = ["SampledLoop", "sampled_loop", "sampled_loop_eigenvalues", "lowpass_cutoff_hz", "hold_lag_cutoff_hz",
-           "PassiveSampledEvaluation", "paper_sampled_passive", "SampledLoopSpec", "MAP_CUTOFFS_HZ", "map_cutoffs",
-           "MapPoint", "cutoff_map_row"]
+           "PassiveSampledEvaluation", "paper_sampled_passive", "SampledLoopSpec"]
 
 
 def lowpass_cutoff_hz(sample_rate: float, cutoff_hz: float | None = None) -> float:
     """The spatial filter's cutoff [Hz]: ``cutoff_hz`` if given, else the study's rule f_s / 10.
+
+    Parameters
+    ----------
+    sample_rate : float
+        f_s [Hz].
+    cutoff_hz : float, optional
+        A fixed cutoff [Hz] (positive).
+
+    Returns
+    -------
+    float
+        The cutoff [Hz].
 
     Examples
     --------
@@ -114,6 +124,11 @@ def hold_lag_cutoff_hz(params: Params, sample_rate: float, *, passive_piezo: boo
         f_s [Hz].
     passive_piezo : bool
         Whether c2 w_xx is the layer's own.
+
+    Returns
+    -------
+    float
+        The cutoff [Hz] (a clamped-link frequency on EI_eff).
 
     Examples
     --------
@@ -208,7 +223,22 @@ def sampled_loop(truth: PlantModel, sample_rate: float, *, passive_piezo: bool =
 
 def sampled_loop_eigenvalues(truth: PlantModel, sample_rate: float, *, passive_piezo: bool = False,
                              filter: str | None = None, cutoff_hz: float | None = None) -> tuple[np.ndarray, float]:
-    """(s [1/s], spectral radius) of :func:`sampled_loop`: s = log(z) / T of its nonzero eigenvalues z."""
+    """(s [1/s], spectral radius) of :func:`sampled_loop`: s = log(z) / T of its nonzero eigenvalues z.
+
+    Parameters
+    ----------
+    truth : PlantModel
+        An FD truth.
+    sample_rate : float
+        f_s [Hz].
+    passive_piezo, filter, cutoff_hz
+        As in :func:`sampled_loop`.
+
+    Returns
+    -------
+    tuple
+        (s [1/s], spectral radius of the one-period map [-]).
+    """
     loop = sampled_loop(truth, sample_rate, passive_piezo=passive_piezo, filter=filter, cutoff_hz=cutoff_hz)
     z = np.linalg.eigvals(loop.matrix)
     radius = float(np.max(np.abs(z)))
@@ -222,6 +252,10 @@ class PassiveSampledEvaluation(PaperEvaluation):
 
     Parameters
     ----------
+    name, variant, intervals, patches, sample_rate, eigenvalues, spectral_abscissa, min_damping, spectral_radius
+        As in :class:`~vfm_analysis.spillover.models.PaperEvaluation`.
+    realisation, filter, truth_eta, truth_zeta
+        As in :class:`~vfm_analysis.spillover.models.PaperEvaluation`.
     passive_piezo : bool
         c2 w_xx supplied by the layer (True) or sampled with the rest (False).
     cutoff_hz : float or None
@@ -235,7 +269,13 @@ class PassiveSampledEvaluation(PaperEvaluation):
     kept_modes: int | None = None
 
     def as_dict(self) -> dict:
-        """:meth:`PaperEvaluation.as_dict` with ``passive_piezo`` and ``filter`` as {kind, cutoff_hz} (or None)."""
+        """:meth:`PaperEvaluation.as_dict` with ``passive_piezo`` and ``filter`` as {kind, cutoff_hz} (or None).
+
+        Returns
+        -------
+        dict
+            The JSON entry.
+        """
         out = super().as_dict()
         out["passive_piezo"] = self.passive_piezo
         out["filter"] = None if self.filter is None else {"kind": self.filter, "cutoff_hz": self.cutoff_hz}
@@ -246,6 +286,24 @@ def paper_sampled_passive(intervals: int | None = None, sample_rate: float = 1e4
                           passive_piezo: bool = True, filter: str | None = None, cutoff_hz: float | None = None,
                           truth: PlantModel | None = None) -> PassiveSampledEvaluation:
     """The sampled free-end law on an FD truth in either piezo form (:func:`sampled_loop`), evaluated.
+
+    Parameters
+    ----------
+    intervals : int, optional
+        N of the FD truth (when ``truth`` is not given).
+    sample_rate : float
+        f_s [Hz].
+    params : Params, optional
+        The parameters (when ``truth`` is not given).
+    passive_piezo, filter, cutoff_hz
+        As in :func:`sampled_loop`.
+    truth : PlantModel, optional
+        The FD truth.
+
+    Returns
+    -------
+    PassiveSampledEvaluation
+        Its eigenvalues s = log(z) / T and measures.
 
     Examples
     --------
@@ -280,6 +338,8 @@ class SampledLoopSpec(LoopSpec):
 
     Parameters
     ----------
+    kind, controller, realisation, patches, sample_rate, filter
+        As in :class:`~vfm_analysis.spillover.critical.LoopSpec`.
     passive_piezo : bool
         c2 w_xx supplied by the layer (True) or sampled and held with the rest (False).
     cutoff_hz : float or None
@@ -301,116 +361,83 @@ class SampledLoopSpec(LoopSpec):
     @classmethod
     def make(cls, sample_rate: float, filter: str | None = None, *, passive_piezo: bool = False,
              cutoff_hz: float | None = None) -> SampledLoopSpec:
-        """The loop sampled at ``sample_rate`` [Hz] (arguments as :func:`sampled_loop`)."""
+        """The loop sampled at ``sample_rate`` [Hz] (arguments as :func:`sampled_loop`).
+
+        Parameters
+        ----------
+        sample_rate : float
+            f_s [Hz].
+        filter : {None, "modal_lowpass"}
+            Spatial filter.
+        passive_piezo : bool
+            c2 w_xx the layer's own.
+        cutoff_hz : float, optional
+            The filter's cutoff [Hz].
+
+        Returns
+        -------
+        SampledLoopSpec
+            The loop.
+        """
         if filter is None and cutoff_hz is not None:
             raise ValueError(f"cutoff_hz = {cutoff_hz!r} needs a filter (filter='modal_lowpass')")
         return cls("paper_sampled", realisation="free_end", sample_rate=float(sample_rate), filter=filter,
                    passive_piezo=bool(passive_piezo), cutoff_hz=None if cutoff_hz is None else float(cutoff_hz))
 
     def eigenvalues(self, truth: PlantModel) -> np.ndarray:
-        """s = log(z) / T [1/s] of the one-period map on ``truth``."""
+        """s = log(z) / T [1/s] of the one-period map on ``truth``.
+
+        Parameters
+        ----------
+        truth : PlantModel
+            An FD truth.
+
+        Returns
+        -------
+        ndarray
+            The eigenvalues [1/s] (principal values).
+        """
         return sampled_loop_eigenvalues(truth, self.sample_rate, passive_piezo=self.passive_piezo,
                                         filter=self.filter, cutoff_hz=self.cutoff_hz)[0]
 
+    def matrix(self, truth: PlantModel, discretisation: str = "van_loan") -> tuple[np.ndarray, float]:
+        """(one-period map, T [s]) of this loop on ``truth``: its own piezo form and cutoff.
+
+        The matrix :meth:`eigenvalues` solves (Van Loan; ``discretisation="inverse"`` as in
+        :func:`~vfm_analysis.spillover.models.sampled_closed_loop`). Without it the critical-damping
+        search would take its decisions on the inherited map, which has neither.
+
+        Parameters
+        ----------
+        truth : PlantModel
+            An FD truth.
+        discretisation : {"van_loan", "inverse"}
+            How Gamma is computed.
+
+        Returns
+        -------
+        tuple
+            (matrix, period).
+        """
+        period = 1.0 / float(self.sample_rate)
+        cutoff = lowpass_cutoff_hz(self.sample_rate, self.cutoff_hz) if self.filter == "modal_lowpass" else None
+        closed, _ = sampled_closed_loop(truth, period, passive_piezo=self.passive_piezo,
+                                        filter_cutoff_rad_s=None if cutoff is None else 2 * np.pi * cutoff,
+                                        discretisation=discretisation)
+        return closed, period
+
     def evaluate(self, truth: PlantModel) -> PassiveSampledEvaluation:
-        """:func:`paper_sampled_passive` on ``truth``."""
+        """:func:`paper_sampled_passive` on ``truth``.
+
+        Parameters
+        ----------
+        truth : PlantModel
+            An FD truth.
+
+        Returns
+        -------
+        PassiveSampledEvaluation
+            The loop's measures.
+        """
         return paper_sampled_passive(sample_rate=self.sample_rate, passive_piezo=self.passive_piezo,
                                      filter=self.filter, cutoff_hz=self.cutoff_hz, truth=truth)
-
-
-#: Fixed cutoffs [Hz] of the sample rate x cutoff map (each one kept where it is at most f_s / 2).
-MAP_CUTOFFS_HZ = (100.0, 300.0, 1000.0, 3000.0, 10000.0, 30000.0)
-
-
-def map_cutoffs(sample_rate: float, params: Params, *, passive_piezo: bool,
-                fixed=MAP_CUTOFFS_HZ) -> tuple[tuple[float, str], ...]:
-    """The cutoffs [Hz] of one row of the map, each with its origin: ``"fixed"``, ``"rule"``
-    (:func:`hold_lag_cutoff_hz`) or ``"nyquist"`` (f_s / 2), ascending, without repeats.
-
-    Examples
-    --------
-    >>> from vfm_analysis import paper
-    >>> [(round(c), k) for c, k in map_cutoffs(1e3, paper(), passive_piezo=False)]
-    [(100, 'fixed'), (111, 'rule'), (300, 'fixed'), (500, 'nyquist')]
-    """
-    nyquist = 0.5 * float(sample_rate)
-    rows = {float(c): "fixed" for c in fixed if c < nyquist}
-    rows[nyquist] = "nyquist"
-    rule = hold_lag_cutoff_hz(params, sample_rate, passive_piezo=passive_piezo)
-    if rule <= nyquist:
-        rows[float(rule)] = "rule"
-    return tuple(sorted(rows.items()))
-
-
-@dataclass(frozen=True)
-class MapPoint:
-    """One point of the sample rate x cutoff map: the filtered sampled law on one FD grid.
-
-    Parameters
-    ----------
-    sample_rate : float
-        f_s [Hz].
-    passive_piezo : bool
-        The piezo form.
-    cutoff_hz : float
-        The spatial filter's cutoff [Hz].
-    origin : str
-        ``"fixed"``, ``"rule"`` or ``"nyquist"`` (:func:`map_cutoffs`).
-    kept_modes : int
-        Clamped-link modes the filter keeps.
-    intervals : int
-        N of the FD grid.
-    spectral_abscissa : float
-        Undamped [1/s].
-    stable : bool
-        Within the stability tolerance undamped.
-    critical_zeta : float or None
-        The smallest modal damping ratio making it stable (0 when stable undamped; None: not found up
-        to the search's maximum); searched only where it is unstable.
-    frequency_rad_s : float or None
-        |s| of the deciding eigenvalue (a lower bound of the physical frequency: s = log(z) / T).
-    """
-
-    sample_rate: float
-    passive_piezo: bool
-    cutoff_hz: float
-    origin: str
-    kept_modes: int
-    intervals: int
-    spectral_abscissa: float
-    stable: bool
-    critical_zeta: float | None
-    frequency_rad_s: float | None
-
-    def as_dict(self) -> dict:
-        """JSON-ready fields."""
-        return dataclasses.asdict(self)
-
-
-def cutoff_map_row(truth: PlantModel, sample_rate: float, *, passive_piezo: bool,
-                   fixed=MAP_CUTOFFS_HZ) -> tuple[MapPoint, ...]:
-    """One row of the sample rate x cutoff map on ``truth``: stability at every cutoff of :func:`map_cutoffs`,
-    and the critical modal zeta where it is unstable (:func:`~vfm_analysis.spillover.critical.critical_damping`).
-
-    Examples
-    --------
-    >>> from vfm_analysis import paper
-    >>> from vfm_analysis.spillover.models import plant_model
-    >>> row = cutoff_map_row(plant_model("fd", 16, paper()), 1e3, passive_piezo=True)
-    >>> [(round(p.cutoff_hz), p.stable) for p in row][:2]
-    [(100, True), (194, True)]
-    """
-    from vfm_analysis.spillover import critical as cr
-
-    out = []
-    for cutoff, origin in map_cutoffs(sample_rate, truth.params, passive_piezo=passive_piezo, fixed=fixed):
-        loop = SampledLoopSpec.make(sample_rate, "modal_lowpass", passive_piezo=passive_piezo, cutoff_hz=cutoff)
-        ev = loop.evaluate(truth)
-        a, tol = cr.abscissa_of(ev.eigenvalues)
-        stable = bool(a <= tol)
-        crit = 0.0 if stable else cr.critical_damping(loop, truth, "zeta", undamped=(a, tol)).value
-        s = ev.eigenvalues[np.isfinite(ev.eigenvalues)]
-        top = s[int(np.argmax(s.real))]
-        out.append(MapPoint(float(sample_rate), bool(passive_piezo), float(cutoff), origin, int(ev.kept_modes),
-                            truth.size, float(a), stable, crit, None if stable else float(abs(top))))
-    return tuple(out)

@@ -74,6 +74,7 @@ __all__ = [
     "with_modal",
     "resolve_against",
     "unresolvable",
+    "crossing",
     "VerdictCounts",
     "verdict_counts",
     "DampingAtMode",
@@ -164,7 +165,7 @@ def top_frequency(plant, intervals: int, EI: float | None = None) -> float:
 class TrackedEigenvalue:
     """One unstable eigenvalue of the finest grid followed back through the coarser grids.
 
-    Attributes
+    Parameters
     ----------
     rates : tuple of float
         Re(s) [1/s] on each grid (ascending N), the nearest match on each coarser grid.
@@ -236,7 +237,7 @@ class TrackedEigenvalue:
 class Resolution:
     """The unstable eigenvalues of one loop on a sequence of grids, resolved or not.
 
-    Attributes
+    Parameters
     ----------
     intervals : tuple of int
         The grids (ascending N).
@@ -277,7 +278,13 @@ class Resolution:
         return self.deciding is None or self.deciding.resolved
 
     def unstable_mode(self) -> dict | None:
-        """The contract's ``"unstable_mode"`` object (None for a stable loop)."""
+        """The contract's ``"unstable_mode"`` object (None for a stable loop).
+
+        Returns
+        -------
+        dict or None
+            ``{"rate", "frequency_rad_s", "resolved", "within_validity"}`` of :attr:`deciding`.
+        """
         e = self.deciding
         if e is None:
             return None
@@ -412,6 +419,20 @@ def with_modal(resolution: Resolution, modal_eigenvalues, modal_top_rad_s: float
     with the nearest eigenvalue of ``modal_eigenvalues`` within the resolution's tolerance, else it is
     unresolved; above that fraction the second truth does not resolve it and says nothing.
 
+    Parameters
+    ----------
+    resolution : Resolution
+        On the FD grids.
+    modal_eigenvalues : array_like
+        The same loop's eigenvalues on the second truth [1/s].
+    modal_top_rad_s : float
+        The second truth's highest natural frequency [rad/s].
+
+    Returns
+    -------
+    Resolution
+        ``resolution`` with ``modal_agrees`` set.
+
     Examples
     --------
     >>> import numpy as np
@@ -439,6 +460,24 @@ def resolve_against(eigenvalues, top_rad_s: float, reference, *, validity=None, 
     of this truth's ``top_rad_s`` and the nearest eigenvalue of ``reference`` (the same loop on the
     finest FD grid) agrees within ``rtol``: one truth alone cannot show that a value does not belong to
     it. Without a reference nothing is resolved.
+
+    Parameters
+    ----------
+    eigenvalues : array_like
+        The loop's eigenvalues on this truth [1/s].
+    top_rad_s : float
+        This truth's highest natural frequency [rad/s].
+    reference : array_like or None
+        The same loop's eigenvalues on the finest FD grid [1/s].
+    validity : ValidityBand, optional
+        Marks ``within_validity``.
+    fraction, rtol : float
+        As in :func:`resolve`.
+
+    Returns
+    -------
+    Resolution
+        One "grid": its unstable eigenvalues, resolved or not.
 
     Examples
     --------
@@ -468,6 +507,20 @@ def resolve_against(eigenvalues, top_rad_s: float, reference, *, validity=None, 
 def unresolvable(eigenvalues, *, validity=None, intervals: int | None = None) -> Resolution:
     """The unstable eigenvalues of a loop known on one grid only: none can be shown resolved.
 
+    Parameters
+    ----------
+    eigenvalues : array_like
+        The loop's eigenvalues [1/s].
+    validity : ValidityBand, optional
+        Marks ``within_validity``.
+    intervals : int, optional
+        N of the grid.
+
+    Returns
+    -------
+    Resolution
+        Every unstable eigenvalue unresolved.
+
     Examples
     --------
     >>> import numpy as np
@@ -486,11 +539,57 @@ def unresolvable(eigenvalues, *, validity=None, intervals: int | None = None) ->
     return Resolution(grids, (), RESOLUTION_FRACTION, AGREEMENT_RTOL, tuple(tracked))
 
 
+def crossing(finest: complex, coarser: complex, intervals: tuple, coarser_top_rad_s: float, *, validity=None,
+             fraction: float = RESOLUTION_FRACTION, rtol: float = AGREEMENT_RTOL) -> TrackedEigenvalue:
+    """The eigenvalue that decides a critical damping, on the last two grids, marked resolved or not.
+
+    A critical damping is decided by the eigenvalue that crosses last: the rightmost one just below the
+    critical value (on the finest grid), and its nearest counterpart on the coarser grid at the same
+    damping. There its rate is close to 0 by construction, so the two grids' rates cannot be compared
+    relative to the rate itself (the crossing's agreement is that of the critical values, checked by
+    the convergence); they agree when the two eigenvalues differ by at most ``rtol`` |s| in rate and in
+    frequency. Resolved when they agree and |s| lies below ``fraction`` of the coarser grid's top
+    frequency, as in :func:`resolve`.
+
+    Parameters
+    ----------
+    finest, coarser : complex
+        The eigenvalue [1/s] on the finest grid and its counterpart on the coarser one (any sign of Im).
+    intervals : tuple of int
+        (N coarser, N finest).
+    coarser_top_rad_s : float
+        The coarser grid's top frequency [rad/s] (:func:`top_frequency`).
+    validity : ValidityBand, optional
+        Marks ``within_validity``.
+    fraction, rtol : float
+        As in :func:`resolve`.
+
+    Returns
+    -------
+    TrackedEigenvalue
+
+    Examples
+    --------
+    >>> e = crossing(0.01 + 300j, -0.02 + 301j, (160, 320), 1e5)
+    >>> e.resolved, crossing(0.01 + 300j, 0.01 + 400j, (160, 320), 1e5).resolved
+    (True, False)
+    >>> crossing(0.01 + 3e4j, 0.01 + 3e4j, (160, 320), 1e5).resolved   # above 0.145 of the top
+    False
+    """
+    a, b = complex(finest.real, abs(finest.imag)), complex(coarser.real, abs(coarser.imag))
+    modulus = abs(a)
+    agrees = bool(abs(a.real - b.real) <= rtol * modulus and abs(a.imag - b.imag) <= rtol * modulus)
+    return TrackedEigenvalue(rates=(b.real, a.real), frequencies_rad_s=(b.imag, a.imag), agrees=agrees,
+                             below_fraction=bool(modulus < fraction * float(coarser_top_rad_s)),
+                             within_validity=None if validity is None else validity.within(modulus),
+                             intervals=tuple(int(n) for n in intervals))
+
+
 @dataclass(frozen=True)
 class VerdictCounts:
     """Entries of a study counted for its verdicts, apart inside and beyond the validity band.
 
-    Attributes
+    Parameters
     ----------
     stable : int
         Entries with no unstable mode (``unstable_mode`` None).
@@ -553,7 +652,7 @@ def verdict_counts(entries) -> VerdictCounts:
 class DampingAtMode:
     """A structural damping stated as the damping ratio it gives the unstable mode.
 
-    Attributes
+    Parameters
     ----------
     which : {"eta", "zeta"}
         Kelvin-Voigt time constant [s] or modal ratio [-] given.

@@ -27,7 +27,7 @@ Examples
 ...             convergence_intervals=(20, 40), simulate=False, progress=False)
 >>> sorted({d["kind"] for d in study.as_dict()["designs"]})   # doctest: +NORMALIZE_WHITESPACE
 ['collocated_rate', 'lqg_rolloff', 'lqr_observer', 'modal_pd', 'paper', 'paper_patches',
- 'paper_sampled']
+ 'paper_sampled', 'residual_mode_filter']
 """
 
 from __future__ import annotations
@@ -84,7 +84,20 @@ JSON_DIGITS = 4
 
 
 def rounded(obj, digits: int = JSON_DIGITS):
-    """``obj`` with every float rounded to ``digits`` significant digits (recursively)."""
+    """``obj`` with every float rounded to ``digits`` significant digits (recursively).
+
+    Parameters
+    ----------
+    obj : object
+        A float, or dicts, lists and tuples of them (other values pass unchanged; non-finite floats -> None).
+    digits : int
+        Significant digits.
+
+    Returns
+    -------
+    object
+        The same structure, rounded (tuples as lists).
+    """
     if isinstance(obj, bool) or obj is None:
         return obj
     if isinstance(obj, float):
@@ -100,13 +113,19 @@ def rounded(obj, digits: int = JSON_DIGITS):
 class Stability:
     """Critical damping of one loop on its truth, and (FD truths) its convergence in N.
 
-    Attributes
+    Parameters
     ----------
     eta, zeta : CriticalDamping
         On the entry's truth.
     convergence : Convergence or None
         Undamped spectral abscissa and critical dampings on ``convergence_intervals``
         (None for modal truths).
+    resolution : Resolution or None
+        The undamped loop's unstable eigenvalues, resolved or not (see the field's comment).
+    finest : ndarray or None
+        The undamped eigenvalues on the finest grid [1/s].
+    crossing : dict
+        The eigenvalue deciding each critical damping (see the field's comment).
     """
 
     eta: cr.CriticalDamping
@@ -117,30 +136,73 @@ class Stability:
     resolution: object = None
     #: The loop's undamped eigenvalues [1/s] on its finest grid (to check a modal truth against).
     finest: object = field(default=None, repr=False, compare=False)
+    #: The eigenvalue that decides each critical damping (``"eta"``, ``"zeta"``): the rightmost just below
+    #: the finest grid's critical value, followed to the next grid (:func:`~vfm_analysis.spillover.resolution.
+    #: crossing`); None where no eigenvalue decides it (stable undamped). A key absent: not computed (the
+    #: undamped resolution vetoes the value, as for the rate).
+    crossing: dict = field(default_factory=dict, compare=False)
 
     @property
     def converged_resolved(self) -> bool:
-        """No unresolved eigenvalue decides the loop's values (True without a resolution to veto them)."""
+        """No unresolved eigenvalue decides any of the loop's values (True without a resolution to veto them)."""
+        return all(self.resolved_for(w) for w in ("rate", "eta", "zeta"))
+
+    def resolved_for(self, which: str) -> bool:
+        """Whether the eigenvalue that decides ``which`` is resolved (True where nothing can veto it).
+
+        Parameters
+        ----------
+        which : {"rate", "eta", "zeta"}
+            The undamped spectral abscissa (decided by the undamped loop's rightmost eigenvalue) or a
+            critical damping (decided by :attr:`crossing`, else by the undamped rightmost).
+
+        Returns
+        -------
+        bool
+        """
+        if which not in ("rate", "eta", "zeta"):
+            raise ValueError(f"which must be 'rate', 'eta' or 'zeta', got {which!r}")
+        if which != "rate" and which in self.crossing:
+            e = self.crossing[which]
+            return e is None or e.resolved
         return self.resolution is None or self.resolution.converged
 
     def as_dict(self) -> dict:
-        """The JSON object: critical eta [s] and zeta (rounded) with their ranges, and the convergence in N."""
+        """The JSON object: critical eta [s] and zeta (rounded) with their ranges, and the convergence in N.
+
+        Returns
+        -------
+        dict
+            ``{"critical_damping": {...}, "convergence": {...} or None}``; ``critical_damping`` carries the
+            eigenvalue deciding each value (``deciding_eigenvalue``, None where not computed).
+        """
+        deciding = {w: (None if self.crossing.get(w) is None else _mode_dict(self.crossing[w]))
+                    for w in ("eta", "zeta") if w in self.crossing}
         return {
             "critical_damping": {"eta": cr._round(self.eta.value), "zeta": cr._round(self.zeta.value),
                                  "eta_max": self.eta.upper, "zeta_max": self.zeta.upper,
                                  "eta_min": self.eta.lower, "zeta_min": self.zeta.lower,
                                  "marginal": self.eta.marginal,
-                                 "regains_instability": self.eta.regains_instability or self.zeta.regains_instability},
-            "convergence": None if self.convergence is None else _convergence_dict(self.convergence,
-                                                                                    self.converged_resolved),
+                                 "regains_instability": self.eta.regains_instability or self.zeta.regains_instability,
+                                 "deciding_eigenvalue": deciding or None},
+            "convergence": None if self.convergence is None else _convergence_dict(self.convergence, self),
         }
 
 
-def _convergence_dict(convergence: cr.Convergence, resolved: bool) -> dict:
-    """:meth:`Convergence.as_dict` with every ``converged`` flag false where an unresolved eigenvalue decides it."""
+def _mode_dict(e) -> dict:
+    """A tracked eigenvalue as the contract's ``unstable_mode`` object (rate [1/s], frequency [rad/s])."""
+    return {"rate": rs._round(e.rate), "frequency_rad_s": rs._round(e.frequency_rad_s), "resolved": e.resolved,
+            "within_validity": e.within_validity}
+
+
+def _convergence_dict(convergence: cr.Convergence, stability: Stability) -> dict:
+    """:meth:`Convergence.as_dict` with each ``converged`` flag false where an unresolved eigenvalue decides it:
+    the undamped rightmost for the rate, the eigenvalue crossing last for a critical damping."""
     d = convergence.as_dict()
-    d["converged"] = {k: bool(v and resolved) for k, v in d["converged"].items()}
-    d["resolved"] = bool(resolved)
+    which = {"spectral_abscissa": "rate", "eta": "eta", "zeta": "zeta"}
+    d["converged"] = {k: bool(v and stability.resolved_for(which[k])) for k, v in d["converged"].items()}
+    d["resolved"] = bool(stability.resolved_for("rate"))
+    d["resolved_critical"] = {w: bool(stability.resolved_for(w)) for w in ("eta", "zeta")}
     return d
 
 
@@ -150,6 +212,21 @@ class SpilloverStudy:
 
     ``design_stability[i]`` belongs to ``designs[i]`` and ``paper_stability[i]``
     to ``paper[i]``.
+
+    Parameters
+    ----------
+    designs : tuple of DesignEvaluation
+        The truncation designs and comparators, each on the FD then the modal truth.
+    paper : tuple of PaperEvaluation
+        The paper's law on its grids, then its realisations.
+    residual_energy : tuple of ResidualEnergy
+        The nonlinear runs' residual-mode energy.
+    settings : dict
+        The run's settings (serialised with the summary).
+    diagnostics, design_stability, paper_stability, balanced, balanced_stability, subspace_angles, cutoff_map
+        See the fields' comments.
+    params : Params or None
+        The run's parameters.
     """
 
     designs: tuple[DesignEvaluation, ...]
@@ -167,13 +244,19 @@ class SpilloverStudy:
     #: Principal angles between the balanced and modal design subspaces, per order and sensor set
     #: (:func:`~vfm_analysis.spillover.angles.design_subspace_angles`); empty where ``balanced=False``.
     subspace_angles: tuple = ()
-    #: The sample rate x cutoff map (:func:`~vfm_analysis.spillover.passive.cutoff_map_row`); empty if not run.
+    #: The sample rate x cutoff map (:func:`~vfm_analysis.spillover.cutoff_map.cutoff_map_row`); empty if not run.
     cutoff_map: tuple = ()
     #: The parameters of the run (not serialised; the verdicts read kd4, rho and the clamped frequencies).
     params: Params | None = field(default=None, repr=False, compare=False)
 
     def entries(self):
-        """(evaluation, Stability or None) for every design and every variant of the paper's law."""
+        """(evaluation, Stability or None) for every design and every variant of the paper's law.
+
+        Returns
+        -------
+        list of tuple
+            The designs' pairs, then the paper's.
+        """
         ds = self.design_stability or (None,) * len(self.designs)
         ps = self.paper_stability or (None,) * len(self.paper)
         return list(zip(self.designs, ds)) + list(zip(self.paper, ps))
@@ -193,6 +276,11 @@ class SpilloverStudy:
         ``validity_cutoff_rad_s`` and ``parameter_set``. Floats are rounded to
         :data:`JSON_DIGITS` significant digits; a spectral abscissa within the
         rounding tolerance of 0 is written as 0.
+
+        Returns
+        -------
+        dict
+            ``designs``, ``residual_energy``, ``diagnostics``, ``subspace_angles``, ``cutoff_map``, ``settings``.
         """
         from vfm_analysis.model.params import paper
         from vfm_analysis.spillover.verdicts import ZETA_BAND, eta_band
@@ -262,6 +350,18 @@ def entry_status(stable_truth: bool, stability: Stability | None) -> str:
     """``"stable"`` (on its undamped truth), ``"stabilised"`` (by some eta or zeta of the range searched)
     or ``"not stabilised"`` (unstable over both ranges, or no damping searched).
 
+    Parameters
+    ----------
+    stable_truth : bool
+        Stable on its undamped truth.
+    stability : Stability or None
+        Its critical dampings, if searched.
+
+    Returns
+    -------
+    str
+        One of :data:`STATUSES`.
+
     Examples
     --------
     >>> entry_status(True, None)
@@ -307,6 +407,21 @@ class _Recording:
     def __getattr__(self, name):
         return getattr(self.loop, name)
 
+    @property
+    def matrix(self):
+        """The wrapped loop's ``matrix``, only where the search may take its decisions on it.
+
+        :func:`~vfm_analysis.spillover.critical.critical_damping` decides from a loop's matrix only when
+        its class defines the matrix its eigenvalues come from; the wrapper must not hide a loop that
+        does not (its decisions would be taken on an inherited matrix of another loop).
+        """
+        kind = type(self.loop)
+        own_eigenvalues = getattr(kind, "eigenvalues", None) is not cr.LoopSpec.eigenvalues
+        own_matrix = getattr(kind, "matrix", None) is not cr.LoopSpec.matrix
+        if not (hasattr(self.loop, "matrix") and (own_matrix or not own_eigenvalues)):
+            raise AttributeError("matrix")
+        return self.loop.matrix
+
     def eigenvalues(self, truth):
         s = self.loop.eigenvalues(truth)
         if truth.size != self.skip and truth.size not in self.spectra and (truth.eta, truth.zeta) == self.damping:
@@ -314,17 +429,72 @@ class _Recording:
         return s
 
 
-def _aliased(resolution):
-    """A sampled loop's resolution with no eigenvalue placed inside the validity band on its principal value.
+def _aliased(resolution, placed=frozenset()):
+    """A sampled loop's resolution with its unplaced eigenvalues judged on their principal value only.
 
-    s = log(z) / T gives |Im s| <= pi / T: the mode's physical frequency is |Im s + 2 pi j / T| for an
-    unknown integer j, so |s| is a lower bound of it (``rs.resolve``). Beyond the band on that bound is
-    certain; inside it is not, and such an eigenvalue is marked unplaced (``within_validity`` None) and
-    unresolved (``below_fraction`` False): it decides nothing.
+    The ``placed`` ones (:func:`~vfm_analysis.spillover.aliasing.physical_spectra`: the physical branch
+    read from the eigenvector) stand as they are. For the others s = log(z) / T gives |Im s| <= pi / T:
+    the physical frequency is |Im s + 2 pi j / T| for an unknown integer j, so |s| is a lower bound of
+    it. Beyond the band on that bound is certain; inside it is not (``within_validity`` None); and being
+    below the grid's fraction is never certain, so an unplaced eigenvalue is unresolved.
     """
-    unstable = tuple(dataclasses.replace(e, within_validity=None, below_fraction=False) if e.within_validity else e
+    unstable = tuple(e if complex(e.rate, e.frequency_rad_s) in placed else
+                     dataclasses.replace(e, within_validity=None if e.within_validity else e.within_validity,
+                                         below_fraction=False)
                      for e in resolution.unstable)
     return dataclasses.replace(resolution, unstable=unstable)
+
+
+def _crossings(loop, params, conv: cr.Convergence, grids: _Grids, link: str) -> dict:
+    """The eigenvalue that decides each critical damping of ``loop`` on the last two grids of ``conv``.
+
+    At the finest grid's critical value divided by 1 + :data:`~vfm_analysis.spillover.critical.BISECTION_RTOL`
+    (below the search's last unstable point: the loop is unstable there), or at the top of the range
+    where it is not stabilised, the rightmost eigenvalue on the finest grid, and its nearest counterpart
+    on the coarser grid at the same damping (:func:`~vfm_analysis.spillover.resolution.crossing`; a sampled
+    loop's on their physical branch). None where the finest grid is stable undamped; a value stable
+    already at the smallest damping tried is decided by the undamped rightmost (the key is left out).
+    """
+    from vfm_analysis.spillover import aliasing
+
+    out = {}
+    n_coarse, n_fine = conv.intervals[-2:]
+    sampled = loop.kind == "paper_sampled" and loop.sample_rate is not None
+    for which in ("eta", "zeta"):
+        c = getattr(conv, which)[-1]
+        if c.value == 0:
+            out[which] = None
+            continue
+        if c.value is not None and c.value <= c.lower:
+            continue
+        value = c.upper if c.value is None else c.value / (1.0 + cr.BISECTION_RTOL)
+        truths = {n: plant_model("fd", int(n), params).damped(**{which: value}) for n in (n_coarse, n_fine)}
+        if sampled:
+            period = 1.0 / loop.sample_rate
+            maps = {n: aliasing.one_period_map(loop, truths[n]) for n in truths}
+            with np.errstate(divide="ignore", invalid="ignore"):
+                z = np.linalg.eigvals(maps[n_fine])
+                z = z[np.abs(z) > 1e-300]
+                s = np.log(z.astype(complex)) / period
+        else:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                s = loop.eigenvalues(truths[n_fine])
+        s = s[np.isfinite(s) & (s.imag >= 0)]
+        fine = complex(s[int(np.argmax(s.real))])
+        if sampled:
+            passive = bool(getattr(loop, "passive_piezo", False))
+            u = aliasing.unwrap(maps[n_fine], period, [fine], truths[n_fine], passive_piezo=passive)[0]
+            zc = aliasing._eigenvalue(maps[n_coarse], np.exp(fine * period))
+            uc = aliasing.unwrap(maps[n_coarse], period, [np.log(zc) / period], truths[n_coarse],
+                                 passive_piezo=passive)[0]
+            fine_s, coarse_s = u.physical, uc.physical
+        else:   # the coarser grid's eigenvalue nearest the finest one, by inverse iteration shifted there
+            fine_s, coarse_s = fine, aliasing._eigenvalue(loop.matrix(truths[n_coarse])[0], fine)
+        e = rs.crossing(fine_s, coarse_s, (n_coarse, n_fine), grids.top[link][n_coarse], validity=grids.band[link])
+        if sampled and not u.placed:
+            e = dataclasses.replace(e, below_fraction=False, within_validity=None if e.within_validity else False)
+        out[which] = e
+    return out
 
 
 def _stability(loop: cr.LoopSpec, truth, params, convergence_intervals, evaluation, grids: _Grids | None = None
@@ -336,6 +506,7 @@ def _stability(loop: cr.LoopSpec, truth, params, convergence_intervals, evaluati
     zeta = cr.critical_damping(loop, truth, "zeta", undamped=undamped)
     conv = None
     resolution = None
+    crossing = {}
     finest = np.asarray(eig)
     if truth.model == "fd" and convergence_intervals:
         a = evaluation.spectral_abscissa_truth if hasattr(evaluation, "spectral_abscissa_truth") \
@@ -349,10 +520,17 @@ def _stability(loop: cr.LoopSpec, truth, params, convergence_intervals, evaluati
         finest = spectra[max(spectra)]
         if grids is not None and len(spectra) >= 2:
             link = grids.link(loop)
-            resolution = rs.resolve(spectra, {n: grids.top[link][n] for n in spectra}, validity=grids.band[link])
+            placed = None
             if loop.kind == "paper_sampled":
-                resolution = _aliased(resolution)
-    return Stability(eta, zeta, conv, resolution, finest)
+                from vfm_analysis.spillover.aliasing import physical_spectra
+
+                spectra, placed = physical_spectra(loop, params, spectra)
+            resolution = rs.resolve(spectra, {n: grids.top[link][n] for n in spectra}, validity=grids.band[link])
+            if placed is not None:
+                resolution = _aliased(resolution, placed)
+            if len(conv.intervals) >= 2:
+                crossing = _crossings(loop, params, conv, grids, link)
+    return Stability(eta, zeta, conv, resolution, finest, crossing)
 
 
 def run(params: Params | None = None, *, intervals: int = DEFAULTS["intervals"], modes=DEFAULTS["modes"],
@@ -391,7 +569,7 @@ def run(params: Params | None = None, *, intervals: int = DEFAULTS["intervals"],
         sampled (:mod:`~vfm_analysis.spillover.passive`).
     cutoff_map : bool
         Map the filtered sampled law over ``sample_rates`` x cutoffs (100 Hz .. f_s / 2 and the rule's,
-        :func:`~vfm_analysis.spillover.passive.map_cutoffs`) in every piezo form, on the N = ``intervals``
+        :func:`~vfm_analysis.spillover.cutoff_map.map_cutoffs`) in every piezo form, on the N = ``intervals``
         grid, with the critical modal zeta where it is unstable.
     comparator_modes : sequence of int
         Orders of the comparators (:mod:`~vfm_analysis.spillover.comparators`: LQG with roll-off, collocated
@@ -420,6 +598,11 @@ def run(params: Params | None = None, *, intervals: int = DEFAULTS["intervals"],
         computed by the same code whatever the number, one BLAS thread each,
         and the results are put back in the serial order: the study is the
         same (``tests/test_spillover.py`` compares 1 and 2 workers).
+
+    Returns
+    -------
+    SpilloverStudy
+        Every result of the study.
     """
     params = paper() if params is None else params
     modes = tuple(int(n) for n in modes)
@@ -513,6 +696,21 @@ def _grids(params, truths, grid_sizes) -> _Grids:
            for k, v in rigidity.items()}
     band = {k: validity_band(pl, EI=v) for k, v in rigidity.items()}
     return _Grids(top, band, float(truths[1].frequencies[-1]))
+
+
+def _map_tasks(fd_truth, params, intervals, sample_rates, piezo_forms) -> list:
+    """(task, cost) of each row of the sample rate x cutoff map: the row on ``fd_truth``, its cells next to
+    the stability boundary (and the rule's) rechecked on a grid twice as fine."""
+    from vfm_analysis.spillover.cutoff_map import cutoff_map_row
+
+    def map_task(rate, form):
+        return lambda: cutoff_map_row(fd_truth, rate, passive_piezo=form,
+                                      check=plant_model("fd", 2 * intervals, params))
+
+    states = 2 * intervals + 4
+    cost = (8 * _cost(states + intervals, (), sampled=True, critical=False)
+            + 4 * _cost(2 * states + 2 * intervals, (), sampled=True, critical=False))
+    return [(map_task(rate, form), cost) for form in piezo_forms for rate in sample_rates]
 
 
 def _plan(params, intervals, modes, patches, paper_intervals, observer_scales, sample_rates, sampling_filters,
@@ -609,21 +807,15 @@ def _plan(params, intervals, modes, patches, paper_intervals, observer_scales, s
     balanced_ids = [add(_loop_task(cr.LoopSpec.design(c), fd_truth, params, convergence_intervals, grids),
                         _cost(fd_states + c.system.nstates, convergence_intervals))
                     for c in balanced_controllers]
-    map_ids = []
-    if cutoff_map:
-        from vfm_analysis.spillover.passive import cutoff_map_row
-
-        def map_task(rate, form):
-            return lambda: cutoff_map_row(fd_truth, rate, passive_piezo=form)
-
-        map_ids = [add(map_task(rate, form), 8 * _cost(fd_states + intervals, (), sampled=True, critical=False))
-                   for form in piezo_forms for rate in sample_rates]
+    map_ids = [add(task, cost) for task, cost in _map_tasks(fd_truth, params, intervals, sample_rates, piezo_forms)
+               ] if cutoff_map else []
 
     settings = dict(intervals=intervals, modes=list(modes), patches=list(patches),
                     paper_intervals=[int(n) for n in paper_intervals], observer_scales=list(observer_scales),
                     sample_rates=[float(r) for r in sample_rates], sampling_filters=list(sampling_filters),
                     piezo_forms=list(piezo_forms), comparator_modes=list(comparator_modes),
                     cutoff_map=bool(cutoff_map), map_intervals=intervals if cutoff_map else None,
+                    map_check_intervals=2 * intervals if cutoff_map else None,
                     map_cutoffs_hz=[100.0, 300.0, 1000.0, 3000.0, 10000.0, 30000.0] if cutoff_map else None,
                     map_rule="hold_lag_cutoff_hz" if cutoff_map else None,
                     realisations=list(REALISATIONS), convergence_intervals=list(convergence_intervals),
@@ -703,7 +895,18 @@ def _resolve_papers(pairs, count: int, grids: _Grids):
 
 
 def summary_rows(study: SpilloverStudy) -> dict[str, list]:
-    """Tables for the report: spectral abscissae by design order and truth."""
+    """Tables for the report: spectral abscissae by design order and truth.
+
+    Parameters
+    ----------
+    study : SpilloverStudy
+        The study.
+
+    Returns
+    -------
+    dict
+        (kind, strain, observer scale, truth model, truth size) -> the designs of that row.
+    """
     rows = {}
     for d in study.designs:
         key = (d.kind, d.settings.get("strain"), d.settings.get("observer_scale"), d.truth_model, d.truth_size)

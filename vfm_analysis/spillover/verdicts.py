@@ -29,21 +29,46 @@ from vfm_analysis.spillover.models import _first_order
 from vfm_analysis.spillover.settings import ZETA_BAND as _ZETA_BAND
 
 __all__ = ["ZETA_BAND", "eta_band", "band_class", "Verdict", "SpilloverVerdicts", "verdicts", "link_block_rates",
-           "FamilyPair", "family_pairs", "COINCIDE_DEG", "GROUPS", "COMPARATOR_KINDS", "EntryRecord", "entry_records"]
+           "FamilyPair", "family_pairs", "COINCIDE_DEG", "GROUPS", "COMPARATOR_KINDS", "EntryRecord", "entry_records",
+           "NOT_CONVERGED", "converged_value"]
 
 #: Modal damping ratios [-] of real light metal links in their first modes (reports/spillover.md cites them).
 ZETA_BAND = _ZETA_BAND
 
 
 def eta_band(plant) -> tuple[float, float]:
-    """Kelvin-Voigt eta [s] equivalent to :data:`ZETA_BAND` on the first two clamped modes (2 zeta / omega_k)."""
+    """Kelvin-Voigt eta [s] equivalent to :data:`ZETA_BAND` on the first two clamped modes (2 zeta / omega_k).
+
+    Parameters
+    ----------
+    plant : Plant
+        The link's parameters (its clamped frequencies).
+
+    Returns
+    -------
+    tuple of float
+        (lowest, highest) eta [s].
+    """
     w = clamped_frequencies(plant, 2)
     return 2.0 * ZETA_BAND[0] / w[1], 2.0 * ZETA_BAND[1] / w[0]
 
 
 def band_class(value, band) -> str:
     """``"none needed"`` (0), ``"below"`` the band (any real link suffices), ``"within"``, ``"above"``
-    (more than real links have) or ``"unstable"`` (None: not stabilised over the range tried)."""
+    (more than real links have) or ``"unstable"`` (None: not stabilised over the range tried).
+
+    Parameters
+    ----------
+    value : float or None
+        A critical damping (eta [s] or zeta [-]).
+    band : tuple of float
+        (lowest, highest) of the same kind.
+
+    Returns
+    -------
+    str
+        The class.
+    """
     if value is None:
         return "unstable"
     if value == 0:
@@ -58,9 +83,19 @@ def band_class(value, band) -> str:
 def link_block_rates(params, intervals: int) -> dict:
     """Eigenvalues of the link block of the paper's closed loop (hub and cart held) [1/s].
 
-    Returns the two slowest eigenvalues (real when overdamped), the slowest
-    decay rate among oscillatory ones with |Im s| > 100 rad/s, and
-    kd4 / (2 rho) of ``params``.
+    Parameters
+    ----------
+    params : Params
+        The parameters of the loop.
+    intervals : int
+        N of the FD grid.
+
+    Returns
+    -------
+    dict
+        ``slowest``: the two slowest eigenvalues (real when overdamped), ``overdamped``, the slowest
+        decay rate among oscillatory ones with |Im s| > 100 rad/s (``slowest_oscillatory_decay``) and
+        ``kd4_over_2rho`` of ``params`` [1/s].
     """
     so = models.second_order("proposed", "fd", params, intervals=intervals)
     M, D, K = so.mass[2:, 2:], so.damping[2:, 2:], so.stiffness[2:, 2:]
@@ -76,7 +111,19 @@ def link_block_rates(params, intervals: int) -> dict:
 
 @dataclass(frozen=True)
 class Verdict:
-    """One verdict: ``status`` decides the heading; ``text`` carries the numbers."""
+    """One verdict: ``status`` decides the heading; ``text`` carries the numbers.
+
+    Parameters
+    ----------
+    key : str
+        Its name in :class:`SpilloverVerdicts`.
+    status : str
+        What the numbers decided (machine-readable).
+    heading : str
+        The sentence's bold heading.
+    text : str
+        The sentence with its numbers.
+    """
 
     key: str
     status: str
@@ -86,7 +133,19 @@ class Verdict:
 
 @dataclass(frozen=True)
 class SpilloverVerdicts:
-    """All verdicts of a study, in report order, and the reference damping bands."""
+    """All verdicts of a study, in report order, and the reference damping bands.
+
+    Parameters
+    ----------
+    items : tuple of Verdict
+        In report order.
+    zeta_band : tuple of float
+        Modal damping ratios of real links [-].
+    eta_band : tuple of float
+        The equivalent Kelvin-Voigt eta [s].
+    tolerance_margin : float
+        The smallest ratio of an unstable loop's growth rate to its stability tolerance [-].
+    """
 
     items: tuple
     zeta_band: tuple
@@ -115,6 +174,53 @@ def _crit(st, which):
     return None if st is None else getattr(st, which).value
 
 
+#: A value whose grids disagree or whose deciding eigenvalue is unresolved (or known on one grid only).
+NOT_CONVERGED = "not converged"
+
+
+def converged_value(st, which: str):
+    """The finest grid's value of ``which`` where it is converged and resolved, else :data:`NOT_CONVERGED`.
+
+    Parameters
+    ----------
+    st : Stability or None
+        A loop's stability with its convergence in N.
+    which : {"rate", "eta", "zeta"}
+        The undamped spectral abscissa [1/s] or a critical damping (eta [s], zeta [-]; None: not
+        stabilised over the range searched).
+
+    Returns
+    -------
+    float, None or str
+        The value, or :data:`NOT_CONVERGED` (one grid only, grids disagreeing, or decided by an
+        unresolved eigenvalue): a sentence never quotes a coarse grid's value.
+    """
+    c = None if st is None else st.convergence
+    if c is None:
+        return NOT_CONVERGED
+    ok = {"rate": c.abscissa_converged, "eta": c.eta_converged, "zeta": c.zeta_converged}[which]
+    resolved = st.resolved_for(which) if hasattr(st, "resolved_for") else True
+    if not (ok and resolved):
+        return NOT_CONVERGED
+    return c.abscissa_reported[-1] if which == "rate" else getattr(c, which)[-1].value
+
+
+def _conv_range(stabilities, which: str, unit: str = "") -> str:
+    """:func:`_range` of the converged values only, saying how many are left out as not converged."""
+    values = [converged_value(s, which) for s in stabilities]
+    kept = [v for v in values if v is not NOT_CONVERGED]
+    left = len(values) - len(kept)
+    if not kept:
+        return f"not converged ({left} of {left})" if left else "-"
+    return _range(kept, unit) + (f" ({left} not converged, left out)" if left else "")
+
+
+def _conv_g(st, which: str, digits: int = 3) -> str:
+    """One converged value formatted (:func:`_g`), or "not converged"."""
+    v = converged_value(st, which)
+    return NOT_CONVERGED if v is NOT_CONVERGED else _g(v, digits)
+
+
 def _range(values, unit="") -> str:
     vals = [v for v in values if v is not None]
     if not vals:
@@ -130,7 +236,7 @@ def _range(values, unit="") -> str:
 COINCIDE_DEG = 1.0
 
 #: Design kinds of :mod:`~vfm_analysis.spillover.comparators`.
-COMPARATOR_KINDS = ("lqg_rolloff", "collocated_rate")
+COMPARATOR_KINDS = ("lqg_rolloff", "collocated_rate", "residual_mode_filter")
 
 #: The loop groups of the counts (:func:`entry_records`), in report order.
 GROUPS = ("truncation", "comparators", "paper", "distributed realisation", "patches", "collocated patches",
@@ -141,10 +247,12 @@ GROUPS = ("truncation", "comparators", "paper", "distributed realisation", "patc
 class EntryRecord:
     """One loop of a study with what its verdicts read: its group, unstable mode, damping at the mode, classes.
 
-    Attributes
+    Parameters
     ----------
-    evaluation, stability
+    evaluation : DesignEvaluation or PaperEvaluation
         The study's entry.
+    stability : Stability or None
+        Its critical damping, convergence and resolution.
     group : str
         One of :data:`GROUPS`.
     mode : dict or None
@@ -177,7 +285,18 @@ def _group(ev) -> str:
 
 
 def entry_records(study) -> list[EntryRecord]:
-    """An :class:`EntryRecord` per loop of ``study`` (designs, the paper's law, balanced designs)."""
+    """An :class:`EntryRecord` per loop of ``study`` (designs, the paper's law, balanced designs).
+
+    Parameters
+    ----------
+    study : SpilloverStudy
+        The study.
+
+    Returns
+    -------
+    list of EntryRecord
+        In the order of ``study.entries()``, then the balanced designs.
+    """
     from vfm_analysis.model.params import paper
     from vfm_analysis.spillover import entries as st_mod
 
@@ -223,7 +342,20 @@ def _link_classes_text(records, which: str = "zeta") -> str:
 
 
 def verdicts(study, params=None) -> SpilloverVerdicts:
-    """Compute the verdicts of ``study`` (its ``params``, the paper's by default, give the band and kd4)."""
+    """Compute the verdicts of ``study`` (its ``params``, the paper's by default, give the band and kd4).
+
+    Parameters
+    ----------
+    study : SpilloverStudy
+        The study.
+    params : Params, optional
+        Used where the study carries none.
+
+    Returns
+    -------
+    SpilloverVerdicts
+        Every verdict, computed from the study's numbers.
+    """
     from vfm_analysis.model.params import paper
 
     params = getattr(study, "params", None) or (paper() if params is None else params)
@@ -274,9 +406,10 @@ def verdicts(study, params=None) -> SpilloverVerdicts:
         if ap is not None:
             ap_text = (f" Read as printed (double integrals from x = 0), the same law is "
                        f"{'stable' if ap.stable else 'unstable'} (spectral abscissa {ap.spectral_abscissa:.3g} 1/s at "
-                       f"N = {ap.intervals}; critical damping eta {_g(_crit(aps, 'eta'))}, zeta "
-                       f"{_g(_crit(aps, 'zeta'))}): it differs from the free-end reading by a linear function of x, "
-                       f"which acts only at the free end, as the moment v(L) and the shear force v_x(L) - c2 w_xxx(L).")
+                       f"N = {ap.intervals}; critical damping eta {_conv_g(aps, 'eta')}, zeta "
+                       f"{_conv_g(aps, 'zeta')} on the finest converged grid): it differs from the free-end "
+                       f"reading by a linear function of x, which acts only at the free end, as the moment v(L) "
+                       f"and the shear force v_x(L) - c2 w_xxx(L).")
         items.append(Verdict(
             "realisation", "free_end_is_paper" if (equal and fe.stable) else "free_end_differs",
             "(26) read from the free end is the paper's closed loop" if (equal and fe.stable)
@@ -299,11 +432,11 @@ def verdicts(study, params=None) -> SpilloverVerdicts:
             f"on the undamped FD truth (N = {study.settings.get('intervals')}).")
     for label, group in (("With strain gauges", strain), ("With theta, r, w_L only", plain)):
         if group:
-            rates = _range([e.spectral_abscissa_truth for e, _ in group], " 1/s")
-            etas = _range([_crit(s, "eta") for _, s in group], " s")
-            zetas = [_crit(s, "zeta") for _, s in group]
+            rates = _conv_range([s for _, s in group], "rate", " 1/s")
+            etas = _conv_range([s for _, s in group], "eta", " s")
+            zetas = _conv_range([s for _, s in group], "zeta")
             text += (f" {label}, the LQR + Kalman designs grow at {rates} undamped and need eta {etas} or zeta "
-                     f"{_range(zetas)} (judged at the unstable mode: "
+                     f"{zetas} (converged values of the finest grid; judged at the unstable mode: "
                      f"{_link_classes_text([record[id(e)] for e, _ in group])}).")
     if pd:
         text += (" The collocated modal PD is " + ("stable undamped on every truth (marginally: the residual modes it "
@@ -322,11 +455,12 @@ def verdicts(study, params=None) -> SpilloverVerdicts:
         if not rows:
             continue
         stable = [e.patches for e, _ in rows if e.stable]
-        zs = [_crit(s, "zeta") for _, s in rows]
+        zs = _conv_range([s for _, s in rows], "zeta")
         status.append(f"{realisation}:{len(stable)}/{len(rows)}")
-        etas = _range([_crit(s, "eta") for _, s in rows], " s")
+        etas = _conv_range([s for _, s in rows], "eta", " s")
         text += (f" {label} (P = {', '.join(str(e.patches) for e, _ in rows)}), {len(stable)} of {len(rows)} layouts "
-                 f"are stable undamped; critical zeta {_range(zs)}, eta {etas} (judged at the unstable mode: "
+                 f"are stable undamped; critical zeta {zs}, eta {etas} (converged values of the finest grid; "
+                 f"judged at the unstable mode: "
                  f"{_link_classes_text([record[id(e)] for e, _ in rows])}).")
     unstable_patches = [e for e, _ in patch_rows if not e.stable and e.realisation != "collocated_patches"]
     items.append(Verdict("patches", ";".join(status),
@@ -336,26 +470,7 @@ def verdicts(study, params=None) -> SpilloverVerdicts:
     # 5. Sampling.
     sampled = [(e, s) for e, s in entries if getattr(e, "variant", None) == "sampled"]
     if sampled:
-        parts = []
-        for e, s in sorted(sampled, key=lambda r: (bool(getattr(r[0], "passive_piezo", False)), str(r[0].filter),
-                                                   r[0].sample_rate)):
-            form = ", c2 w_xx passive" if getattr(e, "passive_piezo", False) else ", all held"
-            cutoff = getattr(e, "cutoff_hz", None)
-            filt = "" if e.filter is None else f", {e.filter}" + (f" {cutoff:g} Hz" if cutoff else "")
-            if e.stable:
-                parts.append(f"{e.sample_rate:g} Hz{form}{filt}: stable undamped")
-                continue
-            r = record[id(e)]
-            parts.append(f"{e.sample_rate:g} Hz{form}{filt}: growth {e.spectral_abscissa:.3g} 1/s undamped, stable "
-                         f"from eta {_g(_crit(s, 'eta'))} s or zeta {_g(_crit(s, 'zeta'))} "
-                         f"({_mode_text(r, band)})")
-        n_ok = sum(1 for e, _ in sampled if e.stable)
-        items.append(Verdict(
-            "sampled", f"{n_ok}/{len(sampled)}",
-            "The sampled law is unstable undamped" if n_ok < len(sampled) else "The sampled law is stable",
-            f"The free-end law with w sampled, w_t by backward differences and the voltage held (zero-order hold), "
-            f"either all of it or (c2 w_xx passive) only its kp4, kd4 parts, the layer supplying c2 w_xx itself, "
-            f"on the N = {study.settings.get('intervals')} truth; critical damping: " + "; ".join(parts) + "."))
+        items.append(_sampled_verdict(sampled, record, band, study.settings))
 
     # 5b. The sample rate x cutoff map and the rule that picks the cutoff.
     if getattr(study, "cutoff_map", ()):
@@ -372,8 +487,8 @@ def verdicts(study, params=None) -> SpilloverVerdicts:
     vetoed = 0
     for e, s in conv:
         c = s.convergence
-        resolved = getattr(s, "converged_resolved", True)
         for name, ok in (("rate", c.abscissa_converged), ("eta", c.eta_converged), ("zeta", c.zeta_converged)):
+            resolved = s.resolved_for(name) if hasattr(s, "resolved_for") else True
             if not (ok and resolved):
                 vetoed += bool(ok)
                 not_conv.append(f"{re.sub(r',? N=[0-9]+$', '', e.name)} ({name}"
@@ -386,7 +501,9 @@ def verdicts(study, params=None) -> SpilloverVerdicts:
         else "Not every rate and critical damping is converged in N",
         f"Each of {len(conv)} loops on the FD truth was recomputed on N = {', '.join(map(str, grids))}; a value is "
         f"converged when the last two grids agree to {cr.CONVERGENCE_RTOL:.0%} (rates below {cr.RATE_FLOOR:g} 1/s "
-        f"count as marginal) and the eigenvalue that decides it is resolved: its rate and frequency agree on the "
+        f"count as marginal) and the eigenvalue that decides it is resolved (for the rate the undamped loop's "
+        f"rightmost, for a critical damping the one that crosses last, just below the critical value; a sampled "
+        f"loop's on the physical branch its eigenvector gives): its rate and frequency agree on the "
         f"last two grids and it lies below the fraction of the grid's top frequency where the scheme errs by 5 %, "
         f"and, for a truncation design, the modal truth agrees where it resolves it. {vetoed} values whose grids "
         f"agree are decided by an unresolved eigenvalue. {total - len(not_conv)} of {total} values are converged"
@@ -517,17 +634,44 @@ def _passive_flips(records) -> tuple[int, int]:
     return sum(passive[key(r.evaluation)].mode is None for r in held), len(held)
 
 
+def _sampled_verdict(sampled, record, band, settings) -> Verdict:
+    """The sampled law in both piezo forms: stability on the study's grid, converged values (computed)."""
+    parts = []
+    for e, s in sorted(sampled, key=lambda r: (bool(getattr(r[0], "passive_piezo", False)), str(r[0].filter),
+                                               r[0].sample_rate)):
+        form = ", c2 w_xx passive" if getattr(e, "passive_piezo", False) else ", all held"
+        cutoff = getattr(e, "cutoff_hz", None)
+        filt = "" if e.filter is None else f", {e.filter}" + (f" {cutoff:g} Hz" if cutoff else "")
+        if e.stable:
+            parts.append(f"{e.sample_rate:g} Hz{form}{filt}: stable undamped")
+            continue
+        rate, eta = _conv_g(s, "rate"), _conv_g(s, "eta")
+        parts.append(f"{e.sample_rate:g} Hz{form}{filt}: growth {rate}{'' if rate == NOT_CONVERGED else ' 1/s'} "
+                     f"undamped, stable from eta {eta}{'' if eta == NOT_CONVERGED else ' s'}"
+                     f" or zeta {_conv_g(s, 'zeta')} ({_mode_text(record[id(e)], band)})")
+    n_ok = sum(1 for e, _ in sampled if e.stable)
+    grid_list = ", ".join(map(str, settings.get("convergence_intervals") or []))
+    return Verdict(
+        "sampled", f"{n_ok}/{len(sampled)}",
+        "The sampled law is unstable undamped" if n_ok < len(sampled) else "The sampled law is stable",
+        f"The free-end law with w sampled, w_t by backward differences and the voltage held (zero-order hold), "
+        f"either all of it or (c2 w_xx passive) only its kp4, kd4 parts, the layer supplying c2 w_xx itself; "
+        f"stable or not undamped on the N = {settings.get('intervals')} truth, the values quoted those of "
+        f"the finest grid where converged (N = {grid_list}); critical damping: " + "; ".join(parts) + ".")
+
+
 def _map_verdict(points) -> Verdict:
     """Stability of the filtered sampled law over sample rate x cutoff, and whether the rule's cutoff is stable."""
     rows = {}
     for p in points:
         rows.setdefault((p.passive_piezo, p.sample_rate), []).append(p)
-    parts, rule_bad, rule_n = [], 0, 0
+    parts, rule_bad, rule_n, rule_unresolved = [], 0, 0, 0
     for (passive, rate), row in sorted(rows.items()):
         row = sorted(row, key=lambda p: p.cutoff_hz)
         stable = [p for p in row if p.stable]
         first_bad = next((p for p in row if not p.stable), None)
         rule = next((p for p in row if p.origin == "rule"), None)
+        unresolved = [p for p in row if p.resolved is False]
         text = (f"{rate:g} Hz{', c2 w_xx passive' if passive else ', all held'}: "
                 + (f"stable undamped up to {max(p.cutoff_hz for p in stable):.4g} Hz" if stable
                    else "unstable at every cutoff"))
@@ -537,21 +681,39 @@ def _map_verdict(points) -> Verdict:
         if rule is not None:
             rule_n += 1
             rule_bad += not rule.stable
-            text += f"; the rule's {rule.cutoff_hz:.4g} Hz is {'stable' if rule.stable else 'unstable'}"
+            rule_unresolved += rule.resolved is False
+            text += (f"; the rule's {rule.cutoff_hz:.4g} Hz is {'stable' if rule.stable else 'unstable'}"
+                     + (" (unresolved: the second grid differs)" if rule.resolved is False else ""))
+        if unresolved:
+            text += ("; unresolved (the second grid differs): "
+                     + ", ".join(f"{p.cutoff_hz:.4g} Hz" for p in unresolved))
         parts.append(text)
-    status = "rule_stable" if rule_bad == 0 else f"rule_fails:{rule_bad}/{rule_n}"
+    checked = [p for p in points if p.resolved is not None]
+    changed = [p for p in checked if not p.resolved]
+    status = ("rule_stable" if rule_bad == 0 else f"rule_fails:{rule_bad}/{rule_n}") + \
+        (f";rule_unresolved:{rule_unresolved}" if rule_unresolved else "")
     heading = ("The hold-lag rule picks a cutoff at which the filtered sampled law is stable undamped at every rate"
                if rule_bad == 0 else f"The hold-lag rule's cutoff is unstable at {rule_bad} of {rule_n} rates")
+    if rule_unresolved:
+        heading += f" (on the first grid; at {rule_unresolved} rate{'s' if rule_unresolved != 1 else ''} the second " \
+                   f"grid differs)"
     n = points[0].intervals
+    grids = sorted({p.check_intervals for p in checked})
+    check_text = (f"The cells next to each row's stability boundary and the rule's were solved again on N = "
+                  f"{', '.join(map(str, grids))}: {len(checked) - len(changed)} of {len(checked)} keep their "
+                  f"stability and critical zeta (within {cr.CONVERGENCE_RTOL:.0%})"
+                  + (f"; {len(changed)} change and are marked unresolved" if changed else "")
+                  + "; the other cells are on one grid only. ") if checked else \
+        "One grid only: these points are not checked for convergence. "
     return Verdict("cutoff_map", status, heading,
                    f"The free-end law sampled with the modal low-pass at fixed cutoffs (100, 300, 1000, 3000, "
-                   f"10000, 30000 Hz below f_s / 2, and f_s / 2), on the N = {n} grid only (one grid: these "
-                   f"points are not checked for convergence), the critical zeta searched where unstable. The rule "
-                   f"(vfm_analysis.spillover.passive.hold_lag_cutoff_hz) keeps the modes whose hold lag the law's "
-                   f"damper outweighs: to first order in the gains the held curvature gives a mode of frequency "
-                   f"omega the growth kappa omega sin(omega T / 2) / 2 and the held damper the decay "
-                   f"(kd4 / (2 rho)) cos(omega T), so the cutoff is where they balance (c2 w_xx held), or "
-                   f"omega T = pi / 2 where the damper's decay changes sign (c2 w_xx passive). "
+                   f"10000, 30000 Hz below f_s / 2, and f_s / 2), on the N = {n} grid, the critical zeta searched "
+                   f"where unstable. " + check_text + "The rule "
+                   "(vfm_analysis.spillover.passive.hold_lag_cutoff_hz) keeps the modes whose hold lag the law's "
+                   "damper outweighs: to first order in the gains the held curvature gives a mode of frequency "
+                   "omega the growth kappa omega sin(omega T / 2) / 2 and the held damper the decay "
+                   "(kd4 / (2 rho)) cos(omega T), so the cutoff is where they balance (c2 w_xx held), or "
+                   "omega T = pi / 2 where the damper's decay changes sign (c2 w_xx passive). "
                    + "; ".join(parts) + ".")
 
 
@@ -560,7 +722,9 @@ def _comparator_verdict(records, band) -> Verdict:
     parts = []
     unstable = 0
     for kind, label in (("lqg_rolloff", "LQG with a low-pass roll-off on the measurements"),
-                        ("collocated_rate", "Collocated tip rate feedback")):
+                        ("collocated_rate", "Collocated tip rate feedback"),
+                        ("residual_mode_filter", "LQR + Kalman with a residual-mode filter (Balas 1978) of the "
+                                                 "first residual modes")):
         rows = sorted((r for r in records if r.evaluation.kind == kind), key=lambda r: r.evaluation.design_modes)
         if not rows:
             continue
@@ -574,7 +738,7 @@ def _comparator_verdict(records, band) -> Verdict:
     return Verdict("comparators", "stable" if not unstable else f"{unstable}/{len(records)} unstable",
                    "The comparators are stable on the undamped truth" if not unstable
                    else "Not every comparator is stable on the undamped truth",
-                   "Two truncation designs used against spillover, on the same design models, truths and measures "
+                   "Truncation designs used against spillover, on the same design models, truths and measures "
                    "(vfm_analysis.spillover.comparators): " + ". ".join(parts) + ".")
 
 
@@ -608,7 +772,19 @@ def _stable_truth(e) -> bool:
 
 @dataclass(frozen=True)
 class FamilyPair:
-    """A modal and a balanced LQR + Kalman design of the same order and sensors, on the same FD truth."""
+    """A modal and a balanced LQR + Kalman design of the same order and sensors, on the same FD truth.
+
+    Parameters
+    ----------
+    design_modes : int
+        The order n.
+    strain : bool
+        Strain gauges measured.
+    modal, modal_stability
+        The modal design's evaluation and Stability.
+    balanced, balanced_stability
+        The balanced design's.
+    """
 
     design_modes: int
     strain: bool
@@ -624,7 +800,18 @@ class FamilyPair:
 
 
 def family_pairs(study) -> list[FamilyPair]:
-    """Modal designs (observer scale 1, FD truth of the study's N) paired with the balanced designs."""
+    """Modal designs (observer scale 1, FD truth of the study's N) paired with the balanced designs.
+
+    Parameters
+    ----------
+    study : SpilloverStudy
+        The study.
+
+    Returns
+    -------
+    list of FamilyPair
+        One per balanced design with a modal twin.
+    """
     N = study.settings.get("intervals")
     modal = {}
     for ev, st in zip(study.designs, study.design_stability or (None,) * len(study.designs)):
