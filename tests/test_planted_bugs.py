@@ -42,6 +42,7 @@ class Bug:
 
 LAWS = "tests/test_laws.py::test_fused_kernel_equals_the_reference_laws_and_solve"
 DERIVED = "tests/test_derived_quantities.py"
+KILLS = "tests/test_mutation_kills.py"
 
 BUGS = (
     Bug("the damping sign of the proposed law in the compiled kernel", "vfm_analysis/simulation/kernel.py",
@@ -76,6 +77,26 @@ BUGS = (
         ("tests/test_spillover.py::test_json_real_link_comparison_follows_the_critical_damping",)),
     Bug("a report threshold", "vfm_analysis/studies/paper.py",
         "SAME_SCALE = 0.3", "SAME_SCALE = 0.2", ("tests/test_reports.py::test_range_verdict_flips_at_each_threshold",)),
+    Bug("the stable end of the critical damping's bisection bracket", "vfm_analysis/spillover/critical.py",
+        "value = float(10.0**hi)", "value = float(10.0**lo)", (KILLS + "::test_critical_damping_returns_the_stable_end"
+                                                                "_of_a_bracket_around_a_planted_threshold",)),
+    Bug("the stability test of the critical damping", "vfm_analysis/spillover/critical.py",
+        "cache[value] = a <= tol", "cache[value] = a < -tol",
+        (KILLS + "::test_critical_damping_ends_of_the_range",)),
+    Bug("the count that decides the answer's verdict", "vfm_analysis/spillover/verdicts.py",
+        'elif c.unstable_within:\n        answer_status = "holds_with_damping"',
+        'elif c.unstable_beyond:\n        answer_status = "holds_with_damping"',
+        ("tests/test_spillover_verdicts.py::test_the_answer_follows_where_the_instabilities_lie",)),
+    Bug("the half-cell weights of the sparse stiffness", "vfm_analysis/linear/eigen.py",
+        "nuc[0] = nuc[-1] = dx / 2\n    return (D.T", "nuc[0] = nuc[-1] = dx\n    return (D.T",
+        ("tests/test_sparse_eig.py::test_sparse_matrices_are_the_dense_ones",)),
+    Bug("the frequency of the control spillover", "vfm_analysis/spillover/models.py",
+        "control = np.linalg.norm(b_res, axis=1) / (omega * amp)", "control = np.linalg.norm(b_res, axis=1) / amp",
+        (KILLS + "::test_control_spillover_is_the_static_modal_energy_of_the_reference_inputs",)),
+    Bug("the grid-fraction test of a resolved eigenvalue", "vfm_analysis/spillover/resolution.py",
+        "return self.agrees and self.below_fraction and self.modal_agrees is not False",
+        "return self.agrees and self.modal_agrees is not False",
+        ("tests/test_resolution.py::test_high_in_the_grid_is_unresolved_even_if_it_agrees",)),
 )
 
 
