@@ -18,13 +18,23 @@ __all__ = ["EARLY", "quiet_exit"]
 
 
 def quiet_exit(signum, frame):
-    """A stop signal while the command's modules load, before :func:`main`: one line and 128 + the signal."""
+    """A stop signal while the command's modules load, before :func:`main`: one line and 128 + the signal.
+
+    The process ends here (``os._exit``), not by an exception: a signal landing inside a finalizer or a
+    weak-reference callback (importlib runs one after every import) would have its exception printed
+    as "Exception ignored in ..." and dropped, and the command, its stop signals now ignored, would run
+    to the end. Nothing is lost: before :func:`main` the command has neither written nor started anything.
+    """
     for other in EARLY:  # the process is ending: a second signal (a terminal's and a forwarded one) adds nothing
         signal.signal(other, signal.SIG_IGN)
     text = "vfm: interrupted" if signum == signal.SIGINT else f"vfm: stopped by {signal.Signals(signum).name}"
-    if sys.stderr is not None:
-        sys.stderr.write(text + "\n")
-    raise SystemExit(128 + signum)
+    try:
+        if sys.stderr is not None:
+            sys.stderr.write(text + "\n")
+            sys.stderr.flush()
+    except (OSError, ValueError):  # stderr closed or gone: the exit code still says it
+        pass
+    os._exit(128 + signum)
 
 
 def is_console() -> bool:
