@@ -35,3 +35,42 @@ def test_a_ctrl_c_at_start_up_landing_where_exceptions_are_dropped_still_stops_t
               + "sys.stderr.write('the command ran on\\n')\n")
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
     assert (done.returncode, done.stderr) == (130, "vfm: interrupted\n")
+
+
+# ---------------------------------------------------------------- SuperLU and ARPACK reaching the user
+
+
+def test_eig_slowest_on_a_singular_model_is_one_line_exit_2(tmp_path, capsys):
+    # A massless link (rho = 1e-300) makes the pencil singular at the shift: SuperLU's "Factor is exactly
+    # singular" is a RuntimeError deep in scipy; the user gets one line naming the model, and the way out.
+    from helpers_faults import run_cli
+
+    config = tmp_path / "massless.toml"
+    config.write_text("[plant]\nrho = 1e-300\n")
+    code, out, err = run_cli(capsys, "eig", "--config", config, "--case", "proposed", "--slowest", "4",
+                             "--intervals", "400")
+    assert code == 2, err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert "proposed FD model at N = 400" in err and "singular" in err and "without --slowest" in err
+    assert out == ""
+
+
+@pytest.mark.xfail(strict=True, reason="linear/eigen.py catches RuntimeError before ArpackError (ArpackError is a "
+                                       "RuntimeError): an ARPACK non-convergence is called a failed factorisation; "
+                                       "fix in the report (swap the two except clauses)")
+def test_an_arpack_failure_is_not_called_a_failed_factorisation(monkeypatch):
+    # Reproduced with EI = 0.0800000000001 (EI_eff = 1e-13): "ARPACK error -1: No convergence (4041 iterations,
+    # 0/6 eigenvectors converged)" at N = 200, after 30 s; planted here to take no time.
+    import scipy.sparse.linalg as spla
+
+    from vfm_analysis.linear import eigen
+
+    def no_convergence(*args, **kwargs):
+        raise spla.ArpackNoConvergence("ARPACK error -1: No convergence (4041 iterations, 0/6 eigenvectors "
+                                       "converged)", [], [])
+
+    monkeypatch.setattr(eigen, "_nearest", no_convergence)
+    with pytest.raises(ValueError) as info:
+        eigen.slowest_eigenvalues("plant", intervals=200, count=4)
+    assert "cannot be factored" not in str(info.value)
+    assert "eigensolver failed" in str(info.value)
