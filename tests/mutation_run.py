@@ -5,6 +5,7 @@ Usage (from the repository root; see reports/quality.md)::
     pip install -e ".[mutation]"
     nice -n 19 python tests/mutation_run.py                      # every module of MODULES, every mutant
     nice -n 19 python tests/mutation_run.py --sample 40 --seed 0 spillover/verdicts.py
+    nice -n 19 python tests/mutation_run.py --rerun spillover/resolution.py   # the undetected ones again
     python tests/mutation_run.py --report                         # the counts of the last runs
 
 Each module runs in its own work folder ``mutants/<module>/`` (ignored by git): a copy of the package,
@@ -102,10 +103,26 @@ def _statuses(work: Path, module: str) -> dict:
     return {name: _STATUS.get(code, "suspicious") for name, code in sorted(codes.items())}
 
 
-def run(module: str, sample: int | None, seed: int, children: int) -> dict:
-    """Mutation-test ``module`` (all mutants, or a seeded sample); returns name -> status of those run."""
+def run(module: str, sample: int | None, seed: int, children: int, rerun: bool = False) -> dict:
+    """Mutation-test ``module`` (all mutants, or a seeded sample); returns name -> status of those run.
+
+    ``rerun``: run again, at the current tests, only the mutants the last run of the module did not
+    detect (survived, no tests, not checked); the others keep their status.
+    """
+    previous = None
+    if rerun:
+        previous = json.loads((WORK / _slug(module) / "summary.json").read_text())
+        sample, seed = previous["sample"], previous["seed"]
     work = _prepare(module)
     mutmut = [sys.executable, "-m", "mutmut"]
+    if previous is not None:
+        chosen = sorted(n for n, st in previous["status"].items() if st not in ("killed", "timeout"))
+        subprocess.run([*mutmut, "run", "--max-children", str(children), *chosen], cwd=work, env=_env(module),
+                       check=False)
+        statuses = {**previous["status"], **{n: _statuses(work, module)[n] for n in chosen}}
+        summary = {**previous, "status": dict(sorted(statuses.items())), "tests": MODULES[module][0]}
+        (work / "summary.json").write_text(json.dumps(summary, indent=1, sort_keys=True) + "\n")
+        return summary
     if sample is None:
         subprocess.run([*mutmut, "run", "--max-children", str(children)], cwd=work, env=_env(module), check=False)
         chosen = None
@@ -151,6 +168,8 @@ def main(argv=None) -> int:
     parser.add_argument("--sample", type=int, default=None, help="run a random sample of this many mutants")
     parser.add_argument("--seed", type=int, default=0, help="the sample's seed (default 0)")
     parser.add_argument("--max-children", type=int, default=2, help="mutants run at once (default 2)")
+    parser.add_argument("--rerun", action="store_true",
+                        help="run again only the mutants the last run of each module did not detect")
     parser.add_argument("--report", action="store_true", help="print the counts of the last runs and stop")
     args = parser.parse_args(argv)
     if args.report:
@@ -160,7 +179,7 @@ def main(argv=None) -> int:
     if unknown:
         parser.error(f"unknown module(s) {unknown}; allowed: {list(MODULES)}")
     for module in args.modules or MODULES:
-        run(module, args.sample, args.seed, args.max_children)
+        run(module, args.sample, args.seed, args.max_children, rerun=args.rerun)
     report()
     return 0
 

@@ -80,3 +80,264 @@ def test_control_spillover_is_the_static_modal_energy_of_the_reference_inputs():
             energy = sum((phi @ (B[:, j] * u_ref[j])) ** 2 / (2.0 * (phi @ K @ phi)) for j in range(B.shape[1]))
             assert measured == pytest.approx(np.sqrt(energy / REFERENCE_ENERGY), rel=1e-8)
         assert np.max(ev.control_spillover) > 0
+
+
+# ---------------------------------------------------------------- spillover/resolution.py
+
+
+def _rs():
+    from vfm_analysis.spillover import resolution as rs
+
+    return rs
+
+
+def _with_conjugates(*values):
+    return np.array([z for s in values for z in (s, np.conj(s))] + [-3.0])
+
+
+def test_agreement_exactly_at_the_tolerance_counts_as_agreeing():
+    # rtol = 0.25 and the numbers below are exact in binary: |5 - 4| = 0.25 * 4 on the rate, and
+    # ||Im b| - |Im a|| = 0.25 |a| (|a| = 5 for a = 4 + 3j, so 3 -> 4.25) on the frequency.
+    rs = _rs()
+    top = {1: 1e9, 2: 1e9}
+    rate_edge = rs.resolve({1: _with_conjugates(4 + 3j), 2: _with_conjugates(5 + 3j)}, top, rtol=0.25)
+    assert rate_edge.unstable[0].agrees  # a = 5 + 3j (finest), b = 4 + 3j: |1| <= 0.25 * 5 and inside
+    exact = rs.resolve({1: _with_conjugates(3 + 3j), 2: _with_conjugates(4 + 3j)}, top, rtol=0.25)
+    assert exact.unstable[0].agrees  # |4 - 3| = 1 = 0.25 * 4 exactly
+    beyond = rs.resolve({1: _with_conjugates(2.9 + 3j), 2: _with_conjugates(4 + 3j)}, top, rtol=0.25)
+    assert not beyond.unstable[0].agrees
+    frequency_edge = rs.resolve({1: _with_conjugates(4 + 4.25j), 2: _with_conjugates(4 + 3j)}, top, rtol=0.25)
+    assert frequency_edge.unstable[0].agrees  # ||4.25| - |3|| = 1.25 = 0.25 * |4 + 3j|
+
+
+def test_the_grid_fraction_and_the_modal_fraction_exclude_their_edge():
+    # |s| = |300 + 400j| = 500 = fraction * top exactly (0.5 * 1000): not below the fraction.
+    rs = _rs()
+    s = 300 + 400j
+    res = rs.resolve({1: _with_conjugates(s), 2: _with_conjugates(s)}, {1: 1000.0, 2: 4000.0}, fraction=0.5)
+    assert not res.unstable[0].below_fraction
+    res = rs.resolve({1: _with_conjugates(s), 2: _with_conjugates(s)}, {1: 1000.0 * (1 + 1e-12), 2: 4000.0},
+                     fraction=0.5)
+    assert res.unstable[0].below_fraction
+    # The second truth resolves |s| only strictly below its own fraction: at the edge it says nothing.
+    edge = rs.resolve({1: _with_conjugates(s), 2: _with_conjugates(s)}, {1: 1e9, 2: 1e9}, fraction=0.5,
+                      modal_eigenvalues=np.array([9 + 400j]), modal_top_rad_s=1000.0)
+    assert edge.unstable[0].modal_agrees is None and edge.unstable[0].resolved
+    inside = rs.resolve({1: _with_conjugates(s), 2: _with_conjugates(s)}, {1: 1e9, 2: 1e9}, fraction=0.5,
+                        modal_eigenvalues=np.array([9 + 400j]), modal_top_rad_s=1001.0)
+    assert inside.unstable[0].modal_agrees is False and not inside.unstable[0].resolved
+
+
+def test_three_grids_judge_the_finest_eigenvalue_against_the_modal_truth():
+    # On three grids the finest eigenvalue decides: its |s| for the fraction, its value against the modal truth.
+    rs = _rs()
+    spectra = {1: _with_conjugates(10 + 100j), 2: _with_conjugates(10 + 800j), 3: _with_conjugates(10.1 + 800j)}
+    top = {1: 1e3, 2: 1e4, 3: 1e5}
+    res = rs.resolve(spectra, top, fraction=0.5)
+    e = res.unstable[0]
+    assert e.rates == (10.0, 10.0, 10.1) and e.frequencies_rad_s == (100.0, 800.0, 800.0)
+    assert e.agrees and e.below_fraction  # 800 < 0.5 * 1e4 (the coarser of the last two grids)
+    high = rs.resolve({1: _with_conjugates(10 + 100j), 2: _with_conjugates(10 + 4000j),
+                       3: _with_conjugates(10 + 6000j)}, top, fraction=0.5)
+    assert not high.unstable[0].below_fraction  # |s| of the finest (6000 > 5000), not of the others (4000, 100)
+    # The modal truth is compared with the finest eigenvalue (not the middle grid's 50 + 800j, which has a
+    # modal neighbour of its own): it agrees with the finest's neighbour, and only with it.
+    apart = {1: _with_conjugates(10 + 100j), 2: _with_conjugates(50 + 800j), 3: _with_conjugates(10.1 + 800j)}
+    modal = rs.resolve(apart, top, fraction=0.5, modal_eigenvalues=np.array([10.05 + 801j, 49 + 800j, 10 + 100j]),
+                       modal_top_rad_s=1e4)
+    assert modal.unstable[0].modal_agrees is True and not modal.unstable[0].agrees
+    modal_far = rs.resolve(apart, top, fraction=0.5, modal_eigenvalues=np.array([10 + 100j, 50.5 + 800j]),
+                           modal_top_rad_s=1e4)
+    assert modal_far.unstable[0].modal_agrees is False
+    # The record keeps what it was given.
+    assert (res.intervals, res.top_rad_s, res.fraction, res.rtol) == ((1, 2, 3), (1e3, 1e4, 1e5), 0.5,
+                                                                      rs.AGREEMENT_RTOL)
+
+
+@pytest.mark.parametrize("kwargs, ok", [
+    (dict(fraction=1.0), True), (dict(fraction=1.5), False), (dict(fraction=0.0), False),
+    (dict(rtol=0.0), False), (dict(rtol=1.0), False), (dict(rtol=1.5), False), (dict(rtol=0.999), True)])
+def test_resolve_accepts_exactly_its_documented_ranges(kwargs, ok):
+    rs = _rs()
+    spectra = {1: _with_conjugates(1 + 10j), 2: _with_conjugates(1 + 10j)}
+    if ok:
+        rs.resolve(spectra, {1: 1e3, 2: 1e3}, **kwargs)
+    else:
+        name = next(iter(kwargs))
+        with pytest.raises(ValueError, match=f"^{name} must lie in"):
+            rs.resolve(spectra, {1: 1e3, 2: 1e3}, **kwargs)
+    with pytest.raises(ValueError, match=r"^modal_top_rad_s \(the second truth's highest "
+                                         r"frequency\) is needed with modal_eigenvalues$"):
+        rs.resolve(spectra, {1: 1e3, 2: 1e3}, modal_eigenvalues=np.array([1 + 10j]))
+
+
+def test_the_unstable_mode_is_rounded_to_four_digits():
+    rs = _rs()
+    res = rs.resolve({1: _with_conjugates(31.23456 + 501.2345j), 2: _with_conjugates(31.23456 + 501.2345j)},
+                     {1: 1e9, 2: 1e9})
+    mode = res.unstable_mode()
+    assert (mode["rate"], mode["frequency_rad_s"]) == (31.23, 501.2)
+
+
+def test_verdict_counts_count_every_entry():
+    rs = _rs()
+    entries = ([{"unstable_mode": None}] * 3
+               + [{"unstable_mode": {"resolved": True, "within_validity": True}}] * 2
+               + [{"unstable_mode": {"resolved": True, "within_validity": False}}] * 4
+               + [{"unstable_mode": {"resolved": False, "within_validity": None}}] * 5)
+    assert rs.verdict_counts(entries) == rs.VerdictCounts(stable=3, unstable_within=2, unstable_beyond=4,
+                                                          unresolved=5)
+    with pytest.raises(ValueError, match=r"^entries\[0\]\['unstable_mode'\]\['within_validity'\] is None"):
+        rs.verdict_counts([{"unstable_mode": {"resolved": True, "within_validity": None}}])
+
+
+def test_damping_at_mode_keeps_its_inputs_and_accepts_its_documented_edges():
+    rs = _rs()
+    d = rs.damping_at_mode("eta", 1e-3, 300.0, EI=0.2, EI_eff=0.12)
+    assert (d.which, d.value, d.omega_rad_s) == ("eta", 1e-3, 300.0)
+    assert rs.damping_at_mode("zeta", 0.0, 300.0, EI=0.2, EI_eff=0.12).zeta_case3 == 0.0   # value 0 allowed
+    assert rs.damping_at_mode("eta", 1e-3, 0.0, EI=0.2, EI_eff=0.12).zeta_short_circuit == 0.0   # omega 0
+    assert rs.damping_at_mode("eta", 1e-3, 0.5, EI=0.2, EI_eff=0.12).zeta_short_circuit == pytest.approx(2.5e-4)
+    same = rs.damping_at_mode("eta", 1e-3, 300.0, EI=0.2, EI_eff=0.2)  # EI_eff = EI allowed
+    assert same.zeta_case3 == same.zeta_short_circuit == pytest.approx(0.15)
+    for omega in (float("nan"), float("inf"), -1.0):
+        with pytest.raises(ValueError, match="^omega_rad_s must be finite and non-negative"):
+            rs.damping_at_mode("eta", 1e-3, omega, EI=0.2, EI_eff=0.12)
+    with pytest.raises(ValueError, match="^need 0 < EI_eff <= EI"):
+        rs.damping_at_mode("eta", 1e-3, 300.0, EI=0.2, EI_eff=0.0)
+
+
+def test_band_position_accepts_a_band_from_zero_and_a_single_value():
+    rs = _rs()
+    assert rs.band_position(0.0, (0.0, 0.02)) == "within"
+    assert rs.band_position(0.01, (0.01, 0.01)) == "within"
+    assert rs.band_position(0.02, (0.01, 0.01)) == "above"
+    with pytest.raises(ValueError, match="^zeta must be finite"):
+        rs.band_position(float("nan"), (0.001, 0.02))
+    with pytest.raises(ValueError, match="^band must be"):
+        rs.band_position(0.01, (0.02, 0.01))
+
+
+@pytest.mark.parametrize("tolerance", [0.35, 0.55, 0.59])
+def test_dispersion_fraction_over_its_whole_range(tolerance):
+    # Independent check as in test_resolution: the stencil's frequency at the returned fraction errs by
+    # exactly ``tolerance`` (also above the root pi/3 and close to the top error 1 - 4/pi^2 = 0.5947).
+    rs = _rs()
+    f = rs.dispersion_fraction(tolerance)
+    t = np.arcsin(np.sqrt(f))
+    assert 1.0 - (np.sin(t) / t) ** 2 == pytest.approx(tolerance, abs=1e-12)
+
+
+def test_dispersion_fraction_refuses_the_ends_of_its_range():
+    rs = _rs()
+    for bad in (0.0, 1.0 - 4.0 / np.pi**2, 0.6):
+        with pytest.raises(ValueError, match="^tolerance must lie in"):
+            rs.dispersion_fraction(bad)
+
+
+def test_with_modal_checks_only_what_the_modal_truth_resolves():
+    rs = _rs()
+    grids = {1: _with_conjugates(2.0 + 100j), 2: _with_conjugates(2.01 + 100.2j)}
+    r = rs.resolve(grids, {1: 1e5, 2: 4e5}, fraction=0.5)
+    agrees = rs.with_modal(r, np.array([2.0 + 100.1j]), 1e4).unstable[0]
+    assert agrees.modal_agrees is True and agrees.resolved
+    far = rs.with_modal(r, np.array([5.0 + 100j]), 1e4).unstable[0]
+    assert far.modal_agrees is False and not far.resolved
+    # |s| = 100.22 at or above 0.5 * 200.4: the modal truth does not resolve it and says nothing.
+    edge = rs.with_modal(r, np.array([5.0 + 100j]), 2 * abs(2.01 + 100.2j)).unstable[0]
+    assert edge.modal_agrees is None and edge.resolved
+    assert rs.with_modal(r, np.array([]), 1e4).unstable[0].modal_agrees is None
+    assert rs.with_modal(r, np.array([5.0 + 100j]), 1e4).intervals == (1, 2)
+
+
+def test_resolve_against_a_reference_spectrum():
+    rs = _rs()
+    s = np.array([3.0 + 200j, 3.0 - 200j, 7.0 + 0j, -1.0])
+    res = rs.resolve_against(s, 1e4, np.array([3.05 + 200.5j, 7.1]), fraction=0.5)
+    assert [(e.rate, e.frequency_rad_s) for e in res.unstable] == [(7.0, 0.0), (3.0, 200.0)]
+    assert all(e.agrees and e.below_fraction for e in res.unstable) and res.converged
+    assert (res.intervals, res.top_rad_s, res.fraction) == ((), (1e4,), 0.5)
+    # The fraction is strict, on |s|: 200.02... above 0.5 * 400 = 200.
+    assert not rs.resolve_against(s, 400.0, np.array([3.0 + 200j, 7.0]), fraction=0.5).unstable[1].below_fraction
+    assert not rs.resolve_against(s, 1e4, np.array([9.0 + 200j, 7.0])).unstable[1].agrees
+    assert not any(e.agrees for e in rs.resolve_against(s, 1e4, None).unstable)
+    band = type("Band", (), {"within": staticmethod(lambda w: w < 100.0)})()
+    assert [e.within_validity for e in rs.resolve_against(s, 1e4, None, validity=band).unstable] == [True, False]
+
+
+def test_unresolvable_lists_every_unstable_eigenvalue_unresolved():
+    rs = _rs()
+    s = np.array([4.0 + 9e3j, 4.0 - 9e3j, 6.0 + 50j, 6.0 - 50j, -2.0])
+    band = type("Band", (), {"within": staticmethod(lambda w: w < 100.0)})()
+    r = rs.unresolvable(s, validity=band, intervals=40)
+    assert [(e.rate, e.frequency_rad_s, e.within_validity) for e in r.unstable] == [(6.0, 50.0, True),
+                                                                                   (4.0, 9e3, False)]
+    assert r.intervals == (40,) and all(e.intervals == (40,) for e in r.unstable)
+    assert not any(e.agrees or e.below_fraction or e.resolved for e in r.unstable)
+    assert (r.fraction, r.rtol) == (rs.RESOLUTION_FRACTION, rs.AGREEMENT_RTOL)
+    assert rs.unresolvable(s).intervals == () and rs.unresolvable(s).unstable[0].within_validity is None
+
+
+# ---------------------------------------------------------------- linear/verdicts.py: the sentences, in full
+
+
+def _pole_group(kind, orders, changes=1e-5, share=None):
+    from vfm_analysis.linear.poles import PoleGroup
+
+    k = len(orders)
+    return PoleGroup("pid", "fd", kind, np.array([10, 20, 40]), np.array([-1.0 - 0.5j * i for i in range(k)]),
+                     np.full(k, 1.0 if kind == "link" else 0.0) if share is None else np.full(k, share),
+                     np.full((3, k), changes), np.ones((3, k), bool), np.full((3, k), 1e-12), np.array(orders))
+
+
+def test_the_fd_pole_orders_sentence_word_for_word():
+    from vfm_analysis.linear import verdicts
+
+    groups = {"link": _pole_group("link", [1.98, 1.97]), "mixed": _pole_group("mixed", [2.01], share=0.45),
+              "rigid": _pole_group("rigid", [1.03], changes=2.4e-8)}
+    assert verdicts.fd_pole_orders_sentence(groups, 10) == (
+        "The FD model's link-dominated poles (-1, -1-0.5j) converge at second order (observed 1.98, 1.97); "
+        "the poles shared by link and rigid states (-1, link share 0.45) at second order (observed 2.01); "
+        "first order shows only in -1 (dominated by the rigid-body and integrator states), whose changes stay "
+        "below 3e-08 from N = 10 on: so the linear PID model at the paper's N carries an O(1/N^2) error in its "
+        "link-dominated poles.")
+    both = {"link": _pole_group("link", [1.02], changes=7e-4), "rigid": _pole_group("rigid", [0.9, np.nan])}
+    assert verdicts.fd_pole_orders_sentence(both, 20) == (
+        "The FD model's link-dominated poles (-1) converge at first order (observed 1.02); first order shows "
+        "only in -1, -1 (dominated by both the link and the rigid-body states), whose changes stay below 7e-04 "
+        "from N = 20 on: so the linear PID model at the paper's N carries an O(1/N) error in its link-dominated "
+        "poles.")
+    link_only = verdicts.fd_pole_orders_sentence({"link": _pole_group("link", [1.2])}, 10)
+    assert "(dominated by the link)," in link_only
+    unresolved = verdicts.fd_pole_orders_sentence({"rigid": _pole_group("rigid", [np.nan])}, 10)
+    assert unresolved == ("No resolved pole converges at first order: so the order of the error of its "
+                          "link-dominated poles is not resolved.")
+    assert verdicts.fd_pole_orders_sentence({"link": _pole_group("link", [np.nan, 2.0])}, 10).startswith(
+        "The FD model's link-dominated poles (-1, -1-0.5j) converge at second order (observed not resolved, 2.00)")
+
+
+def test_order_words_and_headlines_at_their_edges():
+    from vfm_analysis.linear import verdicts
+
+    assert verdicts.order_words([1.75, 2.25]) == "at second order"
+    assert verdicts.order_words([0.75, 1.25]) == "at first order"
+    assert verdicts.order_words([1.74]) == "at order 1.7 to 1.7"
+    assert verdicts.order_words([2.26, np.nan]) == "at order 2.3 to 2.3"
+    assert verdicts.order_words([0.74, 1.3]) == "at order 0.74 to 1.3"
+    assert verdicts.order_words([]) == "at no resolved order"
+    rtol = verdicts.SLOW_POLE_RTOL
+    assert verdicts.slow_poles_headline({"pid": rtol}) == "The slowest closed-loop poles move with N."
+    assert verdicts.slow_poles_headline({"pid": rtol * 0.999}) == "The slowest closed-loop poles hardly depend on N."
+    assert verdicts.slow_poles_headline({"pid": float("nan")}) == "The slowest closed-loop poles move with N."
+    edge = verdicts.SECOND_ORDER_FROM
+    assert verdicts.pid_modal_headline([edge]) == "Under PID with the boundary law (38) as well."
+    assert verdicts.pid_modal_headline([edge - 0.01, np.nan]) == "Except under PID with the boundary law (38)."
+    assert verdicts.pid_modal_headline([np.nan]) == "Under PID with the boundary law (38) as well."
+
+
+@pytest.mark.parametrize("value, text", [(2.4e-3, "3e-03"), (3e-8, "3e-08"), (9.6, "1e+01"), (1e-5, "1e-05"),
+                                         (0.11, "2e-01"), (7.0, "7e+00")])
+def test_ceil_1_rounds_up_to_one_digit(value, text):
+    from vfm_analysis.linear import verdicts
+
+    assert verdicts._ceil_1(value) == text
