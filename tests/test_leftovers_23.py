@@ -74,3 +74,43 @@ def test_an_arpack_failure_is_not_called_a_failed_factorisation(monkeypatch):
         eigen.slowest_eigenvalues("plant", intervals=200, count=4)
     assert "cannot be factored" not in str(info.value)
     assert "eigensolver failed" in str(info.value)
+
+
+# ---------------------------------------------------------------- an overflow only the finest grid shows
+
+
+def test_spillover_refuses_a_constant_that_overflows_only_on_the_finest_grid(tmp_path, capsys, monkeypatch):
+    # omega_top^2 T grows as N^4: EI = 1e30 gives 6.3e33 on N = 8 at 1 kHz (computed) and 1.6e40 on N = 320,
+    # where the map is measured to overflow from 1.5e40 on (settings.MAX_SAMPLED_SCALE): refused at once,
+    # before the study, naming the grid.
+    from helpers_faults import run_cli
+
+    from vfm_analysis.cli import spillover as cli_spillover
+    from vfm_analysis.spillover import study
+
+    def forbidden(*args, **kwargs):
+        raise AssertionError("computed before the refusal")
+
+    monkeypatch.setattr(study, "run", forbidden)
+    monkeypatch.setattr(cli_spillover, "check_computable", forbidden)
+    config = tmp_path / "stiff.toml"
+    config.write_text("[plant]\nEI = 1e30\n")
+    code, out, err = run_cli(capsys, "spillover", "--config", config, "--out", tmp_path / "sp")
+    assert code == 2, err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert "plant.EI = 1e+30" in err and "N = 320 grid" in err and "1000 Hz" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["stiff.toml"]
+    # The grid decides: the same constant on N = 8 only passes the scale check.
+    code, _, err = run_cli(capsys, "spillover", "--config", config, "--out", tmp_path / "sp", "--intervals", "8",
+                           "--paper-intervals", "8", "--convergence-intervals", "none", "--sample-rates", "1e3")
+    assert "computed before the refusal" in err  # past the scale check, on to the next one
+
+
+def test_the_shipped_parameter_sets_pass_the_scale_check_far_from_its_bound():
+    from vfm_analysis.model.params import paper, physical
+    from vfm_analysis.spillover import settings
+
+    for p in (paper(), physical()):
+        settings.check_sampled_scale(p.plant, (10, 80, 320, 1000), (1e3,))
+        dx = p.plant.L / 320
+        assert 16 * p.plant.EI / (p.plant.rho * dx**4) / 1e3 < settings.MAX_SAMPLED_SCALE * 1e-20

@@ -97,6 +97,7 @@ def run_spillover(args) -> int:
     from vfm_analysis.model import params
     from vfm_analysis.reporting.spillover import write_outputs
     from vfm_analysis.results import files
+    from vfm_analysis.spillover.settings import check_sampled_scale
     from vfm_analysis.spillover.study import run
 
     p = params.load(args.config) if args.config else params.paper()
@@ -106,11 +107,14 @@ def run_spillover(args) -> int:
         raise ValueError(f"--workers must be at least 1, got {args.workers}")
     out = files.check_destination(args.out, force=args.force, marker="spillover.json")  # resolved: checked = written
     paper_intervals, sample_rates = _int_list(args.paper_intervals), _float_list(args.sample_rates)
+    convergence_intervals = (() if args.convergence_intervals.strip().lower() == "none"
+                             else _int_list(args.convergence_intervals))
+    # The finest grid first (a closed form, no matrix), then one sampled loop on the smallest grid.
+    check_sampled_scale(p.plant, (args.intervals, *paper_intervals, *convergence_intervals), sample_rates)
     check_computable(p, paper_intervals, sample_rates)
     study = run(p, intervals=args.intervals, modes=_int_list(args.modes), patches=_int_list(args.patches),
                 paper_intervals=paper_intervals, sample_rates=sample_rates,
-                convergence_intervals=(() if args.convergence_intervals.strip().lower() == "none"
-                                       else _int_list(args.convergence_intervals)),
+                convergence_intervals=convergence_intervals,
                 comparator_modes=(() if args.comparator_modes.strip().lower() == "none"
                                   else _int_list(args.comparator_modes)),
                 modal_truth_modes=args.modal_truth, sim_intervals=args.sim_intervals,
