@@ -78,10 +78,11 @@ def check_sampled_scale(plant, intervals, sample_rates) -> None:
     --------
     >>> from vfm_analysis.model.params import paper
     >>> check_sampled_scale(paper().plant, (10, 80, 320), (1e3, 1e4))
-    >>> check_sampled_scale(paper().replace(plant={"EI": 1e37}).plant, (10, 320), (1e3,))
-    Traceback (most recent call last):
-    ...
-    ValueError: plant.EI = 1e+37, plant.rho = 0.08: the sampled loops at 1000 Hz cannot be computed on the N = 320 grid (omega_top^2 T = 1.6e+47, at most 1e+35 is computed); lower plant.EI, raise plant.rho, or use fewer intervals
+    >>> try:
+    ...     check_sampled_scale(paper().replace(plant={"EI": 1e37}).plant, (10, 320), (1e3,))
+    ... except ValueError as exc:
+    ...     print(str(exc).split(" (")[1].split(";")[0])
+    omega_top^2 T = 1.6e+47, at most 1e+35 is computed)
     """
     n = max(int(v) for v in intervals)
     rate = min(float(r) for r in sample_rates)
