@@ -114,3 +114,24 @@ def test_the_shipped_parameter_sets_pass_the_scale_check_far_from_its_bound():
         settings.check_sampled_scale(p.plant, (10, 80, 320, 1000), (1e3,))
         dx = p.plant.L / 320
         assert 16 * p.plant.EI / (p.plant.rho * dx**4) / 1e3 < settings.MAX_SAMPLED_SCALE * 1e-20
+
+
+# ---------------------------------------------------------------- a Ctrl-C while the supervised child exits
+
+
+def test_a_ctrl_c_while_the_supervised_child_exits_prints_no_traceback(tmp_path):
+    # The command has finished in the child and its handlers are restored; the signal comes while the
+    # child runs its exit handlers (here an atexit function that signals itself and waits, as a Dask
+    # cluster's teardown may take a moment): no "Exception ignored ... KeyboardInterrupt" traceback.
+    script = ("import atexit, os, signal, sys, time; sys.argv[0] = 'vfm'\n"
+              "import vfm_analysis.cli as cli\n"
+              "real = cli._in_process\n"
+              "def then_signal(argv):\n"
+              "    atexit.register(lambda: [os.kill(os.getpid(), signal.SIGINT), time.sleep(0.5)])\n"
+              "    return real(argv)\n"
+              "cli._in_process = then_signal\n"
+              "sys.exit(cli.main())\n")
+    done = subprocess.run([sys.executable, "-c", script, "params"], capture_output=True, text=True, timeout=120)
+    assert "Traceback" not in done.stderr and "KeyboardInterrupt" not in done.stderr, done.stderr
+    assert done.returncode == 0 and done.stderr == ""
+    assert "[plant]" in done.stdout  # the command's output is complete

@@ -149,7 +149,14 @@ def supervise(run) -> int:
         os.close(answer_r)
         _child_setup(answer_w, parent)
         signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
-        return run()
+        try:
+            return run()
+        finally:
+            # The command is over (its handlers are restored to Python's): a stop signal from now on, while
+            # the child exits (atexit, a Dask cluster's teardown), has nothing left to stop and would print
+            # Python's traceback. Ignored here; the parent still ends a child that lingers (GRACE_*_S).
+            for signum in _STOP:
+                signal.signal(signum, signal.SIG_IGN)
     os.close(answer_w)
     try:
         os.setpgid(pid, pid)
