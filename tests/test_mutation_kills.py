@@ -341,3 +341,48 @@ def test_ceil_1_rounds_up_to_one_digit(value, text):
     from vfm_analysis.linear import verdicts
 
     assert verdicts._ceil_1(value) == text
+
+
+# ---------------------------------------------------------------- simulation/settling.py
+
+
+def test_settling_time_edges_by_hand():
+    from vfm_analysis.simulation.settling import settling_time
+
+    t = [0.0, 0.5, 1.0, 1.5]
+    assert settling_time(t, [0.1, 0.1, 0.1, 0.1], 0.2) == 0.0          # never above: t[0]
+    assert settling_time([2.0, 3.0], [0.1, 0.1], 0.2) == 2.0            # t[0], not t[1]
+    assert settling_time(t, [0.2, 0.2, 0.2, 0.2], 0.2) == 0.0           # |e| = threshold counts as settled
+    assert settling_time(t, [1.0, 0.2, 0.2, 0.2], 0.2) == 0.5
+    assert settling_time(t, [1.0, 0.1, 1.0, 0.1], 0.2) == 1.5           # the last excursion decides
+    assert np.isnan(settling_time(t, [0.1, 0.1, 0.1, 1.0], 0.2))        # the last sample above
+    assert settling_time(t, [0.1, 0.1, 1.0, 0.1], 0.2) == 1.5           # only the one before last above
+    assert np.isnan(settling_time(t, [0.1, 0.1, 0.1, np.nan], 0.2))     # NaN counts as above
+    assert settling_time([0.0], [0.1], 0.2) == 0.0                      # one sample is data
+    assert settling_time(np.array([0, 1, 2]), np.array([3, 0, 0]), 1) == 1.0  # integer input
+    assert isinstance(settling_time(np.array([0, 1, 2]), np.array([3, 0, 0]), 1), float)
+
+
+@pytest.mark.parametrize("t, e", [([0.0, 1.0], [0.1]), ([[0.0, 1.0]], [[0.1, 0.1]]), ([], [])])
+def test_settling_time_refuses_bad_arrays(t, e):
+    from vfm_analysis.simulation.settling import settling_time
+
+    with pytest.raises(ValueError, match="^t and e must be 1-D arrays of the same length"):
+        settling_time(t, e, 0.1)
+
+
+def test_settling_time_refuses_a_threshold_that_is_not_positive():
+    from vfm_analysis.simulation.settling import settling_time
+
+    for bad in (0.0, -1.0, float("nan")):
+        with pytest.raises(ValueError, match="^threshold must be positive"):
+            settling_time([0.0, 1.0], [0.1, 0.1], bad)
+
+
+def test_settling_times_of_a_run_that_stopped_are_three_nans():
+    from types import SimpleNamespace
+
+    from vfm_analysis.simulation.settling import settling_times
+
+    out = settling_times(SimpleNamespace(status="diverged"))
+    assert len(out) == 3 and all(np.isnan(v) for v in out)
