@@ -386,3 +386,18 @@ def test_settling_times_of_a_run_that_stopped_are_three_nans():
 
     out = settling_times(SimpleNamespace(status="diverged"))
     assert len(out) == 3 and all(np.isnan(v) for v in out)
+
+
+def test_one_truth_resolutions_at_their_edges():
+    # Tolerance 1e-10 max|s| = 1.0 exactly (max|s| = 1e10): a rate of exactly 1.0 is not unstable.
+    rs = _rs()
+    s = np.array([-1e10, 1.0 + 2j, 1.0 - 2j, 5.0 + 0j, 6.0 + 0.5j, 6.0 - 0.5j, 300 + 400j, 300 - 400j])
+    r = rs.unresolvable(s)
+    assert [(e.rate, e.frequency_rad_s) for e in r.unstable] == [(300.0, 400.0), (6.0, 0.5), (5.0, 0.0)]
+    assert all(e.agrees is False and e.below_fraction is False for e in r.unstable)
+    assert r.top_rad_s == ()
+    ref = rs.resolve_against(s, 1000.0, np.array([300 + 400j, 6.0 + 0.5j, 5.0]), fraction=0.5)
+    assert [(e.rate, e.frequency_rad_s) for e in ref.unstable] == [(300.0, 400.0), (6.0, 0.5), (5.0, 0.0)]
+    assert ref.unstable[0].agrees and not ref.unstable[0].below_fraction  # |s| = 500 = 0.5 * 1000: not below
+    assert ref.unstable[1].below_fraction
+    assert ref.rtol == rs.AGREEMENT_RTOL and rs.resolve_against(s, 1e3, None, rtol=0.2).rtol == 0.2
