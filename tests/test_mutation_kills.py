@@ -401,3 +401,55 @@ def test_one_truth_resolutions_at_their_edges():
     assert ref.unstable[0].agrees and not ref.unstable[0].below_fraction  # |s| = 500 = 0.5 * 1000: not below
     assert ref.unstable[1].below_fraction
     assert ref.rtol == rs.AGREEMENT_RTOL and rs.resolve_against(s, 1e3, None, rtol=0.2).rtol == 0.2
+
+
+# ---------------------------------------------------------------- simulation/observables.py
+
+
+def test_curvature_of_a_parabola_and_of_one_sample():
+    # w = c x^2 satisfies the clamp (w = w_x = 0 at 0): the stencil is exact for it inside, kappa_N = 0.
+    from vfm_analysis import paper
+    from vfm_analysis.model import fd
+    from vfm_analysis.simulation import observables
+
+    pl = paper().plant
+    grid = fd.Grid.make(pl, 8)
+    w = 0.3 * grid.x[1:] ** 2
+    kappa = observables.curvature(grid, w)  # one sample, 1-D: made 2-D
+    assert kappa.shape == (1, 9)
+    np.testing.assert_allclose(kappa[0, :-1], 0.6, rtol=1e-12)
+    assert kappa[0, -1] == 0.0
+    both = observables.curvature(grid, np.vstack([w, 2 * w]))
+    np.testing.assert_allclose(both[1, :-1], 1.2, rtol=1e-12)
+
+
+def test_lyapunov_is_a_float_array():
+    # V3 started from a float zero: an object array (np.zeros_like(None)) cannot be saved and loaded back
+    # with allow_pickle=False (issue 22).
+    from vfm_analysis import paper
+    from vfm_analysis.model import fd
+    from vfm_analysis.simulation import observables
+
+    p = paper()
+    grid = fd.Grid.make(p.plant, 6)
+    zeros = np.zeros(2)
+    V = observables.lyapunov(p, grid, np.zeros(2), p.setpoint.theta_d + zeros + 0.01, p.setpoint.r_d + zeros,
+                             np.zeros((2, 6)), zeros, zeros, np.zeros((2, 6)))
+    assert V.dtype == np.float64 and np.all(np.isfinite(V))
+
+
+def test_voltage_of_a_controller_object_is_that_of_its_name():
+    from vfm_analysis import paper
+    from vfm_analysis.controllers import paper as paper_laws
+    from vfm_analysis.model import fd
+    from vfm_analysis.simulation import observables
+
+    p = paper()
+    grid = fd.Grid.make(p.plant, 6)
+    w = np.vstack([np.zeros(7), 1e-3 * grid.x**2])
+    w_t = np.vstack([np.zeros(7), -2e-3 * grid.x**2])
+    theta = np.array([p.setpoint.theta_d, p.setpoint.theta_d + 0.02])
+    by_name = observables.voltage("proposed", p, grid, theta, w, w_t)
+    by_object = observables.voltage(paper_laws.law("proposed"), p, grid, theta, w, w_t)
+    np.testing.assert_array_equal(by_object, by_name)
+    assert np.any(by_name != 0)
