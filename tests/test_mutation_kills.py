@@ -453,3 +453,12 @@ def test_voltage_of_a_controller_object_is_that_of_its_name():
     by_object = observables.voltage(paper_laws.law("proposed"), p, grid, theta, w, w_t)
     np.testing.assert_array_equal(by_object, by_name)
     assert np.any(by_name != 0)
+
+
+def test_top_frequency_refuses_a_rigidity_that_is_not_positive():
+    from vfm_analysis import paper
+
+    rs = _rs()
+    for bad in (0.0, -1.0):
+        with pytest.raises(ValueError, match="^EI must be positive"):
+            rs.top_frequency(paper().plant, 10, EI=bad)
