@@ -462,3 +462,72 @@ def test_top_frequency_refuses_a_rigidity_that_is_not_positive():
     for bad in (0.0, -1.0):
         with pytest.raises(ValueError, match="^EI must be positive"):
             rs.top_frequency(paper().plant, 10, EI=bad)
+
+
+# ---------------------------------------------------------------- spillover/critical.py (sampled survivors)
+
+
+class _Fixed:
+    """A loop with fixed eigenvalues whatever the damping."""
+
+    def __init__(self, s):
+        self.s = np.asarray(s)
+
+    def eigenvalues(self, truth):
+        return self.s
+
+
+def test_a_search_stable_at_its_lower_end_from_a_guess_returns_the_lower_end():
+    c = cr.critical_damping(_Threshold(cr.ETA_MIN / 2), StandInTruth(), "eta", guess=3e-12)
+    assert c.value == cr.ETA_MIN
+
+
+def test_marginal_means_an_undamped_abscissa_above_minus_the_rate_floor():
+    at = cr.critical_damping(_Fixed([-cr.RATE_FLOOR + 1j, -cr.RATE_FLOOR - 1j, -3.0]), StandInTruth(), "eta")
+    assert at.value == 0.0 and at.marginal is False  # exactly -RATE_FLOOR: not above it
+    above = cr.critical_damping(_Fixed([-0.9 * cr.RATE_FLOOR + 1j, -0.9 * cr.RATE_FLOOR - 1j]), StandInTruth(), "eta")
+    assert above.value == 0.0 and above.marginal is True
+
+
+def test_convergence_as_dict_word_for_word():
+    stable = cr.CriticalDamping("eta", 0.0, 1e-12, 1e-3, False, -1.0, False, 1)
+    found = cr.CriticalDamping("eta", 1.23456e-6, 1e-12, 1e-3, False, 2.0, False, 9)
+    zeta = cr.CriticalDamping("zeta", None, 1e-9, 1.0, False, 2.0, False, 3)
+    c = cr.Convergence((80, 160), (2.000049, 1.23456789e-11), (found, stable), (zeta, zeta), (1e-10, 1e-10))
+    assert c.as_dict() == {"intervals": [80, 160], "spectral_abscissa": [2.0, 0.0],
+                           "critical_eta": [1.23e-6, 0.0], "critical_zeta": [None, None],
+                           "converged": {"spectral_abscissa": False, "eta": False, "zeta": True}}
+
+
+def test_the_papers_loop_is_the_free_end_weak_form_and_the_filtered_map_its_eigenvalues():
+    from vfm_analysis import paper
+    from vfm_analysis.spillover import models as sp
+
+    truth = sp.plant_model("fd", 10, paper())
+    a = np.sort_complex(cr.LoopSpec.paper_law().eigenvalues(truth))
+    b = np.sort_complex(cr.LoopSpec.weak_form("free_end").eigenvalues(truth))
+    np.testing.assert_allclose(a, b, rtol=1e-7, atol=1e-7 * np.max(np.abs(a)))
+    loop = cr.LoopSpec.sampled(2e3, "modal_lowpass")
+    A, period = loop.matrix(truth)
+    z = np.linalg.eigvals(A)
+    z = z[np.abs(z) > 1e-300]
+    from_map = np.log(z.astype(complex)) / period
+    direct = loop.eigenvalues(truth)
+    assert period == 1 / 2e3
+    assert cr.abscissa_of(from_map)[0] == pytest.approx(cr.abscissa_of(direct)[0], rel=1e-6, abs=1e-6)
+    np.testing.assert_allclose(np.sort(np.abs(from_map)), np.sort(np.abs(direct[np.isfinite(direct)])), rtol=1e-6)
+
+
+def test_tracking_proves_instability_without_a_given_spectrum():
+    # Seeded from the first dense spectrum found unstable during the search itself (no spectrum passed).
+    from vfm_analysis import paper
+    from vfm_analysis.spillover import models as sp
+
+    p = paper()
+    loop = cr.LoopSpec.design(sp.lqr_observer(sp.plant_model("modal", 2, p), p, strain=False))
+    truth = sp.plant_model("fd", 20, p)
+    dense = cr.critical_damping(loop, truth, "eta", tracking=False)
+    tracked = cr.critical_damping(loop, truth, "eta")
+    assert dense.value is not None and dense.value > dense.lower
+    assert (tracked.value, tracked.evaluations) == (dense.value, dense.evaluations)
+    assert tracked.proved > 0
