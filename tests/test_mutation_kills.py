@@ -531,3 +531,57 @@ def test_tracking_proves_instability_without_a_given_spectrum():
     assert dense.value is not None and dense.value > dense.lower
     assert (tracked.value, tracked.evaluations) == (dense.value, dense.evaluations)
     assert tracked.proved > 0
+
+
+# ---------------------------------------------------------------- controllers/laws.py (run uncompiled too)
+
+
+def _law(case, p, grid, *, t=0.0, theta=None, r=None, w=None, theta_t=0.0, r_t=0.0, w_t=None, z=(0.0, 0.0, 0.0)):
+    from vfm_analysis.controllers import laws
+
+    n = grid.intervals
+    theta = p.setpoint.theta_d if theta is None else theta
+    r = p.setpoint.r_d if r is None else r
+    w = np.zeros(n) if w is None else np.asarray(w, dtype=float)
+    w_t = np.zeros(n) if w_t is None else np.asarray(w_t, dtype=float)
+    return laws.law_inputs(laws.CASES[case], t, theta, r, w, theta_t, r_t, w_t, np.asarray(z, dtype=float),
+                           np.zeros(n), laws.pack_constants(p, grid), grid.weights, np.zeros(n + 1), np.zeros(n))
+
+
+def test_pid_law_gains_each_in_its_place():
+    # (62)-(64) with nine different gains: each input moves tau, u_m, u_L by minus its own gain.
+    from vfm_analysis import paper
+    from vfm_analysis.model import fd
+
+    gains = {f"k{i}": 1.0 + 0.37 * i for i in range(1, 10)}
+    p = paper().replace(pid=gains, plant={"g": 0.0})  # no gravity torque: tau linear in e1
+    grid = fd.Grid.make(p.plant, 6)
+    base = _law("pid", p, grid)
+    for kwargs, out, gain in ((dict(theta=p.setpoint.theta_d + 1e-3), 0, "k1"), (dict(theta_t=1.0), 0, "k2"),
+                              (dict(z=(1.0, 0, 0)), 0, "k3"), (dict(r=p.setpoint.r_d + 1.0), 1, "k4"),
+                              (dict(r_t=1.0), 1, "k5"), (dict(z=(0, 1.0, 0)), 1, "k6"),
+                              (dict(z=(0, 0, 1.0)), 2, "k9")):
+        moved = _law("pid", p, grid, **kwargs)
+        step = 1e-3 if gain == "k1" else 1.0
+        assert (moved[out] - base[out]) / step == pytest.approx(-gains[gain], rel=1e-9), gain
+    w_t = np.zeros(6)
+    w_t[-1] = 1.0
+    assert _law("pid", p, grid, w_t=w_t)[2] - base[2] == pytest.approx(-gains["k8"], abs=1e-12)
+
+
+def test_proposed_law_breach_codes_and_no_inputs_at_a_bound():
+    # |e_i| = lambda_i exactly (set point 0, so e_i is the state itself): breach i, and no input at all.
+    from vfm_analysis import paper
+    from vfm_analysis.controllers import laws
+    from vfm_analysis.model import fd
+
+    p = paper().replace(setpoint={"theta_d": 0.0, "r_d": 0.0})
+    grid = fd.Grid.make(p.plant, 6)
+    lam = [float(laws.performance(0.0, *b)[0]) for b in p.performance.bounds()]
+    w_at = np.zeros(6)
+    w_at[-1] = lam[2]
+    for kwargs, code in ((dict(theta=lam[0]), 1), (dict(r=-lam[1]), 2), (dict(w=w_at), 3),
+                         (dict(theta=lam[0], r=lam[1], w=w_at), 1), (dict(r=lam[1], w=w_at), 2)):
+        assert _law("proposed", p, grid, theta_t=0.3, r_t=0.2, **kwargs) == (0.0, 0.0, 0.0, code), kwargs
+    inside = _law("proposed", p, grid, theta=0.99 * lam[0], theta_t=0.3)
+    assert inside[3] == 0 and inside[0] != 0.0
