@@ -585,3 +585,24 @@ def test_proposed_law_breach_codes_and_no_inputs_at_a_bound():
         assert _law("proposed", p, grid, theta_t=0.3, r_t=0.2, **kwargs) == (0.0, 0.0, 0.0, code), kwargs
     inside = _law("proposed", p, grid, theta=0.99 * lam[0], theta_t=0.3)
     assert inside[3] == 0 and inside[0] != 0.0
+
+
+def test_the_fd_pole_orders_sentence_at_its_edges():
+    from vfm_analysis.linear import verdicts
+    from vfm_analysis.linear.poles import PoleGroup
+
+    edge = verdicts.SECOND_ORDER_FROM  # an order of exactly 1.5 counts as second order
+    at = verdicts.fd_pole_orders_sentence({"link": _pole_group("link", [edge])}, 10)
+    assert "no resolved pole converges at first order" in at and "O(1/N^2) error" in at
+    mixed = _pole_group("mixed", [2.0, 2.1], share=0.5)
+    text = verdicts.fd_pole_orders_sentence({"mixed": mixed}, 10)
+    assert "(-1, -1-0.5j, link share 0.50, 0.50) at second order (observed 2.00, 2.10)" in text
+    # A pole 1e-12 off the real axis is printed complex; only below 1e-12 is it real.
+    tiny = PoleGroup("pid", "fd", "link", np.array([10, 20, 40]), np.array([-1.0 + 1e-12j]), np.ones(1),
+                     np.full((3, 1), 1e-5), np.ones((3, 1), bool), np.full((3, 1), 1e-12), np.array([2.0]))
+    assert "poles (-1+1e-12j) converge" in verdicts.fd_pole_orders_sentence({"link": tiny}, 10)
+    # Only resolved changes bound the first-order poles' changes (an unresolved larger one is left out).
+    changes = np.array([[3e-4], [5e-2], [np.nan]])
+    partly = PoleGroup("pid", "fd", "rigid", np.array([10, 20, 40]), np.array([-2.0 + 0j]), np.zeros(1), changes,
+                       np.array([[True], [False], [False]]), np.full((3, 1), 1e-12), np.array([1.0]))
+    assert "whose changes stay below 3e-04 from N = 10 on" in verdicts.fd_pole_orders_sentence({"rigid": partly}, 10)
