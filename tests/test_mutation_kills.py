@@ -606,3 +606,49 @@ def test_the_fd_pole_orders_sentence_at_its_edges():
     partly = PoleGroup("pid", "fd", "rigid", np.array([10, 20, 40]), np.array([-2.0 + 0j]), np.zeros(1), changes,
                        np.array([[True], [False], [False]]), np.full((3, 1), 1e-12), np.array([1.0]))
     assert "whose changes stay below 3e-04 from N = 10 on" in verdicts.fd_pole_orders_sentence({"rigid": partly}, 10)
+
+
+def test_proposed_law_link_force_with_the_laws_own_piezo_values():
+    # [controller] h_L = 2.5 (the plant's 2): the load per unit of kp4 w + kd4 w_t - g rho c is
+    # (b h_L / beta_L)_plant (beta_L / (h_L b))_law = 2 / 2.5 = 0.8; each w_t moves its node's force by
+    # -weight x 0.8 x kd4.
+    from vfm_analysis import paper
+    from vfm_analysis.model import fd
+
+    p = paper().replace(controller={"h_L": 2.5})
+    grid = fd.Grid.make(p.plant, 6)
+    j = 2
+    w_t = np.zeros(6)
+    w_t[j] = 1.0
+    base, moved = np.zeros(6), np.zeros(6)
+    for f_w, wt in ((base, np.zeros(6)), (moved, w_t)):
+        from vfm_analysis.controllers import laws
+
+        laws.law_inputs(laws.CASES["proposed"], 0.0, p.setpoint.theta_d, p.setpoint.r_d, np.zeros(6), 0.0, 0.0, wt,
+                        np.zeros(3), np.zeros(6), laws.pack_constants(p, grid), grid.weights, np.zeros(7), f_w)
+    expected = -grid.weights[j] * (2.0 / 2.5) * p.proposed.kd4
+    assert moved[j] - base[j] == pytest.approx(expected, rel=1e-12)
+    assert np.all(moved[np.arange(6) != j] == base[np.arange(6) != j])
+
+
+def test_proposed_law_tip_term_with_another_c2_tip_ratio():
+    # c2_tip_ratio = 1.3 adds 0.3 (b h_L/beta_L)(h_L/b) w_xxx(L) = 0.3 h_L^2/beta_L w_xxx(L) at the tip; for
+    # w = a x^2 the scheme's w_xxx(L) is (0 - 2a) / dx (kappa_N = 0, kappa_{N-1} = 2a).
+    from vfm_analysis import paper
+    from vfm_analysis.controllers import laws
+    from vfm_analysis.model import fd
+
+    a = 1e-3
+    out = []
+    for ratio in (1.0, 1.3):
+        p = paper().replace(controller={"c2_tip_ratio": ratio})
+        grid = fd.Grid.make(p.plant, 6)
+        f_w = np.zeros(6)
+        laws.law_inputs(laws.CASES["proposed"], 0.0, p.setpoint.theta_d, p.setpoint.r_d, a * grid.x[1:] ** 2,
+                        0.0, 0.0, np.zeros(6), np.zeros(3), np.zeros(6), laws.pack_constants(p, grid),
+                        grid.weights, np.zeros(7), f_w)
+        out.append(f_w)
+    pl = paper().plant
+    expected = 0.3 * pl.h_L**2 / pl.beta_L * (-2.0 * a / grid.dx)
+    assert out[1][-1] - out[0][-1] == pytest.approx(expected, rel=1e-9)
+    np.testing.assert_array_equal(out[1][:-1], out[0][:-1])
