@@ -652,3 +652,34 @@ def test_proposed_law_tip_term_with_another_c2_tip_ratio():
     expected = 0.3 * pl.h_L**2 / pl.beta_L * (-2.0 * a / grid.dx)
     assert out[1][-1] - out[0][-1] == pytest.approx(expected, rel=1e-9)
     np.testing.assert_array_equal(out[1][:-1], out[0][:-1])
+
+
+# ---------------------------------------------------------------- linear/poles.py (sampled survivors)
+
+
+def test_fitted_order_uses_exactly_the_levels_of_its_range():
+    from vfm_analysis.linear import poles
+
+    assert poles.fitted_order([10, 20, 40], [4e-2, 1e-2, 2.5e-3], [True] * 3) == (2.0, [0, 1, 2])
+
+
+def test_a_change_of_exactly_ten_times_its_bound_is_not_resolved():
+    from vfm_analysis.linear import poles
+
+    # change |2 - 1| / |1| = 1, bound (0.05 + 0.05) / 1 = 0.1: exactly RESOLVED_FACTOR (10) times it.
+    change, ok, bound = poles.resolved_changes(np.array([2.0, 1.0]), np.array([0.05, 0.05]))
+    assert change[0] == 1.0 and bound[0] == pytest.approx(0.1) and not ok[0]
+    change, ok, _ = poles.resolved_changes(np.array([2.0, 1.0]), np.array([0.049, 0.05]))
+    assert ok[0]
+
+
+def test_pole_groups_default_to_the_fd_model_and_use_the_given_parameters():
+    from vfm_analysis import paper
+    from vfm_analysis.linear import poles
+
+    default = poles.pole_groups("pid", sizes=(4, 8), count=1)
+    assert default and all(g.model == "fd" for g in default.values())
+    for g in default.values():
+        assert g.change_bounds.shape == g.changes.shape and np.all(np.isfinite(g.change_bounds[:-1]))
+    stiffer = poles.pole_groups("pid", "fd", sizes=(4, 8), params=paper().replace(pid={"k1": 80.0}), count=1)
+    assert any(not np.allclose(stiffer[k].poles, default[k].poles) for k in default if k in stiffer)
