@@ -615,7 +615,7 @@ def test_proposed_law_link_force_with_the_laws_own_piezo_values():
     from vfm_analysis import paper
     from vfm_analysis.model import fd
 
-    p = paper().replace(controller={"h_L": 2.5})
+    p = paper().replace(controller={"h_L": 2.5}, proposed={"kd4": 23.0})  # kd4 unlike every other gain
     grid = fd.Grid.make(p.plant, 6)
     j = 2
     w_t = np.zeros(6)
@@ -683,3 +683,24 @@ def test_pole_groups_default_to_the_fd_model_and_use_the_given_parameters():
         assert g.change_bounds.shape == g.changes.shape and np.all(np.isfinite(g.change_bounds[:-1]))
     stiffer = poles.pole_groups("pid", "fd", sizes=(4, 8), params=paper().replace(pid={"k1": 80.0}), count=1)
     assert any(not np.allclose(stiffer[k].poles, default[k].poles) for k in default if k in stiffer)
+
+
+def test_proposed_law_tip_term_of_exactly_one():
+    # c2_tip_ratio = 13.5: (13.5 - 1) h_L^2/beta_L = 12.5 x 0.08 = 1.0 N m^2 exactly, still added.
+    from vfm_analysis import paper
+    from vfm_analysis.controllers import laws
+    from vfm_analysis.model import fd
+
+    a = 1e-3
+    p = paper().replace(controller={"c2_tip_ratio": 13.5})
+    grid = fd.Grid.make(p.plant, 6)
+    k = laws.pack_constants(p, grid)
+    assert k[laws.K_TIP_EXTRA] == 1.0
+    forces = []
+    for extra in (1.0, 0.0):
+        k[laws.K_TIP_EXTRA] = extra
+        f_w = np.zeros(6)
+        laws.law_inputs(laws.CASES["proposed"], 0.0, p.setpoint.theta_d, p.setpoint.r_d, a * grid.x[1:] ** 2, 0.0,
+                        0.0, np.zeros(6), np.zeros(3), np.zeros(6), k, grid.weights, np.zeros(7), f_w)
+        forces.append(f_w[-1])
+    assert forces[0] - forces[1] == pytest.approx(-2.0 * a / grid.dx, rel=1e-9)
