@@ -109,8 +109,9 @@ def run_spillover(args) -> int:
     paper_intervals, sample_rates = _int_list(args.paper_intervals), _float_list(args.sample_rates)
     convergence_intervals = (() if args.convergence_intervals.strip().lower() == "none"
                              else _int_list(args.convergence_intervals))
-    # The finest grid first (a closed form, no matrix), then one sampled loop on the smallest grid.
-    check_sampled_scale(p.plant, (args.intervals, *paper_intervals, *convergence_intervals), sample_rates)
+    # The finest grid of the sampled loops (the main one and the convergence grids) first, by a closed form
+    # (no matrix), then one sampled loop on the smallest grid.
+    check_sampled_scale(p.plant, (args.intervals, *convergence_intervals), sample_rates)
     check_computable(p, paper_intervals, sample_rates)
     study = run(p, intervals=args.intervals, modes=_int_list(args.modes), patches=_int_list(args.patches),
                 paper_intervals=paper_intervals, sample_rates=sample_rates,
