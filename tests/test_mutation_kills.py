@@ -704,3 +704,44 @@ def test_proposed_law_tip_term_of_exactly_one():
                         0.0, np.zeros(6), np.zeros(3), np.zeros(6), k, grid.weights, np.zeros(7), f_w)
         forces.append(f_w[-1])
     assert forces[0] - forces[1] == pytest.approx(-2.0 * a / grid.dx, rel=1e-9)
+
+
+# ---------------------------------------------------------------- spillover/verdicts.py (sampled survivors)
+
+
+def test_verdict_ranges_and_link_block_rates_by_hand():
+    from vfm_analysis import paper
+    from vfm_analysis.spillover import verdicts as sv
+
+    assert sv._range([None, 2e-6, 3e-6], " s") == "2e-06 to 3e-06 s"
+    assert sv._range([None, None]) == "unstable up to the maximum" and sv._range([]) == "-"
+    p = paper()
+    rates = sv.link_block_rates(p, 10)
+    assert rates["kd4_over_2rho"] == pytest.approx(p.proposed.kd4 / (2.0 * p.plant.rho), rel=1e-15)
+
+
+@pytest.fixture(scope="module")
+def small_study():
+    from vfm_analysis.spillover.study import run
+
+    return run(intervals=20, modes=(1,), patches=(2,), paper_intervals=(10, 20), observer_scales=(1.0,),
+               sample_rates=(1e4,), modal_truth_modes=8, convergence_intervals=(20, 40), simulate=False,
+               progress=False)
+
+
+def test_verdict_keys_groups_and_headings_word_for_word(small_study):
+    from vfm_analysis.spillover import verdicts as sv
+
+    v = sv.verdicts(small_study)
+    assert v.keys[:2] == ("paper_model", "realisation")
+    assert v["paper_model"].status == "holds" and v["paper_model"].heading == "Holds for the law as the paper models it"
+    groups = {r.group for r in sv.entry_records(small_study)}
+    assert {"truncation", "paper", "patches", "sampled, all held"} <= groups
+    headings = {"holds_ideal_only": "The claim holds for the idealised law, not for every realisable version of it "
+                                    "inside the model's validity",
+                "holds_with_damping": "The claim holds for the idealised law; realisable versions need some damping "
+                                      "inside the model's validity",
+                "undecided": "The claim holds for the idealised law; the realisable versions' instabilities lie "
+                             "beyond the model's validity or belong to the grid, so this model cannot decide them",
+                "holds": "The claim holds for every realisable version tried", "fails": "The claim fails"}
+    assert v["answer"].heading == headings[v["answer"].status]
