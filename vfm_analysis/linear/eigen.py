@@ -408,12 +408,12 @@ def slowest_eigenvalues(case: str, params: Params | None = None, *, intervals: i
     try:
         slow, slow_res = _nearest(A, E, EIGEN_SHIFT, ask)
         top, top_res = _nearest(A, E, complex(0.0, _top_frequency(model)), ask)
+    except (spla.ArpackError, spla.ArpackNoConvergence) as exc:  # before RuntimeError: ArpackError is one
+        raise ValueError(f"{where}: the sparse eigensolver failed ({_first_line(exc)}); the parameters are "
+                         f"probably too extreme, or use `vfm eig` without --slowest (dense)") from None
     except RuntimeError as exc:  # SuperLU: "Factor is exactly singular"
         raise ValueError(f"{where} cannot be factored at its shifts ({_first_line(exc)}): the model is singular "
                          f"or its parameters are too extreme; use `vfm eig` without --slowest (dense)") from None
-    except (spla.ArpackError, spla.ArpackNoConvergence) as exc:
-        raise ValueError(f"{where}: the sparse eigensolver failed ({_first_line(exc)}); the parameters are "
-                         f"probably too extreme, or use `vfm eig` without --slowest (dense)") from None
     chosen = rightmost(_merge(slow, np.concatenate([top, np.conj(top)])), count)
     return SlowestEigenvalues(case, model.intervals, chosen, float(np.max(chosen.real)),
                               float(max(np.max(slow_res), np.max(top_res))))
