@@ -8,7 +8,6 @@ files are written through temporary siblings, so none is ever half-written.
 
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 
@@ -184,7 +183,9 @@ def run_eig(args) -> int:
         if nulls:  # JSON has no NaN or infinity: null, and say why
             data["status"] = ("non-finite values (null) in " + ", ".join(nulls[:3]) + (" ..." if len(nulls) > 3 else "")
                               + ": the parameters overflow double precision in the linear model")
-        print(json.dumps(data, allow_nan=False))
+        from vfm_analysis.results import strict
+
+        print(strict.dumps(data))
         return 0
     size = f"N = {s.intervals}" if s.model == "fd" else f"n = {s.modes}"
     print(f"# {s.case}, {s.model} model, {size}: {s.eigenvalues.size} eigenvalues [1/s], "
@@ -210,7 +211,9 @@ def _run_slowest(args, params) -> int:
         s = slowest_from_dense(args.case, args.model, params, modes=args.modes, count=args.slowest)
     out = s.as_dict()
     if args.json:
-        print(json.dumps(out, allow_nan=False))
+        from vfm_analysis.results import strict
+
+        print(strict.dumps(out))
         return 0
     size = f"N = {out['intervals']}" if out["model"] == "fd" else f"n = {out['modes']}"
     print(f"# {out['case']}, {out['model']} model, {size}: the {out['count']} slowest eigenvalues [1/s] "

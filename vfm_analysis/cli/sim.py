@@ -19,7 +19,6 @@ with ``vfm simulate --case CASE --config DIR/params.toml``.
 
 from __future__ import annotations
 
-import json
 import os
 import sys
 from pathlib import Path
@@ -27,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from vfm_analysis.model.params import PRESETS, Params, load, paper, preset, to_toml
-from vfm_analysis.results import files
+from vfm_analysis.results import files, strict
 from vfm_analysis.simulation.simulate import MAX_STEPS, simulate
 from vfm_analysis.simulation.simulate import check_feasible as check_run
 
@@ -352,8 +351,7 @@ def run_figures(args) -> int:
             "not_run": not_run,
             "not_drawn": not_drawn,
         }
-        (tmp / "figures.json").write_text(json.dumps(manifest, indent=2, allow_nan=False) + "\n",
-                                          encoding="utf-8")
+        (tmp / "figures.json").write_text(strict.json_text(manifest, digits=None), encoding="utf-8")
     stopped = [r for r in results.values() if r.status != "completed"]
     if stopped or not_run or not_drawn:
         skipped = f"; not run: {', '.join(not_run)}" if not_run else ""

@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from vfm_analysis.results import strict
 from vfm_analysis.studies.sweep.folder import META_FILE, RUNS_DIR, TABLE_FILE
 from vfm_analysis.studies.sweep.metrics import column_label
 from vfm_analysis.studies.sweep.point import one_line
@@ -103,7 +104,7 @@ class Sweep:
             The table's columns on the grid (or along ``run``).
         """
         flat = self.table.to_xarray()
-        flat.attrs["spec"] = json.dumps(self.spec, sort_keys=True)
+        flat.attrs["spec"] = strict.dumps(self.spec, sort_keys=True)
         flat.attrs["case"] = self.case
         if self.kind != "grid":
             return flat
