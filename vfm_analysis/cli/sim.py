@@ -270,6 +270,19 @@ PARAM_NOTES = {
         "beta_L": "[m^3/F] impermittivity the laws assume (absent: the plant's)",
         "c2_tip_ratio": "[-] factor on c2 in the tip term (38) only (1: the paper's)",
     },
+    "sensors": {
+        "theta_std": "[rad] noise std on the measured theta (0: none)",
+        "r_std": "[m] noise std on the measured r (0: none)",
+        "w_L_std": "[m] noise std on the measured tip deflection w_L (0: none)",
+        "w_std": "[m] noise std on the measured w at the interior nodes (0: none)",
+        "theta_t_std": "[rad/s] noise std on the measured theta_t (0: none)",
+        "r_t_std": "[m/s] noise std on the measured r_t (0: none)",
+        "w_L_t_std": "[m/s] noise std on the measured w_L_t (0: none)",
+        "w_t_std": "[m/s] noise std on the measured w_t at the interior nodes (0: none)",
+        "seed": "seed of the noise (the same seed: the same run)",
+        "rates": "measured | differences: rates measured, or backward differences of the noisy positions",
+        "sample_period": "[s] sensor sample period the noise is held over (absent: the time step)",
+    },
 }
 
 

@@ -35,6 +35,7 @@ __all__ = [
     "Choices",
     "Actuators",
     "ControllerModel",
+    "Sensors",
     "Params",
     "check_initial_errors",
     "paper",
@@ -460,6 +461,70 @@ class ControllerModel:
 _NOMINAL = ("rho", "M", "g", "h_L", "beta_L")
 
 
+@dataclass(frozen=True)
+class Sensors:
+    """White noise on what the laws measure (not in the paper: none by default).
+
+    The noise is added to the measurements a law sees (never to the plant's
+    state): ``theta``, ``r``, the deflection ``w`` at the nodes x_1..x_N (the
+    field the distributed voltage, its curvature and the gravity
+    compensation are formed from; its tip node is ``w_L``), and their rates.
+    Each is a Gaussian sample of the given standard deviation, drawn
+    independently per measurement and per sensor sample and held over the
+    sensor sample period (default: the time step dt). White noise held over a
+    period T has the two-sided spectral density std^2 T: the same std has a
+    smaller effect on a run with a smaller step (see
+    :mod:`vfm_analysis.simulation.sensing`).
+
+    Parameters
+    ----------
+    theta_std : float
+        Noise on the joint angle theta [rad] (0, the default: none).
+    r_std : float
+        Noise on the cart position r [m].
+    w_L_std : float
+        Noise on the tip deflection w_L = w(L) [m] (e3 and the tip node of the field).
+    w_std : float
+        Noise on the deflection w(x_j) [m] at the interior nodes x_1..x_{N-1}.
+    theta_t_std, r_t_std, w_L_t_std, w_t_std : float
+        Noise on the measured rates theta_t [rad/s], r_t [m/s], w_L_t [m/s]
+        and w_t(x_j) [m/s] at the interior nodes (``rates = "measured"`` only).
+    seed : int
+        Seed of the noise (numpy's default Generator): the same seed gives the same run.
+    rates : {"measured", "differences"}
+        ``measured``: the rates are measured, each with its own noise;
+        ``differences``: the law sees the backward difference quotients of the
+        noisy positions over one sensor sample period (their noise only).
+    sample_period : float or None
+        The sensor sample period [s] the noise is held over (and the
+        differences taken over); None (the default): the time step. The
+        simulator realises it in whole steps.
+    """
+
+    theta_std: float = 0.0
+    r_std: float = 0.0
+    w_L_std: float = 0.0
+    w_std: float = 0.0
+    theta_t_std: float = 0.0
+    r_t_std: float = 0.0
+    w_L_t_std: float = 0.0
+    w_t_std: float = 0.0
+    seed: int = 0
+    rates: str = "measured"
+    sample_period: float | None = None
+
+    @property
+    def active(self) -> bool:
+        """True when the laws see anything but the exact state (a std above 0 or rates by differences)."""
+        return self.rates != "measured" or any(getattr(self, k) > 0 for k in SENSOR_STDS)
+
+
+#: The standard deviations of :class:`Sensors`, positions then rates.
+SENSOR_STDS = ("theta_std", "r_std", "w_L_std", "w_std", "theta_t_std", "r_t_std", "w_L_t_std", "w_t_std")
+#: The values ``sensors.rates`` may take.
+SENSOR_RATES = ("measured", "differences")
+
+
 #: The time integrators a run may ask for (``numerics.integrator``).
 INTEGRATORS = ("rk4", "implicit", "auto")
 
@@ -495,6 +560,8 @@ class Params:
         Actuator limits and delays, ``[actuators]``.
     controller : ControllerModel
         The plant values the laws assume, ``[controller]``.
+    sensors : Sensors
+        Noise on what the laws measure, ``[sensors]``.
     """
 
     plant: Plant = field(default_factory=Plant)
@@ -507,6 +574,7 @@ class Params:
     choices: Choices = field(default_factory=Choices)
     actuators: Actuators = field(default_factory=Actuators)
     controller: ControllerModel = field(default_factory=ControllerModel)
+    sensors: Sensors = field(default_factory=Sensors)
 
     def __post_init__(self) -> None:
         validate(self)
@@ -556,6 +624,7 @@ _GROUP_CLASSES = {
     "choices": Choices,
     "actuators": Actuators,
     "controller": ControllerModel,
+    "sensors": Sensors,
 }
 
 # Physical constants that must be strictly positive (g may be zero: a
@@ -574,7 +643,8 @@ def _plain(group: str, key: str, value: Any) -> Any:
         if kind in "iuf":
             value = value.item()  # a float32 keeps its own value (0.05 as float32 is 0.0500000007...)
     default = getattr(_GROUP_CLASSES[group](), key) if group in _GROUP_CLASSES else None
-    if (isinstance(default, float) or group in ("controller", "actuators")) and isinstance(value, int) \
+    if (isinstance(default, float) or group in ("controller", "actuators")
+            or (group, key) == ("sensors", "sample_period")) and isinstance(value, int) \
             and not isinstance(value, bool):
         value = float(value)
     return value
@@ -729,6 +799,28 @@ def _check_hardware(group: str, key: str, value: Any) -> None:
         raise ValueError(f"{group}.{key} must be non-negative, got {value!r}")
 
 
+def _check_sensor(key: str, value: Any) -> None:
+    """[sensors]: stds finite and >= 0, seed a non-negative integer, rates named, sample_period None or > 0."""
+    if key == "rates":
+        if value not in SENSOR_RATES:
+            raise ValueError(f"sensors.rates = {value!r} is not allowed; allowed: {', '.join(SENSOR_RATES)}")
+        return
+    if key == "seed":
+        if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+            raise ValueError(f"sensors.seed must be a non-negative integer, got {value!r}")
+        return
+    if key == "sample_period" and value is None:
+        return
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or math.isnan(value):
+        raise ValueError(f"sensors.{key} must be a number, got {value!r}")
+    if not math.isfinite(value):
+        raise ValueError(f"sensors.{key} must be finite, got {value!r}")
+    if key == "sample_period" and value <= 0:
+        raise ValueError(f"sensors.sample_period must be positive (absent: the time step), got {value!r}")
+    if key.endswith("_std") and value < 0:
+        raise ValueError(f"sensors.{key} must be non-negative (0: no noise), got {value!r}")
+
+
 def validate(p: Params) -> None:
     """Refuse inconsistent parameters with a message naming the key.
 
@@ -763,6 +855,8 @@ def validate(p: Params) -> None:
                 continue
             elif group in ("actuators", "controller"):
                 _check_hardware(group, f.name, value)
+            elif group == "sensors":
+                _check_sensor(f.name, value)
             elif group == "numerics" and f.name == "integrator":
                 if value not in INTEGRATORS:
                     raise ValueError(f"numerics.integrator = {value!r} is not allowed; allowed: "
@@ -798,6 +892,14 @@ def validate(p: Params) -> None:
         for f in fields(getattr(p, group)):
             if getattr(getattr(p, group), f.name) < 0:
                 raise ValueError(f"{group}.{f.name} must be non-negative, got {getattr(getattr(p, group), f.name)!r}")
+
+    sensors = p.sensors
+    if sensors.rates == "differences":
+        for key in ("theta_t_std", "r_t_std", "w_L_t_std", "w_t_std"):
+            if getattr(sensors, key) != 0:
+                raise ValueError(f"sensors.{key} = {getattr(sensors, key)!r} needs sensors.rates = 'measured'; with "
+                                 f"'differences' the rates are difference quotients of the noisy positions: "
+                                 f"leave it 0")
 
     num = p.numerics
     if num.intervals < 4:
@@ -877,6 +979,8 @@ _TABLE_NOTES = {
     "choices": "the paper's open points (model.md section 8)",
     "actuators": "actuator limits (inf: none) and transport delays [s] (0: none); not in the paper",
     "controller": "the plant values the laws assume (absent: the plant's); c2_tip_ratio scales c2 in (38) only",
+    "sensors": "white noise on what the laws measure (std per sensor sample; 0: none), its seed and how rates are "
+               "formed; not in the paper",
 }
 
 
@@ -891,15 +995,15 @@ def to_toml(p: Params) -> str:
     Returns
     -------
     str
-        The document, one commented table per group; the ``[actuators]`` and
-        ``[controller]`` tables only when they differ from their defaults,
+        The document, one commented table per group; the ``[actuators]``,
+        ``[controller]`` and ``[sensors]`` tables only when they differ from their defaults,
         and None values left out. :func:`from_toml` reads it back to ``p``.
     """
     lines = ["# vfm_analysis parameters (Xing & Liu, JSV 2018). Edit and load again with vfm_analysis.load "
              "(or as a config file)."]
     for group in _GROUPS:
         obj = getattr(p, group)
-        if group in ("actuators", "controller") and obj == _GROUP_CLASSES[group]():
+        if group in ("actuators", "controller", "sensors") and obj == _GROUP_CLASSES[group]():
             continue  # the paper's ideal hardware and exact model: files written before these tables stay as they were
         lines += ["", f"# {_TABLE_NOTES[group]}", f"[{group}]"]
         for f in fields(obj):
@@ -949,7 +1053,8 @@ def from_dict(data: dict, base: Params | None = None) -> Params:
             # TOML writes 40 for 40.0; accept integers where floats are expected.
             if isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
                 value = float(value)
-            if (name == "numerics" and key == "dt" or name in ("controller", "actuators")) and isinstance(value, int) \
+            if (name == "numerics" and key == "dt" or name in ("controller", "actuators")
+                    or (name, key) == ("sensors", "sample_period")) and isinstance(value, int) \
                     and not isinstance(value, bool):
                 value = float(value)
             cleaned[key] = value

@@ -36,6 +36,7 @@ from vfm_analysis.simulation.kernel import (
     monitor_funnels,
     plant_derivative,
 )
+from vfm_analysis.simulation.sensing import sense
 
 __all__ = ["ControllerError", "GenericStepper", "Measurements", "UnknownMeasurement", "check_actuators",
            "measurements", "plant_derivative"]
@@ -178,9 +179,10 @@ def _reason(exc: BaseException) -> str:
 class _Closed:
     """f(t, Y) of plant and controller together, Y = (plant state, controller states)."""
 
-    def __init__(self, controller, n, k, grid, damping, size, line=None):
+    def __init__(self, controller, n, k, grid, damping, size, line=None, sensors=None):
         self.c = controller
         self.line = line  # actuation.DelayLine of tau, u_m, u_L, or None (ideal actuators)
+        self.sensors = sensors  # sensing.NoiseSource, or None (the controller measures the exact state)
         self.demand = (0.0, 0.0, 0.0)
         self.n = n
         self.k = k.copy()
@@ -202,7 +204,15 @@ class _Closed:
         Y.flags.writeable = False  # one flag for every view below: the controller cannot edit the state
         yp = Y[:size]
         xc = Y[size:]
-        m = measurements(yp, self.n)
+        if self.sensors is None:
+            m = measurements(yp, self.n)
+        else:  # what the controller measures: the state with the sensor noise of this step (sensing.sense)
+            src = self.sensors
+            step = ev // 4
+            k = step // src.settings.steps
+            measured = np.empty(4 + 2 * self.n)
+            sense(src.settings.config(k), src.rows(k, k), src.memory, step, stage == 0, yp, measured)
+            m = measurements(measured, self.n)
         try:
             inputs, f_w = check_actuators(self.c.output(t, xc, m), self.n, self.allowed)
             rates = self._rates(t, xc, m) if self.has_states else None
@@ -269,6 +279,9 @@ class GenericStepper(Stepper):
         Delays and limits tau, u_m, u_L as the kernel does.
     record : ndarray (S, 6), optional
         Receives each sample's demanded and applied inputs (with ``line``).
+    sensors : sensing.NoiseSource, optional
+        The run's sensor noise: the controller's measurements dict then holds the measured values
+        (:func:`~vfm_analysis.simulation.sensing.sense`), the plant integrates the true state.
 
     Raises
     ------
@@ -278,9 +291,10 @@ class GenericStepper(Stepper):
 
     cost_per_step = (3e-5, 0.0)  # a one-line Python function at N = 10 (see the module's description)
 
-    def __init__(self, controller, y0, x0, n, k, grid, damping, plan_, thd, rd, bounds, line=None, record=None):
+    def __init__(self, controller, y0, x0, n, k, grid, damping, plan_, thd, rd, bounds, line=None, record=None,
+                 sensors=None):
         size = y0.size
-        self.f = _Closed(controller, n, k, grid, damping, size, line)
+        self.f = _Closed(controller, n, k, grid, damping, size, line, sensors)
         x0 = np.asarray(x0)
         if x0.dtype.kind not in "iuf" or x0.shape != (self.f.nx,):
             raise ValueError(f"controller {self.f.name!r}: initial_state() must return {self.f.nx} real numbers (one "

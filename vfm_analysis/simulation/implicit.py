@@ -58,6 +58,7 @@ from vfm_analysis.simulation.kernel import (
     _stiffness_band,  # Khat's five diagonals, as the RK4 kernel has them
     monitor_funnels,
 )
+from vfm_analysis.simulation.sensing import sense
 
 __all__ = ["ImplicitStepper", "NEWTON_RTOL", "Q_ABS", "MAX_ITERATIONS", "COST_PER_STEP", "NEWTON_FAILED"]
 
@@ -87,6 +88,36 @@ def _law(case, t, y, n, w0, k, weights, kappa, f_w):
     """(tau, u_m, u_L, breach) of the law at (t, y); the link forces into ``f_w``."""
     return laws.law_inputs(case, t, y[0], y[1], y[2 : 2 + n], y[2 + n], y[3 + n], y[4 + n : 4 + 2 * n],
                            y[4 + 2 * n : 7 + 2 * n], w0, k, weights, kappa, f_w)
+
+
+@numba.njit(cache=True)
+def _law_measured(case, t, y, n, w0, k, weights, kappa, f_w, noise, step, start, y_meas, dw, khat):
+    """:func:`_law` on what the law measures at ``step`` (:func:`~vfm_analysis.simulation.sensing.sense`).
+
+    The law's forces are those of the measured state, but for the short-circuit stiffness -EI_eff Khat w,
+    the plant's, which acts on the true deflections: f_w += EI_eff Khat (w_measured - w).
+    ``y_meas`` receives the measured state (the law's own states z are taken as they are).
+    """
+    cfg, table, memory = noise
+    size = 4 + 2 * n
+    sense(cfg, table, memory, step, start, y, y_meas[:size])
+    for i in range(size, y.size):
+        y_meas[i] = y[i]
+    tau, u_m, u_L, breach = _law(case, t, y_meas, n, w0, k, weights, kappa, f_w)
+    for j in range(n):
+        dw[j] = y_meas[2 + j] - y[2 + j]
+    fd.apply_stiffness(dw, k[laws.K_DX], kappa, khat)
+    ei_eff = k[laws.K_EIEFF]
+    for j in range(n):
+        f_w[j] += ei_eff * khat[j]
+    return tau, u_m, u_L, breach
+
+
+@numba.njit(cache=True)
+def _position_noise(noise, step, i):
+    """The noise of position ``i`` (state index) at ``step``: what the law's integral states integrate beyond e."""
+    cfg, table, _ = noise
+    return table[step // int(cfg[1]) - int(cfg[3]), i]
 
 
 # ------------------------------------------------------------------ banded LU (2 sub-, 2 super-diagonals)
@@ -188,7 +219,7 @@ def _funnel_breach(case, t, y, n, k):
 
 @numba.njit(cache=True)
 def _march_implicit(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
-                    states, inputs, sample_index, crossed, lu, x1, x2, border, accel, stats, kv):
+                    states, inputs, sample_index, crossed, lu, x1, x2, border, accel, stats, kv, noise=None):
     """Advance ``y`` by up to ``n_steps`` implicit midpoint steps in place.
 
     The interface mirrors the RK4 core's: a sample (state and the law's
@@ -203,6 +234,10 @@ def _march_implicit(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights
     -kv Khat w_t (:func:`fd.apply_stiffness`) acts on the link at the midpoint, and a state of
     size 2N + 8 integrates its dissipated power into its last entry [J] by the same midpoint rule
     (so that energy plus dissipated work is conserved as the energy is).
+    ``noise`` is None (the law sees the exact state) or the sensor noise of
+    :meth:`~vfm_analysis.simulation.sensing.NoiseSource.kernel_argument`: the law is then evaluated
+    on the measured state (:func:`_law_measured`), held over the step, and its integral states
+    integrate the measured errors.
     Returns (status, steps_taken, next_sample_index, breach_index): status 0
     completed, 1 funnel breach, 2 diverged (the state became non-finite), 3 the
     step's Newton iteration did not converge in :data:`MAX_ITERATIONS` (the
@@ -233,10 +268,19 @@ def _march_implicit(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights
     for j in range(n):
         J0 += masses[j] * nodes[j] * nodes[j]
     extra0, extra1, p11, p12, p21, p22 = border[0], border[1], border[2], border[3], border[4], border[5]
+    if noise is not None:
+        y_meas = np.empty(size)
+        dw = np.empty(n)
+        khat_n = np.empty(n)
 
     for step in range(n_steps):
         t0 = (step0 + step) * dt
         tm = t0 + h
+        if noise is not None:  # the step's sensor sample (rates by differences take its positions here)
+            _law_measured(case, t0, y, n, w0, k, weights, kappa, f_w, noise, step0 + step, True, y_meas, dw, khat_n)
+            xi_1 = _position_noise(noise, step0 + step, 0)
+            xi_2 = _position_noise(noise, step0 + step, 1)
+            xi_3 = _position_noise(noise, step0 + step, 1 + n)
         for i in range(n + 2):
             v0[i] = y[iv + i]
             # First guess: the midpoint accelerations extrapolated linearly from the last two steps.
@@ -250,10 +294,17 @@ def _march_implicit(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights
             for i in range(n + 2):
                 ym[i] = y[i] + h * vm[i]
                 ym[iv + i] = vm[i]
-            ym[iz] = y[iz] + h * (ym[0] - thd)
-            ym[iz + 1] = y[iz + 1] + h * (ym[1] - rd)
-            ym[iz + 2] = y[iz + 2] + h * ym[1 + n]
-            tau, u_m, u_L, breach = _law(case, tm, ym, n, w0, k, weights, kappa, f_w)
+            if noise is None:
+                ym[iz] = y[iz] + h * (ym[0] - thd)
+                ym[iz + 1] = y[iz + 1] + h * (ym[1] - rd)
+                ym[iz + 2] = y[iz + 2] + h * ym[1 + n]
+                tau, u_m, u_L, breach = _law(case, tm, ym, n, w0, k, weights, kappa, f_w)
+            else:  # the law on the measured midpoint; its integrals of the measured errors
+                ym[iz] = y[iz] + h * (ym[0] + xi_1 - thd)
+                ym[iz + 1] = y[iz + 1] + h * (ym[1] + xi_2 - rd)
+                ym[iz + 2] = y[iz + 2] + h * (ym[1 + n] + xi_3)
+                tau, u_m, u_L, breach = _law_measured(case, tm, ym, n, w0, k, weights, kappa, f_w, noise,
+                                                      step0 + step, False, y_meas, dw, khat_n)
             if breach != 0:
                 return FUNNEL_BREACH, step, sample_index, breach
             if kv != 0.0:  # Kelvin-Voigt: -kv Khat w_t at the midpoint rates
@@ -358,6 +409,8 @@ def _march_implicit(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights
             total += y[i] + y[iv + i]
         # z_m = z_n + h e(q_m) with the final q_m = (q_n + q_{n+1}) / 2.
         z_rates = (y[0] - h * vm[0] - thd, y[1] - h * vm[1] - rd, y[1 + n] - h * vm[2 + n - 1])
+        if noise is not None:  # the measured errors
+            z_rates = (z_rates[0] + xi_1, z_rates[1] + xi_2, z_rates[2] + xi_3)
         for i in range(3):
             y[iz + i] += dt * z_rates[i]
             total += y[iz + i]
@@ -373,15 +426,25 @@ def _march_implicit(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights
         t1 = (step0 + step + 1) * dt
         lam1, lam2, lam3 = _bounds(t1, k)
         monitor_funnels(t1, y[0] - thd, y[1] - rd, y[1 + n], lam1, lam2, lam3, crossed)
+        if noise is not None:  # the next step's measurements: the sample's inputs and the law's breach test
+            _law_measured(case, t1, y, n, w0, k, weights, kappa, f_w, noise, step0 + step + 1, True, y_meas, dw,
+                          khat_n)
         if sample_index < states.shape[0] and (step0 + step + 1) % every == 0:
             for i in range(size):
                 states[sample_index, i] = y[i]
-            tau, u_m, u_L, breach = _law(case, t1, y, n, w0, k, weights, kappa, f_w)
+            if noise is None:
+                tau, u_m, u_L, breach = _law(case, t1, y, n, w0, k, weights, kappa, f_w)
+            else:
+                tau, u_m, u_L, breach = _law_measured(case, t1, y, n, w0, k, weights, kappa, f_w, noise,
+                                                      step0 + step + 1, True, y_meas, dw, khat_n)
             inputs[sample_index, 0] = tau
             inputs[sample_index, 1] = u_m
             inputs[sample_index, 2] = u_L
             sample_index += 1
-        breach = _funnel_breach(case, t1, y, n, k)
+        if noise is None:
+            breach = _funnel_breach(case, t1, y, n, k)
+        else:
+            breach = _funnel_breach(case, t1, y_meas, n, k)
         if breach != 0:
             return FUNNEL_BREACH, step + 1, sample_index, breach
     return COMPLETED, n_steps, sample_index, 0
@@ -460,15 +523,18 @@ class ImplicitStepper(Stepper):
         Packed constants (:func:`laws.pack_constants`).
     y : ndarray
         Initial state; the Jacobians are probed there, at t = 0.
+    sensors : NoiseSource, optional
+        The run's sensor noise (:mod:`vfm_analysis.simulation.sensing`; None: the law sees the exact state).
     """
 
-    def __init__(self, code, grid, dt, w0, k, y):
+    def __init__(self, code, grid, dt, w0, k, y, sensors=None):
         n = grid.intervals
         self.code = int(code)
         self.grid = grid
         self.dt = float(dt)
         self.w0 = w0
         self.k = k
+        self.sensors = sensors
         h = 0.5 * self.dt
         Kb, Cb, (k00, c00, k11, c11) = _probe_jacobians(self.code, y, 0.0, n, w0, k, grid.weights)
         # Kelvin-Voigt damping of the short-circuit link (a plant property, as in the RK4 kernel): its
@@ -509,8 +575,14 @@ class ImplicitStepper(Stepper):
     def evaluate(self, y, t=0.0):
         """The law's inputs (tau, u_m, u_L) at (t, y) and its breach index (0 inside the funnels)."""
         n = self.grid.intervals
-        tau, u_m, u_L, breach = _law(self.code, float(t), y, n, self.w0, self.k, self.grid.weights,
-                                     np.zeros(n + 1), np.zeros(n))
+        if self.sensors is None:
+            tau, u_m, u_L, breach = _law(self.code, float(t), y, n, self.w0, self.k, self.grid.weights,
+                                         np.zeros(n + 1), np.zeros(n))
+        else:  # the measurements of the step at t
+            step = int(round(float(t) / self.dt))
+            tau, u_m, u_L, breach = _law_measured(self.code, float(t), y, n, self.w0, self.k, self.grid.weights,
+                                                  np.zeros(n + 1), np.zeros(n), self.sensors.kernel_argument(step, 0),
+                                                  step, True, np.empty(y.size), np.empty(n), np.empty(n))
         if breach:
             return np.zeros(3), int(breach)
         return np.array([tau, u_m, u_L]), 0
@@ -518,6 +590,18 @@ class ImplicitStepper(Stepper):
     def march(self, y, step0, n_steps, every, states, inputs, sample_index, crossed):
         """Up to ``n_steps`` steps in place: (status, steps_taken, next_sample_index, breach_index)."""
         g = self.grid
-        return _march_implicit(self.code, y, step0, self.dt, n_steps, every, g.intervals, self.w0, self.k,
-                               g.nodes, g.weights, g.masses, states, inputs, sample_index, crossed,
-                               self.lu, self.x1, self.x2, self.border, self.accel, self.stats, self.kv)
+        if self.sensors is None:
+            return _march_implicit(self.code, y, step0, self.dt, n_steps, every, g.intervals, self.w0, self.k,
+                                   g.nodes, g.weights, g.masses, states, inputs, sample_index, crossed,
+                                   self.lu, self.x1, self.x2, self.border, self.accel, self.stats, self.kv)
+        # With sensor noise: marches whose noise tables stay small (the run does not depend on the split).
+        done, most = 0, self.sensors.max_steps()
+        while True:
+            todo = min(most, n_steps - done)
+            status, taken, sample_index, breach = _march_implicit(
+                self.code, y, step0 + done, self.dt, todo, every, g.intervals, self.w0, self.k, g.nodes, g.weights,
+                g.masses, states, inputs, sample_index, crossed, self.lu, self.x1, self.x2, self.border, self.accel,
+                self.stats, self.kv, self.sensors.kernel_argument(step0 + done, todo))
+            done += taken
+            if status != 0 or done >= n_steps:
+                return status, done, sample_index, breach

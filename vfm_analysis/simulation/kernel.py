@@ -19,6 +19,7 @@ import numba
 import numpy as np
 
 from vfm_analysis.controllers import laws, layout
+from vfm_analysis.simulation.sensing import sense
 
 # ------------------------------------------------------------------ kernel
 
@@ -118,10 +119,11 @@ class Stepper:
     """The interface of every stepper: the fused laws' and the generic path's.
 
     The fused laws' steppers are the entries of :data:`vfm_analysis.simulation.steppers.METHODS`; one is
-    built once per run, ``METHODS[plan.method](law, grid, plan, y, w0, k, damping, act)``, with ``y``
-    the initial state (advanced in place by :meth:`march`), ``w0`` the initial deflection [m], ``k``
-    the packed constants, ``damping`` the kernel's damping argument and ``act`` its actuator
-    argument (None for ideal actuators; only RK4 takes one).
+    built once per run, ``METHODS[plan.method](law, grid, plan, y, w0, k, damping, act, sensors)``, with
+    ``y`` the initial state (advanced in place by :meth:`march`), ``w0`` the initial deflection [m], ``k``
+    the packed constants, ``damping`` the kernel's damping argument, ``act`` its actuator
+    argument (None for ideal actuators; only RK4 takes one) and ``sensors`` the run's
+    :class:`~vfm_analysis.simulation.sensing.NoiseSource` (None: the law sees the exact state).
     """
 
     #: Rough wall cost of one step [s] as (a, b): a + b N (the progress bar; measured by benchmarks/run.py).
@@ -195,6 +197,31 @@ def _delayed(hist, i, m, ev, write, demand):
     return old
 
 
+@numba.njit(cache=True)
+def _noise_forces(law_k, a_pos, a_rate, lw, lv, w, w_t, band, weights, out):
+    """The law's nodal forces of its measurement errors into ``out``; returns int (measured - true) w dx.
+
+    ``law_k`` Khat is the law's own curvature feedback (the proposed law's EI - EI_eff, 0 under the
+    others), ``a_pos`` and ``a_rate`` the voltage's coefficients of w and w_t per unit weight.
+    """
+    n = w.size
+    xi_int = 0.0
+    for j in range(n):
+        xi_int += weights[j] * (lw[j] - w[j])
+    for j in range(n):
+        kx = band[2, j] * (lw[j] - w[j])
+        if j >= 2:
+            kx += band[0, j] * (lw[j - 2] - w[j - 2])
+        if j >= 1:
+            kx += band[1, j] * (lw[j - 1] - w[j - 1])
+        if j + 1 < n:
+            kx += band[3, j] * (lw[j + 1] - w[j + 1])
+        if j + 2 < n:
+            kx += band[4, j] * (lw[j + 2] - w[j + 2])
+        out[j] = -law_k * kx - weights[j] * (a_pos * (lw[j] - w[j]) + a_rate * (lv[j] - w_t[j]))
+    return xi_int
+
+
 @numba.njit(inline="always")
 def _record(rec, vrec, row, values, volt, v_dem, v_app):
     """A sample's demanded and applied (tau, u_m, u_L) and, if formed, its voltages."""
@@ -208,7 +235,7 @@ def _record(rec, vrec, row, values, volt, v_dem, v_app):
 
 @numba.njit(cache=True, fastmath=_FAST, error_model="numpy")
 def _march(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
-           states, inputs, sample_index, crossed, evaluate, dy_out, u_out, forcing, damping, act=None):
+           states, inputs, sample_index, crossed, evaluate, dy_out, u_out, forcing, damping, act=None, noise=None):
     """The compiled core: RK4 steps of the fused right-hand side, or one evaluation.
 
     The right-hand side fuses the law (as :func:`laws.law_inputs`) and
@@ -237,6 +264,13 @@ def _march(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
     :func:`vfm_analysis.simulation.actuation.kernel_arguments`: limits and
     delays of tau, u_m, u_L and the voltage, their delay lines and records
     (see that module for what a delayed, limited input is at a stage).
+
+    ``noise`` is None (the laws see the exact state: this code, unchanged)
+    or the tuple of :meth:`vfm_analysis.simulation.sensing.NoiseSource.kernel_argument`:
+    the law then reads the measured state of :func:`~vfm_analysis.simulation.sensing.sense`
+    (its errors, rates, gravity compensation, voltage and curvature; the PID's integral states integrate
+    the measured errors), the plant the true one; the law's nodal forces from the difference of the
+    measured deflections and rates are added in the node loop.
 
     With ``evaluate`` true, writes f(t, y) at t = step0 * dt into ``dy_out``
     and the inputs (tau, u_m, u_L) into ``u_out`` and returns (0, 0, 0,
@@ -322,6 +356,12 @@ def _march(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
         v_corr = np.zeros(n)  # the nodal forces of (applied - demanded) voltage through the weak form
         inv_dx = 1.0 / dx
         step_sat = np.zeros(4)  # the saturated time of the step under way, counted once the step is taken
+    if noise is not None:  # sensor noise (see simulation.sensing): the law reads the measured state
+        s_cfg, s_table, s_memory = noise
+        meas = np.zeros(4 + 2 * n)
+        meas_w = meas[2 : 2 + n]
+        meas_v = meas[iv : iv + n]
+        n_corr = np.zeros(n)  # the law's nodal forces of (measured - true) deflections and rates
     t = step0 * dt
     lam1, lam2, lam3 = _bounds(t, k)
     pending = -1  # row of a stored sample whose inputs are still to be written
@@ -349,9 +389,20 @@ def _march(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
             r_t = tmp[3 + n]
             wL = tmp[1 + n]
             wL_t = tmp[3 + 2 * n]
-            e1 = theta - thd
-            e2 = tmp[1] - rd
-            e3 = wL
+            # What the law measures: the state itself, or with sensor noise (compiled out when noise is None).
+            if noise is None:
+                m_theta, m_r, m_wL, m_theta_t, m_r_t, m_wL_t = theta, tmp[1], wL, theta_t, r_t, wL_t
+                lw = w
+                lv = w_t
+            else:
+                sense(s_cfg, s_table, s_memory, step0 + step, stage == 0, tmp, meas)
+                m_theta, m_r, m_wL = meas[0], meas[1], meas[1 + n]
+                m_theta_t, m_r_t, m_wL_t = meas[2 + n], meas[3 + n], meas[3 + 2 * n]
+                lw = meas_w
+                lv = meas_v
+            e1 = m_theta - thd
+            e2 = m_r - rd
+            e3 = m_wL
             l1, l2, l3 = lams
             breach = 0
             if case == 2:
@@ -363,8 +414,14 @@ def _march(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
                     breach = 3
             s = np.sin(theta)
             c = np.cos(theta)
+            if noise is None:
+                ms = s
+                mc = c
+            else:
+                ms = np.sin(m_theta)
+                mc = np.cos(m_theta)
             gc = g * c
-            gcl = g_law * c
+            gcl = g_law * mc
             # Each law is, per node, f_j = -EI_x (Khat w)_j - nu_j (a_w w_j + a_v w_t_j + a_i (w_j - w0_j)
             # - a_0), plus a tip force; as laws.law_inputs. The law stays written out here: as an inlined
             # helper (scalars in, ten values out) it cost 10 % per step at N = 100 (measured).
@@ -380,25 +437,25 @@ def _march(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
                 a_w = pg * k[layout.K_K10]
                 a_v = pg * k[layout.K_K11]
                 a_i = pg * k[layout.K_K12]
-                a_0 = pg * k[layout.K_PID_SIGN] * g_law * rho * k[layout.K_C1] * c
-                tau = -k[layout.K_K1] * e1 - k[layout.K_K2] * theta_t - k[layout.K_K3] * tmp[4 + 2 * n]
-                u_m = -k[layout.K_K4] * e2 - k[layout.K_K5] * r_t - k[layout.K_K6] * tmp[5 + 2 * n]
-                u_L = -k[layout.K_K7] * e3 - k[layout.K_K8] * wL_t - k[layout.K_K9] * tmp[6 + 2 * n] + tip_mass * gcl
+                a_0 = pg * k[layout.K_PID_SIGN] * g_law * rho * k[layout.K_C1] * mc
+                tau = -k[layout.K_K1] * e1 - k[layout.K_K2] * m_theta_t - k[layout.K_K3] * tmp[4 + 2 * n]
+                u_m = -k[layout.K_K4] * e2 - k[layout.K_K5] * m_r_t - k[layout.K_K6] * tmp[5 + 2 * n]
+                u_L = -k[layout.K_K7] * e3 - k[layout.K_K8] * m_wL_t - k[layout.K_K9] * tmp[6 + 2 * n] + tip_mass * gcl
                 # Boundary voltage (38): a tip force (h_L^2/beta_L) w_xxx(L), w_xxx(L) = -kappa_{N-1}/dx.
-                shear = -(tmp[1 + n] - 2.0 * tmp[n] + tmp[n - 1]) * inv / dx
+                shear = -(lw[n - 1] - 2.0 * lw[n - 2] + lw[n - 3]) * inv / dx
                 tip = u_L + k[layout.K_PID_BOUNDARY] * k[layout.K_SOFT] * shear
             elif case == 2:
                 stiffness = k[layout.K_EI]
                 a_w = ratio * k[layout.K_KP4]
                 a_v = ratio * k[layout.K_KD4]
                 a_i = 0.0
-                a_0 = ratio * g_law * rho * c
-                tau = -k[layout.K_KP1] * e1 - k[layout.K_KD1] * theta_t + _pi(e1, l1)
-                u_m = -k[layout.K_KP2] * e2 - k[layout.K_KD2] * r_t + _pi(e2, l2)
-                u_L = -k[layout.K_KP3] * e3 - k[layout.K_KD3] * wL_t + tip_mass * gcl + _pi(e3, l3)
+                a_0 = ratio * g_law * rho * mc
+                tau = -k[layout.K_KP1] * e1 - k[layout.K_KD1] * m_theta_t + _pi(e1, l1)
+                u_m = -k[layout.K_KP2] * e2 - k[layout.K_KD2] * m_r_t + _pi(e2, l2)
+                u_L = -k[layout.K_KP3] * e3 - k[layout.K_KD3] * m_wL_t + tip_mass * gcl + _pi(e3, l3)
                 tip = u_L
                 if tip_extra != 0.0:  # a c2_tip_ratio other than 1: (38) with its own c2
-                    tip += tip_extra * (-(tmp[1 + n] - 2.0 * tmp[n] + tmp[n - 1]) * inv / dx)
+                    tip += tip_extra * (-(lw[n - 1] - 2.0 * lw[n - 2] + lw[n - 3]) * inv / dx)
             else:  # PLANT: the inputs are given
                 stiffness = k[layout.K_EIEFF]
                 a_w = a_v = a_i = a_0 = 0.0
@@ -410,9 +467,9 @@ def _march(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
             if law_gravity and breach == 0 and (case == 1 or case == 2):
                 integral_w = 0.0
                 for j in range(n):
-                    integral_w += weights[j] * w[j]
-                moment = tip_mass * wL + rho * integral_w
-                d_grav = g_law * (S1_law * c - s * moment) - g * (S1 * c - s * moment)
+                    integral_w += weights[j] * lw[j]
+                moment = tip_mass * m_wL + rho * integral_w
+                d_grav = g_law * (S1_law * mc - ms * moment) - g * (S1 * mc - ms * moment)
             if act is not None and breach == 0:
                 ev = (step0 + step) * 4 + stage  # this stage's place in the delay lines
                 write = not evaluate and step < last  # the last pass only reads (its step is the next call's)
@@ -426,15 +483,15 @@ def _march(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
                 elif case == 2:
                     tip = u_L
                     if tip_extra != 0.0:
-                        tip += tip_extra * (-(tmp[1 + n] - 2.0 * tmp[n] + tmp[n - 1]) * inv / dx)
+                        tip += tip_extra * (-(lw[n - 1] - 2.0 * lw[n - 2] + lw[n - 3]) * inv / dx)
                 # tau and u_m: the demand (tau with the gravity compensation of (23)/(62), its integral summed here
                 # as in the node loop), delayed and clipped; the kernel adds applied - demanded after its own sums.
                 tau_dem, um_dem = tau, u_m
                 if case == 1 or case == 2:
                     integral_w = 0.0
                     for j in range(n):
-                        integral_w += weights[j] * w[j]
-                    tau_dem += g_law * (S1_law * c - s * (tip_mass * wL + rho * integral_w))
+                        integral_w += weights[j] * lw[j]
+                    tau_dem += g_law * (S1_law * mc - ms * (tip_mass * m_wL + rho * integral_w))
                 tau_app, clipped = _clip(_delayed(a_hist, 0, m_tau, ev, write, tau_dem), lim_tau)
                 if clipped:
                     step_sat[0] += weight
@@ -448,19 +505,19 @@ def _march(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
                     # (V_N = 0, V_{N-1} = dx^2 v_xx,N / 2), the curvature part and the boundary part.
                     dx2 = dx * dx
                     v_dem[n] = 0.0
-                    v_dem[n - 1] = 0.5 * dx2 * (a_w * w[n - 1] + a_v * w_t[n - 1] + a_i * (w[n - 1] - w0[n - 1])
+                    v_dem[n - 1] = 0.5 * dx2 * (a_w * lw[n - 1] + a_v * lv[n - 1] + a_i * (lw[n - 1] - w0[n - 1])
                                                - a_0) * inv_pg
                     for i in range(n - 1, 0, -1):
-                        src = (a_w * w[i - 1] + a_v * w_t[i - 1] + a_i * (w[i - 1] - w0[i - 1]) - a_0) * inv_pg
+                        src = (a_w * lw[i - 1] + a_v * lv[i - 1] + a_i * (lw[i - 1] - w0[i - 1]) - a_0) * inv_pg
                         v_dem[i - 1] = 2.0 * v_dem[i] - v_dem[i + 1] + dx2 * src
-                    w_xxx = -(w[n - 1] - 2.0 * w[n - 2] + (w[n - 3] if n >= 3 else 0.0)) * inv * inv_dx
+                    w_xxx = -(lw[n - 1] - 2.0 * lw[n - 2] + (lw[n - 3] if n >= 3 else 0.0)) * inv * inv_dx
                     for i in range(n + 1):
                         if i == 0:
-                            kap = 2.0 * w[0] * inv
+                            kap = 2.0 * lw[0] * inv
                         elif i == n:
                             kap = 0.0
                         else:
-                            kap = (w[i] - 2.0 * w[i - 1] + (w[i - 2] if i >= 2 else 0.0)) * inv
+                            kap = (lw[i] - 2.0 * lw[i - 1] + (lw[i - 2] if i >= 2 else 0.0)) * inv
                         v_dem[i] += v_curv * kap + v_tip * w_xxx * (i * dx - length)
                     any_clipped = False
                     for i in range(n + 1):
@@ -480,6 +537,11 @@ def _march(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
                         if j + 2 < n:
                             dv += v_app[j + 2] - v_dem[j + 2]
                         v_corr[j] = -k[layout.K_PG] * dv * inv_dx
+            if noise is not None and breach == 0:
+                # The law's nodal forces of the measurement errors: its curvature part (EI - EI_eff under the
+                # proposed law, 0 under the others: the short-circuit stiffness is the plant's) and its voltage.
+                xi_int = _noise_forces(stiffness - k[layout.K_EIEFF], a_w + a_i, a_v, lw, lv, w, w_t, band, weights,
+                                       n_corr)
             if breach == 0:
                 if damping is not None and modal:
                     for j in range(n):
@@ -517,13 +579,18 @@ def _march(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
                         f += forcing[j]
                     if act is not None:  # the applied voltage's difference from the demanded (0 if not formed)
                         f += v_corr[j]
+                    if noise is not None:  # the law's forces of the measurement errors
+                        f += n_corr[j]
                     force[j] = f
                     sum_xf += nodes[j] * f
                     sum_f += f
                 if case == 1 or case == 2:  # gravity compensation of (23)/(62)
                     # (with the plant's g and S1, which the solve below shares; a law assuming other values
                     # adds the difference d_grav: no branch here, one would change how these sums round)
-                    tau += g * (S1 * c - s * (tip_mass * wL + rho * integral))
+                    if noise is None:
+                        tau += g * (S1 * c - s * (tip_mass * wL + rho * integral))
+                    else:  # the measured angle, tip deflection and integral of the measured deflections
+                        tau += g * (S1 * mc - ms * (tip_mass * m_wL + rho * (integral + xi_int)))
                     tau += d_grav
                 if act is not None:  # no branch here: one between the sums above and the solve below rounds them apart
                     tau += d_tau

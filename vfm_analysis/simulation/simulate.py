@@ -63,7 +63,7 @@ from vfm_analysis.controllers.callable import FunctionController
 from vfm_analysis.controllers.layout import KernelConstants
 from vfm_analysis.model import fd
 from vfm_analysis.model.params import Params, check_initial_errors, paper
-from vfm_analysis.simulation import actuation, generic
+from vfm_analysis.simulation import actuation, generic, sensing
 from vfm_analysis.simulation.kernel import COMPLETED, NEWTON_FAILED, STATUS_OF
 from vfm_analysis.simulation.result import STATUSES, SimulationResult
 from vfm_analysis.simulation.stability import MAX_STEPS, check_feasible, default_dt, stable_dt  # noqa: F401 (default_dt re-exported)
@@ -270,7 +270,7 @@ def simulate(
     act = (None if act_settings is None
            else actuation.kernel_arguments(act_settings, n, run.n_samples, _tip_slope(params, case)))
 
-    stepper = METHODS[method](law, grid, run, y, w0, k, damping, act)
+    stepper = METHODS[method](law, grid, run, y, w0, k, damping, act, _noise_source(params, n, dt, y))
     status, message, stop_time, steps_done, next_sample, wall = _drive(stepper, y, states, inputs, crossed, run,
                                                                        params, progress, f"{case} N={n}")
     record = None
@@ -347,6 +347,16 @@ def _drive(stepper, y, states, inputs, crossed, run, params, progress, label):
     if status == "funnel_breach":
         crossed[breach - 1] = stop_time if np.isnan(crossed[breach - 1]) else crossed[breach - 1]
     return status, message, stop_time, steps_done, next_sample, wall
+
+
+def _noise_source(params: Params, n: int, dt: float, y: np.ndarray):
+    """The run's :class:`~vfm_analysis.simulation.sensing.NoiseSource` (None: exact measurements)."""
+    s = sensing.settings(params, n, dt)
+    if s is None:
+        return None
+    source = sensing.NoiseSource(s)
+    source.start_positions(y)
+    return source
 
 
 def _tip_slope(params: Params, case: str) -> float:
@@ -435,7 +445,7 @@ def _simulate_generic(controller, params, grid, plan_, progress):
         line = actuation.DelayLine(act_settings)
         record = np.zeros((plan_.n_samples, 6))
     stepper = generic.GenericStepper(run, y0, x0, n, k, grid, damping, plan_, params.setpoint.theta_d,
-                                     params.setpoint.r_d, bounds, line, record)
+                                     params.setpoint.r_d, bounds, line, record, _noise_source(params, n, dt, y0))
     states = np.zeros((plan_.n_samples, y0.size))
     inputs = np.zeros((plan_.n_samples, 3))
     crossed = np.full(3, np.nan)

@@ -219,11 +219,13 @@ class RK4Stepper(Stepper):
         The kernel's damping argument.
     act : object or None
         The kernel's actuator argument (None: ideal actuators).
+    sensors : NoiseSource or None
+        The run's sensor noise (:mod:`vfm_analysis.simulation.sensing`; None: the law sees the exact state).
     """
 
     cost_per_step = RK4_COST_PER_STEP
 
-    def __init__(self, law, grid, plan_, y, w0, k, damping, act):
+    def __init__(self, law, grid, plan_, y, w0, k, damping, act, sensors=None):
         self.code = law.kernel_code
         self.grid = grid
         self.dt = plan_.dt
@@ -231,6 +233,7 @@ class RK4Stepper(Stepper):
         self.k = k
         self.damping = damping
         self.act = act
+        self.sensors = sensors
         self.no_output, self.no_inputs = np.zeros(0), np.zeros(3)  # written only when evaluating
 
     def evaluate(self, y):
@@ -252,7 +255,8 @@ class RK4Stepper(Stepper):
         # would compile its own copy of it.
         _, _, _, breach = _march(self.code, y, 0, self.dt, 0, 1, g.intervals, self.w0, self.k, g.nodes, g.weights,
                                  g.masses, np.zeros((1, y.size)), np.zeros((1, 3)), 0, np.full(3, np.nan), True,
-                                 np.zeros(y.size), u0, None, self.damping, self.act)
+                                 np.zeros(y.size), u0, None, self.damping, self.act,
+                                 None if self.sensors is None else self.sensors.kernel_argument(0, 0))
         return u0, int(breach)
 
     def march(self, y, step0, n_steps, every, states, inputs, sample_index, crossed):
@@ -282,17 +286,30 @@ class RK4Stepper(Stepper):
             breach index).
         """
         g = self.grid
-        return _march(self.code, y, step0, self.dt, n_steps, every, g.intervals, self.w0, self.k, g.nodes,
-                      g.weights, g.masses, states, inputs, sample_index, crossed, False, self.no_output,
-                      self.no_inputs, None, self.damping, self.act)
+        if self.sensors is None:
+            return _march(self.code, y, step0, self.dt, n_steps, every, g.intervals, self.w0, self.k, g.nodes,
+                          g.weights, g.masses, states, inputs, sample_index, crossed, False, self.no_output,
+                          self.no_inputs, None, self.damping, self.act)
+        # With sensor noise: marches whose noise tables stay small (the run does not depend on the split).
+        done, most = 0, self.sensors.max_steps()
+        while True:
+            todo = min(most, n_steps - done)
+            status, taken, sample_index, breach = _march(
+                self.code, y, step0 + done, self.dt, todo, every, g.intervals, self.w0, self.k, g.nodes, g.weights,
+                g.masses, states, inputs, sample_index, crossed, False, self.no_output, self.no_inputs, None,
+                self.damping, self.act, self.sensors.kernel_argument(step0 + done, todo))
+            done += taken
+            if status != 0 or done >= n_steps:
+                return status, done, sample_index, breach
 
 
-def _implicit(law, grid, plan_, y, w0, k, damping, act):
+def _implicit(law, grid, plan_, y, w0, k, damping, act, sensors=None):
     """The implicit midpoint stepper of a run (imported on first use: its module compiles its own loop)."""
     from vfm_analysis.simulation.implicit import ImplicitStepper
 
-    return ImplicitStepper(law.kernel_code, grid, plan_.dt, w0, k, y)
+    return ImplicitStepper(law.kernel_code, grid, plan_.dt, w0, k, y, sensors)
 
 
-#: The steppers of the fused laws by method name: ``METHODS[name](law, grid, plan, y, w0, k, damping, act)``.
+#: The steppers of the fused laws by method name:
+#: ``METHODS[name](law, grid, plan, y, w0, k, damping, act, sensors)``.
 METHODS = {"rk4": RK4Stepper, "implicit": _implicit}
