@@ -106,3 +106,85 @@ def test_fused_kernel_equals_the_reference_laws_and_solve(case, seed, t):
     expected = np.concatenate([[theta_t, r_t], w_t, [th_tt, r_tt], w_tt,
                                [theta - p.setpoint.theta_d, r - p.setpoint.r_d, w[-1]]])
     assert np.allclose(dy, expected, rtol=1e-9, atol=1e-9 * np.max(np.abs(expected)))
+
+
+@pytest.mark.parametrize("case", ["open", "pid", "proposed"])
+@pytest.mark.parametrize("seed", [0, 1])
+def test_each_law_force_function_gives_the_reference_laws_forces(case, seed):
+    """The compiled force function a law supplies to its march (kernel.FORCES) against laws.law_inputs.
+
+    Its coefficients make the nodal forces -EI_x Khat w - nu (a_w w + a_v w_t + a_i (w - w0) - a_0) plus the tip
+    force, and its point inputs are the law's without the gravity torque the march adds: both must be the
+    reference law's, written separately.
+    """
+    from vfm_analysis import paper
+    from vfm_analysis.model import fd
+    from vfm_analysis.simulation import kernel
+
+    p = paper().replace(controller={"c2_tip_ratio": 1.3})  # also the tip term beyond c2 w_xx
+    grid = fd.Grid.make(p.plant, 8)
+    n, t = grid.intervals, 0.3
+    rng = np.random.default_rng(seed)
+    lam = [laws.performance(t, *b)[0] for b in p.performance.bounds()]
+    theta = p.setpoint.theta_d + rng.uniform(-0.8, 0.8) * lam[0]
+    r = p.setpoint.r_d + rng.uniform(-0.8, 0.8) * lam[1]
+    w = fd.static_tip_shape(grid.nodes, p.plant.L) * rng.uniform(-0.8, 0.8) * lam[2] + 1e-7 * rng.standard_normal(n)
+    theta_t, r_t = rng.standard_normal(2)
+    w_t, z, w0 = 1e-3 * rng.standard_normal(n), rng.standard_normal(3), 1e-4 * rng.standard_normal(n)
+    k = laws.pack_constants(p, grid)
+    f_ref = np.zeros(n)
+    tau, u_m, u_L, breach = laws.law_inputs(laws.CASES[case], t, theta, r, w, theta_t, r_t, w_t, z, w0, k,
+                                            grid.weights, np.zeros(n + 1), f_ref)
+    assert breach == 0
+    c = np.cos(theta)
+    g_law, rho, M = k[laws.K_G_LAW], k[laws.K_RHO], k[laws.K_M]
+    inv = 1.0 / grid.dx**2
+    out = kernel.FORCES[laws.CASES[case]](
+        k, theta - p.setpoint.theta_d, r - p.setpoint.r_d, w[-1], theta_t, r_t, w_t[-1], *z, *lam, c, g_law * c,
+        w[-1], w[-2], w[-3], inv, grid.dx, k[laws.K_PIEZO_RATIO], k[laws.K_TIP_EXTRA], g_law, rho, M)
+    got_breach, stiffness, a_w, a_v, a_i, a_0, f_tau, f_um, f_uL, tip = out
+    khat = np.zeros(n)
+    fd.apply_stiffness(w, grid.dx, np.zeros(n + 1), khat)
+    f = -stiffness * khat - grid.weights * (a_w * w + a_v * w_t + a_i * (w - w0) - a_0)
+    f[-1] += tip
+    scale = np.max(np.abs(f_ref))
+    np.testing.assert_allclose(f, f_ref, rtol=0, atol=1e-12 * scale)
+    gravity = 0.0 if case == "open" else g_law * (k[laws.K_S1_LAW] * c - np.sin(theta) * (
+        M * w[-1] + rho * grid.weights @ w))
+    assert got_breach == 0
+    np.testing.assert_allclose([f_tau + gravity, f_um, f_uL], [tau, u_m, u_L], rtol=1e-12, atol=1e-12)
+
+
+def test_the_proposed_force_function_stops_outside_its_funnels():
+    from vfm_analysis.simulation import kernel
+
+    k = np.zeros(200)
+    lam = (0.1, 0.2, 0.3)
+    for i, errors in enumerate([(0.1, 0.0, 0.0), (0.0, -0.2, 0.0), (0.0, 0.0, 0.35)], start=1):
+        out = kernel.FORCES[laws.CASES["proposed"]](k, *errors, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, *lam, 1.0, 9.8, 0.0,
+                                                    0.0, 0.0, 1.0, 0.1, 1.0, 0.0, 9.8, 0.2, 0.1)
+        assert out[0] == i and out[6:9] == (0.0, 0.0, 0.0)
+
+
+def test_each_law_march_is_loaded_from_numba_disk_cache_in_a_new_process():
+    """One march per law, built by one factory: a second process loads each from the disk cache.
+
+    (Closures and jitted functions passed as arguments were compiled anew in every process.)
+    """
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    code = ("from vfm_analysis import simulate, paper\n"
+            "for case in ('open', 'pid', 'proposed'):\n    simulate(case, paper(), t_end=0.001)\n")
+    env = dict(os.environ, NUMBA_DEBUG_CACHE="1", PYTHONPATH=str(root))
+    runs = [subprocess.run([sys.executable, "-c", code], cwd=root, env=env, capture_output=True, text=True,
+                           timeout=900) for _ in range(2)]
+    assert all(run.returncode == 0 for run in runs), runs[-1].stderr[-2000:]
+    second = runs[1].stdout + runs[1].stderr
+    for name in ("_march_open", "_march_pid", "_march_proposed"):
+        assert f"kernel.{name}-" in second and "data loaded" in second, name
+        saved = [line for line in second.splitlines() if "data saved" in line and f"kernel.{name}-" in line]
+        assert not saved, saved

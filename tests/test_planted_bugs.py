@@ -45,8 +45,8 @@ DERIVED = "tests/test_derived_quantities.py"
 
 BUGS = (
     Bug("the damping sign of the proposed law in the compiled kernel", "vfm_analysis/simulation/kernel.py",
-        "tau = -k[layout.K_KP1] * e1 - k[layout.K_KD1] * m_theta_t",
-        "tau = -k[layout.K_KP1] * e1 + k[layout.K_KD1] * m_theta_t",
+        "tau = -k[layout.K_KP1] * e1 - k[layout.K_KD1] * theta_t",
+        "tau = -k[layout.K_KP1] * e1 + k[layout.K_KD1] * theta_t",
         (LAWS, "tests/test_controllers.py::test_paper_laws_reproduce_the_stored_trajectories")),
     Bug("the cart gain of the proposed law in the reference laws", "vfm_analysis/controllers/laws.py",
         "u_m = -k[p + 2] * e2 - k[p + 3] * r_t", "u_m = -k[p + 2] * e2 - 0.5 * k[p + 3] * r_t", (LAWS,)),

@@ -54,5 +54,19 @@ class FunctionController(Controller):
 
         The simulator checks them (a dict of known actuators, real numbers, ``f_w`` of N values) and stops
         the run with a message naming what is wrong.
+
+        Parameters
+        ----------
+        t : float
+            Time [s].
+        x : ndarray
+            The controller's states (none: this controller has no states).
+        measured : dict
+            The measurements (see :mod:`vfm_analysis.controllers.base`).
+
+        Returns
+        -------
+        dict
+            The function's actuators.
         """
         return self.function(t, measured)

@@ -78,38 +78,118 @@ from vfm_analysis.controllers.layout import (  # noqa: E402, F401 (re-exported: 
 
 
 def pack_constants(params, grid) -> np.ndarray:
-    """Pack the parameters into the flat float array read by the kernel (:class:`KernelConstants`)."""
+    """Pack the parameters into the flat float array read by the kernel (:class:`KernelConstants`).
+
+    Parameters
+    ----------
+    params : Params
+        The run's parameters.
+    grid : fd.Grid
+        The FD grid.
+
+    Returns
+    -------
+    ndarray (N_CONST,)
+        The packed constants.
+    """
     return KernelConstants.from_params(params, grid).pack()
 
 
 @numba.njit(cache=True)
 def performance(t, lambda_0, lambda_inf, rate):
-    """Performance function (16) and its rate: (lambda(t), lambda_t(t))."""
+    """Performance function (16) and its rate: (lambda(t), lambda_t(t)).
+
+    Parameters
+    ----------
+    t : float or ndarray
+        Time [s].
+    lambda_0, lambda_inf : float
+        The bound at t = 0 and as t -> inf.
+    rate : float
+        Its decay rate [1/s].
+
+    Returns
+    -------
+    tuple
+        lambda(t) and lambda_t(t).
+    """
     decay = (lambda_0 - lambda_inf) * np.exp(-rate * t)
     return decay + lambda_inf, -rate * decay
 
 
 @numba.njit(cache=True)
 def transform(e, lam):
-    """Transformed error (21): eps = 1/2 ln((lambda + e)/(lambda - e)), |e| < lambda."""
+    """Transformed error (21): eps = 1/2 ln((lambda + e)/(lambda - e)), |e| < lambda.
+
+    Parameters
+    ----------
+    e : float or ndarray
+        The error.
+    lam : float or ndarray
+        Its bound lambda.
+
+    Returns
+    -------
+    float or ndarray
+        eps.
+    """
     return np.arctanh(e / lam)  # = 1/2 ln((lambda + e)/(lambda - e)), accurate for tiny e
 
 
 @numba.njit(cache=True)
 def untransform(eps, lam):
-    """Inverse of (21): e = lambda tanh(eps), (18)."""
+    """Inverse of (21): e = lambda tanh(eps), (18).
+
+    Parameters
+    ----------
+    eps : float or ndarray
+        The transformed error.
+    lam : float or ndarray
+        The bound lambda.
+
+    Returns
+    -------
+    float or ndarray
+        e.
+    """
     return lam * np.tanh(eps)
 
 
 @numba.njit(cache=True)
 def transform_rate(e, e_t, lam, lam_t):
-    """eps_t of (22): (lambda e_t - lambda_t e) / (lambda^2 - e^2)."""
+    """eps_t of (22): (lambda e_t - lambda_t e) / (lambda^2 - e^2).
+
+    Parameters
+    ----------
+    e, e_t : float or ndarray
+        The error and its rate.
+    lam, lam_t : float or ndarray
+        The bound and its rate.
+
+    Returns
+    -------
+    float or ndarray
+        eps_t.
+    """
     return (lam * e_t - lam_t * e) / (lam * lam - e * e)
 
 
 @numba.njit(cache=True)
 def pi_term(e, lam):
-    """Prescribed-performance term 3/2 e^2 eps - 3/2 lambda e - 1/2 lambda^2 eps."""
+    """Prescribed-performance term 3/2 e^2 eps - 3/2 lambda e - 1/2 lambda^2 eps.
+
+    Parameters
+    ----------
+    e : float or ndarray
+        The error, |e| < lambda.
+    lam : float or ndarray
+        Its bound lambda.
+
+    Returns
+    -------
+    float or ndarray
+        Pi(e, lambda).
+    """
     eps = transform(e, lam)
     return 1.5 * e * e * eps - 1.5 * lam * e - 0.5 * lam * lam * eps
 
@@ -133,6 +213,38 @@ def law_inputs(case, t, theta, r, w, theta_t, r_t, w_t, z, w0, k, weights, kappa
     ``(tau, u_m, u_L, breach)``. ``breach`` is i (1..3) when the proposed
     law's error e_i has reached its bound (where (21) is undefined), else 0.
     ``z`` holds the integral states of Case 2 (int e1, int e2, int e3).
+
+    Parameters
+    ----------
+    case : int
+        The law's code (:data:`CASES`).
+    t : float
+        Time [s].
+    theta, r : float
+        Joint angle [rad] and cart position [m].
+    w : ndarray (N,)
+        Deflections [m] at x_1..x_N.
+    theta_t, r_t : float
+        Their rates.
+    w_t : ndarray (N,)
+        Deflection rates [m/s].
+    z : ndarray (3,)
+        The integral states.
+    w0 : ndarray (N,)
+        The initial deflection [m] (the PID's k12 term).
+    k : ndarray
+        Packed constants (:func:`pack_constants`).
+    weights : ndarray (N,)
+        The grid's quadrature weights [m].
+    kappa : ndarray (N+1,)
+        Scratch for the curvatures.
+    f_w : ndarray (N,)
+        Receives the nodal forces [N].
+
+    Returns
+    -------
+    tuple
+        (tau [N m], u_m [N], u_L [N], breach).
     """
     n = w.size
     dx = k[K_DX]

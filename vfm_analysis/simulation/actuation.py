@@ -62,7 +62,7 @@ VOLTAGE_RECORD_ARRAYS = ("v_demanded", "v_applied")
 class ActuatorSettings:
     """The ``[actuators]`` table of one run, resolved on its step.
 
-    Attributes
+    Parameters
     ----------
     limits : tuple of float
         Limits of tau [N m], u_m [N], u_L [N], v [V] (inf: none).
@@ -88,6 +88,18 @@ class ActuatorSettings:
 def settings(params: Params, dt: float) -> ActuatorSettings | None:
     """The resolved actuators of ``params`` on the step ``dt`` [s]; None for ideal actuators.
 
+    Parameters
+    ----------
+    params : Params
+        The run's parameters (its ``[actuators]`` table).
+    dt : float
+        The time step [s].
+
+    Returns
+    -------
+    ActuatorSettings or None
+        The limits and whole-step delays; None when no limit is set and no delay positive.
+
     Raises
     ------
     ValueError
@@ -111,7 +123,21 @@ def settings(params: Params, dt: float) -> ActuatorSettings | None:
 def kernel_arguments(s: ActuatorSettings, n: int, n_samples: int, v_tip: float) -> tuple:
     """The kernel's ``act`` tuple: (config, delay lines, voltage delay line, records, voltage records, saturated).
 
-    ``v_tip`` [V m] is the slope v_x(L) of the law's field beyond its c2 w_xx, per unit w_xxx(L).
+    Parameters
+    ----------
+    s : ActuatorSettings
+        The run's actuators.
+    n : int
+        Intervals N.
+    n_samples : int
+        Samples of the run (rows of the records).
+    v_tip : float
+        The slope v_x(L) [V m] of the law's field beyond its c2 w_xx, per unit w_xxx(L).
+
+    Returns
+    -------
+    tuple
+        The arrays the kernel reads and writes (see :func:`~vfm_analysis.simulation.kernel._march_template`).
     """
     cfg = np.array([*s.limits, *map(float, s.steps), 1.0 if s.voltage else 0.0, float(v_tip)])
     hist = np.zeros((3, max(1, 4 * max(s.steps[:3]))))
@@ -125,7 +151,7 @@ def kernel_arguments(s: ActuatorSettings, n: int, n_samples: int, v_tip: float) 
 class ActuatorRecord:
     """What the actuators were asked for and what they applied, at the result's samples.
 
-    Attributes
+    Parameters
     ----------
     demanded, applied : ndarray (S, 3)
         tau [N m], u_m [N], u_L [N] as the law asked for them at the sample
@@ -158,7 +184,24 @@ class ActuatorRecord:
 
     @classmethod
     def build(cls, s: ActuatorSettings, rec, vrec, saturated) -> ActuatorRecord:
-        """The record of a run from the kernel's (or the generic path's) arrays, ``rec`` cut to its samples."""
+        """The record of a run from the kernel's (or the generic path's) arrays, ``rec`` cut to its samples.
+
+        Parameters
+        ----------
+        s : ActuatorSettings
+            The run's actuators.
+        rec : ndarray (S, 6)
+            Demanded then applied (tau, u_m, u_L) per sample.
+        vrec : ndarray (S, 2, N+1) or None
+            Demanded and applied voltages (empty or None when the voltage was not formed).
+        saturated : ndarray (4,)
+            Time at the limit [s] of tau, u_m, u_L, v.
+
+        Returns
+        -------
+        ActuatorRecord
+            The record, its arrays copies.
+        """
         rows = rec.shape[0]
         demanded, applied = rec[:, :3], rec[:, 3:]
         volt = vrec is not None and vrec.shape[0] > 0
@@ -174,6 +217,11 @@ class ActuatorRecord:
         """The record under its ``result.npz`` names: :data:`RECORD_ARRAYS`, then :data:`VOLTAGE_RECORD_ARRAYS`.
 
         The voltage arrays are there only when the voltage was formed (limited or delayed).
+
+        Returns
+        -------
+        dict of str to ndarray
+            The record's arrays by name.
         """
         out = {}
         for i, name in enumerate(RECORD_ARRAYS):
@@ -224,7 +272,13 @@ class ActuatorRecord:
 
 
 class DelayLine:
-    """The generic path's delay and limit of tau, u_m, u_L: the kernel's rule, in Python."""
+    """The generic path's delay and limit of tau, u_m, u_L: the kernel's rule, in Python.
+
+    Parameters
+    ----------
+    s : ActuatorSettings
+        The run's actuators.
+    """
 
     def __init__(self, s: ActuatorSettings):
         self.s = s
@@ -232,7 +286,24 @@ class DelayLine:
         self.saturated = np.zeros(4)
 
     def apply(self, ev: int, stage: int, write: bool, demand) -> tuple:
-        """The applied (tau, u_m, u_L) at the global stage ``ev`` (4 step + stage) for ``demand``."""
+        """The applied (tau, u_m, u_L) at the global stage ``ev`` (4 step + stage) for ``demand``.
+
+        Parameters
+        ----------
+        ev : int
+            The global stage, 4 step + stage.
+        stage : int
+            The RK4 stage (0..3), for the weight of the saturated time.
+        write : bool
+            Whether the stage's demand enters the delay lines (and counts in the saturated time).
+        demand : tuple of float
+            The law's (tau, u_m, u_L).
+
+        Returns
+        -------
+        tuple of float
+            The applied (tau, u_m, u_L): delayed, then clipped.
+        """
         out = []
         weight = (1.0 / 6.0, 1.0 / 3.0, 1.0 / 3.0, 1.0 / 6.0)[stage] * self.s.dt if write else 0.0
         for i, d in enumerate(demand):

@@ -1,7 +1,7 @@
 """The generic path of the simulator: any controller around the compiled plant.
 
-The plant's right-hand side is the kernel's (:func:`kernel._march` in its
-plant case, inputs given per evaluation); the controller is called from
+The plant's right-hand side is the kernel's (the plant's march of :data:`kernel.MARCHES`,
+inputs given per evaluation); the controller is called from
 Python once per RK4 stage, and its own states are integrated with the same
 stages (they follow the plant's entries in the state vector). A controller
 without direct feedthrough and one with it are treated alike: the
@@ -74,7 +74,17 @@ theta_t, r, r_t, w_L, w_L_t, w, w_t (see vfm_analysis.controllers.base)
 
 
 class ControllerError(Exception):
-    """The controller raised (or returned something unusable) at time ``t`` [s]; ``__cause__`` is why."""
+    """The controller raised (or returned something unusable) at time ``t`` [s]; ``__cause__`` is why.
+
+    Parameters
+    ----------
+    name : str
+        The controller's name.
+    t : float
+        The time of the failing call [s].
+    reason : str
+        What went wrong, in one line.
+    """
 
     def __init__(self, name: str, t: float, reason: str):
         super().__init__(f"controller {name!r} failed at t = {t:.6g} s: {reason}")
@@ -85,6 +95,18 @@ def measurements(y: np.ndarray, n: int) -> dict:
     """The measurements of the plant state ``y`` (see :mod:`vfm_analysis.controllers.base`).
 
     ``w`` and ``w_t`` are read-only views: a controller cannot change the plant's state through them.
+
+    Parameters
+    ----------
+    y : ndarray
+        A state (or a measured state) of the plant's layout.
+    n : int
+        Intervals N.
+
+    Returns
+    -------
+    Measurements
+        ``theta``, ``theta_t``, ``r``, ``r_t``, ``w_L``, ``w_L_t`` (floats) and ``w``, ``w_t`` (arrays (N,)).
     """
     if y.flags.writeable:  # views of a read-only array are read-only (the simulator passes one: no cost)
         y = y.view()
@@ -119,6 +141,11 @@ def check_actuators(u, n: int, allowed: tuple = _ALLOWED_ACTUATORS) -> tuple:
         Intervals on the link (the size of ``f_w``).
     allowed : tuple of str
         The actuators the controller declared.
+
+    Returns
+    -------
+    tuple
+        ``((tau, u_m, u_L), f_w)``: floats, the unnamed ones 0, and ``f_w`` None or an array (n,).
 
     Raises
     ------
@@ -326,7 +353,18 @@ class GenericStepper(Stepper):
         return index + 1
 
     def evaluate(self, y):
-        """The controller's inputs at t = 0 (a ValueError if it cannot run at all: nothing to keep) and 0."""
+        """The controller's inputs at t = 0 (a ValueError if it cannot run at all: nothing to keep) and 0.
+
+        Parameters
+        ----------
+        y : ndarray
+            The plant's initial state (the stepper holds its own copy).
+
+        Returns
+        -------
+        (ndarray (3,), int)
+            The applied tau [N m], u_m [N], u_L [N], and 0 (the generic path has no funnel breach).
+        """
         try:
             _, u, demand = self._first_stage(0)
         except ControllerError as exc:
@@ -338,7 +376,30 @@ class GenericStepper(Stepper):
         return np.array(u, dtype=float), 0
 
     def march(self, y, step0, n_steps, every, states, inputs, sample_index, crossed):
-        """Up to ``n_steps`` steps (see :meth:`Stepper.march`); ``y`` receives the plant's part of the state."""
+        """Up to ``n_steps`` steps (see :meth:`Stepper.march`); ``y`` receives the plant's part of the state.
+
+        Parameters
+        ----------
+        y : ndarray
+            Receives the plant's part of the state at the end.
+        step0 : int
+            The global index of the first step.
+        n_steps : int
+            Steps to take at most.
+        every : int
+            Steps per sample.
+        states, inputs : ndarray
+            The sample arrays, written at row ``sample_index`` on.
+        sample_index : int
+            The next sample's row.
+        crossed : ndarray (3,)
+            First time [s] of each funnel crossing (NaN: none yet), updated.
+
+        Returns
+        -------
+        tuple
+            (status code, steps taken, next sample row, 0).
+        """
         f, dt, size, n = self.f, self.dt, self.size, self.n
         half = 0.5 * dt
         thd, rd, bounds = self.thd, self.rd, self.bounds

@@ -573,7 +573,20 @@ class ImplicitStepper(Stepper):
     cost_per_step = COST_PER_STEP
 
     def evaluate(self, y, t=0.0):
-        """The law's inputs (tau, u_m, u_L) at (t, y) and its breach index (0 inside the funnels)."""
+        """The law's inputs (tau, u_m, u_L) at (t, y) and its breach index (0 inside the funnels).
+
+        Parameters
+        ----------
+        y : ndarray
+            A state of the run's layout.
+        t : float
+            The time [s] (the law's bounds and, with sensor noise, the step whose noise it sees).
+
+        Returns
+        -------
+        (ndarray (3,), int)
+            tau [N m], u_m [N], u_L [N] (zeros at a breach), and the breach index.
+        """
         n = self.grid.intervals
         if self.sensors is None:
             tau, u_m, u_L, breach = _law(self.code, float(t), y, n, self.w0, self.k, self.grid.weights,
@@ -588,7 +601,31 @@ class ImplicitStepper(Stepper):
         return np.array([tau, u_m, u_L]), 0
 
     def march(self, y, step0, n_steps, every, states, inputs, sample_index, crossed):
-        """Up to ``n_steps`` steps in place: (status, steps_taken, next_sample_index, breach_index)."""
+        """Up to ``n_steps`` implicit midpoint steps in place (see :meth:`Stepper.march`).
+
+        Parameters
+        ----------
+        y : ndarray
+            The state, advanced in place.
+        step0 : int
+            The global index of the first step.
+        n_steps : int
+            Steps to take at most.
+        every : int
+            Steps per sample.
+        states, inputs : ndarray
+            The sample arrays, written at row ``sample_index`` on.
+        sample_index : int
+            The next sample's row.
+        crossed : ndarray (3,)
+            First time [s] of each funnel crossing (NaN: none yet), updated.
+
+        Returns
+        -------
+        tuple
+            (status code of :data:`~vfm_analysis.simulation.kernel.STATUS_OF`, steps taken, next sample row,
+            breach index).
+        """
         g = self.grid
         if self.sensors is None:
             return _march_implicit(self.code, y, step0, self.dt, n_steps, every, g.intervals, self.w0, self.k,

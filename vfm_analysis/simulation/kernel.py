@@ -1,19 +1,27 @@
-"""The compiled core of the time stepping: RK4 steps of the fused right-hand side.
+"""The compiled core of the time stepping: RK4 steps of the fused right-hand side, one march per law.
 
-The right-hand side fuses the control laws (:func:`vfm_analysis.controllers.laws.law_inputs`)
-and the 2 x 2 Schur solve of :func:`vfm_analysis.model.fd.accelerations` into one pass over
-the nodes per stage, evaluates the performance bounds once per stage time and
-takes a sample's inputs from the next step's first stage. It is cached on
-disk by numba; ``benchmarks/run.py`` (``vfm bench``) measures it.
+Each law supplies one compiled force function (:data:`FORCES`: from what the law
+measures, its nodal force coefficients and point inputs); :func:`_fused_march`
+builds the fused march of each law from one template (:data:`MARCHES`), so that
+numba specialises the march per law with no case branch inside, and caches each
+on disk (a module-level function of its own name). The right-hand side fuses
+the law and the 2 x 2 Schur solve of :func:`vfm_analysis.model.fd.accelerations`
+into one pass over the nodes per stage, evaluates the performance bounds once
+per stage time and takes a sample's inputs from the next step's first stage;
+``benchmarks/run.py`` (``vfm bench``) measures it, ``tests/test_laws.py`` checks
+each force function and march against the reference laws
+(:func:`vfm_analysis.controllers.laws.law_inputs`).
 
 The constants are the packed :class:`~vfm_analysis.controllers.layout.KernelConstants`,
-read through its named offsets. The same core, in its plant case (:data:`PLANT`),
+read through its named offsets. The plant's march (:data:`PLANT`, inputs given)
 is the right-hand side of the generic path and of :func:`vfm_analysis.plant_system`
-(:func:`plant_derivative`). Damping and given nodal forces are arguments that
-are None for the paper's undamped runs, which compiles them out.
+(:func:`plant_derivative`). Damping, given nodal forces, actuators and sensor
+noise are arguments that are None for the paper's ideal runs, which compiles them out.
 """
 
 from __future__ import annotations
+
+import types
 
 import numba
 import numpy as np
@@ -106,6 +114,17 @@ def monitor_funnels(t, e1, e2, e3, lam1, lam2, lam3, crossed):
 
     Every law is watched (the funnels are the params' performance bounds); only the proposed law stops at
     a crossing, which its stepper reports as :data:`FUNNEL_BREACH`.
+
+    Parameters
+    ----------
+    t : float
+        The time [s] of the state watched.
+    e1, e2, e3 : float
+        The true errors theta - theta_d [rad], r - r_d [m], w_L [m].
+    lam1, lam2, lam3 : float
+        The performance bounds lambda_i(t) [rad, m, m].
+    crossed : ndarray (3,)
+        First crossing times [s] (NaN: none yet), updated in place.
     """
     if abs(e1) >= lam1 and np.isnan(crossed[0]):
         crossed[0] = t
@@ -132,7 +151,18 @@ class Stepper:
     error = None
 
     def evaluate(self, y):
-        """The law's inputs (tau, u_m, u_L) at t = 0 and state ``y``, and its breach index (0 inside the funnels)."""
+        """The law's inputs (tau, u_m, u_L) at t = 0 and state ``y``, and its breach index (0 inside the funnels).
+
+        Parameters
+        ----------
+        y : ndarray
+            A state of the run's layout.
+
+        Returns
+        -------
+        (ndarray (3,), int)
+            tau [N m], u_m [N], u_L [N], and the breach index.
+        """
         raise NotImplementedError
 
     def march(self, y, step0, n_steps, every, states, inputs, sample_index, crossed):
@@ -142,11 +172,33 @@ class Stepper:
         ``sample_index`` whenever the global step count is a multiple of ``every``; ``crossed`` receives the
         first time of each funnel crossing (:func:`monitor_funnels`). The
         status codes are those of :data:`STATUS_OF`.
+
+        Parameters
+        ----------
+        y : ndarray
+            The state, advanced in place.
+        step0 : int
+            The global index of the first step.
+        n_steps : int
+            Steps to take at most.
+        every : int
+            Steps per sample.
+        states, inputs : ndarray
+            The sample arrays, written at row ``sample_index`` on.
+        sample_index : int
+            The next sample's row.
+        crossed : ndarray (3,)
+            First time [s] of each funnel crossing (NaN: none yet), updated.
+
+        Returns
+        -------
+        tuple
+            (status code, steps taken, next sample row, breach index).
         """
         raise NotImplementedError
 
 
-#: Kernel code of the plant alone: inputs (tau, u_m, u_L) from the constants
+#: Code of the plant alone in :data:`MARCHES`: inputs (tau, u_m, u_L) from the constants
 #: K_U_TAU, K_U_M, K_U_L and nodal forces from the ``forcing`` array; no law, no voltage.
 PLANT = 3
 
@@ -233,10 +285,115 @@ def _record(rec, vrec, row, values, volt, v_dem, v_app):
             vrec[row, 1, i] = v_app[i]
 
 
-@numba.njit(cache=True, fastmath=_FAST, error_model="numpy")
-def _march(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
-           states, inputs, sample_index, crossed, evaluate, dy_out, u_out, forcing, damping, act=None, noise=None):
-    """The compiled core: RK4 steps of the fused right-hand side, or one evaluation.
+# ------------------------------------------------------------------ the laws' force functions
+
+# Each law supplies one force function: from what it measures (errors, rates, its integral states, the
+# bounds, the measured cos(theta) and tip curvature) the nodal force coefficients and its point inputs,
+# (breach, EI_x, a_w, a_v, a_i, a_0, tau, u_m, u_L, tip force): per node the link force is
+# f_j = -EI_x (Khat w)_j - nu_j (a_w w_j + a_v w_t_j + a_i (w_j - w0_j) - a_0), and the tip force acts at x_N.
+# :func:`_fused_march` binds one to the RK4 template (numba compiles a march per law, with no case branch);
+# they live in this file so that numba's disk cache of the marches is invalidated with them.
+# ``tests/test_laws.py`` checks the marches against the reference laws (:func:`laws.law_inputs`).
+
+
+@numba.njit(inline="always")
+def _tip_open(k, u_L, w1, w2, w3, inv, dx, tip_extra):
+    """No control: no tip force."""
+    return 0.0
+
+
+@numba.njit(inline="always")
+def _tip_pid(k, u_L, w1, w2, w3, inv, dx, tip_extra):
+    """u_L and the boundary voltage (38): a tip force (h_L^2/beta_L) w_xxx(L)."""
+    shear = -(w1 - 2.0 * w2 + w3) * inv / dx
+    return u_L + k[layout.K_PID_BOUNDARY] * k[layout.K_SOFT] * shear
+
+
+@numba.njit(inline="always")
+def _tip_proposed(k, u_L, w1, w2, w3, inv, dx, tip_extra):
+    """u_L; (38) beyond the c2 w_xx of (26) only for a c2_tip_ratio other than 1."""
+    tip = u_L
+    if tip_extra != 0.0:  # a c2_tip_ratio other than 1: (38) with its own c2
+        tip += tip_extra * (-(w1 - 2.0 * w2 + w3) * inv / dx)
+    return tip
+
+
+@numba.njit(inline="always")
+def _tip_plant(k, u_L, w1, w2, w3, inv, dx, tip_extra):
+    """The given u_L."""
+    return u_L
+
+
+@numba.njit(inline="always")
+def _forces_open(k, e1, e2, e3, theta_t, r_t, wL_t, z1, z2, z3, l1, l2, l3, mc, gcl, w1, w2, w3, inv, dx, ratio,
+                 tip_extra, g_law, rho, tip_mass):
+    """Case 1, no control: the short-circuit link (EI_eff), no input."""
+    return 0, k[layout.K_EIEFF], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+
+
+@numba.njit(inline="always")
+def _forces_pid(k, e1, e2, e3, theta_t, r_t, wL_t, z1, z2, z3, l1, l2, l3, mc, gcl, w1, w2, w3, inv, dx, ratio,
+                tip_extra, g_law, rho, tip_mass):
+    """Case 2, PID (62)-(64) without its gravity torque (the march adds it) and the voltage (65) with (38)."""
+    pg = k[layout.K_PG]
+    a_w = pg * k[layout.K_K10]
+    a_v = pg * k[layout.K_K11]
+    a_i = pg * k[layout.K_K12]
+    a_0 = pg * k[layout.K_PID_SIGN] * g_law * rho * k[layout.K_C1] * mc
+    tau = -k[layout.K_K1] * e1 - k[layout.K_K2] * theta_t - k[layout.K_K3] * z1
+    u_m = -k[layout.K_K4] * e2 - k[layout.K_K5] * r_t - k[layout.K_K6] * z2
+    u_L = -k[layout.K_K7] * e3 - k[layout.K_K8] * wL_t - k[layout.K_K9] * z3 + tip_mass * gcl
+    tip = _tip_pid(k, u_L, w1, w2, w3, inv, dx, tip_extra)
+    return 0, k[layout.K_EIEFF], a_w, a_v, a_i, a_0, tau, u_m, u_L, tip
+
+
+@numba.njit(inline="always")
+def _forces_proposed(k, e1, e2, e3, theta_t, r_t, wL_t, z1, z2, z3, l1, l2, l3, mc, gcl, w1, w2, w3, inv, dx, ratio,
+                     tip_extra, g_law, rho, tip_mass):
+    """Case 3, (23)-(25) without the gravity torque (the march adds it), (26) with (38); a breach outside its funnels.
+
+    (26) with (38) restores EI on the link: its curvature part c2 w_xx adds h_L^2/beta_L to EI_eff.
+    """
+    breach = 0
+    if abs(e1) >= l1:
+        breach = 1
+    elif abs(e2) >= l2:
+        breach = 2
+    elif abs(e3) >= l3:
+        breach = 3
+    if breach != 0:
+        return breach, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    a_w = ratio * k[layout.K_KP4]
+    a_v = ratio * k[layout.K_KD4]
+    a_0 = ratio * g_law * rho * mc
+    tau = -k[layout.K_KP1] * e1 - k[layout.K_KD1] * theta_t + _pi(e1, l1)
+    u_m = -k[layout.K_KP2] * e2 - k[layout.K_KD2] * r_t + _pi(e2, l2)
+    u_L = -k[layout.K_KP3] * e3 - k[layout.K_KD3] * wL_t + tip_mass * gcl + _pi(e3, l3)
+    tip = _tip_proposed(k, u_L, w1, w2, w3, inv, dx, tip_extra)
+    return 0, k[layout.K_EI], a_w, a_v, 0.0, a_0, tau, u_m, u_L, tip
+
+
+@numba.njit(inline="always")
+def _forces_plant(k, e1, e2, e3, theta_t, r_t, wL_t, z1, z2, z3, l1, l2, l3, mc, gcl, w1, w2, w3, inv, dx, ratio,
+                  tip_extra, g_law, rho, tip_mass):
+    """The plant alone: the inputs (tau, u_m, u_L) are given in k[K_U_TAU:K_U_L+1]."""
+    u_L = k[layout.K_U_L]
+    return 0, k[layout.K_EIEFF], 0.0, 0.0, 0.0, 0.0, k[layout.K_U_TAU], k[layout.K_U_M], u_L, u_L
+
+
+# The template's law, bound per march by :func:`_fused_march` (these module values are never compiled).
+_law_forces = _law_tip = None
+_LAW_GRAVITY = _LAW_CURVATURE = False
+
+
+def _march_template(y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
+                    states, inputs, sample_index, crossed, evaluate, dy_out, u_out, forcing, damping, act=None,
+                    noise=None):
+    """The compiled core of one law: RK4 steps of the fused right-hand side, or one evaluation.
+
+    A template: :func:`_fused_march` compiles it once per law (:data:`MARCHES`), with the law's
+    force function as ``_law_forces``, its tip force as ``_law_tip`` and its constants ``_LAW_GRAVITY``
+    (gravity compensation and a voltage field) and ``_LAW_CURVATURE`` (the voltage's c2 w_xx).
 
     The right-hand side fuses the law (as :func:`laws.law_inputs`) and
     :func:`fd.accelerations` (:func:`_rigid_accelerations`) into one pass
@@ -257,7 +414,7 @@ def _march(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
     -k[K_ETA] EI_x Khat w_t acts and, if ``damping`` is N x N (C), the modal
     damping force -C w_t; a state of size 2N + 8 then integrates the
     dissipated power into its last entry [J]. ``forcing`` is None or the
-    nodal forces [N] added to the link (the plant case, ``case == PLANT``).
+    nodal forces [N] added to the link (the plant's march, ``MARCHES[PLANT]``).
     Each combination of None and array compiles its own specialisation.
 
     ``act`` is None (ideal actuators: this code, unchanged) or the tuple of
@@ -274,9 +431,15 @@ def _march(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
 
     With ``evaluate`` true, writes f(t, y) at t = step0 * dt into ``dy_out``
     and the inputs (tau, u_m, u_L) into ``u_out`` and returns (0, 0, 0,
-    breach). Otherwise advances ``y`` in place by up to ``n_steps`` steps (see
-    :func:`_integrate`) and returns (status, steps_taken, next_sample_index,
-    breach_index).
+    breach). Otherwise advances ``y`` in place by up to ``n_steps`` steps and
+    returns (status, steps_taken, next_sample_index, breach_index): a sample
+    (state and inputs) is stored whenever the global step count is a multiple
+    of ``every`` (``sample_index`` is the next free row), ``crossed`` receives
+    the first time each |e_i| >= lambda_i (every law is watched). The bounds
+    lambda_i are evaluated once per distinct stage time (t, t + dt/2, t + dt;
+    the half step from lambda(t) by its decay factor), and the inputs of a
+    sample are those of the next step's first stage, which evaluates the law
+    at exactly the stored state and time.
     """
     size = y.size
     iv = 4 + n  # offset of w_t in the state
@@ -348,7 +511,7 @@ def _march(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
         m_tau, m_um, m_uL, m_v = int(a_cfg[4]), int(a_cfg[5]), int(a_cfg[6]), int(a_cfg[7])
         volt = a_cfg[8] != 0.0  # the voltage is limited or delayed: its field is formed per stage
         v_tip = a_cfg[9]  # v_x(L) of the law's field beyond its c2 w_xx, per unit w_xxx(L) [V m]
-        v_curv = (k[layout.K_EI] - k[layout.K_EIEFF]) / k[layout.K_PG] if case == 2 else 0.0  # c2 [V m]
+        v_curv = (k[layout.K_EI] - k[layout.K_EIEFF]) / k[layout.K_PG] if _LAW_CURVATURE else 0.0  # c2 [V m]
         inv_pg = 1.0 / k[layout.K_PG]
         length = k[layout.K_L]
         v_dem = np.zeros(n + 1)  # the law's voltage at x_0..x_N (its double integrals from the free end)
@@ -404,14 +567,6 @@ def _march(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
             e2 = m_r - rd
             e3 = m_wL
             l1, l2, l3 = lams
-            breach = 0
-            if case == 2:
-                if abs(e1) >= l1:
-                    breach = 1
-                elif abs(e2) >= l2:
-                    breach = 2
-                elif abs(e3) >= l3:
-                    breach = 3
             s = np.sin(theta)
             c = np.cos(theta)
             if noise is None:
@@ -422,49 +577,13 @@ def _march(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
                 mc = np.cos(m_theta)
             gc = g * c
             gcl = g_law * mc
-            # Each law is, per node, f_j = -EI_x (Khat w)_j - nu_j (a_w w_j + a_v w_t_j + a_i (w_j - w0_j)
-            # - a_0), plus a tip force; as laws.law_inputs. The law stays written out here: as an inlined
-            # helper (scalars in, ten values out) it cost 10 % per step at N = 100 (measured).
-            if breach != 0:
-                tau = u_m = u_L = 0.0
-            elif case == 0:
-                stiffness = k[layout.K_EIEFF]
-                a_w = a_v = a_i = a_0 = 0.0
-                tau = u_m = u_L = tip = 0.0
-            elif case == 1:
-                pg = k[layout.K_PG]
-                stiffness = k[layout.K_EIEFF]
-                a_w = pg * k[layout.K_K10]
-                a_v = pg * k[layout.K_K11]
-                a_i = pg * k[layout.K_K12]
-                a_0 = pg * k[layout.K_PID_SIGN] * g_law * rho * k[layout.K_C1] * mc
-                tau = -k[layout.K_K1] * e1 - k[layout.K_K2] * m_theta_t - k[layout.K_K3] * tmp[4 + 2 * n]
-                u_m = -k[layout.K_K4] * e2 - k[layout.K_K5] * m_r_t - k[layout.K_K6] * tmp[5 + 2 * n]
-                u_L = -k[layout.K_K7] * e3 - k[layout.K_K8] * m_wL_t - k[layout.K_K9] * tmp[6 + 2 * n] + tip_mass * gcl
-                # Boundary voltage (38): a tip force (h_L^2/beta_L) w_xxx(L), w_xxx(L) = -kappa_{N-1}/dx.
-                shear = -(lw[n - 1] - 2.0 * lw[n - 2] + lw[n - 3]) * inv / dx
-                tip = u_L + k[layout.K_PID_BOUNDARY] * k[layout.K_SOFT] * shear
-            elif case == 2:
-                stiffness = k[layout.K_EI]
-                a_w = ratio * k[layout.K_KP4]
-                a_v = ratio * k[layout.K_KD4]
-                a_i = 0.0
-                a_0 = ratio * g_law * rho * mc
-                tau = -k[layout.K_KP1] * e1 - k[layout.K_KD1] * m_theta_t + _pi(e1, l1)
-                u_m = -k[layout.K_KP2] * e2 - k[layout.K_KD2] * m_r_t + _pi(e2, l2)
-                u_L = -k[layout.K_KP3] * e3 - k[layout.K_KD3] * m_wL_t + tip_mass * gcl + _pi(e3, l3)
-                tip = u_L
-                if tip_extra != 0.0:  # a c2_tip_ratio other than 1: (38) with its own c2
-                    tip += tip_extra * (-(lw[n - 1] - 2.0 * lw[n - 2] + lw[n - 3]) * inv / dx)
-            else:  # PLANT: the inputs are given
-                stiffness = k[layout.K_EIEFF]
-                a_w = a_v = a_i = a_0 = 0.0
-                tau = k[layout.K_U_TAU]
-                u_m = k[layout.K_U_M]
-                u_L = k[layout.K_U_L]
-                tip = u_L
+            # The law: per node, f_j = -EI_x (Khat w)_j - nu_j (a_w w_j + a_v w_t_j + a_i (w_j - w0_j) - a_0),
+            # plus the point inputs and the tip force (its force function, bound to this march by the factory).
+            breach, stiffness, a_w, a_v, a_i, a_0, tau, u_m, u_L, tip = _law_forces(
+                k, e1, e2, e3, m_theta_t, m_r_t, m_wL_t, tmp[4 + 2 * n], tmp[5 + 2 * n], tmp[6 + 2 * n], l1, l2, l3,
+                mc, gcl, lw[n - 1], lw[n - 2], lw[n - 3], inv, dx, ratio, tip_extra, g_law, rho, tip_mass)
             d_grav = 0.0  # the law's gravity compensation minus the plant's, added after the node loop
-            if law_gravity and breach == 0 and (case == 1 or case == 2):
+            if law_gravity and breach == 0 and _LAW_GRAVITY:
                 integral_w = 0.0
                 for j in range(n):
                     integral_w += weights[j] * lw[j]
@@ -478,16 +597,11 @@ def _march(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
                 u_L, clipped = _clip(_delayed(a_hist, 2, m_uL, ev, write, u_L), lim_uL)
                 if clipped:
                     step_sat[2] += weight
-                if case == 1:  # written as in the law's branch, so that it rounds alike (fused multiply-add)
-                    tip = u_L + k[layout.K_PID_BOUNDARY] * k[layout.K_SOFT] * shear
-                elif case == 2:
-                    tip = u_L
-                    if tip_extra != 0.0:
-                        tip += tip_extra * (-(lw[n - 1] - 2.0 * lw[n - 2] + lw[n - 3]) * inv / dx)
+                tip = _law_tip(k, u_L, lw[n - 1], lw[n - 2], lw[n - 3], inv, dx, tip_extra)  # the law's, as it rounds
                 # tau and u_m: the demand (tau with the gravity compensation of (23)/(62), its integral summed here
                 # as in the node loop), delayed and clipped; the kernel adds applied - demanded after its own sums.
                 tau_dem, um_dem = tau, u_m
-                if case == 1 or case == 2:
+                if _LAW_GRAVITY:
                     integral_w = 0.0
                     for j in range(n):
                         integral_w += weights[j] * lw[j]
@@ -500,7 +614,7 @@ def _march(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
                     step_sat[1] += weight
                 d_tau = tau_app - tau_dem
                 d_um = um_app - um_dem
-                if volt and (case == 1 or case == 2):
+                if volt and _LAW_GRAVITY:
                     # v_xx of the law at the nodes, then its double integral from the free end
                     # (V_N = 0, V_{N-1} = dx^2 v_xx,N / 2), the curvature part and the boundary part.
                     dx2 = dx * dx
@@ -584,7 +698,7 @@ def _march(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
                     force[j] = f
                     sum_xf += nodes[j] * f
                     sum_f += f
-                if case == 1 or case == 2:  # gravity compensation of (23)/(62)
+                if _LAW_GRAVITY:  # gravity compensation of (23)/(62)
                     # (with the plant's g and S1, which the solve below shares; a law assuming other values
                     # adds the difference d_grav: no branch here, one would change how these sums round)
                     if noise is None:
@@ -680,59 +794,90 @@ def _march(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
     return 0, n_steps, sample_index, 0  # not reached: the last pass returns
 
 
+def _fused_march(name, forces, tip, gravity, curvature):
+    """The march of one law: :func:`_march_template` compiled with the law's force and tip functions.
+
+    The copy is a module-level function of its own name (so numba caches each on disk, and a second
+    process loads it: closures and functions passed as arguments are compiled anew in each process).
+    """
+    scope = dict(globals())
+    scope.update(_law_forces=forces, _law_tip=tip, _LAW_GRAVITY=gravity, _LAW_CURVATURE=curvature)
+    template = _march_template
+    func = types.FunctionType(template.__code__, scope, name, template.__defaults__)
+    func.__qualname__ = name
+    func.__module__ = __name__
+    func.__doc__ = template.__doc__
+    return numba.njit(cache=True, fastmath=_FAST, error_model="numpy")(func)
+
+
 @numba.njit(cache=True)
 def _derivative(case, t, y, dy, n, w0, k, nodes, weights, masses, kappa, f_w, out_inputs):
-    """dy = f(t, y) of the packed state; fills ``out_inputs`` with (tau, u_m, u_L).
+    """dy = f(t, y) of the packed state under the law of ``case`` (:data:`laws.CASES`); fills ``out_inputs``.
 
     Returns 0, or i (1..3) when the proposed law's |e_i| has reached
     lambda_i(t) (dy is then left untouched and the inputs are zero).
     The Kelvin-Voigt damping k[K_ETA] acts; modal damping (a matrix) does not
     (see :func:`plant_derivative` and ``simulate.damping_matrix`` for it).
-    ``kappa`` and ``f_w`` are kept for compatibility and not used.
+    ``kappa`` and ``f_w`` are kept for compatibility and not used. An entry point for checks (the
+    linear models' Jacobians): it picks the law's march by its code, once per call.
     """
     no_samples = np.zeros((0, y.size))
     no_inputs = np.zeros((0, 3))
     crossed = np.full(3, np.nan)
     # The core evaluates at step0 * dt: t = 1 * t.
+    args = (y.copy(), 1, t, 0, 1, n, w0, k, nodes, weights, masses, no_samples, no_inputs, 0, crossed, True, dy,
+            out_inputs, None)
     if k[layout.K_ETA] != 0.0:  # Kelvin-Voigt damping (each call site compiles its own specialisation)
-        _, _, _, breach = _march(case, y.copy(), 1, t, 0, 1, n, w0, k, nodes, weights, masses,
-                                 no_samples, no_inputs, 0, crossed, True, dy, out_inputs, None, np.zeros((0, 0)))
-    else:
-        _, _, _, breach = _march(case, y.copy(), 1, t, 0, 1, n, w0, k, nodes, weights, masses,
-                                 no_samples, no_inputs, 0, crossed, True, dy, out_inputs, None, None)
-    return breach
-
-
-@numba.njit(cache=True)
-def _integrate(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
-               states, inputs, sample_index, crossed):
-    """Advance ``y`` by up to ``n_steps`` RK4 steps in place.
-
-    A sample (state and inputs) is stored whenever the global step count is a
-    multiple of ``every``; ``sample_index`` is the next free row. ``crossed``
-    receives the first time each |e_i| >= lambda_i (monitoring, all cases).
-    Returns (status, steps_taken, next_sample_index, breach_index).
-
-    The bounds lambda_i are evaluated once per distinct stage time (t, t +
-    dt/2, t + dt; the half step from lambda(t) by its decay factor), and the
-    inputs of a sample are those of the next step's first stage, which
-    evaluates the law at exactly the stored state and time.
-    """
-    return _march(case, y, step0, dt, n_steps, every, n, w0, k, nodes, weights, masses,
-                  states, inputs, sample_index, crossed, False, np.zeros(0), np.zeros(3), None, None)
+        damped = np.zeros((0, 0))
+        if case == 0:
+            return _march_open(*args, damped)[3]
+        if case == 1:
+            return _march_pid(*args, damped)[3]
+        return _march_proposed(*args, damped)[3]
+    if case == 0:
+        return _march_open(*args, None)[3]
+    if case == 1:
+        return _march_pid(*args, None)[3]
+    return _march_proposed(*args, None)[3]
 
 
 @numba.njit(cache=True)
 def plant_derivative(y, dy, n, k, nodes, weights, masses, forcing, damping):
     """dy = f(y) of the plant alone, inputs (tau, u_m, u_L) in k[K_U_TAU:K_U_L+1], nodal forces ``forcing``.
 
-    ``damping`` is None (undamped) or the damping array of :func:`_march`. It lives in this
-    file so that numba's disk cache is invalidated with the kernel's: a cached function is not
-    recompiled when a function it calls changes in another file.
+    It lives in this file so that numba's disk cache is invalidated with the kernel's: a cached
+    function is not recompiled when a function it calls changes in another file.
+
+    Parameters
+    ----------
+    y : ndarray
+        The plant's state (2N + 7 entries, or 2N + 8 with the dissipated work).
+    dy : ndarray
+        Receives f(y), same size.
+    n : int
+        Intervals N.
+    k : ndarray
+        Packed constants, the inputs in k[K_U_TAU:K_U_L+1].
+    nodes, weights, masses : ndarray (N,)
+        The grid's nodes [m], quadrature weights [m] and lumped masses [kg].
+    forcing : ndarray (N,) or None
+        Given nodal forces [N].
+    damping : ndarray or None
+        None (undamped) or the damping array of :func:`_march_template`.
     """
     no_samples = np.zeros((0, y.size))
     no_inputs = np.zeros((0, 3))
     crossed = np.full(3, np.nan)
     u = np.zeros(3)
-    _march(PLANT, y.copy(), 0, 1.0, 0, 1, n, np.zeros(n), k, nodes, weights, masses,
-           no_samples, no_inputs, 0, crossed, True, dy, u, forcing, damping)
+    _march_plant(y.copy(), 0, 1.0, 0, 1, n, np.zeros(n), k, nodes, weights, masses,
+                 no_samples, no_inputs, 0, crossed, True, dy, u, forcing, damping)
+
+
+#: The fused march of each law by its kernel code (:data:`laws.CASES`, and :data:`PLANT`).
+_march_open = _fused_march("_march_open", _forces_open, _tip_open, False, False)
+_march_pid = _fused_march("_march_pid", _forces_pid, _tip_pid, True, False)
+_march_proposed = _fused_march("_march_proposed", _forces_proposed, _tip_proposed, True, True)
+_march_plant = _fused_march("_march_plant", _forces_plant, _tip_plant, False, False)
+MARCHES = {0: _march_open, 1: _march_pid, 2: _march_proposed, PLANT: _march_plant}
+#: The force function each march is built with, by the same codes.
+FORCES = {0: _forces_open, 1: _forces_pid, 2: _forces_proposed, PLANT: _forces_plant}

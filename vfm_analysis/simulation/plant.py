@@ -31,7 +31,18 @@ __all__ = ["plant_initial_state", "plant_states", "plant_system"]
 
 
 def plant_states(intervals: int) -> list[str]:
-    """State names: theta, r, w[1]..w[N], theta_t, r_t, w_t[1]..w_t[N] (SI units, rad)."""
+    """State names: theta, r, w[1]..w[N], theta_t, r_t, w_t[1]..w_t[N] (SI units, rad).
+
+    Parameters
+    ----------
+    intervals : int
+        N.
+
+    Returns
+    -------
+    list of str
+        The 2N + 4 names.
+    """
     n = intervals
     return (["theta", "r"] + [f"w[{j}]" for j in range(1, n + 1)] + ["theta_t", "r_t"]
             + [f"w_t[{j}]" for j in range(1, n + 1)])
@@ -51,7 +62,17 @@ def _resolve(params: Params | None, intervals: int | None) -> tuple[Params, int]
 def plant_initial_state(params: Params | None = None, intervals: int | None = None) -> np.ndarray:
     """The initial state of ``params.initial`` in the order of :func:`plant_states` (as the simulator's).
 
-    ``intervals`` defaults to ``params.numerics.intervals``, as in :func:`plant_system`.
+    Parameters
+    ----------
+    params : Params, optional
+        The parameters (the paper's by default).
+    intervals : int, optional
+        N; ``params.numerics.intervals`` by default, as in :func:`plant_system`.
+
+    Returns
+    -------
+    ndarray (2N + 4,)
+        theta [rad], r [m], w [m], theta_t [rad/s], r_t [m/s], w_t [m/s] at t = 0.
     """
     params, intervals = _resolve(params, intervals)
     grid = fd.Grid.make(params.plant, intervals)

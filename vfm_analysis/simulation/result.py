@@ -54,7 +54,7 @@ VARIABLES = {
 class SimulationResult:
     """Sampled trajectory of one run (SI units, radians).
 
-    Attributes
+    Parameters
     ----------
     case : str
         ``open``, ``pid`` or ``proposed``, or the name of the controller run.
@@ -77,7 +77,8 @@ class SimulationResult:
     tau, u_m, u_L : ndarray (S,)
         Joint torque [N m], cart force [N], tip force [N].
     v : ndarray (S, N+1)
-        Piezo voltage of the law as written [V] (for plots).
+        Piezo voltage of the law as written [V] (for plots), of the true state: under sensor
+        noise (``[sensors]``) the law applied the voltage of what it measured.
     e, lam : ndarray (3, S)
         Errors e1 [rad], e2 [m], e3 [m] and their bounds lambda_i(t).
     energy : ndarray (S,)
@@ -262,6 +263,11 @@ class SimulationResult:
         With an actuation record (a run with ``[actuators]`` limits or delays), its
         arrays follow (:meth:`ActuatorRecord.arrays`: ``tau_demanded`` ... ``u_L_applied``
         and, when the voltage was formed, ``v_demanded``, ``v_applied``).
+
+        Returns
+        -------
+        dict of str to ndarray
+            The sampled arrays by name.
         """
         out = {
             "t": self.t, "x": self.x, "theta": self.theta, "theta_t": self.theta_t,
@@ -288,6 +294,11 @@ class SimulationResult:
         (``params`` holds the parameter set as TOML). Write it with
         ``to_netcdf("result.nc")`` (``vfm simulate --format netcdf``). Needs
         xarray (``pip install "vfm_analysis[formats]"``).
+
+        Returns
+        -------
+        xarray.Dataset
+            The trajectory with its units and the run's attributes.
 
         Examples
         --------
@@ -340,6 +351,11 @@ class SimulationResult:
         ``<case>_nonlinear_<N>``, so ``control.time_response_plot`` titles it
         cleanly.
 
+        Returns
+        -------
+        control.TimeResponseData
+            The run's outputs, inputs and states.
+
         Examples
         --------
         >>> from vfm_analysis import simulate, paper
@@ -362,7 +378,13 @@ class SimulationResult:
         )
 
     def summary(self) -> dict:
-        """JSON-ready summary: settings, final and peak errors, funnels, input ranges."""
+        """JSON-ready summary: settings, final and peak errors, funnels, input ranges.
+
+        Returns
+        -------
+        dict
+            Plain values (str, float, int, bool, None, lists and dicts of them).
+        """
         def f(v):
             return None if v is None else float(v)
         summary = {

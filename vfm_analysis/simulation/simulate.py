@@ -34,7 +34,7 @@ the fused laws' from the registry :data:`~vfm_analysis.simulation.steppers.METHO
 the generic path's :class:`~vfm_analysis.simulation.generic.GenericStepper`), with one
 status table and one funnel monitor.
 
-Cost: one step is O(N). The compiled core (``_march``) fuses the control law
+Cost: one step is O(N). The compiled core (the law's march, ``kernel.MARCHES``) fuses the control law
 and the 2 x 2 Schur solve of :func:`fd.accelerations` into one pass over the
 nodes per stage, evaluates the performance bounds once per stage time and
 takes a sample's inputs from the next step's first stage. It is cached on
@@ -114,6 +114,20 @@ def damping_matrix(grid: fd.Grid, EI: float, zeta: float) -> np.ndarray:
 
     Phi are the mass-normalised generalised eigenvectors of (EI Khat, M), M = diag(node masses);
     then Phi^T C Phi = diag(2 zeta omega_i).
+
+    Parameters
+    ----------
+    grid : fd.Grid
+        The FD grid.
+    EI : float
+        The bending stiffness [N m^2] of the modes damped.
+    zeta : float
+        The damping ratio of every mode [-].
+
+    Returns
+    -------
+    ndarray (N, N)
+        C [N s/m], symmetric.
     """
     M = np.diag(grid.masses)
     omega2, phi = scipy.linalg.eigh(EI * fd.stiffness_matrix(grid), M)

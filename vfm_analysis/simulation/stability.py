@@ -117,6 +117,18 @@ def _top_banded(stiff: float, scale: np.ndarray, grid) -> float:
 def stable_dt(params: Params, intervals: int | None = None) -> float:
     """Largest stable RK4 step [s] for the grid: 2 sqrt(2) / omega_max.
 
+    Parameters
+    ----------
+    params : Params
+        The parameters (the plant's stiffer of EI and EI_eff sets omega_max).
+    intervals : int, optional
+        N; ``params.numerics.intervals`` by default.
+
+    Returns
+    -------
+    float
+        The step bound [s].
+
     Examples
     --------
     >>> from vfm_analysis import paper
@@ -128,7 +140,20 @@ def stable_dt(params: Params, intervals: int | None = None) -> float:
 
 
 def default_dt(params: Params, intervals: int) -> float:
-    """The paper's 2e-4 s where it is stable, else a step 20 % inside the bound."""
+    """The paper's 2e-4 s where it is stable, else a step 20 % inside the bound.
+
+    Parameters
+    ----------
+    params : Params
+        The parameters.
+    intervals : int
+        N.
+
+    Returns
+    -------
+    float
+        The RK4 step [s] a run takes when none is given.
+    """
     bound = stable_dt(params, intervals)
     if PAPER_DT <= _AUTO_SAFETY * bound:
         return PAPER_DT
@@ -155,6 +180,24 @@ def resolve_integrator(params: Params, intervals: int, dt: float | None, integra
     grid, the implicit integrator from about N = 50 on. With modal damping
     (``plant.zeta``), which only RK4 models, ``auto`` is RK4; :func:`simulate`
     also runs user controllers with RK4 under ``auto``.
+
+    Parameters
+    ----------
+    params : Params
+        The parameters.
+    intervals : int
+        N.
+    dt : float or None
+        The requested step [s] (None: each integrator's default).
+    integrator : {"rk4", "implicit", "auto"}
+        What was asked for.
+    t_end : float, optional
+        The span [s] (``params.numerics.t_end`` by default), for the cost of each.
+
+    Returns
+    -------
+    str
+        ``rk4`` or ``implicit``.
 
     Examples
     --------
@@ -194,8 +237,23 @@ def check_grid_size(params: Params, intervals: int, *, integrator: str = "rk4", 
     The grid, its operators and the time loop need O(N) memory; damping adds
     dense N x N arrays (the RK4 step check of any damping, the modal damping
     matrix of ``plant.zeta``) and an O(N^3) eigenproblem, so with damping N
-    is also bounded by :data:`MAX_DENSE_DAMPING`. ``what`` names the setting
-    in the message.
+    is also bounded by :data:`MAX_DENSE_DAMPING`.
+
+    Parameters
+    ----------
+    params : Params
+        The parameters (their damping).
+    intervals : int
+        N.
+    integrator : str
+        The integrator that runs.
+    what : str
+        The setting named in the message.
+
+    Raises
+    ------
+    ValueError
+        N not a positive integer, or too large to fit.
 
     Examples
     --------

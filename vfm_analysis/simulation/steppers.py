@@ -12,7 +12,7 @@ and watches the funnels with one monitor
 (:func:`~vfm_analysis.simulation.kernel.monitor_funnels`).
 
 The methods: ``rk4`` (:class:`RK4Stepper`, the compiled fused kernel
-:func:`~vfm_analysis.simulation.kernel._march`) and ``implicit``
+the law's fused march of :data:`~vfm_analysis.simulation.kernel.MARCHES`) and ``implicit``
 (:class:`~vfm_analysis.simulation.implicit.ImplicitStepper`, the implicit
 midpoint rule). Controllers of the user's run on the generic path
 (:mod:`vfm_analysis.simulation.generic`), which shares the plan, the status
@@ -37,7 +37,7 @@ import numpy as np
 
 from vfm_analysis.controllers import paper as paper_laws
 from vfm_analysis.model.params import PAPER_DT, Numerics, Params
-from vfm_analysis.simulation.kernel import Stepper, _march
+from vfm_analysis.simulation.kernel import MARCHES, Stepper
 from vfm_analysis.simulation.stability import (
     RK4_COST_PER_STEP,
     check_feasible,
@@ -199,12 +199,12 @@ def plan(law, params: Params, *, intervals=None, dt=None, t_end=None, sample_rat
 
 
 class RK4Stepper(Stepper):
-    """The classical RK4 of the compiled fused kernel (:func:`~vfm_analysis.simulation.kernel._march`).
+    """RK4 in the compiled fused kernel: the law's march of :data:`~vfm_analysis.simulation.kernel.MARCHES`.
 
     Parameters
     ----------
     law : object
-        The fused law (its ``kernel_code`` picks the law inside the kernel).
+        The fused law (its ``kernel_code`` picks its march in :data:`~vfm_analysis.simulation.kernel.MARCHES`).
     grid : Grid
         The FD grid of the run.
     plan_ : RunPlan
@@ -227,6 +227,7 @@ class RK4Stepper(Stepper):
 
     def __init__(self, law, grid, plan_, y, w0, k, damping, act, sensors=None):
         self.code = law.kernel_code
+        self.march_of_law = MARCHES[law.kernel_code]  # the law's fused march (kernel.MARCHES)
         self.grid = grid
         self.dt = plan_.dt
         self.w0 = w0
@@ -253,7 +254,7 @@ class RK4Stepper(Stepper):
         u0 = np.zeros(3)
         # The compiled core is called directly (not through the njit wrappers of kernel.py): each wrapper
         # would compile its own copy of it.
-        _, _, _, breach = _march(self.code, y, 0, self.dt, 0, 1, g.intervals, self.w0, self.k, g.nodes, g.weights,
+        _, _, _, breach = self.march_of_law(y, 0, self.dt, 0, 1, g.intervals, self.w0, self.k, g.nodes, g.weights,
                                  g.masses, np.zeros((1, y.size)), np.zeros((1, 3)), 0, np.full(3, np.nan), True,
                                  np.zeros(y.size), u0, None, self.damping, self.act,
                                  None if self.sensors is None else self.sensors.kernel_argument(0, 0))
@@ -287,15 +288,15 @@ class RK4Stepper(Stepper):
         """
         g = self.grid
         if self.sensors is None:
-            return _march(self.code, y, step0, self.dt, n_steps, every, g.intervals, self.w0, self.k, g.nodes,
+            return self.march_of_law(y, step0, self.dt, n_steps, every, g.intervals, self.w0, self.k, g.nodes,
                           g.weights, g.masses, states, inputs, sample_index, crossed, False, self.no_output,
                           self.no_inputs, None, self.damping, self.act)
         # With sensor noise: marches whose noise tables stay small (the run does not depend on the split).
         done, most = 0, self.sensors.max_steps()
         while True:
             todo = min(most, n_steps - done)
-            status, taken, sample_index, breach = _march(
-                self.code, y, step0 + done, self.dt, todo, every, g.intervals, self.w0, self.k, g.nodes, g.weights,
+            status, taken, sample_index, breach = self.march_of_law(
+                y, step0 + done, self.dt, todo, every, g.intervals, self.w0, self.k, g.nodes, g.weights,
                 g.masses, states, inputs, sample_index, crossed, False, self.no_output, self.no_inputs, None,
                 self.damping, self.act, self.sensors.kernel_argument(step0 + done, todo))
             done += taken
