@@ -522,9 +522,15 @@ def _march_template(y, step0, dt, n_steps, every, n, w0, k, nodes, weights, mass
     if noise is not None:  # sensor noise (see simulation.sensing): the law reads the measured state
         s_cfg, s_table, s_memory = noise
         meas = np.zeros(4 + 2 * n)
-        meas_w = meas[2 : 2 + n]
-        meas_v = meas[iv : iv + n]
         n_corr = np.zeros(n)  # the law's nodal forces of (measured - true) deflections and rates
+    # The deflections and rates the law reads: views made once, here (one made per stage would cost an
+    # atomic reference count each time, some 10 % of a step at N = 10).
+    if noise is None:
+        lw = w
+        lv = w_t
+    else:
+        lw = meas[2 : 2 + n]
+        lv = meas[iv : iv + n]
     t = step0 * dt
     lam1, lam2, lam3 = _bounds(t, k)
     pending = -1  # row of a stored sample whose inputs are still to be written
@@ -555,14 +561,10 @@ def _march_template(y, step0, dt, n_steps, every, n, w0, k, nodes, weights, mass
             # What the law measures: the state itself, or with sensor noise (compiled out when noise is None).
             if noise is None:
                 m_theta, m_r, m_wL, m_theta_t, m_r_t, m_wL_t = theta, tmp[1], wL, theta_t, r_t, wL_t
-                lw = w
-                lv = w_t
             else:
                 sense(s_cfg, s_table, s_memory, step0 + step, stage == 0, tmp, meas)
                 m_theta, m_r, m_wL = meas[0], meas[1], meas[1 + n]
                 m_theta_t, m_r_t, m_wL_t = meas[2 + n], meas[3 + n], meas[3 + 2 * n]
-                lw = meas_w
-                lv = meas_v
             e1 = m_theta - thd
             e2 = m_r - rd
             e3 = m_wL
