@@ -309,7 +309,7 @@ def render(results: dict) -> str:
         "",
         "## How the kernel is fast",
         "",
-        "- One compiled core (`simulate._march`) per run: RK4 with the right-hand side written once inside the "
+        "- One compiled core per law (`kernel.MARCHES`, built from one template with the law's force function `kernel.FORCES`): RK4 with the right-hand side written once inside the "
         "stage loop, fusing the control law and the 2 x 2 Schur solve of `fd.accelerations` into one "
         "branch-free pass over the nodes; the stiffness acts through its five diagonals on views of the state "
         "itself, and the RK4 update of the link's entries is made in the loop that computes their rates "

@@ -79,7 +79,8 @@ class SimulationResult:
     tau, u_m, u_L : ndarray (S,)
         Joint torque [N m], cart force [N], tip force [N].
     v : ndarray (S, N+1)
-        Piezo voltage of the law as written [V] (for plots).
+        Piezo voltage of the law as written [V] (for plots), of the true state: under sensor
+        noise (``[sensors]``) the law applied the voltage of what it measured.
     e, lam : ndarray (3, S)
         Errors e1 [rad], e2 [m], e3 [m] and their bounds lambda_i(t).
     energy : ndarray (S,)

@@ -298,11 +298,12 @@ class Spec:
 
 def _base_description(base) -> dict:
     """The base parameters as in ``sweep.json``: the tables that are not in the paper ([actuators],
-    [controller]) only where they differ from their defaults, so a sweep begun before they existed resumes."""
-    from vfm_analysis.model.params import Actuators, ControllerModel
+    [controller], [sensors]) only where they differ from their defaults, so a sweep begun before they existed
+    resumes."""
+    from vfm_analysis.model.params import Actuators, ControllerModel, Sensors
 
     described = asdict(base)
-    for name, default in (("actuators", Actuators()), ("controller", ControllerModel())):
+    for name, default in (("actuators", Actuators()), ("controller", ControllerModel()), ("sensors", Sensors())):
         if getattr(base, name) == default:
             described.pop(name)
     return described
