@@ -97,9 +97,14 @@ def test_a_c2_tip_ratio_mismatch_moves_the_eigenvalues_as_the_weak_form_predicts
     assert np.max(np.abs(before - nominal)) < 1e-9 * scale  # and at ratio 1 both are the paper's loop
 
 
-def test_the_linear_models_refuse_a_law_without_the_equilibrium():
-    with pytest.raises(ValueError, match="controller.g = 9.0 .*no equilibrium"):
-        second_order("proposed", "fd", paper().replace(controller={"g": 9.0}), intervals=8)
+def test_the_linear_models_linearise_about_the_shifted_rest_or_say_there_is_none():
+    """g = 9.0 in the law leaves 0.8 m/s^2 of gravity uncompensated: the proposed law's static tip error
+    would exceed lambda3_inf (no rest inside its funnel), PID's integrators hold it (tests/test_equilibrium.py)."""
+    p = paper().replace(controller={"g": 9.0})
+    with pytest.raises(ValueError, match="no equilibrium of the proposed loop with the law's values g = 9 "):
+        second_order("proposed", "fd", p, intervals=8)
+    A = second_order("pid", "fd", p, intervals=8).state_matrices()[0]
+    assert np.max(np.linalg.eigvals(A).real) < 0
 
 
 def test_controller_table_in_toml():

@@ -33,7 +33,8 @@ from vfm_analysis.controllers.base import (
 from vfm_analysis.controllers.layout import KernelConstants
 from vfm_analysis.model import fd
 
-__all__ = ["PAPER_LAWS", "PID", "OpenLoop", "PaperLaw", "Proposed", "Unfused", "double_integral", "law"]
+__all__ = ["EQUILIBRIUM_VALUES", "PAPER_LAWS", "PID", "OpenLoop", "PaperLaw", "Proposed", "Unfused", "about", "at_rest",
+           "double_integral", "law", "set_point_breakers"]
 
 
 def double_integral(f: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -121,8 +122,13 @@ class PID(PaperLaw):
         return (k.k10 * double_integral(w, x) + k.k11 * double_integral(w_t, x)
                 + k.k12 * double_integral(w - w[:1], x) - sign * self._gravity_voltage(params, grid, theta))
 
-    def linearisation(self, params, ops):
-        """v_xx = k10 w + k11 w_t + k12 (w - w0) (without c1) and, with (38), the tip force (h_L^2/beta_L) w_xxx(L)."""
+    def linearisation(self, params, ops, at=None):
+        """v_xx = k10 w + k11 w_t + k12 (w - w0) (without c1) and, with (38), the tip force (h_L^2/beta_L) w_xxx(L).
+
+        ``at``: the equilibrium (q, z) to linearise about (:func:`about`), the set point by default.
+        """
+        if at is not None:
+            return about(self.name, params, ops, at)
         K, D, _, _, F = self._blocks(params, ops)
         k = params.pid
         pl = params.plant
@@ -159,8 +165,13 @@ class Proposed(PaperLaw):
         return (g.kp4 * c1 * double_integral(w, x) + g.kd4 * c1 * double_integral(w_t, x)
                 - self._gravity_voltage(params, grid, theta) + c2 * fd.curvatures(np.atleast_2d(w[:, 1:]), grid.dx))
 
-    def linearisation(self, params, ops, lambdas=None):
-        """Pi(e, lambda) ~ -2 lambda e adds 2 lambda_i to each error's gain (lambda_i_inf by default)."""
+    def linearisation(self, params, ops, lambdas=None, at=None):
+        """Pi(e, lambda) ~ -2 lambda e adds 2 lambda_i to each error's gain (lambda_i_inf by default).
+
+        ``at``: the equilibrium (q, z) to linearise about (:func:`about`), the set point by default.
+        """
+        if at is not None:
+            return about(self.name, params, ops, at, lambdas)
         K, D, Kz, Ez, F = self._blocks(params, ops)
         g = params.proposed
         pl = params.plant
@@ -197,17 +208,191 @@ def _c1(params) -> float:
 def _linearisable(params) -> float:
     """The law's c2_tip_ratio; a ValueError when [controller] changes what keeps w = 0 an equilibrium.
 
-    The linear models linearise about the set point, an equilibrium only when the law's feed-forward
-    cancels gravity (its rho, M, g) and its voltage gains are the plant's (h_L, beta_L).
+    The set point is an equilibrium only when the law's feed-forward cancels gravity (its rho, M, g) and
+    its voltage gains are the plant's (h_L, beta_L); otherwise linearise about the loop's equilibrium
+    (``at`` of the laws' ``linearisation``, :func:`vfm_analysis.linear.equilibrium.equilibrium`).
     """
-    law = _nominal(params)
-    changed = [k for k in ("rho", "M", "g", "h_L", "beta_L") if getattr(law, k) != getattr(params.plant, k)]
+    changed = set_point_breakers(params)
     if changed:
-        raise ValueError(f"the linear models need the law's {', '.join(changed)} equal to the plant's: with "
-                         f"controller.{changed[0]} = {getattr(law, changed[0])!r} (plant "
-                         f"{getattr(params.plant, changed[0])!r}) the set point is no equilibrium; "
+        law = _nominal(params)
+        raise ValueError(f"with controller.{changed[0]} = {getattr(law, changed[0])!r} (plant "
+                         f"{getattr(params.plant, changed[0])!r}) the set point is no equilibrium: linearise "
+                         f"about the loop's equilibrium (at=, linear.equilibrium); "
                          f"controller.c2_tip_ratio alone may differ")
-    return law.c2_tip_ratio
+    return _nominal(params).c2_tip_ratio
+
+
+#: The law's values that move the closed loop's equilibrium off the set point when they are not the plant's.
+EQUILIBRIUM_VALUES = ("rho", "M", "g", "h_L", "beta_L")
+
+
+def set_point_breakers(params, law=None) -> list:
+    """The names of :data:`EQUILIBRIUM_VALUES` in which the law (``params.controller``) differs from the plant.
+
+    Parameters
+    ----------
+    params : Params
+        The plant and the law's values.
+    law : ControllerModel, optional
+        The law's resolved values to compare instead of ``params.controller``'s.
+
+    Returns
+    -------
+    list of str
+        Empty when the set point is the loop's equilibrium.
+    """
+    law = _nominal(params) if law is None else law
+    return [k for k in EQUILIBRIUM_VALUES if getattr(law, k) != getattr(params.plant, k)]
+
+
+def _pi_slope(e: float, lam: float) -> float:
+    """dPi/de of the prescribed-performance term at e (|e| < lambda): -2 lambda at e = 0."""
+    eps = float(np.arctanh(e / lam))
+    return 3.0 * e * eps + (1.5 * e * e - 0.5 * lam * lam) * lam / (lam * lam - e * e) - 1.5 * lam
+
+
+def at_rest(case: str, params, ops, q, z=None, lambdas=None, law=None) -> tuple:
+    """The law's generalised forces at rest in the state (q, z), and their derivatives.
+
+    The paper's law with its own values (:func:`_nominal`, or ``law``) in the link coordinates of ``ops``
+    (a :class:`~vfm_analysis.linear.models.LinkOperators`): the joint torque (its gravity feed-forward
+    included), the cart force, and on the link the voltage's load (26)/(65), the boundary voltage (38) and
+    the tip force u_L, all with every rate zero; Pi(e_i, lambda_i) with ``lambdas`` (lambda_i_inf by default).
+
+    Parameters
+    ----------
+    case : {"pid", "proposed"}
+        The law.
+    params : Params
+        Plant, gains, set point, performance bounds and the law's values.
+    ops : LinkOperators
+        The link's operators (FD or modal).
+    q : ndarray (nq,)
+        theta [rad], r [m] and the link coordinates [m].
+    z : ndarray (3,), optional
+        PID only: the integral states [rad s, m s, m s] (0 by default).
+    lambdas : sequence of 3 floats, optional
+        Proposed only: the bounds lambda_i of the Pi terms [rad, m, m].
+    law : ControllerModel, optional
+        The law's resolved values in place of ``params.controller``'s.
+
+    Returns
+    -------
+    force : ndarray (nq,)
+        The law's generalised forces [N m, N, N].
+    stiffness : ndarray (nq, nq)
+        -d force / dq.
+    integral_force : ndarray (nq, nz)
+        -d force / dz (nz = 3 for PID, 0 for the proposed law).
+    damping : ndarray (nq, nq)
+        -d force / dq_t (the law's rate gains).
+    setpoint_force : ndarray (nq, 2)
+        d force / d(theta_d, r_d).
+
+    Examples
+    --------
+    >>> from vfm_analysis import paper
+    >>> from vfm_analysis.linear.models import fd_operators
+    >>> p = paper()
+    >>> q = np.r_[p.setpoint.theta_d, p.setpoint.r_d, np.zeros(6)]
+    >>> f, K, _, _, _ = at_rest("proposed", p, fd_operators(p.plant, 6), q)
+    >>> round(float(f[0]), 10) == round(p.plant.g * (p.plant.rho * 0.6**2 / 2 + p.plant.M * 0.6)
+    ...                                 * np.cos(0.2), 10)
+    True
+    """
+    law = _nominal(params) if law is None else law
+    pl = params.plant
+    nq = ops.size + 2
+    link = slice(2, nq)
+    q = np.asarray(q, dtype=float)
+    theta, c = q[0], q[link]
+    s, co = np.sin(theta), np.cos(theta)
+    tip = ops.tip
+    e1, e2, e3 = theta - params.setpoint.theta_d, q[1] - params.setpoint.r_d, float(tip @ c)
+    pg = pl.piezo_gain
+    c1, c2 = law.beta_L / (law.h_L * pl.b), law.h_L / pl.b
+    ones = (ops.mass_sum - pl.M * tip) / pl.rho  # int phi dx of each coordinate
+    S1 = law.rho * (ops.first_moment - pl.M * pl.L) / pl.rho + law.M * pl.L  # the law's rho int x + M L
+    weight = law.M * tip + law.rho * ones  # d(M wL + rho int w)/dc with the law's values
+    G, J, D, F = np.zeros(nq), np.zeros((nq, nq)), np.zeros((nq, nq)), np.zeros((nq, 2))
+    G[0] = law.g * (S1 * co - s * (weight @ c))
+    J[0, 0] = -law.g * (S1 * s + co * (weight @ c))
+    J[0, link] = -law.g * s * weight
+    tt = np.outer(tip, tip)
+    if case == "proposed":
+        g = params.proposed
+        perf = params.performance
+        lam = (perf.lambda1_inf, perf.lambda2_inf, perf.lambda3_inf) if lambdas is None else tuple(lambdas)
+        if abs(e1) >= lam[0] or abs(e2) >= lam[1] or abs(e3) >= lam[2]:
+            nan = np.full(nq, np.nan)
+            return nan, np.full((nq, nq), np.nan), np.zeros((nq, 0)), D, F
+        ratio = pg * c1  # the load per unit kp4 w + kd4 w_t - g rho c
+        G[0] += -g.kp1 * e1 + laws.pi_term(e1, lam[0])
+        J[0, 0] += -g.kp1 + _pi_slope(e1, lam[0])
+        G[1] = -g.kp2 * e2 + laws.pi_term(e2, lam[1])
+        J[1, 1] = -g.kp2 + _pi_slope(e2, lam[1])
+        u_L = -g.kp3 * e3 + laws.pi_term(e3, lam[2]) + law.M * law.g * co
+        Kc = pg * c2 * ops.bending + ratio * g.kp4 * ops.overlap \
+            - (law.c2_tip_ratio - 1.0) * pg * c2 * np.outer(tip, ops.tip_shear)
+        G[link] = -Kc @ c + ratio * law.g * law.rho * co * ones + tip * u_L
+        J[link, link] = -Kc + (-g.kp3 + _pi_slope(e3, lam[2])) * tt
+        J[link, 0] = -s * (ratio * law.g * law.rho * ones + law.M * law.g * tip)
+        D[0, 0], D[1, 1] = g.kd1, g.kd2
+        D[link, link] = ratio * g.kd4 * ops.overlap + g.kd3 * tt
+        F[0, 0], F[1, 1] = g.kp1 - _pi_slope(e1, lam[0]), g.kp2 - _pi_slope(e2, lam[1])
+        return G, -J, np.zeros((nq, 0)), D, F
+    k = params.pid
+    z = np.zeros(3) if z is None else np.asarray(z, dtype=float)
+    sign = 1.0 if params.choices.pid_gravity_sign == "compensating" else -1.0
+    soft = pg * law.c2_tip_ratio * c2 if params.choices.pid_boundary_voltage == "law38" else 0.0
+    Jz = np.zeros((nq, 3))
+    G[0] += -k.k1 * e1 - k.k3 * z[0]
+    J[0, 0] += -k.k1
+    G[1] = -k.k4 * e2 - k.k6 * z[1]
+    J[1, 1] = -k.k4
+    u_L = -k.k7 * e3 - k.k9 * z[2] + law.M * law.g * co
+    Kc = pg * (k.k10 + k.k12) * ops.overlap - soft * np.outer(tip, ops.tip_shear)
+    load = pg * sign * law.g * law.rho * c1 * ones  # the voltage's gravity term, per unit cos(theta)
+    G[link] = -Kc @ c + co * load + tip * u_L
+    J[link, link] = -Kc - k.k7 * tt
+    J[link, 0] = -s * (load + law.M * law.g * tip)
+    Jz[0, 0], Jz[1, 1], Jz[link, 2] = -k.k3, -k.k6, -k.k9 * tip
+    D[0, 0], D[1, 1] = k.k2, k.k5
+    D[link, link] = pg * k.k11 * ops.overlap + k.k8 * tt
+    F[0, 0], F[1, 1] = k.k1, k.k4
+    return G, -J, -Jz, D, F
+
+
+def about(case: str, params, ops, at, lambdas=None) -> Linearisation:
+    """The law linearised about the equilibrium ``at`` = (q, z) (see :func:`at_rest`).
+
+    Parameters
+    ----------
+    case : {"pid", "proposed"}
+        The law.
+    params : Params
+        Plant, gains, set point and the law's values.
+    ops : LinkOperators
+        The link's operators.
+    at : tuple (q, z)
+        The equilibrium: coordinates q (nq,) and the PID's integral states z (3,) (ignored by the proposed law).
+    lambdas : sequence of 3 floats, optional
+        Proposed only: the lambda_i of the Pi terms (lambda_i_inf by default).
+
+    Returns
+    -------
+    Linearisation
+        The law's stiffness (its feed-forward's dependence on theta and w and the slopes of Pi at the
+        equilibrium's errors included), damping, integral terms and set-point forces.
+    """
+    q, z = at
+    _, K, Kz, D, F = at_rest(case, params, ops, q, z, lambdas)
+    nq = ops.size + 2
+    if case == "pid":
+        Ez = np.zeros((3, nq))
+        Ez[0, 0], Ez[1, 1], Ez[2, 2:] = 1.0, 1.0, ops.tip
+        return Linearisation(K, D, Kz, Ez, F)
+    return Linearisation(K, D, Kz, np.zeros((0, nq)), F)
 
 
 #: The paper's laws by case name.

@@ -112,6 +112,10 @@ def loop_parts(case: str, params: Params | None = None, intervals: int = 20) -> 
     if case not in ("pid", "proposed"):
         raise ValueError(f"case must be 'pid' or 'proposed', got {case!r}")
     params = paper() if params is None else params
+    changed = paper_laws.set_point_breakers(params)
+    if changed:
+        raise ValueError(f"loop_parts splits the loop about its set point; with controller.{changed[0]} not the "
+                         "plant's the loop rests elsewhere (second_order linearises about that equilibrium)")
     model = second_order(case, "fd", params, intervals=intervals)
     A, B_all, _, _ = model.state_matrices()
     ops = fd_operators(params.plant, intervals)

@@ -81,7 +81,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vfm_analysis.controllers import paper as paper_laws
-from vfm_analysis.linear import modal
+from vfm_analysis.linear import equilibrium, modal
 from vfm_analysis.model import fd
 from vfm_analysis.model.params import Params, paper
 
@@ -689,14 +689,24 @@ def assemble(case: str, ops: LinkOperators, params: Params, *, lambdas=None) -> 
     # The feedback of the paper's law, linearised by the law itself (controllers.paper): the one
     # home of each law, which the kernel (packed constants) and the voltage observable use too.
     inputs = ("tau", "u_m", "u_L", "theta_d", "r_d")
+    lam = None
     if case == "proposed" and lambdas is not None:
         lam = np.asarray(lambdas, dtype=float)
         if lam.shape != (3,) or not np.all(np.isfinite(lam)) or np.any(lam < 0):
             raise ValueError(f"lambdas must be three finite non-negative numbers, got {lambdas!r}")
-        lin = paper_laws.law(case).linearisation(params, ops, lambdas=tuple(lam))
+        lam = tuple(lam)
+    K[link, link] = pl.EI_eff * ops.bending  # the plant's link; the law adds its own stiffness below
+    if paper_laws.set_point_breakers(params):
+        # The law's values move the loop's rest off the set point: linearise about that equilibrium,
+        # with the mass matrix and the plant's gravity stiffness there (linear.equilibrium).
+        eq = equilibrium.equilibrium(case, ops, params, lambdas=lam)
+        M = equilibrium.mass_at(ops, eq.q)
+        K = equilibrium.plant_at_rest(params, ops, eq.q)[1]
+        lin = paper_laws.about(case, params, ops, eq.at, lam)
+    elif lam is not None:
+        lin = paper_laws.law(case).linearisation(params, ops, lambdas=lam)
     else:
         lin = paper_laws.law(case).linearisation(params, ops)
-    K[link, link] = pl.EI_eff * ops.bending  # the plant's link; the law adds its own stiffness below
     K += lin.stiffness
     D += lin.damping
     input_matrix = np.hstack([actuators, lin.setpoint_force])

@@ -27,7 +27,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vfm_analysis.linear.equilibrium import NoEquilibrium
 from vfm_analysis.linear.margins import delay_generator, loop_parts, margins
+from vfm_analysis.linear.models import second_order
 from vfm_analysis.model.params import ACTUATOR_NAMES, Params, paper
 from vfm_analysis.simulation.simulate import simulate
 from vfm_analysis.spillover import models as sp
@@ -40,7 +42,8 @@ __all__ = ["Authority", "least_authority", "peak_demands", "TARGETS", "DELAYS", 
            "margins_convergence", "margins_table", "voltage_margin_check", "relative_change", "power_law",
            "MODEL_ERRORS",
            "FACTOR_SPAN", "FACTOR_RTOL", "check_sentences",
-           "controller_values", "LINEARISABLE", "linear_stable", "funnels_held", "factor_range", "ModelErrorRange",
+           "controller_values", "LINEARISABLE", "LINEAR_VERDICTS", "linear_verdict", "linear_stable", "funnels_held",
+           "factor_range", "ModelErrorRange",
            "model_error_range", "STUDY_SETTINGS", "AUTHORITY_RTOL", "MARGIN_RTOL", "least_authority_table",
            "critical_limit_run", "hardware_study", "authority_sentences", "delay_sentences", "margin_sentences",
            "model_error_sentences"]
@@ -439,10 +442,25 @@ def controller_values(error: str, factor: float, params: Params) -> dict:
     raise ValueError(f"unknown model error {error!r}; allowed: {', '.join(MODEL_ERRORS)}")
 
 
+#: What the linear loop of a model error is at one factor: stable, unstable (an eigenvalue in the right
+#: half-plane), or without an equilibrium on the branch through the set point (it folds before that factor).
+LINEAR_VERDICTS = ("stable", "unstable", "no equilibrium")
+
+
+def linear_verdict(case: str, params: Params, intervals: int) -> str:
+    """The linearised loop on the FD model about its equilibrium (:mod:`vfm_analysis.linear.equilibrium`):
+    one of :data:`LINEAR_VERDICTS` (the spectral abscissa within the spillover study's tolerance: stable)."""
+    try:
+        A = second_order(case, "fd", params, intervals=intervals).state_matrices()[0]
+    except NoEquilibrium:
+        return "no equilibrium"
+    a, tol = abscissa_of(np.linalg.eigvals(A))
+    return "stable" if a <= tol else "unstable"
+
+
 def linear_stable(case: str, params: Params, intervals: int) -> bool:
-    """The linearised loop on the FD model is stable (spectral abscissa within the spillover study's tolerance)."""
-    a, tol = abscissa_of(np.linalg.eigvals(loop_parts(case, params, intervals).A))
-    return bool(a <= tol)
+    """The linearised loop on the FD model, about its equilibrium, is stable (:func:`linear_verdict`)."""
+    return linear_verdict(case, params, intervals) == "stable"
 
 
 def funnels_held(case: str, params: Params, intervals: int, t_end: float = 4.0) -> bool:
@@ -450,12 +468,15 @@ def funnels_held(case: str, params: Params, intervals: int, t_end: float = 4.0) 
     return _held(simulate(case, params, intervals=intervals, t_end=t_end))
 
 
-def factor_range(holds, span=FACTOR_SPAN, rtol: float = FACTOR_RTOL) -> tuple:
+def factor_range(holds, span=FACTOR_SPAN, rtol: float = FACTOR_RTOL, *, failing: bool = False) -> tuple:
     """(low, high): the factors f around 1 for which ``holds(f)`` stays True, each end by bisection in log f.
 
-    ``holds(1)`` must be True. An end is the last factor that holds (within ``rtol``), scanning from 1 by
+    ``holds(1)`` must be True. An end is the last factor that holds (within ``rtol``, and within ``rtol``
+    of its distance |log f| from 1 where that is below 1, so that a narrow range is resolved), scanning from 1 by
     factors of 2 to the span's end and bisecting the first failing step; the span's end itself when it
     holds there (the range reaches it: unbounded as far as searched). (None, None) when ``holds(1)`` fails.
+    With ``failing`` it returns ((low, high), (below, above)): beside each end the nearest factor found
+    that fails (None where the span's end holds), within ``rtol`` of it.
 
     Examples
     --------
@@ -464,8 +485,8 @@ def factor_range(holds, span=FACTOR_SPAN, rtol: float = FACTOR_RTOL) -> tuple:
     (0.25, 3.0)
     """
     if not holds(1.0):
-        return None, None
-    ends = []
+        return ((None, None), (1.0, 1.0)) if failing else (None, None)
+    ends, bads = [], []
     for limit in (span[0], span[1]):
         step = 2.0 if limit > 1 else 0.5
         good = 1.0
@@ -480,16 +501,18 @@ def factor_range(holds, span=FACTOR_SPAN, rtol: float = FACTOR_RTOL) -> tuple:
                 bad = None
                 break
         if bad is not None:
-            while abs(np.log(bad / good)) > np.log(1.0 + rtol):
+            # Relative to the end's distance from 1 where that is below e: a narrow range's end is resolved too.
+            while abs(np.log(bad / good)) > np.log(1.0 + rtol) * min(1.0, abs(np.log(bad))):
                 mid = float(np.sqrt(good * bad))
                 good, bad = (mid, bad) if holds(mid) else (good, mid)
         ends.append(float(good))
-    return ends[0], ends[1]
+        bads.append(None if bad is None else float(bad))
+    return ((ends[0], ends[1]), (bads[0], bads[1])) if failing else (ends[0], ends[1])
 
 
-#: The model errors whose linear loop is defined: the linear models linearise about the set point, an
-#: equilibrium only when the law's feed-forward and voltage gains are the plant's (c2_tip_ratio alone may differ).
-LINEARISABLE = ("c2_tip_ratio",)
+#: The model errors whose linear loop is computed: every one (about the loop's equilibrium, which the law's
+#: rho, M, g, h_L, beta_L move off the set point; :mod:`vfm_analysis.linear.equilibrium`).
+LINEARISABLE = tuple(MODEL_ERRORS)
 
 
 @dataclass(frozen=True)
@@ -500,9 +523,12 @@ class ModelErrorRange:
     ----------
     case, error : str
     linear : (float, float), (None, None) or None
-        The factors (low, high) for which the linearised loop on N = ``linear_intervals`` stays stable
-        (an end equal to :data:`FACTOR_SPAN`'s: stable as far as searched); (None, None): unstable at
-        f = 1; None: no linear loop (the set point is then no equilibrium, :data:`LINEARISABLE`).
+        The factors (low, high) for which the loop linearised about its equilibrium on N =
+        ``linear_intervals`` stays stable (an end equal to :data:`FACTOR_SPAN`'s: stable as far as searched);
+        (None, None): unstable at f = 1; None: not computed.
+    linear_ends : (str, str) or None
+        Why the linear range ends below ``low`` and above ``high``: the :func:`linear_verdict` at the
+        nearest failing factor (``unstable`` or ``no equilibrium``), or ``span`` where it reaches the span.
     funnels, funnels_fine : (float, float) or (None, None)
         The factors for which the nonlinear run on N = ``funnel_intervals`` (on 2 ``funnel_intervals``)
         keeps every funnel over the run.
@@ -516,30 +542,37 @@ class ModelErrorRange:
     funnels_fine: tuple
     linear_intervals: int
     funnel_intervals: int
+    linear_ends: tuple | None = None
 
     def as_dict(self) -> dict:
         """The JSON object (factors to 4 significant digits)."""
         return {"case": self.case, "error": self.error,
                 "linear": None if self.linear is None else [_rounded(v) for v in self.linear],
+                "linear_ends": None if self.linear_ends is None else list(self.linear_ends),
                 "funnels": [_rounded(v) for v in self.funnels], "funnels_2N": [_rounded(v) for v in self.funnels_fine],
                 "linear_intervals": self.linear_intervals, "funnel_intervals": self.funnel_intervals}
 
 
 def model_error_range(case: str, error: str, params: Params | None = None, *, linear_intervals: int = 20,
                       funnel_intervals: int = 10, t_end: float = 4.0, rtol: float = FACTOR_RTOL) -> ModelErrorRange:
-    """The linear and the nonlinear range of ``error`` (:data:`MODEL_ERRORS`) for ``case``, by bisection."""
+    """The linear and the nonlinear range of ``error`` (:data:`MODEL_ERRORS`) for ``case``, by bisection.
+
+    The linear loop is linearised about its equilibrium at each factor (:func:`linear_verdict`); each end
+    of its range carries the verdict just beyond it (:attr:`ModelErrorRange.linear_ends`).
+    """
     params = paper() if params is None else params
 
     def at(f):
         """The parameters with the law's values at factor f."""
         return params.replace(controller=controller_values(error, f, params))
 
-    lin = None
+    lin = ends = None
     if error in LINEARISABLE:
-        lin = factor_range(lambda f: linear_stable(case, at(f), linear_intervals), rtol=rtol)
+        lin, bad = factor_range(lambda f: linear_stable(case, at(f), linear_intervals), rtol=rtol, failing=True)
+        ends = tuple("span" if b is None else linear_verdict(case, at(b), linear_intervals) for b in bad)
     fun = factor_range(lambda f: funnels_held(case, at(f), funnel_intervals, t_end), rtol=rtol)
     fine = factor_range(lambda f: funnels_held(case, at(f), 2 * funnel_intervals, t_end), rtol=rtol)
-    return ModelErrorRange(case, error, lin, fun, fine, int(linear_intervals), int(funnel_intervals))
+    return ModelErrorRange(case, error, lin, fun, fine, int(linear_intervals), int(funnel_intervals), ends)
 
 
 # ------------------------------------------------------------------ the hardware study (vfm hardware, vfm report)
