@@ -91,6 +91,37 @@ def test_model_error_sentences_follow_the_numbers():
     assert "no linear loop" in hw.model_error_sentences(data)[0]
 
 
+def test_model_error_sentences_say_why_the_linear_range_ends_and_where_the_funnels_outlast_it():
+    data = _planted()
+    data["settings"]["t_end"] = 4.0
+    r = data["model_error"]["proposed"]["c2_tip_ratio"]
+    r.update(linear=[0.998071, 1.00521], linear_ends=["no equilibrium", "no equilibrium"],
+             funnels=[0.9983, 1.0061], funnels_2N=[0.9983, 1.0058])
+    s = hw.model_error_sentences(data)[0]
+    assert "stays stable for f in [0.99807, 1.00521]" in s
+    assert "below and above it the loop has no rest state on the branch through the set point" in s
+    assert "on N = 20 the funnels hold over the 4 s run beyond the linear range (above 1.00521)" in s
+    assert "lies within" not in s
+    r["funnels_2N"] = [0.9983, 1.0051]  # the finer grid's funnels inside the linear range
+    s = hw.model_error_sentences(data)[0]
+    assert "beyond the linear range" not in s and "on N = 20 the funnels' range lies within the linear range" in s
+    r["funnels_2N"] = [0.9978, 1.0051]
+    s = hw.model_error_sentences(data)[0]
+    assert "beyond the linear range (below 0.99807)" in s  # above it lies inside: only the lower end outlasts
+    r["linear_ends"] = ["unstable", "no equilibrium"]
+    s = hw.model_error_sentences(data)[0]
+    assert "below it its rest state is unstable (an eigenvalue in the right half-plane); above it the loop has no" in s
+    assert "beyond the linear range" not in s  # past an unstable end the funnels are not judged against a rest
+    data["model_error"]["proposed"]["c2_tip_ratio"]["linear_intervals"] = 40  # no funnels on that grid
+    s = hw.model_error_sentences(data)[0]
+    assert "beyond the linear range" not in s and "lies within" not in s
+
+
+def test_factor_text_keeps_the_distance_from_one():
+    assert [hw.factor_text(x) for x in (0.01, 100.0, 6.32139, 1.0052146, 0.9980703, 1.0, None)] == \
+        ["0.01", "100", "6.321", "1.00521", "0.99807", "1", "-"]
+
+
 def test_factor_range_finds_both_ends():
     lo, hi = hw.factor_range(lambda f: 0.3 < f < 7.0, rtol=1e-4)
     assert lo == pytest.approx(0.3, rel=2e-4) and hi == pytest.approx(7.0, rel=2e-4)
@@ -119,7 +150,11 @@ def test_the_linear_range_of_the_tip_ratio_is_stable_at_its_ends():
 def test_the_funnels_hold_inside_the_range_and_not_just_outside():
     p = paper()
     r = hw.model_error_range("proposed", "rho_M", p, linear_intervals=8, funnel_intervals=6, t_end=0.5, rtol=1e-2)
-    assert r.linear is None  # the set point is no equilibrium with the law's rho, M not the plant's
+    # about the loop's rest state, which the law's rho, M move: its static tip error reaches lambda3_inf at both ends
+    assert r.linear[0] < 1.0 < r.linear[1] and r.linear_ends == ("no equilibrium", "no equilibrium")
+    for f, verdict in ((r.linear[0], "stable"), (r.linear[1], "stable"), (r.linear[0] / 1.001, "no equilibrium"),
+                       (r.linear[1] * 1.001, "no equilibrium")):
+        assert hw.linear_verdict("proposed", p.replace(controller=hw.controller_values("rho_M", f, p)), 8) == verdict
     lo, hi = r.funnels
     for f, expected in ((lo, True), (hi, True), (lo / 1.03, lo <= 0.01), (hi * 1.03, hi >= 100.0)):
         q = p.replace(controller=hw.controller_values("rho_M", f, p))

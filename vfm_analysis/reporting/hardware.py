@@ -77,8 +77,8 @@ def _margins_table(m) -> list:
 
 
 def _f4(x) -> str:
-    """A factor: 4 significant digits, '-' for None."""
-    return "-" if x is None else f"{x:.4g}"
+    """A factor: 4 significant digits (enough decimals for 3 of f - 1 near 1), '-' for None."""
+    return hw.factor_text(x)
 
 
 def _errors_table(data) -> list:
@@ -151,9 +151,14 @@ def render(data: dict, figures: dict) -> str:
     out += [f"- {x}" for x in hw.delay_sentences(data)] + [""]
     out += ["## Model error in the controller", "",
             "The law runs with its own values ([controller]) on the paper's plant; f is the factor on the law's "
-            f"values. Each end by bisection in log f to a relative {s['factor_rtol']:g}, searched over "
-            f"[{s['factor_span'][0]:g}, {s['factor_span'][1]:g}]; the linear loop on N = "
-            f"{s['error_linear_intervals']}.", ""]
+            f"values. Each end by bisection in log f to a relative {s['factor_rtol']:g} (of |log f| where that is "
+            f"below 1), searched over [{s['factor_span'][0]:g}, {s['factor_span'][1]:g}]. The linear loop, on N = "
+            f"{s['error_linear_intervals']}, is linearised about its rest state: with the law's rho, M, g, h_L or "
+            "beta_L not the plant's, gravity is not cancelled and the loop rests off the set point (Case 3 with "
+            "static errors, which its Pi terms answer only inside their final bounds lambda_i_inf; Case 2 with "
+            "e = 0 held by its integrators and a static deflection), found by Newton's method continued from the "
+            "plant's values (`linear.equilibrium`); 'no rest state' means that branch ends before the law's values. "
+            "The funnels' ranges are those of the nonlinear run.", ""]
     out += _errors_table(data) + [""] + [f"- {x}" for x in hw.model_error_sentences(data)] + [""]
     out += ["## Stability margins", "",
             "Loop at a time at tau, u_m, u_L (python-control's `stability_margins` and `disk_margins`, balanced) "

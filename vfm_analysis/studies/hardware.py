@@ -46,7 +46,7 @@ __all__ = ["Authority", "least_authority", "peak_demands", "TARGETS", "DELAYS", 
            "factor_range", "ModelErrorRange",
            "model_error_range", "STUDY_SETTINGS", "AUTHORITY_RTOL", "MARGIN_RTOL", "least_authority_table",
            "critical_limit_run", "hardware_study", "authority_sentences", "delay_sentences", "margin_sentences",
-           "model_error_sentences"]
+           "model_error_sentences", "factor_text"]
 
 #: What a least authority is asked for: each actuator alone, and all four scaled together.
 TARGETS = ACTUATOR_NAMES + ("all_scaled",)
@@ -545,11 +545,12 @@ class ModelErrorRange:
     linear_ends: tuple | None = None
 
     def as_dict(self) -> dict:
-        """The JSON object (factors to 4 significant digits)."""
+        """The JSON object (factors to 6 significant digits: a range as narrow as 1e-3 keeps 3 of its width)."""
         return {"case": self.case, "error": self.error,
-                "linear": None if self.linear is None else [_rounded(v) for v in self.linear],
+                "linear": None if self.linear is None else [_rounded(v, 6) for v in self.linear],
                 "linear_ends": None if self.linear_ends is None else list(self.linear_ends),
-                "funnels": [_rounded(v) for v in self.funnels], "funnels_2N": [_rounded(v) for v in self.funnels_fine],
+                "funnels": [_rounded(v, 6) for v in self.funnels],
+                "funnels_2N": [_rounded(v, 6) for v in self.funnels_fine],
                 "linear_intervals": self.linear_intervals, "funnel_intervals": self.funnel_intervals}
 
 
@@ -839,9 +840,29 @@ def margin_sentences(data: dict) -> list:
     return out
 
 
+def factor_text(x) -> str:
+    """A factor f as text: 4 significant digits, or, within 0.1 of 1, enough decimals for 3 of f - 1; '-' for None.
+
+    Examples
+    --------
+    >>> factor_text(6.3214), factor_text(1.0052146), factor_text(0.99807), factor_text(None)
+    ('6.321', '1.00521', '0.99807', '-')
+    """
+    if x is None:
+        return "-"
+    d = abs(x - 1.0)
+    if d == 0 or d >= 0.1:
+        return f"{x:.4g}"
+    return f"{x:.{max(4, 2 - int(np.floor(np.log10(d))))}f}"
+
+
 def model_error_sentences(data: dict) -> list:
-    """Per case and model error: the range that stays stable (linear) and keeps the funnels (nonlinear)."""
+    """Per case and model error: the range that stays stable (linear, about the loop's equilibrium), why it
+    ends, the range that keeps the funnels (nonlinear), and where the funnels' range reaches beyond the
+    linear one on the same grid (the run keeps its funnels there only for its length)."""
     span = data["settings"]["factor_span"]
+    t_end = data["settings"].get("t_end")
+    run = f"the {t_end:g} s run" if t_end is not None else "the run"
     out = []
 
     def interval(r):
@@ -849,20 +870,28 @@ def model_error_sentences(data: dict) -> list:
         lo, hi = r
         left = f"below {_g(span[0])}" if lo is not None and lo <= span[0] else None
         right = f"above {_g(span[1])}" if hi is not None and hi >= span[1] else None
-        text = f"[{lo:.4g}, {hi:.4g}]"
+        text = f"[{factor_text(lo)}, {factor_text(hi)}]"
         reach = [x for x in (left, right) if x]
         return text + (f" (searched no further: it may extend {' and '.join(reach)})" if reach else "")
 
+    why = {"no equilibrium": "the loop has no rest state on the branch through the set point",
+           "unstable": "its rest state is unstable (an eigenvalue in the right half-plane)"}
     for case in ("proposed", "pid"):
         for error, r in data["model_error"][case].items():
             parts = []
-            if r["linear"] is None:
-                parts.append("no linear loop (the set point is then no equilibrium)")
-            elif r["linear"][0] is None:
+            lin, ends = r["linear"], r.get("linear_ends") or ("span", "span")
+            if lin is None:
+                parts.append("no linear loop was computed")
+            elif lin[0] is None:
                 parts.append(f"the linear loop (N = {r['linear_intervals']}) is unstable already without error")
             else:
-                parts.append(f"the linear loop (N = {r['linear_intervals']}) stays stable for f in "
-                             f"{interval(r['linear'])}")
+                parts.append(f"the loop linearised about its rest state (N = {r['linear_intervals']}) stays stable "
+                             f"for f in {interval(lin)}")
+                reasons = [(side, ends[i]) for i, side in enumerate(("below", "above")) if ends[i] in why]
+                if len(reasons) == 2 and reasons[0][1] == reasons[1][1]:
+                    parts.append(f"below and above it {why[reasons[0][1]]}")
+                else:
+                    parts.extend(f"{side} it {why[reason]}" for side, reason in reasons)
             if r["funnels"][0] is None:
                 parts.append("the funnels are lost already without error")
             else:
@@ -870,5 +899,17 @@ def model_error_sentences(data: dict) -> list:
                 parts.append(f"the funnels hold for f in {interval(r['funnels'])} on N = {r['funnel_intervals']}"
                              + (f" and in {interval(fine)} on N = {2 * r['funnel_intervals']}" if fine[0] is not None
                                 else f", on N = {2 * r['funnel_intervals']} not even at f = 1"))
+            same = {r["funnel_intervals"]: r["funnels"], 2 * r["funnel_intervals"]: r["funnels_2N"]}
+            held = same.get(r["linear_intervals"])
+            if lin is not None and lin[0] is not None and held is not None and held[0] is not None:
+                beyond = [f"{side} {factor_text(end)}" for side, end, far, reason in
+                          (("below", lin[0], held[0] < lin[0], ends[0]), ("above", lin[1], held[1] > lin[1], ends[1]))
+                          if far and reason == "no equilibrium"]
+                if beyond:
+                    parts.append(f"on N = {r['linear_intervals']} the funnels hold over {run} beyond the linear "
+                                 f"range ({' and '.join(beyond)}), where the loop has no rest state on that branch: "
+                                 f"there they are held for the run's length only")
+                elif lin[0] <= held[0] and held[1] <= lin[1]:
+                    parts.append(f"on N = {r['linear_intervals']} the funnels' range lies within the linear range")
             out.append(f"{_CASE[case]}, {MODEL_ERRORS[error]}: " + "; ".join(parts) + ".")
     return out
