@@ -109,3 +109,38 @@ def test_vfm_margins_json_is_the_contract(capsys):
 def test_vfm_margins_refuses_a_bad_grid(capsys):
     assert main(["margins", "--case", "pid", "--intervals", "2"]) == 2
     assert "--intervals must be an integer of at least 4, got 2" in capsys.readouterr().err
+
+
+def _band_pass(a, b, excess):
+    """L = K s / ((s + a)(s + b)) with real poles (no eigenfrequency cluster) and its peak |L| = 1 + excess at
+    sqrt(a b): |L| > 1 on a band of relative width about 2 sqrt(2 excess) only."""
+    K = (1.0 + excess) * (a + b)
+    A_o = np.array([[0.0, 1.0], [-a * b, -(a + b)]])
+    return A_o, np.array([[0.0], [1.0]]), np.array([[0.0, K]]), K
+
+
+def _band_pass_margin(a, b, K):
+    """Closed form: |L(i w)|^2 = K^2 w^2 / ((a^2 + w^2)(b^2 + w^2)) = 1 at the roots of
+    w^4 + (a^2 + b^2 - K^2) w^2 + a^2 b^2 = 0, and tau = arg(-L(i w)) / w with
+    arg L = pi/2 - atan(w/a) - atan(w/b)."""
+    p = a * a + b * b - K * K
+    disc = np.sqrt(p * p - 4 * a * a * b * b)
+    taus = []
+    for w2 in ((-p + disc) / 2, (-p - disc) / 2):
+        w = np.sqrt(w2)
+        arg = np.pi / 2 - np.arctan(w / a) - np.arctan(w / b)
+        taus.append(np.mod(arg + np.pi, 2 * np.pi) / w)
+    return min(taus), (np.sqrt((-p - disc) / 2), np.sqrt((-p + disc) / 2))
+
+
+@pytest.mark.parametrize("excess", [1e-4, 1e-8])
+def test_two_close_crossings_that_a_grid_steps_over_are_found(excess):
+    A_o, B, C, K = _band_pass(10.0, 10.5, excess)
+    exact, (w1, w2) = _band_pass_margin(10.0, 10.5, K)
+    assert w2 / w1 - 1 < 0.06  # the two crossings lie within 6 % (excess 1e-4) or 0.06 % of each other
+    loop = mg.LoopParts("band_pass", 1, A_o - B @ C, {"tau": B}, {"tau": C}, ("x", "x_t"))
+    # A grid of the scan's kind has no point with |L| > 1: a scan counting |L| > 1 would report no crossing.
+    resp = mg._Response(loop, "tau")
+    grid = mg._frequency_grid(resp.lam, 50)
+    assert not np.any(np.abs([complex(resp.matrix(w)[0, 0]) for w in grid]) > 1.0)
+    assert mg.delay_margin(loop, "tau", points=50) == pytest.approx(exact, rel=1e-9)

@@ -20,11 +20,14 @@ convention).
   loop stable at tau = 0, roots cross the imaginary axis at s = i omega when
   an eigenvalue mu of L(i omega) has |mu| = 1 and e^{-i omega tau} mu = -1, so
   tau = arg(-mu) / omega (arg in [0, 2 pi)); the margin is the least such
-  tau over all crossings. The crossings are bracketed on a frequency grid (a
-  log grid and points around every eigenfrequency of A_o) and refined by
-  bisection to a relative 1e-12 in omega; L is evaluated through the
-  eigendecomposition of A_o. Error control: the result is checked against a
-  separate method, the Chebyshev collocation of the delay line
+  tau over all crossings. For a point channel every crossing comes from one
+  Hamiltonian eigenproblem (|L(i omega)| = 1, :func:`delay_margin`), refined
+  by bisection to a relative 1e-12 in omega; for the voltage (N signals)
+  the crossings are bracketed on a frequency grid (a log grid and points
+  around every eigenfrequency of A_o) and refined by bisection, a scan that
+  can step over a pair of close crossings. Error control: the result is
+  checked against a separate method, the Chebyshev collocation of the delay
+  line
   (:func:`delay_margin_spectral`, the rightmost root of the discretised
   delay equation found by bisection in tau), and against the closed form
   of a one-mode loop (``tests/test_margins.py``).
@@ -197,16 +200,20 @@ class _Response:
 
     def eigenvalues(self, omega: float, exact: bool = True) -> np.ndarray:
         """The eigenvalues mu of L(i omega) (``exact=False``: by the modal sum, where there is one)."""
-        import scipy.linalg
-
         if exact or self.modal is None:
-            n = self.T.shape[0]
-            X = scipy.linalg.solve_triangular(1j * omega * np.eye(n) - self.T, self.Bq, check_finite=False)
-            L = self.Cq @ X
+            L = self.matrix(omega)
         else:
             lam, Cm, Bm = self.modal
             L = Cm @ (Bm / (1j * omega - lam)[:, None])
         return np.linalg.eigvals(L) if L.shape[0] > 1 else L[0]
+
+    def matrix(self, omega: float) -> np.ndarray:
+        """L(i omega), m x m."""
+        import scipy.linalg
+
+        n = self.T.shape[0]
+        X = scipy.linalg.solve_triangular(1j * omega * np.eye(n) - self.T, self.Bq, check_finite=False)
+        return self.Cq @ X
 
 
 def _frequency_grid(lam: np.ndarray, points: int) -> np.ndarray:
@@ -223,13 +230,35 @@ def _frequency_grid(lam: np.ndarray, points: int) -> np.ndarray:
 def delay_margin(loop: LoopParts, channel: str, *, points: int = 4000) -> float:
     """The smallest destabilising delay [s] of ``channel``'s feedback (inf: none; 0: unstable without delay).
 
-    See the module docstring for the method; ``points`` sets the log grid (the eigenfrequency clusters
-    are always added).
+    A root of the delayed loop reaches the imaginary axis at i omega only where an eigenvalue mu of L(i omega)
+    has |mu| = 1 (module docstring), so the margin is the least arg(-mu) / omega over those frequencies:
+
+    * one signal (tau, u_m, u_L): |L(i omega)| = 1 exactly where i omega is an eigenvalue of the Hamiltonian
+      matrix [[A_o, B B^T], [-C^T C, -A_o^T]] (the test of the H-infinity norm at level 1, Boyd, Balakrishnan
+      and Kabamba, Math. Control Signals Systems 2 (1989)): all crossings from one eigenproblem, each then
+      refined by bisection on |L| - 1 to OMEGA_RTOL; none is stepped over; ``points`` is not used;
+    * many signals (v): the count of eigenvalues with |mu| > 1 on a log grid of ``points`` points plus
+      clusters around every eigenfrequency of A_o (modal sums), each change of it refined by bisection. This
+      scan can step over a pair of crossings between two grid points (a band where |mu| > 1 narrower than
+      the grid's step): its result is an upper bound, which the report checks against the collocation of
+      the delay line (stable just below it, unstable just above). A certified subdivision (Bauer-Fike with a
+      modal bound of ||L(i omega) - L(i c)||) was tried and needs millions of frequencies where |mu| stays
+      near 1 over a wide band, so it is not used.
+
+    Not controlled: the rounding of the eigendecompositions.
     """
     _check_channel(channel)
     if np.max(np.linalg.eigvals(loop.A).real) >= 0:
         return 0.0
     resp = _Response(loop, channel)
+    if loop.B[channel].shape[1] == 1:
+        return _hamiltonian_delay_margin(resp, loop.open_at(channel), loop.B[channel], loop.C[channel])
+    return _scanned_delay_margin(resp, points)
+
+
+def _scanned_delay_margin(resp, points: int) -> float:
+    """The many-signal scan: |mu| > 1 counted on the grid (modal sums), each change refined by bisection
+    (the Schur form); a pair of crossings between two grid points is not seen."""
     omega = _frequency_grid(resp.lam, points)
     outside = np.array([int(np.sum(np.abs(resp.eigenvalues(w, exact=False)) > 1.0)) for w in omega])
     best = np.inf
@@ -247,8 +276,37 @@ def delay_margin(loop: LoopParts, channel: str, *, points: int = 4000) -> float:
         w = 0.5 * (lo + hi)
         mu = np.atleast_1d(resp.eigenvalues(w))
         k = int(np.argmin(np.abs(np.abs(mu) - 1.0)))
-        tau = float(np.mod(np.angle(-mu[k]), 2 * np.pi)) / w
-        best = min(best, tau)
+        best = min(best, float(np.mod(np.angle(-mu[k]), 2 * np.pi)) / w)
+    return float(best)
+
+
+#: Relative window around a Hamiltonian eigenvalue's frequency in which its crossing is refined.
+_CROSSING_WINDOW = 1e-6
+
+
+def _hamiltonian_delay_margin(resp, A_o, B, C) -> float:
+    """The least arg(-L) / omega over the frequencies where |L(i omega)| = 1 of a one-signal loop."""
+    H = np.block([[A_o, B @ B.T], [-C.T @ C, -A_o.T]])
+    lam = np.linalg.eigvals(H)
+    scale = float(np.max(np.abs(lam))) if lam.size else 1.0
+    # Imaginary eigenvalues come back with real parts of order eps ||H||; a pair of close crossings (a near
+    # tangency) splits off the axis by up to sqrt(eps): keep those too, each is checked on |L| below.
+    cand = lam[(lam.imag > 0) & (np.abs(lam.real) <= 1e-7 * scale + 1e-9 * np.abs(lam))]
+    best = np.inf
+    for z in cand:
+        w = float(z.imag)
+        lo, hi = w * (1 - _CROSSING_WINDOW), w * (1 + _CROSSING_WINDOW)
+        f_lo, f_hi = abs(complex(resp.matrix(lo)[0, 0])) - 1.0, abs(complex(resp.matrix(hi)[0, 0])) - 1.0
+        if f_lo * f_hi < 0:
+            while hi - lo > OMEGA_RTOL * hi:
+                mid = 0.5 * (lo + hi)
+                f_mid = abs(complex(resp.matrix(mid)[0, 0])) - 1.0
+                lo, hi, f_lo = (lo, mid, f_lo) if f_lo * f_mid <= 0 else (mid, hi, f_mid)
+            w = 0.5 * (lo + hi)
+        mu = complex(resp.matrix(w)[0, 0])
+        if abs(abs(mu) - 1.0) > 1e-6:
+            continue  # not a crossing: an eigenvalue of H near the axis but |L| is not 1 there
+        best = min(best, float(np.mod(np.angle(-mu), 2 * np.pi)) / w)
     return float(best)
 
 
