@@ -39,7 +39,10 @@ def _small_study(monkeypatch):
     monkeypatch.setattr(hw, "STUDY_SETTINGS", dict(hw.STUDY_SETTINGS, curve_grids=(6, 8), delays_s=(1e-3,),
                                                    margin_grids=(6, 8), margin_points=200,
                                                    margin_voltage_points=400, error_linear_intervals=6,
-                                                   error_funnel_intervals=6, t_end=0.5, factor_rtol=0.05))
+                                                   error_funnel_intervals=6, t_end=0.5, factor_rtol=0.05,
+                                                   noise=dict(hw.NOISE_SETTINGS, levels=(1.0,), seeds=(1,),
+                                                              sensors=("theta_std",), differenced=("theta_std",),
+                                                              intervals=6, t_end=0.5)))
     monkeypatch.setattr(hw, "MARGIN_GRIDS", (6, 8))
     monkeypatch.setattr(hw, "MARGIN_VOLTAGE_GRIDS", (6,))
     monkeypatch.setattr(hw, "MARGIN_POINTS", 200)
@@ -87,7 +90,9 @@ def test_the_hardware_report_is_written_and_rewritten_by_vfm_report(tmp_path, ca
     text = (tmp_path / "hardware.md").read_text()
     assert text.startswith("# What the paper's law asks of real hardware")
     figures = {p.name for p in (tmp_path / "figures" / "hardware").iterdir()}
-    assert {"critical_funnels.png", "damping_delay_proposed_eta.png", "damping_delay_pid_zeta.png"} <= figures
+    assert {"critical_funnels.png", "damping_delay_proposed_eta.png", "damping_delay_pid_zeta.png",
+            "noise_proposed.png", "noise_pid.png"} <= figures
+    assert "## Sensor noise" in text and (tmp_path / "data" / "hardware_noise.json").is_file()
     for name in figures:
         assert f"figures/hardware/{name}" in text
     stored = json.loads((tmp_path / "data" / "hardware_margins.json").read_text())

@@ -312,7 +312,7 @@ def test_a_stored_margins_table_is_read_in_increasing_n(monkeypatch):
     table = {"settings": {"intervals": [20, 160], "voltage_intervals": [20], "points": 10},
              "margins": {c: {"160": _margin(v_dm=None), "20": _margin(v_dm=1e-5)} for c in ("proposed", "pid")}}
     for name in ("least_authority_table", "damping_delay_curve", "chebyshev_check", "sampled_check",
-                 "voltage_margin_check", "model_error_range"):
+                 "voltage_margin_check", "model_error_range", "noise_study"):
         monkeypatch.setattr(hw, name, _stub(name))
     data = hw.hardware_study(margins=table)
     assert list(data["margins"]["pid"]) == ["20", "160"]
@@ -337,5 +337,6 @@ def _stub(name):
                                                  "zeta": ((), ())},
              "sampled_check": lambda *a, **k: {"delays_s": (), "steps": (), "chebyshev": (), "sampled": {}},
              "voltage_margin_check": lambda *a, **k: (True, True),
-             "model_error_range": lambda case, e, *a, **k: hw.ModelErrorRange(case, e, None, (1, 1), (1, 1), 20, 10)}
+             "model_error_range": lambda case, e, *a, **k: hw.ModelErrorRange(case, e, None, (1, 1), (1, 1), 20, 10),
+             "noise_study": lambda *a, **k: {}}
     return stubs[name]

@@ -19,7 +19,7 @@ import numpy as np
 from vfm_analysis.plotting.result import PlotResult
 from vfm_analysis.plotting.simulation import funnel
 
-__all__ = ["critical_funnels_plot", "damping_delay_plot"]
+__all__ = ["critical_funnels_plot", "damping_delay_plot", "noise_share_plot"]
 
 _UNITS = ("rad", "m", "m")
 
@@ -90,3 +90,50 @@ def damping_delay_plot(curve: dict, which: str = "eta", *, ax=None) -> PlotResul
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(loc="best", fontsize="small", title="open markers: stable undamped")
     return PlotResult.of(ax, **drawn)
+
+
+def noise_share_plot(noise: dict, case: str, *, axes=None) -> PlotResult:
+    """The share of runs that keep every funnel against the noise level, one line per sensor, one panel per
+    way of forming the rates (measured, by differences), for ``case``.
+
+    Parameters
+    ----------
+    noise : dict
+        :func:`vfm_analysis.studies.noise.noise_study`'s data.
+    case : str
+        ``proposed`` or ``pid``.
+    axes : sequence of two Axes, optional
+
+    Returns
+    -------
+    PlotResult
+        Artists ``<rates>/<sensor>`` (one line each).
+
+    Examples
+    --------
+    >>> d = {"settings": {"levels": [0.01, 1.0]}, "share": {"proposed": {"measured": {"theta_std": [1.0, 0.0]},
+    ...      "differences": {"theta_std": [1.0, 0.5]}}}}
+    >>> drawn = noise_share_plot(d, "proposed")
+    >>> sorted(drawn.artists)
+    ['differences/theta_std', 'measured/theta_std']
+    >>> plt.close(drawn.figure)
+    """
+    levels = noise["settings"]["levels"]
+    by_rates = noise["share"][case]
+    if axes is None:
+        fig, axes = plt.subplots(1, len(by_rates), figsize=(10.0, 3.8), sharey=True, squeeze=False)
+        axes = axes[0]
+    else:
+        fig = axes[0].figure
+    drawn = {}
+    for ax, (rates, by_sensor) in zip(axes, by_rates.items()):
+        for sensor, shares in by_sensor.items():
+            (drawn[f"{rates}/{sensor}"],) = ax.semilogx(levels, shares, marker="o", label=sensor)
+        ax.set_xlabel("noise std / reference std")
+        ax.set_title(f"rates {rates}")
+        ax.set_ylim(-0.05, 1.05)
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+    axes[0].set_ylabel("share of runs keeping every funnel")
+    fig.tight_layout()
+    return PlotResult.of(list(axes), **drawn)

@@ -16,11 +16,14 @@ import sys
 from pathlib import Path
 
 from vfm_analysis.studies import hardware as hw
+from vfm_analysis.studies.noise import noise_sentences, noise_study
 
-__all__ = ["write", "render", "MARGINS_FILE"]
+__all__ = ["write", "render", "MARGINS_FILE", "NOISE_FILE"]
 
 #: The stored margins (the costly part: N up to 320), under the reports' data folder.
 MARGINS_FILE = "hardware_margins.json"
+#: The stored sensor-noise study (minutes of runs), under the reports' data folder.
+NOISE_FILE = "hardware_noise.json"
 
 
 def _margin_settings() -> dict:
@@ -163,7 +166,9 @@ def render(data: dict, figures: dict) -> str:
     out += ["## Stability margins", "",
             "Loop at a time at tau, u_m, u_L (python-control's `stability_margins` and `disk_margins`, balanced) "
             "and the three broken together (multiloop disk margin); delay margins by the frequency-domain "
-            f"crossings, checked against the collocation of the delay line (`vfm margins`); {s['margin_points']} "
+            "crossings (at tau, u_m, u_L every crossing |L| = 1 from one Hamiltonian eigenproblem; at the voltage "
+            "a scan, which can step over a pair of crossings), checked against the collocation of the delay line "
+            f"(`vfm margins`); {s['margin_points']} "
             f"points of a log grid ({s['margin_voltage_points']} for the voltage) plus clusters around every "
             "eigenfrequency; on N = "
             f"{', '.join(map(str, s['margin_grids']))}, the voltage's delay margin where shown (an N x N "
@@ -172,7 +177,36 @@ def render(data: dict, figures: dict) -> str:
     for case in _CASES:
         out += [f"### {_CASE[case]}", ""] + _margins_table(data["margins"][case]) + [""]
     out += [f"- {x}" for x in hw.margin_sentences(data)] + [""]
+    if data.get("noise"):
+        out += _noise_section(data["noise"], figures)
     return "\n".join(out)
+
+
+def _noise_section(noise, figures) -> list:
+    """The sensor-noise section: what was run, the shares, the figures, the sentences."""
+    s = noise["settings"]
+    refs = ", ".join(f"{n} {v:.3g}" for n, v in noise["reference_std"].items())
+    out = ["## Sensor noise", "",
+           f"White noise on one sensor at a time (`[sensors]`, held over one time step: its effect scales with "
+           f"dt), at levels {', '.join(f'{x:g}' for x in s['levels'])} of that sensor's reference std (the funnel's "
+           f"final width lambda_i_inf for a position, per 0.1 s for a rate: {refs}), seeds "
+           f"{', '.join(map(str, s['seeds']))} at each level, N = {s['intervals']}, {s['t_end']:g} s; the rates "
+           "measured, or formed by differences of the noisy positions. A grid sweep (`studies.sweep`) per case, "
+           "way of forming the rates and sensor; the share is that of a level's runs that keep every funnel. "
+           f"Stored in `reports/data/{NOISE_FILE}`, recomputed by `vfm report --full`.", "",
+           "| case | rates | sensor | " + " | ".join(f"{x:g}" for x in s["levels"]) + " |",
+           "|---|---|---|" + "---|" * len(s["levels"])]
+    for case, by_rates in noise["share"].items():
+        for rates, by_sensor in by_rates.items():
+            for sensor, shares in by_sensor.items():
+                out.append(f"| {_CASE[case]} | {rates} | {sensor} | " + " | ".join(f"{x:.2g}" for x in shares) + " |")
+    out.append("")
+    for case in _CASES:
+        key = f"noise_{case}"
+        if key in figures:
+            out += [f"![share of runs keeping every funnel against the noise level, {_CASE[case]}]({figures[key]})", ""]
+    out += [f"- {x}" for x in noise_sentences(noise)] + [""]
+    return out
 
 
 def write(reports_dir, *, progress: bool = True, full: bool = False) -> Path:
@@ -193,7 +227,7 @@ def write(reports_dir, *, progress: bool = True, full: bool = False) -> Path:
     Path
         The Markdown file written.
     """
-    from vfm_analysis.plotting.hardware import critical_funnels_plot, damping_delay_plot
+    from vfm_analysis.plotting.hardware import critical_funnels_plot, damping_delay_plot, noise_share_plot
     from vfm_analysis.reporting.figures import save_figure
     from vfm_analysis.results import files
     from vfm_analysis.spillover.critical import single_threaded_blas
@@ -216,9 +250,16 @@ def write(reports_dir, *, progress: bool = True, full: bool = False) -> Path:
                                      points=hw.MARGIN_POINTS, voltage_points=hw.MARGIN_VOLTAGE_POINTS)
             stored.parent.mkdir(parents=True, exist_ok=True)
             files.write_text_atomic(stored, json.dumps(table, indent=1, sort_keys=True, allow_nan=False) + "\n")
+        noise = _stored(reports_dir / "data" / NOISE_FILE, _noise_settings(), full, progress)
+        if noise is None:
+            if progress:
+                print("hardware: the sensor-noise study (minutes)", file=sys.stderr, flush=True)
+            noise = noise_study(settings=hw.STUDY_SETTINGS["noise"])
+            files.write_text_atomic(reports_dir / "data" / NOISE_FILE,
+                                    json.dumps(noise, indent=1, sort_keys=True, allow_nan=False) + "\n")
         if progress:
             print("hardware: running the hardware study", file=sys.stderr, flush=True)
-        data = hw.hardware_study(margins=table)
+        data = hw.hardware_study(margins=table, noise=noise)
     fig_dir = reports_dir / "figures" / _NAME
     fig_dir.mkdir(parents=True, exist_ok=True)
     figures = {}
@@ -235,4 +276,25 @@ def write(reports_dir, *, progress: bool = True, full: bool = False) -> Path:
             save_figure(damping_delay_plot(data["damping_delay"][case], which), fig_dir / name,
                         previous=fig_dir / name)
             figures[f"{case}_{which}"] = f"figures/{_NAME}/{name}"
+    for case in _CASES:
+        name = f"noise_{case}.png"
+        save_figure(noise_share_plot(data["noise"], case), fig_dir / name, previous=fig_dir / name)
+        figures[f"noise_{case}"] = f"figures/{_NAME}/{name}"
     return files.write_text_atomic(reports_dir / f"{_NAME}.md", render(data, figures))
+
+
+def _noise_settings() -> dict:
+    """The settings a stored noise study must have been computed with to be reused (as its JSON holds them)."""
+    return {k: list(v) if isinstance(v, tuple) else v for k, v in hw.STUDY_SETTINGS["noise"].items()}
+
+
+def _stored(path: Path, settings: dict, full: bool, progress: bool):
+    """The data stored at ``path`` when its settings are ``settings`` (and not ``full``), else None."""
+    if full or not path.is_file():
+        return None
+    data = json.loads(path.read_text(encoding="utf-8"))
+    if data.get("settings") != settings:
+        if progress:
+            print(f"hardware: {path} was computed with other settings; recomputing", file=sys.stderr)
+        return None
+    return data

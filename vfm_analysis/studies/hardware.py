@@ -34,6 +34,7 @@ from vfm_analysis.model.params import ACTUATOR_NAMES, Params, paper
 from vfm_analysis.simulation.simulate import simulate
 from vfm_analysis.spillover import models as sp
 from vfm_analysis.spillover.critical import CONVERGENCE_RTOL, LoopSpec, _round, abscissa_of, critical_damping
+from vfm_analysis.studies.noise import NOISE_SETTINGS, noise_study
 
 __all__ = ["Authority", "least_authority", "peak_demands", "TARGETS", "DELAYS", "CURVE_GRIDS", "CHEBYSHEV_ORDER",
            "DelayedVoltageLoop", "sampled_delay_eigenvalues", "DampingDelayCurve", "damping_delay_curve",
@@ -583,7 +584,7 @@ STUDY_SETTINGS = {"intervals": 10, "authority_rtol": 0.01, "t_end": 4.0, "curve_
                   "delays_s": DELAYS, "chebyshev_order": CHEBYSHEV_ORDER, "margin_grids": (20, 40),
                   "margin_points": MARGIN_POINTS, "margin_voltage_points": MARGIN_VOLTAGE_POINTS,
                   "error_linear_intervals": 20, "error_funnel_intervals": 10,
-                  "factor_span": FACTOR_SPAN, "factor_rtol": FACTOR_RTOL}
+                  "factor_span": FACTOR_SPAN, "factor_rtol": FACTOR_RTOL, "noise": NOISE_SETTINGS}
 #: Two grids agree on a least authority when they differ by at most this fraction.
 AUTHORITY_RTOL = 0.05
 #: Two grids agree on a margin when they differ by at most this fraction.
@@ -633,19 +634,21 @@ def _rounded(x, digits: int = 4):
     return None if x is None or not np.isfinite(x) else float(f"{x:.{digits}g}")
 
 
-def hardware_study(params: Params | None = None, *, settings: dict | None = None, margins: dict | None = None
-                   ) -> dict:
+def hardware_study(params: Params | None = None, *, settings: dict | None = None, margins: dict | None = None,
+                   noise: dict | None = None) -> dict:
     """Everything ``reports/hardware.md`` says, as one JSON-ready dict (values rounded: identical on every machine).
 
     Keys: ``settings``, the least authorities (:func:`least_authority_table`), ``damping_delay``
     {case: :meth:`DampingDelayCurve.as_dict`}, ``chebyshev_check`` and ``sampled_check`` (Case 3),
     ``margins`` {case: {N: margins}}, ``model_error`` {case: {error: :meth:`ModelErrorRange.as_dict`}}.
     ``margins``, when given, is a :func:`margins_table` already computed (the report's stored one, on grids
-    up to N = 320); otherwise the margins are computed on the settings' ``margin_grids``.
+    up to N = 320); otherwise the margins are computed on the settings' ``margin_grids``. ``noise``, when
+    given, is a :func:`~vfm_analysis.studies.noise.noise_study` already computed (the report's stored one);
+    otherwise it runs with the settings' ``noise`` (minutes with :data:`~vfm_analysis.studies.noise.NOISE_SETTINGS`).
     """
     params = paper() if params is None else params
     s = dict(STUDY_SETTINGS, **(settings or {}))
-    data = {"settings": {k: list(v) if isinstance(v, tuple) else v for k, v in s.items()}}
+    data = {"settings": {k: list(v) if isinstance(v, tuple) else v for k, v in s.items() if k != "noise"}}
     table = least_authority_table(params, intervals=s["intervals"], rtol=s["authority_rtol"], t_end=s["t_end"])
     for key in ("least_authority", "least_authority_check", "peak_demand"):
         data[key] = {c: {t: _rounded(v) for t, v in d.items()} for c, d in table[key].items()}
@@ -686,6 +689,7 @@ def hardware_study(params: Params | None = None, *, settings: dict | None = None
                                                        funnel_intervals=s["error_funnel_intervals"], t_end=s["t_end"],
                                                        rtol=s["factor_rtol"]).as_dict()
                                   for e in MODEL_ERRORS} for case in ("proposed", "pid")}
+    data["noise"] = noise if noise is not None else noise_study(params, settings=s["noise"])
     return data
 
 
