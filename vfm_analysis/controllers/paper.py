@@ -309,8 +309,6 @@ def at_rest(case: str, params, ops, q, z=None, lambdas=None, law=None) -> tuple:
     s, co = np.sin(theta), np.cos(theta)
     tip = ops.tip
     e1, e2, e3 = theta - params.setpoint.theta_d, q[1] - params.setpoint.r_d, float(tip @ c)
-    pg = pl.piezo_gain
-    c1, c2 = law.beta_L / (law.h_L * pl.b), law.h_L / pl.b
     ones = (ops.mass_sum - pl.M * tip) / pl.rho  # int phi dx of each coordinate
     S1 = law.rho * (ops.first_moment - pl.M * pl.L) / pl.rho + law.M * pl.L  # the law's rho int x + M L
     weight = law.M * tip + law.rho * ones  # d(M wL + rho int w)/dc with the law's values
@@ -319,29 +317,50 @@ def at_rest(case: str, params, ops, q, z=None, lambdas=None, law=None) -> tuple:
     J[0, 0] = -law.g * (S1 * s + co * (weight @ c))
     J[0, link] = -law.g * s * weight
     tt = np.outer(tip, tip)
+    parts = (params, ops, law, (e1, e2, e3), (s, co), c, ones, G, J, D, F, tt)
     if case == "proposed":
-        g = params.proposed
-        perf = params.performance
-        lam = (perf.lambda1_inf, perf.lambda2_inf, perf.lambda3_inf) if lambdas is None else tuple(lambdas)
-        if abs(e1) >= lam[0] or abs(e2) >= lam[1] or abs(e3) >= lam[2]:
-            nan = np.full(nq, np.nan)
-            return nan, np.full((nq, nq), np.nan), np.zeros((nq, 0)), D, F
-        ratio = pg * c1  # the load per unit kp4 w + kd4 w_t - g rho c
-        G[0] += -g.kp1 * e1 + laws.pi_term(e1, lam[0])
-        J[0, 0] += -g.kp1 + _pi_slope(e1, lam[0])
-        G[1] = -g.kp2 * e2 + laws.pi_term(e2, lam[1])
-        J[1, 1] = -g.kp2 + _pi_slope(e2, lam[1])
-        u_L = -g.kp3 * e3 + laws.pi_term(e3, lam[2]) + law.M * law.g * co
-        Kc = pg * c2 * ops.bending + ratio * g.kp4 * ops.overlap \
-            - (law.c2_tip_ratio - 1.0) * pg * c2 * np.outer(tip, ops.tip_shear)
-        G[link] = -Kc @ c + ratio * law.g * law.rho * co * ones + tip * u_L
-        J[link, link] = -Kc + (-g.kp3 + _pi_slope(e3, lam[2])) * tt
-        J[link, 0] = -s * (ratio * law.g * law.rho * ones + law.M * law.g * tip)
-        D[0, 0], D[1, 1] = g.kd1, g.kd2
-        D[link, link] = ratio * g.kd4 * ops.overlap + g.kd3 * tt
-        F[0, 0], F[1, 1] = g.kp1 - _pi_slope(e1, lam[0]), g.kp2 - _pi_slope(e2, lam[1])
-        return G, -J, np.zeros((nq, 0)), D, F
-    k = params.pid
+        return _proposed_at_rest(*parts, lambdas)
+    return _pid_at_rest(*parts, z)
+
+
+def _proposed_at_rest(params, ops, law, errors, trig, c, ones, G, J, D, F, tt, lambdas):
+    """:func:`at_rest` of the proposed law (G, J, D, F hold the feed-forward's torque already)."""
+    pl, g, perf = params.plant, params.proposed, params.performance
+    e1, e2, e3 = errors
+    s, co = trig
+    nq = ops.size + 2
+    link, tip = slice(2, nq), ops.tip
+    pg = pl.piezo_gain
+    c1, c2 = law.beta_L / (law.h_L * pl.b), law.h_L / pl.b
+    lam = (perf.lambda1_inf, perf.lambda2_inf, perf.lambda3_inf) if lambdas is None else tuple(lambdas)
+    if abs(e1) >= lam[0] or abs(e2) >= lam[1] or abs(e3) >= lam[2]:
+        return np.full(nq, np.nan), np.full((nq, nq), np.nan), np.zeros((nq, 0)), D, F
+    ratio = pg * c1  # the load per unit kp4 w + kd4 w_t - g rho c
+    G[0] += -g.kp1 * e1 + laws.pi_term(e1, lam[0])
+    J[0, 0] += -g.kp1 + _pi_slope(e1, lam[0])
+    G[1] = -g.kp2 * e2 + laws.pi_term(e2, lam[1])
+    J[1, 1] = -g.kp2 + _pi_slope(e2, lam[1])
+    u_L = -g.kp3 * e3 + laws.pi_term(e3, lam[2]) + law.M * law.g * co
+    Kc = pg * c2 * ops.bending + ratio * g.kp4 * ops.overlap \
+        - (law.c2_tip_ratio - 1.0) * pg * c2 * np.outer(tip, ops.tip_shear)
+    G[link] = -Kc @ c + ratio * law.g * law.rho * co * ones + tip * u_L
+    J[link, link] = -Kc + (-g.kp3 + _pi_slope(e3, lam[2])) * tt
+    J[link, 0] = -s * (ratio * law.g * law.rho * ones + law.M * law.g * tip)
+    D[0, 0], D[1, 1] = g.kd1, g.kd2
+    D[link, link] = ratio * g.kd4 * ops.overlap + g.kd3 * tt
+    F[0, 0], F[1, 1] = g.kp1 - _pi_slope(e1, lam[0]), g.kp2 - _pi_slope(e2, lam[1])
+    return G, -J, np.zeros((nq, 0)), D, F
+
+
+def _pid_at_rest(params, ops, law, errors, trig, c, ones, G, J, D, F, tt, z):
+    """:func:`at_rest` of the PID law (G, J, D, F hold the feed-forward's torque already)."""
+    pl, k = params.plant, params.pid
+    e1, e2, e3 = errors
+    s, co = trig
+    nq = ops.size + 2
+    link, tip = slice(2, nq), ops.tip
+    pg = pl.piezo_gain
+    c1, c2 = law.beta_L / (law.h_L * pl.b), law.h_L / pl.b
     z = np.zeros(3) if z is None else np.asarray(z, dtype=float)
     sign = 1.0 if params.choices.pid_gravity_sign == "compensating" else -1.0
     soft = pg * law.c2_tip_ratio * c2 if params.choices.pid_boundary_voltage == "law38" else 0.0

@@ -63,7 +63,7 @@ class NoEquilibrium(ValueError):
 class Equilibrium:
     """The closed loop at rest.
 
-    Attributes
+    Parameters
     ----------
     case : str
         ``pid`` or ``proposed``.

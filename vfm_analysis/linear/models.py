@@ -689,24 +689,10 @@ def assemble(case: str, ops: LinkOperators, params: Params, *, lambdas=None) -> 
     # The feedback of the paper's law, linearised by the law itself (controllers.paper): the one
     # home of each law, which the kernel (packed constants) and the voltage observable use too.
     inputs = ("tau", "u_m", "u_L", "theta_d", "r_d")
-    lam = None
-    if case == "proposed" and lambdas is not None:
-        lam = np.asarray(lambdas, dtype=float)
-        if lam.shape != (3,) or not np.all(np.isfinite(lam)) or np.any(lam < 0):
-            raise ValueError(f"lambdas must be three finite non-negative numbers, got {lambdas!r}")
-        lam = tuple(lam)
     K[link, link] = pl.EI_eff * ops.bending  # the plant's link; the law adds its own stiffness below
-    if paper_laws.set_point_breakers(params):
-        # The law's values move the loop's rest off the set point: linearise about that equilibrium,
-        # with the mass matrix and the plant's gravity stiffness there (linear.equilibrium).
-        eq = equilibrium.equilibrium(case, ops, params, lambdas=lam)
-        M = equilibrium.mass_at(ops, eq.q)
-        K = equilibrium.plant_at_rest(params, ops, eq.q)[1]
-        lin = paper_laws.about(case, params, ops, eq.at, lam)
-    elif lam is not None:
-        lin = paper_laws.law(case).linearisation(params, ops, lambdas=lam)
-    else:
-        lin = paper_laws.law(case).linearisation(params, ops)
+    lin, at_rest = _law_linearisation(case, ops, params, lambdas)
+    if at_rest is not None:
+        M, K = at_rest
     K += lin.stiffness
     D += lin.damping
     input_matrix = np.hstack([actuators, lin.setpoint_force])
@@ -727,6 +713,26 @@ def assemble(case: str, ops: LinkOperators, params: Params, *, lambdas=None) -> 
         integrals=("z1", "z2", "z3"), integral_force=lin.integral_force, integral_rate=lin.integral_rate,
         integral_input=Fz,
     )
+
+
+def _law_linearisation(case, ops, params, lambdas):
+    """The law's Linearisation, and (M, K) of the plant at the loop's equilibrium when the law's values move
+    it off the set point (linear.equilibrium; None at the set point)."""
+    lam = None
+    if case == "proposed" and lambdas is not None:
+        lam = np.asarray(lambdas, dtype=float)
+        if lam.shape != (3,) or not np.all(np.isfinite(lam)) or np.any(lam < 0):
+            raise ValueError(f"lambdas must be three finite non-negative numbers, got {lambdas!r}")
+        lam = tuple(lam)
+    if paper_laws.set_point_breakers(params):
+        # The law's values move the loop's rest off the set point: linearise about that equilibrium,
+        # with the mass matrix and the plant's gravity stiffness there.
+        eq = equilibrium.equilibrium(case, ops, params, lambdas=lam)
+        plant = (equilibrium.mass_at(ops, eq.q), equilibrium.plant_at_rest(params, ops, eq.q)[1])
+        return paper_laws.about(case, params, ops, eq.at, lam), plant
+    if lam is not None:
+        return paper_laws.law(case).linearisation(params, ops, lambdas=lam), None
+    return paper_laws.law(case).linearisation(params, ops), None
 
 
 def _resolve_size(model: str, params: Params, intervals, modes) -> int:

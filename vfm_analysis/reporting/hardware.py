@@ -235,13 +235,7 @@ def write(reports_dir, *, progress: bool = True, full: bool = False) -> Path:
     reports_dir = Path(reports_dir)
     stored = reports_dir / "data" / MARGINS_FILE
     with single_threaded_blas():
-        table = None
-        if stored.is_file() and not full:
-            table = json.loads(stored.read_text(encoding="utf-8"))
-            if table.get("settings") != _margin_settings():
-                if progress:
-                    print(f"hardware: {stored} was computed with other settings; recomputing", file=sys.stderr)
-                table = None
+        table = _stored(stored, _margin_settings(), full, progress)
         if table is None:
             if progress:
                 print(f"hardware: the margins on N = {', '.join(map(str, hw.MARGIN_GRIDS))} (minutes)",

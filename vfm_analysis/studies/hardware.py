@@ -860,6 +860,24 @@ def factor_text(x) -> str:
     return f"{x:.{max(4, 2 - int(np.floor(np.log10(d))))}f}"
 
 
+def _funnels_against_linear(r, lin, ends, run) -> list:
+    """The clause comparing the funnels' range with the linear one on the same grid (none when not comparable)."""
+    same = {r["funnel_intervals"]: r["funnels"], 2 * r["funnel_intervals"]: r["funnels_2N"]}
+    held = same.get(r["linear_intervals"])
+    if lin is None or lin[0] is None or held is None or held[0] is None:
+        return []
+    beyond = [f"{side} {factor_text(end)}" for side, end, far, reason in
+              (("below", lin[0], held[0] < lin[0], ends[0]), ("above", lin[1], held[1] > lin[1], ends[1]))
+              if far and reason == "no equilibrium"]
+    if beyond:
+        return [f"on N = {r['linear_intervals']} the funnels hold over {run} beyond the linear range "
+                f"({' and '.join(beyond)}), where the loop has no rest state on that branch: there they are held "
+                "for the run's length only"]
+    if lin[0] <= held[0] and held[1] <= lin[1]:
+        return [f"on N = {r['linear_intervals']} the funnels' range lies within the linear range"]
+    return []
+
+
 def model_error_sentences(data: dict) -> list:
     """Per case and model error: the range that stays stable (linear, about the loop's equilibrium), why it
     ends, the range that keeps the funnels (nonlinear), and where the funnels' range reaches beyond the
@@ -903,17 +921,6 @@ def model_error_sentences(data: dict) -> list:
                 parts.append(f"the funnels hold for f in {interval(r['funnels'])} on N = {r['funnel_intervals']}"
                              + (f" and in {interval(fine)} on N = {2 * r['funnel_intervals']}" if fine[0] is not None
                                 else f", on N = {2 * r['funnel_intervals']} not even at f = 1"))
-            same = {r["funnel_intervals"]: r["funnels"], 2 * r["funnel_intervals"]: r["funnels_2N"]}
-            held = same.get(r["linear_intervals"])
-            if lin is not None and lin[0] is not None and held is not None and held[0] is not None:
-                beyond = [f"{side} {factor_text(end)}" for side, end, far, reason in
-                          (("below", lin[0], held[0] < lin[0], ends[0]), ("above", lin[1], held[1] > lin[1], ends[1]))
-                          if far and reason == "no equilibrium"]
-                if beyond:
-                    parts.append(f"on N = {r['linear_intervals']} the funnels hold over {run} beyond the linear "
-                                 f"range ({' and '.join(beyond)}), where the loop has no rest state on that branch: "
-                                 f"there they are held for the run's length only")
-                elif lin[0] <= held[0] and held[1] <= lin[1]:
-                    parts.append(f"on N = {r['linear_intervals']} the funnels' range lies within the linear range")
+            parts += _funnels_against_linear(r, lin, ends, run)
             out.append(f"{_CASE[case]}, {MODEL_ERRORS[error]}: " + "; ".join(parts) + ".")
     return out

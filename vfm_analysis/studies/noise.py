@@ -44,8 +44,20 @@ _FUNNEL = {"theta": 1, "r": 2, "w_L": 3, "w": 3}
 
 
 def reference_std(name: str, params: Params) -> float:
-    """The reference standard deviation of sensor ``name`` (a key of ``[sensors]``): lambda_i_inf of its
-    funnel [rad, m] for a position, lambda_i_inf / (0.1 s) [rad/s, m/s] for a rate."""
+    """The reference standard deviation of sensor ``name``.
+
+    Parameters
+    ----------
+    name : str
+        A standard deviation of ``[sensors]`` (e.g. ``theta_std``, ``w_L_t_std``).
+    params : Params
+        Its performance bounds.
+
+    Returns
+    -------
+    float
+        lambda_i_inf of its funnel [rad, m] for a position, lambda_i_inf / (0.1 s) [rad/s, m/s] for a rate.
+    """
     base = name[: -len("_std")]
     rate = base.endswith("_t")
     i = _FUNNEL[base[:-2] if rate else base]
@@ -79,8 +91,21 @@ def _with_base(base: Params, params: Params) -> Params:
 
 
 def noise_study(params: Params | None = None, *, settings: dict | None = None) -> dict:
-    """The shares of both cases, JSON-ready: ``{"settings", "reference_std", "share": {case: {rates: {sensor:
-    [share per level]}}}}`` (see the module docstring)."""
+    """The shares of runs that keep every funnel, for both cases (see the module docstring).
+
+    Parameters
+    ----------
+    params : Params, optional
+        The base parameters (the paper's by default).
+    settings : dict, optional
+        Changes to :data:`NOISE_SETTINGS` (levels, seeds, intervals, t_end, sensors, differenced).
+
+    Returns
+    -------
+    dict
+        JSON-ready: ``settings``, ``reference_std`` {sensor: std}, ``without_noise`` {case: bool} and
+        ``share`` {case: {"measured" | "differences": {sensor: [share per level]}}}.
+    """
     params = paper() if params is None else params
     s = dict(NOISE_SETTINGS, **(settings or {}))
     data = {"settings": {k: list(v) if isinstance(v, tuple) else v for k, v in s.items()},
@@ -95,7 +120,20 @@ def noise_study(params: Params | None = None, *, settings: dict | None = None) -
 
 
 def share_text(shares, levels) -> str:
-    """Where every run, some runs and no run keep their funnels, along the levels (computed from the shares)."""
+    """Where every run, some runs and no run keep their funnels, along the levels.
+
+    Parameters
+    ----------
+    shares : sequence of float
+        The share of runs keeping every funnel at each level [-].
+    levels : sequence of float
+        The levels [-], increasing.
+
+    Returns
+    -------
+    str
+        The clause of a sentence.
+    """
     shares = [float(x) for x in shares]
     if all(x == 1.0 for x in shares):
         return f"every run keeps its funnels at every level up to {levels[-1]:g}"
@@ -120,7 +158,18 @@ def share_text(shares, levels) -> str:
 
 
 def noise_sentences(data: dict) -> list:
-    """Per case and way of forming the rates: for each sensor, where its noise costs the funnels."""
+    """Per case and way of forming the rates: for each sensor, where its noise costs the funnels.
+
+    Parameters
+    ----------
+    data : dict
+        :func:`noise_study`'s data.
+
+    Returns
+    -------
+    list of str
+        One sentence per case and way of forming the rates.
+    """
     s = data["settings"]
     levels = list(s["levels"])
     names = {"proposed": "Case 3 (proposed)", "pid": "Case 2 (PID)"}
