@@ -63,7 +63,6 @@ PR01_RT01_PENDING = (
     "vfm_analysis.controllers.layout",
     "vfm_analysis.controllers.paper",
     "vfm_analysis.linear.analysis",
-    "vfm_analysis.linear.margins",
     "vfm_analysis.linear.report",
     "vfm_analysis.model.smartlink",
     "vfm_analysis.model.timoshenko",

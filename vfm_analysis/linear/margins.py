@@ -69,7 +69,7 @@ OMEGA_RTOL = 1e-12
 class LoopParts:
     """A closed loop split at its channels: A = A_o(j) - B_j C_j for each channel j.
 
-    Attributes
+    Parameters
     ----------
     case : str
         ``pid`` or ``proposed``.
@@ -97,7 +97,18 @@ class LoopParts:
         return CHANNELS
 
     def open_at(self, channel) -> np.ndarray:
-        """A_o: the closed loop without the feedback of ``channel`` (a name or a tuple of names)."""
+        """A_o: the closed loop without the feedback of ``channel``.
+
+        Parameters
+        ----------
+        channel : str or tuple of str
+            One channel of :data:`CHANNELS` or several.
+
+        Returns
+        -------
+        ndarray (n, n)
+            A + sum_j B_j C_j over the channels [1/s].
+        """
         names = (channel,) if isinstance(channel, str) else tuple(channel)
         A = self.A.copy()
         for name in names:
@@ -111,7 +122,23 @@ def _check_channel(channel) -> None:
 
 
 def loop_parts(case: str, params: Params | None = None, intervals: int = 20) -> LoopParts:
-    """The linearised loop of ``case`` (``pid`` or ``proposed``) on the FD model, split at its channels."""
+    """The linearised loop of ``case`` on the FD model, split at its channels.
+
+    Parameters
+    ----------
+    case : {"pid", "proposed"}
+        The law.
+    params : Params, optional
+        Parameters (the paper's by default); the law's values must be the plant's (a ValueError otherwise:
+        the loop then rests off the set point, see :mod:`vfm_analysis.linear.equilibrium`).
+    intervals : int
+        N of the FD model.
+
+    Returns
+    -------
+    LoopParts
+        The closed loop and each channel's B_j, C_j.
+    """
     if case not in ("pid", "proposed"):
         raise ValueError(f"case must be 'pid' or 'proposed', got {case!r}")
     params = paper() if params is None else params
@@ -167,7 +194,20 @@ def loop_parts(case: str, params: Params | None = None, intervals: int = 20) -> 
 
 
 def loop_system(loop: LoopParts, channels=POINT_CHANNELS):
-    """L(s) broken at ``channels`` together, as a named ``control.StateSpace`` (inputs u_j, outputs y_j)."""
+    """L(s) broken at ``channels`` together.
+
+    Parameters
+    ----------
+    loop : LoopParts
+        The split loop.
+    channels : sequence of str
+        Point channels (not ``v``).
+
+    Returns
+    -------
+    control.StateSpace
+        Named: inputs u_j, outputs y_j.
+    """
     import control as ct
 
     names = tuple(channels)
@@ -246,6 +286,20 @@ def delay_margin(loop: LoopParts, channel: str, *, points: int = 4000) -> float:
       near 1 over a wide band, so it is not used.
 
     Not controlled: the rounding of the eigendecompositions.
+
+    Parameters
+    ----------
+    loop : LoopParts
+        The split loop.
+    channel : str
+        One of :data:`CHANNELS`.
+    points : int
+        Points of the many-signal scan's log grid.
+
+    Returns
+    -------
+    float
+        The delay margin [s].
     """
     _check_channel(channel)
     if np.max(np.linalg.eigvals(loop.A).real) >= 0:
@@ -328,6 +382,20 @@ def delay_generator(A_o: np.ndarray, B: np.ndarray, C: np.ndarray, tau: float, M
     """The Chebyshev collocation of x' = A_o x - B y(t - tau), y = C x, with the delay line xi(theta) = y(t - theta).
 
     States: x and xi at theta_1..theta_M (xi at theta_0 = 0 is C x); xi_t = -xi_theta.
+
+    Parameters
+    ----------
+    A_o, B, C : ndarray
+        The loop broken at the delayed channel (n x n, n x m, m x n).
+    tau : float
+        The delay [s].
+    M : int
+        Chebyshev order.
+
+    Returns
+    -------
+    ndarray (n + M m, n + M m)
+        The generator of the discretised delay equation.
     """
     n, m = A_o.shape[0], B.shape[1]
     _, D = _chebyshev(M, tau)
@@ -347,6 +415,20 @@ def delay_margin_spectral(A_o: np.ndarray, B: np.ndarray, C: np.ndarray, *, M: i
     A separate method from :func:`delay_margin`: the rightmost root of :func:`delay_generator` is scanned
     on a log grid of tau from ``tau_min`` to ``tau_max`` and the first crossing refined by bisection
     (relative 1e-10). inf when no delay up to ``tau_max`` destabilises.
+
+    Parameters
+    ----------
+    A_o, B, C : ndarray
+        The loop broken at the delayed channel.
+    M : int
+        Chebyshev order.
+    tau_max, tau_min : float
+        The delays scanned [s].
+
+    Returns
+    -------
+    float
+        The delay margin [s].
     """
     def unstable(tau):
         """True when the discretised delay equation has a root in the right half-plane."""
@@ -371,7 +453,7 @@ def delay_margin_spectral(A_o: np.ndarray, B: np.ndarray, C: np.ndarray, *, M: i
 class Margins:
     """The margins of one loop (see the module docstring).
 
-    Attributes
+    Parameters
     ----------
     case : str
     intervals : int
@@ -394,7 +476,13 @@ class Margins:
     multiloop_disk_margin: float
 
     def as_dict(self) -> dict:
-        """The contract's JSON (inf as null)."""
+        """The contract's JSON.
+
+        Returns
+        -------
+        dict
+            ``{"inputs": {channel: {...}}, "multiloop_disk_margin": ...}``, inf as None.
+        """
         def clean(x):
             """A finite float, else None."""
             return None if x is None or not np.isfinite(x) else float(x)
@@ -410,6 +498,26 @@ def margins(case: str, params: Params | None = None, intervals: int = 20, *, poi
     costly one on fine grids (an N x N eigenproblem at every frequency of its scan). ``voltage_points``: the
     log grid of that scan (default ``points``; its crossings lie in narrow bands near the high modes, and a
     coarse grid can step over a pair of them).
+
+    Parameters
+    ----------
+    case : {"pid", "proposed"}
+        The law.
+    params : Params, optional
+        Parameters (the paper's by default).
+    intervals : int
+        N of the FD model.
+    points : int
+        Points of the log grid of the frequency responses.
+    voltage : bool
+        Compute the voltage's delay margin.
+    voltage_points : int, optional
+        The voltage scan's log grid (default ``points``).
+
+    Returns
+    -------
+    Margins
+        Every channel's margins and the multiloop disk margin.
 
     Examples
     --------
