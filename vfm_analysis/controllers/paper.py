@@ -296,8 +296,7 @@ def at_rest(case: str, params, ops, q, z=None, lambdas=None, law=None) -> tuple:
     >>> p = paper()
     >>> q = np.r_[p.setpoint.theta_d, p.setpoint.r_d, np.zeros(6)]
     >>> f, K, _, _, _ = at_rest("proposed", p, fd_operators(p.plant, 6), q)
-    >>> round(float(f[0]), 10) == round(p.plant.g * (p.plant.rho * 0.6**2 / 2 + p.plant.M * 0.6)
-    ...                                 * np.cos(0.2), 10)
+    >>> bool(np.isclose(f[0], p.plant.g * (p.plant.rho * 0.6**2 / 2 + p.plant.M * 0.6) * np.cos(0.2)))
     True
     """
     law = _nominal(params) if law is None else law
