@@ -61,7 +61,6 @@ def test_public_docstrings_pass_numpydoc_validation():
 #: and no module is ever added to it (a new module documents its parameters and returns).
 PR01_RT01_PENDING = (
     "vfm_analysis.controllers.paper",
-    "vfm_analysis.linear.margins",
     "vfm_analysis.linear.report",
     "vfm_analysis.spillover.critical",
     "vfm_analysis.spillover.execution",

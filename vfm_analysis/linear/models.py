@@ -82,8 +82,7 @@ from typing import Any, cast
 import numpy as np
 
 from vfm_analysis.controllers import paper as paper_laws
-from vfm_analysis.controllers.base import Linearisation
-from vfm_analysis.linear import modal
+from vfm_analysis.linear import equilibrium, modal
 from vfm_analysis.model import fd
 from vfm_analysis.model.params import Params, paper
 
@@ -694,14 +693,10 @@ def assemble(case: str, ops: LinkOperators, params: Params, *, lambdas=None) -> 
     # The feedback of the paper's law, linearised by the law itself (controllers.paper): the one
     # home of each law, which the kernel (packed constants) and the voltage observable use too.
     inputs = ("tau", "u_m", "u_L", "theta_d", "r_d")
-    if case == "proposed" and lambdas is not None:
-        lam = np.asarray(lambdas, dtype=float)
-        if lam.shape != (3,) or not np.all(np.isfinite(lam)) or np.any(lam < 0):
-            raise ValueError(f"lambdas must be three finite non-negative numbers, got {lambdas!r}")
-        lin = cast(Any, paper_laws.law(case)).linearisation(params, ops, lambdas=tuple(lam))  # Proposed's takes them
-    else:
-        lin = cast(Linearisation, paper_laws.law(case).linearisation(params, ops))  # a paper law offers one
     K[link, link] = pl.EI_eff * ops.bending  # the plant's link; the law adds its own stiffness below
+    lin, at_rest = _law_linearisation(case, ops, params, lambdas)
+    if at_rest is not None:
+        M, K = at_rest
     K += lin.stiffness
     D += lin.damping
     input_matrix = np.hstack([actuators, lin.setpoint_force])
@@ -722,6 +717,26 @@ def assemble(case: str, ops: LinkOperators, params: Params, *, lambdas=None) -> 
         integrals=("z1", "z2", "z3"), integral_force=lin.integral_force, integral_rate=lin.integral_rate,
         integral_input=Fz,
     )
+
+
+def _law_linearisation(case, ops, params, lambdas):
+    """The law's Linearisation, and (M, K) of the plant at the loop's equilibrium when the law's values move
+    it off the set point (linear.equilibrium; None at the set point)."""
+    lam = None
+    if case == "proposed" and lambdas is not None:
+        lam = np.asarray(lambdas, dtype=float)
+        if lam.shape != (3,) or not np.all(np.isfinite(lam)) or np.any(lam < 0):
+            raise ValueError(f"lambdas must be three finite non-negative numbers, got {lambdas!r}")
+        lam = tuple(lam)
+    if paper_laws.set_point_breakers(params):
+        # The law's values move the loop's rest off the set point: linearise about that equilibrium,
+        # with the mass matrix and the plant's gravity stiffness there.
+        eq = equilibrium.equilibrium(case, ops, params, lambdas=lam)
+        plant = (equilibrium.mass_at(ops, eq.q), equilibrium.plant_at_rest(params, ops, eq.q)[1])
+        return paper_laws.about(case, params, ops, eq.at, lam), plant
+    if lam is not None:
+        return cast(Any, paper_laws.law(case)).linearisation(params, ops, lambdas=lam), None  # Proposed's takes them
+    return paper_laws.law(case).linearisation(params, ops), None
 
 
 def _resolve_size(model: str, params: Params, intervals, modes) -> int:

@@ -27,11 +27,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vfm_analysis.linear.equilibrium import NoEquilibrium
 from vfm_analysis.linear.margins import delay_generator, loop_parts, margins
+from vfm_analysis.linear.models import second_order
 from vfm_analysis.model.params import ACTUATOR_NAMES, Params, paper
 from vfm_analysis.simulation.simulate import simulate
 from vfm_analysis.spillover import models as sp
 from vfm_analysis.spillover.critical import CONVERGENCE_RTOL, LoopSpec, _round, abscissa_of, critical_damping
+from vfm_analysis.studies.noise import NOISE_SETTINGS, noise_study
 
 __all__ = ["Authority", "least_authority", "peak_demands", "TARGETS", "DELAYS", "CURVE_GRIDS", "CHEBYSHEV_ORDER",
            "DelayedVoltageLoop", "sampled_delay_eigenvalues", "DampingDelayCurve", "damping_delay_curve",
@@ -40,10 +43,11 @@ __all__ = ["Authority", "least_authority", "peak_demands", "TARGETS", "DELAYS", 
            "margins_convergence", "margins_table", "voltage_margin_check", "relative_change", "power_law",
            "MODEL_ERRORS",
            "FACTOR_SPAN", "FACTOR_RTOL", "check_sentences",
-           "controller_values", "LINEARISABLE", "linear_stable", "funnels_held", "factor_range", "ModelErrorRange",
+           "controller_values", "LINEARISABLE", "LINEAR_VERDICTS", "linear_verdict", "linear_stable", "funnels_held",
+           "factor_range", "ModelErrorRange",
            "model_error_range", "STUDY_SETTINGS", "AUTHORITY_RTOL", "MARGIN_RTOL", "least_authority_table",
            "critical_limit_run", "hardware_study", "authority_sentences", "delay_sentences", "margin_sentences",
-           "model_error_sentences"]
+           "model_error_sentences", "factor_text"]
 
 #: What a least authority is asked for: each actuator alone, and all four scaled together.
 TARGETS = ACTUATOR_NAMES + ("all_scaled",)
@@ -439,10 +443,25 @@ def controller_values(error: str, factor: float, params: Params) -> dict:
     raise ValueError(f"unknown model error {error!r}; allowed: {', '.join(MODEL_ERRORS)}")
 
 
+#: What the linear loop of a model error is at one factor: stable, unstable (an eigenvalue in the right
+#: half-plane), or without an equilibrium on the branch through the set point (it folds before that factor).
+LINEAR_VERDICTS = ("stable", "unstable", "no equilibrium")
+
+
+def linear_verdict(case: str, params: Params, intervals: int) -> str:
+    """The linearised loop on the FD model about its equilibrium (:mod:`vfm_analysis.linear.equilibrium`):
+    one of :data:`LINEAR_VERDICTS` (the spectral abscissa within the spillover study's tolerance: stable)."""
+    try:
+        A = second_order(case, "fd", params, intervals=intervals).state_matrices()[0]
+    except NoEquilibrium:
+        return "no equilibrium"
+    a, tol = abscissa_of(np.linalg.eigvals(A))
+    return "stable" if a <= tol else "unstable"
+
+
 def linear_stable(case: str, params: Params, intervals: int) -> bool:
-    """The linearised loop on the FD model is stable (spectral abscissa within the spillover study's tolerance)."""
-    a, tol = abscissa_of(np.linalg.eigvals(loop_parts(case, params, intervals).A))
-    return bool(a <= tol)
+    """The linearised loop on the FD model, about its equilibrium, is stable (:func:`linear_verdict`)."""
+    return linear_verdict(case, params, intervals) == "stable"
 
 
 def funnels_held(case: str, params: Params, intervals: int, t_end: float = 4.0) -> bool:
@@ -450,12 +469,15 @@ def funnels_held(case: str, params: Params, intervals: int, t_end: float = 4.0) 
     return _held(simulate(case, params, intervals=intervals, t_end=t_end))
 
 
-def factor_range(holds, span=FACTOR_SPAN, rtol: float = FACTOR_RTOL) -> tuple:
+def factor_range(holds, span=FACTOR_SPAN, rtol: float = FACTOR_RTOL, *, failing: bool = False) -> tuple:
     """(low, high): the factors f around 1 for which ``holds(f)`` stays True, each end by bisection in log f.
 
-    ``holds(1)`` must be True. An end is the last factor that holds (within ``rtol``), scanning from 1 by
+    ``holds(1)`` must be True. An end is the last factor that holds (within ``rtol``, and within ``rtol``
+    of its distance |log f| from 1 where that is below 1, so that a narrow range is resolved), scanning from 1 by
     factors of 2 to the span's end and bisecting the first failing step; the span's end itself when it
     holds there (the range reaches it: unbounded as far as searched). (None, None) when ``holds(1)`` fails.
+    With ``failing`` it returns ((low, high), (below, above)): beside each end the nearest factor found
+    that fails (None where the span's end holds), within ``rtol`` of it.
 
     Examples
     --------
@@ -464,8 +486,8 @@ def factor_range(holds, span=FACTOR_SPAN, rtol: float = FACTOR_RTOL) -> tuple:
     (0.25, 3.0)
     """
     if not holds(1.0):
-        return None, None
-    ends = []
+        return ((None, None), (1.0, 1.0)) if failing else (None, None)
+    ends, bads = [], []
     for limit in (span[0], span[1]):
         step = 2.0 if limit > 1 else 0.5
         good = 1.0
@@ -480,16 +502,18 @@ def factor_range(holds, span=FACTOR_SPAN, rtol: float = FACTOR_RTOL) -> tuple:
                 bad = None
                 break
         if bad is not None:
-            while abs(np.log(bad / good)) > np.log(1.0 + rtol):
+            # Relative to the end's distance from 1 where that is below e: a narrow range's end is resolved too.
+            while abs(np.log(bad / good)) > np.log(1.0 + rtol) * min(1.0, abs(np.log(bad))):
                 mid = float(np.sqrt(good * bad))
                 good, bad = (mid, bad) if holds(mid) else (good, mid)
         ends.append(float(good))
-    return ends[0], ends[1]
+        bads.append(None if bad is None else float(bad))
+    return ((ends[0], ends[1]), (bads[0], bads[1])) if failing else (ends[0], ends[1])
 
 
-#: The model errors whose linear loop is defined: the linear models linearise about the set point, an
-#: equilibrium only when the law's feed-forward and voltage gains are the plant's (c2_tip_ratio alone may differ).
-LINEARISABLE = ("c2_tip_ratio",)
+#: The model errors whose linear loop is computed: every one (about the loop's equilibrium, which the law's
+#: rho, M, g, h_L, beta_L move off the set point; :mod:`vfm_analysis.linear.equilibrium`).
+LINEARISABLE = tuple(MODEL_ERRORS)
 
 
 @dataclass(frozen=True)
@@ -500,9 +524,12 @@ class ModelErrorRange:
     ----------
     case, error : str
     linear : (float, float), (None, None) or None
-        The factors (low, high) for which the linearised loop on N = ``linear_intervals`` stays stable
-        (an end equal to :data:`FACTOR_SPAN`'s: stable as far as searched); (None, None): unstable at
-        f = 1; None: no linear loop (the set point is then no equilibrium, :data:`LINEARISABLE`).
+        The factors (low, high) for which the loop linearised about its equilibrium on N =
+        ``linear_intervals`` stays stable (an end equal to :data:`FACTOR_SPAN`'s: stable as far as searched);
+        (None, None): unstable at f = 1; None: not computed.
+    linear_ends : (str, str) or None
+        Why the linear range ends below ``low`` and above ``high``: the :func:`linear_verdict` at the
+        nearest failing factor (``unstable`` or ``no equilibrium``), or ``span`` where it reaches the span.
     funnels, funnels_fine : (float, float) or (None, None)
         The factors for which the nonlinear run on N = ``funnel_intervals`` (on 2 ``funnel_intervals``)
         keeps every funnel over the run.
@@ -516,30 +543,38 @@ class ModelErrorRange:
     funnels_fine: tuple
     linear_intervals: int
     funnel_intervals: int
+    linear_ends: tuple | None = None
 
     def as_dict(self) -> dict:
-        """The JSON object (factors to 4 significant digits)."""
+        """The JSON object (factors to 6 significant digits: a range as narrow as 1e-3 keeps 3 of its width)."""
         return {"case": self.case, "error": self.error,
-                "linear": None if self.linear is None else [_rounded(v) for v in self.linear],
-                "funnels": [_rounded(v) for v in self.funnels], "funnels_2N": [_rounded(v) for v in self.funnels_fine],
+                "linear": None if self.linear is None else [_rounded(v, 6) for v in self.linear],
+                "linear_ends": None if self.linear_ends is None else list(self.linear_ends),
+                "funnels": [_rounded(v, 6) for v in self.funnels],
+                "funnels_2N": [_rounded(v, 6) for v in self.funnels_fine],
                 "linear_intervals": self.linear_intervals, "funnel_intervals": self.funnel_intervals}
 
 
 def model_error_range(case: str, error: str, params: Params | None = None, *, linear_intervals: int = 20,
                       funnel_intervals: int = 10, t_end: float = 4.0, rtol: float = FACTOR_RTOL) -> ModelErrorRange:
-    """The linear and the nonlinear range of ``error`` (:data:`MODEL_ERRORS`) for ``case``, by bisection."""
+    """The linear and the nonlinear range of ``error`` (:data:`MODEL_ERRORS`) for ``case``, by bisection.
+
+    The linear loop is linearised about its equilibrium at each factor (:func:`linear_verdict`); each end
+    of its range carries the verdict just beyond it (:attr:`ModelErrorRange.linear_ends`).
+    """
     params = paper() if params is None else params
 
     def at(f):
         """The parameters with the law's values at factor f."""
         return params.replace(controller=controller_values(error, f, params))
 
-    lin = None
+    lin = ends = None
     if error in LINEARISABLE:
-        lin = factor_range(lambda f: linear_stable(case, at(f), linear_intervals), rtol=rtol)
+        lin, bad = factor_range(lambda f: linear_stable(case, at(f), linear_intervals), rtol=rtol, failing=True)
+        ends = tuple("span" if b is None else linear_verdict(case, at(b), linear_intervals) for b in bad)
     fun = factor_range(lambda f: funnels_held(case, at(f), funnel_intervals, t_end), rtol=rtol)
     fine = factor_range(lambda f: funnels_held(case, at(f), 2 * funnel_intervals, t_end), rtol=rtol)
-    return ModelErrorRange(case, error, lin, fun, fine, int(linear_intervals), int(funnel_intervals))
+    return ModelErrorRange(case, error, lin, fun, fine, int(linear_intervals), int(funnel_intervals), ends)
 
 
 # ------------------------------------------------------------------ the hardware study (vfm hardware, vfm report)
@@ -549,7 +584,7 @@ STUDY_SETTINGS = {"intervals": 10, "authority_rtol": 0.01, "t_end": 4.0, "curve_
                   "delays_s": DELAYS, "chebyshev_order": CHEBYSHEV_ORDER, "margin_grids": (20, 40),
                   "margin_points": MARGIN_POINTS, "margin_voltage_points": MARGIN_VOLTAGE_POINTS,
                   "error_linear_intervals": 20, "error_funnel_intervals": 10,
-                  "factor_span": FACTOR_SPAN, "factor_rtol": FACTOR_RTOL}
+                  "factor_span": FACTOR_SPAN, "factor_rtol": FACTOR_RTOL, "noise": NOISE_SETTINGS}
 #: Two grids agree on a least authority when they differ by at most this fraction.
 AUTHORITY_RTOL = 0.05
 #: Two grids agree on a margin when they differ by at most this fraction.
@@ -599,19 +634,21 @@ def _rounded(x, digits: int = 4):
     return None if x is None or not np.isfinite(x) else float(f"{x:.{digits}g}")
 
 
-def hardware_study(params: Params | None = None, *, settings: dict | None = None, margins: dict | None = None
-                   ) -> dict:
+def hardware_study(params: Params | None = None, *, settings: dict | None = None, margins: dict | None = None,
+                   noise: dict | None = None) -> dict:
     """Everything ``reports/hardware.md`` says, as one JSON-ready dict (values rounded: identical on every machine).
 
     Keys: ``settings``, the least authorities (:func:`least_authority_table`), ``damping_delay``
     {case: :meth:`DampingDelayCurve.as_dict`}, ``chebyshev_check`` and ``sampled_check`` (Case 3),
     ``margins`` {case: {N: margins}}, ``model_error`` {case: {error: :meth:`ModelErrorRange.as_dict`}}.
     ``margins``, when given, is a :func:`margins_table` already computed (the report's stored one, on grids
-    up to N = 320); otherwise the margins are computed on the settings' ``margin_grids``.
+    up to N = 320); otherwise the margins are computed on the settings' ``margin_grids``. ``noise``, when
+    given, is a :func:`~vfm_analysis.studies.noise.noise_study` already computed (the report's stored one);
+    otherwise it runs with the settings' ``noise`` (minutes with :data:`~vfm_analysis.studies.noise.NOISE_SETTINGS`).
     """
     params = paper() if params is None else params
     s = dict(STUDY_SETTINGS, **(settings or {}))
-    data = {"settings": {k: list(v) if isinstance(v, tuple) else v for k, v in s.items()}}
+    data = {"settings": {k: list(v) if isinstance(v, tuple) else v for k, v in s.items() if k != "noise"}}
     table = least_authority_table(params, intervals=s["intervals"], rtol=s["authority_rtol"], t_end=s["t_end"])
     for key in ("least_authority", "least_authority_check", "peak_demand"):
         data[key] = {c: {t: _rounded(v) for t, v in d.items()} for c, d in table[key].items()}
@@ -652,6 +689,7 @@ def hardware_study(params: Params | None = None, *, settings: dict | None = None
                                                        funnel_intervals=s["error_funnel_intervals"], t_end=s["t_end"],
                                                        rtol=s["factor_rtol"]).as_dict()
                                   for e in MODEL_ERRORS} for case in ("proposed", "pid")}
+    data["noise"] = noise if noise is not None else noise_study(params, settings=s["noise"])
     return data
 
 
@@ -806,9 +844,47 @@ def margin_sentences(data: dict) -> list:
     return out
 
 
+def factor_text(x) -> str:
+    """A factor f as text: 4 significant digits, or, within 0.1 of 1, enough decimals for 3 of f - 1; '-' for None.
+
+    Examples
+    --------
+    >>> factor_text(6.3214), factor_text(1.0052146), factor_text(0.99807), factor_text(None)
+    ('6.321', '1.00521', '0.99807', '-')
+    """
+    if x is None:
+        return "-"
+    d = abs(x - 1.0)
+    if d == 0 or d >= 0.1:
+        return f"{x:.4g}"
+    return f"{x:.{max(4, 2 - int(np.floor(np.log10(d))))}f}"
+
+
+def _funnels_against_linear(r, lin, ends, run) -> list:
+    """The clause comparing the funnels' range with the linear one on the same grid (none when not comparable)."""
+    same = {r["funnel_intervals"]: r["funnels"], 2 * r["funnel_intervals"]: r["funnels_2N"]}
+    held = same.get(r["linear_intervals"])
+    if lin is None or lin[0] is None or held is None or held[0] is None:
+        return []
+    beyond = [f"{side} {factor_text(end)}" for side, end, far, reason in
+              (("below", lin[0], held[0] < lin[0], ends[0]), ("above", lin[1], held[1] > lin[1], ends[1]))
+              if far and reason == "no equilibrium"]
+    if beyond:
+        return [f"on N = {r['linear_intervals']} the funnels hold over {run} beyond the linear range "
+                f"({' and '.join(beyond)}), where the loop has no rest state on that branch: there they are held "
+                "for the run's length only"]
+    if lin[0] <= held[0] and held[1] <= lin[1]:
+        return [f"on N = {r['linear_intervals']} the funnels' range lies within the linear range"]
+    return []
+
+
 def model_error_sentences(data: dict) -> list:
-    """Per case and model error: the range that stays stable (linear) and keeps the funnels (nonlinear)."""
+    """Per case and model error: the range that stays stable (linear, about the loop's equilibrium), why it
+    ends, the range that keeps the funnels (nonlinear), and where the funnels' range reaches beyond the
+    linear one on the same grid (the run keeps its funnels there only for its length)."""
     span = data["settings"]["factor_span"]
+    t_end = data["settings"].get("t_end")
+    run = f"the {t_end:g} s run" if t_end is not None else "the run"
     out = []
 
     def interval(r):
@@ -816,20 +892,28 @@ def model_error_sentences(data: dict) -> list:
         lo, hi = r
         left = f"below {_g(span[0])}" if lo is not None and lo <= span[0] else None
         right = f"above {_g(span[1])}" if hi is not None and hi >= span[1] else None
-        text = f"[{lo:.4g}, {hi:.4g}]"
+        text = f"[{factor_text(lo)}, {factor_text(hi)}]"
         reach = [x for x in (left, right) if x]
         return text + (f" (searched no further: it may extend {' and '.join(reach)})" if reach else "")
 
+    why = {"no equilibrium": "the loop has no rest state on the branch through the set point",
+           "unstable": "its rest state is unstable (an eigenvalue in the right half-plane)"}
     for case in ("proposed", "pid"):
         for error, r in data["model_error"][case].items():
             parts = []
-            if r["linear"] is None:
-                parts.append("no linear loop (the set point is then no equilibrium)")
-            elif r["linear"][0] is None:
+            lin, ends = r["linear"], r.get("linear_ends") or ("span", "span")
+            if lin is None:
+                parts.append("no linear loop was computed")
+            elif lin[0] is None:
                 parts.append(f"the linear loop (N = {r['linear_intervals']}) is unstable already without error")
             else:
-                parts.append(f"the linear loop (N = {r['linear_intervals']}) stays stable for f in "
-                             f"{interval(r['linear'])}")
+                parts.append(f"the loop linearised about its rest state (N = {r['linear_intervals']}) stays stable "
+                             f"for f in {interval(lin)}")
+                reasons = [(side, ends[i]) for i, side in enumerate(("below", "above")) if ends[i] in why]
+                if len(reasons) == 2 and reasons[0][1] == reasons[1][1]:
+                    parts.append(f"below and above it {why[reasons[0][1]]}")
+                else:
+                    parts.extend(f"{side} it {why[reason]}" for side, reason in reasons)
             if r["funnels"][0] is None:
                 parts.append("the funnels are lost already without error")
             else:
@@ -837,5 +921,6 @@ def model_error_sentences(data: dict) -> list:
                 parts.append(f"the funnels hold for f in {interval(r['funnels'])} on N = {r['funnel_intervals']}"
                              + (f" and in {interval(fine)} on N = {2 * r['funnel_intervals']}" if fine[0] is not None
                                 else f", on N = {2 * r['funnel_intervals']} not even at f = 1"))
+            parts += _funnels_against_linear(r, lin, ends, run)
             out.append(f"{_CASE[case]}, {MODEL_ERRORS[error]}: " + "; ".join(parts) + ".")
     return out
