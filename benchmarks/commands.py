@@ -4,7 +4,7 @@
 
 :func:`measure` is also the ``spillover_command`` and ``report_command`` rows
 of ``vfm bench`` (benchmarks/run.py). The previous version is the source tree
-of :data:`REFERENCE` (the commit before the study ran on several cores),
+of :data:`REFERENCE` (the last version),
 extracted with ``git archive`` into a temporary folder; both versions run the
 same command in a fresh interpreter, each from a cold numba cache of its own
 (``NUMBA_CACHE_DIR`` a new empty folder: what a fresh clone pays), into a
@@ -34,8 +34,9 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
-#: The version measured against: the last commit before the spillover study ran on several cores.
-REFERENCE = "720875743f59b0de854430d78335bc0217c03eff"
+#: The version measured against: the last version before the searches' tracked proofs reached the fine grids
+#: and the passive sampled loops (the merge of the hardware study and the as_dict rename).
+REFERENCE = "0ce3850f0a8d77635fa3874e85d0ff8ec73567b0"
 #: The commands, each with the files whose bytes the two versions must share.
 COMMANDS = {
     "spillover": (("spillover", "--out", "{out}"), ("spillover.json", "spillover.csv")),

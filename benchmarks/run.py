@@ -657,6 +657,22 @@ def command_rows(*, progress: bool = True, quick: bool = False) -> list[dict]:
     return rows
 
 
+def merge_rows(results: dict, rows: list[dict], *, load_before) -> dict:
+    """``results`` with ``rows`` in place of its rows of the same keys (appended otherwise), in the order of
+    :data:`ROWS`; when and under which load they were measured goes to ``results["rows_updated"]``."""
+    merged = {r["key"]: r for r in results.get("rows", [])}
+    merged.update({r["key"]: r for r in rows})
+    order = list(ROWS)
+    out = dict(results)
+    out["rows"] = sorted(merged.values(), key=lambda r: order.index(r["key"]) if r["key"] in order else len(order))
+    updates = dict(results.get("rows_updated", {}))
+    stamp = {"generated": datetime.now(UTC).isoformat(timespec="seconds"),
+             "load_average_before": list(load_before), "load_average_after": list(os.getloadavg())}
+    updates.update({r["key"]: stamp for r in rows})
+    out["rows_updated"] = updates
+    return out
+
+
 def environment(load_before) -> dict:
     import numba
     import scipy
@@ -728,6 +744,9 @@ def build_parser(parser: argparse.ArgumentParser | None = None) -> argparse.Argu
                         help=f"where to write the JSON (default {RESULTS.relative_to(ROOT)})")
     parser.add_argument("--reports-dir", type=Path, default=ROOT / "reports", metavar="DIR",
                         help="reports directory for --report (default reports/)")
+    parser.add_argument("--commands", action="store_true",
+                        help="measure only the rows spillover_command and report_command (many minutes) and put "
+                             "them into the existing results file, whose other rows are kept")
     return parser
 
 
@@ -737,7 +756,11 @@ def run(args) -> int:
         raise ValueError(f"--reports-dir {args.reports_dir} is not a directory")
     if not Path(args.results).parent.is_dir():
         raise ValueError(f"--results {args.results}: directory {Path(args.results).parent} does not exist")
-    results = run_all(progress=True, quick=args.quick)
+    if getattr(args, "commands", False):
+        results = merge_rows(_results_format().read_results(args.results),
+                             command_rows(progress=True, quick=args.quick), load_before=os.getloadavg())
+    else:
+        results = run_all(progress=True, quick=args.quick)
     print(format_table(results))
     print(f"wrote {write_results(results, args.results)}")
     if args.report:

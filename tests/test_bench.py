@@ -63,3 +63,29 @@ def test_short_run_agrees_with_the_radau_baseline(case):
     assert np.max(np.abs(fast.r - slow.r)) < 1e-7
     assert np.max(np.abs(fast.w_L - slow.w_L)) < 1e-8
     assert np.max(np.abs(slow.w_L)) > 1e-5  # the link really moves
+
+
+def _bench_run():
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "run.py"
+    spec = importlib.util.spec_from_file_location("vfm_benchmarks_run_test", path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_command_rows_go_into_the_stored_results_in_place():
+    # `vfm bench --commands` measures two rows only: they replace their stored rows (or are added, in the
+    # order of ROWS), every other row and field is kept, and when they were measured is recorded.
+    run = _bench_run()
+    stored = {"generated": "then", "rows": [{"key": "paper_grid", "measured": 1.0},
+                                            {"key": "spillover_command", "measured": 300.0},
+                                            {"key": "sweep_cli", "measured": 1.6}], "scaling": {"x": 1}}
+    new = [{"key": "spillover_command", "measured": 80.0}, {"key": "report_command", "measured": 170.0}]
+    merged = run.merge_rows(stored, new, load_before=(0.5, 0.5, 0.5))
+    assert [(r["key"], r["measured"]) for r in merged["rows"]] == [
+        ("paper_grid", 1.0), ("sweep_cli", 1.6), ("spillover_command", 80.0), ("report_command", 170.0)]
+    assert merged["generated"] == "then" and merged["scaling"] == {"x": 1}
+    assert set(merged["rows_updated"]) == {"spillover_command", "report_command"}
+    assert merged["rows_updated"]["report_command"]["load_average_before"] == [0.5, 0.5, 0.5]
+    assert stored["rows"][1]["measured"] == 300.0  # the input is not modified

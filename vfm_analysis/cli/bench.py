@@ -31,6 +31,10 @@ def register(subparsers) -> None:
                    help="reports directory for --report (default reports/ of the checkout)")
     p.add_argument("--force", action="store_true",
                    help="replace a --results FILE that was not written by vfm bench")
+    p.add_argument("--commands", action="store_true",
+                   help="measure only the rows spillover_command and report_command (vfm spillover and vfm "
+                        "report against the previous version, many minutes) and put them into the existing "
+                        "results file, whose other rows are kept")
     p.set_defaults(func=run_bench)
 
 
