@@ -62,8 +62,6 @@ def test_public_docstrings_pass_numpydoc_validation():
 PR01_RT01_PENDING = (
     "vfm_analysis.controllers.paper",
     "vfm_analysis.linear.report",
-    "vfm_analysis.spillover.critical",
-    "vfm_analysis.spillover.execution",
     "vfm_analysis.spillover.models",
     "vfm_analysis.studies.hardware",
     "vfm_analysis.studies.robustness",

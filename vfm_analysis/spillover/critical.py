@@ -114,16 +114,18 @@ def single_threaded_blas():
 class LoopSpec:
     """A closed loop to put around any truth: a truncation design or a realisation of the paper's law.
 
-    Attributes
+    Parameters
     ----------
     kind : str
         ``lqr_observer``, ``modal_pd`` (or any design family) for a
         ``controller``; ``paper``, ``paper_patches``, ``paper_sampled`` for the
         paper's law.
     controller : Controller or None
+        The truncation design (None for the paper's law).
     realisation : str or None
         One of :data:`~vfm_analysis.spillover.models.REALISATIONS`.
     patches : int or None
+        Piezo patch count (None: distributed).
     sample_rate : float or None
         [Hz].
     filter : str or None
@@ -139,7 +141,17 @@ class LoopSpec:
 
     @classmethod
     def design(cls, controller) -> LoopSpec:
-        """A truncation design (any reduction of its design model)."""
+        """A truncation design (any reduction of its design model).
+
+        Parameters
+        ----------
+        controller : Controller
+            The design (its ``kind`` names the loop).
+
+        Returns
+        -------
+        LoopSpec
+        """
         return cls(controller.kind, controller)
 
     @classmethod
@@ -149,12 +161,36 @@ class LoopSpec:
 
     @classmethod
     def weak_form(cls, realisation: str, patches: int | None = None) -> LoopSpec:
-        """The law through the piezo's weak form (:func:`~vfm_analysis.spillover.models.realisation_matrices`)."""
+        """The law through the piezo's weak form (:func:`~vfm_analysis.spillover.models.realisation_matrices`).
+
+        Parameters
+        ----------
+        realisation : str
+            One of :data:`~vfm_analysis.spillover.models.REALISATIONS`.
+        patches : int, optional
+            Patch count (None: distributed).
+
+        Returns
+        -------
+        LoopSpec
+        """
         return cls("paper_patches", realisation=realisation, patches=patches)
 
     @classmethod
     def sampled(cls, sample_rate: float, filter: str | None = None) -> LoopSpec:
-        """The free-end law sampled with zero-order hold."""
+        """The free-end law sampled with zero-order hold.
+
+        Parameters
+        ----------
+        sample_rate : float
+            [Hz].
+        filter : str, optional
+            One of :data:`~vfm_analysis.spillover.models.SAMPLING_FILTERS`.
+
+        Returns
+        -------
+        LoopSpec
+        """
         return cls("paper_sampled", realisation="free_end", sample_rate=float(sample_rate), filter=filter)
 
     @property
@@ -163,7 +199,18 @@ class LoopSpec:
         return self.controller is None
 
     def eigenvalues(self, truth: sp.PlantModel) -> np.ndarray:
-        """Closed-loop eigenvalues [1/s] on ``truth`` (sampled: log(z)/T)."""
+        """Closed-loop eigenvalues [1/s] on ``truth`` (sampled: log(z)/T).
+
+        Parameters
+        ----------
+        truth : PlantModel
+            The plant the loop is closed around.
+
+        Returns
+        -------
+        ndarray
+            Complex eigenvalues s [1/s].
+        """
         if self.controller is not None:
             return sp.design_eigenvalues(self.controller, truth)
         if self.kind == "paper":
@@ -182,6 +229,18 @@ class LoopSpec:
         z = exp(s T). The same matrices as :meth:`eigenvalues` builds (what the tracked decisions of
         :func:`critical_damping` follow by shift-invert). ``discretisation`` (sampled only): see
         :func:`~vfm_analysis.spillover.models.sampled_closed_loop`.
+
+        Parameters
+        ----------
+        truth : PlantModel
+            The plant the loop is closed around.
+        discretisation : {"van_loan", "inverse"}
+            Sampled loops only.
+
+        Returns
+        -------
+        tuple of (ndarray, float or None)
+            The matrix and the sample period [s] (None for a continuous loop).
         """
         if self.controller is not None:
             return sp._close_loop(self.controller, truth), None
@@ -198,7 +257,17 @@ class LoopSpec:
         return closed, period
 
     def evaluate(self, truth: sp.PlantModel):
-        """The spillover measures of the loop on ``truth``."""
+        """The spillover measures of the loop on ``truth``.
+
+        Parameters
+        ----------
+        truth : PlantModel
+            The plant the loop is closed around.
+
+        Returns
+        -------
+        DesignEvaluation or PaperEvaluation
+        """
         if self.controller is not None:
             return sp.evaluate(self.controller, truth)
         if self.kind == "paper":
@@ -223,6 +292,16 @@ def abscissa_of(eigenvalues) -> tuple[float, float]:
     eigenproblem as :meth:`LoopSpec.eigenvalues`), it is the same pair without
     solving again.
 
+    Parameters
+    ----------
+    eigenvalues : array_like
+        Closed-loop eigenvalues s [1/s].
+
+    Returns
+    -------
+    tuple of float
+        (spectral abscissa, stability tolerance) [1/s].
+
     Examples
     --------
     >>> abscissa_of(np.array([-1.0 + 2j, -1.0 - 2j, -3.0]))  # tolerance 1e-10 max|s|
@@ -237,7 +316,7 @@ def abscissa_of(eigenvalues) -> tuple[float, float]:
 class CriticalDamping:
     """The smallest structural damping of the truth's link for which a loop is stable.
 
-    Attributes
+    Parameters
     ----------
     which : {"eta", "zeta"}
         Kelvin-Voigt time constant [s] or modal damping ratio [-]; the other
@@ -274,7 +353,12 @@ class CriticalDamping:
     proved: int = 0
 
     def as_dict(self) -> dict:
-        """The JSON object of the result (``value`` rounded to 3 significant digits, None if not found)."""
+        """The JSON object of the result (``value`` rounded to 3 significant digits, None if not found).
+
+        Returns
+        -------
+        dict
+        """
         return {"value": _round(self.value), "lower": self.lower, "upper": self.upper, "marginal": self.marginal,
                 "regains_instability": self.regains_instability}
 
@@ -456,6 +540,10 @@ def critical_damping(loop: LoopSpec, truth: sp.PlantModel, which: str, *, lower:
         when known: the first eigenvalues followed.
     tracking : bool, optional
         Prove "unstable" decisions from followed eigenvalues where possible (default True).
+
+    Returns
+    -------
+    CriticalDamping
     """
     if which not in ("eta", "zeta"):
         raise ValueError(f"which must be 'eta' or 'zeta', got {which!r}")
@@ -537,13 +625,14 @@ def critical_damping(loop: LoopSpec, truth: sp.PlantModel, which: str, *, lower:
 class Convergence:
     """Undamped spectral abscissa and critical damping of one loop on a sequence of FD grids.
 
-    Attributes
+    Parameters
     ----------
     intervals : tuple of int
         The N of each value.
     abscissa : tuple of float
         Spectral abscissa at the truth's damping [1/s].
     eta, zeta : tuple of CriticalDamping
+        The critical dampings of each grid.
     tolerance : tuple of float
         The stability tolerance of each grid [1/s]; an abscissa within it of
         0 is rounding (reported as 0).
@@ -591,7 +680,12 @@ class Convergence:
         return self._settled([c.value for c in self.zeta])
 
     def as_dict(self) -> dict:
-        """The JSON object: per grid the abscissa [1/s], critical eta [s] and zeta (rounded); convergence flags."""
+        """The JSON object: per grid the abscissa [1/s], critical eta [s] and zeta (rounded); convergence flags.
+
+        Returns
+        -------
+        dict
+        """
         return {
             "intervals": list(self.intervals),
             "spectral_abscissa": [_round(a, 4) for a in self.abscissa_reported],
@@ -605,8 +699,21 @@ class Convergence:
 def convergence(loop: LoopSpec, params, intervals, *, known: dict | None = None) -> Convergence:
     """:class:`Convergence` of ``loop`` on FD truths with each N of ``intervals``.
 
-    ``known`` maps N to an already computed ``(abscissa, CriticalDamping eta,
-    CriticalDamping zeta, tolerance)`` (the study's main grid) to avoid recomputing it.
+    Parameters
+    ----------
+    loop : LoopSpec
+        The loop (or anything with its ``eigenvalues``, ``matrix`` and ``sample_rate``).
+    params : Params
+        Parameters of the FD truths.
+    intervals : sequence of int
+        The grids N, coarsest first (each warm-starts the next one's searches).
+    known : dict, optional
+        Maps N to an already computed ``(abscissa, CriticalDamping eta, CriticalDamping zeta,
+        tolerance)`` (the study's main grid) to avoid recomputing it.
+
+    Returns
+    -------
+    Convergence
     """
     known = {} if known is None else known
     rows = []

@@ -37,7 +37,12 @@ MAX_WORKERS = 8
 
 
 def default_workers() -> int:
-    """The cores this process may use (at most :data:`MAX_WORKERS`)."""
+    """The cores this process may use (at most :data:`MAX_WORKERS`).
+
+    Returns
+    -------
+    int
+    """
     try:
         cores = len(os.sched_getaffinity(0))
     except AttributeError:  # not Linux
@@ -60,6 +65,8 @@ class Progress:
         Seconds between lines (default :data:`PROGRESS_INTERVAL`).
     clock : callable, optional
         Seconds, monotonic (default :func:`time.monotonic`).
+    stream : file-like, optional
+        Where the bar or lines go (default ``sys.stderr``).
 
     Examples
     --------
@@ -104,7 +111,13 @@ class Progress:
               file=self.stream or sys.stderr, flush=True)
 
     def update(self, n: int = 1) -> None:
-        """``n`` more steps done."""
+        """``n`` more steps done.
+
+        Parameters
+        ----------
+        n : int
+            Steps done since the last call.
+        """
         self.done += n
         if self.bar is not None:
             self.bar.update(n)
@@ -116,7 +129,12 @@ class Progress:
             self._line()
 
     def wait_time(self) -> float | None:
-        """Seconds until the next line is due (None: no lines to keep up)."""
+        """Seconds until the next line is due (None: no lines to keep up).
+
+        Returns
+        -------
+        float or None
+        """
         if self.mode != "lines":
             return None
         return max(0.05, self.interval - (self.clock() - self.last))
