@@ -144,3 +144,15 @@ def test_two_close_crossings_that_a_grid_steps_over_are_found(excess):
     grid = mg._frequency_grid(resp.lam, 50)
     assert not np.any(np.abs([complex(resp.matrix(w)[0, 0]) for w in grid]) > 1.0)
     assert mg.delay_margin(loop, "tau", points=50) == pytest.approx(exact, rel=1e-9)
+
+
+@pytest.mark.parametrize("missed", ["hamiltonian", "scan"])
+def test_a_crossing_either_method_misses_is_found_by_the_other(monkeypatch, missed):
+    """On fine grids rounding can move a Hamiltonian eigenvalue off the axis (Case 2 at tau, N = 320): the
+    one-signal margin is the least over the crossings of both methods, so one method blind to every
+    crossing still gives the closed form."""
+    A_o, B, C = _one_mode(3.0, 0.05, 2.0)
+    loop = mg.LoopParts("one_mode", 1, A_o - B @ C, {"tau": B}, {"tau": C}, ("x", "x_t"))
+    name = "_hamiltonian_delay_margin" if missed == "hamiltonian" else "_scanned_delay_margin"
+    monkeypatch.setattr(mg, name, lambda *args, **kwargs: np.inf)
+    assert mg.delay_margin(loop, "tau") == pytest.approx(_closed_form(3.0, 0.05, 2.0), rel=1e-8)

@@ -279,7 +279,10 @@ def delay_margin(loop: LoopParts, channel: str, *, points: int = 4000) -> float:
     * one signal (tau, u_m, u_L): |L(i omega)| = 1 exactly where i omega is an eigenvalue of the Hamiltonian
       matrix [[A_o, B B^T], [-C^T C, -A_o^T]] (the test of the H-infinity norm at level 1, Boyd, Balakrishnan
       and Kabamba, Math. Control Signals Systems 2 (1989)): all crossings from one eigenproblem, each then
-      refined by bisection on |L| - 1 to OMEGA_RTOL; none is stepped over; ``points`` is not used;
+      refined by bisection on |L| - 1 to OMEGA_RTOL, and joined by the crossings of the scan below: on fine
+      grids ||H|| grows with the top frequency and rounding can move a low crossing's eigenvalue off the
+      axis (Case 2 at tau on N = 320: the Hamiltonian alone gives 0.0350 s, the scan's crossing 0.0288 s),
+      so the least over both is taken; every crossing is checked to have |L| = 1;
     * many signals (v): the count of eigenvalues with |mu| > 1 on a log grid of ``points`` points plus
       clusters around every eigenfrequency of A_o (modal sums), each change of it refined by bisection. This
       scan can step over a pair of crossings between two grid points (a band where |mu| > 1 narrower than
@@ -297,7 +300,7 @@ def delay_margin(loop: LoopParts, channel: str, *, points: int = 4000) -> float:
     channel : str
         One of :data:`CHANNELS`.
     points : int
-        Points of the many-signal scan's log grid.
+        Points of the scan's log grid.
 
     Returns
     -------
@@ -309,7 +312,10 @@ def delay_margin(loop: LoopParts, channel: str, *, points: int = 4000) -> float:
         return 0.0
     resp = _Response(loop, channel)
     if loop.B[channel].shape[1] == 1:
-        return _hamiltonian_delay_margin(resp, loop.open_at(channel), loop.B[channel], loop.C[channel])
+        # Every crossing either method finds is a verified one (|L| = 1 there), so the least over both is
+        # still the margin of a crossing, and never above either method's own.
+        return min(_hamiltonian_delay_margin(resp, loop.open_at(channel), loop.B[channel], loop.C[channel]),
+                   _scanned_delay_margin(resp, points))
     return _scanned_delay_margin(resp, points)
 
 
@@ -337,8 +343,10 @@ def _scanned_delay_margin(resp, points: int) -> float:
     return float(best)
 
 
-#: Relative window around a Hamiltonian eigenvalue's frequency in which its crossing is refined.
-_CROSSING_WINDOW = 1e-6
+#: Relative windows around a Hamiltonian eigenvalue's frequency in which its crossing is bracketed, tried in
+#: turn: on fine grids ||H|| grows with the top frequency and the eigenvalue's error eps ||H|| / |omega| with
+#: it, so a low crossing may lie outside the narrowest window.
+_CROSSING_WINDOWS = (1e-6, 1e-4, 1e-3, 1e-2)
 
 
 def _hamiltonian_delay_margin(resp, A_o, B, C) -> float:
@@ -352,8 +360,11 @@ def _hamiltonian_delay_margin(resp, A_o, B, C) -> float:
     best = np.inf
     for z in cand:
         w = float(z.imag)
-        lo, hi = w * (1 - _CROSSING_WINDOW), w * (1 + _CROSSING_WINDOW)
-        f_lo, f_hi = abs(complex(resp.matrix(lo)[0, 0])) - 1.0, abs(complex(resp.matrix(hi)[0, 0])) - 1.0
+        for window in _CROSSING_WINDOWS:
+            lo, hi = w * (1 - window), w * (1 + window)
+            f_lo, f_hi = abs(complex(resp.matrix(lo)[0, 0])) - 1.0, abs(complex(resp.matrix(hi)[0, 0])) - 1.0
+            if f_lo * f_hi < 0:
+                break
         if f_lo * f_hi < 0:
             while hi - lo > OMEGA_RTOL * hi:
                 mid = 0.5 * (lo + hi)
