@@ -68,8 +68,14 @@ def test_figures_shows_progress_bars(tmp_path, capsys, monkeypatch):
 
 def test_report_help_lists_the_report_names_and_says_what_full_reruns(capsys):
     text = " ".join(help_text(capsys, "report").split())
-    assert "paper, linear, spillover, performance, robustness" in text
+    assert "paper, linear, spillover, performance, robustness, hardware" in text
     assert "benchmarks/results.json" in text and "robustness sweeps" in text
+    # every name the help offers is one --only accepts (reporting.figures serves the writers, writes nothing)
+    from vfm_analysis.cli.report import report_names
+    from vfm_analysis.reporting import writers
+
+    assert report_names() == [name for name, _ in writers()]
+    assert "figures" not in report_names()
 
 
 @pytest.mark.parametrize("command, option, default", [

@@ -33,7 +33,8 @@ def report_names() -> list[str]:
 
     from vfm_analysis import reporting
 
-    names = [m.name for m in pkgutil.iter_modules(reporting.__path__) if not m.name.startswith("_")]
+    names = [m.name for m in pkgutil.iter_modules(reporting.__path__)
+             if not m.name.startswith("_") and m.name not in reporting.HELPERS]
     return sorted(names, key=lambda n: (reporting.ORDER.index(n) if n in reporting.ORDER else len(reporting.ORDER), n))
 
 

@@ -11,6 +11,8 @@ import importlib
 import pkgutil
 
 ORDER = ("paper", "linear", "spillover", "performance", "robustness", "hardware")
+#: Modules here that serve the writers and write no report themselves.
+HELPERS = ("figures",)
 
 
 def writers():
@@ -22,7 +24,7 @@ def writers():
         The report modules' names and their ``write(reports_dir, ...)``, in the
         order of ``ORDER`` (the others after it, by name).
     """
-    names = [m.name for m in pkgutil.iter_modules(__path__) if not m.name.startswith("_")]
+    names = [m.name for m in pkgutil.iter_modules(__path__) if not m.name.startswith("_") and m.name not in HELPERS]
     names.sort(key=lambda n: (ORDER.index(n) if n in ORDER else len(ORDER), n))
     found = []
     for name in names:
