@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 __all__ = ["register", "run_hardware"]
@@ -31,7 +30,7 @@ def run_hardware(args) -> int:
     """Run the hardware study and write hardware.json."""
     from vfm_analysis.cli.margins import checked_intervals
     from vfm_analysis.model.params import load, paper
-    from vfm_analysis.results import files
+    from vfm_analysis.results import files, strict
     from vfm_analysis.spillover.critical import single_threaded_blas
     from vfm_analysis.studies.hardware import hardware_study
 
@@ -40,7 +39,7 @@ def run_hardware(args) -> int:
     params = paper() if args.config is None else load(args.config)
     with single_threaded_blas():  # many small dense eigenproblems: threads only contend
         data = hardware_study(params, settings={"intervals": n})  # the report's study (reports/hardware.md)
-    text = json.dumps(data, indent=2, allow_nan=False) + "\n"
+    text = strict.json_text(data, digits=None)
     with files.atomic_directory(out, force=args.force, marker="hardware.json") as tmp:
         (tmp / "hardware.json").write_text(text, encoding="utf-8")
     if args.json:

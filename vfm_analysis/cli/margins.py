@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 __all__ = ["register", "run_margins", "checked_intervals"]
@@ -33,6 +32,7 @@ def run_margins(args) -> int:
     """Print the margins of one loop."""
     from vfm_analysis.linear.margins import margins
     from vfm_analysis.model.params import load, paper
+    from vfm_analysis.results import strict
     from vfm_analysis.spillover.critical import single_threaded_blas
 
     n = checked_intervals(args.intervals)
@@ -41,7 +41,7 @@ def run_margins(args) -> int:
         m = margins(args.case, params, n)
     data = m.as_dict()
     if args.json:
-        print(json.dumps(data, allow_nan=False))
+        print(strict.dumps(data))
         return 0
 
     def show(x, unit=""):

@@ -229,7 +229,7 @@ def write(reports_dir, *, progress: bool = True, full: bool = False) -> Path:
     """
     from vfm_analysis.plotting.hardware import critical_funnels_plot, damping_delay_plot, noise_share_plot
     from vfm_analysis.reporting.figures import save_figure
-    from vfm_analysis.results import files
+    from vfm_analysis.results import files, strict
     from vfm_analysis.spillover.critical import single_threaded_blas
 
     reports_dir = Path(reports_dir)
@@ -243,14 +243,14 @@ def write(reports_dir, *, progress: bool = True, full: bool = False) -> Path:
             table = hw.margins_table(intervals=hw.MARGIN_GRIDS, voltage_intervals=hw.MARGIN_VOLTAGE_GRIDS,
                                      points=hw.MARGIN_POINTS, voltage_points=hw.MARGIN_VOLTAGE_POINTS)
             stored.parent.mkdir(parents=True, exist_ok=True)
-            files.write_text_atomic(stored, json.dumps(table, indent=1, sort_keys=True, allow_nan=False) + "\n")
+            files.write_text_atomic(stored, strict.json_text(table, indent=1, sort_keys=True, digits=None))
         noise = _stored(reports_dir / "data" / NOISE_FILE, _noise_settings(), full, progress)
         if noise is None:
             if progress:
                 print("hardware: the sensor-noise study (minutes)", file=sys.stderr, flush=True)
             noise = noise_study(settings=hw.STUDY_SETTINGS["noise"])
             files.write_text_atomic(reports_dir / "data" / NOISE_FILE,
-                                    json.dumps(noise, indent=1, sort_keys=True, allow_nan=False) + "\n")
+                                    strict.json_text(noise, indent=1, sort_keys=True, digits=None))
         if progress:
             print("hardware: running the hardware study", file=sys.stderr, flush=True)
         data = hw.hardware_study(margins=table, noise=noise)
