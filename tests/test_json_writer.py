@@ -24,6 +24,7 @@ COMMITTED = {
     "reports/figures/linear/figures.json": ({}, True),  # reporting.linear
     "reports/figures/paper/figures.json": ({}, True),  # reporting.paper
     "reports/data/hardware_margins.json": ({"indent": 1, "sort_keys": True}, True),  # reporting.hardware
+    "reports/data/hardware_noise.json": ({"indent": 1, "sort_keys": True, "digits": None}, True),  # reporting.hardware
     "reports/figures/spillover/spillover.json": ({"indent": 1}, False),  # reporting.spillover
     "reports/figures/spillover/spillover_physical.json": ({"indent": 1}, False),  # reporting.spillover
     "benchmarks/results.json": ({"digits": None}, True),  # results.benchmarks: timings with every digit

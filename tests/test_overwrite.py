@@ -264,18 +264,18 @@ def test_the_path_checked_is_the_path_written(tmp_path):
 
 
 def test_manifest_patterns_never_cross_a_folder():
-    from vfm_analysis.results.manifest import WRITTEN, _matches
+    from vfm_analysis.results.manifest import WRITTEN, matches
 
     sweep_patterns = WRITTEN["sweep.json"]
-    assert _matches("runs/000001/summary.json", sweep_patterns)
-    assert not _matches("runs/000001/notes.txt", sweep_patterns)
-    assert not _matches("runs/000001/sub/summary.json", sweep_patterns)
-    assert not _matches("runs/1x", sweep_patterns)
-    assert _matches("figures/heatmap_settling_e1.png", sweep_patterns)
-    assert not _matches("figures/my_plot.png", sweep_patterns)
-    assert not _matches("figures/sub/heatmap_x.png", sweep_patterns)
-    assert not _matches("my_annotated.png", WRITTEN["figures.json"])
-    assert _matches("fig03.png", WRITTEN["figures.json"]) and _matches("result.nc", WRITTEN["summary.json"])
+    assert matches("runs/000001/summary.json", sweep_patterns)
+    assert not matches("runs/000001/notes.txt", sweep_patterns)
+    assert not matches("runs/000001/sub/summary.json", sweep_patterns)
+    assert not matches("runs/1x", sweep_patterns)
+    assert matches("figures/heatmap_settling_e1.png", sweep_patterns)
+    assert not matches("figures/my_plot.png", sweep_patterns)
+    assert not matches("figures/sub/heatmap_x.png", sweep_patterns)
+    assert not matches("my_annotated.png", WRITTEN["figures.json"])
+    assert matches("fig03.png", WRITTEN["figures.json"]) and matches("result.nc", WRITTEN["summary.json"])
 
 
 @pytest.fixture(scope="module")
