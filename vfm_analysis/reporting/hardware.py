@@ -229,7 +229,7 @@ def write(reports_dir, *, progress: bool = True, full: bool = False) -> Path:
     """
     from vfm_analysis.plotting.hardware import critical_funnels_plot, damping_delay_plot, noise_share_plot
     from vfm_analysis.reporting.figures import save_figure
-    from vfm_analysis.results import files, strict
+    from vfm_analysis.results import files
     from vfm_analysis.spillover.critical import single_threaded_blas
 
     reports_dir = Path(reports_dir)
@@ -242,15 +242,12 @@ def write(reports_dir, *, progress: bool = True, full: bool = False) -> Path:
                       file=sys.stderr, flush=True)
             table = hw.margins_table(intervals=hw.MARGIN_GRIDS, voltage_intervals=hw.MARGIN_VOLTAGE_GRIDS,
                                      points=hw.MARGIN_POINTS, voltage_points=hw.MARGIN_VOLTAGE_POINTS)
-            stored.parent.mkdir(parents=True, exist_ok=True)
-            files.write_text_atomic(stored, strict.json_text(table, indent=1, sort_keys=True, digits=None))
+            table = _store(stored, table)
         noise = _stored(reports_dir / "data" / NOISE_FILE, _noise_settings(), full, progress)
         if noise is None:
             if progress:
                 print("hardware: the sensor-noise study (minutes)", file=sys.stderr, flush=True)
-            noise = noise_study(settings=hw.STUDY_SETTINGS["noise"])
-            files.write_text_atomic(reports_dir / "data" / NOISE_FILE,
-                                    strict.json_text(noise, indent=1, sort_keys=True, digits=None))
+            noise = _store(reports_dir / "data" / NOISE_FILE, noise_study(settings=hw.STUDY_SETTINGS["noise"]))
         if progress:
             print("hardware: running the hardware study", file=sys.stderr, flush=True)
         data = hw.hardware_study(margins=table, noise=noise)
@@ -275,6 +272,17 @@ def write(reports_dir, *, progress: bool = True, full: bool = False) -> Path:
         save_figure(noise_share_plot(data["noise"], case), fig_dir / name, previous=fig_dir / name)
         figures[f"noise_{case}"] = f"figures/{_NAME}/{name}"
     return files.write_text_atomic(reports_dir / f"{_NAME}.md", render(data, figures))
+
+
+def _store(path: Path, data: dict) -> dict:
+    """Write ``data`` to ``path`` and return it as read back, so a fresh run renders what a later run
+    renders from the stored file (its keys sorted), byte for byte."""
+    from vfm_analysis.results import files, strict
+
+    text = strict.json_text(data, indent=1, sort_keys=True, digits=None)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    files.write_text_atomic(path, text)
+    return json.loads(text)
 
 
 def _noise_settings() -> dict:
